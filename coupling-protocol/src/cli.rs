@@ -1,0 +1,73 @@
+//! Command-line arguments and logging shared by every engine binary, so that all engines take
+//! the same flags (the runner relies on it).
+
+use crate::endpoint::EndpointConfig;
+use crate::handshake::Handshake;
+use crate::record::Tolerance;
+use crate::scene::{Scene, SceneError};
+use std::path::PathBuf;
+use std::time::Duration;
+
+/// Flags every engine accepts.
+#[derive(clap::Args, Debug, Clone)]
+pub struct EngineArgs {
+    /// Scene file (TOML). Both engines of a run must read the same scene.
+    #[arg(long, value_name = "CASE.toml")]
+    pub case: PathBuf,
+
+    /// Run id shared with the peer engine. Namespaces every shared-memory resource, so runs
+    /// with different ids never see each other. 1-40 characters of A-Z a-z 0-9 _ -.
+    #[arg(long, value_name = "ID", required_unless_present = "replay")]
+    pub run_id: Option<String>,
+
+    /// Output folder for time series and snapshots (created if missing).
+    #[arg(long, value_name = "DIR", default_value = "out")]
+    pub out: PathBuf,
+
+    /// Record every exchanged message (both directions, framed and checksummed) to FILE.
+    #[arg(long, value_name = "FILE")]
+    pub record: Option<PathBuf>,
+
+    /// Run against the peer recorded in FILE instead of a live peer, and compare every message
+    /// this engine sends with the recorded one. Exits non-zero at the first divergence.
+    #[arg(long, value_name = "FILE")]
+    pub replay: Option<PathBuf>,
+
+    /// Relative tolerance for --replay comparisons. Default: bitwise equality.
+    #[arg(long, value_name = "REL", requires = "replay")]
+    pub replay_tolerance: Option<f64>,
+
+    /// Override the scene's run.end_time_s, seconds (the runner's --duration).
+    #[arg(long, value_name = "S")]
+    pub end_time: Option<f64>,
+}
+
+impl EngineArgs {
+    /// Loads the scene with the command-line overrides applied.
+    pub fn load_scene(&self) -> Result<Scene, SceneError> {
+        let scene = Scene::load(&self.case)?;
+        match self.end_time {
+            Some(t) => scene.with_end_time(t, &self.case),
+            None => Ok(scene),
+        }
+    }
+
+    pub fn endpoint_config(&self, scene: &Scene, handshake: Handshake) -> EndpointConfig {
+        let tolerance = self.replay_tolerance.map_or(Tolerance::Bitwise, Tolerance::Relative);
+        EndpointConfig {
+            run_id: self.run_id.clone().unwrap_or_else(|| "replay".to_owned()),
+            handshake,
+            timeout: Duration::from_secs_f64(scene.coupling.timeout_s),
+            connect_timeout: Duration::from_secs_f64(scene.coupling.connect_timeout_s),
+            record: self.record.clone(),
+            replay: self.replay.clone().map(|p| (p, tolerance)),
+        }
+    }
+}
+
+/// Logs to stderr through `tracing`; `RUST_LOG` selects the level (default `info`).
+pub fn init_logging() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_target(false).try_init();
+}

@@ -1,0 +1,583 @@
+//! The coupling endpoint: what solver code calls, in the preCICE style
+//! `initialize / send / receive / advance / finalize`. It hides iceoryx2, the recorder and the
+//! replayer behind one type, and checks the step index of every message.
+//!
+//! One coupling step n -> n+1 (sequential scheme):
+//! DEM sends `Particles(n)`; fluid receives it, advances and sends `Fluid(n+1)`; DEM receives
+//! it, runs its substeps, and both `advance()` to n+1. After the last step the DEM sends
+//! `Particles(N)`, the fluid receives it and sends `Stop`, which the DEM's `finalize` awaits.
+
+use crate::handshake::{Handshake, HandshakeRefusal, Role};
+use crate::messages::{ControlKind, ControlMessage, FluidSample, ParticleState, StepHeader};
+use crate::record::{compare_records, Divergence, ExchangeRecorder, Frame, FramedRecord, Recording, RecordingError, Tolerance};
+use iceoryx2::node::NodeView;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+type Ipc = ipc::Service;
+
+/// How long one blocking wait lasts before the endpoint checks peer liveness and signals.
+const LIVENESS_INTERVAL: Duration = Duration::from_millis(100);
+/// Poll interval while waiting for the peer's handshake (before events are connected).
+const HANDSHAKE_POLL: Duration = Duration::from_millis(10);
+
+/// DEM side: sends particle states, receives fluid samples.
+pub type DemEndpoint = CouplingEndpoint<ParticleState, FluidSample>;
+/// Fluid side: sends fluid samples, receives particle states.
+pub type FluidEndpoint = CouplingEndpoint<FluidSample, ParticleState>;
+
+/// Everything the endpoint needs to start.
+#[derive(Debug, Clone)]
+pub struct EndpointConfig {
+    /// Namespaces every iceoryx2 resource of the run: `[A-Za-z0-9_-]`, 1-40 characters.
+    pub run_id: String,
+    /// This engine's handshake (its role is taken from it).
+    pub handshake: Handshake,
+    /// Longest wait for any one message from the peer.
+    pub timeout: Duration,
+    /// Longest wait for the peer's handshake.
+    pub connect_timeout: Duration,
+    /// Record every exchanged message to this file.
+    pub record: Option<PathBuf>,
+    /// Run against a recording instead of a live peer.
+    pub replay: Option<(PathBuf, Tolerance)>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum CouplingError {
+    #[error("invalid run id {0:?}: use 1-40 characters from A-Z a-z 0-9 _ -")]
+    BadRunId(String),
+    #[error("shared-memory transport: {what}: {detail}")]
+    Transport { what: String, detail: String },
+    #[error(transparent)]
+    Refused(#[from] HandshakeRefusal),
+    #[error("peer {peer} did not shake hands within {waited_s:.1} s (is its engine running with the same --run-id?)")]
+    NoPeer { peer: Role, waited_s: f64 },
+    #[error("peer {peer} sent nothing for {waited_s:.1} s while this engine waited for {waiting_for} (raise coupling.timeout_s if its steps are this slow)")]
+    PeerTimeout { peer: String, waited_s: f64, waiting_for: String },
+    #[error("peer {peer} died (its process ended without shutting down); its shared memory was cleaned up")]
+    PeerDied { peer: String },
+    #[error("peer {peer} left the run without a stop message")]
+    PeerGone { peer: String },
+    #[error("peer {peer} aborted at step {step}: {reason}")]
+    PeerAborted { peer: String, step: u64, reason: String },
+    #[error("{message} from peer {peer} has step {found} but step {expected} was expected ({kind})")]
+    StepMismatch { peer: String, message: String, expected: u64, found: u64, kind: &'static str },
+    #[error("{len} records exceed the particle capacity {capacity} agreed in the handshake (raise particles.capacity)")]
+    CapacityExceeded { len: usize, capacity: u64 },
+    #[error("peer {peer} stopped the run while this engine waited for {waiting_for}")]
+    UnexpectedStop { peer: String, waiting_for: String },
+    #[error("interrupted by a termination signal")]
+    Interrupted,
+    #[error(transparent)]
+    Recording(#[from] RecordingError),
+    #[error("replay diverged from the recording at {0}")]
+    ReplayDiverged(Divergence),
+    #[error("replay: {0}")]
+    Replay(String),
+}
+
+fn transport<E: core::fmt::Debug>(what: &str) -> impl FnOnce(E) -> CouplingError + '_ {
+    move |e| CouplingError::Transport { what: what.to_owned(), detail: format!("{e:?}") }
+}
+
+/// Steps of the messages this role sends and receives, relative to the current step n.
+fn step_offsets(role: Role) -> (u64, u64) {
+    match role {
+        Role::Dem => (0, 1),
+        Role::Fluid => (1, 0),
+    }
+}
+
+/// The iceoryx2 configuration of one run: every file it creates carries the run id.
+pub fn run_config(run_id: &str) -> Result<Config, CouplingError> {
+    let ok = !run_id.is_empty()
+        && run_id.len() <= 40
+        && run_id.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-');
+    if !ok {
+        return Err(CouplingError::BadRunId(run_id.to_owned()));
+    }
+    let mut config = Config::default();
+    config.global.prefix = FileName::new(resource_prefix(run_id).as_bytes()).map_err(transport("file prefix"))?;
+    Ok(config)
+}
+
+/// Prefix of every shared-memory and bookkeeping file of a run (`/dev/shm`, `/tmp/iceoryx2`).
+pub fn resource_prefix(run_id: &str) -> String {
+    format!("cfddem_{run_id}_")
+}
+
+pub struct CouplingEndpoint<Tx: FramedRecord, Rx: FramedRecord> {
+    role: Role,
+    own: Handshake,
+    peer: Handshake,
+    step: u64,
+    link: Link<Tx, Rx>,
+    recorder: Option<ExchangeRecorder>,
+    scratch: Vec<Tx>,
+}
+
+enum Link<Tx: FramedRecord, Rx: FramedRecord> {
+    Live(Box<LiveLink<Tx, Rx>>),
+    Replay(ReplayLink),
+}
+
+impl<Tx: FramedRecord, Rx: FramedRecord> CouplingEndpoint<Tx, Rx> {
+    /// Connects to the peer (or opens the recording), exchanges and checks handshakes.
+    pub fn initialize(config: EndpointConfig) -> Result<Self, CouplingError> {
+        let role = Role::from_u32(config.handshake.role).expect("handshakes are built from a Role");
+        let own = config.handshake;
+        let (link, peer) = match &config.replay {
+            None => {
+                let mut live = LiveLink::<Tx, Rx>::open(&config, role)?;
+                let peer = live.shake_hands(&own, config.connect_timeout)?;
+                (Link::Live(Box::new(live)), peer)
+            }
+            Some((path, tolerance)) => {
+                let replay = ReplayLink::open(path, *tolerance)?;
+                let recorded_own = replay.recording.handshake(role).copied().ok_or_else(|| {
+                    CouplingError::Replay(format!("{} holds no {role} handshake", path.display()))
+                })?;
+                let peer = replay.recording.handshake(role.peer()).copied().ok_or_else(|| {
+                    CouplingError::Replay(format!("{} holds no {} handshake", path.display(), role.peer()))
+                })?;
+                if let Err(refusal) = own.check_peer(&Handshake { role: role.peer() as u32, ..recorded_own }) {
+                    return Err(CouplingError::Replay(format!(
+                        "this engine's handshake differs from the recorded one: {}",
+                        refusal.mismatches.join("; ")
+                    )));
+                }
+                (Link::Replay(replay), peer)
+            }
+        };
+        let check = own.check_peer(&peer);
+        if let (Err(refusal), Link::Live(live)) = (&check, &link) {
+            live.send_control(ControlKind::Abort, 0, &refusal.to_string());
+        }
+        check?;
+        let mut recorder = match &config.record {
+            Some(path) => Some(ExchangeRecorder::create(path)?),
+            None => None,
+        };
+        if let Some(rec) = recorder.as_mut() {
+            let (fluid, dem) = if role == Role::Fluid { (own, peer) } else { (peer, own) };
+            rec.write(&Frame::Handshake(fluid))?;
+            rec.write(&Frame::Handshake(dem))?;
+        }
+        tracing::info!(peer = %peer.describe(), "coupled");
+        Ok(Self { role, own, peer, step: 0, link, recorder, scratch: Vec::new() })
+    }
+
+    pub fn peer(&self) -> &Handshake {
+        &self.peer
+    }
+
+    /// The current coupling step n.
+    pub fn step(&self) -> u64 {
+        self.step
+    }
+
+    /// Sends this role's message of the current step: `len` records, the i-th written in place
+    /// by `fill(i)`.
+    pub fn send(&mut self, time_s: f64, len: usize, fill: impl FnMut(usize) -> Tx) -> Result<(), CouplingError> {
+        if len as u64 > self.own.particle_capacity {
+            return Err(CouplingError::CapacityExceeded { len, capacity: self.own.particle_capacity });
+        }
+        let header = StepHeader { step: self.step + step_offsets(self.role).0, time_s };
+        let keep = self.recorder.is_some() || matches!(self.link, Link::Replay(_));
+        match &mut self.link {
+            Link::Live(live) => live.send_data(header, len, fill, keep.then_some(&mut self.scratch))?,
+            Link::Replay(_) => {
+                self.scratch.clear();
+                self.scratch.extend((0..len).map(fill));
+            }
+        }
+        if let Link::Replay(replay) = &mut self.link {
+            replay.expect_sent(header, &self.scratch)?;
+        }
+        if let Some(rec) = self.recorder.as_mut() {
+            rec.write(&Tx::frame(header.step, header.time_s, std::mem::take(&mut self.scratch)))?;
+        }
+        Ok(())
+    }
+
+    /// Waits for the peer's message of the current step and hands it to `read` in place.
+    pub fn receive<T>(&mut self, read: impl FnOnce(&StepHeader, &[Rx]) -> T) -> Result<T, CouplingError> {
+        let expected = self.step + step_offsets(self.role).1;
+        let peer = self.peer.describe();
+        let check = |found: u64| -> Result<(), CouplingError> {
+            if found == expected {
+                return Ok(());
+            }
+            let kind = if found < expected { "a repeat of an old step" } else if found == expected + 1 { "a step from the future" } else { "a gap in the steps" };
+            Err(CouplingError::StepMismatch { peer: peer.clone(), message: format!("{:?}", Rx::MESSAGE), expected, found, kind })
+        };
+        let recorder = self.recorder.as_mut();
+        match &mut self.link {
+            Link::Live(live) => {
+                let waiting_for = format!("{} step {expected}", Rx::MESSAGE);
+                let sample = match live.wait_for(&peer, &waiting_for, |l| l.data_sub.receive().map_err(transport("receive")))? {
+                    Waited::Got(sample) => sample,
+                    Waited::Stopped => return Err(CouplingError::UnexpectedStop { peer, waiting_for }),
+                };
+                let header = *sample.user_header();
+                check(header.step)?;
+                if let Some(rec) = recorder {
+                    rec.write(&Rx::frame(header.step, header.time_s, sample.payload().to_vec()))?;
+                }
+                Ok(read(&header, sample.payload()))
+            }
+            Link::Replay(replay) => {
+                let (step, time_s, records) = replay.next_received::<Rx>()?;
+                check(step)?;
+                let header = StepHeader { step, time_s };
+                if let Some(rec) = recorder {
+                    rec.write(&Rx::frame(step, time_s, records.to_vec()))?;
+                }
+                Ok(read(&header, records))
+            }
+        }
+    }
+
+    /// Moves on to the next coupling step.
+    pub fn advance(&mut self) {
+        self.step += 1;
+    }
+
+    /// Ends the run in order: the fluid (time master) sends `Stop`, the DEM waits for it.
+    pub fn finalize(mut self) -> Result<(), CouplingError> {
+        let step = self.step;
+        let peer = self.peer.describe();
+        match (&mut self.link, self.role) {
+            (Link::Live(live), Role::Fluid) => live.send_control(ControlKind::Stop, step, ""),
+            (Link::Live(live), Role::Dem) => match live.wait_for(&peer, "the stop message", |_| Ok(None::<()>))? {
+                Waited::Stopped => {}
+                Waited::Got(()) => unreachable!("the poll never yields"),
+            },
+            (Link::Replay(replay), _) => replay.expect_stop()?,
+        }
+        if let Some(rec) = self.recorder.take() {
+            rec_control(rec, Role::Fluid, step)?;
+        }
+        Ok(())
+    }
+
+    /// Tells the peer this engine gives up, and keeps what was recorded.
+    pub fn abort(mut self, reason: &str) {
+        if let Link::Live(live) = &self.link {
+            live.send_control(ControlKind::Abort, self.step, reason);
+        }
+        if let Some(mut rec) = self.recorder.take() {
+            let frame = Frame::Control { from: self.role, kind: ControlKind::Abort, step: self.step, reason: reason.to_owned() };
+            let _ = rec.write(&frame).and_then(|()| rec.finish());
+        }
+    }
+}
+
+fn rec_control(mut rec: ExchangeRecorder, from: Role, step: u64) -> Result<(), CouplingError> {
+    rec.write(&Frame::Control { from, kind: ControlKind::Stop, step, reason: String::new() })?;
+    rec.finish()?;
+    Ok(())
+}
+
+/// The live link over iceoryx2 shared memory. Field order is drop order: ports first, the node
+/// last, so the node's resources are released after every port.
+struct LiveLink<Tx: FramedRecord, Rx: FramedRecord> {
+    data_pub: Publisher<Ipc, [Tx], StepHeader>,
+    data_sub: Subscriber<Ipc, [Rx], StepHeader>,
+    ctrl_pub: Publisher<Ipc, ControlMessage, ()>,
+    ctrl_sub: Subscriber<Ipc, ControlMessage, ()>,
+    hs_pub: Publisher<Ipc, Handshake, ()>,
+    hs_sub: Subscriber<Ipc, Handshake, ()>,
+    notifier: Notifier<Ipc>,
+    listener: Listener<Ipc>,
+    role: Role,
+    timeout: Duration,
+    config: Config,
+    node: Node<Ipc>,
+}
+
+fn service_name(run_id: &str, suffix: &str) -> Result<ServiceName, CouplingError> {
+    ServiceName::new(&format!("cfddem/{run_id}/{suffix}")).map_err(transport("service name"))
+}
+
+impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
+    fn open(config: &EndpointConfig, role: Role) -> Result<Self, CouplingError> {
+        let ice = run_config(&config.run_id)?;
+        let run = &config.run_id;
+        let node = NodeBuilder::new()
+            .name(&NodeName::new(role.as_str()).map_err(transport("node name"))?)
+            .config(&ice)
+            .create::<Ipc>()
+            .map_err(transport("create node"))?;
+        // A crashed earlier run with the same id may have left resources behind.
+        node.try_cleanup_dead_nodes();
+        let capacity = config.handshake.particle_capacity as usize;
+
+        let bulk = |suffix: &str| service_name(run, suffix);
+        let tx_service = node
+            .service_builder(&bulk(Tx::SERVICE)?)
+            .publish_subscribe::<[Tx]>()
+            .user_header::<StepHeader>()
+            .max_publishers(1)
+            .max_subscribers(1)
+            .history_size(0)
+            .open_or_create()
+            .map_err(transport("open the outgoing data service"))?;
+        let rx_service = node
+            .service_builder(&bulk(Rx::SERVICE)?)
+            .publish_subscribe::<[Rx]>()
+            .user_header::<StepHeader>()
+            .max_publishers(1)
+            .max_subscribers(1)
+            .history_size(0)
+            .open_or_create()
+            .map_err(transport("open the incoming data service"))?;
+        let data_pub = tx_service
+            .publisher_builder()
+            .initial_max_slice_len(capacity)
+            .allocation_strategy(AllocationStrategy::Static)
+            .create()
+            .map_err(transport("create the data publisher"))?;
+        let data_sub = rx_service.subscriber_builder().create().map_err(transport("create the data subscriber"))?;
+
+        let small = |suffix: String| -> Result<_, CouplingError> {
+            node.service_builder(&service_name(run, &suffix)?)
+                .publish_subscribe::<ControlMessage>()
+                .max_publishers(1)
+                .max_subscribers(1)
+                .history_size(1)
+                .open_or_create()
+                .map_err(transport("open a control service"))
+        };
+        let ctrl_out = small(format!("control/{role}"))?;
+        let ctrl_in = small(format!("control/{}", role.peer()))?;
+        let ctrl_pub = ctrl_out.publisher_builder().create().map_err(transport("create the control publisher"))?;
+        let ctrl_sub = ctrl_in.subscriber_builder().create().map_err(transport("create the control subscriber"))?;
+
+        let hs = |suffix: String| -> Result<_, CouplingError> {
+            node.service_builder(&service_name(run, &suffix)?)
+                .publish_subscribe::<Handshake>()
+                .max_publishers(1)
+                .max_subscribers(1)
+                .history_size(1)
+                .open_or_create()
+                .map_err(transport("open a handshake service"))
+        };
+        let hs_out = hs(format!("handshake/{role}"))?;
+        let hs_in = hs(format!("handshake/{}", role.peer()))?;
+        let hs_pub = hs_out.publisher_builder().create().map_err(transport("create the handshake publisher"))?;
+        let hs_sub = hs_in.subscriber_builder().create().map_err(transport("create the handshake subscriber"))?;
+
+        let wake = |r: Role| -> Result<_, CouplingError> {
+            node.service_builder(&service_name(run, &format!("wake/{r}"))?)
+                .event()
+                .max_notifiers(1)
+                .max_listeners(1)
+                .open_or_create()
+                .map_err(transport("open a wake-up event service"))
+        };
+        let listener = wake(role)?.listener_builder().create().map_err(transport("create the listener"))?;
+        let notifier = wake(role.peer())?.notifier_builder().create().map_err(transport("create the notifier"))?;
+
+        Ok(Self { data_pub, data_sub, ctrl_pub, ctrl_sub, hs_pub, hs_sub, notifier, listener, role, timeout: config.timeout, config: ice, node })
+    }
+
+    /// Publishes our handshake (kept as history for a late subscriber) and waits for the
+    /// peer's. Every port exists before our handshake goes out, so once the peer has seen it,
+    /// nothing it sends can be lost.
+    fn shake_hands(&mut self, own: &Handshake, timeout: Duration) -> Result<Handshake, CouplingError> {
+        self.hs_pub.send_copy(*own).map_err(transport("send the handshake"))?;
+        let start = Instant::now();
+        loop {
+            if let Some(sample) = self.hs_sub.receive().map_err(transport("receive the handshake"))? {
+                let peer = *sample.payload();
+                let _ = self.notifier.notify();
+                return Ok(peer);
+            }
+            self.check_control(&self.role.peer().to_string())?;
+            self.check_interrupt()?;
+            if start.elapsed() > timeout {
+                return Err(CouplingError::NoPeer { peer: self.role.peer(), waited_s: start.elapsed().as_secs_f64() });
+            }
+            std::thread::sleep(HANDSHAKE_POLL);
+        }
+    }
+
+    fn send_data(
+        &mut self,
+        header: StepHeader,
+        len: usize,
+        fill: impl FnMut(usize) -> Tx,
+        keep: Option<&mut Vec<Tx>>,
+    ) -> Result<(), CouplingError> {
+        let mut sample = self.data_pub.loan_slice_uninit(len).map_err(transport("loan a sample"))?;
+        *sample.user_header_mut() = header;
+        let sample = sample.write_from_fn(fill);
+        if let Some(keep) = keep {
+            keep.clear();
+            keep.extend_from_slice(sample.payload());
+        }
+        sample.send().map_err(transport("send"))?;
+        self.notifier.notify().map_err(transport("notify the peer"))?;
+        Ok(())
+    }
+
+    fn send_control(&self, kind: ControlKind, step: u64, reason: &str) {
+        if self.ctrl_pub.send_copy(ControlMessage::new(kind, step, reason)).is_ok() {
+            let _ = self.notifier.notify();
+        }
+    }
+
+    /// An abort from the peer ends the wait with its reason; a stop ends it cleanly.
+    fn check_control(&self, peer: &str) -> Result<bool, CouplingError> {
+        match self.ctrl_sub.receive().map_err(transport("receive control"))? {
+            None => Ok(false),
+            Some(msg) => match msg.payload().kind() {
+                Some(ControlKind::Stop) => Ok(true),
+                _ => Err(CouplingError::PeerAborted { peer: peer.to_owned(), step: msg.payload().step, reason: msg.payload().reason() }),
+            },
+        }
+    }
+
+    fn check_interrupt(&self) -> Result<(), CouplingError> {
+        self.node.wait(Duration::ZERO).map_err(|_| CouplingError::Interrupted)
+    }
+
+    /// Dead peer: its node is cleaned up and the run ends. Vanished peer: it dropped out
+    /// without the stop message.
+    fn check_peer_alive(&self, peer: &str) -> Result<(), CouplingError> {
+        let cleaned = self.node.try_cleanup_dead_nodes();
+        if cleaned.cleanups > 0 || cleaned.failed_cleanups > 0 {
+            return Err(CouplingError::PeerDied { peer: peer.to_owned() });
+        }
+        let mut peer_alive = false;
+        let peer_name = self.role.peer().as_str();
+        Node::<Ipc>::list(&self.config, |state| {
+            if let NodeState::Alive(view) = &state {
+                if view.details().as_ref().is_some_and(|d| d.name().as_str() == peer_name) {
+                    peer_alive = true;
+                    return CallbackProgression::Stop;
+                }
+            }
+            CallbackProgression::Continue
+        })
+        .map_err(transport("list nodes"))?;
+        if peer_alive {
+            Ok(())
+        } else {
+            Err(CouplingError::PeerGone { peer: peer.to_owned() })
+        }
+    }
+
+    /// Blocks on the wake-up event until `poll` yields a value, the peer stops or fails, or the
+    /// timeout passes. Never spins: between polls it sleeps in the event listener.
+    fn wait_for<T>(
+        &mut self,
+        peer: &str,
+        waiting_for: &str,
+        mut poll: impl FnMut(&mut Self) -> Result<Option<T>, CouplingError>,
+    ) -> Result<Waited<T>, CouplingError> {
+        let start = Instant::now();
+        loop {
+            if let Some(value) = poll(self)? {
+                return Ok(Waited::Got(value));
+            }
+            if self.check_control(peer)? {
+                return Ok(Waited::Stopped);
+            }
+            self.check_interrupt()?;
+            let waited = start.elapsed();
+            if waited > LIVENESS_INTERVAL {
+                self.check_peer_alive(peer)?;
+            }
+            if waited > self.timeout {
+                return Err(CouplingError::PeerTimeout { peer: peer.to_owned(), waited_s: waited.as_secs_f64(), waiting_for: waiting_for.to_owned() });
+            }
+            self.listener
+                .timed_wait(|_| {}, LIVENESS_INTERVAL)
+                .map_err(transport("wait for the peer"))?;
+        }
+    }
+}
+
+/// How a wait for the peer ended, when it did not fail.
+enum Waited<T> {
+    Got(T),
+    /// The peer sent its stop message.
+    Stopped,
+}
+
+/// A recording standing in for the peer.
+struct ReplayLink {
+    recording: Recording,
+    cursor: usize,
+    tolerance: Tolerance,
+}
+
+impl ReplayLink {
+    fn open(path: &std::path::Path, tolerance: Tolerance) -> Result<Self, CouplingError> {
+        let recording = Recording::read(path)?;
+        let cursor = recording.frames.iter().take_while(|f| matches!(f, Frame::Handshake(_))).count();
+        Ok(Self { recording, cursor, tolerance })
+    }
+
+    /// Index of the next frame, moving the cursor past it.
+    fn next(&mut self, wanted: &str) -> Result<usize, CouplingError> {
+        let index = self.cursor;
+        if index >= self.recording.frames.len() {
+            return Err(CouplingError::Replay(format!("the recording ended after {index} frames, but the engine expected {wanted}")));
+        }
+        self.cursor += 1;
+        Ok(index)
+    }
+
+    fn expect_sent<Tx: FramedRecord>(&mut self, header: StepHeader, sent: &[Tx]) -> Result<(), CouplingError> {
+        let tolerance = self.tolerance;
+        let wanted = format!("{} step {} sent by this engine", Tx::MESSAGE, header.step);
+        let index = self.next(&wanted)?;
+        let frame = &self.recording.frames[index];
+        let Some((step, time_s, recorded)) = Tx::unframe(frame) else {
+            return Err(CouplingError::Replay(format!("frame {index} is {}, but the engine sent {wanted}", frame.summary())));
+        };
+        let diverged = |field: &str, e: String, f: String| CouplingError::ReplayDiverged(Divergence {
+            frame: index,
+            message: Tx::MESSAGE.to_string(),
+            step: Some(step),
+            particle_id: None,
+            field: field.to_owned(),
+            expected: e,
+            found: f,
+        });
+        if step != header.step {
+            return Err(diverged("step", step.to_string(), header.step.to_string()));
+        }
+        if !tolerance.agrees(time_s, header.time_s) {
+            return Err(diverged("time_s", format!("{time_s:e}"), format!("{:e}", header.time_s)));
+        }
+        match compare_records(index, step, recorded, sent, tolerance) {
+            Some(d) => Err(CouplingError::ReplayDiverged(d)),
+            None => Ok(()),
+        }
+    }
+
+    fn next_received<Rx: FramedRecord>(&mut self) -> Result<(u64, f64, &[Rx]), CouplingError> {
+        let wanted = format!("{} from the peer", Rx::MESSAGE);
+        let index = self.next(&wanted)?;
+        let frame = &self.recording.frames[index];
+        Rx::unframe(frame).ok_or_else(|| CouplingError::Replay(format!("frame {index} is {}, but the engine expected {wanted}", frame.summary())))
+    }
+
+    fn expect_stop(&mut self) -> Result<(), CouplingError> {
+        let index = self.next("the stop message")?;
+        match &self.recording.frames[index] {
+            Frame::Control { kind: ControlKind::Stop, .. } => Ok(()),
+            other => Err(CouplingError::Replay(format!("frame {index} is {}, but the run ended with a stop here", other.summary()))),
+        }
+    }
+}
