@@ -15,6 +15,7 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -146,10 +147,12 @@ impl<Tx: FramedRecord, Rx: FramedRecord> CouplingEndpoint<Tx, Rx> {
                 let peer = replay.recording.handshake(role.peer()).copied().ok_or_else(|| {
                     CouplingError::Replay(format!("{} holds no {} handshake", path.display(), role.peer()))
                 })?;
-                if let Err(refusal) = own.check_peer(&Handshake { role: role.peer() as u32, ..recorded_own }) {
+                let differences = own.differences("this engine", &recorded_own, "the recording");
+                if !differences.is_empty() {
                     return Err(CouplingError::Replay(format!(
-                        "this engine's handshake differs from the recorded one: {}",
-                        refusal.mismatches.join("; ")
+                        "{} was recorded with another scene: {}",
+                        path.display(),
+                        differences.join("; ")
                     )));
                 }
                 (Link::Replay(replay), peer)
@@ -300,6 +303,31 @@ struct LiveLink<Tx: FramedRecord, Rx: FramedRecord> {
     timeout: Duration,
     config: Config,
     node: Node<Ipc>,
+    /// Declared after `node`, so it is dropped after it.
+    _domain: RunDomain,
+}
+
+/// The run's iceoryx2 domain (its file prefix). iceoryx2 keeps one small persistent segment per
+/// domain (a node counter, `<prefix>...node...global_mgmt` in /dev/shm); services and nodes are
+/// removed with their last user, this segment is not. The last engine of the run to leave
+/// removes it, so a finished or failed run leaves no file behind.
+struct RunDomain {
+    config: Config,
+}
+
+impl Drop for RunDomain {
+    fn drop(&mut self) {
+        let mut nodes = 0;
+        let listed = Node::<Ipc>::list(&self.config, |_| {
+            nodes += 1;
+            CallbackProgression::Continue
+        });
+        if listed.is_ok() && nodes == 0 {
+            // NOTE: iceoryx2 exposes this removal only in its (hidden) testing module. It is
+            // safe here: no node of this run's domain exists any more, and run ids are unique.
+            let _ = unsafe { iceoryx2::testing::remove_global_mgmt_segment::<Ipc>(&self.config) };
+        }
+    }
 }
 
 fn service_name(run_id: &str, suffix: &str) -> Result<ServiceName, CouplingError> {
@@ -385,7 +413,7 @@ impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
         let listener = wake(role)?.listener_builder().create().map_err(transport("create the listener"))?;
         let notifier = wake(role.peer())?.notifier_builder().create().map_err(transport("create the notifier"))?;
 
-        Ok(Self { data_pub, data_sub, ctrl_pub, ctrl_sub, hs_pub, hs_sub, notifier, listener, role, timeout: config.timeout, config: ice, node })
+        Ok(Self { data_pub, data_sub, ctrl_pub, ctrl_sub, hs_pub, hs_sub, notifier, listener, role, timeout: config.timeout, _domain: RunDomain { config: ice.clone() }, config: ice, node })
     }
 
     /// Publishes our handshake (kept as history for a late subscriber) and waits for the
@@ -400,6 +428,9 @@ impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
                 let _ = self.notifier.notify();
                 return Ok(peer);
             }
+            // History reaches a subscriber that arrived after the send only when the
+            // publisher looks for new connections.
+            self.hs_pub.update_connections().map_err(transport("connect the handshake"))?;
             self.check_control(&self.role.peer().to_string())?;
             self.check_interrupt()?;
             if start.elapsed() > timeout {

@@ -134,27 +134,7 @@ impl Handshake {
     pub fn check_peer(&self, peer: &Handshake) -> Result<(), HandshakeRefusal> {
         let me = self.describe();
         let them = peer.describe();
-        let mut mismatches = Vec::new();
-        let mut differ = |what: &str, mine: String, theirs: String| {
-            if mine != theirs {
-                mismatches.push(format!("{what}: {me} has {mine}, {them} has {theirs}"));
-            }
-        };
-        differ(
-            "protocol version",
-            self.protocol_version.to_string(),
-            peer.protocol_version.to_string(),
-        );
-        differ("case hash", format!("{:016x}", self.case_hash), format!("{:016x}", peer.case_hash));
-        differ("dt_fluid_s", self.dt_fluid_s.to_string(), peer.dt_fluid_s.to_string());
-        differ("dt_dem_s", self.dt_dem_s.to_string(), peer.dt_dem_s.to_string());
-        differ("substeps", self.substeps.to_string(), peer.substeps.to_string());
-        differ("end_time_s", self.end_time_s.to_string(), peer.end_time_s.to_string());
-        differ(
-            "particle capacity",
-            self.particle_capacity.to_string(),
-            peer.particle_capacity.to_string(),
-        );
+        let mut mismatches = self.differences(&me, peer, &them);
         let expected_peer_role = Role::from_u32(self.role).map(Role::peer).map(|r| r as u32);
         if expected_peer_role != Some(peer.role) {
             mismatches.push(format!("role: {me} expects a peer of the other role, {them} is not"));
@@ -177,6 +157,25 @@ impl Handshake {
         } else {
             Err(HandshakeRefusal { mismatches })
         }
+    }
+
+    /// Every run parameter on which `self` (called `me`) and `other` (called `them`) differ,
+    /// each with both values. Engine names and roles are not compared.
+    pub fn differences(&self, me: &str, other: &Handshake, them: &str) -> Vec<String> {
+        let mut out = Vec::new();
+        let mut differ = |what: &str, mine: String, theirs: String| {
+            if mine != theirs {
+                out.push(format!("{what}: {me} has {mine}, {them} has {theirs}"));
+            }
+        };
+        differ("protocol version", self.protocol_version.to_string(), other.protocol_version.to_string());
+        differ("case hash", format!("{:016x}", self.case_hash), format!("{:016x}", other.case_hash));
+        differ("dt_fluid_s", self.dt_fluid_s.to_string(), other.dt_fluid_s.to_string());
+        differ("dt_dem_s", self.dt_dem_s.to_string(), other.dt_dem_s.to_string());
+        differ("substeps", self.substeps.to_string(), other.substeps.to_string());
+        differ("end_time_s", self.end_time_s.to_string(), other.end_time_s.to_string());
+        differ("particle capacity", self.particle_capacity.to_string(), other.particle_capacity.to_string());
+        out
     }
 }
 

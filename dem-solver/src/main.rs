@@ -1,0 +1,29 @@
+use clap::Parser;
+use coupling_protocol::cli::{init_logging, EngineArgs};
+use std::process::ExitCode;
+
+/// DEM engine of the nZVI CFD-DEM co-simulation.
+///
+/// Steps the scene's particles with velocity-Verlet (dt = coupling.dt_dem_s, coupling.substeps
+/// steps per coupling step) under gravity, buoyancy and the fluid forces received from the
+/// fluid engine over iceoryx2 shared memory. Normally started by scripts/run-case together
+/// with a fluid engine; run it by hand with the same --case and --run-id as the fluid side.
+/// Writes dem_timeseries.csv and particles.csv to --out. Logs go to stderr (RUST_LOG).
+#[derive(Parser, Debug)]
+#[command(version, about, long_about)]
+struct Args {
+    #[command(flatten)]
+    engine: EngineArgs,
+}
+
+fn main() -> ExitCode {
+    init_logging();
+    let args = Args::parse();
+    match dem_solver::run(&args.engine) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("dem-solver: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,61 @@
+//! Particle storage: one contiguous array per quantity, indexed by slot, so the hot loops stream
+//! through memory.
+
+/// All particles of a run. Slot `i` of every vector belongs to the same particle.
+#[derive(Debug, Clone, Default)]
+pub struct ParticleSet {
+    pub id: Vec<u64>,
+    /// Centre position, m.
+    pub position: Vec<[f64; 3]>,
+    /// Velocity, m/s.
+    pub velocity: Vec<[f64; 3]>,
+    /// Radius, m.
+    pub radius: Vec<f64>,
+    /// Mass, kg.
+    pub mass: Vec<f64>,
+    /// Momentum received from the fluid since the last coupling exchange, N s.
+    pub momentum_from_fluid: Vec<[f64; 3]>,
+}
+
+impl ParticleSet {
+    pub fn len(&self) -> usize {
+        self.id.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.id.is_empty()
+    }
+
+    pub fn push(&mut self, id: u64, position: [f64; 3], velocity: [f64; 3], radius: f64, density: f64) {
+        self.id.push(id);
+        self.position.push(position);
+        self.velocity.push(velocity);
+        self.radius.push(radius);
+        self.mass.push(density * sphere_volume(radius));
+        self.momentum_from_fluid.push([0.0; 3]);
+    }
+
+    /// Total kinetic energy of translation, J.
+    pub fn kinetic_energy(&self) -> f64 {
+        self.mass.iter().zip(&self.velocity).map(|(m, v)| 0.5 * m * dot(v, v)).sum()
+    }
+
+    /// Total linear momentum, kg m/s.
+    pub fn momentum(&self) -> [f64; 3] {
+        let mut p = [0.0; 3];
+        for (m, v) in self.mass.iter().zip(&self.velocity) {
+            for k in 0..3 {
+                p[k] += m * v[k];
+            }
+        }
+        p
+    }
+}
+
+pub fn sphere_volume(radius: f64) -> f64 {
+    4.0 / 3.0 * core::f64::consts::PI * radius * radius * radius
+}
+
+pub fn dot(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}

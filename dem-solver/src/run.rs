@@ -1,0 +1,88 @@
+//! The coupled run loop of the DEM engine.
+
+use crate::output::DemOutput;
+use crate::simulation::{DemSimulation, NumericalError};
+use coupling_protocol::cli::EngineArgs;
+use coupling_protocol::scene::SceneError;
+use coupling_protocol::{CouplingError, DemEndpoint, Handshake, ParticleState, Role};
+
+pub const ENGINE_NAME: &str = "dem-solver";
+
+#[derive(Debug, thiserror::Error)]
+pub enum DemError {
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+    #[error(transparent)]
+    Coupling(#[from] CouplingError),
+    #[error("{path}: cannot write output: {source}")]
+    Output { path: String, source: std::io::Error },
+    #[error(transparent)]
+    Numerical(#[from] NumericalError),
+    #[error("fluid message of step {step} has {found} samples for {expected} particles, or ids out of order")]
+    FluidMismatch { step: u64, expected: usize, found: usize },
+}
+
+/// Runs the DEM side of a coupled run to the end time.
+pub fn run(args: &EngineArgs) -> Result<(), DemError> {
+    let scene = args.load_scene()?;
+    let out_err = |source| DemError::Output { path: args.out.display().to_string(), source };
+    let mut output = DemOutput::create(&args.out).map_err(out_err)?;
+    let mut sim = DemSimulation::from_scene(&scene);
+    let handshake = Handshake::new(Role::Dem, &scene, ENGINE_NAME, env!("CARGO_PKG_VERSION"));
+    let mut endpoint = DemEndpoint::initialize(args.endpoint_config(&scene, handshake))?;
+    let steps = scene.coupling_steps();
+    let every = scene.output_every_steps();
+    tracing::info!(particles = sim.particles.len(), steps, "DEM run starts");
+    let progress_every = (steps / 10).max(1);
+    let started = std::time::Instant::now();
+
+    let result = (|| -> Result<(), DemError> {
+        output.write(0.0, &sim.particles).map_err(out_err)?;
+        for n in 0..steps {
+            send_particles(&mut endpoint, &sim)?;
+            endpoint.receive(|header, samples| {
+                let p = &sim.particles;
+                if samples.len() != p.len() || samples.iter().zip(&p.id).any(|(s, id)| s.id != *id) {
+                    return Err(DemError::FluidMismatch { step: header.step, expected: p.len(), found: samples.len() });
+                }
+                sim.set_fluid(samples);
+                Ok(())
+            })??;
+            sim.advance_interval(n)?;
+            endpoint.advance();
+            if (n + 1) % progress_every == 0 {
+                let rate = (n + 1) as f64 / started.elapsed().as_secs_f64();
+                let left_s = (steps - n - 1) as f64 / rate;
+                tracing::info!("t = {:.4e} s ({:.0} %), {rate:.0} coupling steps/s, about {left_s:.0} s left", sim.time_s, 100.0 * (n + 1) as f64 / steps as f64);
+            }
+            if (n + 1) % every == 0 || n + 1 == steps {
+                output.write(sim.time_s, &sim.particles).map_err(out_err)?;
+            }
+        }
+        send_particles(&mut endpoint, &sim)?;
+        output.flush().map_err(out_err)
+    })();
+    match result {
+        Ok(()) => {
+            endpoint.finalize()?;
+            tracing::info!(time_s = sim.time_s, "DEM run finished");
+            Ok(())
+        }
+        Err(e) => {
+            let _ = output.flush();
+            endpoint.abort(&format!("{ENGINE_NAME}: {e}"));
+            Err(e)
+        }
+    }
+}
+
+fn send_particles(endpoint: &mut DemEndpoint, sim: &DemSimulation) -> Result<(), CouplingError> {
+    let p = &sim.particles;
+    endpoint.send(sim.time_s, p.len(), |i| ParticleState {
+        id: p.id[i],
+        position_m: p.position[i],
+        velocity_m_s: p.velocity[i],
+        radius_m: p.radius[i],
+        momentum_from_fluid_n_s: p.momentum_from_fluid[i],
+    })
+}
