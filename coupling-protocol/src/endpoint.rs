@@ -423,14 +423,16 @@ impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
         self.hs_pub.send_copy(*own).map_err(transport("send the handshake"))?;
         let start = Instant::now();
         loop {
+            // Our handshake (kept as history) reaches a subscriber that arrived after the send
+            // only when our publisher looks for new connections.
+            self.hs_pub.update_connections().map_err(transport("connect the handshake"))?;
             if let Some(sample) = self.hs_sub.receive().map_err(transport("receive the handshake"))? {
                 let peer = *sample.payload();
-                let _ = self.notifier.notify();
+                // The peer created all its ports before it sent this: one more look for new
+                // connections is sure to find its handshake subscriber.
+                self.hs_pub.update_connections().map_err(transport("connect the handshake"))?;
                 return Ok(peer);
             }
-            // History reaches a subscriber that arrived after the send only when the
-            // publisher looks for new connections.
-            self.hs_pub.update_connections().map_err(transport("connect the handshake"))?;
             self.check_control(&self.role.peer().to_string())?;
             self.check_interrupt()?;
             if start.elapsed() > timeout {

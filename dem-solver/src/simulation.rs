@@ -31,6 +31,8 @@ pub struct DemSimulation {
     /// particle of one density.
     reduced_gravity: [f64; 3],
     dt_s: f64,
+    /// Coupling interval, s: the scene's dt_fluid_s, so both engines stamp the same times.
+    interval_s: f64,
     substeps: u64,
     drag_update: DragUpdate,
     pub time_s: f64,
@@ -50,6 +52,7 @@ impl DemSimulation {
             particles,
             reduced_gravity: [g[0] * buoyancy, g[1] * buoyancy, g[2] * buoyancy],
             dt_s: scene.coupling.dt_dem_s,
+            interval_s: scene.coupling.dt_fluid_s,
             substeps: scene.coupling.substeps,
             drag_update: scene.coupling.drag_update,
             time_s: 0.0,
@@ -95,7 +98,7 @@ impl DemSimulation {
             p.velocity[slot] = v;
             p.momentum_from_fluid[slot] = impulse;
         }
-        self.time_s = (interval_index + 1) as f64 * dt * self.substeps as f64;
+        self.time_s = (interval_index + 1) as f64 * self.interval_s;
         self.check_finite()
     }
 

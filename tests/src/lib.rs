@@ -1,0 +1,95 @@
+//! Helpers for the workspace-level tests: where the release binaries are, how to run the
+//! runner and the engines as a user would, and how to read their outputs.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::OnceLock;
+
+/// The workspace root.
+pub fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+}
+
+/// Path of a release binary of the workspace, built once per test process so that the tests
+/// never run stale engines.
+pub fn bin(name: &str) -> PathBuf {
+    static BUILT: OnceLock<()> = OnceLock::new();
+    BUILT.get_or_init(|| {
+        let status = Command::new(env!("CARGO"))
+            .args(["build", "--release", "--quiet", "-p", "coupling-protocol", "-p", "fluid-solver", "-p", "dem-solver", "--bins"])
+            .current_dir(root())
+            .status()
+            .expect("cargo runs");
+        assert!(status.success(), "building the release binaries failed");
+    });
+    root().join("target/release").join(name)
+}
+
+/// A case file of the repository.
+pub fn case(relative: &str) -> PathBuf {
+    root().join("cases").join(relative)
+}
+
+/// Runs `scripts/run-case` with `args`.
+pub fn run_case(args: &[&str]) -> Output {
+    bin("cfddem-run");
+    Command::new(root().join("scripts/run-case")).args(args).output().expect("run-case starts")
+}
+
+pub fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Files of a run that iceoryx2 or the engines left in shared memory or its bookkeeping dir.
+pub fn shm_leftovers(run_id: &str) -> Vec<PathBuf> {
+    let prefix = coupling_protocol::endpoint::resource_prefix(run_id);
+    let mut found = Vec::new();
+    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
+        collect_with_prefix(Path::new(dir), &prefix, &mut found);
+    }
+    found
+}
+
+fn collect_with_prefix(dir: &Path, prefix: &str, found: &mut Vec<PathBuf>) {
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for entry in entries.flatten() {
+        let path = entry.path();
+        if entry.file_name().to_string_lossy().starts_with(prefix) {
+            found.push(path);
+        } else if path.is_dir() {
+            collect_with_prefix(&path, prefix, found);
+        }
+    }
+}
+
+/// One row of `particles.csv`.
+#[derive(Debug, Clone, Copy)]
+pub struct ParticleRow {
+    pub time_s: f64,
+    pub id: u64,
+    pub position: [f64; 3],
+    pub velocity: [f64; 3],
+}
+
+pub fn read_particles(path: &Path) -> Vec<ParticleRow> {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    text.lines()
+        .skip(1)
+        .map(|line| {
+            let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
+            ParticleRow { time_s: v[0], id: v[1] as u64, position: [v[2], v[3], v[4]], velocity: [v[5], v[6], v[7]] }
+        })
+        .collect()
+}
+
+/// Rows of the last output time.
+pub fn last_rows(rows: &[ParticleRow]) -> Vec<ParticleRow> {
+    let t = rows.last().expect("rows").time_s;
+    rows.iter().copied().filter(|r| r.time_s == t).collect()
+}
+
+/// Stokes terminal settling velocity (Stokes 1851), m/s, positive downwards:
+/// v_t = (rho_p - rho_f) g d^2 / (18 mu).
+pub fn stokes_terminal_velocity(d: f64, rho_p: f64, rho_f: f64, mu: f64, g: f64) -> f64 {
+    (rho_p - rho_f) * g * d * d / (18.0 * mu)
+}

@@ -1,0 +1,84 @@
+//! Bad input gives one clear line naming what is wrong, and a non-zero exit.
+
+use cfddem_tests::*;
+use std::process::Command;
+
+fn one_line_error(o: &std::process::Output) -> String {
+    assert!(!o.status.success(), "accepted bad input");
+    let err = stderr(o);
+    assert_eq!(err.trim().lines().count(), 1, "not one line:\n{err}");
+    err
+}
+
+fn bad_case(dir: &std::path::Path, from: &str, to: &str) -> std::path::PathBuf {
+    let text = std::fs::read_to_string(case("validation/settling-particles.toml")).unwrap();
+    assert!(text.contains(from), "{from}");
+    let path = dir.join("bad.toml");
+    std::fs::write(&path, text.replacen(from, to, 1)).unwrap();
+    path
+}
+
+#[test]
+fn missing_case_file() {
+    let o = run_case(&["/nonexistent/case.toml"]);
+    let err = one_line_error(&o);
+    assert!(err.contains("/nonexistent/case.toml: cannot read the case file"), "{err}");
+}
+
+#[test]
+fn malformed_case_names_file_and_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = bad_case(dir.path(), "substeps = 100", "substeps = = 100");
+    let err = one_line_error(&run_case(&[path.to_str().unwrap()]));
+    assert!(err.contains("bad.toml:14:"), "{err}");
+}
+
+#[test]
+fn unknown_key_names_key_and_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = bad_case(dir.path(), "substeps = 100", "substeps = 100\nsubstep_count = 3");
+    let err = one_line_error(&run_case(&[path.to_str().unwrap()]));
+    assert!(err.contains("bad.toml:15:") && err.contains("unknown field `substep_count`"), "{err}");
+}
+
+#[test]
+fn out_of_range_value_names_key_and_value() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = bad_case(dir.path(), "viscosity_pa_s = 0.001", "viscosity_pa_s = -0.001");
+    let err = one_line_error(&run_case(&[path.to_str().unwrap()]));
+    assert!(err.contains("`fluid.viscosity_pa_s` = -0.001: must be a finite number > 0"), "{err}");
+}
+
+#[test]
+fn missing_engine_binary_is_named() {
+    let o = run_case(&[case("validation/settling-particles.toml").to_str().unwrap(), "--dem", "/opt/no/such-dem"]);
+    let err = one_line_error(&o);
+    assert!(err.contains("the dem engine binary '/opt/no/such-dem' was not found"), "{err}");
+}
+
+#[test]
+fn truncated_and_corrupted_recordings_name_the_offset() {
+    let dir = tempfile::tempdir().unwrap();
+    let golden = std::fs::read(root().join("tests/golden/settling-short.rec")).unwrap();
+    let truncated = dir.path().join("truncated.rec");
+    std::fs::write(&truncated, &golden[..golden.len() - 10]).unwrap();
+    let corrupted = dir.path().join("corrupted.rec");
+    let mut bytes = golden.clone();
+    bytes[500] ^= 0x01;
+    std::fs::write(&corrupted, &bytes).unwrap();
+
+    let show = |p: &std::path::Path| Command::new(bin("exchange")).arg("show").arg(p).output().unwrap();
+    let err = one_line_error(&show(&truncated));
+    assert!(err.contains("truncated at byte offset"), "{err}");
+    let err = one_line_error(&show(&corrupted));
+    assert!(err.contains("checksum mismatch in frame 3 at byte offset 466"), "{err}");
+
+    // An engine asked to replay it refuses the same way.
+    let o = Command::new(bin("dem-solver"))
+        .args(["--case", root().join("tests/golden/settling-short.toml").to_str().unwrap()])
+        .args(["--replay", corrupted.to_str().unwrap(), "--out", dir.path().to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("checksum mismatch in frame 3 at byte offset 466"), "{}", stderr(&o));
+}
