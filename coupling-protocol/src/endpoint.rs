@@ -11,7 +11,7 @@ use crate::handshake::{Handshake, HandshakeRefusal, Role};
 use crate::messages::{ControlKind, ControlMessage, FluidSample, ParticleState, StepHeader};
 use crate::record::{compare_records, Divergence, ExchangeRecorder, Frame, FramedRecord, Recording, RecordingError, Tolerance};
 use iceoryx2::node::NodeView;
-use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -35,7 +35,7 @@ pub type FluidEndpoint = CouplingEndpoint<FluidSample, ParticleState>;
 /// Everything the endpoint needs to start.
 #[derive(Debug, Clone)]
 pub struct EndpointConfig {
-    /// Namespaces every iceoryx2 resource of the run: `[A-Za-z0-9_-]`, 1-40 characters.
+    /// Namespaces every iceoryx2 resource of the run: `[A-Za-z0-9-]`, 1-40 characters.
     pub run_id: String,
     /// This engine's handshake (its role is taken from it).
     pub handshake: Handshake,
@@ -51,7 +51,7 @@ pub struct EndpointConfig {
 
 #[derive(Debug, thiserror::Error)]
 pub enum CouplingError {
-    #[error("invalid run id {0:?}: use 1-40 characters from A-Z a-z 0-9 _ -")]
+    #[error("invalid run id {0:?}: use 1-40 characters from A-Z a-z 0-9 -")]
     BadRunId(String),
     #[error("shared-memory transport: {what}: {detail}")]
     Transport { what: String, detail: String },
@@ -69,6 +69,8 @@ pub enum CouplingError {
     PeerAborted { peer: String, step: u64, reason: String },
     #[error("{message} from peer {peer} has step {found} but step {expected} was expected ({kind})")]
     StepMismatch { peer: String, message: String, expected: u64, found: u64, kind: &'static str },
+    #[error("protocol violation: {0}")]
+    Protocol(String),
     #[error("{len} records exceed the particle capacity {capacity} agreed in the handshake (raise particles.capacity)")]
     CapacityExceeded { len: usize, capacity: u64 },
     #[error("peer {peer} stopped the run while this engine waited for {waiting_for}")]
@@ -99,7 +101,8 @@ fn step_offsets(role: Role) -> (u64, u64) {
 pub fn run_config(run_id: &str) -> Result<Config, CouplingError> {
     let ok = !run_id.is_empty()
         && run_id.len() <= 40
-        && run_id.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-');
+        // No '_': it ends the prefix, so no run's prefix can be the start of another's.
+        && run_id.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'-');
     if !ok {
         return Err(CouplingError::BadRunId(run_id.to_owned()));
     }
@@ -213,6 +216,18 @@ impl<Tx: FramedRecord, Rx: FramedRecord> CouplingEndpoint<Tx, Rx> {
     pub fn receive<T>(&mut self, read: impl FnOnce(&StepHeader, &[Rx]) -> T) -> Result<T, CouplingError> {
         let expected = self.step + step_offsets(self.role).1;
         let peer = self.peer.describe();
+        let dt = self.own.dt_fluid_s;
+        let check_time = |header: &StepHeader| -> Result<(), CouplingError> {
+            let t = header.step as f64 * dt;
+            if (header.time_s - t).abs() <= 1e-9 * dt {
+                Ok(())
+            } else {
+                Err(CouplingError::Protocol(format!(
+                    "{:?} step {} from peer {peer} is stamped t = {:e} s, not step * dt_fluid_s = {t:e} s",
+                    Rx::MESSAGE, header.step, header.time_s
+                )))
+            }
+        };
         let check = |found: u64| -> Result<(), CouplingError> {
             if found == expected {
                 return Ok(());
@@ -230,6 +245,7 @@ impl<Tx: FramedRecord, Rx: FramedRecord> CouplingEndpoint<Tx, Rx> {
                 };
                 let header = *sample.user_header();
                 check(header.step)?;
+                check_time(&header)?;
                 if let Some(rec) = recorder {
                     rec.write(&Rx::frame(header.step, header.time_s, sample.payload().to_vec()))?;
                 }
@@ -239,6 +255,7 @@ impl<Tx: FramedRecord, Rx: FramedRecord> CouplingEndpoint<Tx, Rx> {
                 let (step, time_s, records) = replay.next_received::<Rx>()?;
                 check(step)?;
                 let header = StepHeader { step, time_s };
+                check_time(&header)?;
                 if let Some(rec) = recorder {
                     rec.write(&Rx::frame(step, time_s, records.to_vec()))?;
                 }
@@ -473,7 +490,8 @@ impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
             None => Ok(false),
             Some(msg) => match msg.payload().kind() {
                 Some(ControlKind::Stop) => Ok(true),
-                _ => Err(CouplingError::PeerAborted { peer: peer.to_owned(), step: msg.payload().step, reason: msg.payload().reason() }),
+                Some(ControlKind::Abort) => Err(CouplingError::PeerAborted { peer: peer.to_owned(), step: msg.payload().step, reason: msg.payload().reason() }),
+                None => Err(CouplingError::Protocol(format!("peer {peer} sent a control message of unknown kind {}", msg.payload().kind))),
             },
         }
     }
@@ -532,9 +550,11 @@ impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
             if waited > self.timeout {
                 return Err(CouplingError::PeerTimeout { peer: peer.to_owned(), waited_s: waited.as_secs_f64(), waiting_for: waiting_for.to_owned() });
             }
-            self.listener
-                .timed_wait(|_| {}, LIVENESS_INTERVAL)
-                .map_err(transport("wait for the peer"))?;
+            match self.listener.timed_wait(|_| {}, LIVENESS_INTERVAL) {
+                // A signal cut the wait short: the next round reports the interruption.
+                Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+                Err(e) => return Err(transport("wait for the peer")(e)),
+            }
         }
     }
 }
@@ -609,8 +629,27 @@ impl ReplayLink {
     fn expect_stop(&mut self) -> Result<(), CouplingError> {
         let index = self.next("the stop message")?;
         match &self.recording.frames[index] {
-            Frame::Control { kind: ControlKind::Stop, .. } => Ok(()),
+            Frame::Control { kind: ControlKind::Stop, .. } if index + 1 == self.recording.frames.len() => Ok(()),
+            Frame::Control { kind: ControlKind::Stop, .. } => Err(CouplingError::Replay(format!(
+                "the run ended at frame {index}, but the recording goes on for {} more frames",
+                self.recording.frames.len() - index - 1
+            ))),
             other => Err(CouplingError::Replay(format!("frame {index} is {}, but the run ended with a stop here", other.summary()))),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn run_ids_are_checked_and_no_prefix_starts_another() {
+        assert!(run_config("case1-42-0af3").is_ok());
+        for bad in ["", "a b", "a_b", "a/b", &"x".repeat(41)] {
+            assert!(matches!(run_config(bad), Err(CouplingError::BadRunId(_))), "{bad:?}");
+        }
+        // Why '_' is refused: with it, run "a" would own the files of run "a_b".
+        assert!(!resource_prefix("a-b").starts_with(&resource_prefix("a")));
     }
 }
