@@ -18,6 +18,125 @@ pub struct Scene {
     pub particles: ParticlesSection,
     #[serde(default)]
     pub output: OutputSection,
+    /// The simulation box. Absent: unbounded, nothing periodic.
+    #[serde(default)]
+    pub domain: Option<DomainSection>,
+    /// DEM physics beyond free particles: contacts, walls, cohesion, charge, insertion.
+    #[serde(default)]
+    pub dem: DemSection,
+    /// xxh3-64 of the scene file's bytes, set on parsing (see [`Scene::hash`]).
+    #[serde(skip)]
+    source_hash: u64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DomainSection {
+    /// Lower corner, m.
+    pub min_m: [f64; 3],
+    /// Upper corner, m.
+    pub max_m: [f64; 3],
+    /// Periodic axes (x, y, z). The paper: y and z.
+    #[serde(default)]
+    pub periodic: [bool; 3],
+}
+
+impl DomainSection {
+    /// Period length of each periodic axis, m.
+    pub fn periods(&self) -> [Option<f64>; 3] {
+        core::array::from_fn(|k| self.periodic[k].then(|| self.max_m[k] - self.min_m[k]))
+    }
+}
+
+/// Contact material of the particles (the paper's Table 3) and of the walls.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MaterialSection {
+    /// Particle shear modulus G, Pa. The paper: 1e7.
+    pub shear_modulus_pa: f64,
+    /// Particle Poisson ratio. The paper: 0.25.
+    pub poisson_ratio: f64,
+    /// Coefficient of restitution, in (0, 1]. The paper: 0.55.
+    pub restitution: f64,
+    /// Coulomb friction coefficient. The paper: 0.8.
+    pub friction: f64,
+    /// Surface energy density gamma (the paper's SED), J/m^2, for JKR between particles
+    /// (seed eqs. 3-4). 0 = plain Hertz-Mindlin. The paper: 0.001-0.1.
+    #[serde(default)]
+    pub surface_energy_j_m2: f64,
+    /// Linear cohesion energy density K between particles and walls (seed eq. 14), J/m^3.
+    /// 0 = none. The paper gives no value; our assumption must be stated by the scene.
+    #[serde(default)]
+    pub wall_cohesion_j_m3: f64,
+}
+
+/// A plane wall: particles stay on the side the normal points to.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlaneWall {
+    pub point_m: [f64; 3],
+    pub normal: [f64; 3],
+}
+
+/// A solid cylinder along z (a soil grain of the paper's slab), centre (x, y).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CylinderWall {
+    pub center_m: [f64; 2],
+    pub radius_m: f64,
+}
+
+/// Coulomb repulsion between charged particles (seed eq. 15).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CoulombSection {
+    /// Charge of every particle, C. The paper: 1e-15 to 1e-14.
+    pub charge_c: f64,
+    /// Interaction cutoff, m. Must exceed the contact range (a particle diameter).
+    pub cutoff_m: f64,
+    /// Debye screening length, m (groundwater electrolyte). Absent: unscreened, as the paper.
+    #[serde(default)]
+    pub debye_length_m: Option<f64>,
+}
+
+/// Particles entering through a plane x = const.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InsertionSection {
+    /// x of the insertion plane, m. The paper: 0.3e-3 (0.3 mm from the inlet).
+    pub plane_x_m: f64,
+    /// Particles per second. The paper gives none; our assumption: 1000.
+    pub rate_per_s: f64,
+    /// Initial velocity of inserted particles, m/s. The paper: the inlet velocity.
+    pub velocity_m_s: [f64; 3],
+    /// Seed of the placement's random numbers (runs are reproducible).
+    #[serde(default)]
+    pub seed: u64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct DemSection {
+    /// Contact material. Absent: particles do not touch (free particles).
+    #[serde(default)]
+    pub material: Option<MaterialSection>,
+    #[serde(default)]
+    pub planes: Vec<PlaneWall>,
+    #[serde(default)]
+    pub cylinders: Vec<CylinderWall>,
+    #[serde(default)]
+    pub coulomb: Option<CoulombSection>,
+    #[serde(default)]
+    pub insertion: Option<InsertionSection>,
+    /// Particles whose centre passes x > outlet_x_m leave the model (counted as exited).
+    #[serde(default)]
+    pub outlet_x_m: Option<f64>,
+    /// Allow coupling.dt_dem_s above the Rayleigh time step (unstable contacts: tests only).
+    #[serde(default)]
+    pub allow_dt_above_rayleigh: bool,
+    /// Allow a Coulomb cutoff shorter than the contact range (cuts the force inside contacts).
+    #[serde(default)]
+    pub allow_short_coulomb_cutoff: bool,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -161,7 +280,7 @@ impl Scene {
 
     /// Parses and validates scene text; `path` is only used in messages.
     pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
-        let scene: Scene = toml::from_str(text).map_err(|e| {
+        let mut scene: Scene = toml::from_str(text).map_err(|e| {
             let (line, column) = e.span().map(|s| line_column(text, s.start)).unwrap_or((1, 1));
             SceneError::Parse {
                 path: path.to_owned(),
@@ -171,6 +290,7 @@ impl Scene {
             }
         })?;
         scene.validate(path)?;
+        scene.source_hash = xxhash_rust::xxh3::xxh3_64(text.as_bytes());
         Ok(scene)
     }
 
@@ -191,12 +311,12 @@ impl Scene {
         ((self.output.interval_s / self.coupling.dt_fluid_s).round() as u64).max(1)
     }
 
-    /// Stable 64-bit hash of the parsed scene (after overrides). Two engines that parsed the same
-    /// file with the same overrides get the same hash; any value that differs changes it.
+    /// The case hash of the handshake: xxh3-64 of the scene file's bytes with the effective end
+    /// time's IEEE-754 bits as the seed. Language-neutral (any xxh3 implementation with a seed
+    /// computes it) and independent of how this crate's types evolve; two engines agree exactly
+    /// when they read the same file with the same `--end-time`.
     pub fn hash(&self) -> u64 {
-        let bytes = bincode::serde::encode_to_vec(self, bincode::config::standard())
-            .expect("a scene always encodes");
-        xxhash_rust::xxh3::xxh3_64(&bytes)
+        xxhash_rust::xxh3::xxh3_64_with_seed(&self.source_hash.to_le_bytes(), self.run.end_time_s.to_bits())
     }
 
     fn validate(&self, path: &Path) -> Result<(), SceneError> {
@@ -260,8 +380,98 @@ impl Scene {
             check.finite3(&format!("particles.positions_m[{i}]"), x)?;
         }
         check.finite3("particles.initial_velocity_m_s", &p.initial_velocity_m_s)?;
+        self.validate_dem(&check)?;
         if !(self.output.interval_s >= 0.0 && self.output.interval_s.is_finite()) {
             return Err(check.invalid("output.interval_s", self.output.interval_s, "must be >= 0"));
+        }
+        Ok(())
+    }
+}
+
+impl Scene {
+    fn validate_dem(&self, check: &Check) -> Result<(), SceneError> {
+        let radius = 0.5 * self.particles.diameter_m;
+        if let Some(d) = &self.domain {
+            check.finite3("domain.min_m", &d.min_m)?;
+            check.finite3("domain.max_m", &d.max_m)?;
+            for k in 0..3 {
+                if d.max_m[k] <= d.min_m[k] {
+                    return Err(check.invalid("domain.max_m", format!("{:?}", d.max_m), "must exceed domain.min_m on every axis"));
+                }
+            }
+        }
+        let dem = &self.dem;
+        if let Some(m) = &dem.material {
+            check.positive("dem.material.shear_modulus_pa", m.shear_modulus_pa)?;
+            if !(m.poisson_ratio > -1.0 && m.poisson_ratio < 0.5) {
+                return Err(check.invalid("dem.material.poisson_ratio", m.poisson_ratio, "must lie in (-1, 0.5)"));
+            }
+            if !(m.restitution > 0.0 && m.restitution <= 1.0) {
+                return Err(check.invalid("dem.material.restitution", m.restitution, "must lie in (0, 1]"));
+            }
+            check.non_negative("dem.material.friction", m.friction)?;
+            check.non_negative("dem.material.surface_energy_j_m2", m.surface_energy_j_m2)?;
+            check.non_negative("dem.material.wall_cohesion_j_m3", m.wall_cohesion_j_m3)?;
+        }
+        for (i, w) in dem.planes.iter().enumerate() {
+            check.finite3(&format!("dem.planes[{i}].point_m"), &w.point_m)?;
+            let n = w.normal;
+            if !((n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt() > 0.0) {
+                return Err(check.invalid(&format!("dem.planes[{i}].normal"), format!("{n:?}"), "must be a non-zero vector"));
+            }
+        }
+        for (i, c) in dem.cylinders.iter().enumerate() {
+            check.positive(&format!("dem.cylinders[{i}].radius_m"), c.radius_m)?;
+            if let Some(d) = &self.domain {
+                for k in 0..2 {
+                    let inside = c.center_m[k] >= d.min_m[k] && c.center_m[k] <= d.max_m[k];
+                    if !inside {
+                        return Err(check.invalid(&format!("dem.cylinders[{i}].center_m"), format!("{:?}", c.center_m), "lies outside the domain"));
+                    }
+                }
+            }
+        }
+        if let Some(c) = &dem.coulomb {
+            check.non_negative("dem.coulomb.charge_c", c.charge_c)?;
+            check.positive("dem.coulomb.cutoff_m", c.cutoff_m)?;
+            if let Some(l) = c.debye_length_m {
+                check.positive("dem.coulomb.debye_length_m", l)?;
+            }
+            if c.cutoff_m <= 2.0 * radius && !dem.allow_short_coulomb_cutoff {
+                return Err(check.invalid(
+                    "dem.coulomb.cutoff_m",
+                    c.cutoff_m,
+                    &format!("is not beyond the contact range (a particle diameter, {} m): raise it, or set dem.allow_short_coulomb_cutoff = true", 2.0 * radius),
+                ));
+            }
+        }
+        if let Some(ins) = &dem.insertion {
+            check.finite("dem.insertion.plane_x_m", ins.plane_x_m)?;
+            check.positive("dem.insertion.rate_per_s", ins.rate_per_s)?;
+            check.finite3("dem.insertion.velocity_m_s", &ins.velocity_m_s)?;
+            if self.domain.is_none() {
+                return Err(check.invalid("dem.insertion.plane_x_m", ins.plane_x_m, "needs a [domain] to place particles in"));
+            }
+        }
+        // Initial particles must not overlap (sorted sweep along x: O(N log N)).
+        let p = &self.particles.positions_m;
+        let mut order: Vec<usize> = (0..p.len()).collect();
+        order.sort_by(|&a, &b| p[a][0].total_cmp(&p[b][0]));
+        let d = 2.0 * radius;
+        for (k, &a) in order.iter().enumerate() {
+            for &b in &order[k + 1..] {
+                if p[b][0] - p[a][0] >= d {
+                    break;
+                }
+                let dist = ((0..3).map(|c| (p[a][c] - p[b][c]).powi(2)).sum::<f64>()).sqrt();
+                if dist < d {
+                    return Err(check.invalid(
+                        &format!("particles.positions_m[{}]", a.max(b)),
+                        format!("{:?}", p[a.max(b)]),
+                        &format!("overlaps particles.positions_m[{}] (centres {dist:e} m apart, diameter {d:e} m)", a.min(b)),
+                    ));
+                }
+            }
         }
         Ok(())
     }
@@ -286,6 +496,14 @@ impl Check<'_> {
             Ok(())
         } else {
             Err(self.invalid(key, value, "must be a finite number > 0"))
+        }
+    }
+
+    fn non_negative(&self, key: &str, value: f64) -> Result<(), SceneError> {
+        if value >= 0.0 && value.is_finite() {
+            Ok(())
+        } else {
+            Err(self.invalid(key, value, "must be a finite number >= 0"))
         }
     }
 
@@ -388,12 +606,54 @@ positions_m = [[0.0, 0.0, 0.0]]
         }
     }
 
+    const MATERIAL: &str = "\n[dem.material]\nshear_modulus_pa = 1e7\npoisson_ratio = 0.25\nrestitution = 0.55\nfriction = 0.8\n";
+
     #[test]
-    fn hash_changes_with_any_value_and_not_with_formatting() {
+    fn bad_dem_scenes_are_refused_naming_the_key() {
+        let with = |extra: &str| parse(&format!("{MINIMAL}{extra}"));
+        assert!(with(MATERIAL).is_ok());
+        let cases = [
+            (MATERIAL.replace("0.55", "0.0"), "dem.material.restitution` = 0: must lie in (0, 1]"),
+            (MATERIAL.replace("0.55", "1.2"), "dem.material.restitution` = 1.2"),
+            (MATERIAL.replace("1e7", "-5"), "dem.material.shear_modulus_pa` = -5"),
+            (MATERIAL.replace("1e7", "0"), "dem.material.shear_modulus_pa` = 0"),
+            (format!("{MATERIAL}[dem.coulomb]\ncharge_c = 1e-14\ncutoff_m = 1e-5\n"), "dem.coulomb.cutoff_m` = 0.00001: is not beyond the contact range"),
+        ];
+        for (extra, expected) in cases {
+            let msg = with(&extra).unwrap_err().to_string();
+            assert!(msg.contains(expected), "{extra}: {msg}");
+        }
+        // The explicit override lets a short cutoff through.
+        let short_ok = format!("\n[dem]\nallow_short_coulomb_cutoff = true\n{MATERIAL}[dem.coulomb]\ncharge_c = 1e-14\ncutoff_m = 1e-5\n");
+        assert!(with(&short_ok).is_ok(), "{:?}", with(&short_ok));
+        for (key, text) in [
+            ("particles.density_kg_m3", MINIMAL.replace("density_kg_m3 = 2600", "density_kg_m3 = -1")),
+            ("particles.diameter_m", MINIMAL.replace("diameter_m = 20e-6", "diameter_m = 0")),
+        ] {
+            let msg = parse(&text).unwrap_err().to_string();
+            assert!(msg.contains(key), "{msg}");
+        }
+    }
+
+    #[test]
+    fn overlapping_initial_particles_are_refused() {
+        let text = MINIMAL.replace("positions_m = [[0.0, 0.0, 0.0]]", "positions_m = [[0.0, 0.0, 0.0], [5e-5, 0, 0], [1.5e-5, 0.0, 0.0]]");
+        let msg = parse(&text).unwrap_err().to_string();
+        assert!(msg.contains("particles.positions_m[2]") && msg.contains("overlaps particles.positions_m[0]"), "{msg}");
+        let apart = MINIMAL.replace("positions_m = [[0.0, 0.0, 0.0]]", "positions_m = [[0.0, 0.0, 0.0], [2e-5, 0.0, 0.0]]");
+        assert!(parse(&apart).is_ok(), "touching is not overlapping");
+    }
+
+    #[test]
+    fn hash_covers_the_file_bytes_and_the_end_time() {
         let a = parse(MINIMAL).unwrap();
-        let b = parse(&MINIMAL.replace("capacity = 4", "capacity   =   4 # same")).unwrap();
-        let c = parse(&MINIMAL.replace("capacity = 4", "capacity = 5")).unwrap();
-        assert_eq!(a.hash(), b.hash());
-        assert_ne!(a.hash(), c.hash());
+        assert_eq!(a.hash(), parse(MINIMAL).unwrap().hash());
+        assert_ne!(a.hash(), parse(&MINIMAL.replace("capacity = 4", "capacity = 5")).unwrap().hash());
+        assert_ne!(a.hash(), parse(&MINIMAL.replace("capacity = 4", "capacity = 4 # note")).unwrap().hash());
+        let longer = a.clone().with_end_time(2e-4, Path::new("case.toml")).unwrap();
+        assert_ne!(a.hash(), longer.hash());
+        // The definition in PROTOCOL.md section 5, computed independently of Scene::hash.
+        let file = xxhash_rust::xxh3::xxh3_64(MINIMAL.as_bytes());
+        assert_eq!(a.hash(), xxhash_rust::xxh3::xxh3_64_with_seed(&file.to_le_bytes(), 1e-4f64.to_bits()));
     }
 }
