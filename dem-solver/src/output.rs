@@ -1,13 +1,15 @@
-//! CSV outputs of the DEM side, in the run's output folder. Plain CSV with a header row, SI
-//! units in the column names, readable by any plot tool.
+//! Outputs of the DEM side, in the run's output folder: CSV with a header row and SI units in
+//! the column names (any plot tool reads it), and particle snapshots as VTK PolyData (`.vtp`,
+//! with a `.pvd` series) that ParaView opens.
 
+use crate::agglomerates::Agglomerates;
 use crate::particles::ParticleSet;
+use crate::simulation::DemSimulation;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 pub struct CsvFile {
-    path: PathBuf,
     out: BufWriter<File>,
 }
 
@@ -15,11 +17,7 @@ impl CsvFile {
     pub fn create(path: &Path, header: &str) -> std::io::Result<Self> {
         let mut out = BufWriter::new(File::create(path)?);
         writeln!(out, "{header}")?;
-        Ok(Self { path: path.to_owned(), out })
-    }
-
-    pub fn path(&self) -> &Path {
-        &self.path
+        Ok(Self { out })
     }
 
     pub fn row(&mut self, values: &[f64]) -> std::io::Result<()> {
@@ -39,25 +37,33 @@ impl CsvFile {
     }
 }
 
-/// `dem_timeseries.csv` and `particles.csv`.
+const TIMESERIES_HEADER: &str = "time_s,particles_in_domain,mass_in_model_kg,inserted,exited,deposited,agglomerates,largest_agglomerate,kinetic_energy_j,contacts,momentum_x_kg_m_s,momentum_y_kg_m_s,momentum_z_kg_m_s,momentum_from_fluid_x_n_s,momentum_from_fluid_y_n_s,momentum_from_fluid_z_n_s";
+
+/// `dem_timeseries.csv`, `particles.csv`, and `particles/particles_NNNNNN.vtp` with
+/// `particles.pvd`.
 pub struct DemOutput {
-    pub timeseries: CsvFile,
-    pub particles: CsvFile,
+    dir: PathBuf,
+    timeseries: CsvFile,
+    particles: CsvFile,
+    snapshots: Vec<(f64, String)>,
 }
 
 impl DemOutput {
     pub fn create(dir: &Path) -> std::io::Result<Self> {
-        std::fs::create_dir_all(dir)?;
+        std::fs::create_dir_all(dir.join("particles"))?;
         Ok(Self {
-            timeseries: CsvFile::create(
-                &dir.join("dem_timeseries.csv"),
-                "time_s,particles_in_domain,kinetic_energy_j,momentum_x_kg_m_s,momentum_y_kg_m_s,momentum_z_kg_m_s,momentum_from_fluid_x_n_s,momentum_from_fluid_y_n_s,momentum_from_fluid_z_n_s",
-            )?,
+            dir: dir.to_owned(),
+            timeseries: CsvFile::create(&dir.join("dem_timeseries.csv"), TIMESERIES_HEADER)?,
             particles: CsvFile::create(&dir.join("particles.csv"), "time_s,id,x_m,y_m,z_m,vx_m_s,vy_m_s,vz_m_s")?,
+            snapshots: Vec::new(),
         })
     }
 
-    pub fn write(&mut self, time_s: f64, p: &ParticleSet) -> std::io::Result<()> {
+    pub fn write(&mut self, sim: &DemSimulation) -> std::io::Result<()> {
+        let p = &sim.particles;
+        let time_s = sim.time_s;
+        let contacts = sim.contacts();
+        let agg = Agglomerates::from_contacts(p.len(), &contacts);
         let m = p.momentum();
         let mut from_fluid = [0.0; 3];
         for j in &p.momentum_from_fluid {
@@ -68,7 +74,14 @@ impl DemOutput {
         self.timeseries.row(&[
             time_s,
             p.len() as f64,
+            p.mass.iter().sum(),
+            sim.counters.inserted as f64,
+            sim.counters.exited as f64,
+            sim.deposited() as f64,
+            agg.count() as f64,
+            agg.largest() as f64,
             p.kinetic_energy(),
+            contacts.len() as f64,
             m[0],
             m[1],
             m[2],
@@ -80,11 +93,76 @@ impl DemOutput {
             let (x, v) = (p.position[i], p.velocity[i]);
             self.particles.row(&[time_s, p.id[i] as f64, x[0], x[1], x[2], v[0], v[1], v[2]])?;
         }
-        Ok(())
+        let name = format!("particles/particles_{:06}.vtp", self.snapshots.len());
+        write_vtp(&self.dir.join(&name), p, &agg.label, &sim.force_magnitudes())?;
+        self.snapshots.push((time_s, name));
+        write_pvd(&self.dir.join("particles.pvd"), &self.snapshots)
     }
 
     pub fn flush(&mut self) -> std::io::Result<()> {
         self.timeseries.flush()?;
         self.particles.flush()
     }
+}
+
+/// One snapshot as VTK XML PolyData (ASCII): points with velocity, id, radius, agglomerate id
+/// and force magnitude. ParaView: open `particles.pvd`, apply the Glyph filter (sphere, scale by
+/// radius) to see the particles.
+fn write_vtp(path: &Path, p: &ParticleSet, agglomerate: &[u32], force: &[f64]) -> std::io::Result<()> {
+    let mut w = BufWriter::new(File::create(path)?);
+    let n = p.len();
+    writeln!(w, r#"<?xml version="1.0"?>"#)?;
+    writeln!(w, r#"<VTKFile type="PolyData" version="0.1" byte_order="LittleEndian">"#)?;
+    writeln!(w, r#"<PolyData><Piece NumberOfPoints="{n}" NumberOfVerts="{n}" NumberOfLines="0" NumberOfStrips="0" NumberOfPolys="0">"#)?;
+    writeln!(w, r#"<Points><DataArray type="Float64" NumberOfComponents="3" format="ascii">"#)?;
+    for x in &p.position {
+        writeln!(w, "{:e} {:e} {:e}", x[0], x[1], x[2])?;
+    }
+    writeln!(w, "</DataArray></Points>")?;
+    writeln!(w, r#"<PointData Scalars="radius" Vectors="velocity">"#)?;
+    writeln!(w, r#"<DataArray type="Float64" Name="velocity" NumberOfComponents="3" format="ascii">"#)?;
+    for v in &p.velocity {
+        writeln!(w, "{:e} {:e} {:e}", v[0], v[1], v[2])?;
+    }
+    writeln!(w, "</DataArray>")?;
+    let scalar = |w: &mut BufWriter<File>, name: &str, ty: &str, values: &mut dyn Iterator<Item = String>| -> std::io::Result<()> {
+        writeln!(w, r#"<DataArray type="{ty}" Name="{name}" format="ascii">"#)?;
+        for v in values {
+            writeln!(w, "{v}")?;
+        }
+        writeln!(w, "</DataArray>")
+    };
+    scalar(&mut w, "id", "UInt64", &mut p.id.iter().map(|v| v.to_string()))?;
+    scalar(&mut w, "radius", "Float64", &mut p.radius.iter().map(|v| format!("{v:e}")))?;
+    scalar(&mut w, "agglomerate", "UInt32", &mut agglomerate.iter().map(|v| v.to_string()))?;
+    scalar(&mut w, "force_magnitude", "Float64", &mut force.iter().map(|v| format!("{v:e}")))?;
+    writeln!(w, "</PointData>")?;
+    writeln!(w, r#"<Verts><DataArray type="Int64" Name="connectivity" format="ascii">"#)?;
+    for i in 0..n {
+        writeln!(w, "{i}")?;
+    }
+    writeln!(w, r#"</DataArray><DataArray type="Int64" Name="offsets" format="ascii">"#)?;
+    for i in 1..=n {
+        writeln!(w, "{i}")?;
+    }
+    writeln!(w, "</DataArray></Verts>")?;
+    writeln!(w, "</Piece></PolyData></VTKFile>")?;
+    w.flush()
+}
+
+/// The ParaView collection of all snapshots so far, rewritten after each one so that a stopped
+/// run's series still opens.
+fn write_pvd(path: &Path, snapshots: &[(f64, String)]) -> std::io::Result<()> {
+    let tmp = path.with_extension("pvd.tmp");
+    {
+        let mut w = BufWriter::new(File::create(&tmp)?);
+        writeln!(w, r#"<?xml version="1.0"?>"#)?;
+        writeln!(w, r#"<VTKFile type="Collection" version="0.1"><Collection>"#)?;
+        for (t, file) in snapshots {
+            writeln!(w, r#"<DataSet timestep="{t:e}" part="0" file="{file}"/>"#)?;
+        }
+        writeln!(w, "</Collection></VTKFile>")?;
+        w.flush()?;
+    }
+    std::fs::rename(tmp, path)
 }

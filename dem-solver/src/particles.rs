@@ -9,6 +9,8 @@ pub struct ParticleSet {
     pub position: Vec<[f64; 3]>,
     /// Velocity, m/s.
     pub velocity: Vec<[f64; 3]>,
+    /// Angular velocity, rad/s.
+    pub omega: Vec<[f64; 3]>,
     /// Radius, m.
     pub radius: Vec<f64>,
     /// Mass, kg.
@@ -30,9 +32,21 @@ impl ParticleSet {
         self.id.push(id);
         self.position.push(position);
         self.velocity.push(velocity);
+        self.omega.push([0.0; 3]);
         self.radius.push(radius);
         self.mass.push(density * sphere_volume(radius));
         self.momentum_from_fluid.push([0.0; 3]);
+    }
+
+    /// Removes slot `i`; the last particle takes its slot.
+    pub fn swap_remove(&mut self, i: usize) {
+        self.id.swap_remove(i);
+        self.position.swap_remove(i);
+        self.velocity.swap_remove(i);
+        self.omega.swap_remove(i);
+        self.radius.swap_remove(i);
+        self.mass.swap_remove(i);
+        self.momentum_from_fluid.swap_remove(i);
     }
 
     /// Total kinetic energy of translation, J.

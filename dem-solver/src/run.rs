@@ -27,7 +27,7 @@ pub fn run(args: &EngineArgs) -> Result<(), DemError> {
     let scene = args.load_scene()?;
     let out_err = |source| DemError::Output { path: args.out.display().to_string(), source };
     let mut output = DemOutput::create(&args.out).map_err(out_err)?;
-    let mut sim = DemSimulation::from_scene(&scene);
+    let mut sim = DemSimulation::from_scene(&scene)?;
     let handshake = Handshake::new(Role::Dem, &scene, ENGINE_NAME, env!("CARGO_PKG_VERSION"));
     let mut endpoint = DemEndpoint::initialize(args.endpoint_config(&scene, handshake))?;
     let steps = scene.coupling_steps();
@@ -37,7 +37,7 @@ pub fn run(args: &EngineArgs) -> Result<(), DemError> {
     let started = std::time::Instant::now();
 
     let result = (|| -> Result<(), DemError> {
-        output.write(0.0, &sim.particles).map_err(out_err)?;
+        output.write(&sim).map_err(out_err)?;
         for n in 0..steps {
             send_particles(&mut endpoint, &sim)?;
             endpoint.receive(|header, samples| {
@@ -56,7 +56,7 @@ pub fn run(args: &EngineArgs) -> Result<(), DemError> {
                 tracing::info!("t = {:.4e} s ({:.0} %), {rate:.0} coupling steps/s, about {left_s:.0} s left", sim.time_s, 100.0 * (n + 1) as f64 / steps as f64);
             }
             if (n + 1) % every == 0 || n + 1 == steps {
-                output.write(sim.time_s, &sim.particles).map_err(out_err)?;
+                output.write(&sim).map_err(out_err)?;
             }
         }
         send_particles(&mut endpoint, &sim)?;

@@ -1,8 +1,13 @@
-//! One DEM coupling interval: `substeps` velocity-Verlet steps with gravity, buoyancy and the
-//! fluid force received for the interval.
+//! One DEM coupling interval: `substeps` velocity-Verlet steps (with rotation) under contacts,
+//! walls, Coulomb repulsion, gravity, buoyancy and the fluid force received for the interval.
 
+use crate::contact::{ContactForce, ContactModel, ContactParamError, ContactState, PairGeometry};
+use crate::coulomb::{CoulombCells, CoulombRepulsion, Periodicity};
+use crate::neighbors::{NeighborError, NeighborList};
 use crate::particles::ParticleSet;
-use coupling_protocol::scene::{DragUpdate, Scene};
+use crate::physics::{rayleigh_time_step_s, ParticleLaw, WallLaw};
+use crate::walls::Wall;
+use coupling_protocol::scene::{DragUpdate, InsertionSection, Scene};
 use coupling_protocol::FluidSample;
 
 /// The fluid force on one particle for the current interval, as received.
@@ -16,47 +21,164 @@ pub struct FluidForce {
     pub drag: [f64; 3],
 }
 
-/// Numerical trouble that stops the run.
+/// Numerical trouble or a scene the DEM cannot run; each says what, where, and what to change.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum NumericalError {
     #[error("particle {id} has a non-finite {what} at t = {time_s:e} s; reduce coupling.dt_dem_s or check the fluid forces")]
     NonFinite { id: u64, what: &'static str, time_s: f64 },
+    #[error("particles {a} and {b} overlap by {percent:.1} % of a radius at t = {time_s:e} s (limit {limit:.0} %); reduce coupling.dt_dem_s or the impact speed")]
+    Overlap { a: u64, b: u64, percent: f64, limit: f64, time_s: f64 },
+    #[error("particle {id} left the domain through {side} at t = {time_s:e} s (position {position:?}); check the walls, or reduce coupling.dt_dem_s")]
+    LeftDomain { id: u64, side: &'static str, position: [f64; 3], time_s: f64 },
+    #[error("coupling.dt_dem_s = {dt:e} s is {percent:.1} % of the Rayleigh time step {rayleigh:e} s: contacts would be unstable; reduce coupling.dt_dem_s (and raise coupling.substeps), or set dem.allow_dt_above_rayleigh = true")]
+    AboveRayleigh { dt: f64, rayleigh: f64, percent: f64 },
+    #[error("dem.material: {0}")]
+    Material(#[from] ContactParamError),
+    #[error("neighbour search: {0}")]
+    Neighbors(#[from] NeighborError),
+    #[error("dem.coulomb: {0}")]
+    Coulomb(String),
+}
+
+/// Largest overlap accepted, as a fraction of the smaller radius.
+const OVERLAP_LIMIT: f64 = 0.1;
+/// Neighbour-list skin as a fraction of the particle diameter.
+const SKIN_FRACTION: f64 = 0.1;
+
+/// Running totals of the particle population.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Counters {
+    pub inserted: u64,
+    pub exited: u64,
+}
+
+/// Particle placement on the insertion plane.
+struct Insertion {
+    spec: InsertionSection,
+    due: f64,
+    rng: SplitMix64,
+    next_id: u64,
+}
+
+/// SplitMix64 (Steele, Lea & Flood 2014): a tiny, well-studied generator; reproducible runs
+/// need nothing more.
+struct SplitMix64(u64);
+
+impl SplitMix64 {
+    fn unit(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^= z >> 31;
+        (z >> 11) as f64 / (1u64 << 53) as f64
+    }
 }
 
 pub struct DemSimulation {
     pub particles: ParticleSet,
     /// Forces received for the current interval, by slot.
     pub fluid: Vec<FluidForce>,
-    /// Gravity less buoyancy per unit mass, m/s^2: g (1 - rho_f / rho_p), the same for every
-    /// particle of one density.
+    /// Non-gravity force on each particle at the current state, N.
+    force: Vec<[f64; 3]>,
+    torque: Vec<[f64; 3]>,
+    /// The drag part of `force`, N.
+    drag: Vec<[f64; 3]>,
+    /// Gravity less buoyancy per unit mass, m/s^2: g (1 - rho_f / rho_p).
     reduced_gravity: [f64; 3],
     dt_s: f64,
     /// Coupling interval, s: the scene's dt_fluid_s, so both engines stamp the same times.
     interval_s: f64,
     substeps: u64,
     drag_update: DragUpdate,
+    particle_law: Option<ParticleLaw>,
+    wall_law: Option<WallLaw>,
+    walls: Vec<Wall>,
+    /// Contact history of each particle with each wall, by slot.
+    wall_states: Vec<Vec<(u16, ContactState)>>,
+    neighbors: Option<NeighborList>,
+    /// The Coulomb pass, its cell list and every particle's charge (C, by slot).
+    coulomb: Option<(CoulombRepulsion, CoulombCells, f64)>,
+    charges: Vec<f64>,
+    domain: Option<([f64; 3], [f64; 3])>,
+    periods: [Option<f64>; 3],
+    outlet_x_m: Option<f64>,
+    insertion: Option<Insertion>,
+    density: f64,
+    radius: f64,
+    pub counters: Counters,
     pub time_s: f64,
 }
 
 impl DemSimulation {
-    pub fn from_scene(scene: &Scene) -> Self {
+    pub fn from_scene(scene: &Scene) -> Result<Self, NumericalError> {
         let p = &scene.particles;
+        let radius = 0.5 * p.diameter_m;
         let mut particles = ParticleSet::default();
         for (i, x) in p.positions_m.iter().enumerate() {
-            particles.push(i as u64, *x, p.initial_velocity_m_s, 0.5 * p.diameter_m, p.density_kg_m3);
+            particles.push(i as u64, *x, p.initial_velocity_m_s, radius, p.density_kg_m3);
         }
         let buoyancy = 1.0 - scene.fluid.density_kg_m3 / p.density_kg_m3;
         let g = scene.run.gravity_m_s2;
-        Self {
-            fluid: vec![FluidForce::default(); particles.len()],
+        let dem = &scene.dem;
+        let periods = scene.domain.as_ref().map_or([None; 3], |d| d.periods());
+        let origin = scene.domain.as_ref().map_or([0.0; 3], |d| d.min_m);
+        let (particle_law, wall_law) = match &dem.material {
+            Some(m) => {
+                let rayleigh = rayleigh_time_step_s(radius, p.density_kg_m3, m.shear_modulus_pa, m.poisson_ratio);
+                let dt = scene.coupling.dt_dem_s;
+                tracing::info!("dt_dem = {dt:e} s is {:.1} % of the Rayleigh time step {rayleigh:.4e} s", 100.0 * dt / rayleigh);
+                if dt > rayleigh && !dem.allow_dt_above_rayleigh {
+                    return Err(NumericalError::AboveRayleigh { dt, rayleigh, percent: 100.0 * dt / rayleigh });
+                }
+                (Some(ParticleLaw::from_material(m)?), Some(WallLaw::from_material(m)?))
+            }
+            None => (None, None),
+        };
+        let neighbors = match &particle_law {
+            Some(law) => {
+                let range = 2.0 * radius + law.reach_m(0.5 * radius);
+                Some(NeighborList::new(range, SKIN_FRACTION * 2.0 * radius, periods, origin)?)
+            }
+            None => None,
+        };
+        let coulomb = match &dem.coulomb {
+            Some(c) if c.charge_c > 0.0 => {
+                let model = CoulombRepulsion::from_section(c, Periodicity::new(periods), 2.0 * radius, dem.allow_short_coulomb_cutoff)
+                    .map_err(|e| NumericalError::Coulomb(e.to_string()))?;
+                Some((model, CoulombCells::new(), c.charge_c))
+            }
+            _ => None,
+        };
+        let walls: Vec<Wall> = dem.planes.iter().map(Wall::plane).chain(dem.cylinders.iter().map(Wall::cylinder)).collect();
+        let n = particles.len();
+        Ok(Self {
+            fluid: vec![FluidForce::default(); n],
+            force: vec![[0.0; 3]; n],
+            torque: vec![[0.0; 3]; n],
+            drag: vec![[0.0; 3]; n],
+            wall_states: vec![Vec::new(); n],
             particles,
             reduced_gravity: [g[0] * buoyancy, g[1] * buoyancy, g[2] * buoyancy],
             dt_s: scene.coupling.dt_dem_s,
             interval_s: scene.coupling.dt_fluid_s,
             substeps: scene.coupling.substeps,
             drag_update: scene.coupling.drag_update,
+            particle_law,
+            wall_law: if walls.is_empty() { None } else { wall_law },
+            walls,
+            neighbors,
+            charges: vec![dem.coulomb.as_ref().map_or(0.0, |c| c.charge_c); n],
+            coulomb,
+            domain: scene.domain.as_ref().map(|d| (d.min_m, d.max_m)),
+            periods,
+            outlet_x_m: dem.outlet_x_m,
+            insertion: dem.insertion.clone().map(|spec| Insertion { rng: SplitMix64(spec.seed), spec, due: 0.0, next_id: n as u64 }),
+            density: p.density_kg_m3,
+            radius,
+            counters: Counters { inserted: n as u64, exited: 0 },
             time_s: 0.0,
-        }
+        })
     }
 
     /// Takes the fluid samples of the interval (same particle order as sent).
@@ -67,39 +189,294 @@ impl DemSimulation {
             drag_coefficient: s.drag_coefficient_n_s_m,
             drag: s.drag_force_n,
         }));
+        // The stored force carries the previous interval's drag: swap in the new one, so the
+        // first half kick of the interval already uses it.
+        for i in 0..self.particles.len() {
+            let new = self.drag_update.force(&self.fluid[i], &self.particles.velocity[i]);
+            for k in 0..3 {
+                self.force[i][k] += new[k] - self.drag[i][k];
+            }
+            self.drag[i] = new;
+        }
     }
 
     /// Advances one coupling interval, accumulating the momentum each particle receives from
     /// the fluid (exactly the impulse applied, so the fluid can remove the same amount).
     pub fn advance_interval(&mut self, interval_index: u64) -> Result<(), NumericalError> {
-        let dt = self.dt_s;
-        let half = 0.5 * dt;
+        let half = 0.5 * self.dt_s;
         let g = self.reduced_gravity;
-        let p = &mut self.particles;
-        for slot in 0..p.len() {
-            let m = p.mass[slot];
-            let f = self.fluid[slot];
-            let (mut x, mut v) = (p.position[slot], p.velocity[slot]);
-            let mut impulse = [0.0; 3];
-            for _ in 0..self.substeps {
-                // Velocity-Verlet: half kick, drift, half kick with the force at the new state.
-                let f0 = self.drag_update.force(&f, &v);
+        for j in self.particles.momentum_from_fluid.iter_mut() {
+            *j = [0.0; 3];
+        }
+        for s in 0..self.substeps {
+            // Velocity-Verlet: half kick, drift, forces at the new state, half kick.
+            self.kick(half, g);
+            let p = &mut self.particles;
+            for i in 0..p.len() {
                 for k in 0..3 {
-                    v[k] += (g[k] + f0[k] / m) * half;
-                    x[k] += v[k] * dt;
-                }
-                let f1 = self.drag_update.force(&f, &v);
-                for k in 0..3 {
-                    v[k] += (g[k] + f1[k] / m) * half;
-                    impulse[k] += (f0[k] + f1[k]) * half;
+                    p.position[i][k] += p.velocity[i][k] * self.dt_s;
                 }
             }
-            p.position[slot] = x;
-            p.velocity[slot] = v;
-            p.momentum_from_fluid[slot] = impulse;
+            self.wrap_periodic();
+            let t = self.time_s + (s + 1) as f64 * self.dt_s;
+            self.compute_forces(t)?;
+            self.kick(half, g);
         }
         self.time_s = (interval_index + 1) as f64 * self.interval_s;
-        self.check_finite()
+        self.check_finite()?;
+        self.remove_at_outlet();
+        self.check_inside()?;
+        self.insert();
+        Ok(())
+    }
+
+    fn kick(&mut self, half: f64, g: [f64; 3]) {
+        let p = &mut self.particles;
+        for i in 0..p.len() {
+            let inv_m = 1.0 / p.mass[i];
+            let inv_i = 1.0 / (0.4 * p.mass[i] * p.radius[i] * p.radius[i]);
+            for k in 0..3 {
+                p.velocity[i][k] += (g[k] + self.force[i][k] * inv_m) * half;
+                p.omega[i][k] += self.torque[i][k] * inv_i * half;
+                p.momentum_from_fluid[i][k] += self.drag[i][k] * half;
+            }
+        }
+    }
+
+    fn wrap_periodic(&mut self) {
+        let Some((lo, _)) = self.domain else { return };
+        for x in self.particles.position.iter_mut() {
+            for k in 0..3 {
+                if let Some(p) = self.periods[k] {
+                    if x[k] < lo[k] || x[k] >= lo[k] + p {
+                        x[k] -= p * ((x[k] - lo[k]) / p).floor();
+                    }
+                }
+            }
+        }
+    }
+
+    /// Every force except gravity at the current positions (velocities at the half step).
+    fn compute_forces(&mut self, time_s: f64) -> Result<(), NumericalError> {
+        let n = self.particles.len();
+        for i in 0..n {
+            self.drag[i] = self.drag_update.force(&self.fluid[i], &self.particles.velocity[i]);
+            self.force[i] = self.drag[i];
+            self.torque[i] = [0.0; 3];
+        }
+        match self.particle_law {
+            Some(ParticleLaw::Hertz(m)) => self.particle_contacts(&m, time_s)?,
+            Some(ParticleLaw::Jkr(m)) => self.particle_contacts(&m, time_s)?,
+            None => {}
+        }
+        match self.wall_law {
+            Some(WallLaw::Hertz(m)) => self.wall_contacts(&m),
+            Some(WallLaw::Cohesive(m)) => self.wall_contacts(&m),
+            None => {}
+        }
+        if let Some((model, cells, _)) = self.coulomb.as_mut() {
+            model.add_forces(&self.particles.position, &self.charges, &mut self.force, cells);
+        }
+        Ok(())
+    }
+
+    fn particle_contacts<M: ContactModel>(&mut self, model: &M, time_s: f64) -> Result<(), NumericalError> {
+        let Some(nl) = self.neighbors.as_mut() else { return Ok(()) };
+        let p = &self.particles;
+        nl.update(&p.position, &p.id);
+        for i in 0..p.len() {
+            let (start, end) = (nl.start[i], nl.start[i + 1]);
+            for pair in &mut nl.pairs[start..end] {
+                let j = pair.j as usize;
+                let (xi, xj) = (p.position[i], p.position[j]);
+                let mut d = [xi[0] - xj[0], xi[1] - xj[1], xi[2] - xj[2]];
+                for k in 0..3 {
+                    if let Some(per) = self.periods[k] {
+                        d[k] -= per * (d[k] / per).round();
+                    }
+                }
+                let dist = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+                let (ri, rj) = (p.radius[i], p.radius[j]);
+                let overlap = ri + rj - dist;
+                if overlap < 0.0 && !pair.state.attached {
+                    pair.state = ContactState::default();
+                    continue;
+                }
+                if overlap > OVERLAP_LIMIT * ri.min(rj) {
+                    return Err(NumericalError::Overlap {
+                        a: p.id[i],
+                        b: p.id[j],
+                        percent: 100.0 * overlap / ri.min(rj),
+                        limit: 100.0 * OVERLAP_LIMIT,
+                        time_s,
+                    });
+                }
+                let nrm = [d[0] / dist, d[1] / dist, d[2] / dist];
+                let (wi, wj) = (p.omega[i], p.omega[j]);
+                // Contact-point velocities: v + w x (-r n) for i, v + w x (r n) for j.
+                let ci = cross(&wi, &nrm);
+                let cj = cross(&wj, &nrm);
+                let rel = core::array::from_fn(|k| p.velocity[i][k] - ri * ci[k] - p.velocity[j][k] - rj * cj[k]);
+                let (mi, mj) = (p.mass[i], p.mass[j]);
+                let pair_geometry = PairGeometry {
+                    overlap_m: overlap,
+                    normal: nrm,
+                    rel_velocity_m_s: rel,
+                    r_star_m: ri * rj / (ri + rj),
+                    m_star_kg: mi * mj / (mi + mj),
+                };
+                match model.force(&pair_geometry, &mut pair.state, self.dt_s) {
+                    Some(ContactForce { force_n: f, .. }) => {
+                        // Torques about each centre from the force at the contact point.
+                        let ti = cross(&[-ri * nrm[0], -ri * nrm[1], -ri * nrm[2]], &f);
+                        let tj = cross(&[rj * nrm[0], rj * nrm[1], rj * nrm[2]], &[-f[0], -f[1], -f[2]]);
+                        for k in 0..3 {
+                            self.force[i][k] += f[k];
+                            self.force[j][k] -= f[k];
+                            self.torque[i][k] += ti[k];
+                            self.torque[j][k] += tj[k];
+                        }
+                    }
+                    None => pair.state = ContactState::default(),
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn wall_contacts<M: ContactModel>(&mut self, model: &M) {
+        let p = &self.particles;
+        for i in 0..p.len() {
+            let (x, r) = (p.position[i], p.radius[i]);
+            for (w, wall) in self.walls.iter().enumerate() {
+                let c = wall.contact(&x, r, &self.periods);
+                let states = &mut self.wall_states[i];
+                let slot = states.iter().position(|(k, _)| *k as usize == w);
+                let reach = model.reach_m(r);
+                if c.overlap_m < -reach || (c.overlap_m < 0.0 && slot.is_none()) {
+                    if let Some(s) = slot {
+                        states.swap_remove(s);
+                    }
+                    continue;
+                }
+                let nrm = c.normal;
+                let cw = cross(&p.omega[i], &nrm);
+                let rel = core::array::from_fn(|k| p.velocity[i][k] - r * cw[k]);
+                let geometry = PairGeometry { overlap_m: c.overlap_m, normal: nrm, rel_velocity_m_s: rel, r_star_m: r, m_star_kg: p.mass[i] };
+                let s = match slot {
+                    Some(s) => s,
+                    None => {
+                        states.push((w as u16, ContactState::default()));
+                        states.len() - 1
+                    }
+                };
+                match model.force(&geometry, &mut states[s].1, self.dt_s) {
+                    Some(ContactForce { force_n: f, .. }) => {
+                        let t = cross(&[-r * nrm[0], -r * nrm[1], -r * nrm[2]], &f);
+                        for k in 0..3 {
+                            self.force[i][k] += f[k];
+                            self.torque[i][k] += t[k];
+                        }
+                    }
+                    None => {
+                        states.swap_remove(s);
+                    }
+                }
+            }
+        }
+    }
+
+    fn remove_slot(&mut self, i: usize) {
+        self.particles.swap_remove(i);
+        self.fluid.swap_remove(i);
+        self.force.swap_remove(i);
+        self.torque.swap_remove(i);
+        self.drag.swap_remove(i);
+        self.wall_states.swap_remove(i);
+        self.charges.swap_remove(i);
+        if let Some(nl) = self.neighbors.as_mut() {
+            nl.invalidate();
+        }
+    }
+
+    fn remove_at_outlet(&mut self) {
+        let Some(outlet) = self.outlet_x_m else { return };
+        let mut i = 0;
+        while i < self.particles.len() {
+            if self.particles.position[i][0] > outlet {
+                self.remove_slot(i);
+                self.counters.exited += 1;
+            } else {
+                i += 1;
+            }
+        }
+    }
+
+    fn check_inside(&self) -> Result<(), NumericalError> {
+        let Some((lo, hi)) = self.domain else { return Ok(()) };
+        let p = &self.particles;
+        for i in 0..p.len() {
+            let x = p.position[i];
+            for k in 0..3 {
+                if self.periods[k].is_none() && (x[k] < lo[k] || x[k] > hi[k]) {
+                    let side = match (k, x[k] < lo[k]) {
+                        (0, true) => "the inlet side (x < min)",
+                        (0, false) => "the outlet side (x > max)",
+                        (1, _) => "a y boundary",
+                        _ => "a z boundary",
+                    };
+                    return Err(NumericalError::LeftDomain { id: p.id[i], side, position: x, time_s: self.time_s });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Inserts the particles due this interval at random, non-overlapping places on the
+    /// insertion plane; a particle that finds no free place in 100 tries waits for the next
+    /// interval.
+    fn insert(&mut self) {
+        let Some(ins) = self.insertion.as_mut() else { return };
+        let Some((lo, hi)) = self.domain else { return };
+        ins.due += ins.spec.rate_per_s * self.interval_s;
+        let r = self.radius;
+        while ins.due >= 1.0 {
+            let mut placed = None;
+            for _ in 0..100 {
+                let y = lo[1] + r + (hi[1] - lo[1] - 2.0 * r) * ins.rng.unit();
+                let z = lo[2] + r + (hi[2] - lo[2] - 2.0 * r) * ins.rng.unit();
+                let x = [ins.spec.plane_x_m, y, z];
+                let free = self.particles.position.iter().all(|q| {
+                    let mut d2 = 0.0;
+                    for k in 0..3 {
+                        let mut dk = x[k] - q[k];
+                        if let Some(p) = self.periods[k] {
+                            dk -= p * (dk / p).round();
+                        }
+                        d2 += dk * dk;
+                    }
+                    d2 >= (2.0 * r) * (2.0 * r)
+                }) && self.walls.iter().all(|w| w.contact(&x, r, &self.periods).overlap_m < 0.0);
+                if free {
+                    placed = Some(x);
+                    break;
+                }
+            }
+            let Some(x) = placed else { break };
+            ins.due -= 1.0;
+            self.particles.push(ins.next_id, x, ins.spec.velocity_m_s, r, self.density);
+            ins.next_id += 1;
+            self.counters.inserted += 1;
+            self.fluid.push(FluidForce::default());
+            self.force.push([0.0; 3]);
+            self.torque.push([0.0; 3]);
+            self.drag.push([0.0; 3]);
+            self.wall_states.push(Vec::new());
+            self.charges.push(self.coulomb.as_ref().map_or(0.0, |c| c.2));
+            if let Some(nl) = self.neighbors.as_mut() {
+                nl.invalidate();
+            }
+        }
     }
 
     fn check_finite(&self) -> Result<(), NumericalError> {
@@ -117,6 +494,48 @@ impl DemSimulation {
         }
         Ok(())
     }
+
+    /// Pairs currently in contact (or attached), as slot pairs.
+    pub fn contacts(&self) -> Vec<(usize, usize)> {
+        let Some(nl) = &self.neighbors else { return Vec::new() };
+        let mut out = Vec::new();
+        for i in 0..nl.start.len().saturating_sub(1).min(self.particles.len()) {
+            for p in &nl.pairs[nl.start[i]..nl.start[i + 1]] {
+                if p.state != ContactState::default() || self.overlapping(i, p.j as usize) {
+                    out.push((i, p.j as usize));
+                }
+            }
+        }
+        out
+    }
+
+    fn overlapping(&self, i: usize, j: usize) -> bool {
+        let p = &self.particles;
+        let mut d2 = 0.0;
+        for k in 0..3 {
+            let mut dk = p.position[i][k] - p.position[j][k];
+            if let Some(per) = self.periods[k] {
+                dk -= per * (dk / per).round();
+            }
+            d2 += dk * dk;
+        }
+        d2 < (p.radius[i] + p.radius[j]).powi(2)
+    }
+
+    /// Particles touching a cylinder (deposited on the soil grains).
+    pub fn deposited(&self) -> usize {
+        self.wall_states.iter().filter(|s| s.iter().any(|(w, _)| self.walls[*w as usize].is_cylinder())).count()
+    }
+
+    /// Force magnitude on each particle (non-gravity), N.
+    pub fn force_magnitudes(&self) -> Vec<f64> {
+        self.force.iter().map(|f| (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt()).collect()
+    }
+}
+
+#[inline(always)]
+fn cross(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
+    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
 }
 
 trait DragForce {
@@ -142,7 +561,7 @@ mod tests {
     use super::*;
     use std::path::Path;
 
-    fn scene(drag_update: &str) -> Scene {
+    fn scene(drag_update: &str, extra: &str) -> Scene {
         let text = format!(
             r#"
 [run]
@@ -159,8 +578,9 @@ viscosity_pa_s = 0.001
 [particles]
 diameter_m = 20e-6
 density_kg_m3 = 2600
-capacity = 1
+capacity = 2
 positions_m = [[0.0, 0.0, 0.0]]
+{extra}
 "#
         );
         Scene::parse(&text, Path::new("unit.toml")).unwrap()
@@ -170,8 +590,8 @@ positions_m = [[0.0, 0.0, 0.0]]
     /// exactly (velocity-Verlet integrates constant acceleration without error).
     #[test]
     fn free_fall_with_buoyancy_is_exact() {
-        let s = scene("interval");
-        let mut sim = DemSimulation::from_scene(&s);
+        let s = scene("interval", "");
+        let mut sim = DemSimulation::from_scene(&s).unwrap();
         for n in 0..10 {
             sim.advance_interval(n).unwrap();
         }
@@ -186,10 +606,10 @@ positions_m = [[0.0, 0.0, 0.0]]
     #[test]
     fn reported_impulse_matches_the_momentum_change() {
         for mode in ["interval", "substep"] {
-            let s = scene(mode);
-            let mut sim = DemSimulation::from_scene(&s);
+            let s = scene(mode, "");
+            let mut sim = DemSimulation::from_scene(&s).unwrap();
             let k = 3.0 * core::f64::consts::PI * 1e-3 * 20e-6;
-            sim.fluid[0] = FluidForce { velocity: [1e-3, 0.0, 0.0], drag_coefficient: k, drag: [k * 1e-3, 0.0, 0.0] };
+            sim.set_fluid(&[FluidSample { id: 0, fluid_velocity_m_s: [1e-3, 0.0, 0.0], drag_coefficient_n_s_m: k, drag_force_n: [k * 1e-3, 0.0, 0.0], ..Default::default() }]);
             let p0 = sim.particles.momentum();
             sim.advance_interval(0).unwrap();
             let p1 = sim.particles.momentum();
@@ -200,11 +620,75 @@ positions_m = [[0.0, 0.0, 0.0]]
 
     #[test]
     fn non_finite_state_names_the_particle() {
-        let s = scene("interval");
-        let mut sim = DemSimulation::from_scene(&s);
-        sim.fluid[0].drag = [f64::NAN, 0.0, 0.0];
+        let s = scene("interval", "");
+        let mut sim = DemSimulation::from_scene(&s).unwrap();
+        sim.set_fluid(&[FluidSample { drag_force_n: [f64::NAN, 0.0, 0.0], ..Default::default() }]);
         let err = sim.advance_interval(0).unwrap_err().to_string();
         assert!(err.contains("particle 0 has a non-finite position"), "{err}");
         assert!(err.contains("coupling.dt_dem_s"), "{err}");
+    }
+
+    const MATERIAL: &str = "[dem.material]\nshear_modulus_pa = 1e7\npoisson_ratio = 0.25\nrestitution = 0.55\nfriction = 0.8\n";
+
+    #[test]
+    fn a_time_step_above_rayleigh_is_refused_unless_allowed() {
+        let mut s = scene("interval", MATERIAL);
+        assert!(DemSimulation::from_scene(&s).is_ok());
+        s.coupling.dt_dem_s = 1e-6;
+        let err = DemSimulation::from_scene(&s).err().unwrap().to_string();
+        assert!(err.contains("181.1 % of the Rayleigh time step") && err.contains("reduce coupling.dt_dem_s"), "{err}");
+        s.dem.allow_dt_above_rayleigh = true;
+        assert!(DemSimulation::from_scene(&s).is_ok());
+    }
+
+    /// Momentum of an isolated periodic box with contacts is conserved to round-off: every
+    /// contact force is applied as +f / -f.
+    #[test]
+    fn momentum_of_an_isolated_periodic_box_is_conserved() {
+        let mut positions = String::from("positions_m = [");
+        let mut state = 7u64;
+        let mut rnd = || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        // A loose lattice with jitter, random velocities: many collisions in 1 ms.
+        let mut n = 0;
+        for i in 0..6 {
+            for j in 0..6 {
+                for k in 0..3 {
+                    let x = [(i as f64 + 0.5) * 25e-6, (j as f64 + 0.5) * 25e-6, (k as f64 + 0.5) * 25e-6];
+                    positions += &format!("[{:e},{:e},{:e}],", x[0] + 1e-6 * rnd(), x[1] + 1e-6 * rnd(), x[2] + 1e-6 * rnd());
+                    n += 1;
+                }
+            }
+        }
+        positions += "]";
+        let extra = format!("{MATERIAL}[domain]\nmin_m = [0.0, 0.0, 0.0]\nmax_m = [150e-6, 150e-6, 75e-6]\nperiodic = [true, true, true]\n");
+        let mut s = scene("interval", &extra);
+        s.run.gravity_m_s2 = [0.0; 3];
+        s.particles.capacity = n;
+        s = Scene::parse(
+            &format!(
+                "[run]\nname = \"box\"\nend_time_s = 1e-3\ngravity_m_s2 = [0.0, 0.0, 0.0]\n[coupling]\ndt_fluid_s = 1e-5\ndt_dem_s = 1e-7\nsubsteps = 100\n[fluid]\ndensity_kg_m3 = 998.2\nviscosity_pa_s = 0.001\n[particles]\ndiameter_m = 20e-6\ndensity_kg_m3 = 2600\ncapacity = {n}\n{positions}\n{extra}"
+            ),
+            Path::new("box.toml"),
+        )
+        .unwrap();
+        let mut sim = DemSimulation::from_scene(&s).unwrap();
+        for v in sim.particles.velocity.iter_mut() {
+            *v = [0.02 * (rnd() - 0.5), 0.02 * (rnd() - 0.5), 0.02 * (rnd() - 0.5)];
+        }
+        let p0 = sim.particles.momentum();
+        let scale = sim.particles.mass[0] * 0.01 * n as f64;
+        let mut touched = 0;
+        for step in 0..50 {
+            sim.advance_interval(step).unwrap();
+            touched = touched.max(sim.contacts().len());
+        }
+        let p1 = sim.particles.momentum();
+        assert!(touched > 0, "no collision happened");
+        for k in 0..3 {
+            assert!((p1[k] - p0[k]).abs() < 1e-12 * scale, "axis {k}: {} vs {}", p1[k], p0[k]);
+        }
     }
 }

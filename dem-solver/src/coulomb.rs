@@ -1,0 +1,1337 @@
+//! Coulomb repulsion between charged particles (seed eq. 15), with a cutoff, an optional Debye
+//! screening length and periodic images.
+//!
+//! # The law
+//!
+//! Seed eq. 15: F = k_e |Q1| |Q2| / d^2 along the centre line, d the centre distance. As printed
+//! it uses the charge magnitudes, so every pair repels whatever the signs; the paper's particles
+//! all carry the same charge, and we keep the law as printed. Its energy is
+//! E(d) = k_e |Q1 Q2| / d.
+//!
+//! With a Debye length lambda (groundwater electrolyte, not in the paper) the law becomes the
+//! screened (Yukawa, Debye-Hueckel) form E(d) = k_e |Q1 Q2| e^(-d/lambda) / d, whose force is
+//! F(d) = -dE/dd = k_e |Q1 Q2| e^(-d/lambda) (1/d^2 + 1/(lambda d)). As lambda -> infinity it
+//! is the bare law; the differences are of order (d/lambda)^2.
+//!
+//! # Cutoff: shifted force
+//!
+//! NOTE: a pair (or one periodic image of it) farther than the cutoff r_c contributes nothing.
+//! We do not truncate the force plainly: it would jump by F(r_c) each time a pair or an image
+//! crosses r_c, and in the paper's slab (z period 0.05 mm, r_c ~ 0.2 mm) images cross r_c all
+//! the time. Velocity-Verlet then leaves an energy error of order F(r_c) times the step's
+//! displacement at each crossing, with a random sign, so the energy random-walks. Instead we use
+//! the shifted force
+//!
+//!   F_sf(d) = F(d) - F(r_c)                              for d < r_c, 0 beyond,
+//!   E_sf(d) = E(d) - E(r_c) + (d - r_c) F(r_c)           for d < r_c, 0 beyond,
+//!
+//! so that both the force and the energy go to zero continuously at r_c and E_sf is the exact
+//! potential of F_sf (F_sf = -dE_sf/dd everywhere). Verlet then conserves kinetic plus
+//! [`CoulombRepulsion::pair_energy`] energy to O(dt^2) through any number of crossings.
+//! The price is a bias: the force is lowered by F(r_c) at every distance, a relative
+//! (d / r_c)^2 for the bare law (1 % at contact, d = 20 um, with r_c = 0.2 mm; 25 % at
+//! d = r_c / 2), see [`CoulombRepulsion::shifted_force_bias`]. The energies this module reports
+//! are the shifted ones, the conserved quantity of the dynamics, not the bare Coulomb energy. For
+//! the bare law E_sf(d) = k_e |Q1 Q2| (1/d - 2/r_c + d/r_c^2) = k_e |Q1 Q2| (1 - d/r_c)^2 / d, so
+//! a pair released at rest at d0 ends at the speed of bare Coulomb times (1 - d0/r_c).
+//! Both the truncation and the shift are part of the cutoff error the trade study measures.
+//!
+//! # Periodic images
+//!
+//! A periodic axis may be shorter than twice the cutoff (the slab is 0.05 mm thick in z), so a
+//! pair sums *every* image of j within r_c, not the nearest one only: for a 0.05 mm period and
+//! r_c = 0.2 mm that is up to 9 images along z. A particle's interaction with its own images is
+//! left out of the forces: it is zero by symmetry (the images at +n L and -n L cancel). Its
+//! energy is a constant that does not depend on positions, given by
+//! [`CoulombRepulsion::self_image_energy`] and left out of [`CoulombRepulsion::total_energy`].
+//!
+//! NOTE: unscreened, a partner and its z images act like a line charge Q / L once the in-plane
+//! distance s exceeds the period L: the uncut force is 2 k_e Q^2 / (L s), decaying only as 1/s,
+//! and the uncut energy diverges (logarithmically), so no cutoff makes it converge. The
+//! shifted-force cutoff keeps the fraction sqrt(1 - s^2/r_c^2) - (s^2/r_c^2) asinh(h/s) of that
+//! force, h = sqrt(r_c^2 - s^2): 0.79 at s = 60 um, 0.54 at 0.1 mm, 0.22 at 0.15 mm for
+//! r_c = 0.2 mm (test `slab_images_act_as_a_cut_line_charge`). The cutoff error of the
+//! unscreened slab is therefore large away from contact; a Debye length makes it converge
+//! exponentially.
+//!
+//! # Whole-set pass
+//!
+//! [`CoulombRepulsion::add_forces`] bins particles into a cell list whose cells are at least r_c
+//! wide along every axis ([`CoulombCells`], owned by the caller and reused between calls, so
+//! nothing is allocated once it has grown). Each unordered pair of particles in the same or
+//! neighbouring cells is visited once, in a fixed order, with all its images summed; the force
+//! goes to i as +f and to j as -f, so Newton's third law holds exactly pair by pair and the
+//! result is bit-for-bit reproducible. There is no parallel reduction.
+
+use coupling_protocol::scene::CoulombSection;
+
+/// Coulomb constant k_e = 1 / (4 pi eps_0), N m^2 C^-2 (CODATA 2018; the paper rounds to
+/// 8.988e9).
+pub const COULOMB_CONSTANT_N_M2_C2: f64 = 8.987_551_792_3e9;
+
+/// Which axes are periodic, and their period lengths.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Periodicity {
+    /// Period length along x, y, z, m. `None`: not periodic along that axis. The paper: y and z
+    /// periodic, 1.2e-3 and 0.05e-3.
+    pub periods_m: [Option<f64>; 3],
+}
+
+impl Periodicity {
+    /// Free space: no axis periodic.
+    pub const NONE: Periodicity = Periodicity {
+        periods_m: [None; 3],
+    };
+
+    pub fn new(periods_m: [Option<f64>; 3]) -> Self {
+        Self { periods_m }
+    }
+}
+
+/// Parameters of the Coulomb pass (the scene's `[dem.coulomb]` plus the domain's periods).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CoulombParams {
+    /// Cutoff r_c, m (scene key `dem.coulomb.cutoff_m`). Must exceed the contact range.
+    pub cutoff_m: f64,
+    /// Debye screening length, m (scene key `dem.coulomb.debye_length_m`). `None`: unscreened,
+    /// as in the paper.
+    pub debye_length_m: Option<f64>,
+    /// Periodic axes of the domain.
+    pub periodicity: Periodicity,
+}
+
+/// Why a Coulomb pass cannot be built from the given parameters.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CoulombError {
+    #[error("dem.coulomb.cutoff_m = {cutoff_m} m: must be a positive, finite length")]
+    InvalidCutoff { cutoff_m: f64 },
+    #[error(
+        "dem.coulomb.cutoff_m = {cutoff_m} m is not beyond the contact range {contact_range_m} m: \
+         raise dem.coulomb.cutoff_m above {contact_range_m} m (or set \
+         dem.allow_short_coulomb_cutoff = true)"
+    )]
+    CutoffWithinContact { cutoff_m: f64, contact_range_m: f64 },
+    #[error(
+        "dem.coulomb.debye_length_m = {debye_length_m} m: must be a positive, finite length \
+         (leave it out for no screening)"
+    )]
+    InvalidDebyeLength { debye_length_m: f64 },
+    #[error(
+        "period along {axis} = {period_m} m: must be a positive, finite length (check \
+         domain.min_m and domain.max_m)"
+    )]
+    InvalidPeriod { axis: char, period_m: f64 },
+    #[error("contact range {contact_range_m} m: must be finite and not negative")]
+    InvalidContactRange { contact_range_m: f64 },
+}
+
+/// What one whole-set pass did, for logging and timing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct CoulombPassStats {
+    /// Unordered particle pairs taken from neighbouring cells and tested against the cutoff
+    /// (each with all its images).
+    pub candidate_pairs: u64,
+}
+
+/// Coulomb repulsion (seed eq. 15), optionally screened, shifted-force cutoff, periodic images.
+/// See the module documentation for the formulas and the cutoff treatment.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CoulombRepulsion {
+    cutoff_m: f64,
+    cutoff2_m2: f64,
+    debye_length_m: Option<f64>,
+    periodicity: Periodicity,
+    /// Period per axis, m; 0 on a non-periodic axis.
+    period_m: [f64; 3],
+    /// 1 / period per axis, 1/m; 0 on a non-periodic axis.
+    inv_period_m: [f64; 3],
+    /// How images are found along each axis.
+    axis_mode: [AxisMode; 3],
+    /// Unshifted F(r_c) and E(r_c) for k_e |Q1 Q2| = 1: the shift constants.
+    force_at_cutoff: f64,
+    energy_at_cutoff: f64,
+}
+
+/// How the images of a pair are found along one axis.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum AxisMode {
+    /// Not periodic: the raw component.
+    Free,
+    /// Period at least 2 r_c: only the nearest image can be within the cutoff.
+    NearestImage,
+    /// Period shorter than 2 r_c (the slab's z): every image within the cutoff.
+    AllImages,
+}
+
+/// The radial law for k_e |Q1 Q2| = 1, unshifted: (F(d), E(d)) from d and 1/d. One type per
+/// law so the pair loops are monomorphised and carry no screening branch.
+trait RadialLaw: Copy {
+    fn eval(self, d: f64, inv_d: f64) -> (f64, f64);
+}
+
+/// Bare Coulomb, seed eq. 15.
+#[derive(Clone, Copy)]
+struct Bare;
+
+impl RadialLaw for Bare {
+    #[inline(always)]
+    fn eval(self, _d: f64, inv_d: f64) -> (f64, f64) {
+        (inv_d * inv_d, inv_d)
+    }
+}
+
+/// Screened Coulomb (Yukawa).
+#[derive(Clone, Copy)]
+struct Screened {
+    inv_lambda: f64,
+}
+
+impl RadialLaw for Screened {
+    #[inline(always)]
+    fn eval(self, d: f64, inv_d: f64) -> (f64, f64) {
+        let e = (-d * self.inv_lambda).exp() * inv_d;
+        (e * (inv_d + self.inv_lambda), e)
+    }
+}
+
+impl CoulombRepulsion {
+    /// Builds the pass, checking every parameter. `contact_range_m` is the largest centre
+    /// distance at which a contact model acts (a particle diameter plus any adhesive reach);
+    /// the cutoff must be beyond it, or the repulsion would vanish before particles touch. Pass
+    /// 0 to skip that check (the scene's `dem.allow_short_coulomb_cutoff`).
+    pub fn new(params: CoulombParams, contact_range_m: f64) -> Result<Self, CoulombError> {
+        let rc = params.cutoff_m;
+        if !(rc.is_finite() && rc > 0.0) {
+            return Err(CoulombError::InvalidCutoff { cutoff_m: rc });
+        }
+        if !(contact_range_m.is_finite() && contact_range_m >= 0.0) {
+            return Err(CoulombError::InvalidContactRange { contact_range_m });
+        }
+        if contact_range_m > 0.0 && rc <= contact_range_m {
+            return Err(CoulombError::CutoffWithinContact {
+                cutoff_m: rc,
+                contact_range_m,
+            });
+        }
+        if let Some(l) = params.debye_length_m {
+            if !(l.is_finite() && l > 0.0) {
+                return Err(CoulombError::InvalidDebyeLength { debye_length_m: l });
+            }
+        }
+        let mut period_m = [0.0; 3];
+        let mut inv_period_m = [0.0; 3];
+        let mut axis_mode = [AxisMode::Free; 3];
+        for k in 0..3 {
+            if let Some(l) = params.periodicity.periods_m[k] {
+                if !(l.is_finite() && l > 0.0) {
+                    let axis = ['x', 'y', 'z'][k];
+                    return Err(CoulombError::InvalidPeriod { axis, period_m: l });
+                }
+                period_m[k] = l;
+                inv_period_m[k] = 1.0 / l;
+                axis_mode[k] = if l >= 2.0 * rc {
+                    AxisMode::NearestImage
+                } else {
+                    AxisMode::AllImages
+                };
+            }
+        }
+        let (force_at_cutoff, energy_at_cutoff) = match params.debye_length_m {
+            None => Bare.eval(rc, 1.0 / rc),
+            Some(l) => Screened {
+                inv_lambda: 1.0 / l,
+            }
+            .eval(rc, 1.0 / rc),
+        };
+        Ok(Self {
+            cutoff_m: rc,
+            cutoff2_m2: rc * rc,
+            debye_length_m: params.debye_length_m,
+            periodicity: params.periodicity,
+            period_m,
+            inv_period_m,
+            axis_mode,
+            force_at_cutoff,
+            energy_at_cutoff,
+        })
+    }
+
+    /// Builds the pass from the scene's `[dem.coulomb]` section and the domain's periods
+    /// (`DomainSection::periods`). `allow_short_cutoff` is `dem.allow_short_coulomb_cutoff`.
+    pub fn from_section(
+        section: &CoulombSection,
+        periodicity: Periodicity,
+        contact_range_m: f64,
+        allow_short_cutoff: bool,
+    ) -> Result<Self, CoulombError> {
+        let params = CoulombParams {
+            cutoff_m: section.cutoff_m,
+            debye_length_m: section.debye_length_m,
+            periodicity,
+        };
+        Self::new(
+            params,
+            if allow_short_cutoff {
+                0.0
+            } else {
+                contact_range_m
+            },
+        )
+    }
+
+    /// Cutoff r_c, m.
+    pub fn cutoff_m(&self) -> f64 {
+        self.cutoff_m
+    }
+
+    /// Debye screening length, m; `None` when unscreened.
+    pub fn debye_length_m(&self) -> Option<f64> {
+        self.debye_length_m
+    }
+
+    pub fn periodicity(&self) -> Periodicity {
+        self.periodicity
+    }
+
+    /// Relative bias of the shifted force against the uncut law for one image at centre
+    /// distance `distance_m` < r_c: F(r_c) / F(d), (d / r_c)^2 for the bare law. It leaves out
+    /// the images beyond r_c, which the trade study measures by varying r_c.
+    pub fn shifted_force_bias(&self, distance_m: f64) -> f64 {
+        let d = distance_m;
+        let f = match self.debye_length_m {
+            None => Bare.eval(d, 1.0 / d).0,
+            Some(l) => {
+                Screened {
+                    inv_lambda: 1.0 / l,
+                }
+                .eval(d, 1.0 / d)
+                .0
+            }
+        };
+        self.force_at_cutoff / f
+    }
+
+    /// Force on i, N, from j and all of j's periodic images within the cutoff.
+    /// `delta_m` = x_i - x_j, raw (not wrapped into the box); charges in C. An image at zero
+    /// distance is skipped, so `delta_m` = 0 gives the force from one's own images: zero.
+    #[inline]
+    pub fn pair_force(&self, delta_m: [f64; 3], q_i_c: f64, q_j_c: f64) -> [f64; 3] {
+        let s = COULOMB_CONSTANT_N_M2_C2 * (q_i_c * q_j_c).abs();
+        let (f, _) = match self.debye_length_m {
+            None => self.image_sum(Bare, delta_m),
+            Some(l) => self.image_sum(
+                Screened {
+                    inv_lambda: 1.0 / l,
+                },
+                delta_m,
+            ),
+        };
+        [s * f[0], s * f[1], s * f[2]]
+    }
+
+    /// Shifted pair energy, J, of i with j and all of j's images within the cutoff (same
+    /// arguments as [`Self::pair_force`], whose potential it is).
+    #[inline]
+    pub fn pair_energy(&self, delta_m: [f64; 3], q_i_c: f64, q_j_c: f64) -> f64 {
+        let s = COULOMB_CONSTANT_N_M2_C2 * (q_i_c * q_j_c).abs();
+        let (_, e) = match self.debye_length_m {
+            None => self.image_sum(Bare, delta_m),
+            Some(l) => self.image_sum(
+                Screened {
+                    inv_lambda: 1.0 / l,
+                },
+                delta_m,
+            ),
+        };
+        s * e
+    }
+
+    /// Energy, J, of one particle of charge `q_c` with its own periodic images within the
+    /// cutoff: half the sum over the images (each particle-image pair is shared by two cells).
+    /// A constant of the run, independent of positions; zero without periodicity. Not included
+    /// in [`Self::total_energy`].
+    pub fn self_image_energy(&self, q_c: f64) -> f64 {
+        0.5 * self.pair_energy([0.0; 3], q_c, q_c)
+    }
+
+    /// Sum over all images of j within r_c of the shifted law for k_e |Q1 Q2| = 1: (force on i,
+    /// energy). Axes are nested x, y, z; each level only visits the images that the distance
+    /// left over by the outer levels can reach, so the inner branch is almost always taken.
+    #[inline(always)]
+    fn image_sum<L: RadialLaw>(&self, law: L, delta: [f64; 3]) -> ([f64; 3], f64) {
+        let rc = self.cutoff_m;
+        let rc2 = self.cutoff2_m2;
+        let fc = self.force_at_cutoff;
+        let ec = self.energy_at_cutoff;
+        let [px, py, pz] = self.period_m;
+        let wx = self.wrap(0, delta[0]);
+        let wy = self.wrap(1, delta[1]);
+        let wz = self.wrap(2, delta[2]);
+        let mut f = [0.0; 3];
+        let mut e = 0.0;
+        let (lox, hix) = self.image_range(0, wx, rc2);
+        for nx in lox..=hix {
+            let dx = wx + nx as f64 * px;
+            let left_x = rc2 - dx * dx;
+            if left_x <= 0.0 {
+                continue;
+            }
+            let (loy, hiy) = self.image_range(1, wy, left_x);
+            for ny in loy..=hiy {
+                let dy = wy + ny as f64 * py;
+                let dxy2 = dx * dx + dy * dy;
+                if dxy2 >= rc2 {
+                    continue;
+                }
+                let (loz, hiz) = self.image_range(2, wz, rc2 - dxy2);
+                // Along the z images dx and dy are fixed: sum the factors, multiply once.
+                let (mut s_sum, mut sz_sum) = (0.0, 0.0);
+                for nz in loz..=hiz {
+                    let dz = wz + nz as f64 * pz;
+                    let r2 = dxy2 + dz * dz;
+                    // r2 == 0: a particle's own image at the origin (or coincident centres).
+                    if r2 >= rc2 || r2 == 0.0 {
+                        continue;
+                    }
+                    let inv_r = 1.0 / r2.sqrt();
+                    let r = r2 * inv_r;
+                    let (fr, er) = law.eval(r, inv_r);
+                    let s = (fr - fc) * inv_r;
+                    s_sum += s;
+                    sz_sum += s * dz;
+                    e += er - ec + (r - rc) * fc;
+                }
+                f[0] += s_sum * dx;
+                f[1] += s_sum * dy;
+                f[2] += sz_sum;
+            }
+        }
+        (f, e)
+    }
+
+    /// The component `d` along axis `k`, wrapped to the nearest image (|w| <= L/2) on a
+    /// periodic axis.
+    #[inline(always)]
+    fn wrap(&self, k: usize, d: f64) -> f64 {
+        match self.axis_mode[k] {
+            AxisMode::Free => d,
+            AxisMode::NearestImage | AxisMode::AllImages => {
+                d - self.period_m[k] * round_to_int(d * self.inv_period_m[k]) as f64
+            }
+        }
+    }
+
+    /// Image indices n along axis `k` with (w + n L)^2 < `left2` (the squared distance the
+    /// outer axes leave), possibly empty (lo > hi). A free axis and a nearest-image axis (period
+    /// at least 2 r_c: only the image at |w| <= L/2 can be within r_c) have the one candidate 0,
+    /// tested by the caller; only a period shorter than 2 r_c costs a square root here.
+    #[inline(always)]
+    fn image_range(&self, k: usize, w: f64, left2: f64) -> (i32, i32) {
+        match self.axis_mode[k] {
+            AxisMode::Free | AxisMode::NearestImage => (0, 0),
+            AxisMode::AllImages => {
+                let h = left2.sqrt();
+                let inv_l = self.inv_period_m[k];
+                (ceil_to_int((-h - w) * inv_l), floor_to_int((h - w) * inv_l))
+            }
+        }
+    }
+
+    /// Adds the Coulomb force on every particle, N, to `forces` (it does not zero them).
+    /// `positions` (m, raw: periodic axes need not be wrapped) and `charges` (C) are per slot.
+    /// Uses and updates the caller's reusable `cells`. Deterministic; Newton's third law exact.
+    pub fn add_forces(
+        &self,
+        positions: &[[f64; 3]],
+        charges: &[f64],
+        forces: &mut [[f64; 3]],
+        cells: &mut CoulombCells,
+    ) -> CoulombPassStats {
+        assert_eq!(positions.len(), charges.len(), "one charge per particle");
+        assert_eq!(positions.len(), forces.len(), "one force per particle");
+        cells.build(self, positions, charges);
+        let candidate_pairs = match self.debye_length_m {
+            None => self.accumulate_forces(Bare, cells),
+            Some(l) => self.accumulate_forces(
+                Screened {
+                    inv_lambda: 1.0 / l,
+                },
+                cells,
+            ),
+        };
+        for (s, &i) in cells.order.iter().enumerate() {
+            let f = cells.force[s];
+            let out = &mut forces[i];
+            out[0] += f[0];
+            out[1] += f[1];
+            out[2] += f[2];
+        }
+        CoulombPassStats { candidate_pairs }
+    }
+
+    fn accumulate_forces<L: RadialLaw>(&self, law: L, cells: &mut CoulombCells) -> u64 {
+        let CoulombCells {
+            grid,
+            pos,
+            charge,
+            force,
+            ..
+        } = cells;
+        force.clear();
+        force.resize(pos.len(), [0.0; 3]);
+        grid.for_each_pair(|a, b| {
+            let qq = charge[a] * charge[b];
+            if qq == 0.0 {
+                return;
+            }
+            let pa = pos[a];
+            let pb = pos[b];
+            let (f, _) = self.image_sum(law, [pa[0] - pb[0], pa[1] - pb[1], pa[2] - pb[2]]);
+            let s = COULOMB_CONSTANT_N_M2_C2 * qq;
+            let f = [s * f[0], s * f[1], s * f[2]];
+            let fa = &mut force[a];
+            fa[0] += f[0];
+            fa[1] += f[1];
+            fa[2] += f[2];
+            let fb = &mut force[b];
+            fb[0] -= f[0];
+            fb[1] -= f[1];
+            fb[2] -= f[2];
+        })
+    }
+
+    /// Total shifted Coulomb energy of the set, J: the sum over unordered pairs of
+    /// [`Self::pair_energy`] (all images). Excludes the constant self-image energies.
+    pub fn total_energy(
+        &self,
+        positions: &[[f64; 3]],
+        charges: &[f64],
+        cells: &mut CoulombCells,
+    ) -> f64 {
+        assert_eq!(positions.len(), charges.len(), "one charge per particle");
+        cells.build(self, positions, charges);
+        match self.debye_length_m {
+            None => self.accumulate_energy(Bare, cells),
+            Some(l) => self.accumulate_energy(
+                Screened {
+                    inv_lambda: 1.0 / l,
+                },
+                cells,
+            ),
+        }
+    }
+
+    fn accumulate_energy<L: RadialLaw>(&self, law: L, cells: &CoulombCells) -> f64 {
+        let CoulombCells {
+            grid, pos, charge, ..
+        } = cells;
+        let mut total = 0.0;
+        grid.for_each_pair(|a, b| {
+            let qq = charge[a] * charge[b];
+            if qq == 0.0 {
+                return;
+            }
+            let pa = pos[a];
+            let pb = pos[b];
+            let (_, e) = self.image_sum(law, [pa[0] - pb[0], pa[1] - pb[1], pa[2] - pb[2]]);
+            total += COULOMB_CONSTANT_N_M2_C2 * qq * e;
+        });
+        total
+    }
+
+    /// Reference O(N^2) version of [`Self::add_forces`]: every pair i < j in slot order. For
+    /// tests and small sets.
+    pub fn add_forces_direct(
+        &self,
+        positions: &[[f64; 3]],
+        charges: &[f64],
+        forces: &mut [[f64; 3]],
+    ) {
+        assert_eq!(positions.len(), charges.len(), "one charge per particle");
+        assert_eq!(positions.len(), forces.len(), "one force per particle");
+        let n = positions.len();
+        for i in 0..n {
+            for j in i + 1..n {
+                let (pi, pj) = (positions[i], positions[j]);
+                let f = self.pair_force(
+                    [pi[0] - pj[0], pi[1] - pj[1], pi[2] - pj[2]],
+                    charges[i],
+                    charges[j],
+                );
+                for k in 0..3 {
+                    forces[i][k] += f[k];
+                    forces[j][k] -= f[k];
+                }
+            }
+        }
+    }
+
+    /// Reference O(N^2) version of [`Self::total_energy`].
+    pub fn total_energy_direct(&self, positions: &[[f64; 3]], charges: &[f64]) -> f64 {
+        assert_eq!(positions.len(), charges.len(), "one charge per particle");
+        let n = positions.len();
+        let mut total = 0.0;
+        for i in 0..n {
+            for j in i + 1..n {
+                let (pi, pj) = (positions[i], positions[j]);
+                total += self.pair_energy(
+                    [pi[0] - pj[0], pi[1] - pj[1], pi[2] - pj[2]],
+                    charges[i],
+                    charges[j],
+                );
+            }
+        }
+        total
+    }
+}
+
+// NOTE: rounding by truncating casts (one instruction each) rather than f64::round/floor/ceil,
+// which the baseline x86-64 target (no SSE4.1) expands into longer sequences. The helpers
+// saturate for huge arguments and map NaN to 0, after which a NaN distance still propagates
+// into the force.
+
+/// Nearest integer, halves away from zero (the wrap tolerates either choice at a tie).
+#[inline(always)]
+fn round_to_int(x: f64) -> i64 {
+    (x + 0.5f64.copysign(x)) as i64
+}
+
+#[inline(always)]
+fn floor_to_int(x: f64) -> i32 {
+    let t = x as i32;
+    if (t as f64) > x {
+        t - 1
+    } else {
+        t
+    }
+}
+
+#[inline(always)]
+fn ceil_to_int(x: f64) -> i32 {
+    let t = x as i32;
+    if (t as f64) < x {
+        t + 1
+    } else {
+        t
+    }
+}
+
+/// The cell list of the whole-set pass: cells at least r_c wide along every axis, with the
+/// particles' positions and charge magnitudes copied in cell order for locality. Owned by the
+/// caller and reused between passes: once grown, a pass allocates nothing.
+#[derive(Debug, Clone, Default)]
+pub struct CoulombCells {
+    grid: CellGrid,
+    /// Slot of the particle at each sorted position.
+    order: Vec<usize>,
+    /// Cell of each slot (scratch of the counting sort).
+    cell_of: Vec<usize>,
+    /// Positions, m, |charges|, C, and force accumulators, N, in sorted order.
+    pos: Vec<[f64; 3]>,
+    charge: Vec<f64>,
+    force: Vec<[f64; 3]>,
+}
+
+#[derive(Debug, Clone, Default)]
+struct CellGrid {
+    /// Cells along x, y, z.
+    dims: [usize; 3],
+    periodic: [bool; 3],
+    /// Sorted positions of cell c are cell_start[c]..cell_start[c + 1].
+    cell_start: Vec<usize>,
+}
+
+impl CoulombCells {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Cells along x, y, z of the last pass.
+    pub fn dims(&self) -> [usize; 3] {
+        self.grid.dims
+    }
+
+    /// Bins the particles. A periodic axis of length L gets floor(L / r_c) cells (at least one)
+    /// and positions are taken modulo L; a free axis spans the particles' extent with cells no
+    /// narrower than r_c. The total is capped near 2 N cells so a sparse set costs no more than
+    /// a dense one.
+    fn build(&mut self, rep: &CoulombRepulsion, positions: &[[f64; 3]], charges: &[f64]) {
+        let n = positions.len();
+        let rc = rep.cutoff_m;
+        let max_cells = 2 * n + 27;
+        let mut lo = [0.0; 3];
+        let mut extent = [0.0; 3];
+        let mut dims = [1usize; 3];
+        for k in 0..3 {
+            let periodic = rep.inv_period_m[k] != 0.0;
+            self.grid.periodic[k] = periodic;
+            let len = if periodic {
+                rep.period_m[k]
+            } else {
+                let (mut a, mut b) = (f64::INFINITY, f64::NEG_INFINITY);
+                for p in positions {
+                    a = a.min(p[k]);
+                    b = b.max(p[k]);
+                }
+                lo[k] = a;
+                b - a
+            };
+            extent[k] = len;
+            if len.is_finite() && len > 0.0 {
+                dims[k] = ((len / rc) as usize).clamp(1, max_cells);
+            }
+        }
+        // Coarsen the finest axis until the cell count is bounded; cells only grow, so they
+        // stay at least r_c wide.
+        while dims[0] * dims[1] * dims[2] > max_cells {
+            let k = (0..3).max_by_key(|&k| dims[k]).unwrap_or(0);
+            dims[k] = dims[k].div_ceil(2);
+        }
+        self.grid.dims = dims;
+        let mut scale = [0.0; 3];
+        for k in 0..3 {
+            if extent[k].is_finite() && extent[k] > 0.0 {
+                scale[k] = dims[k] as f64 / extent[k];
+            }
+        }
+        let cell_count = dims[0] * dims[1] * dims[2];
+        self.cell_of.clear();
+        for p in positions {
+            let mut c = [0usize; 3];
+            for k in 0..3 {
+                let t = if self.grid.periodic[k] {
+                    let s = p[k] * rep.inv_period_m[k];
+                    (s - s.floor()) * dims[k] as f64
+                } else {
+                    (p[k] - lo[k]) * scale[k]
+                };
+                // `as usize` saturates (NaN -> 0); the clamp catches t == dims from round-off.
+                c[k] = (t as usize).min(dims[k] - 1);
+            }
+            self.cell_of.push((c[0] * dims[1] + c[1]) * dims[2] + c[2]);
+        }
+        // Counting sort, stable in slot order: the pass order is fixed by the slots alone.
+        let start = &mut self.grid.cell_start;
+        start.clear();
+        start.resize(cell_count + 1, 0);
+        for &c in &self.cell_of {
+            start[c + 1] += 1;
+        }
+        for c in 0..cell_count {
+            start[c + 1] += start[c];
+        }
+        self.order.clear();
+        self.order.resize(n, 0);
+        // Use cell_start[c] as the fill cursor, then shift it back.
+        for (i, &c) in self.cell_of.iter().enumerate() {
+            self.order[start[c]] = i;
+            start[c] += 1;
+        }
+        for c in (1..=cell_count).rev() {
+            start[c] = start[c - 1];
+        }
+        start[0] = 0;
+        self.pos.clear();
+        self.charge.clear();
+        for &i in &self.order {
+            self.pos.push(positions[i]);
+            self.charge.push(charges[i].abs());
+        }
+    }
+}
+
+impl CellGrid {
+    /// Calls `visit(a, b)` (sorted positions, a before b within a cell) once for every
+    /// unordered pair of particles in the same or neighbouring cells, in a fixed order, and
+    /// returns the number of pairs visited.
+    #[inline]
+    fn for_each_pair(&self, mut visit: impl FnMut(usize, usize)) -> u64 {
+        let [nx, ny, nz] = self.dims;
+        let start = &self.cell_start;
+        let mut count = 0u64;
+        for cx in 0..nx {
+            let (bxs, kx) = neighbour_cells(cx, nx, self.periodic[0]);
+            for cy in 0..ny {
+                let (bys, ky) = neighbour_cells(cy, ny, self.periodic[1]);
+                for cz in 0..nz {
+                    let a = (cx * ny + cy) * nz + cz;
+                    let (a0, a1) = (start[a], start[a + 1]);
+                    if a0 == a1 {
+                        continue;
+                    }
+                    let (bzs, kz) = neighbour_cells(cz, nz, self.periodic[2]);
+                    for &bx in &bxs[..kx] {
+                        for &by in &bys[..ky] {
+                            for &bz in &bzs[..kz] {
+                                let b = (bx * ny + by) * nz + bz;
+                                // Each unordered cell pair once: from its lower-numbered cell.
+                                if b < a {
+                                    continue;
+                                }
+                                if b == a {
+                                    for i in a0..a1 {
+                                        for j in i + 1..a1 {
+                                            visit(i, j);
+                                        }
+                                    }
+                                    count += ((a1 - a0) * (a1 - a0 - 1) / 2) as u64;
+                                } else {
+                                    let (b0, b1) = (start[b], start[b + 1]);
+                                    for i in a0..a1 {
+                                        for j in b0..b1 {
+                                            visit(i, j);
+                                        }
+                                    }
+                                    count += ((a1 - a0) * (b1 - b0)) as u64;
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        count
+    }
+}
+
+/// The distinct cells next to (and including) cell `c` of `n` along one axis. A periodic axis
+/// wraps; with 1 or 2 cells the wrapped neighbours coincide, so they are listed once (each
+/// cell pair must be visited once; all images are summed by the pair law).
+#[inline]
+fn neighbour_cells(c: usize, n: usize, periodic: bool) -> ([usize; 3], usize) {
+    if periodic {
+        match n {
+            1 => ([0, 0, 0], 1),
+            2 => ([0, 1, 0], 2),
+            _ => ([(c + n - 1) % n, c, (c + 1) % n], 3),
+        }
+    } else {
+        let mut out = [0; 3];
+        let mut k = 0;
+        if c > 0 {
+            out[k] = c - 1;
+            k += 1;
+        }
+        out[k] = c;
+        k += 1;
+        if c + 1 < n {
+            out[k] = c + 1;
+            k += 1;
+        }
+        (out, k)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Paper charge, C (cases 3-8).
+    const Q: f64 = 1e-14;
+
+    fn rep(
+        cutoff_m: f64,
+        debye_length_m: Option<f64>,
+        periods_m: [Option<f64>; 3],
+    ) -> CoulombRepulsion {
+        let params = CoulombParams {
+            cutoff_m,
+            debye_length_m,
+            periodicity: Periodicity::new(periods_m),
+        };
+        CoulombRepulsion::new(params, 0.0).unwrap()
+    }
+
+    /// Paper slab periods: y 1.2 mm, z 0.05 mm.
+    const SLAB: [Option<f64>; 3] = [None, Some(1.2e-3), Some(0.05e-3)];
+
+    fn norm(a: [f64; 3]) -> f64 {
+        (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt()
+    }
+
+    fn diff(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+        [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+    }
+
+    /// Small deterministic generator (no dependency): splitmix64 to [0, 1).
+    struct Rng(u64);
+    impl Rng {
+        fn next(&mut self) -> f64 {
+            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            z ^= z >> 31;
+            (z >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
+    fn random_set(n: usize, size_m: [f64; 3], seed: u64) -> (Vec<[f64; 3]>, Vec<f64>) {
+        let mut rng = Rng(seed);
+        let pos = (0..n)
+            .map(|_| {
+                [
+                    rng.next() * size_m[0],
+                    rng.next() * size_m[1],
+                    rng.next() * size_m[2],
+                ]
+            })
+            .collect();
+        let q = (0..n).map(|_| Q * (0.1 + rng.next())).collect();
+        (pos, q)
+    }
+
+    /// Reference: explicit sum over images n in -200..=200 per periodic axis, each kept if
+    /// closer than r_c, with the shifted bare law written out independently.
+    fn brute_force_bare(
+        rc: f64,
+        periods: [Option<f64>; 3],
+        d: [f64; 3],
+        qq: f64,
+    ) -> ([f64; 3], f64) {
+        let range = |k: usize| {
+            if periods[k].is_some() {
+                -200..=200
+            } else {
+                0..=0
+            }
+        };
+        let l = |k: usize| periods[k].unwrap_or(0.0);
+        let (mut f, mut e) = ([0.0; 3], 0.0);
+        for nx in range(0) {
+            for ny in range(1) {
+                for nz in range(2) {
+                    let r = [
+                        d[0] + nx as f64 * l(0),
+                        d[1] + ny as f64 * l(1),
+                        d[2] + nz as f64 * l(2),
+                    ];
+                    let rn = norm(r);
+                    if rn < rc && rn > 0.0 {
+                        let mag = 1.0 / (rn * rn) - 1.0 / (rc * rc);
+                        for k in 0..3 {
+                            f[k] += COULOMB_CONSTANT_N_M2_C2 * qq * mag * r[k] / rn;
+                        }
+                        e += COULOMB_CONSTANT_N_M2_C2
+                            * qq
+                            * (1.0 / rn - 1.0 / rc + (rn - rc) / (rc * rc));
+                    }
+                }
+            }
+        }
+        (f, e)
+    }
+
+    #[test]
+    fn free_pair_is_seed_eq_15_minus_shift() {
+        // Reference: seed eq. 15 with the shift F(r_c); relative 1e-14.
+        let rc = 0.2e-3;
+        let c = rep(rc, None, [None; 3]);
+        let d = 20e-6;
+        let f = c.pair_force([d, 0.0, 0.0], Q, -2.0 * Q);
+        let expect = COULOMB_CONSTANT_N_M2_C2 * 2.0 * Q * Q * (1.0 / (d * d) - 1.0 / (rc * rc));
+        assert!((f[0] - expect).abs() <= 1e-14 * expect, "{f:?} vs {expect}");
+        assert_eq!((f[1], f[2]), (0.0, 0.0));
+        // Repulsive whatever the signs (eq. 15 uses |Q1||Q2|).
+        assert!(f[0] > 0.0);
+        // Bias at contact is (d/rc)^2 = 1 %.
+        assert!((c.shifted_force_bias(d) - 0.01).abs() < 1e-15);
+    }
+
+    #[test]
+    fn force_is_minus_numerical_gradient_of_energy() {
+        // Central differences with h = 1e-5 |delta|; tolerance relative 1e-6 on the vector.
+        let cases = [
+            (rep(0.2e-3, None, [None; 3]), [23e-6, -7e-6, 4e-6]),
+            (rep(0.2e-3, Some(30e-6), [None; 3]), [23e-6, -7e-6, 4e-6]),
+            (rep(0.2e-3, None, SLAB), [41e-6, 1.19e-3, 0.013e-3]),
+            (rep(0.2e-3, Some(50e-6), SLAB), [-61e-6, 17e-6, 0.31e-3]),
+            (
+                rep(0.13e-3, None, [Some(0.25e-3), Some(0.3e-3), Some(0.05e-3)]),
+                [0.1e-3, 0.02e-3, 0.01e-3],
+            ),
+        ];
+        for (c, d) in cases {
+            let f = c.pair_force(d, Q, 0.7 * Q);
+            let h = 1e-5 * norm(d);
+            let mut g = [0.0; 3];
+            for k in 0..3 {
+                let (mut a, mut b) = (d, d);
+                a[k] += h;
+                b[k] -= h;
+                g[k] = -(c.pair_energy(a, Q, 0.7 * Q) - c.pair_energy(b, Q, 0.7 * Q)) / (2.0 * h);
+            }
+            let err = norm(diff(f, g)) / norm(f);
+            println!("gradient check at {d:?}: rel err {err:.2e}");
+            assert!(
+                err < 1e-6,
+                "delta {d:?}: force {f:?}, -grad E {g:?}, rel err {err:e}"
+            );
+        }
+    }
+
+    #[test]
+    fn image_sum_matches_brute_force_and_respects_cutoff() {
+        // Reference: explicit image sum of +-200 periods; relative 1e-12.
+        let rc = 0.2e-3;
+        let c = rep(rc, None, SLAB);
+        for d in [
+            [30e-6, 0.0, 0.0],
+            [30e-6, 5e-6, 17e-6],
+            [0.15e-3, 1.1e-3, -3.3e-3],
+            [0.199e-3, 0.0, 0.0],
+        ] {
+            let f = c.pair_force(d, Q, Q);
+            let e = c.pair_energy(d, Q, Q);
+            let (fb, eb) = brute_force_bare(rc, SLAB, d, Q * Q);
+            assert!(
+                norm(diff(f, fb)) <= 1e-12 * norm(fb),
+                "{d:?}: {f:?} vs {fb:?}"
+            );
+            assert!((e - eb).abs() <= 1e-12 * eb.abs(), "{d:?}: {e} vs {eb}");
+        }
+        // Beyond the cutoff in the plane: no image is within r_c, nothing at all.
+        let far = [0.2e-3 * (1.0 + 1e-12), 0.0, 0.0];
+        assert_eq!(c.pair_force(far, Q, Q), [0.0; 3]);
+        assert_eq!(c.pair_energy(far, Q, Q), 0.0);
+        // Free space, just inside and just beyond.
+        let free = rep(rc, None, [None; 3]);
+        assert_eq!(
+            free.pair_force([0.0, 0.0, rc * (1.0 + 1e-12)], Q, Q),
+            [0.0; 3]
+        );
+        assert!(free.pair_force([0.0, 0.0, rc * 0.999], Q, Q)[2] > 0.0);
+        // The shifted force and energy go to zero continuously at r_c.
+        let near = free.pair_force([0.0, 0.0, rc * (1.0 - 1e-9)], Q, Q)[2];
+        assert!(near < 1e-8 * free.pair_force([0.0, 0.0, 20e-6], Q, Q)[2]);
+    }
+
+    /// In the slab a partner and its z images act like a line charge (density Q / L): the uncut
+    /// force at in-plane distance s >> L is 2 k Q^2 / (L s). Integrating the shifted law over
+    /// the images within r_c (h = sqrt(r_c^2 - s^2)) keeps the fraction
+    /// sqrt(1 - s^2/r_c^2) - (s^2/r_c^2) asinh(h/s). Reference: that integral; tolerance 1e-2
+    /// relative (the image sum is a quadrature of the integral with spacing L; its error comes
+    /// from the kink of the shifted force at the cutoff and from s being only 1.2-3 L).
+    #[test]
+    fn slab_images_act_as_a_cut_line_charge() {
+        let (rc, l) = (0.2e-3, 0.05e-3);
+        let c = rep(rc, None, SLAB);
+        for s_m in [60e-6, 100e-6, 150e-6] {
+            let f = c.pair_force([s_m, 0.0, 0.0], Q, Q)[0];
+            let line = 2.0 * COULOMB_CONSTANT_N_M2_C2 * Q * Q / (l * s_m);
+            let h = (rc * rc - s_m * s_m).sqrt();
+            let x = s_m * s_m / (rc * rc);
+            let fraction = (1.0 - x).sqrt() - x * (h / s_m).asinh();
+            let err = (f / line - fraction).abs() / fraction;
+            println!(
+                "s = {s_m:e} m: F / line {:.5}, integral {fraction:.5}, rel err {err:.2e}",
+                f / line
+            );
+            assert!(
+                err < 1e-2,
+                "s {s_m:e}: F / line {} vs {fraction}, rel err {err:e}",
+                f / line
+            );
+        }
+    }
+
+    #[test]
+    fn nine_images_along_the_thin_z_period() {
+        // In-plane offset 1 um, dz = 10 um: images of j at dz = -190, -140, ..., 160 um are
+        // within r_c = 0.2 mm (210 um is not): 8 images. Reference: the explicit sum written
+        // with the closed form E_sf = k q q (1/r - 2/r_c + r/r_c^2); relative 1e-13.
+        let rc = 0.2e-3;
+        let c = rep(rc, None, SLAB);
+        let d = [1e-6, 0.0, 10e-6];
+        let e = c.pair_energy(d, Q, Q);
+        let mut count = 0;
+        let mut sum = 0.0;
+        for n in -10..=10 {
+            let r = norm([d[0], 0.0, d[2] + n as f64 * 50e-6]);
+            if r < rc {
+                count += 1;
+                sum += COULOMB_CONSTANT_N_M2_C2 * Q * Q * (1.0 / r - 2.0 / rc + r / (rc * rc));
+            }
+        }
+        assert_eq!(count, 8);
+        assert!((e - sum).abs() <= 1e-13 * sum);
+    }
+
+    #[test]
+    fn image_sum_is_symmetric() {
+        // Tolerance: relative 1e-13 (summation order differs between the compared calls).
+        let c = rep(0.2e-3, None, SLAB);
+        let d = [37e-6, -12e-6, 13e-6];
+        let f = c.pair_force(d, Q, Q);
+        // Newton's third law for the pair law: swapping i and j flips the force.
+        let g = c.pair_force([-d[0], -d[1], -d[2]], Q, Q);
+        assert!(norm([f[0] + g[0], f[1] + g[1], f[2] + g[2]]) <= 1e-13 * norm(f));
+        // Shifting j by whole periods (raw, unwrapped positions) changes nothing.
+        let shifted = c.pair_force([d[0], d[1] + 3.0 * 1.2e-3, d[2] - 7.0 * 0.05e-3], Q, Q);
+        assert!(norm(diff(f, shifted)) <= 1e-12 * norm(f));
+        // Mirror in z: the z force flips, the rest is unchanged.
+        let m = c.pair_force([d[0], d[1], -d[2]], Q, Q);
+        assert!((m[2] + f[2]).abs() <= 1e-13 * norm(f) && (m[0] - f[0]).abs() <= 1e-13 * norm(f));
+        // Half a period apart in z with no in-plane offset: the images balance, no z force.
+        let half = c.pair_force([20e-6, 0.0, 25e-6], Q, Q);
+        assert!(half[2].abs() <= 1e-13 * norm(half), "{half:?}");
+        // Own images: zero force (to round-off: +n and -n images are added in turn), constant
+        // energy.
+        let own = norm(c.pair_force([0.0; 3], Q, Q));
+        assert!(own <= 1e-15 * norm(f), "{own:e}");
+        assert!(c.self_image_energy(Q) > 0.0);
+        assert_eq!(rep(0.2e-3, None, [None; 3]).self_image_energy(Q), 0.0);
+    }
+
+    #[test]
+    fn debye_form_reduces_to_coulomb_for_long_screening() {
+        // Differences are O((r_c / lambda)^2): relative < 1e-8 at lambda = 1e5 r_c, and they
+        // fall by ~100 per decade of lambda.
+        let rc = 0.2e-3;
+        let bare = rep(rc, None, SLAB);
+        let d = [31e-6, 4e-6, 9e-6];
+        let fb = bare.pair_force(d, Q, Q);
+        let eb = bare.pair_energy(d, Q, Q);
+        let mut last = f64::INFINITY;
+        for lambda_over_rc in [1e1, 1e2, 1e3, 1e4, 1e5] {
+            let s = rep(rc, Some(lambda_over_rc * rc), SLAB);
+            let err = norm(diff(s.pair_force(d, Q, Q), fb)) / norm(fb);
+            let err_e = (s.pair_energy(d, Q, Q) - eb).abs() / eb;
+            println!(
+                "lambda = {lambda_over_rc:e} r_c: force rel diff {err:.2e}, energy {err_e:.2e}"
+            );
+            assert!(
+                err < last / 50.0 || err < 1e-12,
+                "lambda/rc {lambda_over_rc}: {err:e} after {last:e}"
+            );
+            last = err;
+            if lambda_over_rc >= 1e5 {
+                assert!(err < 1e-8 && err_e < 1e-8, "{err:e} {err_e:e}");
+            }
+        }
+        // And screening does weaken the force.
+        let s = rep(rc, Some(20e-6), SLAB);
+        assert!(norm(s.pair_force(d, Q, Q)) < 0.5 * norm(fb));
+    }
+
+    #[test]
+    fn newton_third_law_is_exact_in_the_whole_set_pass() {
+        let c = rep(0.2e-3, Some(80e-6), SLAB);
+        let pos = vec![[10e-6, 1.19e-3, 0.01e-3], [40e-6, 0.02e-3, 0.3e-3]];
+        let q = vec![Q, 0.4 * Q];
+        let mut f = vec![[0.0; 3]; 2];
+        c.add_forces(&pos, &q, &mut f, &mut CoulombCells::new());
+        assert!(norm(f[0]) > 0.0);
+        assert_eq!(f[0], [-f[1][0], -f[1][1], -f[1][2]]);
+    }
+
+    /// Cell list against the direct sum on several geometries: periodic axes with 1, 2 and
+    /// >= 3 cells, free axes, raw (unwrapped) positions. Tolerance: 1e-12 of the largest force.
+    #[test]
+    fn cell_list_matches_direct_sum_and_conserves_momentum() {
+        /// Cutoff, Debye length, periods, size of the box the particles are placed in.
+        type Geometry = (f64, Option<f64>, [Option<f64>; 3], [f64; 3]);
+        let geometries: [Geometry; 4] = [
+            // The paper's slab, x free.
+            (0.2e-3, None, SLAB, [1.0e-3, 1.2e-3, 0.05e-3]),
+            // Fully periodic box: 2 cells along x (L / r_c = 2.5), 1 along z.
+            (
+                0.1e-3,
+                Some(40e-6),
+                [Some(0.25e-3), Some(0.6e-3), Some(0.05e-3)],
+                [0.25e-3, 0.6e-3, 0.05e-3],
+            ),
+            // Cutoff longer than every period: one cell, many images per axis.
+            (
+                0.12e-3,
+                None,
+                [Some(0.1e-3), Some(0.08e-3), Some(0.05e-3)],
+                [0.1e-3, 0.08e-3, 0.05e-3],
+            ),
+            // Free space.
+            (0.15e-3, None, [None; 3], [0.6e-3, 0.5e-3, 0.4e-3]),
+        ];
+        for (g, (rc, lambda, periods, size)) in geometries.into_iter().enumerate() {
+            let c = rep(rc, lambda, periods);
+            let (mut pos, q) = random_set(300, size, 7 + g as u64);
+            // Unwrap some positions by whole periods: the pass must not care.
+            for (i, p) in pos.iter_mut().enumerate() {
+                for k in 0..3 {
+                    if let Some(l) = periods[k] {
+                        p[k] += ((i % 5) as f64 - 2.0) * l;
+                    }
+                }
+            }
+            let mut cells = CoulombCells::new();
+            let mut f = vec![[0.0; 3]; pos.len()];
+            let stats = c.add_forces(&pos, &q, &mut f, &mut cells);
+            let mut fd = vec![[0.0; 3]; pos.len()];
+            c.add_forces_direct(&pos, &q, &mut fd);
+            let fmax = fd.iter().map(|&v| norm(v)).fold(0.0, f64::max);
+            let abs_sum: f64 = f.iter().map(|&v| norm(v)).sum();
+            assert!(fmax > 0.0);
+            for i in 0..pos.len() {
+                assert!(
+                    norm(diff(f[i], fd[i])) <= 1e-12 * fmax,
+                    "geometry {g}, particle {i}: {:?} vs {:?}",
+                    f[i],
+                    fd[i]
+                );
+            }
+            // Momentum: the forces sum to zero to round-off.
+            let mut total = [0.0; 3];
+            for v in &f {
+                for k in 0..3 {
+                    total[k] += v[k];
+                }
+            }
+            assert!(
+                norm(total) <= 1e-14 * abs_sum,
+                "geometry {g}: total {total:?}, sum |f| {abs_sum:e}"
+            );
+            // Energy: cell list equals direct.
+            let e = c.total_energy(&pos, &q, &mut cells);
+            let ed = c.total_energy_direct(&pos, &q);
+            let max_dev = (0..pos.len())
+                .map(|i| norm(diff(f[i], fd[i])))
+                .fold(0.0, f64::max);
+            println!(
+                "geometry {g}: cells {:?}, cells vs direct {:.2e} of max |f|, |sum f| {:.2e} of \
+                 sum |f|, energy rel diff {:.2e}",
+                cells.dims(),
+                max_dev / fmax,
+                norm(total) / abs_sum,
+                (e - ed).abs() / ed.abs()
+            );
+            assert!(
+                (e - ed).abs() <= 1e-12 * ed.abs(),
+                "geometry {g}: {e} vs {ed}"
+            );
+            // Deterministic: a second pass with the reused cells is bit-for-bit the same.
+            let mut f2 = vec![[0.0; 3]; pos.len()];
+            assert_eq!(c.add_forces(&pos, &q, &mut f2, &mut cells), stats);
+            assert_eq!(f, f2);
+        }
+    }
+
+    #[test]
+    fn add_forces_adds_to_existing_forces() {
+        let c = rep(0.2e-3, None, [None; 3]);
+        let pos = vec![[0.0; 3], [30e-6, 0.0, 0.0]];
+        let q = vec![Q, Q];
+        let mut f = vec![[1.0, 2.0, 3.0]; 2];
+        c.add_forces(&pos, &q, &mut f, &mut CoulombCells::new());
+        let p = c.pair_force([-30e-6, 0.0, 0.0], Q, Q);
+        assert_eq!(f[0], [1.0 + p[0], 2.0, 3.0]);
+    }
+
+    #[test]
+    fn cutoff_within_contact_range_is_refused_with_the_scene_key() {
+        let params = CoulombParams {
+            cutoff_m: 15e-6,
+            debye_length_m: None,
+            periodicity: Periodicity::NONE,
+        };
+        let err = CoulombRepulsion::new(params, 20e-6).unwrap_err();
+        assert_eq!(
+            err,
+            CoulombError::CutoffWithinContact {
+                cutoff_m: 15e-6,
+                contact_range_m: 20e-6
+            }
+        );
+        let msg = err.to_string();
+        assert!(
+            msg.contains("dem.coulomb.cutoff_m") && msg.contains("raise"),
+            "{msg}"
+        );
+        // Equal to the contact range is not beyond it either.
+        assert!(CoulombRepulsion::new(
+            CoulombParams {
+                cutoff_m: 20e-6,
+                ..params
+            },
+            20e-6
+        )
+        .is_err());
+        assert!(CoulombRepulsion::new(
+            CoulombParams {
+                cutoff_m: 0.2e-3,
+                ..params
+            },
+            20e-6
+        )
+        .is_ok());
+        // The scene's escape hatch.
+        let section = CoulombSection {
+            charge_c: Q,
+            cutoff_m: 15e-6,
+            debye_length_m: None,
+        };
+        assert!(CoulombRepulsion::from_section(&section, Periodicity::NONE, 20e-6, true).is_ok());
+        assert!(CoulombRepulsion::from_section(&section, Periodicity::NONE, 20e-6, false).is_err());
+    }
+
+    #[test]
+    fn bad_parameters_name_their_key() {
+        let ok = CoulombParams {
+            cutoff_m: 0.2e-3,
+            debye_length_m: None,
+            periodicity: Periodicity::new(SLAB),
+        };
+        let cases = [
+            (
+                CoulombParams {
+                    cutoff_m: -1.0,
+                    ..ok
+                },
+                "dem.coulomb.cutoff_m",
+            ),
+            (
+                CoulombParams {
+                    cutoff_m: f64::NAN,
+                    ..ok
+                },
+                "dem.coulomb.cutoff_m",
+            ),
+            (
+                CoulombParams {
+                    debye_length_m: Some(0.0),
+                    ..ok
+                },
+                "dem.coulomb.debye_length_m",
+            ),
+            (
+                CoulombParams {
+                    periodicity: Periodicity::new([None, Some(0.0), None]),
+                    ..ok
+                },
+                "along y",
+            ),
+        ];
+        for (p, key) in cases {
+            let msg = CoulombRepulsion::new(p, 20e-6).unwrap_err().to_string();
+            assert!(msg.contains(key), "{msg}");
+        }
+    }
+
+    #[test]
+    fn cells_stay_at_least_a_cutoff_wide_and_bounded() {
+        let rc = 0.2e-3;
+        let c = rep(rc, None, SLAB);
+        let (pos, q) = random_set(1000, [3.74e-3, 1.2e-3, 0.05e-3], 3);
+        let mut cells = CoulombCells::new();
+        let mut f = vec![[0.0; 3]; pos.len()];
+        c.add_forces(&pos, &q, &mut f, &mut cells);
+        // x: floor(extent / rc) = 18 (extent just under 3.74 mm); y: 1.2 mm / 0.2 mm is
+        // 5.999... in floating point, so 5 cells of 0.24 mm; z: 1.
+        assert_eq!(cells.dims(), [18, 5, 1]);
+        // A sparse set with a tiny cutoff: the cell count is capped near 2 N.
+        let tiny = rep(1e-9, None, [None; 3]);
+        let pos = vec![[0.0; 3], [1.0, 1.0, 1.0], [0.5, 0.2, 0.9]];
+        let mut f = vec![[0.0; 3]; 3];
+        tiny.add_forces(&pos, &[Q; 3], &mut f, &mut cells);
+        let [a, b, d] = cells.dims();
+        assert!(a * b * d <= 2 * 3 + 27);
+    }
+}
