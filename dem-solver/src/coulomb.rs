@@ -11,7 +11,9 @@
 //! With a Debye length lambda (groundwater electrolyte, not in the paper) the law becomes the
 //! screened (Yukawa, Debye-Hueckel) form E(d) = k_e |Q1 Q2| e^(-d/lambda) / d, whose force is
 //! F(d) = -dE/dd = k_e |Q1 Q2| e^(-d/lambda) (1/d^2 + 1/(lambda d)). As lambda -> infinity it
-//! is the bare law; the differences are of order (d/lambda)^2.
+//! is the bare law: the uncut forms differ by order (d/lambda)^2, and that leading term is a
+//! constant force (-1/(2 lambda^2)) which the shift below removes, so the cut forms differ by
+//! order (r_c/lambda)^3.
 //!
 //! # Cutoff: shifted force
 //!
@@ -347,7 +349,8 @@ impl CoulombRepulsion {
     }
 
     /// Energy, J, of one particle of charge `q_c` with its own periodic images within the
-    /// cutoff: half the sum over the images (each particle-image pair is shared by two cells).
+    /// cutoff: half the sum over its images (the periodic convention E = 1/2 sum_i sum_j sum_n,
+    /// in which the bond to image +n and the bond to image -n are one bond seen from each end).
     /// A constant of the run, independent of positions; zero without periodicity. Not included
     /// in [`Self::total_energy`].
     pub fn self_image_energy(&self, q_c: f64) -> f64 {
@@ -1085,8 +1088,9 @@ mod tests {
 
     #[test]
     fn debye_form_reduces_to_coulomb_for_long_screening() {
-        // Differences are O((r_c / lambda)^2): relative < 1e-8 at lambda = 1e5 r_c, and they
-        // fall by ~100 per decade of lambda.
+        // With the shifted cutoff the differences are O((r_c / lambda)^3) (module docs): they
+        // must fall by more than 500 per decade of lambda (measured: 1000) and be below 1e-10
+        // relative, force and energy, from lambda = 1e3 r_c on.
         let rc = 0.2e-3;
         let bare = rep(rc, None, SLAB);
         let d = [31e-6, 4e-6, 9e-6];
@@ -1101,12 +1105,12 @@ mod tests {
                 "lambda = {lambda_over_rc:e} r_c: force rel diff {err:.2e}, energy {err_e:.2e}"
             );
             assert!(
-                err < last / 50.0 || err < 1e-12,
+                err < last / 500.0 || err < 1e-13,
                 "lambda/rc {lambda_over_rc}: {err:e} after {last:e}"
             );
             last = err;
-            if lambda_over_rc >= 1e5 {
-                assert!(err < 1e-8 && err_e < 1e-8, "{err:e} {err_e:e}");
+            if lambda_over_rc >= 1e3 {
+                assert!(err < 1e-10 && err_e < 1e-10, "{err:e} {err_e:e}");
             }
         }
         // And screening does weaken the force.
