@@ -97,6 +97,15 @@ pub struct CoulombSection {
     /// Debye screening length, m (groundwater electrolyte). Absent: unscreened, as the paper.
     #[serde(default)]
     pub debye_length_m: Option<f64>,
+    /// Recompute the Coulomb forces every this many DEM steps and hold them in between
+    /// (multi-rate: the long-range force changes on the time particles take to move a fraction
+    /// of their spacing, far longer than a contact). Default 1: every step.
+    #[serde(default = "one")]
+    pub refresh_every_steps: u64,
+}
+
+fn one() -> u64 {
+    1
 }
 
 /// Particles entering through a plane x = const.
@@ -434,6 +443,9 @@ impl Scene {
         if let Some(c) = &dem.coulomb {
             check.non_negative("dem.coulomb.charge_c", c.charge_c)?;
             check.positive("dem.coulomb.cutoff_m", c.cutoff_m)?;
+            if c.refresh_every_steps == 0 {
+                return Err(check.invalid("dem.coulomb.refresh_every_steps", 0, "must be at least 1"));
+            }
             if let Some(l) = c.debye_length_m {
                 check.positive("dem.coulomb.debye_length_m", l)?;
             }

@@ -100,6 +100,11 @@ pub struct DemSimulation {
     /// The Coulomb pass, its cell list and every particle's charge (C, by slot).
     coulomb: Option<(CoulombRepulsion, CoulombCells, f64)>,
     charges: Vec<f64>,
+    /// Coulomb force on each particle as last computed, N (held between refreshes).
+    coulomb_force: Vec<[f64; 3]>,
+    /// Recompute Coulomb every this many steps; steps since the last refresh.
+    coulomb_every: u64,
+    coulomb_age: u64,
     domain: Option<([f64; 3], [f64; 3])>,
     periods: [Option<f64>; 3],
     outlet_x_m: Option<f64>,
@@ -169,6 +174,9 @@ impl DemSimulation {
             walls,
             neighbors,
             charges: vec![dem.coulomb.as_ref().map_or(0.0, |c| c.charge_c); n],
+            coulomb_force: vec![[0.0; 3]; n],
+            coulomb_every: dem.coulomb.as_ref().map_or(1, |c| c.refresh_every_steps),
+            coulomb_age: u64::MAX,
             coulomb,
             domain: scene.domain.as_ref().map(|d| (d.min_m, d.max_m)),
             periods,
@@ -275,7 +283,19 @@ impl DemSimulation {
             None => {}
         }
         if let Some((model, cells, _)) = self.coulomb.as_mut() {
-            model.add_forces(&self.particles.position, &self.charges, &mut self.force, cells);
+            if self.coulomb_age >= self.coulomb_every - 1 || self.coulomb_force.len() != n {
+                self.coulomb_force.clear();
+                self.coulomb_force.resize(n, [0.0; 3]);
+                model.add_forces(&self.particles.position, &self.charges, &mut self.coulomb_force, cells);
+                self.coulomb_age = 0;
+            } else {
+                self.coulomb_age += 1;
+            }
+            for (f, c) in self.force.iter_mut().zip(&self.coulomb_force) {
+                for k in 0..3 {
+                    f[k] += c[k];
+                }
+            }
         }
         Ok(())
     }
@@ -394,6 +414,7 @@ impl DemSimulation {
         self.drag.swap_remove(i);
         self.wall_states.swap_remove(i);
         self.charges.swap_remove(i);
+        self.coulomb_force.clear();
         if let Some(nl) = self.neighbors.as_mut() {
             nl.invalidate();
         }
@@ -473,6 +494,7 @@ impl DemSimulation {
             self.drag.push([0.0; 3]);
             self.wall_states.push(Vec::new());
             self.charges.push(self.coulomb.as_ref().map_or(0.0, |c| c.2));
+            self.coulomb_force.clear();
             if let Some(nl) = self.neighbors.as_mut() {
                 nl.invalidate();
             }
