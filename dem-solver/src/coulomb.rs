@@ -1271,6 +1271,7 @@ mod tests {
             charge_c: Q,
             cutoff_m: 15e-6,
             debye_length_m: None,
+            refresh_every_steps: 1,
         };
         assert!(CoulombRepulsion::from_section(&section, Periodicity::NONE, 20e-6, true).is_ok());
         assert!(CoulombRepulsion::from_section(&section, Periodicity::NONE, 20e-6, false).is_err());

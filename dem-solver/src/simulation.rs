@@ -686,10 +686,7 @@ positions_m = [[0.0, 0.0, 0.0]]
         }
         positions += "]";
         let extra = format!("{MATERIAL}[domain]\nmin_m = [0.0, 0.0, 0.0]\nmax_m = [150e-6, 150e-6, 75e-6]\nperiodic = [true, true, true]\n");
-        let mut s = scene("interval", &extra);
-        s.run.gravity_m_s2 = [0.0; 3];
-        s.particles.capacity = n;
-        s = Scene::parse(
+        let s = Scene::parse(
             &format!(
                 "[run]\nname = \"box\"\nend_time_s = 1e-3\ngravity_m_s2 = [0.0, 0.0, 0.0]\n[coupling]\ndt_fluid_s = 1e-5\ndt_dem_s = 1e-7\nsubsteps = 100\n[fluid]\ndensity_kg_m3 = 998.2\nviscosity_pa_s = 0.001\n[particles]\ndiameter_m = 20e-6\ndensity_kg_m3 = 2600\ncapacity = {n}\n{positions}\n{extra}"
             ),
