@@ -260,11 +260,15 @@ pub struct OutputSection {
     /// Record every exchanged message to `exchange.rec` in the output folder.
     #[serde(default)]
     pub record_exchange: bool,
+    /// Draw `settling.png`: the first particle's velocity and displacement against seed
+    /// eq. 23 integrated for the scene's drag law (the paper's Figure 2b).
+    #[serde(default)]
+    pub settling_figure: bool,
 }
 
 impl Default for OutputSection {
     fn default() -> Self {
-        Self { interval_s: 0.0, record_exchange: false }
+        Self { interval_s: 0.0, record_exchange: false, settling_figure: false }
     }
 }
 

@@ -4,6 +4,7 @@
 pub mod agglomerates;
 pub mod contact;
 pub mod coulomb;
+pub mod figures;
 pub mod neighbors;
 pub mod output;
 pub mod particles;

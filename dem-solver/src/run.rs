@@ -18,6 +18,8 @@ pub enum DemError {
     Output { path: String, source: std::io::Error },
     #[error(transparent)]
     Numerical(#[from] NumericalError),
+    #[error(transparent)]
+    Figure(#[from] crate::figures::FigureError),
     #[error("fluid message of step {step} has {found} samples for {expected} particles, or ids out of order")]
     FluidMismatch { step: u64, expected: usize, found: usize },
 }
@@ -34,6 +36,9 @@ pub fn run(args: &EngineArgs) -> Result<(), DemError> {
     let every = scene.output_every_steps();
     tracing::info!(particles = sim.particles.len(), steps, "DEM run starts");
     let progress_every = (steps / 10).max(1);
+    // (t, fall velocity, fall distance) of the first particle, for the settling figure.
+    let mut settling: Vec<[f64; 3]> = Vec::new();
+    let z0 = sim.particles.position.first().map_or(0.0, |x| x[2]);
     let started = std::time::Instant::now();
 
     let result = (|| -> Result<(), DemError> {
@@ -57,10 +62,20 @@ pub fn run(args: &EngineArgs) -> Result<(), DemError> {
             }
             if (n + 1) % every == 0 || n + 1 == steps {
                 output.write(&sim).map_err(out_err)?;
+                if scene.output.settling_figure && !sim.particles.is_empty() {
+                    settling.push([sim.time_s, -sim.particles.velocity[0][2], z0 - sim.particles.position[0][2]]);
+                }
             }
         }
         send_particles(&mut endpoint, &sim)?;
-        output.flush().map_err(out_err)
+        output.flush().map_err(out_err)?;
+        if scene.output.settling_figure {
+            let every = (scene.output.interval_s.max(scene.coupling.dt_fluid_s) / 1e-5).round().max(1.0) as usize;
+            let theory = crate::figures::settling_theory(&scene, scene.run.end_time_s, 1e-5, every);
+            settling.insert(0, [0.0; 3]);
+            crate::figures::write_settling_figure(&args.out.join("settling.png"), &settling, &theory)?;
+        }
+        Ok(())
     })();
     match result {
         Ok(()) => {
