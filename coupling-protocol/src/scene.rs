@@ -216,6 +216,168 @@ pub struct FluidSection {
     /// The prescribed flow field used by the `prescribed-flow` engine.
     #[serde(default)]
     pub flow: PrescribedFlow,
+    /// The flow model the fluid engine runs. Default: `prescribed-flow` (the field above).
+    #[serde(default)]
+    pub solver: FluidSolverKind,
+    /// Settings of the `finite-volume` solver; required when `solver = "finite-volume"`.
+    #[serde(default)]
+    pub finite_volume: Option<FiniteVolumeSection>,
+}
+
+/// Flow model of the fluid engine (`fluid.solver`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum FluidSolverKind {
+    /// The analytic field `fluid.flow`, unaffected by the particles.
+    #[default]
+    PrescribedFlow,
+    /// Incompressible, volume-averaged Navier-Stokes by finite volumes (`[fluid.finite_volume]`).
+    FiniteVolume,
+}
+
+/// The finite-volume fluid solver (`[fluid.finite_volume]`): a staggered Cartesian grid over
+/// `[domain]`, with `dem.cylinders` and `obstacles` masked out as solids.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FiniteVolumeSection {
+    /// Target cell edge, m: axis k gets max(1, round(L_k / cell_size_m)) cells. The paper: 20e-6.
+    pub cell_size_m: f64,
+    /// Cells along x, y, z; overrides `cell_size_m` when given.
+    #[serde(default)]
+    pub cells: Option<[u64; 3]>,
+    /// Boundary condition on each side of the domain box.
+    pub boundaries: FluidBoundaries,
+    /// Solids seen by the fluid only, in addition to `dem.cylinders` (always solid).
+    #[serde(default)]
+    pub obstacles: Vec<FluidObstacle>,
+    /// How the no-slip wall of a curved solid enters the grid. Default: `cut-cell`.
+    #[serde(default)]
+    pub wall_treatment: WallTreatment,
+    /// `transient`: one fluid step per coupling step. `steady`: solve once, then keep the
+    /// field frozen (one-way coupling). Default: `transient`.
+    #[serde(default)]
+    pub mode: FluidMode,
+    /// Field a transient run starts from. Default: `steady` (the converged flow).
+    #[serde(default)]
+    pub initial: InitialFlow,
+    /// Uniform driving pressure gradient G, Pa/m, for pressure-driven periodic flows: the
+    /// pressure is p = p_periodic + G . x. Default: zero.
+    #[serde(default)]
+    pub driving_pressure_gradient_pa_m: [f64; 3],
+    /// Largest CFL number |u| dt / h of a (sub)step. Default 0.5 (explicit advection, margin).
+    #[serde(default = "default_max_cfl")]
+    pub max_cfl: f64,
+    /// Largest viscous number nu dt sum_k 1/h_k^2 of a (sub)step. Default 0.4 (explicit
+    /// diffusion is stable up to 0.5).
+    #[serde(default = "default_max_viscous_number")]
+    pub max_viscous_number: f64,
+    /// Steady solve: stop when the scaled residual falls below this. Default 1e-9.
+    #[serde(default = "default_steady_tolerance")]
+    pub steady_tolerance: f64,
+    /// Steady solve: most outer (linearisation) iterations. Default 60.
+    #[serde(default = "default_steady_max_iterations")]
+    pub steady_max_iterations: u64,
+    /// Write a VTK snapshot every this many coupling steps; 0 = the initial field only.
+    #[serde(default)]
+    pub vtk_every_steps: u64,
+}
+
+fn default_max_cfl() -> f64 {
+    0.5
+}
+
+fn default_max_viscous_number() -> f64 {
+    0.4
+}
+
+fn default_steady_tolerance() -> f64 {
+    1e-9
+}
+
+fn default_steady_max_iterations() -> u64 {
+    60
+}
+
+/// Boundary conditions of the six sides of the domain box.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FluidBoundaries {
+    pub x_min: FluidBoundary,
+    pub x_max: FluidBoundary,
+    pub y_min: FluidBoundary,
+    pub y_max: FluidBoundary,
+    pub z_min: FluidBoundary,
+    pub z_max: FluidBoundary,
+}
+
+impl FluidBoundaries {
+    /// The (low, high) sides of axis k.
+    pub fn axis(&self, k: usize) -> (&FluidBoundary, &FluidBoundary) {
+        match k {
+            0 => (&self.x_min, &self.x_max),
+            1 => (&self.y_min, &self.y_max),
+            _ => (&self.z_min, &self.z_max),
+        }
+    }
+}
+
+/// One side of the domain box.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum FluidBoundary {
+    /// Paired with the opposite side (both must say so, and `domain.periodic` must agree).
+    Periodic,
+    /// Uniform velocity (m/s) entering through the side.
+    VelocityInlet { velocity_m_s: [f64; 3] },
+    /// Fixed pressure (Pa), zero-gradient velocity. The paper: 0 at x = 3.74 mm.
+    PressureOutlet {
+        #[serde(default)]
+        pressure_pa: f64,
+    },
+    /// No-slip wall at rest.
+    Wall,
+}
+
+/// A solid seen by the fluid only.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum FluidObstacle {
+    /// Infinite cylinder along z, centre (x, y), m.
+    Cylinder { center_m: [f64; 2], radius_m: f64 },
+    /// Axis-aligned box, corners in m.
+    Box { min_m: [f64; 3], max_m: [f64; 3] },
+}
+
+/// Treatment of a solid's no-slip wall on the Cartesian grid.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum WallTreatment {
+    /// Faces open by their true open-area fraction; viscous stress from the true wall
+    /// distance along each grid line (see docs/FLUID.md).
+    #[default]
+    CutCell,
+    /// A cell is solid when its centre is; walls sit on cell faces (for comparison).
+    Staircase,
+}
+
+/// Transient or steady (frozen) fluid.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum FluidMode {
+    #[default]
+    Transient,
+    Steady,
+}
+
+/// Initial field of a transient run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum InitialFlow {
+    /// The converged steady flow.
+    #[default]
+    Steady,
+    /// Fluid at rest (boundary values only).
+    Rest,
 }
 
 /// An analytic flow field, for one-way coupling without CFD.
@@ -279,16 +441,47 @@ pub enum SceneError {
     Io { path: PathBuf, source: std::io::Error },
     #[error("{path}:{line}:{column}: {message}")]
     Parse { path: PathBuf, line: usize, column: usize, message: String },
+    /// A case laid over its base does not fit the schema (no line: the two files are merged).
+    #[error("{path}: {message}")]
+    Schema { path: PathBuf, message: String },
     #[error("{path}: `{key}` = {value}: {reason}")]
     Invalid { path: PathBuf, key: String, value: String, reason: String },
 }
 
 impl Scene {
     /// Reads, parses and validates a scene file.
+    ///
+    /// A scene may start from another: `base = "base.toml"` (a path relative to the scene's
+    /// folder) loads that file first and lays this one over it, table by table, so that a
+    /// parameter shared by several cases lives in one place. The case hash then covers both
+    /// files.
     pub fn load(path: &Path) -> Result<Scene, SceneError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| SceneError::Io { path: path.to_owned(), source })?;
-        Self::parse(&text, path)
+        let read = |p: &Path| std::fs::read_to_string(p).map_err(|source| SceneError::Io { path: p.to_owned(), source });
+        let text = read(path)?;
+        let table = parse_table(&text, path)?;
+        let Some(base) = table.get("base") else { return Self::parse(&text, path) };
+        let Some(base) = base.as_str() else {
+            return Err(SceneError::Invalid { path: path.to_owned(), key: "base".into(), value: base.to_string(), reason: "must be a path string".into() });
+        };
+        let base_path = path.parent().unwrap_or(Path::new(".")).join(base);
+        let base_text = read(&base_path)?;
+        let mut merged = parse_table(&base_text, &base_path)?;
+        if merged.contains_key("base") {
+            return Err(SceneError::Invalid { path: base_path, key: "base".into(), value: base.to_owned(), reason: "a base scene cannot have a base of its own".into() });
+        }
+        let mut overlay = table;
+        overlay.remove("base");
+        merge_tables(&mut merged, overlay);
+        let label = PathBuf::from(format!("{} (on {})", path.display(), base_path.display()));
+        let mut scene: Scene = toml::Value::Table(merged)
+            .try_into()
+            .map_err(|e: toml::de::Error| SceneError::Schema { path: label.clone(), message: e.message().trim().to_owned() })?;
+        scene.validate(&label)?;
+        let mut both = base_text.into_bytes();
+        both.push(0);
+        both.extend_from_slice(text.as_bytes());
+        scene.source_hash = xxhash_rust::xxh3::xxh3_64(&both);
+        Ok(scene)
     }
 
     /// Parses and validates scene text; `path` is only used in messages.
@@ -394,6 +587,7 @@ impl Scene {
         }
         check.finite3("particles.initial_velocity_m_s", &p.initial_velocity_m_s)?;
         self.validate_dem(&check)?;
+        self.validate_fluid(&check)?;
         if !(self.output.interval_s >= 0.0 && self.output.interval_s.is_finite()) {
             return Err(check.invalid("output.interval_s", self.output.interval_s, "must be >= 0"));
         }
@@ -493,6 +687,95 @@ impl Scene {
     }
 }
 
+impl Scene {
+    /// The `finite-volume` fluid: grid, boundaries (periodic pairs consistent with each other
+    /// and with `domain.periodic`), obstacles inside the domain, solver limits.
+    fn validate_fluid(&self, check: &Check) -> Result<(), SceneError> {
+        let Some(fv) = &self.fluid.finite_volume else {
+            if self.fluid.solver == FluidSolverKind::FiniteVolume {
+                return Err(check.invalid("fluid.solver", "\"finite-volume\"", "needs a [fluid.finite_volume] section"));
+            }
+            return Ok(());
+        };
+        let key = |k: &str| format!("fluid.finite_volume.{k}");
+        let Some(domain) = &self.domain else {
+            return Err(check.invalid(&key("cell_size_m"), fv.cell_size_m, "needs a [domain] box to put the grid in"));
+        };
+        check.positive(&key("cell_size_m"), fv.cell_size_m)?;
+        let cells: [f64; 3] = match fv.cells {
+            Some(n) => {
+                if n.iter().any(|&c| c == 0) {
+                    return Err(check.invalid(&key("cells"), format!("{n:?}"), "every axis needs at least 1 cell"));
+                }
+                n.map(|c| c as f64)
+            }
+            None => core::array::from_fn(|k| ((domain.max_m[k] - domain.min_m[k]) / fv.cell_size_m).round().max(1.0)),
+        };
+        let total = cells[0] * cells[1] * cells[2];
+        if total > 2e8 {
+            return Err(check.invalid(&key("cell_size_m"), fv.cell_size_m, &format!("gives {total:e} cells, more than the 2e8 this solver allows")));
+        }
+        const AXES: [char; 3] = ['x', 'y', 'z'];
+        for k in 0..3 {
+            let (lo, hi) = fv.boundaries.axis(k);
+            let (lo_key, hi_key) = (key(&format!("boundaries.{}_min", AXES[k])), key(&format!("boundaries.{}_max", AXES[k])));
+            let (lo_p, hi_p) = (*lo == FluidBoundary::Periodic, *hi == FluidBoundary::Periodic);
+            if lo_p != hi_p {
+                let (bad, other) = if lo_p { (&hi_key, &lo_key) } else { (&lo_key, &hi_key) };
+                return Err(check.invalid(bad, "not periodic", &format!("must be periodic too, because {other} is: periodic sides come in pairs")));
+            }
+            if lo_p != domain.periodic[k] {
+                return Err(check.invalid(
+                    &format!("domain.periodic[{k}]"),
+                    domain.periodic[k],
+                    &format!("disagrees with {lo_key} / {hi_key} (periodic: {lo_p}): the fluid and the DEM must see the same periodic pairs"),
+                ));
+            }
+            for (side, b) in [(&lo_key, lo), (&hi_key, hi)] {
+                match b {
+                    FluidBoundary::VelocityInlet { velocity_m_s } => check.finite3(&format!("{side}.velocity_m_s"), velocity_m_s)?,
+                    FluidBoundary::PressureOutlet { pressure_pa } => check.finite(&format!("{side}.pressure_pa"), *pressure_pa)?,
+                    FluidBoundary::Periodic | FluidBoundary::Wall => {}
+                }
+            }
+        }
+        let inside = |k: usize, x: f64| x >= domain.min_m[k] && x <= domain.max_m[k];
+        for (i, o) in fv.obstacles.iter().enumerate() {
+            let at = key(&format!("obstacles[{i}]"));
+            match o {
+                FluidObstacle::Cylinder { center_m, radius_m } => {
+                    check.positive(&format!("{at}.radius_m"), *radius_m)?;
+                    if !(center_m.iter().all(|x| x.is_finite()) && inside(0, center_m[0]) && inside(1, center_m[1])) {
+                        return Err(check.invalid(&format!("{at}.center_m"), format!("{center_m:?}"), "lies outside the domain"));
+                    }
+                }
+                FluidObstacle::Box { min_m, max_m } => {
+                    check.finite3(&format!("{at}.min_m"), min_m)?;
+                    check.finite3(&format!("{at}.max_m"), max_m)?;
+                    if (0..3).any(|k| max_m[k] <= min_m[k]) {
+                        return Err(check.invalid(&format!("{at}.max_m"), format!("{max_m:?}"), "must exceed min_m on every axis"));
+                    }
+                    if (0..3).any(|k| max_m[k] <= domain.min_m[k] || min_m[k] >= domain.max_m[k]) {
+                        return Err(check.invalid(&format!("{at}.min_m"), format!("{min_m:?}"), "the box lies outside the domain"));
+                    }
+                }
+            }
+        }
+        check.finite3(&key("driving_pressure_gradient_pa_m"), &fv.driving_pressure_gradient_pa_m)?;
+        if !(fv.max_cfl > 0.0 && fv.max_cfl <= 1.0) {
+            return Err(check.invalid(&key("max_cfl"), fv.max_cfl, "must lie in (0, 1]"));
+        }
+        if !(fv.max_viscous_number > 0.0 && fv.max_viscous_number <= 0.5) {
+            return Err(check.invalid(&key("max_viscous_number"), fv.max_viscous_number, "must lie in (0, 0.5] (explicit diffusion)"));
+        }
+        check.positive(&key("steady_tolerance"), fv.steady_tolerance)?;
+        if fv.steady_max_iterations == 0 {
+            return Err(check.invalid(&key("steady_max_iterations"), 0, "must be at least 1"));
+        }
+        Ok(())
+    }
+}
+
 struct Check<'a> {
     path: &'a Path,
 }
@@ -536,6 +819,25 @@ impl Check<'_> {
             Ok(())
         } else {
             Err(self.invalid(key, format!("{v:?}"), "every component must be finite"))
+        }
+    }
+}
+
+fn parse_table(text: &str, path: &Path) -> Result<toml::Table, SceneError> {
+    text.parse::<toml::Table>().map_err(|e| {
+        let (line, column) = e.span().map(|s| line_column(text, s.start)).unwrap_or((1, 1));
+        SceneError::Parse { path: path.to_owned(), line, column, message: e.message().trim().to_owned() }
+    })
+}
+
+/// Lays `top` over `base`: tables merge key by key, anything else (values, arrays) replaces.
+fn merge_tables(base: &mut toml::Table, top: toml::Table) {
+    for (key, value) in top {
+        match (base.get_mut(&key), value) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(t)) => merge_tables(b, t),
+            (_, value) => {
+                base.insert(key, value);
+            }
         }
     }
 }
@@ -658,6 +960,23 @@ positions_m = [[0.0, 0.0, 0.0]]
         assert!(msg.contains("particles.positions_m[2]") && msg.contains("overlaps particles.positions_m[0]"), "{msg}");
         let apart = MINIMAL.replace("positions_m = [[0.0, 0.0, 0.0]]", "positions_m = [[0.0, 0.0, 0.0], [2e-5, 0.0, 0.0]]");
         assert!(parse(&apart).is_ok(), "touching is not overlapping");
+    }
+
+    #[test]
+    fn a_case_on_a_base_overrides_only_what_it_names() {
+        let dir = std::env::temp_dir().join(format!("cfddem-scene-base-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("base.toml"), MINIMAL).unwrap();
+        std::fs::write(dir.join("case.toml"), "base = \"base.toml\"\n[particles]\ncapacity = 7\n").unwrap();
+        let s = Scene::load(&dir.join("case.toml")).unwrap();
+        assert_eq!(s.particles.capacity, 7);
+        assert_eq!(s.particles.diameter_m, 20e-6, "kept from the base");
+        let base = Scene::load(&dir.join("base.toml")).unwrap();
+        assert_ne!(s.hash(), base.hash());
+        std::fs::write(dir.join("bad.toml"), "base = \"base.toml\"\n[particles]\ncolour = 1\n").unwrap();
+        let msg = Scene::load(&dir.join("bad.toml")).unwrap_err().to_string();
+        assert!(msg.contains("bad.toml (on ") && msg.contains("unknown field `colour`"), "{msg}");
+        std::fs::remove_dir_all(dir).unwrap();
     }
 
     #[test]
