@@ -14,11 +14,22 @@ use std::process::ExitCode;
 struct Args {
     #[command(flatten)]
     engine: EngineArgs,
+
+    /// Worker threads for the force passes. Default: one per core (or RAYON_NUM_THREADS).
+    /// Results are bitwise the same for any count.
+    #[arg(long, value_name = "N")]
+    threads: Option<usize>,
 }
 
 fn main() -> ExitCode {
     init_logging();
     let args = Args::parse();
+    if let Some(n) = args.threads {
+        if let Err(e) = rayon::ThreadPoolBuilder::new().num_threads(n).build_global() {
+            eprintln!("dem-solver: error: --threads {n}: {e}");
+            return ExitCode::FAILURE;
+        }
+    }
     match dem_solver::run(&args.engine) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

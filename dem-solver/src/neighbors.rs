@@ -2,18 +2,19 @@
 //! more than half the skin (or the particle set changed). Periodic axes use the minimum image:
 //! the contact range must be below half of every period (checked at build).
 //!
-//! Each pair appears once (slot i < slot j) with the image shift to add to x_j and the
-//! contact's history, which survives rebuilds.
+//! Each pair appears once (slot i < slot j) with the contact's history, which survives
+//! rebuilds. The force pass takes the minimum image itself, so a particle may wrap around a
+//! periodic boundary between rebuilds.
 
 use crate::contact::ContactState;
 use std::collections::HashMap;
 
 #[derive(Debug, Clone, Copy)]
 pub struct NeighborPair {
+    /// Slot of the first particle.
+    pub i: u32,
     /// Slot of the second particle (> the first's).
     pub j: u32,
-    /// Image shift to add to x_j, m.
-    pub shift: [f64; 3],
     /// Contact history of the pair.
     pub state: ContactState,
 }
@@ -189,7 +190,7 @@ impl NeighborList {
                 if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= cut2 {
                     let (a, b) = (ids[i], ids[j as usize]);
                     let state = history.get(&(a.min(b), a.max(b))).copied().unwrap_or_default();
-                    self.pairs.push(NeighborPair { j, shift, state });
+                    self.pairs.push(NeighborPair { i: i as u32, j, state });
                 }
             }
             self.start.push(self.pairs.len());

@@ -9,6 +9,7 @@ use crate::physics::{rayleigh_time_step_s, ParticleLaw, WallLaw};
 use crate::walls::Wall;
 use coupling_protocol::scene::{DragUpdate, InsertionSection, Scene};
 use coupling_protocol::FluidSample;
+use rayon::prelude::*;
 
 /// The fluid force on one particle for the current interval, as received.
 #[derive(Debug, Clone, Copy, Default)]
@@ -97,6 +98,8 @@ pub struct DemSimulation {
     /// Contact history of each particle with each wall, by slot.
     wall_states: Vec<Vec<(u16, ContactState)>>,
     neighbors: Option<NeighborList>,
+    /// Per-pair results of the parallel contact pass (reused).
+    pair_out: Vec<PairOut>,
     /// The Coulomb pass, its cell list and every particle's charge (C, by slot).
     coulomb: Option<(CoulombRepulsion, CoulombCells, f64)>,
     charges: Vec<f64>,
@@ -173,6 +176,7 @@ impl DemSimulation {
             wall_law: if walls.is_empty() { None } else { wall_law },
             walls,
             neighbors,
+            pair_out: Vec::new(),
             charges: vec![dem.coulomb.as_ref().map_or(0.0, |c| c.charge_c); n],
             coulomb_force: vec![[0.0; 3]; n],
             coulomb_every: dem.coulomb.as_ref().map_or(1, |c| c.refresh_every_steps),
@@ -300,110 +304,95 @@ impl DemSimulation {
         Ok(())
     }
 
-    fn particle_contacts<M: ContactModel>(&mut self, model: &M, time_s: f64) -> Result<(), NumericalError> {
+    /// Contact forces of every listed pair. Each pair's force is a pure function of the state,
+    /// computed in parallel into `pair_out`; the forces are then summed onto the particles in
+    /// pair order on one thread, so the result is bitwise the same for any thread count.
+    fn particle_contacts<M: ContactModel + Sync>(&mut self, model: &M, time_s: f64) -> Result<(), NumericalError> {
         let Some(nl) = self.neighbors.as_mut() else { return Ok(()) };
         let p = &self.particles;
         nl.update(&p.position, &p.id);
-        for i in 0..p.len() {
-            let (start, end) = (nl.start[i], nl.start[i + 1]);
-            for pair in &mut nl.pairs[start..end] {
-                let j = pair.j as usize;
-                let (xi, xj) = (p.position[i], p.position[j]);
-                let mut d = [xi[0] - xj[0], xi[1] - xj[1], xi[2] - xj[2]];
-                for k in 0..3 {
-                    if let Some(per) = self.periods[k] {
-                        d[k] -= per * (d[k] / per).round();
-                    }
-                }
-                let dist = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-                let (ri, rj) = (p.radius[i], p.radius[j]);
-                let overlap = ri + rj - dist;
-                if overlap < 0.0 && !pair.state.attached {
-                    pair.state = ContactState::default();
-                    continue;
-                }
-                if overlap > OVERLAP_LIMIT * ri.min(rj) {
-                    return Err(NumericalError::Overlap {
-                        a: p.id[i],
-                        b: p.id[j],
-                        percent: 100.0 * overlap / ri.min(rj),
-                        limit: 100.0 * OVERLAP_LIMIT,
-                        time_s,
-                    });
-                }
-                let nrm = [d[0] / dist, d[1] / dist, d[2] / dist];
-                let (wi, wj) = (p.omega[i], p.omega[j]);
-                // Contact-point velocities: v + w x (-r n) for i, v + w x (r n) for j.
-                let ci = cross(&wi, &nrm);
-                let cj = cross(&wj, &nrm);
-                let rel = core::array::from_fn(|k| p.velocity[i][k] - ri * ci[k] - p.velocity[j][k] - rj * cj[k]);
-                let (mi, mj) = (p.mass[i], p.mass[j]);
-                let pair_geometry = PairGeometry {
-                    overlap_m: overlap,
-                    normal: nrm,
-                    rel_velocity_m_s: rel,
-                    r_star_m: ri * rj / (ri + rj),
-                    m_star_kg: mi * mj / (mi + mj),
-                };
-                match model.force(&pair_geometry, &mut pair.state, self.dt_s) {
-                    Some(ContactForce { force_n: f, .. }) => {
-                        // Torques about each centre from the force at the contact point.
-                        let ti = cross(&[-ri * nrm[0], -ri * nrm[1], -ri * nrm[2]], &f);
-                        let tj = cross(&[rj * nrm[0], rj * nrm[1], rj * nrm[2]], &[-f[0], -f[1], -f[2]]);
-                        for k in 0..3 {
-                            self.force[i][k] += f[k];
-                            self.force[j][k] -= f[k];
-                            self.torque[i][k] += ti[k];
-                            self.torque[j][k] += tj[k];
-                        }
-                    }
-                    None => pair.state = ContactState::default(),
-                }
+        self.pair_out.resize(nl.pairs.len(), PairOut::default());
+        let (periods, dt) = (self.periods, self.dt_s);
+        nl.pairs.par_iter_mut().zip(self.pair_out.par_iter_mut()).with_min_len(512).for_each(|(pair, out)| {
+            *out = pair_force(model, p, &periods, dt, pair);
+        });
+        let mut worst: Option<(f64, usize)> = None;
+        for (k, (pair, out)) in nl.pairs.iter().zip(&self.pair_out).enumerate() {
+            if out.overlap_ratio > OVERLAP_LIMIT && worst.is_none_or(|(w, _)| out.overlap_ratio > w) {
+                worst = Some((out.overlap_ratio, k));
             }
+            if !out.active {
+                continue;
+            }
+            let (i, j) = (pair.i as usize, pair.j as usize);
+            let (ri, rj) = (p.radius[i], p.radius[j]);
+            for k in 0..3 {
+                self.force[i][k] += out.force[k];
+                self.force[j][k] -= out.force[k];
+                // Torques about each centre, from the force at the contact point:
+                // (-r_i n) x f and (r_j n) x (-f), both -r (n x f).
+                self.torque[i][k] -= ri * out.n_cross_f[k];
+                self.torque[j][k] -= rj * out.n_cross_f[k];
+            }
+        }
+        if let Some((ratio, k)) = worst {
+            let pair = nl.pairs[k];
+            return Err(NumericalError::Overlap {
+                a: p.id[pair.i as usize],
+                b: p.id[pair.j as usize],
+                percent: 100.0 * ratio,
+                limit: 100.0 * OVERLAP_LIMIT,
+                time_s,
+            });
         }
         Ok(())
     }
 
-    fn wall_contacts<M: ContactModel>(&mut self, model: &M) {
+    /// Wall contacts, particle by particle in parallel (each particle's walls in wall order, so
+    /// the sums do not depend on the thread count).
+    fn wall_contacts<M: ContactModel + Sync>(&mut self, model: &M) {
         let p = &self.particles;
-        for i in 0..p.len() {
-            let (x, r) = (p.position[i], p.radius[i]);
-            for (w, wall) in self.walls.iter().enumerate() {
-                let c = wall.contact(&x, r, &self.periods);
-                let states = &mut self.wall_states[i];
-                let slot = states.iter().position(|(k, _)| *k as usize == w);
+        let (walls, periods, dt) = (&self.walls, &self.periods, self.dt_s);
+        self.wall_states
+            .par_iter_mut()
+            .zip(self.force.par_iter_mut())
+            .zip(self.torque.par_iter_mut())
+            .enumerate()
+            .with_min_len(256)
+            .for_each(|(i, ((states, force), torque))| {
+                let (x, r) = (p.position[i], p.radius[i]);
                 let reach = model.reach_m(r);
-                if c.overlap_m < -reach || (c.overlap_m < 0.0 && slot.is_none()) {
-                    if let Some(s) = slot {
-                        states.swap_remove(s);
+                for (w, wall) in walls.iter().enumerate() {
+                    let c = wall.contact(&x, r, periods);
+                    let slot = states.iter().position(|(k, _)| *k as usize == w);
+                    if c.overlap_m < -reach || (c.overlap_m < 0.0 && slot.is_none()) {
+                        if let Some(s) = slot {
+                            states.swap_remove(s);
+                        }
+                        continue;
                     }
-                    continue;
-                }
-                let nrm = c.normal;
-                let cw = cross(&p.omega[i], &nrm);
-                let rel = core::array::from_fn(|k| p.velocity[i][k] - r * cw[k]);
-                let geometry = PairGeometry { overlap_m: c.overlap_m, normal: nrm, rel_velocity_m_s: rel, r_star_m: r, m_star_kg: p.mass[i] };
-                let s = match slot {
-                    Some(s) => s,
-                    None => {
+                    let nrm = c.normal;
+                    let cw = cross(&p.omega[i], &nrm);
+                    let rel = core::array::from_fn(|k| p.velocity[i][k] - r * cw[k]);
+                    let geometry = PairGeometry { overlap_m: c.overlap_m, normal: nrm, rel_velocity_m_s: rel, r_star_m: r, m_star_kg: p.mass[i] };
+                    let s = slot.unwrap_or_else(|| {
                         states.push((w as u16, ContactState::default()));
                         states.len() - 1
-                    }
-                };
-                match model.force(&geometry, &mut states[s].1, self.dt_s) {
-                    Some(ContactForce { force_n: f, .. }) => {
-                        let t = cross(&[-r * nrm[0], -r * nrm[1], -r * nrm[2]], &f);
-                        for k in 0..3 {
-                            self.force[i][k] += f[k];
-                            self.torque[i][k] += t[k];
+                    });
+                    match model.force(&geometry, &mut states[s].1, dt) {
+                        Some(ContactForce { force_n: f, .. }) => {
+                            let t = cross(&[-r * nrm[0], -r * nrm[1], -r * nrm[2]], &f);
+                            for k in 0..3 {
+                                force[k] += f[k];
+                                torque[k] += t[k];
+                            }
+                        }
+                        None => {
+                            states.swap_remove(s);
                         }
                     }
-                    None => {
-                        states.swap_remove(s);
-                    }
                 }
-            }
-        }
+            });
     }
 
     fn remove_slot(&mut self, i: usize) {
@@ -552,6 +541,52 @@ impl DemSimulation {
     /// Force magnitude on each particle (non-gravity), N.
     pub fn force_magnitudes(&self) -> Vec<f64> {
         self.force.iter().map(|f| (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt()).collect()
+    }
+}
+
+/// The outcome of one pair's contact this step.
+#[derive(Debug, Clone, Copy, Default)]
+struct PairOut {
+    active: bool,
+    /// Force on the first particle, N.
+    force: [f64; 3],
+    /// n x f, for the torques.
+    n_cross_f: [f64; 3],
+    /// Overlap / smaller radius.
+    overlap_ratio: f64,
+}
+
+#[inline]
+fn pair_force<M: ContactModel>(model: &M, p: &ParticleSet, periods: &[Option<f64>; 3], dt: f64, pair: &mut crate::neighbors::NeighborPair) -> PairOut {
+    let (i, j) = (pair.i as usize, pair.j as usize);
+    let (xi, xj) = (p.position[i], p.position[j]);
+    let mut d = [xi[0] - xj[0], xi[1] - xj[1], xi[2] - xj[2]];
+    for k in 0..3 {
+        if let Some(per) = periods[k] {
+            d[k] -= per * (d[k] / per).round();
+        }
+    }
+    let dist = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+    let (ri, rj) = (p.radius[i], p.radius[j]);
+    let overlap = ri + rj - dist;
+    if overlap < 0.0 && !pair.state.attached {
+        pair.state = ContactState::default();
+        return PairOut::default();
+    }
+    let nrm = [d[0] / dist, d[1] / dist, d[2] / dist];
+    // Contact-point velocities: v + w x (-r n) for i, v + w x (r n) for j.
+    let ci = cross(&p.omega[i], &nrm);
+    let cj = cross(&p.omega[j], &nrm);
+    let rel = core::array::from_fn(|k| p.velocity[i][k] - ri * ci[k] - p.velocity[j][k] - rj * cj[k]);
+    let (mi, mj) = (p.mass[i], p.mass[j]);
+    let geometry = PairGeometry { overlap_m: overlap, normal: nrm, rel_velocity_m_s: rel, r_star_m: ri * rj / (ri + rj), m_star_kg: mi * mj / (mi + mj) };
+    let overlap_ratio = overlap / ri.min(rj);
+    match model.force(&geometry, &mut pair.state, dt) {
+        Some(ContactForce { force_n: f, .. }) => PairOut { active: true, force: f, n_cross_f: cross(&nrm, &f), overlap_ratio },
+        None => {
+            pair.state = ContactState::default();
+            PairOut { overlap_ratio, ..PairOut::default() }
+        }
     }
 }
 
