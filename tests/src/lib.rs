@@ -93,3 +93,44 @@ pub fn last_rows(rows: &[ParticleRow]) -> Vec<ParticleRow> {
 pub fn stokes_terminal_velocity(d: f64, rho_p: f64, rho_f: f64, mu: f64, g: f64) -> f64 {
     (rho_p - rho_f) * g * d * d / (18.0 * mu)
 }
+
+/// The Python prescribed-flow fluid engine's launcher (`engines/python-prescribed-flow`).
+pub fn python_engine() -> PathBuf {
+    root().join("engines/python-prescribed-flow/prescribed-flow")
+}
+
+/// Why the Python engine cannot run here (its packages are missing), or `None` when
+/// `python3 -c 'import iceoryx2, numpy, xxhash'` succeeds.
+pub fn python_engine_unavailable() -> Option<String> {
+    let probe = Command::new("python3").args(["-c", "import iceoryx2, numpy, xxhash"]).output();
+    match probe {
+        Err(e) => Some(format!("python3 cannot be started: {e}")),
+        Ok(o) if o.status.success() => None,
+        Ok(o) => {
+            let err = String::from_utf8_lossy(&o.stderr);
+            let last = err.lines().rev().find(|l| !l.trim().is_empty()).unwrap_or("no message");
+            Some(format!("python3 -c 'import iceoryx2, numpy, xxhash' failed ({last}); scripts/install-python-engine installs them"))
+        }
+    }
+}
+
+/// Prints a test's skip reason where `cargo test` shows it: straight to the process's stderr,
+/// past the test harness's output capture.
+pub fn print_skip(test: &str, reason: &str) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr(), "{test}: skipped: {reason}");
+}
+
+/// Runs the conformance kit (`target/release/conformance`) with `args`, e.g.
+/// `["--fluid", ENGINE]` (the kit plays the DEM) or `["--dem", ENGINE]`.
+pub fn conformance_kit(args: &[&str]) -> Output {
+    Command::new(bin("conformance")).args(args).output().expect("conformance starts")
+}
+
+/// Time at which `series` (t, value) first reaches `level`, linearly interpolated.
+pub fn crossing_time(series: &[(f64, f64)], level: f64) -> Option<f64> {
+    series.windows(2).find_map(|w| {
+        let ((t0, v0), (t1, v1)) = (w[0], w[1]);
+        ((v0 - level) * (v1 - level) <= 0.0 && v1 != v0).then(|| t0 + (level - v0) * (t1 - t0) / (v1 - v0))
+    })
+}

@@ -64,3 +64,41 @@ fn settling_sphere_matches_eq_23_and_draws_figure_2b() {
     assert_eq!(&png[1..4], b"PNG");
     eprintln!("terminal {v_sim:.5} vs {terminal:.5} m/s; displacement {x_sim:.5} vs {x:.5} m; v(0.2 s) {:.5} vs {u2:.5}", -at.velocity[2]);
 }
+
+/// Stokes relaxation time tau = rho_p d^2 / (18 mu) of the paper's particles, s.
+const TAU: f64 = 2600.0 * 20e-6 * 20e-6 / (18.0 * 1e-3);
+
+/// A 20 um particle released in a uniform stream: along x it reaches u (1 - 1/e) at t = tau
+/// and the stream velocity at the end; along z the Stokes terminal velocity. All within 1 %.
+#[test]
+fn particle_in_a_stream_relaxes_with_the_stokes_time_and_settles_at_the_stokes_velocity() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = run_case(&[case("validation/particle-in-stream.toml").to_str().unwrap(), "--out", dir.path().to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rows = read_particles(&dir.path().join("particles.csv"));
+    let u = 1e-3;
+    let vx: Vec<(f64, f64)> = rows.iter().map(|r| (r.time_s, r.velocity[0])).collect();
+    let t = crossing_time(&vx, u * (1.0 - (-1.0f64).exp())).expect("reaches u (1 - 1/e)");
+    assert!((t - TAU).abs() < 0.01 * TAU, "relaxation time {t:e} vs Stokes {TAU:e}");
+    let last = rows.last().unwrap();
+    assert!((last.velocity[0] - u).abs() < 0.01 * u, "v_x {} vs u {u}", last.velocity[0]);
+    let vt = stokes_terminal_velocity(20e-6, 2600.0, 998.2, 1e-3, coupling_protocol::scene::STANDARD_GRAVITY_M_S2);
+    assert!((-last.velocity[2] - vt).abs() < 0.01 * vt, "v_z {} vs Stokes {vt}", last.velocity[2]);
+    eprintln!("relaxation time {t:.5e} vs {TAU:.5e} s; v_x {:.6e}; v_z {:.6e} vs {vt:.6e}", last.velocity[0], -last.velocity[2]);
+}
+
+/// A 20 um particle settling from rest in still water: v_t (1 - 1/e) at t = tau, v_t at the
+/// end, within 1 % (the terminal velocity within 0.5 % is checked in foundation.rs).
+#[test]
+fn settling_particles_relax_with_the_stokes_time() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = run_case(&[case("validation/settling-particles.toml").to_str().unwrap(), "--out", dir.path().to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let vt = stokes_terminal_velocity(20e-6, 2600.0, 998.2, 1e-3, coupling_protocol::scene::STANDARD_GRAVITY_M_S2);
+    let rows = read_particles(&dir.path().join("particles.csv"));
+    for id in 0..8 {
+        let vz: Vec<(f64, f64)> = rows.iter().filter(|r| r.id == id).map(|r| (r.time_s, -r.velocity[2])).collect();
+        let t = crossing_time(&vz, vt * (1.0 - (-1.0f64).exp())).expect("reaches v_t (1 - 1/e)");
+        assert!((t - TAU).abs() < 0.01 * TAU, "particle {id}: relaxation time {t:e} vs Stokes {TAU:e}");
+    }
+}

@@ -1,0 +1,129 @@
+//! The protocol conformance kit (`coupling_protocol::conformance`, bin `conformance`) against
+//! every engine we ship, and the second-language engine on the settling validation: a fluid
+//! engine written in Python from PROTOCOL.md alone, coupled to dem-solver.
+
+use cfddem_tests::*;
+use coupling_protocol::record::Recording;
+use std::process::Command;
+
+const G: f64 = coupling_protocol::scene::STANDARD_GRAVITY_M_S2;
+
+/// Runs the kit and requires every check to pass, showing the kit's lines when one does not.
+fn passes_the_kit(role_flag: &str, engine: &str) {
+    let o = conformance_kit(&[role_flag, engine]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    let checks = coupling_protocol::conformance::CHECKS.len();
+    let passed = out.lines().filter(|l| l.starts_with("PASS ")).count();
+    assert!(
+        o.status.success() && passed == checks,
+        "{engine}: {passed} of {checks} checks passed\n{out}{}",
+        stderr(&o)
+    );
+}
+
+#[test]
+fn fluid_solver_passes_the_conformance_kit() {
+    passes_the_kit("--fluid", bin("fluid-solver").to_str().unwrap());
+}
+
+#[test]
+fn dem_solver_passes_the_conformance_kit() {
+    passes_the_kit("--dem", bin("dem-solver").to_str().unwrap());
+}
+
+#[test]
+fn python_prescribed_flow_engine_passes_the_conformance_kit() {
+    if let Some(reason) = python_engine_unavailable() {
+        return print_skip(
+            "python_prescribed_flow_engine_passes_the_conformance_kit",
+            &reason,
+        );
+    }
+    passes_the_kit("--fluid", python_engine().to_str().unwrap());
+}
+
+/// The kit fails an engine that does not speak the protocol, naming it: a kit that passes
+/// everything would prove nothing.
+#[test]
+fn the_kit_fails_an_engine_that_is_not_one() {
+    // The kit's scene with a 2 s connect timeout, so that the kit gives up quickly.
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("quick.toml");
+    let text = coupling_protocol::conformance::KIT_SCENE
+        .replace("connect_timeout_s = 10", "connect_timeout_s = 2");
+    std::fs::write(&scene, text).unwrap();
+    let o = conformance_kit(&["--fluid", "/bin/true", "--case", scene.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("FAIL handshake [/bin/true]: the kit's handshake failed: peer fluid did not shake hands"), "{out}");
+    // Without a handshake the other checks are not run, and say so.
+    assert!(
+        out.contains("FAIL clean-shutdown [/bin/true]: not run"),
+        "{out}"
+    );
+}
+
+/// The paper's settling validation with the Python fluid engine and dem-solver through the
+/// runner: every particle at the Stokes terminal velocity within 0.5 % (as
+/// `settling_particles_reach_the_stokes_terminal_velocity_through_the_runner`), a recording the
+/// Rust tools read, and Fluid messages bit for bit those of the Rust fluid-solver (its replay
+/// of the Python engine's recording finds no divergence).
+#[test]
+fn python_fluid_engine_and_dem_solver_reach_the_stokes_terminal_velocity() {
+    if let Some(reason) = python_engine_unavailable() {
+        return print_skip(
+            "python_fluid_engine_and_dem_solver_reach_the_stokes_terminal_velocity",
+            &reason,
+        );
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let scene = case("validation/settling-particles.toml");
+    let o = run_case(&[
+        scene.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--run-id",
+        "settle-python",
+        "--fluid",
+        python_engine().to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let vt = stokes_terminal_velocity(20e-6, 2600.0, 998.2, 1e-3, G);
+    let last = last_rows(&read_particles(&out.join("particles.csv")));
+    assert_eq!(last.len(), 8);
+    for r in &last {
+        let rel = (-r.velocity[2] - vt).abs() / vt;
+        assert!(
+            rel < 0.005,
+            "particle {}: v_z = {} vs Stokes {vt} ({:.3} %)",
+            r.id,
+            r.velocity[2],
+            rel * 100.0
+        );
+    }
+    let recording = out.join("exchange.rec");
+    let rec = Recording::read(&recording).unwrap();
+    assert_eq!(
+        rec.frames.len(),
+        2 + 101 + 100 + 1,
+        "2 handshakes, Particles(0..=100), Fluid(1..=100), Stop"
+    );
+    let replay = Command::new(bin("fluid-solver"))
+        .args([
+            "--case",
+            scene.to_str().unwrap(),
+            "--replay",
+            recording.to_str().unwrap(),
+            "--out",
+            dir.path().join("replay").to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        replay.status.success(),
+        "fluid-solver's replay of the Python engine's recording: {}",
+        stderr(&replay)
+    );
+    assert!(shm_leftovers("settle-python").is_empty());
+}
