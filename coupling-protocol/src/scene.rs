@@ -422,6 +422,9 @@ pub struct OutputSection {
     /// Record every exchanged message to `exchange.rec` in the output folder.
     #[serde(default)]
     pub record_exchange: bool,
+    /// Interval between VTK particle snapshots, seconds. Default: `interval_s`.
+    #[serde(default)]
+    pub snapshot_interval_s: Option<f64>,
     /// Draw `settling.png`: the first particle's velocity and displacement against seed
     /// eq. 23 integrated for the scene's drag law (the paper's Figure 2b).
     #[serde(default)]
@@ -430,7 +433,7 @@ pub struct OutputSection {
 
 impl Default for OutputSection {
     fn default() -> Self {
-        Self { interval_s: 0.0, record_exchange: false, settling_figure: false }
+        Self { interval_s: 0.0, record_exchange: false, snapshot_interval_s: None, settling_figure: false }
     }
 }
 
@@ -517,6 +520,14 @@ impl Scene {
         ((self.output.interval_s / self.coupling.dt_fluid_s).round() as u64).max(1)
     }
 
+    /// Number of coupling steps between VTK snapshots (at least 1).
+    pub fn snapshot_every_steps(&self) -> u64 {
+        match self.output.snapshot_interval_s {
+            Some(s) => ((s / self.coupling.dt_fluid_s).round() as u64).max(1),
+            None => self.output_every_steps(),
+        }
+    }
+
     /// The case hash of the handshake: xxh3-64 of the scene file's bytes with the effective end
     /// time's IEEE-754 bits as the seed. Language-neutral (any xxh3 implementation with a seed
     /// computes it) and independent of how this crate's types evolve; two engines agree exactly
@@ -588,6 +599,9 @@ impl Scene {
         check.finite3("particles.initial_velocity_m_s", &p.initial_velocity_m_s)?;
         self.validate_dem(&check)?;
         self.validate_fluid(&check)?;
+        if let Some(v) = self.output.snapshot_interval_s {
+            check.positive("output.snapshot_interval_s", v)?;
+        }
         if !(self.output.interval_s >= 0.0 && self.output.interval_s.is_finite()) {
             return Err(check.invalid("output.interval_s", self.output.interval_s, "must be >= 0"));
         }

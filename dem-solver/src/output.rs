@@ -59,7 +59,8 @@ impl DemOutput {
         })
     }
 
-    pub fn write(&mut self, sim: &DemSimulation) -> std::io::Result<()> {
+    /// A row of the time series and of `particles.csv`; with `snapshot`, also a VTK snapshot.
+    pub fn write(&mut self, sim: &DemSimulation, snapshot: bool) -> std::io::Result<()> {
         let p = &sim.particles;
         let time_s = sim.time_s;
         let contacts = sim.contacts();
@@ -92,6 +93,9 @@ impl DemOutput {
         for i in 0..p.len() {
             let (x, v) = (p.position[i], p.velocity[i]);
             self.particles.row(&[time_s, p.id[i] as f64, x[0], x[1], x[2], v[0], v[1], v[2]])?;
+        }
+        if !snapshot {
+            return Ok(());
         }
         let name = format!("particles/particles_{:06}.vtp", self.snapshots.len());
         write_vtp(&self.dir.join(&name), p, &agg.label, &sim.force_magnitudes())?;

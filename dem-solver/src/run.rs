@@ -42,7 +42,8 @@ pub fn run(args: &EngineArgs) -> Result<(), DemError> {
     let started = std::time::Instant::now();
 
     let result = (|| -> Result<(), DemError> {
-        output.write(&sim).map_err(out_err)?;
+        output.write(&sim, true).map_err(out_err)?;
+        let snapshot_every = scene.snapshot_every_steps();
         for n in 0..steps {
             send_particles(&mut endpoint, &sim)?;
             endpoint.receive(|header, samples| {
@@ -61,7 +62,7 @@ pub fn run(args: &EngineArgs) -> Result<(), DemError> {
                 tracing::info!("t = {:.4e} s ({:.0} %), {rate:.0} coupling steps/s, about {left_s:.0} s left", sim.time_s, 100.0 * (n + 1) as f64 / steps as f64);
             }
             if (n + 1) % every == 0 || n + 1 == steps {
-                output.write(&sim).map_err(out_err)?;
+                output.write(&sim, (n + 1) % snapshot_every == 0 || n + 1 == steps).map_err(out_err)?;
                 if scene.output.settling_figure && !sim.particles.is_empty() {
                     settling.push([sim.time_s, -sim.particles.velocity[0][2], z0 - sim.particles.position[0][2]]);
                 }

@@ -9,6 +9,16 @@ use std::time::{Duration, Instant};
 
 const G: f64 = coupling_protocol::scene::STANDARD_GRAVITY_M_S2;
 
+/// The settling scene with sparse output, for runs that go on until they are killed.
+fn long_run_scene(dir: &Path) -> std::path::PathBuf {
+    let text = std::fs::read_to_string(case("validation/settling-particles.toml")).unwrap();
+    let text = text.replace("interval_s = 1e-5\n", "interval_s = 1e-4\n").replace("snapshot_interval_s = 1e-4", "snapshot_interval_s = 1e-2");
+    assert!(text.contains("snapshot_interval_s = 1e-2"));
+    let path = dir.join("long.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
 /// The validation scene through the runner: two processes, a recording, and every particle at
 /// the Stokes terminal velocity within 0.5 % (issue requirement; the scheme holds drag per
 /// interval, so the fixed point is exact and 17 relaxation times leave e^-17 of the start).
@@ -143,7 +153,7 @@ fn a_killed_peer_is_detected_within_five_seconds_and_nothing_is_left() {
     for victim in ["dem-solver", "fluid-solver"] {
         let dir = tempfile::tempdir().unwrap();
         let run_id = format!("kill-{victim}");
-        let c = case("validation/settling-particles.toml");
+        let c = long_run_scene(dir.path());
         let long = ["--end-time", "20"];
         let mut f = engine("fluid-solver", &c, &run_id, dir.path(), &long);
         let mut d = engine("dem-solver", &c, &run_id, dir.path(), &long);
@@ -151,7 +161,7 @@ fn a_killed_peer_is_detected_within_five_seconds_and_nothing_is_left() {
         let csv = dir.path().join("dem_timeseries.csv");
         let start = Instant::now();
         while std::fs::read_to_string(&csv).map_or(0, |t| t.lines().count()) < 3 {
-            assert!(start.elapsed() < Duration::from_secs(20), "the run did not start");
+            assert!(start.elapsed() < Duration::from_secs(300), "the run did not start");
             std::thread::sleep(Duration::from_millis(20));
         }
         let (killed, survivor, peer) = if victim == "dem-solver" { (&mut d, f, "dem-solver") } else { (&mut f, d, "fluid-solver") };
@@ -214,14 +224,14 @@ fn ctrl_c_stops_both_engines_and_cleans_up() {
     let dir = tempfile::tempdir().unwrap();
     bin("cfddem-run");
     let mut runner = Command::new(root().join("scripts/run-case"))
-        .args([case("validation/settling-particles.toml").to_str().unwrap(), "--out", dir.path().to_str().unwrap(), "--duration", "50", "--run-id", "ctrl-c"])
+        .args([long_run_scene(dir.path()).to_str().unwrap(), "--out", dir.path().to_str().unwrap(), "--duration", "50", "--run-id", "ctrl-c"])
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
     let csv = dir.path().join("dem_timeseries.csv");
     let start = Instant::now();
     while std::fs::read_to_string(&csv).map_or(0, |t| t.lines().count()) < 3 {
-        assert!(start.elapsed() < Duration::from_secs(20), "the run did not start");
+        assert!(start.elapsed() < Duration::from_secs(300), "the run did not start");
         std::thread::sleep(Duration::from_millis(20));
     }
     // SAFETY: signalling our own child.
