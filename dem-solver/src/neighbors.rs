@@ -64,9 +64,30 @@ impl NeighborList {
     /// Rebuilds if needed; `ids` identify particles across rebuilds, so contact history follows
     /// the pair even when slots change.
     pub fn update(&mut self, positions: &[[f64; 3]], ids: &[u64]) {
-        if self.dirty || self.reference.len() != positions.len() || self.moved_too_far(positions) {
+        if self.needs_rebuild(positions) {
             self.rebuild(positions, ids);
         }
+    }
+
+    /// Will the next `update` rebuild the list?
+    pub fn needs_rebuild(&self, positions: &[[f64; 3]]) -> bool {
+        self.dirty || self.reference.len() != positions.len() || self.moved_too_far(positions)
+    }
+
+    /// Slots ordered by the cell of width range + skin they fall in (x-major, then y, z; ties
+    /// by slot): storing particles in this order keeps neighbours close in memory.
+    pub fn spatial_order(&self, positions: &[[f64; 3]]) -> Vec<u32> {
+        let cut = self.range_m + self.skin_m;
+        let mut lo = [f64::INFINITY; 3];
+        for x in positions {
+            for k in 0..3 {
+                lo[k] = lo[k].min(x[k]);
+            }
+        }
+        let key = |x: &[f64; 3]| -> [i64; 3] { core::array::from_fn(|k| ((x[k] - lo[k]) / cut).floor() as i64) };
+        let mut order: Vec<u32> = (0..positions.len() as u32).collect();
+        order.sort_by_key(|&i| (key(&positions[i as usize]), i));
+        order
     }
 
     fn moved_too_far(&self, positions: &[[f64; 3]]) -> bool {

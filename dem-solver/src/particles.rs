@@ -49,6 +49,17 @@ impl ParticleSet {
         self.momentum_from_fluid.swap_remove(i);
     }
 
+    /// Reorders the particles: slot k takes the particle of slot `order[k]`.
+    pub fn permute(&mut self, order: &[u32]) {
+        permute(&mut self.id, order);
+        permute(&mut self.position, order);
+        permute(&mut self.velocity, order);
+        permute(&mut self.omega, order);
+        permute(&mut self.radius, order);
+        permute(&mut self.mass, order);
+        permute(&mut self.momentum_from_fluid, order);
+    }
+
     /// Total kinetic energy of translation, J.
     pub fn kinetic_energy(&self) -> f64 {
         self.mass.iter().zip(&self.velocity).map(|(m, v)| 0.5 * m * dot(v, v)).sum()
@@ -72,4 +83,11 @@ pub fn sphere_volume(radius: f64) -> f64 {
 
 pub fn dot(a: &[f64; 3], b: &[f64; 3]) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// `v[k] = old v[order[k]]`.
+pub fn permute<T: Clone>(v: &mut Vec<T>, order: &[u32]) {
+    if v.len() == order.len() {
+        *v = order.iter().map(|&i| v[i as usize].clone()).collect();
+    }
 }

@@ -276,6 +276,7 @@ impl DemSimulation {
             self.force[i] = self.drag[i];
             self.torque[i] = [0.0; 3];
         }
+        self.sort_before_rebuild();
         match self.particle_law {
             Some(ParticleLaw::Hertz(m)) => self.particle_contacts(&m, time_s)?,
             Some(ParticleLaw::Jkr(m)) => self.particle_contacts(&m, time_s)?,
@@ -393,6 +394,31 @@ impl DemSimulation {
                     }
                 }
             });
+    }
+
+    /// When the neighbour list is about to be rebuilt, store the particles in cell order
+    /// first, as LIGGGHTS' atom sorting does: the pair pass then walks memory nearly in order.
+    fn sort_before_rebuild(&mut self) {
+        let Some(nl) = &self.neighbors else { return };
+        if !nl.needs_rebuild(&self.particles.position) {
+            return;
+        }
+        let order = nl.spatial_order(&self.particles.position);
+        if order.iter().enumerate().all(|(k, &i)| k as u32 == i) {
+            return;
+        }
+        use crate::particles::permute;
+        self.particles.permute(&order);
+        permute(&mut self.fluid, &order);
+        permute(&mut self.force, &order);
+        permute(&mut self.torque, &order);
+        permute(&mut self.drag, &order);
+        permute(&mut self.wall_states, &order);
+        permute(&mut self.charges, &order);
+        permute(&mut self.coulomb_force, &order);
+        if let Some(nl) = self.neighbors.as_mut() {
+            nl.invalidate();
+        }
     }
 
     fn remove_slot(&mut self, i: usize) {
