@@ -1,7 +1,22 @@
-//! The fluid engine. Today it carries the prescribed-flow engine: an analytic flow field from
-//! the scene, no CFD, which stays as the one-way-coupling engine.
+//! The fluid engine of the nZVI CFD-DEM co-simulation. Two flow models, chosen by the scene's
+//! `fluid.solver`:
+//! - `prescribed-flow` ([`prescribed`]): an analytic field, no CFD (one-way coupling).
+//! - `finite-volume` ([`fv`]): incompressible, volume-averaged Navier-Stokes on a staggered
+//!   Cartesian grid with cut-cell solids ([`grid`]), a projection scheme for the transient
+//!   ([`flow`]), a coupled steady solver ([`steady`]), faer sparse factorisations for the
+//!   pressure ([`pressure`]), point sampling ([`sample`]) and VTK/CSV output ([`output`]).
+//!
+//! docs/FLUID.md describes the discretisation and its verification.
 
+pub mod flow;
+pub mod fv;
+pub mod geometry;
+pub mod grid;
+pub mod output;
 pub mod prescribed;
+pub mod pressure;
 pub mod run;
+pub mod sample;
+pub mod steady;
 
 pub use run::{run, FluidError};

@@ -6,9 +6,11 @@ use std::process::ExitCode;
 ///
 /// Receives the particle states from the DEM engine each coupling step over iceoryx2 shared
 /// memory, advances the fluid by coupling.dt_fluid_s, samples it at every particle, evaluates
-/// drag with coupling.drag_law and sends the samples back. This build's flow is the scene's
-/// prescribed field (fluid.flow: uniform or shear), unaffected by the particles. Writes
-/// fluid_timeseries.csv to --out. Logs go to stderr (RUST_LOG).
+/// drag with coupling.drag_law and sends the samples back. The flow model is the scene's
+/// fluid.solver: "prescribed-flow" (fluid.flow: uniform or shear) or "finite-volume"
+/// (incompressible Navier-Stokes on a Cartesian cut-cell grid, [fluid.finite_volume]; see
+/// docs/FLUID.md). Writes fluid_timeseries.csv to --out, and for finite volumes also
+/// fluid_flux.csv and fluid/*.vti + fluid.pvd. Logs go to stderr (RUST_LOG).
 #[derive(Parser, Debug)]
 #[command(version, about, long_about)]
 struct Args {

@@ -1,0 +1,261 @@
+//! The finite-volume flow model as the coupled run uses it: built from the scene, stepped once
+//! per coupling step (or solved once, steady/frozen), sampled at the particles.
+
+use crate::flow::{side_outflow, side_pressure, FlowParams, FlowState, StepReport, TransientSolver};
+use crate::geometry::Solid;
+use crate::grid::{FluidGrid, GridError, GridSpec, Side};
+use crate::pressure::PressureError;
+use crate::sample::{PointSample, Sampler};
+use crate::steady::{solve_steady, SteadyError, SteadyReport};
+use coupling_protocol::drag::DragLaw;
+use coupling_protocol::scene::{FiniteVolumeSection, FluidBoundary, FluidMode, FluidObstacle, InitialFlow, Scene};
+use coupling_protocol::{FluidSample, ParticleState};
+
+#[derive(Debug, thiserror::Error)]
+pub enum FvError {
+    #[error("fluid.finite_volume: {0}")]
+    Grid(#[from] GridError),
+    #[error(transparent)]
+    Pressure(#[from] PressureError),
+    #[error(transparent)]
+    Steady(#[from] SteadyError),
+    #[error("the scene has no [fluid.finite_volume] section or no [domain]")]
+    NotConfigured,
+}
+
+/// The grid specification of a scene: the domain box, its sides, `dem.cylinders` (solid for
+/// both phases) plus the fluid-only obstacles.
+pub fn grid_spec(scene: &Scene) -> Result<GridSpec, FvError> {
+    let (Some(fv), Some(domain)) = (&scene.fluid.finite_volume, &scene.domain) else {
+        return Err(FvError::NotConfigured);
+    };
+    let length: [f64; 3] = core::array::from_fn(|k| domain.max_m[k] - domain.min_m[k]);
+    let cells: [usize; 3] = match fv.cells {
+        Some(n) => n.map(|c| c as usize),
+        None => core::array::from_fn(|k| ((length[k] / fv.cell_size_m).round() as usize).max(1)),
+    };
+    let side = |b: &FluidBoundary| match b {
+        FluidBoundary::Periodic => Side::Periodic,
+        FluidBoundary::VelocityInlet { velocity_m_s } => Side::Inlet(*velocity_m_s),
+        FluidBoundary::PressureOutlet { pressure_pa } => Side::Outlet(*pressure_pa),
+        FluidBoundary::Wall => Side::Wall,
+    };
+    let sides = core::array::from_fn(|k| {
+        let (lo, hi) = fv.boundaries.axis(k);
+        [side(lo), side(hi)]
+    });
+    let mut solids: Vec<Solid> = scene
+        .dem
+        .cylinders
+        .iter()
+        .map(|c| Solid::Cylinder {
+            center_m: c.center_m,
+            radius_m: c.radius_m,
+        })
+        .collect();
+    for o in &fv.obstacles {
+        solids.push(match o {
+            FluidObstacle::Cylinder { center_m, radius_m } => Solid::Cylinder {
+                center_m: *center_m,
+                radius_m: *radius_m,
+            },
+            FluidObstacle::Box { min_m, max_m } => Solid::Box { min_m: *min_m, max_m: *max_m },
+        });
+    }
+    Ok(GridSpec {
+        origin_m: domain.min_m,
+        length_m: length,
+        cells,
+        sides,
+        solids,
+        treatment: fv.wall_treatment,
+    })
+}
+
+pub fn flow_params(scene: &Scene, fv: &FiniteVolumeSection) -> FlowParams {
+    FlowParams {
+        density: scene.fluid.density_kg_m3,
+        viscosity: scene.fluid.viscosity_pa_s,
+        driving_gradient: fv.driving_pressure_gradient_pa_m,
+        max_cfl: fv.max_cfl,
+        max_viscous_number: fv.max_viscous_number,
+    }
+}
+
+/// Flux and pressure balance of the inlet/outlet sides.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FlowBalance {
+    /// Volume flow in through the inlet sides, m^3/s.
+    pub inlet_flux_m3_s: f64,
+    /// Volume flow out through the outlet sides, m^3/s.
+    pub outlet_flux_m3_s: f64,
+    /// Flux / full side area, m/s.
+    pub inlet_mean_velocity_m_s: f64,
+    pub outlet_mean_velocity_m_s: f64,
+    /// Area-mean pressures of the inlet and outlet sides, Pa.
+    pub inlet_pressure_pa: f64,
+    pub outlet_pressure_pa: f64,
+}
+
+impl FlowBalance {
+    /// (outlet - inlet) / inlet flux.
+    pub fn mass_error(&self) -> f64 {
+        if self.inlet_flux_m3_s != 0.0 {
+            (self.outlet_flux_m3_s - self.inlet_flux_m3_s) / self.inlet_flux_m3_s
+        } else {
+            0.0
+        }
+    }
+
+    pub fn pressure_drop_pa(&self) -> f64 {
+        self.inlet_pressure_pa - self.outlet_pressure_pa
+    }
+}
+
+/// The finite-volume fluid of a run.
+pub struct FiniteVolumeFlow {
+    pub grid: FluidGrid,
+    pub params: FlowParams,
+    pub state: FlowState,
+    pub transient: TransientSolver,
+    pub sampler: Sampler,
+    pub mode: FluidMode,
+    pub steady_report: Option<SteadyReport>,
+    drag_law: DragLaw,
+}
+
+impl FiniteVolumeFlow {
+    pub fn from_scene(scene: &Scene) -> Result<Self, FvError> {
+        let fv = scene.fluid.finite_volume.as_ref().ok_or(FvError::NotConfigured)?;
+        let grid = FluidGrid::build(&grid_spec(scene)?)?;
+        let params = flow_params(scene, fv);
+        let mut flow = Self::new(grid, params, fv.mode, scene.coupling.drag_law)?;
+        if fv.mode == FluidMode::Steady || fv.initial == InitialFlow::Steady {
+            flow.solve_steady(fv.steady_tolerance, fv.steady_max_iterations as u32)?;
+        }
+        Ok(flow)
+    }
+
+    /// A flow at rest on `grid`.
+    pub fn new(grid: FluidGrid, params: FlowParams, mode: FluidMode, drag_law: DragLaw) -> Result<Self, FvError> {
+        let state = FlowState::at_rest(&grid);
+        let transient = TransientSolver::new(&grid, &state, params)?;
+        let sampler = Sampler::new(&grid, &state, &params);
+        tracing::info!(
+            cells = ?grid.n,
+            h_m = ?grid.h,
+            fluid_cells = grid.fluid_cell_count(),
+            pressure_factor_nonzeros = transient.pressure.factor_nonzeros(),
+            treatment = ?grid.treatment,
+            "finite-volume grid"
+        );
+        Ok(FiniteVolumeFlow {
+            grid,
+            params,
+            state,
+            transient,
+            sampler,
+            mode,
+            steady_report: None,
+            drag_law,
+        })
+    }
+
+    /// Solves the steady flow from the current state, logging the residual.
+    pub fn solve_steady(&mut self, tolerance: f64, max_iterations: u32) -> Result<&SteadyReport, FvError> {
+        let t0 = std::time::Instant::now();
+        let report = solve_steady(&self.grid, &self.params, &mut self.state, tolerance, max_iterations)?;
+        tracing::info!(
+            iterations = report.iterations,
+            factorizations = report.factorizations,
+            residual = report.final_residual(),
+            unknowns = report.unknowns,
+            seconds = t0.elapsed().as_secs_f64(),
+            "steady flow converged"
+        );
+        self.sampler.refresh(&self.grid, &self.state, &self.params);
+        self.steady_report = Some(report);
+        Ok(self.steady_report.as_ref().unwrap())
+    }
+
+    /// One coupling step of `dt_s` (transient mode); nothing in steady (frozen) mode.
+    pub fn step(&mut self, dt_s: f64) -> Result<StepReport, FvError> {
+        if self.mode == FluidMode::Steady {
+            self.state.time += dt_s;
+            return Ok(StepReport {
+                substeps: 0,
+                dt_s,
+                ..Default::default()
+            });
+        }
+        // Two-way coupling hook: a changed fluid fraction refactorises the pressure matrix.
+        let refactorized = self.transient.update_coupling_fields(&self.grid, &self.state)?;
+        let mut report = self.transient.advance(&self.grid, &mut self.state, dt_s);
+        report.refactorized = refactorized;
+        if report.substeps > 1 {
+            tracing::debug!(substeps = report.substeps, dt_s = report.dt_s, "fluid step sub-cycled for stability");
+        }
+        self.sampler.refresh(&self.grid, &self.state, &self.params);
+        Ok(report)
+    }
+
+    pub fn sample_at(&self, x: &[f64; 3]) -> PointSample {
+        self.sampler.sample(&self.grid, &self.state, &self.params, x)
+    }
+
+    /// The fluid sample and drag for one particle (seed eqs. 19-21), as `prescribed.rs` does.
+    pub fn sample(&self, p: &ParticleState) -> FluidSample {
+        let s = self.sample_at(&p.position_m);
+        let u = s.velocity;
+        let slip = [u[0] - p.velocity_m_s[0], u[1] - p.velocity_m_s[1], u[2] - p.velocity_m_s[2]];
+        let speed = (slip[0] * slip[0] + slip[1] * slip[1] + slip[2] * slip[2]).sqrt();
+        let k = self.drag_law.coefficient(2.0 * p.radius_m, speed, self.params.density, self.params.viscosity);
+        FluidSample {
+            id: p.id,
+            fluid_velocity_m_s: u,
+            fluid_fraction: s.fluid_fraction,
+            pressure_gradient_pa_m: s.pressure_gradient,
+            drag_coefficient_n_s_m: k,
+            drag_force_n: [k * slip[0], k * slip[1], k * slip[2]],
+        }
+    }
+
+    pub fn balance(&self) -> FlowBalance {
+        balance(&self.grid, &self.state, &self.params, self.transient.flux_weight())
+    }
+}
+
+/// Inlet/outlet fluxes and pressures of a state.
+pub fn balance(grid: &FluidGrid, state: &FlowState, params: &FlowParams, weight: &[Vec<f64>; 3]) -> FlowBalance {
+    let mut b = FlowBalance::default();
+    let (mut in_area, mut out_area, mut pin_a, mut pout_a) = (0.0, 0.0, 0.0, 0.0);
+    for axis in 0..3 {
+        let area: f64 = (0..3).filter(|&a| a != axis).map(|a| grid.length[a]).product();
+        for high in [false, true] {
+            let out = side_outflow(grid, weight, &state.u, axis, high);
+            let p = side_pressure(grid, state, params, axis, high);
+            match grid.sides[axis][usize::from(high)] {
+                Side::Inlet(_) => {
+                    b.inlet_flux_m3_s -= out;
+                    in_area += area;
+                    pin_a += p * area;
+                }
+                Side::Outlet(_) => {
+                    b.outlet_flux_m3_s += out;
+                    out_area += area;
+                    pout_a += p * area;
+                }
+                _ => {}
+            }
+        }
+    }
+    if in_area > 0.0 {
+        b.inlet_mean_velocity_m_s = b.inlet_flux_m3_s / in_area;
+        b.inlet_pressure_pa = pin_a / in_area;
+    }
+    if out_area > 0.0 {
+        b.outlet_mean_velocity_m_s = b.outlet_flux_m3_s / out_area;
+        b.outlet_pressure_pa = pout_a / out_area;
+    }
+    b
+}

@@ -1,0 +1,124 @@
+//! Sampling the fields at arbitrary points (particle centres): trilinear interpolation on each
+//! field's own staggered lattice. Periodic axes wrap; points outside a non-periodic side are
+//! clamped to the last ghost layer.
+
+use crate::flow::{FlowParams, FlowState};
+use crate::grid::{FluidGrid, Layout, NodeKind};
+
+/// The fluid at one point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PointSample {
+    /// m/s.
+    pub velocity: [f64; 3],
+    /// Pa/m, including the driving gradient (hydrostatic part excluded).
+    pub pressure_gradient: [f64; 3],
+    /// Fluid fraction left by the particles.
+    pub fluid_fraction: f64,
+}
+
+/// Pressure gradients on the faces, refreshed after each step (sampling reads them).
+#[derive(Debug, Clone)]
+pub struct Sampler {
+    /// dp/dx_c on the c-faces, Pa/m, and whether the face carries one (active face).
+    grad: [Vec<f64>; 3],
+    valid: [Vec<f64>; 3],
+}
+
+/// Lattice coordinates and weights of a point: for each axis, the lower padded node offset
+/// (real index, may be -1) and the fraction toward the next.
+fn locate(grid: &FluidGrid, layout: &Layout, staggered_axis: Option<usize>, x: &[f64; 3]) -> ([isize; 3], [f64; 3]) {
+    let mut base = [0isize; 3];
+    let mut frac = [0.0; 3];
+    for a in 0..3 {
+        let mut xa = x[a] - grid.origin[a];
+        if grid.periodic[a] {
+            xa = xa.rem_euclid(grid.length[a]);
+        }
+        let shift = if staggered_axis == Some(a) { 0.0 } else { 0.5 };
+        let s = xa / grid.h[a] - shift;
+        // Nodes -1..=dims are stored (ghosts included): keep i and i+1 inside that range.
+        let top = layout.dims[a] as f64;
+        let s = s.clamp(-1.0, top);
+        let i = s.floor().clamp(-1.0, top - 1.0);
+        base[a] = i as isize;
+        frac[a] = (s - i).clamp(0.0, 1.0);
+    }
+    (base, frac)
+}
+
+fn trilinear(layout: &Layout, field: &[f64], base: [isize; 3], frac: [f64; 3]) -> f64 {
+    let p0 = layout.index(base);
+    let s = layout.stride;
+    let mut v = 0.0;
+    for (dk, wk) in [(0, 1.0 - frac[2]), (1, frac[2])] {
+        for (dj, wj) in [(0, 1.0 - frac[1]), (1, frac[1])] {
+            for (di, wi) in [(0, 1.0 - frac[0]), (1, frac[0])] {
+                v += wi * wj * wk * field[p0 + di * s[0] + dj * s[1] + dk * s[2]];
+            }
+        }
+    }
+    v
+}
+
+impl Sampler {
+    pub fn new(grid: &FluidGrid, state: &FlowState, params: &FlowParams) -> Sampler {
+        let valid = core::array::from_fn(|c| {
+            let f = &grid.faces[c];
+            let mut v: Vec<f64> = f.kind.iter().map(|k| if *k == NodeKind::Active { 1.0 } else { 0.0 }).collect();
+            f.ghosts.apply_copy(&mut v);
+            v
+        });
+        let mut s = Sampler {
+            grad: core::array::from_fn(|c| vec![0.0; grid.faces[c].layout.len]),
+            valid,
+        };
+        s.refresh(grid, state, params);
+        s
+    }
+
+    /// Recomputes the face pressure gradients from `state`.
+    pub fn refresh(&mut self, grid: &FluidGrid, state: &FlowState, params: &FlowParams) {
+        for c in 0..3 {
+            let f = &grid.faces[c];
+            let cs = grid.cells.layout.stride[c];
+            let inv_h = 1.0 / grid.h[c];
+            for &(a, b) in &f.spans {
+                let (l0, _) = grid.face_cells(c, a as usize);
+                for (n, g) in self.grad[c][a as usize..b as usize].iter_mut().enumerate() {
+                    let l = l0 + n;
+                    *g = (state.p[l + cs] - state.p[l]) * inv_h + params.driving_gradient[c];
+                }
+            }
+            // Ghosts copy their source: across a periodic seam the other side, at a non-periodic
+            // side the boundary value (zero-gradient extrapolation).
+            f.ghosts.apply_copy(&mut self.grad[c]);
+        }
+    }
+
+    /// The fluid at `x` (m). Velocity: zero inside solids (no-slip). Pressure gradient:
+    /// interpolated over the faces that carry one (renormalised weights), else the driving
+    /// gradient.
+    pub fn sample(&self, grid: &FluidGrid, state: &FlowState, params: &FlowParams, x: &[f64; 3]) -> PointSample {
+        let mut velocity = [0.0; 3];
+        let mut pressure_gradient = [0.0; 3];
+        for c in 0..3 {
+            let l = &grid.faces[c].layout;
+            let (base, frac) = locate(grid, l, Some(c), x);
+            velocity[c] = trilinear(l, &state.u[c], base, frac);
+            let w = trilinear(l, &self.valid[c], base, frac);
+            pressure_gradient[c] = if w > 1e-12 {
+                trilinear(l, &self.grad[c], base, frac) / w
+            } else {
+                params.driving_gradient[c]
+            };
+        }
+        let cl = &grid.cells.layout;
+        let (base, frac) = locate(grid, cl, None, x);
+        let fluid_fraction = trilinear(cl, &state.eps, base, frac);
+        PointSample {
+            velocity,
+            pressure_gradient,
+            fluid_fraction,
+        }
+    }
+}
