@@ -5,6 +5,7 @@
 //! The wire format is specified language-neutrally in `PROTOCOL.md`.
 
 pub mod cli;
+pub mod conformance;
 pub mod drag;
 pub mod endpoint;
 pub mod handshake;
