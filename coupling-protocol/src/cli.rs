@@ -53,7 +53,9 @@ impl EngineArgs {
     }
 
     pub fn endpoint_config(&self, scene: &Scene, handshake: Handshake) -> EndpointConfig {
-        let tolerance = self.replay_tolerance.map_or(Tolerance::Bitwise, Tolerance::Relative);
+        let tolerance = self
+            .replay_tolerance
+            .map_or(Tolerance::Bitwise, Tolerance::Relative);
         EndpointConfig {
             run_id: self.run_id.clone().unwrap_or_else(|| "replay".to_owned()),
             handshake,
@@ -69,5 +71,10 @@ impl EngineArgs {
 pub fn init_logging() {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr())).with_target(false).try_init();
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .with_target(false)
+        .try_init();
 }

@@ -50,7 +50,14 @@ impl DragLaw {
 
     /// As [`DragLaw::coefficient`], at fluid volume fraction `eps` in (0, 1]. Only
     /// [`DragLaw::DiFelice`] depends on it.
-    pub fn coefficient_in(self, d_m: f64, slip_m_s: f64, rho_kg_m3: f64, mu_pa_s: f64, eps: f64) -> f64 {
+    pub fn coefficient_in(
+        self,
+        d_m: f64,
+        slip_m_s: f64,
+        rho_kg_m3: f64,
+        mu_pa_s: f64,
+        eps: f64,
+    ) -> f64 {
         let stokes = 3.0 * core::f64::consts::PI * mu_pa_s * d_m;
         match self {
             DragLaw::DiFelice => {
@@ -74,14 +81,19 @@ impl DragLaw {
             DragLaw::Stokes => 1.0,
             DragLaw::SchillerNaumann => 1.0 + 0.15 * re.powf(0.687),
             DragLaw::MorsiAlexander => {
-                let &(_, a1, a2, a3) = MORSI_ALEXANDER.iter().find(|r| re < r.0).unwrap_or(&MORSI_ALEXANDER[7]);
+                let &(_, a1, a2, a3) = MORSI_ALEXANDER
+                    .iter()
+                    .find(|r| re < r.0)
+                    .unwrap_or(&MORSI_ALEXANDER[7]);
                 if a3 == 0.0 && a1 == 0.0 {
                     a2 / 24.0
                 } else {
                     (a1 * re + a2 + a3 / re) / 24.0
                 }
             }
-            DragLaw::PaperEq24 => 1.0 + 0.15 * re.powf(0.681) + 0.407 * re / (24.0 * (1.0 + 8710.0 / re.max(1e-300))),
+            DragLaw::PaperEq24 => {
+                1.0 + 0.15 * re.powf(0.681) + 0.407 * re / (24.0 * (1.0 + 8710.0 / re.max(1e-300)))
+            }
             DragLaw::DiFelice => (0.63 * re.sqrt() + 4.8).powi(2) / 24.0,
         }
     }
@@ -104,14 +116,27 @@ mod tests {
 
     #[test]
     fn every_law_is_finite_at_rest() {
-        for law in [DragLaw::Stokes, DragLaw::SchillerNaumann, DragLaw::MorsiAlexander, DragLaw::PaperEq24, DragLaw::DiFelice] {
+        for law in [
+            DragLaw::Stokes,
+            DragLaw::SchillerNaumann,
+            DragLaw::MorsiAlexander,
+            DragLaw::PaperEq24,
+            DragLaw::DiFelice,
+        ] {
             let k = law.coefficient(20e-6, 0.0, 998.2, 1e-3);
             assert!(k.is_finite() && k > 0.0, "{law:?}: {k}");
         }
         // The point-particle laws reduce to Stokes at Re = 0.
         let s = DragLaw::Stokes.coefficient(20e-6, 0.0, 998.2, 1e-3);
-        for law in [DragLaw::SchillerNaumann, DragLaw::MorsiAlexander, DragLaw::PaperEq24] {
-            assert!((law.coefficient(20e-6, 0.0, 998.2, 1e-3) - s).abs() < 1e-12 * s, "{law:?}");
+        for law in [
+            DragLaw::SchillerNaumann,
+            DragLaw::MorsiAlexander,
+            DragLaw::PaperEq24,
+        ] {
+            assert!(
+                (law.coefficient(20e-6, 0.0, 998.2, 1e-3) - s).abs() < 1e-12 * s,
+                "{law:?}"
+            );
         }
     }
 
@@ -120,11 +145,17 @@ mod tests {
     fn morsi_alexander_matches_the_papers_table_1() {
         for re in [2.0, 5.0, 9.0] {
             let table1 = 29.1667 / re - 3.8889 / (re * re) + 1.222;
-            assert!((DragLaw::MorsiAlexander.cd(re) - table1).abs() < 1e-12, "Re {re}");
+            assert!(
+                (DragLaw::MorsiAlexander.cd(re) - table1).abs() < 1e-12,
+                "Re {re}"
+            );
         }
         for re in [20.0, 50.0, 99.0] {
             let table1 = 46.5 / re - 116.67 / (re * re) + 0.6167;
-            assert!((DragLaw::MorsiAlexander.cd(re) - table1).abs() < 1e-12, "Re {re}");
+            assert!(
+                (DragLaw::MorsiAlexander.cd(re) - table1).abs() < 1e-12,
+                "Re {re}"
+            );
         }
     }
 
@@ -134,10 +165,21 @@ mod tests {
     fn fitted_laws_follow_the_standard_drag_curve() {
         for (re, cd) in [(1.0, 26.5), (100.0, 1.09), (1000.0, 0.471)] {
             // Schiller-Naumann is fitted up to Re ~ 800 only (7 % low at 1000).
-            let laws: &[DragLaw] = if re < 500.0 { &[DragLaw::MorsiAlexander, DragLaw::PaperEq24, DragLaw::SchillerNaumann] } else { &[DragLaw::MorsiAlexander, DragLaw::PaperEq24] };
+            let laws: &[DragLaw] = if re < 500.0 {
+                &[
+                    DragLaw::MorsiAlexander,
+                    DragLaw::PaperEq24,
+                    DragLaw::SchillerNaumann,
+                ]
+            } else {
+                &[DragLaw::MorsiAlexander, DragLaw::PaperEq24]
+            };
             for &law in laws {
                 let got = law.cd(re);
-                assert!((got - cd).abs() < 0.05 * cd, "{law:?} at Re {re}: {got} vs {cd}");
+                assert!(
+                    (got - cd).abs() < 0.05 * cd,
+                    "{law:?} at Re {re}: {got} vs {cd}"
+                );
             }
         }
     }
@@ -147,8 +189,14 @@ mod tests {
     #[test]
     fn morsi_alexander_has_no_large_jumps() {
         for &(bound, ..) in &MORSI_ALEXANDER[..7] {
-            let (below, above) = (DragLaw::MorsiAlexander.cd(bound * (1.0 - 1e-9)), DragLaw::MorsiAlexander.cd(bound * (1.0 + 1e-9)));
-            assert!((below - above).abs() < 0.03 * below, "at Re {bound}: {below} vs {above}");
+            let (below, above) = (
+                DragLaw::MorsiAlexander.cd(bound * (1.0 - 1e-9)),
+                DragLaw::MorsiAlexander.cd(bound * (1.0 + 1e-9)),
+            );
+            assert!(
+                (below - above).abs() < 0.03 * below,
+                "at Re {bound}: {below} vs {above}"
+            );
         }
     }
 
@@ -158,6 +206,10 @@ mod tests {
     fn di_felice_rises_in_dense_regions() {
         let free = DragLaw::DiFelice.coefficient_in(20e-6, 1e-5, 998.2, 1e-3, 1.0);
         let packed = DragLaw::DiFelice.coefficient_in(20e-6, 1e-5, 998.2, 1e-3, 0.4);
-        assert!((packed / free - 0.4f64.powf(-2.7)).abs() < 0.02 * 11.9, "{}", packed / free);
+        assert!(
+            (packed / free - 0.4f64.powf(-2.7)).abs() < 0.02 * 11.9,
+            "{}",
+            packed / free
+        );
     }
 }

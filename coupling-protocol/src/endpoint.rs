@@ -9,7 +9,10 @@
 
 use crate::handshake::{Handshake, HandshakeRefusal, Role};
 use crate::messages::{ControlKind, ControlMessage, FluidSample, ParticleState, StepHeader};
-use crate::record::{compare_records, Divergence, ExchangeRecorder, Frame, FramedRecord, Recording, RecordingError, Tolerance};
+use crate::record::{
+    compare_records, Divergence, ExchangeRecorder, Frame, FramedRecord, Recording, RecordingError,
+    Tolerance,
+};
 use iceoryx2::node::NodeView;
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
@@ -60,15 +63,31 @@ pub enum CouplingError {
     #[error("peer {peer} did not shake hands within {waited_s:.1} s (is its engine running with the same --run-id?)")]
     NoPeer { peer: Role, waited_s: f64 },
     #[error("peer {peer} sent nothing for {waited_s:.1} s while this engine waited for {waiting_for} (raise coupling.timeout_s if its steps are this slow)")]
-    PeerTimeout { peer: String, waited_s: f64, waiting_for: String },
+    PeerTimeout {
+        peer: String,
+        waited_s: f64,
+        waiting_for: String,
+    },
     #[error("peer {peer} died (its process ended without shutting down); its shared memory was cleaned up")]
     PeerDied { peer: String },
     #[error("peer {peer} left the run without a stop message")]
     PeerGone { peer: String },
     #[error("peer {peer} aborted at step {step}: {reason}")]
-    PeerAborted { peer: String, step: u64, reason: String },
-    #[error("{message} from peer {peer} has step {found} but step {expected} was expected ({kind})")]
-    StepMismatch { peer: String, message: String, expected: u64, found: u64, kind: &'static str },
+    PeerAborted {
+        peer: String,
+        step: u64,
+        reason: String,
+    },
+    #[error(
+        "{message} from peer {peer} has step {found} but step {expected} was expected ({kind})"
+    )]
+    StepMismatch {
+        peer: String,
+        message: String,
+        expected: u64,
+        found: u64,
+        kind: &'static str,
+    },
     #[error("protocol violation: {0}")]
     Protocol(String),
     #[error("{len} records exceed the particle capacity {capacity} agreed in the handshake (raise particles.capacity)")]
@@ -86,7 +105,10 @@ pub enum CouplingError {
 }
 
 fn transport<E: core::fmt::Debug>(what: &str) -> impl FnOnce(E) -> CouplingError + '_ {
-    move |e| CouplingError::Transport { what: what.to_owned(), detail: format!("{e:?}") }
+    move |e| CouplingError::Transport {
+        what: what.to_owned(),
+        detail: format!("{e:?}"),
+    }
 }
 
 /// Steps of the messages this role sends and receives, relative to the current step n.
@@ -107,7 +129,8 @@ pub fn run_config(run_id: &str) -> Result<Config, CouplingError> {
         return Err(CouplingError::BadRunId(run_id.to_owned()));
     }
     let mut config = Config::default();
-    config.global.prefix = FileName::new(resource_prefix(run_id).as_bytes()).map_err(transport("file prefix"))?;
+    config.global.prefix =
+        FileName::new(resource_prefix(run_id).as_bytes()).map_err(transport("file prefix"))?;
     Ok(config)
 }
 
@@ -147,9 +170,17 @@ impl<Tx: FramedRecord, Rx: FramedRecord> CouplingEndpoint<Tx, Rx> {
                 let recorded_own = replay.recording.handshake(role).copied().ok_or_else(|| {
                     CouplingError::Replay(format!("{} holds no {role} handshake", path.display()))
                 })?;
-                let peer = replay.recording.handshake(role.peer()).copied().ok_or_else(|| {
-                    CouplingError::Replay(format!("{} holds no {} handshake", path.display(), role.peer()))
-                })?;
+                let peer = replay
+                    .recording
+                    .handshake(role.peer())
+                    .copied()
+                    .ok_or_else(|| {
+                        CouplingError::Replay(format!(
+                            "{} holds no {} handshake",
+                            path.display(),
+                            role.peer()
+                        ))
+                    })?;
                 let differences = own.differences("this engine", &recorded_own, "the recording");
                 if !differences.is_empty() {
                     return Err(CouplingError::Replay(format!(
@@ -171,12 +202,24 @@ impl<Tx: FramedRecord, Rx: FramedRecord> CouplingEndpoint<Tx, Rx> {
             None => None,
         };
         if let Some(rec) = recorder.as_mut() {
-            let (fluid, dem) = if role == Role::Fluid { (own, peer) } else { (peer, own) };
+            let (fluid, dem) = if role == Role::Fluid {
+                (own, peer)
+            } else {
+                (peer, own)
+            };
             rec.write(&Frame::Handshake(fluid))?;
             rec.write(&Frame::Handshake(dem))?;
         }
         tracing::info!(peer = %peer.describe(), "coupled");
-        Ok(Self { role, own, peer, step: 0, link, recorder, scratch: Vec::new() })
+        Ok(Self {
+            role,
+            own,
+            peer,
+            step: 0,
+            link,
+            recorder,
+            scratch: Vec::new(),
+        })
     }
 
     pub fn peer(&self) -> &Handshake {
@@ -190,14 +233,27 @@ impl<Tx: FramedRecord, Rx: FramedRecord> CouplingEndpoint<Tx, Rx> {
 
     /// Sends this role's message of the current step: `len` records, the i-th written in place
     /// by `fill(i)`.
-    pub fn send(&mut self, time_s: f64, len: usize, fill: impl FnMut(usize) -> Tx) -> Result<(), CouplingError> {
+    pub fn send(
+        &mut self,
+        time_s: f64,
+        len: usize,
+        fill: impl FnMut(usize) -> Tx,
+    ) -> Result<(), CouplingError> {
         if len as u64 > self.own.particle_capacity {
-            return Err(CouplingError::CapacityExceeded { len, capacity: self.own.particle_capacity });
+            return Err(CouplingError::CapacityExceeded {
+                len,
+                capacity: self.own.particle_capacity,
+            });
         }
-        let header = StepHeader { step: self.step + step_offsets(self.role).0, time_s };
+        let header = StepHeader {
+            step: self.step + step_offsets(self.role).0,
+            time_s,
+        };
         let keep = self.recorder.is_some() || matches!(self.link, Link::Replay(_));
         match &mut self.link {
-            Link::Live(live) => live.send_data(header, len, fill, keep.then_some(&mut self.scratch))?,
+            Link::Live(live) => {
+                live.send_data(header, len, fill, keep.then_some(&mut self.scratch))?
+            }
             Link::Replay(_) => {
                 self.scratch.clear();
                 self.scratch.extend((0..len).map(fill));
@@ -207,13 +263,20 @@ impl<Tx: FramedRecord, Rx: FramedRecord> CouplingEndpoint<Tx, Rx> {
             replay.expect_sent(header, &self.scratch)?;
         }
         if let Some(rec) = self.recorder.as_mut() {
-            rec.write(&Tx::frame(header.step, header.time_s, std::mem::take(&mut self.scratch)))?;
+            rec.write(&Tx::frame(
+                header.step,
+                header.time_s,
+                std::mem::take(&mut self.scratch),
+            ))?;
         }
         Ok(())
     }
 
     /// Waits for the peer's message of the current step and hands it to `read` in place.
-    pub fn receive<T>(&mut self, read: impl FnOnce(&StepHeader, &[Rx]) -> T) -> Result<T, CouplingError> {
+    pub fn receive<T>(
+        &mut self,
+        read: impl FnOnce(&StepHeader, &[Rx]) -> T,
+    ) -> Result<T, CouplingError> {
         let expected = self.step + step_offsets(self.role).1;
         let peer = self.peer.describe();
         let dt = self.own.dt_fluid_s;
@@ -232,22 +295,42 @@ impl<Tx: FramedRecord, Rx: FramedRecord> CouplingEndpoint<Tx, Rx> {
             if found == expected {
                 return Ok(());
             }
-            let kind = if found < expected { "a repeat of an old step" } else if found == expected + 1 { "a step from the future" } else { "a gap in the steps" };
-            Err(CouplingError::StepMismatch { peer: peer.clone(), message: format!("{:?}", Rx::MESSAGE), expected, found, kind })
+            let kind = if found < expected {
+                "a repeat of an old step"
+            } else if found == expected + 1 {
+                "a step from the future"
+            } else {
+                "a gap in the steps"
+            };
+            Err(CouplingError::StepMismatch {
+                peer: peer.clone(),
+                message: format!("{:?}", Rx::MESSAGE),
+                expected,
+                found,
+                kind,
+            })
         };
         let recorder = self.recorder.as_mut();
         match &mut self.link {
             Link::Live(live) => {
                 let waiting_for = format!("{} step {expected}", Rx::MESSAGE);
-                let sample = match live.wait_for(&peer, &waiting_for, |l| l.data_sub.receive().map_err(transport("receive")))? {
+                let sample = match live.wait_for(&peer, &waiting_for, |l| {
+                    l.data_sub.receive().map_err(transport("receive"))
+                })? {
                     Waited::Got(sample) => sample,
-                    Waited::Stopped => return Err(CouplingError::UnexpectedStop { peer, waiting_for }),
+                    Waited::Stopped => {
+                        return Err(CouplingError::UnexpectedStop { peer, waiting_for })
+                    }
                 };
                 let header = *sample.user_header();
                 check(header.step)?;
                 check_time(&header)?;
                 if let Some(rec) = recorder {
-                    rec.write(&Rx::frame(header.step, header.time_s, sample.payload().to_vec()))?;
+                    rec.write(&Rx::frame(
+                        header.step,
+                        header.time_s,
+                        sample.payload().to_vec(),
+                    ))?;
                 }
                 Ok(read(&header, sample.payload()))
             }
@@ -275,10 +358,12 @@ impl<Tx: FramedRecord, Rx: FramedRecord> CouplingEndpoint<Tx, Rx> {
         let peer = self.peer.describe();
         match (&mut self.link, self.role) {
             (Link::Live(live), Role::Fluid) => live.send_control(ControlKind::Stop, step, ""),
-            (Link::Live(live), Role::Dem) => match live.wait_for(&peer, "the stop message", |_| Ok(None::<()>))? {
-                Waited::Stopped => {}
-                Waited::Got(()) => unreachable!("the poll never yields"),
-            },
+            (Link::Live(live), Role::Dem) => {
+                match live.wait_for(&peer, "the stop message", |_| Ok(None::<()>))? {
+                    Waited::Stopped => {}
+                    Waited::Got(()) => unreachable!("the poll never yields"),
+                }
+            }
             (Link::Replay(replay), _) => replay.expect_stop()?,
         }
         if let Some(rec) = self.recorder.take() {
@@ -293,14 +378,24 @@ impl<Tx: FramedRecord, Rx: FramedRecord> CouplingEndpoint<Tx, Rx> {
             live.send_control(ControlKind::Abort, self.step, reason);
         }
         if let Some(mut rec) = self.recorder.take() {
-            let frame = Frame::Control { from: self.role, kind: ControlKind::Abort, step: self.step, reason: reason.to_owned() };
+            let frame = Frame::Control {
+                from: self.role,
+                kind: ControlKind::Abort,
+                step: self.step,
+                reason: reason.to_owned(),
+            };
             let _ = rec.write(&frame).and_then(|()| rec.finish());
         }
     }
 }
 
 fn rec_control(mut rec: ExchangeRecorder, from: Role, step: u64) -> Result<(), CouplingError> {
-    rec.write(&Frame::Control { from, kind: ControlKind::Stop, step, reason: String::new() })?;
+    rec.write(&Frame::Control {
+        from,
+        kind: ControlKind::Stop,
+        step,
+        reason: String::new(),
+    })?;
     rec.finish()?;
     Ok(())
 }
@@ -389,7 +484,10 @@ impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
             .allocation_strategy(AllocationStrategy::Static)
             .create()
             .map_err(transport("create the data publisher"))?;
-        let data_sub = rx_service.subscriber_builder().create().map_err(transport("create the data subscriber"))?;
+        let data_sub = rx_service
+            .subscriber_builder()
+            .create()
+            .map_err(transport("create the data subscriber"))?;
 
         let small = |suffix: String| -> Result<_, CouplingError> {
             node.service_builder(&service_name(run, &suffix)?)
@@ -402,8 +500,14 @@ impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
         };
         let ctrl_out = small(format!("control/{role}"))?;
         let ctrl_in = small(format!("control/{}", role.peer()))?;
-        let ctrl_pub = ctrl_out.publisher_builder().create().map_err(transport("create the control publisher"))?;
-        let ctrl_sub = ctrl_in.subscriber_builder().create().map_err(transport("create the control subscriber"))?;
+        let ctrl_pub = ctrl_out
+            .publisher_builder()
+            .create()
+            .map_err(transport("create the control publisher"))?;
+        let ctrl_sub = ctrl_in
+            .subscriber_builder()
+            .create()
+            .map_err(transport("create the control subscriber"))?;
 
         let hs = |suffix: String| -> Result<_, CouplingError> {
             node.service_builder(&service_name(run, &suffix)?)
@@ -416,8 +520,14 @@ impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
         };
         let hs_out = hs(format!("handshake/{role}"))?;
         let hs_in = hs(format!("handshake/{}", role.peer()))?;
-        let hs_pub = hs_out.publisher_builder().create().map_err(transport("create the handshake publisher"))?;
-        let hs_sub = hs_in.subscriber_builder().create().map_err(transport("create the handshake subscriber"))?;
+        let hs_pub = hs_out
+            .publisher_builder()
+            .create()
+            .map_err(transport("create the handshake publisher"))?;
+        let hs_sub = hs_in
+            .subscriber_builder()
+            .create()
+            .map_err(transport("create the handshake subscriber"))?;
 
         let wake = |r: Role| -> Result<_, CouplingError> {
             node.service_builder(&service_name(run, &format!("wake/{r}"))?)
@@ -427,33 +537,72 @@ impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
                 .open_or_create()
                 .map_err(transport("open a wake-up event service"))
         };
-        let listener = wake(role)?.listener_builder().create().map_err(transport("create the listener"))?;
-        let notifier = wake(role.peer())?.notifier_builder().create().map_err(transport("create the notifier"))?;
+        let listener = wake(role)?
+            .listener_builder()
+            .create()
+            .map_err(transport("create the listener"))?;
+        let notifier = wake(role.peer())?
+            .notifier_builder()
+            .create()
+            .map_err(transport("create the notifier"))?;
 
-        Ok(Self { data_pub, data_sub, ctrl_pub, ctrl_sub, hs_pub, hs_sub, notifier, listener, role, timeout: config.timeout, _domain: RunDomain { config: ice.clone() }, config: ice, node })
+        Ok(Self {
+            data_pub,
+            data_sub,
+            ctrl_pub,
+            ctrl_sub,
+            hs_pub,
+            hs_sub,
+            notifier,
+            listener,
+            role,
+            timeout: config.timeout,
+            _domain: RunDomain {
+                config: ice.clone(),
+            },
+            config: ice,
+            node,
+        })
     }
 
     /// Publishes our handshake (kept as history for a late subscriber) and waits for the
     /// peer's. Every port exists before our handshake goes out, so once the peer has seen it,
     /// nothing it sends can be lost.
-    fn shake_hands(&mut self, own: &Handshake, timeout: Duration) -> Result<Handshake, CouplingError> {
-        self.hs_pub.send_copy(*own).map_err(transport("send the handshake"))?;
+    fn shake_hands(
+        &mut self,
+        own: &Handshake,
+        timeout: Duration,
+    ) -> Result<Handshake, CouplingError> {
+        self.hs_pub
+            .send_copy(*own)
+            .map_err(transport("send the handshake"))?;
         let start = Instant::now();
         loop {
             // Our handshake (kept as history) reaches a subscriber that arrived after the send
             // only when our publisher looks for new connections.
-            self.hs_pub.update_connections().map_err(transport("connect the handshake"))?;
-            if let Some(sample) = self.hs_sub.receive().map_err(transport("receive the handshake"))? {
+            self.hs_pub
+                .update_connections()
+                .map_err(transport("connect the handshake"))?;
+            if let Some(sample) = self
+                .hs_sub
+                .receive()
+                .map_err(transport("receive the handshake"))?
+            {
                 let peer = *sample.payload();
                 // The peer created all its ports before it sent this: one more look for new
                 // connections is sure to find its handshake subscriber.
-                self.hs_pub.update_connections().map_err(transport("connect the handshake"))?;
+                self.hs_pub
+                    .update_connections()
+                    .map_err(transport("connect the handshake"))?;
                 return Ok(peer);
             }
             self.check_control(&self.role.peer().to_string())?;
             self.check_interrupt()?;
             if start.elapsed() > timeout {
-                return Err(CouplingError::NoPeer { peer: self.role.peer(), waited_s: start.elapsed().as_secs_f64() });
+                return Err(CouplingError::NoPeer {
+                    peer: self.role.peer(),
+                    waited_s: start.elapsed().as_secs_f64(),
+                });
             }
             std::thread::sleep(HANDSHAKE_POLL);
         }
@@ -466,7 +615,10 @@ impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
         fill: impl FnMut(usize) -> Tx,
         keep: Option<&mut Vec<Tx>>,
     ) -> Result<(), CouplingError> {
-        let mut sample = self.data_pub.loan_slice_uninit(len).map_err(transport("loan a sample"))?;
+        let mut sample = self
+            .data_pub
+            .loan_slice_uninit(len)
+            .map_err(transport("loan a sample"))?;
         *sample.user_header_mut() = header;
         let sample = sample.write_from_fn(fill);
         if let Some(keep) = keep {
@@ -474,30 +626,49 @@ impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
             keep.extend_from_slice(sample.payload());
         }
         sample.send().map_err(transport("send"))?;
-        self.notifier.notify().map_err(transport("notify the peer"))?;
+        self.notifier
+            .notify()
+            .map_err(transport("notify the peer"))?;
         Ok(())
     }
 
     fn send_control(&self, kind: ControlKind, step: u64, reason: &str) {
-        if self.ctrl_pub.send_copy(ControlMessage::new(kind, step, reason)).is_ok() {
+        if self
+            .ctrl_pub
+            .send_copy(ControlMessage::new(kind, step, reason))
+            .is_ok()
+        {
             let _ = self.notifier.notify();
         }
     }
 
     /// An abort from the peer ends the wait with its reason; a stop ends it cleanly.
     fn check_control(&self, peer: &str) -> Result<bool, CouplingError> {
-        match self.ctrl_sub.receive().map_err(transport("receive control"))? {
+        match self
+            .ctrl_sub
+            .receive()
+            .map_err(transport("receive control"))?
+        {
             None => Ok(false),
             Some(msg) => match msg.payload().kind() {
                 Some(ControlKind::Stop) => Ok(true),
-                Some(ControlKind::Abort) => Err(CouplingError::PeerAborted { peer: peer.to_owned(), step: msg.payload().step, reason: msg.payload().reason() }),
-                None => Err(CouplingError::Protocol(format!("peer {peer} sent a control message of unknown kind {}", msg.payload().kind))),
+                Some(ControlKind::Abort) => Err(CouplingError::PeerAborted {
+                    peer: peer.to_owned(),
+                    step: msg.payload().step,
+                    reason: msg.payload().reason(),
+                }),
+                None => Err(CouplingError::Protocol(format!(
+                    "peer {peer} sent a control message of unknown kind {}",
+                    msg.payload().kind
+                ))),
             },
         }
     }
 
     fn check_interrupt(&self) -> Result<(), CouplingError> {
-        self.node.wait(Duration::ZERO).map_err(|_| CouplingError::Interrupted)
+        self.node
+            .wait(Duration::ZERO)
+            .map_err(|_| CouplingError::Interrupted)
     }
 
     /// Dead peer: its node is cleaned up and the run ends. Vanished peer: it dropped out
@@ -505,13 +676,19 @@ impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
     fn check_peer_alive(&self, peer: &str) -> Result<(), CouplingError> {
         let cleaned = self.node.try_cleanup_dead_nodes();
         if cleaned.cleanups > 0 || cleaned.failed_cleanups > 0 {
-            return Err(CouplingError::PeerDied { peer: peer.to_owned() });
+            return Err(CouplingError::PeerDied {
+                peer: peer.to_owned(),
+            });
         }
         let mut peer_alive = false;
         let peer_name = self.role.peer().as_str();
         Node::<Ipc>::list(&self.config, |state| {
             if let NodeState::Alive(view) = &state {
-                if view.details().as_ref().is_some_and(|d| d.name().as_str() == peer_name) {
+                if view
+                    .details()
+                    .as_ref()
+                    .is_some_and(|d| d.name().as_str() == peer_name)
+                {
                     peer_alive = true;
                     return CallbackProgression::Stop;
                 }
@@ -522,7 +699,9 @@ impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
         if peer_alive {
             Ok(())
         } else {
-            Err(CouplingError::PeerGone { peer: peer.to_owned() })
+            Err(CouplingError::PeerGone {
+                peer: peer.to_owned(),
+            })
         }
     }
 
@@ -548,7 +727,11 @@ impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
                 self.check_peer_alive(peer)?;
             }
             if waited > self.timeout {
-                return Err(CouplingError::PeerTimeout { peer: peer.to_owned(), waited_s: waited.as_secs_f64(), waiting_for: waiting_for.to_owned() });
+                return Err(CouplingError::PeerTimeout {
+                    peer: peer.to_owned(),
+                    waited_s: waited.as_secs_f64(),
+                    waiting_for: waiting_for.to_owned(),
+                });
             }
             match self.listener.timed_wait(|_| {}, LIVENESS_INTERVAL) {
                 // A signal cut the wait short: the next round reports the interruption.
@@ -576,42 +759,65 @@ struct ReplayLink {
 impl ReplayLink {
     fn open(path: &std::path::Path, tolerance: Tolerance) -> Result<Self, CouplingError> {
         let recording = Recording::read(path)?;
-        let cursor = recording.frames.iter().take_while(|f| matches!(f, Frame::Handshake(_))).count();
-        Ok(Self { recording, cursor, tolerance })
+        let cursor = recording
+            .frames
+            .iter()
+            .take_while(|f| matches!(f, Frame::Handshake(_)))
+            .count();
+        Ok(Self {
+            recording,
+            cursor,
+            tolerance,
+        })
     }
 
     /// Index of the next frame, moving the cursor past it.
     fn next(&mut self, wanted: &str) -> Result<usize, CouplingError> {
         let index = self.cursor;
         if index >= self.recording.frames.len() {
-            return Err(CouplingError::Replay(format!("the recording ended after {index} frames, but the engine expected {wanted}")));
+            return Err(CouplingError::Replay(format!(
+                "the recording ended after {index} frames, but the engine expected {wanted}"
+            )));
         }
         self.cursor += 1;
         Ok(index)
     }
 
-    fn expect_sent<Tx: FramedRecord>(&mut self, header: StepHeader, sent: &[Tx]) -> Result<(), CouplingError> {
+    fn expect_sent<Tx: FramedRecord>(
+        &mut self,
+        header: StepHeader,
+        sent: &[Tx],
+    ) -> Result<(), CouplingError> {
         let tolerance = self.tolerance;
         let wanted = format!("{} step {} sent by this engine", Tx::MESSAGE, header.step);
         let index = self.next(&wanted)?;
         let frame = &self.recording.frames[index];
         let Some((step, time_s, recorded)) = Tx::unframe(frame) else {
-            return Err(CouplingError::Replay(format!("frame {index} is {}, but the engine sent {wanted}", frame.summary())));
+            return Err(CouplingError::Replay(format!(
+                "frame {index} is {}, but the engine sent {wanted}",
+                frame.summary()
+            )));
         };
-        let diverged = |field: &str, e: String, f: String| CouplingError::ReplayDiverged(Divergence {
-            frame: index,
-            message: Tx::MESSAGE.to_string(),
-            step: Some(step),
-            particle_id: None,
-            field: field.to_owned(),
-            expected: e,
-            found: f,
-        });
+        let diverged = |field: &str, e: String, f: String| {
+            CouplingError::ReplayDiverged(Divergence {
+                frame: index,
+                message: Tx::MESSAGE.to_string(),
+                step: Some(step),
+                particle_id: None,
+                field: field.to_owned(),
+                expected: e,
+                found: f,
+            })
+        };
         if step != header.step {
             return Err(diverged("step", step.to_string(), header.step.to_string()));
         }
         if !tolerance.agrees(time_s, header.time_s) {
-            return Err(diverged("time_s", format!("{time_s:e}"), format!("{:e}", header.time_s)));
+            return Err(diverged(
+                "time_s",
+                format!("{time_s:e}"),
+                format!("{:e}", header.time_s),
+            ));
         }
         match compare_records(index, step, recorded, sent, tolerance) {
             Some(d) => Err(CouplingError::ReplayDiverged(d)),
@@ -623,18 +829,32 @@ impl ReplayLink {
         let wanted = format!("{} from the peer", Rx::MESSAGE);
         let index = self.next(&wanted)?;
         let frame = &self.recording.frames[index];
-        Rx::unframe(frame).ok_or_else(|| CouplingError::Replay(format!("frame {index} is {}, but the engine expected {wanted}", frame.summary())))
+        Rx::unframe(frame).ok_or_else(|| {
+            CouplingError::Replay(format!(
+                "frame {index} is {}, but the engine expected {wanted}",
+                frame.summary()
+            ))
+        })
     }
 
     fn expect_stop(&mut self) -> Result<(), CouplingError> {
         let index = self.next("the stop message")?;
         match &self.recording.frames[index] {
-            Frame::Control { kind: ControlKind::Stop, .. } if index + 1 == self.recording.frames.len() => Ok(()),
-            Frame::Control { kind: ControlKind::Stop, .. } => Err(CouplingError::Replay(format!(
+            Frame::Control {
+                kind: ControlKind::Stop,
+                ..
+            } if index + 1 == self.recording.frames.len() => Ok(()),
+            Frame::Control {
+                kind: ControlKind::Stop,
+                ..
+            } => Err(CouplingError::Replay(format!(
                 "the run ended at frame {index}, but the recording goes on for {} more frames",
                 self.recording.frames.len() - index - 1
             ))),
-            other => Err(CouplingError::Replay(format!("frame {index} is {}, but the run ended with a stop here", other.summary()))),
+            other => Err(CouplingError::Replay(format!(
+                "frame {index} is {}, but the run ended with a stop here",
+                other.summary()
+            ))),
         }
     }
 }
@@ -647,7 +867,10 @@ mod tests {
     fn run_ids_are_checked_and_no_prefix_starts_another() {
         assert!(run_config("case1-42-0af3").is_ok());
         for bad in ["", "a b", "a_b", "a/b", &"x".repeat(41)] {
-            assert!(matches!(run_config(bad), Err(CouplingError::BadRunId(_))), "{bad:?}");
+            assert!(
+                matches!(run_config(bad), Err(CouplingError::BadRunId(_))),
+                "{bad:?}"
+            );
         }
         // Why '_' is refused: with it, run "a" would own the files of run "a_b".
         assert!(!resource_prefix("a-b").starts_with(&resource_prefix("a")));

@@ -77,7 +77,10 @@ pub(crate) fn short(x: f64) -> String {
     let s = format!("{x:.9e}");
     match s.split_once('e') {
         Some((mantissa, exp)) if mantissa.contains('.') => {
-            format!("{}e{exp}", mantissa.trim_end_matches('0').trim_end_matches('.'))
+            format!(
+                "{}e{exp}",
+                mantissa.trim_end_matches('0').trim_end_matches('.')
+            )
         }
         _ => s,
     }
@@ -137,7 +140,9 @@ impl Handshake {
         let mut mismatches = self.differences(&me, peer, &them);
         let expected_peer_role = Role::from_u32(self.role).map(Role::peer).map(|r| r as u32);
         if expected_peer_role != Some(peer.role) {
-            mismatches.push(format!("role: {me} expects a peer of the other role, {them} is not"));
+            mismatches.push(format!(
+                "role: {me} expects a peer of the other role, {them} is not"
+            ));
         }
         for h in [self, peer] {
             let implied = h.substeps as f64 * h.dt_dem_s;
@@ -168,13 +173,41 @@ impl Handshake {
                 out.push(format!("{what}: {me} has {mine}, {them} has {theirs}"));
             }
         };
-        differ("protocol version", self.protocol_version.to_string(), other.protocol_version.to_string());
-        differ("case hash", format!("{:016x}", self.case_hash), format!("{:016x}", other.case_hash));
-        differ("dt_fluid_s", self.dt_fluid_s.to_string(), other.dt_fluid_s.to_string());
-        differ("dt_dem_s", self.dt_dem_s.to_string(), other.dt_dem_s.to_string());
-        differ("substeps", self.substeps.to_string(), other.substeps.to_string());
-        differ("end_time_s", self.end_time_s.to_string(), other.end_time_s.to_string());
-        differ("particle capacity", self.particle_capacity.to_string(), other.particle_capacity.to_string());
+        differ(
+            "protocol version",
+            self.protocol_version.to_string(),
+            other.protocol_version.to_string(),
+        );
+        differ(
+            "case hash",
+            format!("{:016x}", self.case_hash),
+            format!("{:016x}", other.case_hash),
+        );
+        differ(
+            "dt_fluid_s",
+            self.dt_fluid_s.to_string(),
+            other.dt_fluid_s.to_string(),
+        );
+        differ(
+            "dt_dem_s",
+            self.dt_dem_s.to_string(),
+            other.dt_dem_s.to_string(),
+        );
+        differ(
+            "substeps",
+            self.substeps.to_string(),
+            other.substeps.to_string(),
+        );
+        differ(
+            "end_time_s",
+            self.end_time_s.to_string(),
+            other.end_time_s.to_string(),
+        );
+        differ(
+            "particle capacity",
+            self.particle_capacity.to_string(),
+            other.particle_capacity.to_string(),
+        );
         out
     }
 }
@@ -197,13 +230,19 @@ mod tests {
 
     fn pair() -> (Handshake, Handshake) {
         let s = scene();
-        (Handshake::new(Role::Fluid, &s, "fluid-solver", "0.1.0"), Handshake::new(Role::Dem, &s, "dem-solver", "0.1.0"))
+        (
+            Handshake::new(Role::Fluid, &s, "fluid-solver", "0.1.0"),
+            Handshake::new(Role::Dem, &s, "dem-solver", "0.1.0"),
+        )
     }
 
     fn refusal(fluid: &Handshake, dem: &Handshake) -> String {
         let a = fluid.check_peer(dem).unwrap_err().to_string();
         let b = dem.check_peer(fluid).unwrap_err();
-        assert_eq!(b.mismatches.len(), fluid.check_peer(dem).unwrap_err().mismatches.len());
+        assert_eq!(
+            b.mismatches.len(),
+            fluid.check_peer(dem).unwrap_err().mismatches.len()
+        );
         a
     }
 
@@ -219,7 +258,12 @@ mod tests {
         let (f, mut d) = pair();
         d.protocol_version = 7;
         let msg = refusal(&f, &d);
-        assert!(msg.contains("protocol version: fluid-solver 0.1.0 (fluid) has 1, dem-solver 0.1.0 (dem) has 7"), "{msg}");
+        assert!(
+            msg.contains(
+                "protocol version: fluid-solver 0.1.0 (fluid) has 1, dem-solver 0.1.0 (dem) has 7"
+            ),
+            "{msg}"
+        );
     }
 
     #[test]
@@ -227,8 +271,17 @@ mod tests {
         let (f, mut d) = pair();
         d.case_hash = 0xabc;
         let msg = refusal(&f, &d);
-        assert!(msg.contains(&format!("case hash: fluid-solver 0.1.0 (fluid) has {:016x}", f.case_hash)), "{msg}");
-        assert!(msg.contains("dem-solver 0.1.0 (dem) has 0000000000000abc"), "{msg}");
+        assert!(
+            msg.contains(&format!(
+                "case hash: fluid-solver 0.1.0 (fluid) has {:016x}",
+                f.case_hash
+            )),
+            "{msg}"
+        );
+        assert!(
+            msg.contains("dem-solver 0.1.0 (dem) has 0000000000000abc"),
+            "{msg}"
+        );
     }
 
     #[test]
@@ -236,8 +289,16 @@ mod tests {
         let (f, mut d) = pair();
         d.substeps = 50;
         let msg = refusal(&f, &d);
-        assert!(msg.contains("substeps: fluid-solver 0.1.0 (fluid) has 100, dem-solver 0.1.0 (dem) has 50"), "{msg}");
-        assert!(msg.contains("dt_fluid_s = 0.00001 but substeps * dt_dem_s = 50 * 0.0000001 = 5e-6"), "{msg}");
+        assert!(
+            msg.contains(
+                "substeps: fluid-solver 0.1.0 (fluid) has 100, dem-solver 0.1.0 (dem) has 50"
+            ),
+            "{msg}"
+        );
+        assert!(
+            msg.contains("dt_fluid_s = 0.00001 but substeps * dt_dem_s = 50 * 0.0000001 = 5e-6"),
+            "{msg}"
+        );
     }
 
     #[test]

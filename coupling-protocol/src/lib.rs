@@ -15,7 +15,9 @@ pub mod scene;
 
 pub use endpoint::{CouplingEndpoint, CouplingError, DemEndpoint, EndpointConfig, FluidEndpoint};
 pub use handshake::{Handshake, HandshakeRefusal, Role};
-pub use messages::{ControlKind, ControlMessage, FluidSample, ParticleState, StepHeader, PROTOCOL_VERSION};
+pub use messages::{
+    ControlKind, ControlMessage, FluidSample, ParticleState, StepHeader, PROTOCOL_VERSION,
+};
 pub use record::{ExchangeRecorder, Frame, Recording, Tolerance};
 pub use scene::Scene;
 

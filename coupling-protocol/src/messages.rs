@@ -101,7 +101,12 @@ impl ControlMessage {
         }
         let mut bytes = [0u8; CONTROL_REASON_BYTES];
         bytes[..end].copy_from_slice(&reason.as_bytes()[..end]);
-        Self { kind: kind as u32, reason_len: end as u32, step, reason: bytes }
+        Self {
+            kind: kind as u32,
+            reason_len: end as u32,
+            step,
+            reason: bytes,
+        }
     }
 
     /// The kind, or `None` for a value this version does not know.
@@ -167,7 +172,11 @@ impl Record for ParticleState {
     }
 
     fn visit_fields(&self, visit: &mut dyn FnMut(&'static str, f64)) {
-        visit_vec(visit, ["position_m[0]", "position_m[1]", "position_m[2]"], &self.position_m);
+        visit_vec(
+            visit,
+            ["position_m[0]", "position_m[1]", "position_m[2]"],
+            &self.position_m,
+        );
         visit_vec(
             visit,
             ["velocity_m_s[0]", "velocity_m_s[1]", "velocity_m_s[2]"],
@@ -197,13 +206,21 @@ impl Record for FluidSample {
     fn visit_fields(&self, visit: &mut dyn FnMut(&'static str, f64)) {
         visit_vec(
             visit,
-            ["fluid_velocity_m_s[0]", "fluid_velocity_m_s[1]", "fluid_velocity_m_s[2]"],
+            [
+                "fluid_velocity_m_s[0]",
+                "fluid_velocity_m_s[1]",
+                "fluid_velocity_m_s[2]",
+            ],
             &self.fluid_velocity_m_s,
         );
         visit("fluid_fraction", self.fluid_fraction);
         visit_vec(
             visit,
-            ["pressure_gradient_pa_m[0]", "pressure_gradient_pa_m[1]", "pressure_gradient_pa_m[2]"],
+            [
+                "pressure_gradient_pa_m[0]",
+                "pressure_gradient_pa_m[1]",
+                "pressure_gradient_pa_m[2]",
+            ],
             &self.pressure_gradient_pa_m,
         );
         visit("drag_coefficient_n_s_m", self.drag_coefficient_n_s_m);

@@ -12,7 +12,9 @@
 //! A payload is one [`Frame`] encoded with bincode 2.0 (`config::standard()`).
 
 use crate::handshake::{Handshake, Role};
-use crate::messages::{ControlKind, FluidSample, MessageKind, ParticleState, Record, PROTOCOL_VERSION};
+use crate::messages::{
+    ControlKind, FluidSample, MessageKind, ParticleState, Record, PROTOCOL_VERSION,
+};
 use serde::{Deserialize, Serialize};
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -30,11 +32,24 @@ pub enum Frame {
     /// A handshake as announced by the engine of `role`.
     Handshake(Handshake),
     /// A particle-state message, DEM -> fluid.
-    Particles { step: u64, time_s: f64, records: Vec<ParticleState> },
+    Particles {
+        step: u64,
+        time_s: f64,
+        records: Vec<ParticleState>,
+    },
     /// A fluid-sample message, fluid -> DEM.
-    Fluid { step: u64, time_s: f64, records: Vec<FluidSample> },
+    Fluid {
+        step: u64,
+        time_s: f64,
+        records: Vec<FluidSample>,
+    },
     /// A control message sent by `from`.
-    Control { from: Role, kind: ControlKind, step: u64, reason: String },
+    Control {
+        from: Role,
+        kind: ControlKind,
+        step: u64,
+        reason: String,
+    },
 }
 
 impl Frame {
@@ -61,13 +76,32 @@ impl Frame {
                 h.end_time_s,
                 h.particle_capacity
             ),
-            Frame::Particles { step, time_s, records } => {
-                format!("Particles step {step} t {time_s:e} s, {} particles", records.len())
+            Frame::Particles {
+                step,
+                time_s,
+                records,
+            } => {
+                format!(
+                    "Particles step {step} t {time_s:e} s, {} particles",
+                    records.len()
+                )
             }
-            Frame::Fluid { step, time_s, records } => {
-                format!("Fluid step {step} t {time_s:e} s, {} samples", records.len())
+            Frame::Fluid {
+                step,
+                time_s,
+                records,
+            } => {
+                format!(
+                    "Fluid step {step} t {time_s:e} s, {} samples",
+                    records.len()
+                )
             }
-            Frame::Control { from, kind, step, reason } => {
+            Frame::Control {
+                from,
+                kind,
+                step,
+                reason,
+            } => {
                 format!("Control {kind:?} from {from} at step {step} {reason}")
             }
         }
@@ -83,11 +117,19 @@ pub trait FramedRecord: Record {
 
 impl FramedRecord for ParticleState {
     fn frame(step: u64, time_s: f64, records: Vec<Self>) -> Frame {
-        Frame::Particles { step, time_s, records }
+        Frame::Particles {
+            step,
+            time_s,
+            records,
+        }
     }
     fn unframe(frame: &Frame) -> Option<(u64, f64, &[Self])> {
         match frame {
-            Frame::Particles { step, time_s, records } => Some((*step, *time_s, records)),
+            Frame::Particles {
+                step,
+                time_s,
+                records,
+            } => Some((*step, *time_s, records)),
             _ => None,
         }
     }
@@ -95,11 +137,19 @@ impl FramedRecord for ParticleState {
 
 impl FramedRecord for FluidSample {
     fn frame(step: u64, time_s: f64, records: Vec<Self>) -> Frame {
-        Frame::Fluid { step, time_s, records }
+        Frame::Fluid {
+            step,
+            time_s,
+            records,
+        }
     }
     fn unframe(frame: &Frame) -> Option<(u64, f64, &[Self])> {
         match frame {
-            Frame::Fluid { step, time_s, records } => Some((*step, *time_s, records)),
+            Frame::Fluid {
+                step,
+                time_s,
+                records,
+            } => Some((*step, *time_s, records)),
             _ => None,
         }
     }
@@ -108,17 +158,37 @@ impl FramedRecord for FluidSample {
 #[derive(Debug, thiserror::Error)]
 pub enum RecordingError {
     #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{path}: not an exchange recording (bad magic at byte offset 0)")]
     BadMagic { path: PathBuf },
     #[error("{path}: recording format {found} is not supported (this build reads {RECORDING_FORMAT_VERSION})")]
     UnsupportedVersion { path: PathBuf, found: u32 },
     #[error("{path}: truncated at byte offset {offset}: {what} needs {needed} bytes, {available} remain")]
-    Truncated { path: PathBuf, offset: usize, what: String, needed: usize, available: usize },
+    Truncated {
+        path: PathBuf,
+        offset: usize,
+        what: String,
+        needed: usize,
+        available: usize,
+    },
     #[error("{path}: checksum mismatch in frame {index} at byte offset {offset} (stored {stored:08x}, computed {computed:08x}): the file is corrupted")]
-    Checksum { path: PathBuf, index: usize, offset: usize, stored: u32, computed: u32 },
+    Checksum {
+        path: PathBuf,
+        index: usize,
+        offset: usize,
+        stored: u32,
+        computed: u32,
+    },
     #[error("{path}: frame {index} at byte offset {offset} does not decode: {message}")]
-    Decode { path: PathBuf, index: usize, offset: usize, message: String },
+    Decode {
+        path: PathBuf,
+        index: usize,
+        offset: usize,
+        message: String,
+    },
 }
 
 /// Appends frames to a recording file.
@@ -129,28 +199,44 @@ pub struct ExchangeRecorder {
 
 impl ExchangeRecorder {
     pub fn create(path: &Path) -> Result<Self, RecordingError> {
-        let io = |source| RecordingError::Io { path: path.to_owned(), source };
+        let io = |source| RecordingError::Io {
+            path: path.to_owned(),
+            source,
+        };
         let file = std::fs::File::create(path).map_err(io)?;
         let mut out = BufWriter::with_capacity(1 << 20, file);
         out.write_all(RECORDING_MAGIC).map_err(io)?;
-        out.write_all(&RECORDING_FORMAT_VERSION.to_le_bytes()).map_err(io)?;
+        out.write_all(&RECORDING_FORMAT_VERSION.to_le_bytes())
+            .map_err(io)?;
         out.write_all(&PROTOCOL_VERSION.to_le_bytes()).map_err(io)?;
-        Ok(Self { path: path.to_owned(), out })
+        Ok(Self {
+            path: path.to_owned(),
+            out,
+        })
     }
 
     pub fn write(&mut self, frame: &Frame) -> Result<(), RecordingError> {
         let payload = bincode::serde::encode_to_vec(frame, bincode::config::standard())
             .expect("frames always encode");
-        let io = |source| RecordingError::Io { path: self.path.clone(), source };
-        self.out.write_all(&(payload.len() as u32).to_le_bytes()).map_err(io)?;
-        self.out.write_all(&crc32fast::hash(&payload).to_le_bytes()).map_err(io)?;
+        let io = |source| RecordingError::Io {
+            path: self.path.clone(),
+            source,
+        };
+        self.out
+            .write_all(&(payload.len() as u32).to_le_bytes())
+            .map_err(io)?;
+        self.out
+            .write_all(&crc32fast::hash(&payload).to_le_bytes())
+            .map_err(io)?;
         self.out.write_all(&payload).map_err(io)
     }
 
     /// Flushes buffered frames to the file.
     pub fn finish(mut self) -> Result<(), RecordingError> {
         let path = self.path.clone();
-        self.out.flush().map_err(|source| RecordingError::Io { path, source })
+        self.out
+            .flush()
+            .map_err(|source| RecordingError::Io { path, source })
     }
 }
 
@@ -165,8 +251,10 @@ pub struct Recording {
 
 impl Recording {
     pub fn read(path: &Path) -> Result<Recording, RecordingError> {
-        let bytes = std::fs::read(path)
-            .map_err(|source| RecordingError::Io { path: path.to_owned(), source })?;
+        let bytes = std::fs::read(path).map_err(|source| RecordingError::Io {
+            path: path.to_owned(),
+            source,
+        })?;
         Self::parse(&bytes, path)
     }
 
@@ -184,12 +272,17 @@ impl Recording {
             }
         }
         if &bytes[..8] != RECORDING_MAGIC {
-            return Err(RecordingError::BadMagic { path: path.to_owned() });
+            return Err(RecordingError::BadMagic {
+                path: path.to_owned(),
+            });
         }
         let u32_at = |o: usize| u32::from_le_bytes(bytes[o..o + 4].try_into().unwrap());
         let version = u32_at(8);
         if version != RECORDING_FORMAT_VERSION {
-            return Err(RecordingError::UnsupportedVersion { path: path.to_owned(), found: version });
+            return Err(RecordingError::UnsupportedVersion {
+                path: path.to_owned(),
+                found: version,
+            });
         }
         let protocol_version = u32_at(12);
         let mut frames = Vec::new();
@@ -198,26 +291,41 @@ impl Recording {
         while offset < bytes.len() {
             let index = frames.len();
             if bytes.len() - offset < FRAME_HEADER_BYTES {
-                return Err(truncated(offset, &format!("the header of frame {index}"), FRAME_HEADER_BYTES));
+                return Err(truncated(
+                    offset,
+                    &format!("the header of frame {index}"),
+                    FRAME_HEADER_BYTES,
+                ));
             }
             let len = u32_at(offset) as usize;
             let stored = u32_at(offset + 4);
             let start = offset + FRAME_HEADER_BYTES;
             if len > MAX_FRAME_BYTES || bytes.len() - start < len {
-                return Err(truncated(start, &format!("the payload of frame {index}"), len));
+                return Err(truncated(
+                    start,
+                    &format!("the payload of frame {index}"),
+                    len,
+                ));
             }
             let payload = &bytes[start..start + len];
             let computed = crc32fast::hash(payload);
             if computed != stored {
-                return Err(RecordingError::Checksum { path: path.to_owned(), index, offset, stored, computed });
-            }
-            let (frame, used) = bincode::serde::decode_from_slice::<Frame, _>(payload, bincode::config::standard())
-                .map_err(|e| RecordingError::Decode {
+                return Err(RecordingError::Checksum {
                     path: path.to_owned(),
                     index,
                     offset,
-                    message: e.to_string(),
-                })?;
+                    stored,
+                    computed,
+                });
+            }
+            let (frame, used) =
+                bincode::serde::decode_from_slice::<Frame, _>(payload, bincode::config::standard())
+                    .map_err(|e| RecordingError::Decode {
+                        path: path.to_owned(),
+                        index,
+                        offset,
+                        message: e.to_string(),
+                    })?;
             if used != len {
                 return Err(RecordingError::Decode {
                     path: path.to_owned(),
@@ -230,7 +338,12 @@ impl Recording {
             offsets.push(offset);
             offset = start + len;
         }
-        Ok(Recording { path: path.to_owned(), protocol_version, frames, offsets })
+        Ok(Recording {
+            path: path.to_owned(),
+            protocol_version,
+            frames,
+            offsets,
+        })
     }
 
     /// The handshake recorded for `role`.
@@ -281,7 +394,11 @@ impl core::fmt::Display for Divergence {
         if let Some(id) = self.particle_id {
             write!(f, " particle id {id}")?;
         }
-        write!(f, " field {}: {} vs {}", self.field, self.expected, self.found)
+        write!(
+            f,
+            " field {}: {} vs {}",
+            self.field, self.expected, self.found
+        )
     }
 }
 
@@ -303,11 +420,21 @@ pub fn compare_records<R: Record>(
         found: f,
     };
     if expected.len() != found.len() {
-        return Some(at(None, "count", expected.len().to_string(), found.len().to_string()));
+        return Some(at(
+            None,
+            "count",
+            expected.len().to_string(),
+            found.len().to_string(),
+        ));
     }
     for (e, f) in expected.iter().zip(found) {
         if e.id() != f.id() {
-            return Some(at(Some(e.id()), "id", e.id().to_string(), f.id().to_string()));
+            return Some(at(
+                Some(e.id()),
+                "id",
+                e.id().to_string(),
+                f.id().to_string(),
+            ));
         }
         let mut values = Vec::with_capacity(12);
         f.visit_fields(&mut |_, v| values.push(v));
@@ -315,7 +442,12 @@ pub fn compare_records<R: Record>(
         let mut first = None;
         e.visit_fields(&mut |name, v| {
             if first.is_none() && !tolerance.agrees(v, values[index]) {
-                first = Some(at(Some(e.id()), name, format!("{v:e}"), format!("{:e}", values[index])));
+                first = Some(at(
+                    Some(e.id()),
+                    name,
+                    format!("{v:e}"),
+                    format!("{:e}", values[index]),
+                ));
             }
             index += 1;
         });
@@ -336,7 +468,12 @@ fn frame_kind(frame: &Frame) -> &'static str {
 }
 
 /// Compares two frames; `None` when they agree within `tolerance`.
-pub fn compare_frames(index: usize, a: &Frame, b: &Frame, tolerance: Tolerance) -> Option<Divergence> {
+pub fn compare_frames(
+    index: usize,
+    a: &Frame,
+    b: &Frame,
+    tolerance: Tolerance,
+) -> Option<Divergence> {
     let whole = |field: &str, e: String, f: String| Divergence {
         frame: index,
         message: frame_kind(a).to_owned(),
@@ -347,7 +484,18 @@ pub fn compare_frames(index: usize, a: &Frame, b: &Frame, tolerance: Tolerance) 
         found: f,
     };
     match (a, b) {
-        (Frame::Particles { step: s1, time_s: t1, records: r1 }, Frame::Particles { step: s2, time_s: t2, records: r2 }) => {
+        (
+            Frame::Particles {
+                step: s1,
+                time_s: t1,
+                records: r1,
+            },
+            Frame::Particles {
+                step: s2,
+                time_s: t2,
+                records: r2,
+            },
+        ) => {
             if s1 != s2 {
                 return Some(whole("step", s1.to_string(), s2.to_string()));
             }
@@ -356,7 +504,18 @@ pub fn compare_frames(index: usize, a: &Frame, b: &Frame, tolerance: Tolerance) 
             }
             compare_records(index, *s1, r1, r2, tolerance)
         }
-        (Frame::Fluid { step: s1, time_s: t1, records: r1 }, Frame::Fluid { step: s2, time_s: t2, records: r2 }) => {
+        (
+            Frame::Fluid {
+                step: s1,
+                time_s: t1,
+                records: r1,
+            },
+            Frame::Fluid {
+                step: s2,
+                time_s: t2,
+                records: r2,
+            },
+        ) => {
             if s1 != s2 {
                 return Some(whole("step", s1.to_string(), s2.to_string()));
             }
@@ -365,7 +524,11 @@ pub fn compare_frames(index: usize, a: &Frame, b: &Frame, tolerance: Tolerance) 
             }
             compare_records(index, *s1, r1, r2, tolerance)
         }
-        _ if frame_kind(a) != frame_kind(b) => Some(whole("kind", frame_kind(a).to_owned(), frame_kind(b).to_owned())),
+        _ if frame_kind(a) != frame_kind(b) => Some(whole(
+            "kind",
+            frame_kind(a).to_owned(),
+            frame_kind(b).to_owned(),
+        )),
         _ if a != b => Some(whole("content", a.summary(), b.summary())),
         _ => None,
     }
@@ -380,7 +543,11 @@ pub fn diff_recordings(a: &Recording, b: &Recording, tolerance: Tolerance) -> Op
     }
     if a.frames.len() != b.frames.len() {
         let i = a.frames.len().min(b.frames.len());
-        let describe = |r: &Recording| r.frames.get(i).map_or("end of recording".to_owned(), Frame::summary);
+        let describe = |r: &Recording| {
+            r.frames
+                .get(i)
+                .map_or("end of recording".to_owned(), Frame::summary)
+        };
         return Some(Divergence {
             frame: i,
             message: "frame count".to_owned(),
@@ -408,11 +575,33 @@ mod tests {
     use super::*;
 
     fn sample_frames() -> Vec<Frame> {
-        let p = ParticleState { id: 7, radius_m: 1e-5, position_m: [1.0, 2.0, 3.0], ..Default::default() };
+        let p = ParticleState {
+            id: 7,
+            radius_m: 1e-5,
+            position_m: [1.0, 2.0, 3.0],
+            ..Default::default()
+        };
         vec![
-            Frame::Particles { step: 0, time_s: 0.0, records: vec![p, ParticleState { id: 8, ..p }] },
-            Frame::Fluid { step: 1, time_s: 1e-5, records: vec![FluidSample { id: 7, fluid_fraction: 1.0, ..Default::default() }] },
-            Frame::Control { from: Role::Fluid, kind: ControlKind::Stop, step: 1, reason: String::new() },
+            Frame::Particles {
+                step: 0,
+                time_s: 0.0,
+                records: vec![p, ParticleState { id: 8, ..p }],
+            },
+            Frame::Fluid {
+                step: 1,
+                time_s: 1e-5,
+                records: vec![FluidSample {
+                    id: 7,
+                    fluid_fraction: 1.0,
+                    ..Default::default()
+                }],
+            },
+            Frame::Control {
+                from: Role::Fluid,
+                kind: ControlKind::Stop,
+                step: 1,
+                reason: String::new(),
+            },
         ]
     }
 
@@ -446,11 +635,21 @@ mod tests {
         let bytes = std::fs::read(&path).unwrap();
         let rec = Recording::parse(&bytes, &path).unwrap();
         let cut = rec.offsets[2] + 3; // inside the third frame's header
-        let msg = Recording::parse(&bytes[..cut], &path).unwrap_err().to_string();
-        assert!(msg.contains(&format!("truncated at byte offset {}", rec.offsets[2])), "{msg}");
+        let msg = Recording::parse(&bytes[..cut], &path)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            msg.contains(&format!("truncated at byte offset {}", rec.offsets[2])),
+            "{msg}"
+        );
         let cut = rec.offsets[1] + FRAME_HEADER_BYTES + 2; // inside the second frame's payload
-        let msg = Recording::parse(&bytes[..cut], &path).unwrap_err().to_string();
-        assert!(msg.contains(&format!("offset {}", rec.offsets[1] + FRAME_HEADER_BYTES)), "{msg}");
+        let msg = Recording::parse(&bytes[..cut], &path)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            msg.contains(&format!("offset {}", rec.offsets[1] + FRAME_HEADER_BYTES)),
+            "{msg}"
+        );
         std::fs::remove_file(path).unwrap();
     }
 
@@ -462,19 +661,29 @@ mod tests {
         let rec = Recording::parse(&bytes, &path).unwrap();
         bytes[rec.offsets[1] + FRAME_HEADER_BYTES + 5] ^= 0x10;
         let msg = Recording::parse(&bytes, &path).unwrap_err().to_string();
-        assert!(msg.contains(&format!("frame 1 at byte offset {}", rec.offsets[1])), "{msg}");
+        assert!(
+            msg.contains(&format!("frame 1 at byte offset {}", rec.offsets[1])),
+            "{msg}"
+        );
         std::fs::remove_file(path).unwrap();
     }
 
     #[test]
     fn not_a_recording_is_refused() {
-        let msg = Recording::parse(b"hello world, this is text", Path::new("x.rec")).unwrap_err().to_string();
+        let msg = Recording::parse(b"hello world, this is text", Path::new("x.rec"))
+            .unwrap_err()
+            .to_string();
         assert!(msg.contains("bad magic"), "{msg}");
     }
 
     #[test]
     fn divergence_names_step_particle_and_field() {
-        let a = Recording { path: "a".into(), protocol_version: 1, frames: sample_frames(), offsets: vec![] };
+        let a = Recording {
+            path: "a".into(),
+            protocol_version: 1,
+            frames: sample_frames(),
+            offsets: vec![],
+        };
         let mut b = a.clone();
         if let Frame::Particles { records, .. } = &mut b.frames[0] {
             records[1].velocity_m_s[2] = -1e-3;

@@ -392,7 +392,9 @@ pub enum PrescribedFlow {
 
 impl Default for PrescribedFlow {
     fn default() -> Self {
-        PrescribedFlow::Uniform { velocity_m_s: [0.0; 3] }
+        PrescribedFlow::Uniform {
+            velocity_m_s: [0.0; 3],
+        }
     }
 }
 
@@ -433,7 +435,12 @@ pub struct OutputSection {
 
 impl Default for OutputSection {
     fn default() -> Self {
-        Self { interval_s: 0.0, record_exchange: false, snapshot_interval_s: None, settling_figure: false }
+        Self {
+            interval_s: 0.0,
+            record_exchange: false,
+            snapshot_interval_s: None,
+            settling_figure: false,
+        }
     }
 }
 
@@ -441,14 +448,27 @@ impl Default for OutputSection {
 #[derive(Debug, thiserror::Error)]
 pub enum SceneError {
     #[error("{path}: cannot read the case file: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{path}:{line}:{column}: {message}")]
-    Parse { path: PathBuf, line: usize, column: usize, message: String },
+    Parse {
+        path: PathBuf,
+        line: usize,
+        column: usize,
+        message: String,
+    },
     /// A case laid over its base does not fit the schema (no line: the two files are merged).
     #[error("{path}: {message}")]
     Schema { path: PathBuf, message: String },
     #[error("{path}: `{key}` = {value}: {reason}")]
-    Invalid { path: PathBuf, key: String, value: String, reason: String },
+    Invalid {
+        path: PathBuf,
+        key: String,
+        value: String,
+        reason: String,
+    },
 }
 
 impl Scene {
@@ -459,26 +479,47 @@ impl Scene {
     /// parameter shared by several cases lives in one place. The case hash then covers both
     /// files.
     pub fn load(path: &Path) -> Result<Scene, SceneError> {
-        let read = |p: &Path| std::fs::read_to_string(p).map_err(|source| SceneError::Io { path: p.to_owned(), source });
+        let read = |p: &Path| {
+            std::fs::read_to_string(p).map_err(|source| SceneError::Io {
+                path: p.to_owned(),
+                source,
+            })
+        };
         let text = read(path)?;
         let table = parse_table(&text, path)?;
-        let Some(base) = table.get("base") else { return Self::parse(&text, path) };
+        let Some(base) = table.get("base") else {
+            return Self::parse(&text, path);
+        };
         let Some(base) = base.as_str() else {
-            return Err(SceneError::Invalid { path: path.to_owned(), key: "base".into(), value: base.to_string(), reason: "must be a path string".into() });
+            return Err(SceneError::Invalid {
+                path: path.to_owned(),
+                key: "base".into(),
+                value: base.to_string(),
+                reason: "must be a path string".into(),
+            });
         };
         let base_path = path.parent().unwrap_or(Path::new(".")).join(base);
         let base_text = read(&base_path)?;
         let mut merged = parse_table(&base_text, &base_path)?;
         if merged.contains_key("base") {
-            return Err(SceneError::Invalid { path: base_path, key: "base".into(), value: base.to_owned(), reason: "a base scene cannot have a base of its own".into() });
+            return Err(SceneError::Invalid {
+                path: base_path,
+                key: "base".into(),
+                value: base.to_owned(),
+                reason: "a base scene cannot have a base of its own".into(),
+            });
         }
         let mut overlay = table;
         overlay.remove("base");
         merge_tables(&mut merged, overlay);
         let label = PathBuf::from(format!("{} (on {})", path.display(), base_path.display()));
-        let mut scene: Scene = toml::Value::Table(merged)
-            .try_into()
-            .map_err(|e: toml::de::Error| SceneError::Schema { path: label.clone(), message: e.message().trim().to_owned() })?;
+        let mut scene: Scene =
+            toml::Value::Table(merged)
+                .try_into()
+                .map_err(|e: toml::de::Error| SceneError::Schema {
+                    path: label.clone(),
+                    message: e.message().trim().to_owned(),
+                })?;
         scene.validate(&label)?;
         let mut both = base_text.into_bytes();
         both.push(0);
@@ -490,7 +531,10 @@ impl Scene {
     /// Parses and validates scene text; `path` is only used in messages.
     pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
         let mut scene: Scene = toml::from_str(text).map_err(|e| {
-            let (line, column) = e.span().map(|s| line_column(text, s.start)).unwrap_or((1, 1));
+            let (line, column) = e
+                .span()
+                .map(|s| line_column(text, s.start))
+                .unwrap_or((1, 1));
             SceneError::Parse {
                 path: path.to_owned(),
                 line,
@@ -533,7 +577,10 @@ impl Scene {
     /// computes it) and independent of how this crate's types evolve; two engines agree exactly
     /// when they read the same file with the same `--end-time`.
     pub fn hash(&self) -> u64 {
-        xxhash_rust::xxh3::xxh3_64_with_seed(&self.source_hash.to_le_bytes(), self.run.end_time_s.to_bits())
+        xxhash_rust::xxh3::xxh3_64_with_seed(
+            &self.source_hash.to_le_bytes(),
+            self.run.end_time_s.to_bits(),
+        )
     }
 
     fn validate(&self, path: &Path) -> Result<(), SceneError> {
@@ -564,7 +611,10 @@ impl Scene {
             return Err(check.invalid(
                 "run.end_time_s",
                 self.run.end_time_s,
-                &format!("must be a whole number (>= 1) of fluid steps of {} s", c.dt_fluid_s),
+                &format!(
+                    "must be a whole number (>= 1) of fluid steps of {} s",
+                    c.dt_fluid_s
+                ),
             ));
         }
         check.positive("coupling.timeout_s", c.timeout_s)?;
@@ -590,7 +640,10 @@ impl Scene {
             return Err(check.invalid(
                 "particles.capacity",
                 p.capacity,
-                &format!("is smaller than the {} initial positions", p.positions_m.len()),
+                &format!(
+                    "is smaller than the {} initial positions",
+                    p.positions_m.len()
+                ),
             ));
         }
         for (i, x) in p.positions_m.iter().enumerate() {
@@ -617,7 +670,11 @@ impl Scene {
             check.finite3("domain.max_m", &d.max_m)?;
             for k in 0..3 {
                 if d.max_m[k] <= d.min_m[k] {
-                    return Err(check.invalid("domain.max_m", format!("{:?}", d.max_m), "must exceed domain.min_m on every axis"));
+                    return Err(check.invalid(
+                        "domain.max_m",
+                        format!("{:?}", d.max_m),
+                        "must exceed domain.min_m on every axis",
+                    ));
                 }
             }
         }
@@ -625,10 +682,18 @@ impl Scene {
         if let Some(m) = &dem.material {
             check.positive("dem.material.shear_modulus_pa", m.shear_modulus_pa)?;
             if !(m.poisson_ratio > -1.0 && m.poisson_ratio < 0.5) {
-                return Err(check.invalid("dem.material.poisson_ratio", m.poisson_ratio, "must lie in (-1, 0.5)"));
+                return Err(check.invalid(
+                    "dem.material.poisson_ratio",
+                    m.poisson_ratio,
+                    "must lie in (-1, 0.5)",
+                ));
             }
             if !(m.restitution > 0.0 && m.restitution <= 1.0) {
-                return Err(check.invalid("dem.material.restitution", m.restitution, "must lie in (0, 1]"));
+                return Err(check.invalid(
+                    "dem.material.restitution",
+                    m.restitution,
+                    "must lie in (0, 1]",
+                ));
             }
             check.non_negative("dem.material.friction", m.friction)?;
             check.non_negative("dem.material.surface_energy_j_m2", m.surface_energy_j_m2)?;
@@ -638,7 +703,11 @@ impl Scene {
             check.finite3(&format!("dem.planes[{i}].point_m"), &w.point_m)?;
             let n = w.normal;
             if !((n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt() > 0.0) {
-                return Err(check.invalid(&format!("dem.planes[{i}].normal"), format!("{n:?}"), "must be a non-zero vector"));
+                return Err(check.invalid(
+                    &format!("dem.planes[{i}].normal"),
+                    format!("{n:?}"),
+                    "must be a non-zero vector",
+                ));
             }
         }
         for (i, c) in dem.cylinders.iter().enumerate() {
@@ -647,7 +716,11 @@ impl Scene {
                 for k in 0..2 {
                     let inside = c.center_m[k] >= d.min_m[k] && c.center_m[k] <= d.max_m[k];
                     if !inside {
-                        return Err(check.invalid(&format!("dem.cylinders[{i}].center_m"), format!("{:?}", c.center_m), "lies outside the domain"));
+                        return Err(check.invalid(
+                            &format!("dem.cylinders[{i}].center_m"),
+                            format!("{:?}", c.center_m),
+                            "lies outside the domain",
+                        ));
                     }
                 }
             }
@@ -656,7 +729,11 @@ impl Scene {
             check.non_negative("dem.coulomb.charge_c", c.charge_c)?;
             check.positive("dem.coulomb.cutoff_m", c.cutoff_m)?;
             if c.refresh_every_steps == 0 {
-                return Err(check.invalid("dem.coulomb.refresh_every_steps", 0, "must be at least 1"));
+                return Err(check.invalid(
+                    "dem.coulomb.refresh_every_steps",
+                    0,
+                    "must be at least 1",
+                ));
             }
             if let Some(l) = c.debye_length_m {
                 check.positive("dem.coulomb.debye_length_m", l)?;
@@ -674,7 +751,11 @@ impl Scene {
             check.positive("dem.insertion.rate_per_s", ins.rate_per_s)?;
             check.finite3("dem.insertion.velocity_m_s", &ins.velocity_m_s)?;
             if self.domain.is_none() {
-                return Err(check.invalid("dem.insertion.plane_x_m", ins.plane_x_m, "needs a [domain] to place particles in"));
+                return Err(check.invalid(
+                    "dem.insertion.plane_x_m",
+                    ins.plane_x_m,
+                    "needs a [domain] to place particles in",
+                ));
             }
         }
         // Initial particles must not overlap (sorted sweep along x: O(N log N)).
@@ -707,36 +788,72 @@ impl Scene {
     fn validate_fluid(&self, check: &Check) -> Result<(), SceneError> {
         let Some(fv) = &self.fluid.finite_volume else {
             if self.fluid.solver == FluidSolverKind::FiniteVolume {
-                return Err(check.invalid("fluid.solver", "\"finite-volume\"", "needs a [fluid.finite_volume] section"));
+                return Err(check.invalid(
+                    "fluid.solver",
+                    "\"finite-volume\"",
+                    "needs a [fluid.finite_volume] section",
+                ));
             }
             return Ok(());
         };
         let key = |k: &str| format!("fluid.finite_volume.{k}");
         let Some(domain) = &self.domain else {
-            return Err(check.invalid(&key("cell_size_m"), fv.cell_size_m, "needs a [domain] box to put the grid in"));
+            return Err(check.invalid(
+                &key("cell_size_m"),
+                fv.cell_size_m,
+                "needs a [domain] box to put the grid in",
+            ));
         };
         check.positive(&key("cell_size_m"), fv.cell_size_m)?;
         let cells: [f64; 3] = match fv.cells {
             Some(n) => {
                 if n.iter().any(|&c| c == 0) {
-                    return Err(check.invalid(&key("cells"), format!("{n:?}"), "every axis needs at least 1 cell"));
+                    return Err(check.invalid(
+                        &key("cells"),
+                        format!("{n:?}"),
+                        "every axis needs at least 1 cell",
+                    ));
                 }
                 n.map(|c| c as f64)
             }
-            None => core::array::from_fn(|k| ((domain.max_m[k] - domain.min_m[k]) / fv.cell_size_m).round().max(1.0)),
+            None => core::array::from_fn(|k| {
+                ((domain.max_m[k] - domain.min_m[k]) / fv.cell_size_m)
+                    .round()
+                    .max(1.0)
+            }),
         };
         let total = cells[0] * cells[1] * cells[2];
         if total > 2e8 {
-            return Err(check.invalid(&key("cell_size_m"), fv.cell_size_m, &format!("gives {total:e} cells, more than the 2e8 this solver allows")));
+            return Err(check.invalid(
+                &key("cell_size_m"),
+                fv.cell_size_m,
+                &format!("gives {total:e} cells, more than the 2e8 this solver allows"),
+            ));
         }
         const AXES: [char; 3] = ['x', 'y', 'z'];
         for k in 0..3 {
             let (lo, hi) = fv.boundaries.axis(k);
-            let (lo_key, hi_key) = (key(&format!("boundaries.{}_min", AXES[k])), key(&format!("boundaries.{}_max", AXES[k])));
-            let (lo_p, hi_p) = (*lo == FluidBoundary::Periodic, *hi == FluidBoundary::Periodic);
+            let (lo_key, hi_key) = (
+                key(&format!("boundaries.{}_min", AXES[k])),
+                key(&format!("boundaries.{}_max", AXES[k])),
+            );
+            let (lo_p, hi_p) = (
+                *lo == FluidBoundary::Periodic,
+                *hi == FluidBoundary::Periodic,
+            );
             if lo_p != hi_p {
-                let (bad, other) = if lo_p { (&hi_key, &lo_key) } else { (&lo_key, &hi_key) };
-                return Err(check.invalid(bad, "not periodic", &format!("must be periodic too, because {other} is: periodic sides come in pairs")));
+                let (bad, other) = if lo_p {
+                    (&hi_key, &lo_key)
+                } else {
+                    (&lo_key, &hi_key)
+                };
+                return Err(check.invalid(
+                    bad,
+                    "not periodic",
+                    &format!(
+                        "must be periodic too, because {other} is: periodic sides come in pairs"
+                    ),
+                ));
             }
             if lo_p != domain.periodic[k] {
                 return Err(check.invalid(
@@ -747,8 +864,12 @@ impl Scene {
             }
             for (side, b) in [(&lo_key, lo), (&hi_key, hi)] {
                 match b {
-                    FluidBoundary::VelocityInlet { velocity_m_s } => check.finite3(&format!("{side}.velocity_m_s"), velocity_m_s)?,
-                    FluidBoundary::PressureOutlet { pressure_pa } => check.finite(&format!("{side}.pressure_pa"), *pressure_pa)?,
+                    FluidBoundary::VelocityInlet { velocity_m_s } => {
+                        check.finite3(&format!("{side}.velocity_m_s"), velocity_m_s)?
+                    }
+                    FluidBoundary::PressureOutlet { pressure_pa } => {
+                        check.finite(&format!("{side}.pressure_pa"), *pressure_pa)?
+                    }
                     FluidBoundary::Periodic | FluidBoundary::Wall => {}
                 }
             }
@@ -759,28 +880,50 @@ impl Scene {
             match o {
                 FluidObstacle::Cylinder { center_m, radius_m } => {
                     check.positive(&format!("{at}.radius_m"), *radius_m)?;
-                    if !(center_m.iter().all(|x| x.is_finite()) && inside(0, center_m[0]) && inside(1, center_m[1])) {
-                        return Err(check.invalid(&format!("{at}.center_m"), format!("{center_m:?}"), "lies outside the domain"));
+                    if !(center_m.iter().all(|x| x.is_finite())
+                        && inside(0, center_m[0])
+                        && inside(1, center_m[1]))
+                    {
+                        return Err(check.invalid(
+                            &format!("{at}.center_m"),
+                            format!("{center_m:?}"),
+                            "lies outside the domain",
+                        ));
                     }
                 }
                 FluidObstacle::Box { min_m, max_m } => {
                     check.finite3(&format!("{at}.min_m"), min_m)?;
                     check.finite3(&format!("{at}.max_m"), max_m)?;
                     if (0..3).any(|k| max_m[k] <= min_m[k]) {
-                        return Err(check.invalid(&format!("{at}.max_m"), format!("{max_m:?}"), "must exceed min_m on every axis"));
+                        return Err(check.invalid(
+                            &format!("{at}.max_m"),
+                            format!("{max_m:?}"),
+                            "must exceed min_m on every axis",
+                        ));
                     }
                     if (0..3).any(|k| max_m[k] <= domain.min_m[k] || min_m[k] >= domain.max_m[k]) {
-                        return Err(check.invalid(&format!("{at}.min_m"), format!("{min_m:?}"), "the box lies outside the domain"));
+                        return Err(check.invalid(
+                            &format!("{at}.min_m"),
+                            format!("{min_m:?}"),
+                            "the box lies outside the domain",
+                        ));
                     }
                 }
             }
         }
-        check.finite3(&key("driving_pressure_gradient_pa_m"), &fv.driving_pressure_gradient_pa_m)?;
+        check.finite3(
+            &key("driving_pressure_gradient_pa_m"),
+            &fv.driving_pressure_gradient_pa_m,
+        )?;
         if !(fv.max_cfl > 0.0 && fv.max_cfl <= 1.0) {
             return Err(check.invalid(&key("max_cfl"), fv.max_cfl, "must lie in (0, 1]"));
         }
         if !(fv.max_viscous_number > 0.0 && fv.max_viscous_number <= 0.5) {
-            return Err(check.invalid(&key("max_viscous_number"), fv.max_viscous_number, "must lie in (0, 0.5] (explicit diffusion)"));
+            return Err(check.invalid(
+                &key("max_viscous_number"),
+                fv.max_viscous_number,
+                "must lie in (0, 0.5] (explicit diffusion)",
+            ));
         }
         check.positive(&key("steady_tolerance"), fv.steady_tolerance)?;
         if fv.steady_max_iterations == 0 {
@@ -839,8 +982,16 @@ impl Check<'_> {
 
 fn parse_table(text: &str, path: &Path) -> Result<toml::Table, SceneError> {
     text.parse::<toml::Table>().map_err(|e| {
-        let (line, column) = e.span().map(|s| line_column(text, s.start)).unwrap_or((1, 1));
-        SceneError::Parse { path: path.to_owned(), line, column, message: e.message().trim().to_owned() }
+        let (line, column) = e
+            .span()
+            .map(|s| line_column(text, s.start))
+            .unwrap_or((1, 1));
+        SceneError::Parse {
+            path: path.to_owned(),
+            line,
+            column,
+            message: e.message().trim().to_owned(),
+        }
     })
 }
 
@@ -927,8 +1078,16 @@ positions_m = [[0.0, 0.0, 0.0]]
     #[test]
     fn out_of_range_values_name_key_and_value() {
         let cases = [
-            ("diameter_m = 20e-6", "diameter_m = -1.0", "particles.diameter_m` = -1"),
-            ("dt_dem_s = 1e-7", "dt_dem_s = 2e-7", "coupling.dt_fluid_s` = 0.00001"),
+            (
+                "diameter_m = 20e-6",
+                "diameter_m = -1.0",
+                "particles.diameter_m` = -1",
+            ),
+            (
+                "dt_dem_s = 1e-7",
+                "dt_dem_s = 2e-7",
+                "coupling.dt_fluid_s` = 0.00001",
+            ),
             ("end_time_s = 1e-4", "end_time_s = 1.5e-5", "run.end_time_s"),
             ("capacity = 4", "capacity = 0", "particles.capacity` = 0"),
         ];
@@ -945,11 +1104,26 @@ positions_m = [[0.0, 0.0, 0.0]]
         let with = |extra: &str| parse(&format!("{MINIMAL}{extra}"));
         assert!(with(MATERIAL).is_ok());
         let cases = [
-            (MATERIAL.replace("0.55", "0.0"), "dem.material.restitution` = 0: must lie in (0, 1]"),
-            (MATERIAL.replace("0.55", "1.2"), "dem.material.restitution` = 1.2"),
-            (MATERIAL.replace("1e7", "-5"), "dem.material.shear_modulus_pa` = -5"),
-            (MATERIAL.replace("1e7", "0"), "dem.material.shear_modulus_pa` = 0"),
-            (format!("{MATERIAL}[dem.coulomb]\ncharge_c = 1e-14\ncutoff_m = 1e-5\n"), "dem.coulomb.cutoff_m` = 0.00001: is not beyond the contact range"),
+            (
+                MATERIAL.replace("0.55", "0.0"),
+                "dem.material.restitution` = 0: must lie in (0, 1]",
+            ),
+            (
+                MATERIAL.replace("0.55", "1.2"),
+                "dem.material.restitution` = 1.2",
+            ),
+            (
+                MATERIAL.replace("1e7", "-5"),
+                "dem.material.shear_modulus_pa` = -5",
+            ),
+            (
+                MATERIAL.replace("1e7", "0"),
+                "dem.material.shear_modulus_pa` = 0",
+            ),
+            (
+                format!("{MATERIAL}[dem.coulomb]\ncharge_c = 1e-14\ncutoff_m = 1e-5\n"),
+                "dem.coulomb.cutoff_m` = 0.00001: is not beyond the contact range",
+            ),
         ];
         for (extra, expected) in cases {
             let msg = with(&extra).unwrap_err().to_string();
@@ -959,8 +1133,14 @@ positions_m = [[0.0, 0.0, 0.0]]
         let short_ok = format!("\n[dem]\nallow_short_coulomb_cutoff = true\n{MATERIAL}[dem.coulomb]\ncharge_c = 1e-14\ncutoff_m = 1e-5\n");
         assert!(with(&short_ok).is_ok(), "{:?}", with(&short_ok));
         for (key, text) in [
-            ("particles.density_kg_m3", MINIMAL.replace("density_kg_m3 = 2600", "density_kg_m3 = -1")),
-            ("particles.diameter_m", MINIMAL.replace("diameter_m = 20e-6", "diameter_m = 0")),
+            (
+                "particles.density_kg_m3",
+                MINIMAL.replace("density_kg_m3 = 2600", "density_kg_m3 = -1"),
+            ),
+            (
+                "particles.diameter_m",
+                MINIMAL.replace("diameter_m = 20e-6", "diameter_m = 0"),
+            ),
         ] {
             let msg = parse(&text).unwrap_err().to_string();
             assert!(msg.contains(key), "{msg}");
@@ -969,10 +1149,20 @@ positions_m = [[0.0, 0.0, 0.0]]
 
     #[test]
     fn overlapping_initial_particles_are_refused() {
-        let text = MINIMAL.replace("positions_m = [[0.0, 0.0, 0.0]]", "positions_m = [[0.0, 0.0, 0.0], [5e-5, 0, 0], [1.5e-5, 0.0, 0.0]]");
+        let text = MINIMAL.replace(
+            "positions_m = [[0.0, 0.0, 0.0]]",
+            "positions_m = [[0.0, 0.0, 0.0], [5e-5, 0, 0], [1.5e-5, 0.0, 0.0]]",
+        );
         let msg = parse(&text).unwrap_err().to_string();
-        assert!(msg.contains("particles.positions_m[2]") && msg.contains("overlaps particles.positions_m[0]"), "{msg}");
-        let apart = MINIMAL.replace("positions_m = [[0.0, 0.0, 0.0]]", "positions_m = [[0.0, 0.0, 0.0], [2e-5, 0.0, 0.0]]");
+        assert!(
+            msg.contains("particles.positions_m[2]")
+                && msg.contains("overlaps particles.positions_m[0]"),
+            "{msg}"
+        );
+        let apart = MINIMAL.replace(
+            "positions_m = [[0.0, 0.0, 0.0]]",
+            "positions_m = [[0.0, 0.0, 0.0], [2e-5, 0.0, 0.0]]",
+        );
         assert!(parse(&apart).is_ok(), "touching is not overlapping");
     }
 
@@ -981,15 +1171,26 @@ positions_m = [[0.0, 0.0, 0.0]]
         let dir = std::env::temp_dir().join(format!("cfddem-scene-base-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         std::fs::write(dir.join("base.toml"), MINIMAL).unwrap();
-        std::fs::write(dir.join("case.toml"), "base = \"base.toml\"\n[particles]\ncapacity = 7\n").unwrap();
+        std::fs::write(
+            dir.join("case.toml"),
+            "base = \"base.toml\"\n[particles]\ncapacity = 7\n",
+        )
+        .unwrap();
         let s = Scene::load(&dir.join("case.toml")).unwrap();
         assert_eq!(s.particles.capacity, 7);
         assert_eq!(s.particles.diameter_m, 20e-6, "kept from the base");
         let base = Scene::load(&dir.join("base.toml")).unwrap();
         assert_ne!(s.hash(), base.hash());
-        std::fs::write(dir.join("bad.toml"), "base = \"base.toml\"\n[particles]\ncolour = 1\n").unwrap();
+        std::fs::write(
+            dir.join("bad.toml"),
+            "base = \"base.toml\"\n[particles]\ncolour = 1\n",
+        )
+        .unwrap();
         let msg = Scene::load(&dir.join("bad.toml")).unwrap_err().to_string();
-        assert!(msg.contains("bad.toml (on ") && msg.contains("unknown field `colour`"), "{msg}");
+        assert!(
+            msg.contains("bad.toml (on ") && msg.contains("unknown field `colour`"),
+            "{msg}"
+        );
         std::fs::remove_dir_all(dir).unwrap();
     }
 
@@ -997,12 +1198,28 @@ positions_m = [[0.0, 0.0, 0.0]]
     fn hash_covers_the_file_bytes_and_the_end_time() {
         let a = parse(MINIMAL).unwrap();
         assert_eq!(a.hash(), parse(MINIMAL).unwrap().hash());
-        assert_ne!(a.hash(), parse(&MINIMAL.replace("capacity = 4", "capacity = 5")).unwrap().hash());
-        assert_ne!(a.hash(), parse(&MINIMAL.replace("capacity = 4", "capacity = 4 # note")).unwrap().hash());
-        let longer = a.clone().with_end_time(2e-4, Path::new("case.toml")).unwrap();
+        assert_ne!(
+            a.hash(),
+            parse(&MINIMAL.replace("capacity = 4", "capacity = 5"))
+                .unwrap()
+                .hash()
+        );
+        assert_ne!(
+            a.hash(),
+            parse(&MINIMAL.replace("capacity = 4", "capacity = 4 # note"))
+                .unwrap()
+                .hash()
+        );
+        let longer = a
+            .clone()
+            .with_end_time(2e-4, Path::new("case.toml"))
+            .unwrap();
         assert_ne!(a.hash(), longer.hash());
         // The definition in PROTOCOL.md section 5, computed independently of Scene::hash.
         let file = xxhash_rust::xxh3::xxh3_64(MINIMAL.as_bytes());
-        assert_eq!(a.hash(), xxhash_rust::xxh3::xxh3_64_with_seed(&file.to_le_bytes(), 1e-4f64.to_bits()));
+        assert_eq!(
+            a.hash(),
+            xxhash_rust::xxh3::xxh3_64_with_seed(&file.to_le_bytes(), 1e-4f64.to_bits())
+        );
     }
 }

@@ -22,7 +22,8 @@ fn register_font() -> Result<(), FigureError> {
             let bytes = std::fs::read(FONT_PATH).map_err(|e| e.to_string())?;
             // The font lives for the whole process: plotters wants it 'static.
             let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
-            plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).map_err(|_| "not a font".to_owned())
+            plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
+                .map_err(|_| "not a font".to_owned())
         })
         .clone()
         .map_err(|e| FigureError::Font(std::io::Error::other(e)))
@@ -32,7 +33,11 @@ fn register_font() -> Result<(), FigureError> {
 /// `dt_s`: returns (t, fall velocity, fall distance) every `every` steps. Positive down.
 pub fn settling_theory(scene: &Scene, end_s: f64, dt_s: f64, every: usize) -> Vec<[f64; 3]> {
     let d = scene.particles.diameter_m;
-    let (rho_p, rho, mu) = (scene.particles.density_kg_m3, scene.fluid.density_kg_m3, scene.fluid.viscosity_pa_s);
+    let (rho_p, rho, mu) = (
+        scene.particles.density_kg_m3,
+        scene.fluid.density_kg_m3,
+        scene.fluid.viscosity_pa_s,
+    );
     let g = {
         let v = scene.run.gravity_m_s2;
         (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
@@ -60,15 +65,30 @@ pub fn settling_theory(scene: &Scene, end_s: f64, dt_s: f64, every: usize) -> Ve
 
 /// The paper's Figure 2b: velocity and displacement against time, simulation (points) and
 /// theory (lines). Both series are (t, velocity, displacement).
-pub fn write_settling_figure(path: &Path, simulation: &[[f64; 3]], theory: &[[f64; 3]]) -> Result<(), FigureError> {
+pub fn write_settling_figure(
+    path: &Path,
+    simulation: &[[f64; 3]],
+    theory: &[[f64; 3]],
+) -> Result<(), FigureError> {
     register_font()?;
-    let fail = |e: &dyn std::fmt::Display| FigureError::Draw { path: path.display().to_string(), message: e.to_string() };
+    let fail = |e: &dyn std::fmt::Display| FigureError::Draw {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    };
     let root = BitMapBackend::new(path, (1100, 450)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| fail(&e))?;
     let (left, right) = root.split_horizontally(550);
     let t_end = theory.last().map_or(1.0, |p| p[0]);
-    for (area, column, label) in [(left, 1, "fall velocity (m/s)"), (right, 2, "displacement (m)")] {
-        let top = theory.iter().chain(simulation).map(|p| p[column]).fold(0.0f64, f64::max) * 1.1;
+    for (area, column, label) in [
+        (left, 1, "fall velocity (m/s)"),
+        (right, 2, "displacement (m)"),
+    ] {
+        let top = theory
+            .iter()
+            .chain(simulation)
+            .map(|p| p[column])
+            .fold(0.0f64, f64::max)
+            * 1.1;
         let mut chart = ChartBuilder::on(&area)
             .caption(format!("Settling sphere: {label}"), ("sans-serif", 20))
             .margin(12)
@@ -76,19 +96,38 @@ pub fn write_settling_figure(path: &Path, simulation: &[[f64; 3]], theory: &[[f6
             .y_label_area_size(60)
             .build_cartesian_2d(0.0..t_end, 0.0..top.max(1e-12))
             .map_err(|e| fail(&e))?;
-        chart.configure_mesh().x_desc("time (s)").y_desc(label).draw().map_err(|e| fail(&e))?;
         chart
-            .draw_series(LineSeries::new(theory.iter().map(|p| (p[0], p[column])), BLUE.stroke_width(2)))
+            .configure_mesh()
+            .x_desc("time (s)")
+            .y_desc(label)
+            .draw()
+            .map_err(|e| fail(&e))?;
+        chart
+            .draw_series(LineSeries::new(
+                theory.iter().map(|p| (p[0], p[column])),
+                BLUE.stroke_width(2),
+            ))
             .map_err(|e| fail(&e))?
             .label("theory (seed eq. 23-24)")
             .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLUE.stroke_width(2)));
         let stride = (simulation.len() / 40).max(1);
         chart
-            .draw_series(simulation.iter().step_by(stride).map(|p| Circle::new((p[0], p[column]), 4, RED.filled())))
+            .draw_series(
+                simulation
+                    .iter()
+                    .step_by(stride)
+                    .map(|p| Circle::new((p[0], p[column]), 4, RED.filled())),
+            )
             .map_err(|e| fail(&e))?
             .label("simulation (fluid-solver + dem-solver)")
             .legend(|(x, y)| Circle::new((x + 10, y), 4, RED.filled()));
-        chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).position(SeriesLabelPosition::LowerRight).draw().map_err(|e| fail(&e))?;
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .position(SeriesLabelPosition::LowerRight)
+            .draw()
+            .map_err(|e| fail(&e))?;
     }
     root.present().map_err(|e| fail(&e))
 }

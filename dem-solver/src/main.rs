@@ -25,7 +25,10 @@ fn main() -> ExitCode {
     init_logging();
     let args = Args::parse();
     if let Some(n) = args.threads {
-        if let Err(e) = rayon::ThreadPoolBuilder::new().num_threads(n).build_global() {
+        if let Err(e) = rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+        {
             eprintln!("dem-solver: error: --threads {n}: {e}");
             return ExitCode::FAILURE;
         }

@@ -45,15 +45,35 @@ pub enum NeighborError {
 impl NeighborList {
     /// `range_m`: largest interaction distance between centres (2 r_max + adhesive reach);
     /// `origin`: lower corner of the periodic box (only periodic axes use it).
-    pub fn new(range_m: f64, skin_m: f64, periods: [Option<f64>; 3], origin: [f64; 3]) -> Result<Self, NeighborError> {
+    pub fn new(
+        range_m: f64,
+        skin_m: f64,
+        periods: [Option<f64>; 3],
+        origin: [f64; 3],
+    ) -> Result<Self, NeighborError> {
         for (k, p) in periods.iter().enumerate() {
             if let Some(p) = p {
                 if range_m + skin_m > 0.5 * p {
-                    return Err(NeighborError::PeriodTooShort { axis: ['x', 'y', 'z'][k], reach: range_m + skin_m, half: 0.5 * p });
+                    return Err(NeighborError::PeriodTooShort {
+                        axis: ['x', 'y', 'z'][k],
+                        reach: range_m + skin_m,
+                        half: 0.5 * p,
+                    });
                 }
             }
         }
-        Ok(Self { start: vec![0], pairs: Vec::new(), range_m, skin_m, periods, origin, reference: Vec::new(), old_ids: Vec::new(), dirty: true, rebuilds: 0 })
+        Ok(Self {
+            start: vec![0],
+            pairs: Vec::new(),
+            range_m,
+            skin_m,
+            periods,
+            origin,
+            reference: Vec::new(),
+            old_ids: Vec::new(),
+            dirty: true,
+            rebuilds: 0,
+        })
     }
 
     /// The particle set changed (insertion, removal): rebuild before the next use.
@@ -84,7 +104,9 @@ impl NeighborList {
                 lo[k] = lo[k].min(x[k]);
             }
         }
-        let key = |x: &[f64; 3]| -> [i64; 3] { core::array::from_fn(|k| ((x[k] - lo[k]) / cut).floor() as i64) };
+        let key = |x: &[f64; 3]| -> [i64; 3] {
+            core::array::from_fn(|k| ((x[k] - lo[k]) / cut).floor() as i64)
+        };
         let mut order: Vec<u32> = (0..positions.len() as u32).collect();
         order.sort_by_key(|&i| (key(&positions[i as usize]), i));
         order
@@ -149,7 +171,11 @@ impl NeighborList {
         let cell_of = |x: &[f64; 3]| -> [usize; 3] {
             core::array::from_fn(|k| {
                 let c = ((x[k] - lo[k]) / size[k]).floor() as isize;
-                if self.periods[k].is_some() { c.rem_euclid(dims[k] as isize) as usize } else { (c.max(0) as usize).min(dims[k] - 1) }
+                if self.periods[k].is_some() {
+                    c.rem_euclid(dims[k] as isize) as usize
+                } else {
+                    (c.max(0) as usize).min(dims[k] - 1)
+                }
             })
         };
         let flat = |c: [usize; 3]| (c[0] * dims[1] + c[1]) * dims[2] + c[2];
@@ -196,7 +222,11 @@ impl NeighborList {
                         }
                         if valid {
                             let f = flat(c);
-                            candidates.extend(sorted[cell_start[f]..cell_start[f + 1]].iter().filter(|&&j| j as usize > i));
+                            candidates.extend(
+                                sorted[cell_start[f]..cell_start[f + 1]]
+                                    .iter()
+                                    .filter(|&&j| j as usize > i),
+                            );
                         }
                     }
                 }
@@ -207,11 +237,22 @@ impl NeighborList {
             for &j in &candidates {
                 let xj = positions[j as usize];
                 let shift = self.image_shift(&xi, &xj);
-                let d = [xi[0] - xj[0] - shift[0], xi[1] - xj[1] - shift[1], xi[2] - xj[2] - shift[2]];
+                let d = [
+                    xi[0] - xj[0] - shift[0],
+                    xi[1] - xj[1] - shift[1],
+                    xi[2] - xj[2] - shift[2],
+                ];
                 if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= cut2 {
                     let (a, b) = (ids[i], ids[j as usize]);
-                    let state = history.get(&(a.min(b), a.max(b))).copied().unwrap_or_default();
-                    self.pairs.push(NeighborPair { i: i as u32, j, state });
+                    let state = history
+                        .get(&(a.min(b), a.max(b)))
+                        .copied()
+                        .unwrap_or_default();
+                    self.pairs.push(NeighborPair {
+                        i: i as u32,
+                        j,
+                        state,
+                    });
                 }
             }
             self.start.push(self.pairs.len());
@@ -236,11 +277,15 @@ mod tests {
         let mut nl = NeighborList::new(21e-6, 2e-6, periods, [0.0; 3]).unwrap();
         let mut state = 12345u64;
         let mut rnd = || {
-            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (state >> 11) as f64 / (1u64 << 53) as f64
         };
         let n = 400;
-        let pos: Vec<[f64; 3]> = (0..n).map(|_| [rnd() * 3.7e-4, rnd() * 1.2e-3, rnd() * 0.05e-3]).collect();
+        let pos: Vec<[f64; 3]> = (0..n)
+            .map(|_| [rnd() * 3.7e-4, rnd() * 1.2e-3, rnd() * 0.05e-3])
+            .collect();
         let ids: Vec<u64> = (0..n as u64).collect();
         nl.update(&pos, &ids);
         let mut listed = std::collections::BTreeSet::new();
@@ -272,7 +317,11 @@ mod tests {
         // Reorder slots (as removal and insertion do) and force a rebuild.
         nl.invalidate();
         nl.update(&[pos[2], pos[1], pos[0]], &[12, 11, 10]);
-        let p = nl.pairs.iter().find(|p| p.state.attached).expect("history kept");
+        let p = nl
+            .pairs
+            .iter()
+            .find(|p| p.state.attached)
+            .expect("history kept");
         assert_eq!(p.j, 2);
     }
 

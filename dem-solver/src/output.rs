@@ -54,7 +54,10 @@ impl DemOutput {
         Ok(Self {
             dir: dir.to_owned(),
             timeseries: CsvFile::create(&dir.join("dem_timeseries.csv"), TIMESERIES_HEADER)?,
-            particles: CsvFile::create(&dir.join("particles.csv"), "time_s,id,x_m,y_m,z_m,vx_m_s,vy_m_s,vz_m_s")?,
+            particles: CsvFile::create(
+                &dir.join("particles.csv"),
+                "time_s,id,x_m,y_m,z_m,vx_m_s,vy_m_s,vz_m_s",
+            )?,
             snapshots: Vec::new(),
         })
     }
@@ -92,13 +95,19 @@ impl DemOutput {
         ])?;
         for i in 0..p.len() {
             let (x, v) = (p.position[i], p.velocity[i]);
-            self.particles.row(&[time_s, p.id[i] as f64, x[0], x[1], x[2], v[0], v[1], v[2]])?;
+            self.particles
+                .row(&[time_s, p.id[i] as f64, x[0], x[1], x[2], v[0], v[1], v[2]])?;
         }
         if !snapshot {
             return Ok(());
         }
         let name = format!("particles/particles_{:06}.vtp", self.snapshots.len());
-        write_vtp(&self.dir.join(&name), p, &agg.label, &sim.force_magnitudes())?;
+        write_vtp(
+            &self.dir.join(&name),
+            p,
+            &agg.label,
+            &sim.force_magnitudes(),
+        )?;
         self.snapshots.push((time_s, name));
         write_pvd(&self.dir.join("particles.pvd"), &self.snapshots)
     }
@@ -112,40 +121,87 @@ impl DemOutput {
 /// One snapshot as VTK XML PolyData (ASCII): points with velocity, id, radius, agglomerate id
 /// and force magnitude. ParaView: open `particles.pvd`, apply the Glyph filter (sphere, scale by
 /// radius) to see the particles.
-fn write_vtp(path: &Path, p: &ParticleSet, agglomerate: &[u32], force: &[f64]) -> std::io::Result<()> {
+fn write_vtp(
+    path: &Path,
+    p: &ParticleSet,
+    agglomerate: &[u32],
+    force: &[f64],
+) -> std::io::Result<()> {
     let mut w = BufWriter::new(File::create(path)?);
     let n = p.len();
     writeln!(w, r#"<?xml version="1.0"?>"#)?;
-    writeln!(w, r#"<VTKFile type="PolyData" version="0.1" byte_order="LittleEndian">"#)?;
-    writeln!(w, r#"<PolyData><Piece NumberOfPoints="{n}" NumberOfVerts="{n}" NumberOfLines="0" NumberOfStrips="0" NumberOfPolys="0">"#)?;
-    writeln!(w, r#"<Points><DataArray type="Float64" NumberOfComponents="3" format="ascii">"#)?;
+    writeln!(
+        w,
+        r#"<VTKFile type="PolyData" version="0.1" byte_order="LittleEndian">"#
+    )?;
+    writeln!(
+        w,
+        r#"<PolyData><Piece NumberOfPoints="{n}" NumberOfVerts="{n}" NumberOfLines="0" NumberOfStrips="0" NumberOfPolys="0">"#
+    )?;
+    writeln!(
+        w,
+        r#"<Points><DataArray type="Float64" NumberOfComponents="3" format="ascii">"#
+    )?;
     for x in &p.position {
         writeln!(w, "{:e} {:e} {:e}", x[0], x[1], x[2])?;
     }
     writeln!(w, "</DataArray></Points>")?;
     writeln!(w, r#"<PointData Scalars="radius" Vectors="velocity">"#)?;
-    writeln!(w, r#"<DataArray type="Float64" Name="velocity" NumberOfComponents="3" format="ascii">"#)?;
+    writeln!(
+        w,
+        r#"<DataArray type="Float64" Name="velocity" NumberOfComponents="3" format="ascii">"#
+    )?;
     for v in &p.velocity {
         writeln!(w, "{:e} {:e} {:e}", v[0], v[1], v[2])?;
     }
     writeln!(w, "</DataArray>")?;
-    let scalar = |w: &mut BufWriter<File>, name: &str, ty: &str, values: &mut dyn Iterator<Item = String>| -> std::io::Result<()> {
+    let scalar = |w: &mut BufWriter<File>,
+                  name: &str,
+                  ty: &str,
+                  values: &mut dyn Iterator<Item = String>|
+     -> std::io::Result<()> {
         writeln!(w, r#"<DataArray type="{ty}" Name="{name}" format="ascii">"#)?;
         for v in values {
             writeln!(w, "{v}")?;
         }
         writeln!(w, "</DataArray>")
     };
-    scalar(&mut w, "id", "UInt64", &mut p.id.iter().map(|v| v.to_string()))?;
-    scalar(&mut w, "radius", "Float64", &mut p.radius.iter().map(|v| format!("{v:e}")))?;
-    scalar(&mut w, "agglomerate", "UInt32", &mut agglomerate.iter().map(|v| v.to_string()))?;
-    scalar(&mut w, "force_magnitude", "Float64", &mut force.iter().map(|v| format!("{v:e}")))?;
+    scalar(
+        &mut w,
+        "id",
+        "UInt64",
+        &mut p.id.iter().map(|v| v.to_string()),
+    )?;
+    scalar(
+        &mut w,
+        "radius",
+        "Float64",
+        &mut p.radius.iter().map(|v| format!("{v:e}")),
+    )?;
+    scalar(
+        &mut w,
+        "agglomerate",
+        "UInt32",
+        &mut agglomerate.iter().map(|v| v.to_string()),
+    )?;
+    scalar(
+        &mut w,
+        "force_magnitude",
+        "Float64",
+        &mut force.iter().map(|v| format!("{v:e}")),
+    )?;
     writeln!(w, "</PointData>")?;
-    writeln!(w, r#"<Verts><DataArray type="Int64" Name="connectivity" format="ascii">"#)?;
+    writeln!(
+        w,
+        r#"<Verts><DataArray type="Int64" Name="connectivity" format="ascii">"#
+    )?;
     for i in 0..n {
         writeln!(w, "{i}")?;
     }
-    writeln!(w, r#"</DataArray><DataArray type="Int64" Name="offsets" format="ascii">"#)?;
+    writeln!(
+        w,
+        r#"</DataArray><DataArray type="Int64" Name="offsets" format="ascii">"#
+    )?;
     for i in 1..=n {
         writeln!(w, "{i}")?;
     }
@@ -161,7 +217,10 @@ fn write_pvd(path: &Path, snapshots: &[(f64, String)]) -> std::io::Result<()> {
     {
         let mut w = BufWriter::new(File::create(&tmp)?);
         writeln!(w, r#"<?xml version="1.0"?>"#)?;
-        writeln!(w, r#"<VTKFile type="Collection" version="0.1"><Collection>"#)?;
+        writeln!(
+            w,
+            r#"<VTKFile type="Collection" version="0.1"><Collection>"#
+        )?;
         for (t, file) in snapshots {
             writeln!(w, r#"<DataSet timestep="{t:e}" part="0" file="{file}"/>"#)?;
         }

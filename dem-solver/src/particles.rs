@@ -28,7 +28,14 @@ impl ParticleSet {
         self.id.is_empty()
     }
 
-    pub fn push(&mut self, id: u64, position: [f64; 3], velocity: [f64; 3], radius: f64, density: f64) {
+    pub fn push(
+        &mut self,
+        id: u64,
+        position: [f64; 3],
+        velocity: [f64; 3],
+        radius: f64,
+        density: f64,
+    ) {
         self.id.push(id);
         self.position.push(position);
         self.velocity.push(velocity);
@@ -62,7 +69,11 @@ impl ParticleSet {
 
     /// Total kinetic energy of translation, J.
     pub fn kinetic_energy(&self) -> f64 {
-        self.mass.iter().zip(&self.velocity).map(|(m, v)| 0.5 * m * dot(v, v)).sum()
+        self.mass
+            .iter()
+            .zip(&self.velocity)
+            .map(|(m, v)| 0.5 * m * dot(v, v))
+            .sum()
     }
 
     /// Total linear momentum, kg m/s.

@@ -3,8 +3,8 @@
 //! not use is not compiled into its loop.
 
 use crate::contact::{
-    ContactModel, ContactParamError, ElasticMaterial, HertzMindlin, HertzMindlinJkr, LinearWallCohesion, WallElasticity,
-    WithWallCohesion,
+    ContactModel, ContactParamError, ElasticMaterial, HertzMindlin, HertzMindlinJkr,
+    LinearWallCohesion, WallElasticity, WithWallCohesion,
 };
 use coupling_protocol::scene::MaterialSection;
 
@@ -29,9 +29,20 @@ impl ParticleLaw {
     pub fn from_material(m: &MaterialSection) -> Result<Self, ContactParamError> {
         let p = ElasticMaterial::from_shear_modulus(m.shear_modulus_pa, m.poisson_ratio)?;
         Ok(if m.surface_energy_j_m2 > 0.0 {
-            ParticleLaw::Jkr(HertzMindlinJkr::between_particles(&p, &p, m.restitution, m.friction, m.surface_energy_j_m2)?)
+            ParticleLaw::Jkr(HertzMindlinJkr::between_particles(
+                &p,
+                &p,
+                m.restitution,
+                m.friction,
+                m.surface_energy_j_m2,
+            )?)
         } else {
-            ParticleLaw::Hertz(HertzMindlin::between_particles(&p, &p, m.restitution, m.friction)?)
+            ParticleLaw::Hertz(HertzMindlin::between_particles(
+                &p,
+                &p,
+                m.restitution,
+                m.friction,
+            )?)
         })
     }
 
@@ -47,9 +58,13 @@ impl ParticleLaw {
 impl WallLaw {
     pub fn from_material(m: &MaterialSection) -> Result<Self, ContactParamError> {
         let p = ElasticMaterial::from_shear_modulus(m.shear_modulus_pa, m.poisson_ratio)?;
-        let hertz = HertzMindlin::against_wall(&p, &WallElasticity::Rigid, m.restitution, m.friction)?;
+        let hertz =
+            HertzMindlin::against_wall(&p, &WallElasticity::Rigid, m.restitution, m.friction)?;
         Ok(if m.wall_cohesion_j_m3 > 0.0 {
-            WallLaw::Cohesive(WithWallCohesion::new(hertz, LinearWallCohesion::new(m.wall_cohesion_j_m3)?))
+            WallLaw::Cohesive(WithWallCohesion::new(
+                hertz,
+                LinearWallCohesion::new(m.wall_cohesion_j_m3)?,
+            ))
         } else {
             WallLaw::Hertz(hertz)
         })
@@ -58,8 +73,14 @@ impl WallLaw {
 
 /// Rayleigh time step of a sphere, s: T_R = pi R sqrt(rho / G) / (0.1631 nu + 0.8766)
 /// (Ning & Thornton's fit of the Rayleigh-wave speed, as quoted by EDEM).
-pub fn rayleigh_time_step_s(radius_m: f64, density_kg_m3: f64, shear_modulus_pa: f64, poisson_ratio: f64) -> f64 {
-    core::f64::consts::PI * radius_m * (density_kg_m3 / shear_modulus_pa).sqrt() / (0.1631 * poisson_ratio + 0.8766)
+pub fn rayleigh_time_step_s(
+    radius_m: f64,
+    density_kg_m3: f64,
+    shear_modulus_pa: f64,
+    poisson_ratio: f64,
+) -> f64 {
+    core::f64::consts::PI * radius_m * (density_kg_m3 / shear_modulus_pa).sqrt()
+        / (0.1631 * poisson_ratio + 0.8766)
 }
 
 #[cfg(test)]

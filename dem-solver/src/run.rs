@@ -15,19 +15,29 @@ pub enum DemError {
     #[error(transparent)]
     Coupling(#[from] CouplingError),
     #[error("{path}: cannot write output: {source}")]
-    Output { path: String, source: std::io::Error },
+    Output {
+        path: String,
+        source: std::io::Error,
+    },
     #[error(transparent)]
     Numerical(#[from] NumericalError),
     #[error(transparent)]
     Figure(#[from] crate::figures::FigureError),
     #[error("fluid message of step {step} has {found} samples for {expected} particles, or ids out of order")]
-    FluidMismatch { step: u64, expected: usize, found: usize },
+    FluidMismatch {
+        step: u64,
+        expected: usize,
+        found: usize,
+    },
 }
 
 /// Runs the DEM side of a coupled run to the end time.
 pub fn run(args: &EngineArgs) -> Result<(), DemError> {
     let scene = args.load_scene()?;
-    let out_err = |source| DemError::Output { path: args.out.display().to_string(), source };
+    let out_err = |source| DemError::Output {
+        path: args.out.display().to_string(),
+        source,
+    };
     let mut output = DemOutput::create(&args.out).map_err(out_err)?;
     let mut sim = DemSimulation::from_scene(&scene)?;
     let handshake = Handshake::new(Role::Dem, &scene, ENGINE_NAME, env!("CARGO_PKG_VERSION"));
@@ -48,8 +58,13 @@ pub fn run(args: &EngineArgs) -> Result<(), DemError> {
             send_particles(&mut endpoint, &sim)?;
             endpoint.receive(|header, samples| {
                 let p = &sim.particles;
-                if samples.len() != p.len() || samples.iter().zip(&p.id).any(|(s, id)| s.id != *id) {
-                    return Err(DemError::FluidMismatch { step: header.step, expected: p.len(), found: samples.len() });
+                if samples.len() != p.len() || samples.iter().zip(&p.id).any(|(s, id)| s.id != *id)
+                {
+                    return Err(DemError::FluidMismatch {
+                        step: header.step,
+                        expected: p.len(),
+                        found: samples.len(),
+                    });
                 }
                 sim.set_fluid(samples);
                 Ok(())
@@ -59,22 +74,38 @@ pub fn run(args: &EngineArgs) -> Result<(), DemError> {
             if (n + 1) % progress_every == 0 {
                 let rate = (n + 1) as f64 / started.elapsed().as_secs_f64();
                 let left_s = (steps - n - 1) as f64 / rate;
-                tracing::info!("t = {:.4e} s ({:.0} %), {rate:.0} coupling steps/s, about {left_s:.0} s left", sim.time_s, 100.0 * (n + 1) as f64 / steps as f64);
+                tracing::info!(
+                    "t = {:.4e} s ({:.0} %), {rate:.0} coupling steps/s, about {left_s:.0} s left",
+                    sim.time_s,
+                    100.0 * (n + 1) as f64 / steps as f64
+                );
             }
             if (n + 1) % every == 0 || n + 1 == steps {
-                output.write(&sim, (n + 1) % snapshot_every == 0 || n + 1 == steps).map_err(out_err)?;
+                output
+                    .write(&sim, (n + 1) % snapshot_every == 0 || n + 1 == steps)
+                    .map_err(out_err)?;
                 if scene.output.settling_figure && !sim.particles.is_empty() {
-                    settling.push([sim.time_s, -sim.particles.velocity[0][2], z0 - sim.particles.position[0][2]]);
+                    settling.push([
+                        sim.time_s,
+                        -sim.particles.velocity[0][2],
+                        z0 - sim.particles.position[0][2],
+                    ]);
                 }
             }
         }
         send_particles(&mut endpoint, &sim)?;
         output.flush().map_err(out_err)?;
         if scene.output.settling_figure {
-            let every = (scene.output.interval_s.max(scene.coupling.dt_fluid_s) / 1e-5).round().max(1.0) as usize;
+            let every = (scene.output.interval_s.max(scene.coupling.dt_fluid_s) / 1e-5)
+                .round()
+                .max(1.0) as usize;
             let theory = crate::figures::settling_theory(&scene, scene.run.end_time_s, 1e-5, every);
             settling.insert(0, [0.0; 3]);
-            crate::figures::write_settling_figure(&args.out.join("settling.png"), &settling, &theory)?;
+            crate::figures::write_settling_figure(
+                &args.out.join("settling.png"),
+                &settling,
+                &theory,
+            )?;
         }
         Ok(())
     })();

@@ -26,13 +26,32 @@ pub struct FluidForce {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum NumericalError {
     #[error("particle {id} has a non-finite {what} at t = {time_s:e} s; reduce coupling.dt_dem_s or check the fluid forces")]
-    NonFinite { id: u64, what: &'static str, time_s: f64 },
+    NonFinite {
+        id: u64,
+        what: &'static str,
+        time_s: f64,
+    },
     #[error("particles {a} and {b} overlap by {percent:.1} % of a radius at t = {time_s:e} s (limit {limit:.0} %); reduce coupling.dt_dem_s or the impact speed")]
-    Overlap { a: u64, b: u64, percent: f64, limit: f64, time_s: f64 },
+    Overlap {
+        a: u64,
+        b: u64,
+        percent: f64,
+        limit: f64,
+        time_s: f64,
+    },
     #[error("particle {id} left the domain through {side} at t = {time_s:e} s (position {position:?}); check the walls, or reduce coupling.dt_dem_s")]
-    LeftDomain { id: u64, side: &'static str, position: [f64; 3], time_s: f64 },
+    LeftDomain {
+        id: u64,
+        side: &'static str,
+        position: [f64; 3],
+        time_s: f64,
+    },
     #[error("coupling.dt_dem_s = {dt:e} s is {percent:.1} % of the Rayleigh time step {rayleigh:e} s: contacts would be unstable; reduce coupling.dt_dem_s (and raise coupling.substeps), or set dem.allow_dt_above_rayleigh = true")]
-    AboveRayleigh { dt: f64, rayleigh: f64, percent: f64 },
+    AboveRayleigh {
+        dt: f64,
+        rayleigh: f64,
+        percent: f64,
+    },
     #[error("dem.material: {0}")]
     Material(#[from] ContactParamError),
     #[error("neighbour search: {0}")]
@@ -124,7 +143,13 @@ impl DemSimulation {
         let radius = 0.5 * p.diameter_m;
         let mut particles = ParticleSet::default();
         for (i, x) in p.positions_m.iter().enumerate() {
-            particles.push(i as u64, *x, p.initial_velocity_m_s, radius, p.density_kg_m3);
+            particles.push(
+                i as u64,
+                *x,
+                p.initial_velocity_m_s,
+                radius,
+                p.density_kg_m3,
+            );
         }
         let buoyancy = 1.0 - scene.fluid.density_kg_m3 / p.density_kg_m3;
         let g = scene.run.gravity_m_s2;
@@ -133,32 +158,62 @@ impl DemSimulation {
         let origin = scene.domain.as_ref().map_or([0.0; 3], |d| d.min_m);
         let (particle_law, wall_law) = match &dem.material {
             Some(m) => {
-                let rayleigh = rayleigh_time_step_s(radius, p.density_kg_m3, m.shear_modulus_pa, m.poisson_ratio);
+                let rayleigh = rayleigh_time_step_s(
+                    radius,
+                    p.density_kg_m3,
+                    m.shear_modulus_pa,
+                    m.poisson_ratio,
+                );
                 let dt = scene.coupling.dt_dem_s;
-                tracing::info!("dt_dem = {dt:e} s is {:.1} % of the Rayleigh time step {rayleigh:.4e} s", 100.0 * dt / rayleigh);
+                tracing::info!(
+                    "dt_dem = {dt:e} s is {:.1} % of the Rayleigh time step {rayleigh:.4e} s",
+                    100.0 * dt / rayleigh
+                );
                 if dt > rayleigh && !dem.allow_dt_above_rayleigh {
-                    return Err(NumericalError::AboveRayleigh { dt, rayleigh, percent: 100.0 * dt / rayleigh });
+                    return Err(NumericalError::AboveRayleigh {
+                        dt,
+                        rayleigh,
+                        percent: 100.0 * dt / rayleigh,
+                    });
                 }
-                (Some(ParticleLaw::from_material(m)?), Some(WallLaw::from_material(m)?))
+                (
+                    Some(ParticleLaw::from_material(m)?),
+                    Some(WallLaw::from_material(m)?),
+                )
             }
             None => (None, None),
         };
         let neighbors = match &particle_law {
             Some(law) => {
                 let range = 2.0 * radius + law.reach_m(0.5 * radius);
-                Some(NeighborList::new(range, SKIN_FRACTION * 2.0 * radius, periods, origin)?)
+                Some(NeighborList::new(
+                    range,
+                    SKIN_FRACTION * 2.0 * radius,
+                    periods,
+                    origin,
+                )?)
             }
             None => None,
         };
         let coulomb = match &dem.coulomb {
             Some(c) if c.charge_c > 0.0 => {
-                let model = CoulombRepulsion::from_section(c, Periodicity::new(periods), 2.0 * radius, dem.allow_short_coulomb_cutoff)
-                    .map_err(|e| NumericalError::Coulomb(e.to_string()))?;
+                let model = CoulombRepulsion::from_section(
+                    c,
+                    Periodicity::new(periods),
+                    2.0 * radius,
+                    dem.allow_short_coulomb_cutoff,
+                )
+                .map_err(|e| NumericalError::Coulomb(e.to_string()))?;
                 Some((model, CoulombCells::new(), c.charge_c))
             }
             _ => None,
         };
-        let walls: Vec<Wall> = dem.planes.iter().map(Wall::plane).chain(dem.cylinders.iter().map(Wall::cylinder)).collect();
+        let walls: Vec<Wall> = dem
+            .planes
+            .iter()
+            .map(Wall::plane)
+            .chain(dem.cylinders.iter().map(Wall::cylinder))
+            .collect();
         let n = particles.len();
         Ok(Self {
             fluid: vec![FluidForce::default(); n],
@@ -185,10 +240,18 @@ impl DemSimulation {
             domain: scene.domain.as_ref().map(|d| (d.min_m, d.max_m)),
             periods,
             outlet_x_m: dem.outlet_x_m,
-            insertion: dem.insertion.clone().map(|spec| Insertion { rng: SplitMix64(spec.seed), spec, due: 0.0, next_id: n as u64 }),
+            insertion: dem.insertion.clone().map(|spec| Insertion {
+                rng: SplitMix64(spec.seed),
+                spec,
+                due: 0.0,
+                next_id: n as u64,
+            }),
             density: p.density_kg_m3,
             radius,
-            counters: Counters { inserted: n as u64, exited: 0 },
+            counters: Counters {
+                inserted: n as u64,
+                exited: 0,
+            },
             time_s: 0.0,
         })
     }
@@ -204,7 +267,9 @@ impl DemSimulation {
         // The stored force carries the previous interval's drag: swap in the new one, so the
         // first half kick of the interval already uses it.
         for i in 0..self.particles.len() {
-            let new = self.drag_update.force(&self.fluid[i], &self.particles.velocity[i]);
+            let new = self
+                .drag_update
+                .force(&self.fluid[i], &self.particles.velocity[i]);
             for k in 0..3 {
                 self.force[i][k] += new[k] - self.drag[i][k];
             }
@@ -272,7 +337,9 @@ impl DemSimulation {
     fn compute_forces(&mut self, time_s: f64) -> Result<(), NumericalError> {
         let n = self.particles.len();
         for i in 0..n {
-            self.drag[i] = self.drag_update.force(&self.fluid[i], &self.particles.velocity[i]);
+            self.drag[i] = self
+                .drag_update
+                .force(&self.fluid[i], &self.particles.velocity[i]);
             self.force[i] = self.drag[i];
             self.torque[i] = [0.0; 3];
         }
@@ -291,7 +358,12 @@ impl DemSimulation {
             if self.coulomb_age >= self.coulomb_every - 1 || self.coulomb_force.len() != n {
                 self.coulomb_force.clear();
                 self.coulomb_force.resize(n, [0.0; 3]);
-                model.add_forces(&self.particles.position, &self.charges, &mut self.coulomb_force, cells);
+                model.add_forces(
+                    &self.particles.position,
+                    &self.charges,
+                    &mut self.coulomb_force,
+                    cells,
+                );
                 self.coulomb_age = 0;
             } else {
                 self.coulomb_age += 1;
@@ -308,18 +380,29 @@ impl DemSimulation {
     /// Contact forces of every listed pair. Each pair's force is a pure function of the state,
     /// computed in parallel into `pair_out`; the forces are then summed onto the particles in
     /// pair order on one thread, so the result is bitwise the same for any thread count.
-    fn particle_contacts<M: ContactModel + Sync>(&mut self, model: &M, time_s: f64) -> Result<(), NumericalError> {
-        let Some(nl) = self.neighbors.as_mut() else { return Ok(()) };
+    fn particle_contacts<M: ContactModel + Sync>(
+        &mut self,
+        model: &M,
+        time_s: f64,
+    ) -> Result<(), NumericalError> {
+        let Some(nl) = self.neighbors.as_mut() else {
+            return Ok(());
+        };
         let p = &self.particles;
         nl.update(&p.position, &p.id);
         self.pair_out.resize(nl.pairs.len(), PairOut::default());
         let (periods, dt) = (self.periods, self.dt_s);
-        nl.pairs.par_iter_mut().zip(self.pair_out.par_iter_mut()).with_min_len(512).for_each(|(pair, out)| {
-            *out = pair_force(model, p, &periods, dt, pair);
-        });
+        nl.pairs
+            .par_iter_mut()
+            .zip(self.pair_out.par_iter_mut())
+            .with_min_len(512)
+            .for_each(|(pair, out)| {
+                *out = pair_force(model, p, &periods, dt, pair);
+            });
         let mut worst: Option<(f64, usize)> = None;
         for (k, (pair, out)) in nl.pairs.iter().zip(&self.pair_out).enumerate() {
-            if out.overlap_ratio > OVERLAP_LIMIT && worst.is_none_or(|(w, _)| out.overlap_ratio > w) {
+            if out.overlap_ratio > OVERLAP_LIMIT && worst.is_none_or(|(w, _)| out.overlap_ratio > w)
+            {
                 worst = Some((out.overlap_ratio, k));
             }
             if !out.active {
@@ -375,7 +458,13 @@ impl DemSimulation {
                     let nrm = c.normal;
                     let cw = cross(&p.omega[i], &nrm);
                     let rel = core::array::from_fn(|k| p.velocity[i][k] - r * cw[k]);
-                    let geometry = PairGeometry { overlap_m: c.overlap_m, normal: nrm, rel_velocity_m_s: rel, r_star_m: r, m_star_kg: p.mass[i] };
+                    let geometry = PairGeometry {
+                        overlap_m: c.overlap_m,
+                        normal: nrm,
+                        rel_velocity_m_s: rel,
+                        r_star_m: r,
+                        m_star_kg: p.mass[i],
+                    };
                     let s = slot.unwrap_or_else(|| {
                         states.push((w as u16, ContactState::default()));
                         states.len() - 1
@@ -436,7 +525,9 @@ impl DemSimulation {
     }
 
     fn remove_at_outlet(&mut self) {
-        let Some(outlet) = self.outlet_x_m else { return };
+        let Some(outlet) = self.outlet_x_m else {
+            return;
+        };
         let mut i = 0;
         while i < self.particles.len() {
             if self.particles.position[i][0] > outlet {
@@ -449,7 +540,9 @@ impl DemSimulation {
     }
 
     fn check_inside(&self) -> Result<(), NumericalError> {
-        let Some((lo, hi)) = self.domain else { return Ok(()) };
+        let Some((lo, hi)) = self.domain else {
+            return Ok(());
+        };
         let p = &self.particles;
         for i in 0..p.len() {
             let x = p.position[i];
@@ -461,7 +554,12 @@ impl DemSimulation {
                         (1, _) => "a y boundary",
                         _ => "a z boundary",
                     };
-                    return Err(NumericalError::LeftDomain { id: p.id[i], side, position: x, time_s: self.time_s });
+                    return Err(NumericalError::LeftDomain {
+                        id: p.id[i],
+                        side,
+                        position: x,
+                        time_s: self.time_s,
+                    });
                 }
             }
         }
@@ -472,7 +570,9 @@ impl DemSimulation {
     /// insertion plane; a particle that finds no free place in 100 tries waits for the next
     /// interval.
     fn insert(&mut self) {
-        let Some(ins) = self.insertion.as_mut() else { return };
+        let Some(ins) = self.insertion.as_mut() else {
+            return;
+        };
         let Some((lo, hi)) = self.domain else { return };
         ins.due += ins.spec.rate_per_s * self.interval_s;
         let r = self.radius;
@@ -492,7 +592,10 @@ impl DemSimulation {
                         d2 += dk * dk;
                     }
                     d2 >= (2.0 * r) * (2.0 * r)
-                }) && self.walls.iter().all(|w| w.contact(&x, r, &self.periods).overlap_m < 0.0);
+                }) && self
+                    .walls
+                    .iter()
+                    .all(|w| w.contact(&x, r, &self.periods).overlap_m < 0.0);
                 if free {
                     placed = Some(x);
                     break;
@@ -500,7 +603,8 @@ impl DemSimulation {
             }
             let Some(x) = placed else { break };
             ins.due -= 1.0;
-            self.particles.push(ins.next_id, x, ins.spec.velocity_m_s, r, self.density);
+            self.particles
+                .push(ins.next_id, x, ins.spec.velocity_m_s, r, self.density);
             ins.next_id += 1;
             self.counters.inserted += 1;
             self.fluid.push(FluidForce::default());
@@ -508,7 +612,8 @@ impl DemSimulation {
             self.torque.push([0.0; 3]);
             self.drag.push([0.0; 3]);
             self.wall_states.push(Vec::new());
-            self.charges.push(self.coulomb.as_ref().map_or(0.0, |c| c.2));
+            self.charges
+                .push(self.coulomb.as_ref().map_or(0.0, |c| c.2));
             self.coulomb_force.clear();
             if let Some(nl) = self.neighbors.as_mut() {
                 nl.invalidate();
@@ -527,14 +632,20 @@ impl DemSimulation {
             } else {
                 continue;
             };
-            return Err(NumericalError::NonFinite { id: p.id[slot], what, time_s: self.time_s });
+            return Err(NumericalError::NonFinite {
+                id: p.id[slot],
+                what,
+                time_s: self.time_s,
+            });
         }
         Ok(())
     }
 
     /// Pairs currently in contact (or attached), as slot pairs.
     pub fn contacts(&self) -> Vec<(usize, usize)> {
-        let Some(nl) = &self.neighbors else { return Vec::new() };
+        let Some(nl) = &self.neighbors else {
+            return Vec::new();
+        };
         let mut out = Vec::new();
         for i in 0..nl.start.len().saturating_sub(1).min(self.particles.len()) {
             for p in &nl.pairs[nl.start[i]..nl.start[i + 1]] {
@@ -561,12 +672,18 @@ impl DemSimulation {
 
     /// Particles touching a cylinder (deposited on the soil grains).
     pub fn deposited(&self) -> usize {
-        self.wall_states.iter().filter(|s| s.iter().any(|(w, _)| self.walls[*w as usize].is_cylinder())).count()
+        self.wall_states
+            .iter()
+            .filter(|s| s.iter().any(|(w, _)| self.walls[*w as usize].is_cylinder()))
+            .count()
     }
 
     /// Force magnitude on each particle (non-gravity), N.
     pub fn force_magnitudes(&self) -> Vec<f64> {
-        self.force.iter().map(|f| (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt()).collect()
+        self.force
+            .iter()
+            .map(|f| (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt())
+            .collect()
     }
 }
 
@@ -583,7 +700,13 @@ struct PairOut {
 }
 
 #[inline]
-fn pair_force<M: ContactModel>(model: &M, p: &ParticleSet, periods: &[Option<f64>; 3], dt: f64, pair: &mut crate::neighbors::NeighborPair) -> PairOut {
+fn pair_force<M: ContactModel>(
+    model: &M,
+    p: &ParticleSet,
+    periods: &[Option<f64>; 3],
+    dt: f64,
+    pair: &mut crate::neighbors::NeighborPair,
+) -> PairOut {
     let (i, j) = (pair.i as usize, pair.j as usize);
     let (xi, xj) = (p.position[i], p.position[j]);
     let mut d = [xi[0] - xj[0], xi[1] - xj[1], xi[2] - xj[2]];
@@ -603,22 +726,41 @@ fn pair_force<M: ContactModel>(model: &M, p: &ParticleSet, periods: &[Option<f64
     // Contact-point velocities: v + w x (-r n) for i, v + w x (r n) for j.
     let ci = cross(&p.omega[i], &nrm);
     let cj = cross(&p.omega[j], &nrm);
-    let rel = core::array::from_fn(|k| p.velocity[i][k] - ri * ci[k] - p.velocity[j][k] - rj * cj[k]);
+    let rel =
+        core::array::from_fn(|k| p.velocity[i][k] - ri * ci[k] - p.velocity[j][k] - rj * cj[k]);
     let (mi, mj) = (p.mass[i], p.mass[j]);
-    let geometry = PairGeometry { overlap_m: overlap, normal: nrm, rel_velocity_m_s: rel, r_star_m: ri * rj / (ri + rj), m_star_kg: mi * mj / (mi + mj) };
+    let geometry = PairGeometry {
+        overlap_m: overlap,
+        normal: nrm,
+        rel_velocity_m_s: rel,
+        r_star_m: ri * rj / (ri + rj),
+        m_star_kg: mi * mj / (mi + mj),
+    };
     let overlap_ratio = overlap / ri.min(rj);
     match model.force(&geometry, &mut pair.state, dt) {
-        Some(ContactForce { force_n: f, .. }) => PairOut { active: true, force: f, n_cross_f: cross(&nrm, &f), overlap_ratio },
+        Some(ContactForce { force_n: f, .. }) => PairOut {
+            active: true,
+            force: f,
+            n_cross_f: cross(&nrm, &f),
+            overlap_ratio,
+        },
         None => {
             pair.state = ContactState::default();
-            PairOut { overlap_ratio, ..PairOut::default() }
+            PairOut {
+                overlap_ratio,
+                ..PairOut::default()
+            }
         }
     }
 }
 
 #[inline(always)]
 fn cross(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 
 trait DragForce {
@@ -633,7 +775,11 @@ impl DragForce for DragUpdate {
             DragUpdate::Interval => f.drag,
             DragUpdate::Substep => {
                 let k = f.drag_coefficient;
-                [k * (f.velocity[0] - v[0]), k * (f.velocity[1] - v[1]), k * (f.velocity[2] - v[2])]
+                [
+                    k * (f.velocity[0] - v[0]),
+                    k * (f.velocity[1] - v[1]),
+                    k * (f.velocity[2] - v[2]),
+                ]
             }
         }
     }
@@ -681,7 +827,10 @@ positions_m = [[0.0, 0.0, 0.0]]
         let a = s.run.gravity_m_s2[2] * (1.0 - 998.2 / 2600.0);
         let t = 1e-4;
         let z = sim.particles.position[0][2];
-        assert!((z - 0.5 * a * t * t).abs() < 1e-12 * (0.5 * a * t * t).abs(), "{z}");
+        assert!(
+            (z - 0.5 * a * t * t).abs() < 1e-12 * (0.5 * a * t * t).abs(),
+            "{z}"
+        );
     }
 
     /// The impulse reported to the fluid equals the momentum change not due to gravity, to
@@ -692,12 +841,23 @@ positions_m = [[0.0, 0.0, 0.0]]
             let s = scene(mode, "");
             let mut sim = DemSimulation::from_scene(&s).unwrap();
             let k = 3.0 * core::f64::consts::PI * 1e-3 * 20e-6;
-            sim.set_fluid(&[FluidSample { id: 0, fluid_velocity_m_s: [1e-3, 0.0, 0.0], drag_coefficient_n_s_m: k, drag_force_n: [k * 1e-3, 0.0, 0.0], ..Default::default() }]);
+            sim.set_fluid(&[FluidSample {
+                id: 0,
+                fluid_velocity_m_s: [1e-3, 0.0, 0.0],
+                drag_coefficient_n_s_m: k,
+                drag_force_n: [k * 1e-3, 0.0, 0.0],
+                ..Default::default()
+            }]);
             let p0 = sim.particles.momentum();
             sim.advance_interval(0).unwrap();
             let p1 = sim.particles.momentum();
             let imp = sim.particles.momentum_from_fluid[0];
-            assert!(((p1[0] - p0[0]) - imp[0]).abs() <= 1e-12 * imp[0].abs(), "{mode}: {} vs {}", p1[0] - p0[0], imp[0]);
+            assert!(
+                ((p1[0] - p0[0]) - imp[0]).abs() <= 1e-12 * imp[0].abs(),
+                "{mode}: {} vs {}",
+                p1[0] - p0[0],
+                imp[0]
+            );
         }
     }
 
@@ -705,9 +865,15 @@ positions_m = [[0.0, 0.0, 0.0]]
     fn non_finite_state_names_the_particle() {
         let s = scene("interval", "");
         let mut sim = DemSimulation::from_scene(&s).unwrap();
-        sim.set_fluid(&[FluidSample { drag_force_n: [f64::NAN, 0.0, 0.0], ..Default::default() }]);
+        sim.set_fluid(&[FluidSample {
+            drag_force_n: [f64::NAN, 0.0, 0.0],
+            ..Default::default()
+        }]);
         let err = sim.advance_interval(0).unwrap_err().to_string();
-        assert!(err.contains("particle 0 has a non-finite position"), "{err}");
+        assert!(
+            err.contains("particle 0 has a non-finite position"),
+            "{err}"
+        );
         assert!(err.contains("coupling.dt_dem_s"), "{err}");
     }
 
@@ -719,7 +885,11 @@ positions_m = [[0.0, 0.0, 0.0]]
         assert!(DemSimulation::from_scene(&s).is_ok());
         s.coupling.dt_dem_s = 1e-6;
         let err = DemSimulation::from_scene(&s).err().unwrap().to_string();
-        assert!(err.contains("181.1 % of the Rayleigh time step") && err.contains("reduce coupling.dt_dem_s"), "{err}");
+        assert!(
+            err.contains("181.1 % of the Rayleigh time step")
+                && err.contains("reduce coupling.dt_dem_s"),
+            "{err}"
+        );
         s.dem.allow_dt_above_rayleigh = true;
         assert!(DemSimulation::from_scene(&s).is_ok());
     }
@@ -731,7 +901,9 @@ positions_m = [[0.0, 0.0, 0.0]]
         let mut positions = String::from("positions_m = [");
         let mut state = 7u64;
         let mut rnd = || {
-            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (state >> 11) as f64 / (1u64 << 53) as f64
         };
         // A loose lattice with jitter, random velocities: many collisions in 1 ms.
@@ -739,8 +911,17 @@ positions_m = [[0.0, 0.0, 0.0]]
         for i in 0..6 {
             for j in 0..6 {
                 for k in 0..3 {
-                    let x = [(i as f64 + 0.5) * 25e-6, (j as f64 + 0.5) * 25e-6, (k as f64 + 0.5) * 25e-6];
-                    positions += &format!("[{:e},{:e},{:e}],", x[0] + 1e-6 * rnd(), x[1] + 1e-6 * rnd(), x[2] + 1e-6 * rnd());
+                    let x = [
+                        (i as f64 + 0.5) * 25e-6,
+                        (j as f64 + 0.5) * 25e-6,
+                        (k as f64 + 0.5) * 25e-6,
+                    ];
+                    positions += &format!(
+                        "[{:e},{:e},{:e}],",
+                        x[0] + 1e-6 * rnd(),
+                        x[1] + 1e-6 * rnd(),
+                        x[2] + 1e-6 * rnd()
+                    );
                     n += 1;
                 }
             }
@@ -756,7 +937,11 @@ positions_m = [[0.0, 0.0, 0.0]]
         .unwrap();
         let mut sim = DemSimulation::from_scene(&s).unwrap();
         for v in sim.particles.velocity.iter_mut() {
-            *v = [0.02 * (rnd() - 0.5), 0.02 * (rnd() - 0.5), 0.02 * (rnd() - 0.5)];
+            *v = [
+                0.02 * (rnd() - 0.5),
+                0.02 * (rnd() - 0.5),
+                0.02 * (rnd() - 0.5),
+            ];
         }
         let p0 = sim.particles.momentum();
         let scale = sim.particles.mass[0] * 0.01 * n as f64;
@@ -768,7 +953,12 @@ positions_m = [[0.0, 0.0, 0.0]]
         let p1 = sim.particles.momentum();
         assert!(touched > 0, "no collision happened");
         for k in 0..3 {
-            assert!((p1[k] - p0[k]).abs() < 1e-12 * scale, "axis {k}: {} vs {}", p1[k], p0[k]);
+            assert!(
+                (p1[k] - p0[k]).abs() < 1e-12 * scale,
+                "axis {k}: {} vs {}",
+                p1[k],
+                p0[k]
+            );
         }
     }
 }

@@ -26,11 +26,17 @@ impl Wall {
         let n = w.normal;
         let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
         let normal = [n[0] / len, n[1] / len, n[2] / len];
-        Wall::Plane { normal, offset: normal[0] * w.point_m[0] + normal[1] * w.point_m[1] + normal[2] * w.point_m[2] }
+        Wall::Plane {
+            normal,
+            offset: normal[0] * w.point_m[0] + normal[1] * w.point_m[1] + normal[2] * w.point_m[2],
+        }
     }
 
     pub fn cylinder(c: &CylinderWall) -> Self {
-        Wall::CylinderZ { center: c.center_m, radius: c.radius_m }
+        Wall::CylinderZ {
+            center: c.center_m,
+            radius: c.radius_m,
+        }
     }
 
     /// Contact geometry of a sphere (centre `x`, radius `r`), using the nearest periodic image
@@ -40,7 +46,10 @@ impl Wall {
         match *self {
             Wall::Plane { normal, offset } => {
                 let dist = normal[0] * x[0] + normal[1] * x[1] + normal[2] * x[2] - offset;
-                WallContact { overlap_m: r - dist, normal }
+                WallContact {
+                    overlap_m: r - dist,
+                    normal,
+                }
             }
             Wall::CylinderZ { center, radius } => {
                 let mut d = [x[0] - center[0], x[1] - center[1]];
@@ -50,8 +59,15 @@ impl Wall {
                     }
                 }
                 let rho = (d[0] * d[0] + d[1] * d[1]).sqrt();
-                let normal = if rho > 0.0 { [d[0] / rho, d[1] / rho, 0.0] } else { [1.0, 0.0, 0.0] };
-                WallContact { overlap_m: r + radius - rho, normal }
+                let normal = if rho > 0.0 {
+                    [d[0] / rho, d[1] / rho, 0.0]
+                } else {
+                    [1.0, 0.0, 0.0]
+                };
+                WallContact {
+                    overlap_m: r + radius - rho,
+                    normal,
+                }
             }
         }
     }
@@ -68,19 +84,33 @@ mod tests {
 
     #[test]
     fn cylinder_cut_by_the_periodic_boundary_is_found_from_both_sides() {
-        let w = Wall::cylinder(&CylinderWall { center_m: [1e-3, 0.0], radius_m: 0.25e-3 });
+        let w = Wall::cylinder(&CylinderWall {
+            center_m: [1e-3, 0.0],
+            radius_m: 0.25e-3,
+        });
         let periods = [None, Some(1.2e-3), None];
         // Just inside y = L_y, 0.26 mm from the axis image at y = 1.2 mm.
         let c = w.contact(&[1e-3, 1.2e-3 - 0.26e-3, 0.0], 10e-6, &periods);
         assert!((c.overlap_m - (10e-6 + 0.25e-3 - 0.26e-3)).abs() < 1e-15);
-        assert!((c.normal[1] + 1.0).abs() < 1e-12, "normal points from the image axis at y = L_y: {:?}", c.normal);
+        assert!(
+            (c.normal[1] + 1.0).abs() < 1e-12,
+            "normal points from the image axis at y = L_y: {:?}",
+            c.normal
+        );
         // Without periodicity the same point is far from the axis at y = 0.
-        assert!(w.contact(&[1e-3, 1.2e-3 - 0.26e-3, 0.0], 10e-6, &[None; 3]).overlap_m < -0.5e-3);
+        assert!(
+            w.contact(&[1e-3, 1.2e-3 - 0.26e-3, 0.0], 10e-6, &[None; 3])
+                .overlap_m
+                < -0.5e-3
+        );
     }
 
     #[test]
     fn plane_overlap_and_normal() {
-        let w = Wall::plane(&PlaneWall { point_m: [0.0, 0.0, 1.0], normal: [0.0, 0.0, 2.0] });
+        let w = Wall::plane(&PlaneWall {
+            point_m: [0.0, 0.0, 1.0],
+            normal: [0.0, 0.0, 2.0],
+        });
         let c = w.contact(&[0.3, 0.1, 1.0 + 8e-6], 10e-6, &[None; 3]);
         assert!((c.overlap_m - 2e-6).abs() < 1e-15);
         assert_eq!(c.normal, [0.0, 0.0, 1.0]);

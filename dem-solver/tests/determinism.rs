@@ -60,7 +60,12 @@ fn block() -> String {
     for i in 0..12 {
         for j in 0..12 {
             for k in 0..2 {
-                s += &format!("[{:e}, {:e}, {:e}],", 0.2e-3 + i as f64 * 21e-6, 20e-6 + j as f64 * 21e-6, 12e-6 + k as f64 * 25e-6);
+                s += &format!(
+                    "[{:e}, {:e}, {:e}],",
+                    0.2e-3 + i as f64 * 21e-6,
+                    20e-6 + j as f64 * 21e-6,
+                    12e-6 + k as f64 * 25e-6
+                );
             }
         }
     }
@@ -68,9 +73,15 @@ fn block() -> String {
 }
 
 fn run(threads: usize) -> (Vec<[f64; 3]>, Vec<[f64; 3]>, usize) {
-    let text = SCENE.replace("capacity = 5000\n", &format!("capacity = 5000\n{}", block()));
+    let text = SCENE.replace(
+        "capacity = 5000\n",
+        &format!("capacity = 5000\n{}", block()),
+    );
     let scene = Scene::parse(&text, Path::new("determinism.toml")).unwrap();
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
     pool.install(|| {
         let mut sim = DemSimulation::from_scene(&scene).unwrap();
         let mut contacts = 0;
@@ -78,7 +89,11 @@ fn run(threads: usize) -> (Vec<[f64; 3]>, Vec<[f64; 3]>, usize) {
             sim.advance_interval(n).unwrap();
             contacts = contacts.max(sim.contacts().len());
         }
-        (sim.particles.position.clone(), sim.particles.velocity.clone(), contacts)
+        (
+            sim.particles.position.clone(),
+            sim.particles.velocity.clone(),
+            contacts,
+        )
     })
 }
 
@@ -86,9 +101,17 @@ fn run(threads: usize) -> (Vec<[f64; 3]>, Vec<[f64; 3]>, usize) {
 fn one_and_two_threads_give_identical_bits() {
     let (x1, v1, c1) = run(1);
     let (x2, v2, c2) = run(2);
-    assert!(x1.len() > 300 && c1 > 50, "the scene must exercise contacts: {} particles, {c1} contacts", x1.len());
+    assert!(
+        x1.len() > 300 && c1 > 50,
+        "the scene must exercise contacts: {} particles, {c1} contacts",
+        x1.len()
+    );
     assert_eq!(c1, c2);
-    let bits = |v: &[[f64; 3]]| v.iter().flat_map(|a| a.map(f64::to_bits)).collect::<Vec<_>>();
+    let bits = |v: &[[f64; 3]]| {
+        v.iter()
+            .flat_map(|a| a.map(f64::to_bits))
+            .collect::<Vec<_>>()
+    };
     assert!(bits(&x1) == bits(&x2), "positions differ");
     assert!(bits(&v1) == bits(&v2), "velocities differ");
 }

@@ -32,7 +32,8 @@ fn main() {
         .map(|s| s.split(',').filter_map(|x| x.trim().parse().ok()).collect())
         .unwrap_or_else(|| vec![20, 10, 5]);
     let inlet = 0.02; // the paper's fastest case: the most steady iterations
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../cases/paper/fluid-pack.toml");
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../cases/paper/fluid-pack.toml");
     println!("paper pack, inlet {inlet} m/s, cut-cell walls, dt_fluid = 1e-5 s, single thread");
     let mut rows = Vec::new();
     let mut slow = false;

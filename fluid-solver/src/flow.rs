@@ -137,7 +137,11 @@ pub struct TransientSolver {
 }
 
 impl TransientSolver {
-    pub fn new(grid: &FluidGrid, state: &FlowState, params: FlowParams) -> Result<Self, PressureError> {
+    pub fn new(
+        grid: &FluidGrid,
+        state: &FlowState,
+        params: FlowParams,
+    ) -> Result<Self, PressureError> {
         let face_fraction = state.face_fraction(grid);
         let weights = face_weights(grid, &face_fraction);
         let pressure = PressureSolver::new(grid, &weights)?;
@@ -161,7 +165,11 @@ impl TransientSolver {
     /// Re-reads the particle fields of `state` (fluid fraction and momentum source) when its
     /// `coupling_revision` changed; refactorises the pressure matrix only if its coefficients
     /// changed. Returns whether it refactorised.
-    pub fn update_coupling_fields(&mut self, grid: &FluidGrid, state: &FlowState) -> Result<bool, PressureError> {
+    pub fn update_coupling_fields(
+        &mut self,
+        grid: &FluidGrid,
+        state: &FlowState,
+    ) -> Result<bool, PressureError> {
         if state.coupling_revision == self.revision {
             return Ok(false);
         }
@@ -169,7 +177,8 @@ impl TransientSolver {
         self.face_fraction = state.face_fraction(grid);
         self.flux_weight = flux_weights(grid, &self.face_fraction);
         self.body = body_acceleration(grid, state, &self.params, &self.face_fraction);
-        self.pressure.update(grid, &face_weights(grid, &self.face_fraction))
+        self.pressure
+            .update(grid, &face_weights(grid, &self.face_fraction))
     }
 
     /// sum_k |u_k|max / h_k (1/s) and sum_k |u_k|max^2 (m^2/s^2) over the active nodes.
@@ -226,7 +235,9 @@ impl TransientSolver {
             substeps,
             dt_s: h,
             cfl: h * rate,
-            viscous_number: self.params.nu() * h * grid.h.iter().map(|x| 1.0 / (x * x)).sum::<f64>(),
+            viscous_number: self.params.nu()
+                * h
+                * grid.h.iter().map(|x| 1.0 / (x * x)).sum::<f64>(),
             refactorized: false,
         }
     }
@@ -241,7 +252,9 @@ impl TransientSolver {
         // The divergence reads u* on the real faces and, across a periodic seam, on the ghost
         // face beyond the last cell along the normal: only those ghosts are needed.
         for c in 0..3 {
-            grid.faces[c].ghosts.copy_periodic_axis(&mut self.ustar[c], c);
+            grid.faces[c]
+                .ghosts
+                .copy_periodic_axis(&mut self.ustar[c], c);
         }
         // Pressure increment: M phi = -(rho / dt) D u*.
         divergence(grid, &self.ustar, &self.flux_weight, &mut self.rhs);
@@ -323,7 +336,12 @@ impl TransientSolver {
 }
 
 /// -G/rho + f_p / (eps_face rho) per face, m/s^2.
-fn body_acceleration(grid: &FluidGrid, state: &FlowState, params: &FlowParams, face_fraction: &[Vec<f64>; 3]) -> [Vec<f64>; 3] {
+fn body_acceleration(
+    grid: &FluidGrid,
+    state: &FlowState,
+    params: &FlowParams,
+    face_fraction: &[Vec<f64>; 3],
+) -> [Vec<f64>; 3] {
     core::array::from_fn(|c| {
         let drive = -params.driving_gradient[c] / params.density;
         (0..grid.faces[c].layout.len)
@@ -334,7 +352,14 @@ fn body_acceleration(grid: &FluidGrid, state: &FlowState, params: &FlowParams, f
 
 /// open area * face fluid fraction, m^2, per padded face.
 pub fn flux_weights(grid: &FluidGrid, face_fraction: &[Vec<f64>; 3]) -> [Vec<f64>; 3] {
-    core::array::from_fn(|c| grid.faces[c].open_area.iter().zip(&face_fraction[c]).map(|(a, e)| a * e).collect())
+    core::array::from_fn(|c| {
+        grid.faces[c]
+            .open_area
+            .iter()
+            .zip(&face_fraction[c])
+            .map(|(a, e)| a * e)
+            .collect()
+    })
 }
 
 /// Net outflow of every pressure cell, m^3/s: sum over its faces of weight * u (signed).
@@ -359,7 +384,15 @@ fn sl(v: &[f64], start: usize, len: usize) -> &[f64] {
     &v[start..start + len]
 }
 
-fn momentum_predictor<const C: usize>(grid: &FluidGrid, state: &FlowState, dt: f64, nu: f64, rho: f64, body: &[f64], out: &mut [f64]) {
+fn momentum_predictor<const C: usize>(
+    grid: &FluidGrid,
+    state: &FlowState,
+    dt: f64,
+    nu: f64,
+    rho: f64,
+    body: &[f64],
+    out: &mut [f64],
+) {
     let f = &grid.faces[C];
     let u = &state.u[C];
     let s = f.layout.stride;
@@ -387,14 +420,26 @@ fn momentum_predictor<const C: usize>(grid: &FluidGrid, state: &FlowState, dt: f
         let (up, ue, uw) = (sl(u, a, len), sl(u, a + s[0], len), sl(u, a - s[0], len));
         let (un, us) = (sl(u, a + s[1], len), sl(u, a - s[1], len));
         let (ut, ub) = (sl(u, a + s[2], len), sl(u, a - s[2], len));
-        let (v10, v11, v12, v13) = (sl(v1, j1, len), sl(v1, j1 + a1c, len), sl(v1, j1 + a1d, len), sl(v1, j1 + a1c + a1d, len));
-        let (v20, v21, v22, v23) = (sl(v2, j2, len), sl(v2, j2 + a2c, len), sl(v2, j2 + a2d, len), sl(v2, j2 + a2c + a2d, len));
+        let (v10, v11, v12, v13) = (
+            sl(v1, j1, len),
+            sl(v1, j1 + a1c, len),
+            sl(v1, j1 + a1d, len),
+            sl(v1, j1 + a1c + a1d, len),
+        );
+        let (v20, v21, v22, v23) = (
+            sl(v2, j2, len),
+            sl(v2, j2 + a2c, len),
+            sl(v2, j2 + a2d, len),
+            sl(v2, j2 + a2c + a2d, len),
+        );
         let (pl, pr) = (sl(p, l0, len), sl(p, l0 + cs, len));
         let g = sl(body, a, len);
         let o = &mut out[a..b];
         for n in 0..len {
             let c0 = up[n];
-            let lap = (ue[n] + uw[n] - 2.0 * c0) * ih2[0] + (un[n] + us[n] - 2.0 * c0) * ih2[1] + (ut[n] + ub[n] - 2.0 * c0) * ih2[2];
+            let lap = (ue[n] + uw[n] - 2.0 * c0) * ih2[0]
+                + (un[n] + us[n] - 2.0 * c0) * ih2[1]
+                + (ut[n] + ub[n] - 2.0 * c0) * ih2[2];
             let w1 = 0.25 * (v10[n] + v11[n] + v12[n] + v13[n]);
             let w2 = 0.25 * (v20[n] + v21[n] + v22[n] + v23[n]);
             // Advecting velocity along x, y, z: the own component along C, the averaged
@@ -404,7 +449,9 @@ fn momentum_predictor<const C: usize>(grid: &FluidGrid, state: &FlowState, dt: f
                 1 => (w2, c0, w1),
                 _ => (w1, w2, c0),
             };
-            let adv = ax * (ue[n] - uw[n]) * i2h[0] + ay * (un[n] - us[n]) * i2h[1] + az * (ut[n] - ub[n]) * i2h[2];
+            let adv = ax * (ue[n] - uw[n]) * i2h[0]
+                + ay * (un[n] - us[n]) * i2h[1]
+                + az * (ut[n] - ub[n]) * i2h[2];
             let grad = (pr[n] - pl[n]) * irh;
             o[n] = c0 + dt * (nu * lap - adv - grad + g[n]);
         }
@@ -417,9 +464,19 @@ fn momentum_predictor<const C: usize>(grid: &FluidGrid, state: &FlowState, dt: f
 }
 
 /// Volume flux through one side of the box, m^3/s, positive out of the domain.
-pub fn side_outflow(grid: &FluidGrid, weight: &[Vec<f64>; 3], u: &[Vec<f64>; 3], axis: usize, high: bool) -> f64 {
+pub fn side_outflow(
+    grid: &FluidGrid,
+    weight: &[Vec<f64>; 3],
+    u: &[Vec<f64>; 3],
+    axis: usize,
+    high: bool,
+) -> f64 {
     let f = &grid.faces[axis];
-    let idx = if high { f.layout.dims[axis] as isize - 1 } else { 0 };
+    let idx = if high {
+        f.layout.dims[axis] as isize - 1
+    } else {
+        0
+    };
     let mut sum = 0.0;
     f.layout.for_each_real(|r| {
         if r[axis] == idx {
@@ -436,7 +493,13 @@ pub fn side_outflow(grid: &FluidGrid, weight: &[Vec<f64>; 3], u: &[Vec<f64>; 3],
 
 /// Area-weighted mean pressure on one side, Pa (including the driving part G . x): the outlet
 /// value on a pressure outlet, else the cell pressures extrapolated linearly to the face.
-pub fn side_pressure(grid: &FluidGrid, state: &FlowState, params: &FlowParams, axis: usize, high: bool) -> f64 {
+pub fn side_pressure(
+    grid: &FluidGrid,
+    state: &FlowState,
+    params: &FlowParams,
+    axis: usize,
+    high: bool,
+) -> f64 {
     if let Side::Outlet(p) = grid.sides[axis][usize::from(high)] {
         return p;
     }
@@ -467,7 +530,9 @@ pub fn side_pressure(grid: &FluidGrid, state: &FlowState, params: &FlowParams, a
             state.p[p0]
         };
         let x = grid.face_position(axis, fr);
-        let drive: f64 = (0..3).map(|k| params.driving_gradient[k] * (x[k] - grid.origin[k])).sum();
+        let drive: f64 = (0..3)
+            .map(|k| params.driving_gradient[k] * (x[k] - grid.origin[k]))
+            .sum();
         sum += a * (pp + drive);
         area += a;
     });

@@ -1,14 +1,18 @@
 //! The finite-volume flow model as the coupled run uses it: built from the scene, stepped once
 //! per coupling step (or solved once, steady/frozen), sampled at the particles.
 
-use crate::flow::{side_outflow, side_pressure, FlowParams, FlowState, StepReport, TransientSolver};
+use crate::flow::{
+    side_outflow, side_pressure, FlowParams, FlowState, StepReport, TransientSolver,
+};
 use crate::geometry::Solid;
 use crate::grid::{FluidGrid, GridError, GridSpec, Side};
 use crate::pressure::PressureError;
 use crate::sample::{PointSample, Sampler};
 use crate::steady::{solve_steady, SteadyError, SteadyReport};
 use coupling_protocol::drag::DragLaw;
-use coupling_protocol::scene::{FiniteVolumeSection, FluidBoundary, FluidMode, FluidObstacle, InitialFlow, Scene};
+use coupling_protocol::scene::{
+    FiniteVolumeSection, FluidBoundary, FluidMode, FluidObstacle, InitialFlow, Scene,
+};
 use coupling_protocol::{FluidSample, ParticleState};
 
 #[derive(Debug, thiserror::Error)]
@@ -59,7 +63,10 @@ pub fn grid_spec(scene: &Scene) -> Result<GridSpec, FvError> {
                 center_m: *center_m,
                 radius_m: *radius_m,
             },
-            FluidObstacle::Box { min_m, max_m } => Solid::Box { min_m: *min_m, max_m: *max_m },
+            FluidObstacle::Box { min_m, max_m } => Solid::Box {
+                min_m: *min_m,
+                max_m: *max_m,
+            },
         });
     }
     Ok(GridSpec {
@@ -126,7 +133,11 @@ pub struct FiniteVolumeFlow {
 
 impl FiniteVolumeFlow {
     pub fn from_scene(scene: &Scene) -> Result<Self, FvError> {
-        let fv = scene.fluid.finite_volume.as_ref().ok_or(FvError::NotConfigured)?;
+        let fv = scene
+            .fluid
+            .finite_volume
+            .as_ref()
+            .ok_or(FvError::NotConfigured)?;
         let grid = FluidGrid::build(&grid_spec(scene)?)?;
         let params = flow_params(scene, fv);
         let mut flow = Self::new(grid, params, fv.mode, scene.coupling.drag_law)?;
@@ -137,7 +148,12 @@ impl FiniteVolumeFlow {
     }
 
     /// A flow at rest on `grid`.
-    pub fn new(grid: FluidGrid, params: FlowParams, mode: FluidMode, drag_law: DragLaw) -> Result<Self, FvError> {
+    pub fn new(
+        grid: FluidGrid,
+        params: FlowParams,
+        mode: FluidMode,
+        drag_law: DragLaw,
+    ) -> Result<Self, FvError> {
         let state = FlowState::at_rest(&grid);
         let transient = TransientSolver::new(&grid, &state, params)?;
         let sampler = Sampler::new(&grid, &state, &params);
@@ -162,9 +178,19 @@ impl FiniteVolumeFlow {
     }
 
     /// Solves the steady flow from the current state, logging the residual.
-    pub fn solve_steady(&mut self, tolerance: f64, max_iterations: u32) -> Result<&SteadyReport, FvError> {
+    pub fn solve_steady(
+        &mut self,
+        tolerance: f64,
+        max_iterations: u32,
+    ) -> Result<&SteadyReport, FvError> {
         let t0 = std::time::Instant::now();
-        let report = solve_steady(&self.grid, &self.params, &mut self.state, tolerance, max_iterations)?;
+        let report = solve_steady(
+            &self.grid,
+            &self.params,
+            &mut self.state,
+            tolerance,
+            max_iterations,
+        )?;
         tracing::info!(
             iterations = report.iterations,
             factorizations = report.factorizations,
@@ -189,27 +215,43 @@ impl FiniteVolumeFlow {
             });
         }
         // Two-way coupling hook: a changed fluid fraction refactorises the pressure matrix.
-        let refactorized = self.transient.update_coupling_fields(&self.grid, &self.state)?;
+        let refactorized = self
+            .transient
+            .update_coupling_fields(&self.grid, &self.state)?;
         let mut report = self.transient.advance(&self.grid, &mut self.state, dt_s);
         report.refactorized = refactorized;
         if report.substeps > 1 {
-            tracing::debug!(substeps = report.substeps, dt_s = report.dt_s, "fluid step sub-cycled for stability");
+            tracing::debug!(
+                substeps = report.substeps,
+                dt_s = report.dt_s,
+                "fluid step sub-cycled for stability"
+            );
         }
         self.sampler.refresh(&self.grid, &self.state, &self.params);
         Ok(report)
     }
 
     pub fn sample_at(&self, x: &[f64; 3]) -> PointSample {
-        self.sampler.sample(&self.grid, &self.state, &self.params, x)
+        self.sampler
+            .sample(&self.grid, &self.state, &self.params, x)
     }
 
     /// The fluid sample and drag for one particle (seed eqs. 19-21), as `prescribed.rs` does.
     pub fn sample(&self, p: &ParticleState) -> FluidSample {
         let s = self.sample_at(&p.position_m);
         let u = s.velocity;
-        let slip = [u[0] - p.velocity_m_s[0], u[1] - p.velocity_m_s[1], u[2] - p.velocity_m_s[2]];
+        let slip = [
+            u[0] - p.velocity_m_s[0],
+            u[1] - p.velocity_m_s[1],
+            u[2] - p.velocity_m_s[2],
+        ];
         let speed = (slip[0] * slip[0] + slip[1] * slip[1] + slip[2] * slip[2]).sqrt();
-        let k = self.drag_law.coefficient(2.0 * p.radius_m, speed, self.params.density, self.params.viscosity);
+        let k = self.drag_law.coefficient(
+            2.0 * p.radius_m,
+            speed,
+            self.params.density,
+            self.params.viscosity,
+        );
         FluidSample {
             id: p.id,
             fluid_velocity_m_s: u,
@@ -221,16 +263,29 @@ impl FiniteVolumeFlow {
     }
 
     pub fn balance(&self) -> FlowBalance {
-        balance(&self.grid, &self.state, &self.params, self.transient.flux_weight())
+        balance(
+            &self.grid,
+            &self.state,
+            &self.params,
+            self.transient.flux_weight(),
+        )
     }
 }
 
 /// Inlet/outlet fluxes and pressures of a state.
-pub fn balance(grid: &FluidGrid, state: &FlowState, params: &FlowParams, weight: &[Vec<f64>; 3]) -> FlowBalance {
+pub fn balance(
+    grid: &FluidGrid,
+    state: &FlowState,
+    params: &FlowParams,
+    weight: &[Vec<f64>; 3],
+) -> FlowBalance {
     let mut b = FlowBalance::default();
     let (mut in_area, mut out_area, mut pin_a, mut pout_a) = (0.0, 0.0, 0.0, 0.0);
     for axis in 0..3 {
-        let area: f64 = (0..3).filter(|&a| a != axis).map(|a| grid.length[a]).product();
+        let area: f64 = (0..3)
+            .filter(|&a| a != axis)
+            .map(|a| grid.length[a])
+            .product();
         for high in [false, true] {
             let out = side_outflow(grid, weight, &state.u, axis, high);
             let p = side_pressure(grid, state, params, axis, high);

@@ -82,7 +82,10 @@ fn box_distance(p: &[f64; 3], lo: &[f64; 3], hi: &[f64; 3]) -> f64 {
 impl SolidSet {
     /// Signed distance to the nearest solid surface, m (negative inside a solid).
     pub fn distance(&self, x: &[f64; 3]) -> f64 {
-        self.solids.iter().map(|s| s.distance(x, &self.periods)).fold(f64::INFINITY, f64::min)
+        self.solids
+            .iter()
+            .map(|s| s.distance(x, &self.periods))
+            .fold(f64::INFINITY, f64::min)
     }
 
     pub fn is_solid(&self, x: &[f64; 3]) -> bool {
@@ -91,13 +94,23 @@ impl SolidSet {
 
     /// Whether nothing varies along z: only cylinders along z.
     pub fn is_z_invariant(&self) -> bool {
-        self.solids.iter().all(|s| matches!(s, Solid::Cylinder { .. }))
+        self.solids
+            .iter()
+            .all(|s| matches!(s, Solid::Cylinder { .. }))
     }
 
     /// The solids within `reach` of `x` (a shortlist for the many evaluations of one face).
     pub fn near(&self, x: &[f64; 3], reach: f64) -> SolidSet {
-        let solids = self.solids.iter().filter(|s| s.distance(x, &self.periods) < reach).cloned().collect();
-        SolidSet { solids, periods: self.periods }
+        let solids = self
+            .solids
+            .iter()
+            .filter(|s| s.distance(x, &self.periods) < reach)
+            .cloned()
+            .collect();
+        SolidSet {
+            solids,
+            periods: self.periods,
+        }
     }
 
     /// Where the wall crosses the segment from the fluid point `from` to the solid point `to`,
@@ -135,14 +148,25 @@ impl SolidSet {
         }
         let near = self.near(center, 2.0 * half_diag);
         // Cylinders along z do not vary along z: one sample row in z is exact for them.
-        let z_invariant = near.solids.iter().all(|s| matches!(s, Solid::Cylinder { .. }));
-        let counts: [usize; 3] = core::array::from_fn(|k| if size[k] > 0.0 && !(k == 2 && z_invariant) { m } else { 1 });
+        let z_invariant = near
+            .solids
+            .iter()
+            .all(|s| matches!(s, Solid::Cylinder { .. }));
+        let counts: [usize; 3] = core::array::from_fn(|k| {
+            if size[k] > 0.0 && !(k == 2 && z_invariant) {
+                m
+            } else {
+                1
+            }
+        });
         let mut open = 0usize;
         for a in 0..counts[0] {
             for b in 0..counts[1] {
                 for c in 0..counts[2] {
                     let idx = [a, b, c];
-                    let p: [f64; 3] = core::array::from_fn(|k| center[k] + size[k] * ((idx[k] as f64 + 0.5) / counts[k] as f64 - 0.5));
+                    let p: [f64; 3] = core::array::from_fn(|k| {
+                        center[k] + size[k] * ((idx[k] as f64 + 0.5) / counts[k] as f64 - 0.5)
+                    });
                     if !near.is_solid(&p) {
                         open += 1;
                     }
@@ -158,7 +182,17 @@ impl SolidSet {
         let mut out = Vec::new();
         for (i, a) in self.solids.iter().enumerate() {
             for (j, b) in self.solids.iter().enumerate().skip(i + 1) {
-                if let (Solid::Cylinder { center_m: ca, radius_m: ra }, Solid::Cylinder { center_m: cb, radius_m: rb }) = (a, b) {
+                if let (
+                    Solid::Cylinder {
+                        center_m: ca,
+                        radius_m: ra,
+                    },
+                    Solid::Cylinder {
+                        center_m: cb,
+                        radius_m: rb,
+                    },
+                ) = (a, b)
+                {
                     let dx = nearest_image(ca[0] - cb[0], self.periods[0]);
                     let dy = nearest_image(ca[1] - cb[1], self.periods[1]);
                     let gap = (dx * dx + dy * dy).sqrt() - ra - rb;

@@ -78,7 +78,9 @@ impl Layout {
     /// Padded index of real index (i, j, k) (each may be -1 or dims[a]).
     #[inline]
     pub fn index(&self, r: [isize; 3]) -> usize {
-        ((r[0] + 1) as usize) + ((r[1] + 1) as usize) * self.stride[1] + ((r[2] + 1) as usize) * self.stride[2]
+        ((r[0] + 1) as usize)
+            + ((r[1] + 1) as usize) * self.stride[1]
+            + ((r[2] + 1) as usize) * self.stride[2]
     }
 
     /// Real index of a padded index.
@@ -327,8 +329,16 @@ impl FluidGrid {
                 return Err(GridError::TooFewCells { axis: a, cells: 0 });
             }
         }
-        let has_inlet = spec.sides.iter().flatten().any(|s| matches!(s, Side::Inlet(_)));
-        let has_outlet = spec.sides.iter().flatten().any(|s| matches!(s, Side::Outlet(_)));
+        let has_inlet = spec
+            .sides
+            .iter()
+            .flatten()
+            .any(|s| matches!(s, Side::Inlet(_)));
+        let has_outlet = spec
+            .sides
+            .iter()
+            .flatten()
+            .any(|s| matches!(s, Side::Outlet(_)));
         if has_inlet && !has_outlet {
             return Err(GridError::InletWithoutOutlet);
         }
@@ -376,7 +386,9 @@ impl FluidGrid {
 
     /// Position of a face node of component `c`, m.
     pub fn face_position(&self, c: usize, r: [isize; 3]) -> [f64; 3] {
-        core::array::from_fn(|a| self.origin[a] + (r[a] as f64 + if a == c { 0.0 } else { 0.5 }) * self.h[a])
+        core::array::from_fn(|a| {
+            self.origin[a] + (r[a] as f64 + if a == c { 0.0 } else { 0.5 }) * self.h[a]
+        })
     }
 
     /// Number of real cells.
@@ -522,11 +534,16 @@ impl FluidGrid {
             };
             let open = match self.treatment {
                 WallTreatment::CutCell => centre_fluid,
-                WallTreatment::Staircase => left.is_none_or(|q| self.cell_is_fluid(q)) && right.is_none_or(|q| self.cell_is_fluid(q)),
+                WallTreatment::Staircase => {
+                    left.is_none_or(|q| self.cell_is_fluid(q))
+                        && right.is_none_or(|q| self.cell_is_fluid(q))
+                }
             };
             open_area[p] = area
                 * match self.treatment {
-                    WallTreatment::CutCell => self.solids.open_fraction(&x, &face_size, FACE_SAMPLES),
+                    WallTreatment::CutCell => {
+                        self.solids.open_fraction(&x, &face_size, FACE_SAMPLES)
+                    }
                     WallTreatment::Staircase => open as u8 as f64,
                 };
             in_solid[p] = !open;
@@ -609,7 +626,8 @@ impl FluidGrid {
             for j in 0..dims[1] as isize {
                 let mut start: Option<usize> = None;
                 for i in 0..=dims[0] as isize {
-                    let active = i < dims[0] as isize && kind[layout.index([i, j, k])] == NodeKind::Active;
+                    let active =
+                        i < dims[0] as isize && kind[layout.index([i, j, k])] == NodeKind::Active;
                     let p = layout.index([i, j, k]);
                     if active {
                         unknown[p] = n_unknown as u32;
@@ -794,11 +812,16 @@ impl CellSet {
 
 /// Every ghost (padded, non-real) index with its real coordinates.
 fn ghosts_of(layout: &Layout) -> Vec<(usize, [isize; 3])> {
-    (0..layout.len).map(|p| (p, layout.coords(p))).filter(|(_, r)| !layout.is_real(*r)).collect()
+    (0..layout.len)
+        .map(|p| (p, layout.coords(p)))
+        .filter(|(_, r)| !layout.is_real(*r))
+        .collect()
 }
 
 /// The one axis along which `r` is outside the real range, or `None` for corners.
 fn single_ghost_axis(layout: &Layout, r: [isize; 3]) -> Option<usize> {
-    let out: Vec<usize> = (0..3).filter(|&a| r[a] < 0 || r[a] >= layout.dims[a] as isize).collect();
+    let out: Vec<usize> = (0..3)
+        .filter(|&a| r[a] < 0 || r[a] >= layout.dims[a] as isize)
+        .collect();
     (out.len() == 1).then(|| out[0])
 }

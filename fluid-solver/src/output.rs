@@ -18,13 +18,21 @@ pub fn cell_velocity(grid: &FluidGrid, state: &FlowState, r: [isize; 3]) -> [f64
 
 /// Writes one `.vti` snapshot: velocity (cell-centred), pressure (with the driving part),
 /// fluid_fraction (particles), solid_mask (cell centre in a solid) and open_volume_fraction.
-pub fn write_vti(path: &Path, grid: &FluidGrid, state: &FlowState, params: &FlowParams) -> std::io::Result<()> {
+pub fn write_vti(
+    path: &Path,
+    grid: &FluidGrid,
+    state: &FlowState,
+    params: &FlowParams,
+) -> std::io::Result<()> {
     let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
     let [nx, ny, nz] = grid.n;
     let o = grid.origin;
     let h = grid.h;
     writeln!(w, r#"<?xml version="1.0"?>"#)?;
-    writeln!(w, r#"<VTKFile type="ImageData" version="0.1" byte_order="LittleEndian">"#)?;
+    writeln!(
+        w,
+        r#"<VTKFile type="ImageData" version="0.1" byte_order="LittleEndian">"#
+    )?;
     writeln!(
         w,
         r#"<ImageData WholeExtent="0 {nx} 0 {ny} 0 {nz}" Origin="{:e} {:e} {:e}" Spacing="{:e} {:e} {:e}">"#,
@@ -35,16 +43,24 @@ pub fn write_vti(path: &Path, grid: &FluidGrid, state: &FlowState, params: &Flow
     let cl = &grid.cells.layout;
     let mut cells = Vec::with_capacity(grid.cell_count());
     cl.for_each_real(|r| cells.push(r));
-    writeln!(w, r#"<DataArray type="Float64" Name="velocity" NumberOfComponents="3" format="ascii">"#)?;
+    writeln!(
+        w,
+        r#"<DataArray type="Float64" Name="velocity" NumberOfComponents="3" format="ascii">"#
+    )?;
     for &r in &cells {
         let v = cell_velocity(grid, state, r);
         writeln!(w, "{:e} {:e} {:e}", v[0], v[1], v[2])?;
     }
     writeln!(w, "</DataArray>")?;
-    writeln!(w, r#"<DataArray type="Float64" Name="pressure" format="ascii">"#)?;
+    writeln!(
+        w,
+        r#"<DataArray type="Float64" Name="pressure" format="ascii">"#
+    )?;
     for &r in &cells {
         let x = grid.cell_center(r);
-        let drive: f64 = (0..3).map(|k| params.driving_gradient[k] * (x[k] - o[k])).sum();
+        let drive: f64 = (0..3)
+            .map(|k| params.driving_gradient[k] * (x[k] - o[k]))
+            .sum();
         let p = cl.index(r);
         let v = if grid.cells.unknown[p] == crate::grid::NONE {
             0.0
@@ -54,14 +70,23 @@ pub fn write_vti(path: &Path, grid: &FluidGrid, state: &FlowState, params: &Flow
         writeln!(w, "{v:e}")?;
     }
     writeln!(w, "</DataArray>")?;
-    for (name, f) in [("fluid_fraction", &state.eps), ("open_volume_fraction", &grid.cells.open_volume)] {
-        writeln!(w, r#"<DataArray type="Float64" Name="{name}" format="ascii">"#)?;
+    for (name, f) in [
+        ("fluid_fraction", &state.eps),
+        ("open_volume_fraction", &grid.cells.open_volume),
+    ] {
+        writeln!(
+            w,
+            r#"<DataArray type="Float64" Name="{name}" format="ascii">"#
+        )?;
         for &r in &cells {
             writeln!(w, "{:e}", f[cl.index(r)])?;
         }
         writeln!(w, "</DataArray>")?;
     }
-    writeln!(w, r#"<DataArray type="UInt8" Name="solid_mask" format="ascii">"#)?;
+    writeln!(
+        w,
+        r#"<DataArray type="UInt8" Name="solid_mask" format="ascii">"#
+    )?;
     for &r in &cells {
         writeln!(w, "{}", grid.cells.solid_mask[cl.index(r)])?;
     }
@@ -88,17 +113,32 @@ impl VtkSeries {
     }
 
     /// Writes snapshot `step` at `time_s` and rewrites the `.pvd` (valid after every call).
-    pub fn write(&mut self, step: u64, time_s: f64, grid: &FluidGrid, state: &FlowState, params: &FlowParams) -> std::io::Result<PathBuf> {
+    pub fn write(
+        &mut self,
+        step: u64,
+        time_s: f64,
+        grid: &FluidGrid,
+        state: &FlowState,
+        params: &FlowParams,
+    ) -> std::io::Result<PathBuf> {
         let file = format!("{}_{step:07}.vti", self.name);
         let path = self.dir.join(&file);
         write_vti(&path, grid, state, params)?;
         self.entries.push((time_s, file));
-        let mut w = std::io::BufWriter::new(std::fs::File::create(self.dir.join(format!("{}.pvd", self.name)))?);
+        let mut w = std::io::BufWriter::new(std::fs::File::create(
+            self.dir.join(format!("{}.pvd", self.name)),
+        )?);
         writeln!(w, r#"<?xml version="1.0"?>"#)?;
-        writeln!(w, r#"<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">"#)?;
+        writeln!(
+            w,
+            r#"<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">"#
+        )?;
         writeln!(w, "<Collection>")?;
         for (t, f) in &self.entries {
-            writeln!(w, r#"<DataSet timestep="{t:e}" group="" part="0" file="{f}"/>"#)?;
+            writeln!(
+                w,
+                r#"<DataSet timestep="{t:e}" group="" part="0" file="{f}"/>"#
+            )?;
         }
         writeln!(w, "</Collection>\n</VTKFile>")?;
         w.flush()?;
@@ -111,7 +151,13 @@ pub const FLUX_CSV_HEADER: &str = "step,time_s,substeps,cfl,viscous_number,inlet
 
 /// One CSV row.
 /// One CSV row; `divergence` is max |D u| relative to the largest face flux.
-pub fn flux_csv_row(step: u64, time_s: f64, r: &StepReport, b: &FlowBalance, divergence: f64) -> String {
+pub fn flux_csv_row(
+    step: u64,
+    time_s: f64,
+    r: &StepReport,
+    b: &FlowBalance,
+    divergence: f64,
+) -> String {
     format!(
         "{step},{time_s:e},{},{:.4e},{:.4e},{:.9e},{:.9e},{:.9e},{:.9e},{:.3e},{:.9e},{:.9e},{:.9e},{:.3e}",
         r.substeps,

@@ -33,9 +33,15 @@ impl PrescribedFlowField {
     /// The fluid sample and drag for one particle (seed eqs. 19-21).
     pub fn sample(&self, p: &ParticleState) -> FluidSample {
         let u = self.velocity(&p.position_m);
-        let slip = [u[0] - p.velocity_m_s[0], u[1] - p.velocity_m_s[1], u[2] - p.velocity_m_s[2]];
+        let slip = [
+            u[0] - p.velocity_m_s[0],
+            u[1] - p.velocity_m_s[1],
+            u[2] - p.velocity_m_s[2],
+        ];
         let speed = (slip[0] * slip[0] + slip[1] * slip[1] + slip[2] * slip[2]).sqrt();
-        let k = self.drag_law.coefficient(2.0 * p.radius_m, speed, self.density, self.viscosity);
+        let k = self
+            .drag_law
+            .coefficient(2.0 * p.radius_m, speed, self.density, self.viscosity);
         FluidSample {
             id: p.id,
             fluid_velocity_m_s: u,

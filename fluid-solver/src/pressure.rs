@@ -7,7 +7,10 @@
 use crate::grid::{FluidGrid, NodeKind};
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::llt::factor::LltRegularization;
-use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, CholeskySymbolicParams, LltRef, SymbolicCholesky, SymmetricOrdering};
+use faer::sparse::linalg::cholesky::{
+    factorize_symbolic_cholesky, CholeskySymbolicParams, LltRef, SymbolicCholesky,
+    SymmetricOrdering,
+};
 use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::{SparseColMat, Triplet};
 use faer::{Mat, Par, Side};
@@ -34,7 +37,8 @@ pub fn face_weights(grid: &FluidGrid, face_fraction: &[Vec<f64>; 3]) -> [Vec<f64
             let lr = grid.cells.layout.coords(l);
             let rr = grid.cells.layout.coords(r);
             // A boundary face (outlet) is half a cell from its only pressure node.
-            let boundary = !grid.periodic[c] && (!grid.cells.layout.is_real(lr) || !grid.cells.layout.is_real(rr));
+            let boundary = !grid.periodic[c]
+                && (!grid.cells.layout.is_real(lr) || !grid.cells.layout.is_real(rr));
             let dist = if boundary { 0.5 * grid.h[c] } else { grid.h[c] };
             *wp = f.open_area[p] * face_fraction[c][p] / dist;
         }
@@ -79,8 +83,13 @@ impl PressureSolver {
             supernodal_flop_ratio_threshold: threshold,
             ..Default::default()
         };
-        let symbolic = factorize_symbolic_cholesky(matrix.symbolic(), Side::Lower, SymmetricOrdering::<u32>::Amd, params)
-            .map_err(|e| PressureError::Build(format!("{e:?}")))?;
+        let symbolic = factorize_symbolic_cholesky(
+            matrix.symbolic(),
+            Side::Lower,
+            SymmetricOrdering::<u32>::Amd,
+            params,
+        )
+        .map_err(|e| PressureError::Build(format!("{e:?}")))?;
         let n = matrix.nrows();
         let mem = MemBuffer::new(StackReq::any_of(&[
             symbolic.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),
@@ -119,14 +128,21 @@ impl PressureSolver {
 
     /// Updates the coefficients; refactorises (numeric only) only if they changed.
     /// Returns whether a factorisation ran.
-    pub fn update(&mut self, grid: &FluidGrid, weights: &[Vec<f64>; 3]) -> Result<bool, PressureError> {
+    pub fn update(
+        &mut self,
+        grid: &FluidGrid,
+        weights: &[Vec<f64>; 3],
+    ) -> Result<bool, PressureError> {
         let flat: Vec<f64> = weights.iter().flatten().copied().collect();
         if flat == self.weights {
             return Ok(false);
         }
         let (matrix, flat, _) = assemble(grid, weights)?;
         // Same grid, same active faces: the pattern is unchanged, only the values.
-        assert_eq!(matrix.symbolic().col_ptr(), self.pattern.symbolic().col_ptr());
+        assert_eq!(
+            matrix.symbolic().col_ptr(),
+            self.pattern.symbolic().col_ptr()
+        );
         self.pattern = matrix;
         self.weights = flat;
         self.factorize()?;
@@ -148,7 +164,12 @@ impl PressureSolver {
         for (i, v) in rhs.iter().enumerate() {
             col[(i, 0)] = *v;
         }
-        LltRef::new(&self.symbolic, &self.factor).solve_in_place_with_conj(faer::Conj::No, self.rhs.as_mut(), Par::Seq, MemStack::new(&mut self.mem));
+        LltRef::new(&self.symbolic, &self.factor).solve_in_place_with_conj(
+            faer::Conj::No,
+            self.rhs.as_mut(),
+            Par::Seq,
+            MemStack::new(&mut self.mem),
+        );
         for (i, v) in rhs.iter_mut().enumerate() {
             *v = self.rhs[(i, 0)];
         }
@@ -156,7 +177,10 @@ impl PressureSolver {
 }
 
 /// Lower triangle of M, the flattened weights, and the pinned cell if M alone is singular.
-fn assemble(grid: &FluidGrid, weights: &[Vec<f64>; 3]) -> Result<(SparseColMat<u32, f64>, Vec<f64>, Option<usize>), PressureError> {
+fn assemble(
+    grid: &FluidGrid,
+    weights: &[Vec<f64>; 3],
+) -> Result<(SparseColMat<u32, f64>, Vec<f64>, Option<usize>), PressureError> {
     let cells = &grid.cells;
     let n = cells.cell_of.len();
     let mut diag = vec![0.0; n];
@@ -193,7 +217,11 @@ fn assemble(grid: &FluidGrid, weights: &[Vec<f64>; 3]) -> Result<(SparseColMat<u
                     diag[a] += wp;
                     dirichlet = true;
                 }
-                (None, None) => return Err(PressureError::Build(format!("active face {p} of component {c} has no pressure node"))),
+                (None, None) => {
+                    return Err(PressureError::Build(format!(
+                        "active face {p} of component {c} has no pressure node"
+                    )))
+                }
             }
         }
     }
@@ -207,6 +235,7 @@ fn assemble(grid: &FluidGrid, weights: &[Vec<f64>; 3]) -> Result<(SparseColMat<u
     for (i, d) in diag.into_iter().enumerate() {
         t.push(Triplet::new(i as u32, i as u32, d));
     }
-    let m = SparseColMat::try_new_from_triplets(n, n, &t).map_err(|e| PressureError::Build(format!("{e:?}")))?;
+    let m = SparseColMat::try_new_from_triplets(n, n, &t)
+        .map_err(|e| PressureError::Build(format!("{e:?}")))?;
     Ok((m, flat, pinned))
 }

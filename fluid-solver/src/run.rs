@@ -5,7 +5,9 @@ use crate::fv::{FiniteVolumeFlow, FvError};
 use crate::output::{flux_csv_row, VtkSeries, FLUX_CSV_HEADER};
 use crate::prescribed::PrescribedFlowField;
 use coupling_protocol::scene::{FluidSolverKind, SceneError};
-use coupling_protocol::{cli::EngineArgs, CouplingError, FluidEndpoint, FluidSample, Handshake, ParticleState, Role};
+use coupling_protocol::{
+    cli::EngineArgs, CouplingError, FluidEndpoint, FluidSample, Handshake, ParticleState, Role,
+};
 use std::io::Write;
 
 pub const ENGINE_NAME: &str = "fluid-solver";
@@ -19,7 +21,10 @@ pub enum FluidError {
     #[error(transparent)]
     FiniteVolume(#[from] FvError),
     #[error("{path}: cannot write output: {source}")]
-    Output { path: String, source: std::io::Error },
+    Output {
+        path: String,
+        source: std::io::Error,
+    },
 }
 
 /// The flow model of a run, chosen once from the scene.
@@ -56,18 +61,35 @@ pub fn run(args: &EngineArgs) -> Result<(), FluidError> {
     // Built before the handshake: a steady start may take seconds, and the peer waits for it
     // (coupling.connect_timeout_s).
     let mut model = match scene.fluid.solver {
-        FluidSolverKind::PrescribedFlow => FlowModel::Prescribed(PrescribedFlowField::from_scene(&scene)),
-        FluidSolverKind::FiniteVolume => FlowModel::FiniteVolume(Box::new(FiniteVolumeFlow::from_scene(&scene)?)),
+        FluidSolverKind::PrescribedFlow => {
+            FlowModel::Prescribed(PrescribedFlowField::from_scene(&scene))
+        }
+        FluidSolverKind::FiniteVolume => {
+            FlowModel::FiniteVolume(Box::new(FiniteVolumeFlow::from_scene(&scene)?))
+        }
     };
-    let fv_every = scene.fluid.finite_volume.as_ref().map_or(0, |f| f.vtk_every_steps);
+    let fv_every = scene
+        .fluid
+        .finite_volume
+        .as_ref()
+        .map_or(0, |f| f.vtk_every_steps);
     let mut fv_out = match &mut model {
         FlowModel::FiniteVolume(flow) => {
             let mut series = VtkSeries::new(&args.out.join("fluid"), "fluid").map_err(out_err)?;
-            series.write(0, 0.0, &flow.grid, &flow.state, &flow.params).map_err(out_err)?;
-            let mut flux = std::io::BufWriter::new(std::fs::File::create(args.out.join("fluid_flux.csv")).map_err(out_err)?);
+            series
+                .write(0, 0.0, &flow.grid, &flow.state, &flow.params)
+                .map_err(out_err)?;
+            let mut flux = std::io::BufWriter::new(
+                std::fs::File::create(args.out.join("fluid_flux.csv")).map_err(out_err)?,
+            );
             writeln!(flux, "{FLUX_CSV_HEADER}").map_err(out_err)?;
             let div = flow.transient.relative_divergence(&flow.grid, &flow.state);
-            writeln!(flux, "{}", flux_csv_row(0, 0.0, &Default::default(), &flow.balance(), div)).map_err(out_err)?;
+            writeln!(
+                flux,
+                "{}",
+                flux_csv_row(0, 0.0, &Default::default(), &flow.balance(), div)
+            )
+            .map_err(out_err)?;
             Some((series, flux))
         }
         FlowModel::Prescribed(_) => None,
@@ -97,7 +119,16 @@ pub fn run(args: &EngineArgs) -> Result<(), FluidError> {
                     j[k] += p.momentum_from_fluid_n_s[k];
                 }
             }
-            writeln!(csv, "{:e},{},{:e},{:e},{:e}", n as f64 * dt, particles.len(), j[0], j[1], j[2]).map_err(out_err)?;
+            writeln!(
+                csv,
+                "{:e},{},{:e},{:e},{:e}",
+                n as f64 * dt,
+                particles.len(),
+                j[0],
+                j[1],
+                j[2]
+            )
+            .map_err(out_err)?;
             if n == steps {
                 break;
             }
@@ -123,12 +154,21 @@ pub fn run(args: &EngineArgs) -> Result<(), FluidError> {
                 );
                 let (series, flux) = fv_out.as_mut().expect("finite-volume output");
                 let t = (n + 1) as f64 * dt;
-                writeln!(flux, "{}", flux_csv_row(n + 1, t, &report, &flow.balance(), div)).map_err(out_err)?;
+                writeln!(
+                    flux,
+                    "{}",
+                    flux_csv_row(n + 1, t, &report, &flow.balance(), div)
+                )
+                .map_err(out_err)?;
                 if fv_every > 0 && (n + 1) % fv_every == 0 {
-                    series.write(n + 1, t, &flow.grid, &flow.state, &flow.params).map_err(out_err)?;
+                    series
+                        .write(n + 1, t, &flow.grid, &flow.state, &flow.params)
+                        .map_err(out_err)?;
                 }
             }
-            endpoint.send((n + 1) as f64 * dt, particles.len(), |i| model.sample(&particles[i]))?;
+            endpoint.send((n + 1) as f64 * dt, particles.len(), |i| {
+                model.sample(&particles[i])
+            })?;
             endpoint.advance();
         }
         if let Some((_, flux)) = fv_out.as_mut() {

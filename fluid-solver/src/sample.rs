@@ -26,7 +26,12 @@ pub struct Sampler {
 
 /// Lattice coordinates and weights of a point: for each axis, the lower padded node offset
 /// (real index, may be -1) and the fraction toward the next.
-fn locate(grid: &FluidGrid, layout: &Layout, staggered_axis: Option<usize>, x: &[f64; 3]) -> ([isize; 3], [f64; 3]) {
+fn locate(
+    grid: &FluidGrid,
+    layout: &Layout,
+    staggered_axis: Option<usize>,
+    x: &[f64; 3],
+) -> ([isize; 3], [f64; 3]) {
     let mut base = [0isize; 3];
     let mut frac = [0.0; 3];
     for a in 0..3 {
@@ -64,7 +69,11 @@ impl Sampler {
     pub fn new(grid: &FluidGrid, state: &FlowState, params: &FlowParams) -> Sampler {
         let valid = core::array::from_fn(|c| {
             let f = &grid.faces[c];
-            let mut v: Vec<f64> = f.kind.iter().map(|k| if *k == NodeKind::Active { 1.0 } else { 0.0 }).collect();
+            let mut v: Vec<f64> = f
+                .kind
+                .iter()
+                .map(|k| if *k == NodeKind::Active { 1.0 } else { 0.0 })
+                .collect();
             f.ghosts.apply_copy(&mut v);
             v
         });
@@ -98,7 +107,13 @@ impl Sampler {
     /// The fluid at `x` (m). Velocity: zero inside solids (no-slip). Pressure gradient:
     /// interpolated over the faces that carry one (renormalised weights), else the driving
     /// gradient.
-    pub fn sample(&self, grid: &FluidGrid, state: &FlowState, params: &FlowParams, x: &[f64; 3]) -> PointSample {
+    pub fn sample(
+        &self,
+        grid: &FluidGrid,
+        state: &FlowState,
+        params: &FlowParams,
+        x: &[f64; 3],
+    ) -> PointSample {
         let mut velocity = [0.0; 3];
         let mut pressure_gradient = [0.0; 3];
         for c in 0..3 {

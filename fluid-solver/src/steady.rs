@@ -48,7 +48,11 @@ pub enum SteadyError {
     #[error("steady solve: the LU factorisation failed: {0}")]
     Factorization(String),
     #[error("steady solve did not converge: residual {residual:.3e} after {iterations} iterations (tolerance {tolerance:.1e})")]
-    NoConvergence { residual: f64, iterations: u32, tolerance: f64 },
+    NoConvergence {
+        residual: f64,
+        iterations: u32,
+        tolerance: f64,
+    },
 }
 
 /// Resolution of a field node into (unknown column, coefficient) plus a constant.
@@ -105,7 +109,10 @@ impl<'g> System<'g> {
             },
             NodeKind::Ghost => {
                 let Some((src, a, b)) = f.ghosts.source(p) else {
-                    return Term { col: None, constant: 0.0 };
+                    return Term {
+                        col: None,
+                        constant: 0.0,
+                    };
                 };
                 let src = self.velocity(c, src);
                 Term {
@@ -128,10 +135,16 @@ impl<'g> System<'g> {
         }
         if cells.layout.is_real(cells.layout.coords(p)) {
             // A solid cell: never read by an active face.
-            return Term { col: None, constant: 0.0 };
+            return Term {
+                col: None,
+                constant: 0.0,
+            };
         }
         let Some((src, a, b)) = cells.pressure_ghosts.source(p) else {
-            return Term { col: None, constant: 0.0 };
+            return Term {
+                col: None,
+                constant: 0.0,
+            };
         };
         let src = self.pressure(src);
         Term {
@@ -145,13 +158,23 @@ impl<'g> System<'g> {
     }
 
     /// Triplets of A(x_lin) and the right-hand side b (scaled).
-    fn assemble(&self, params: &FlowParams, state: &FlowState, x_lin: &[f64]) -> (Vec<Triplet<usize, usize, f64>>, Vec<f64>) {
+    fn assemble(
+        &self,
+        params: &FlowParams,
+        state: &FlowState,
+        x_lin: &[f64],
+    ) -> (Vec<Triplet<usize, usize, f64>>, Vec<f64>) {
         let grid = self.grid;
         let nu = params.nu();
         let rho = params.density;
         let mut t = Vec::with_capacity(self.n * 16);
         let mut b = vec![0.0; self.n];
-        let push = |t: &mut Vec<Triplet<usize, usize, f64>>, b: &mut Vec<f64>, row: usize, coef: f64, term: Term, scale: f64| {
+        let push = |t: &mut Vec<Triplet<usize, usize, f64>>,
+                    b: &mut Vec<f64>,
+                    row: usize,
+                    coef: f64,
+                    term: Term,
+                    scale: f64| {
             if let Some((j, a)) = term.col {
                 t.push(Triplet::new(row, j, scale * coef * a));
             }
@@ -217,7 +240,8 @@ impl<'g> System<'g> {
                     debug_assert_eq!(rr, l + cs);
                     // Driving gradient and particle source.
                     let eps_f = 0.5 * (state.eps[l] + state.eps[rr]);
-                    b[row] += sm * (-params.driving_gradient[c] / rho + state.source[c][p] / (rho * eps_f));
+                    b[row] += sm
+                        * (-params.driving_gradient[c] / rho + state.source[c][p] / (rho * eps_f));
                 }
             }
         }
@@ -230,7 +254,8 @@ impl<'g> System<'g> {
             for (p, k) in f.kind.iter().enumerate() {
                 if *k == NodeKind::Active {
                     let (l, r) = grid.face_cells(c, p);
-                    if !grid.periodic[c] && (!cl.is_real(cl.coords(l)) || !cl.is_real(cl.coords(r))) {
+                    if !grid.periodic[c] && (!cl.is_real(cl.coords(l)) || !cl.is_real(cl.coords(r)))
+                    {
                         dirichlet = true;
                     }
                 }
@@ -245,9 +270,20 @@ impl<'g> System<'g> {
                 let hi = lo + fl.stride[c];
                 let w = |p: usize| grid.faces[c].open_area[p] * ff[c][p];
                 push(&mut t, &mut b, row, w(hi), self.velocity(c, hi), self.row_c);
-                push(&mut t, &mut b, row, -w(lo), self.velocity(c, lo), self.row_c);
+                push(
+                    &mut t,
+                    &mut b,
+                    row,
+                    -w(lo),
+                    self.velocity(c, lo),
+                    self.row_c,
+                );
             }
-            t.push(Triplet::new(row, row, if !dirichlet && i == 0 { -1.0 } else { 0.0 }));
+            t.push(Triplet::new(
+                row,
+                row,
+                if !dirichlet && i == 0 { -1.0 } else { 0.0 },
+            ));
         }
         (t, b)
     }
@@ -310,7 +346,13 @@ fn max_abs(v: &[f64]) -> f64 {
 /// solved there and copied to every layer: the same discrete solution, with the cost of a 2D
 /// factorisation instead of a 3D one (10 um paper grid: seconds and < 1 GB instead of minutes
 /// and 16 GB).
-pub fn solve_steady(grid: &FluidGrid, params: &FlowParams, state: &mut FlowState, tolerance: f64, max_iterations: u32) -> Result<SteadyReport, SteadyError> {
+pub fn solve_steady(
+    grid: &FluidGrid,
+    params: &FlowParams,
+    state: &mut FlowState,
+    tolerance: f64,
+    max_iterations: u32,
+) -> Result<SteadyReport, SteadyError> {
     if grid.n[2] > 1 && z_invariant(grid, params, state) {
         let spec = GridSpec {
             origin_m: grid.origin,
@@ -334,8 +376,16 @@ pub fn solve_steady(grid: &FluidGrid, params: &FlowParams, state: &mut FlowState
 }
 
 fn z_invariant(grid: &FluidGrid, params: &FlowParams, state: &FlowState) -> bool {
-    let inflow_z = grid.sides.iter().flatten().any(|s| matches!(s, Side::Inlet(v) if v[2] != 0.0));
-    if !grid.periodic[2] || !grid.solids.is_z_invariant() || inflow_z || params.driving_gradient[2] != 0.0 {
+    let inflow_z = grid
+        .sides
+        .iter()
+        .flatten()
+        .any(|s| matches!(s, Side::Inlet(v) if v[2] != 0.0));
+    if !grid.periodic[2]
+        || !grid.solids.is_z_invariant()
+        || inflow_z
+        || params.driving_gradient[2] != 0.0
+    {
         return false;
     }
     let cl = &grid.cells.layout;
@@ -347,7 +397,8 @@ fn z_invariant(grid: &FluidGrid, params: &FlowParams, state: &FlowState) -> bool
     for c in 0..3 {
         let l = &grid.faces[c].layout;
         l.for_each_real(|r| {
-            uniform &= state.source[c][l.index(r)] == state.source[c][l.index([r[0], r[1], 0])] && (c < 2 || state.source[c][l.index(r)] == 0.0)
+            uniform &= state.source[c][l.index(r)] == state.source[c][l.index([r[0], r[1], 0])]
+                && (c < 2 || state.source[c][l.index(r)] == 0.0)
         });
     }
     uniform
@@ -355,7 +406,13 @@ fn z_invariant(grid: &FluidGrid, params: &FlowParams, state: &FlowState) -> bool
 
 /// Copies layer z = 0 of `full` into the one-layer `layer` state (`back = false`), or the
 /// one-layer solution into every layer of `full` (`back = true`, w = 0).
-fn copy_layer(grid: &FluidGrid, full: &mut FlowState, layer: &FluidGrid, one: &mut FlowState, back: bool) {
+fn copy_layer(
+    grid: &FluidGrid,
+    full: &mut FlowState,
+    layer: &FluidGrid,
+    one: &mut FlowState,
+    back: bool,
+) {
     for c in 0..3 {
         let (fl, ll) = (&grid.faces[c].layout, &layer.faces[c].layout);
         fl.for_each_real(|r| {
@@ -395,7 +452,13 @@ fn copy_layer(grid: &FluidGrid, full: &mut FlowState, layer: &FluidGrid, one: &m
 }
 
 /// The coupled solve on `grid` itself.
-fn solve_coupled(grid: &FluidGrid, params: &FlowParams, state: &mut FlowState, tolerance: f64, max_iterations: u32) -> Result<SteadyReport, SteadyError> {
+fn solve_coupled(
+    grid: &FluidGrid,
+    params: &FlowParams,
+    state: &mut FlowState,
+    tolerance: f64,
+    max_iterations: u32,
+) -> Result<SteadyReport, SteadyError> {
     state.fill_ghosts(grid);
     let sys = System::new(grid, params);
     let mut x = sys.gather(state);
@@ -413,12 +476,17 @@ fn solve_coupled(grid: &FluidGrid, params: &FlowParams, state: &mut FlowState, t
     let mut refactor = true;
     loop {
         let (t, b) = sys.assemble(params, state, &x);
-        let m = SparseColMat::try_new_from_triplets(sys.n, sys.n, &t).map_err(|e| SteadyError::Build(format!("{e:?}")))?;
+        let m = SparseColMat::try_new_from_triplets(sys.n, sys.n, &t)
+            .map_err(|e| SteadyError::Build(format!("{e:?}")))?;
         let r = residual(&m, &x, &b);
         let bmax = max_abs(&b);
         let res = max_abs(&r) / if bmax > 0.0 { bmax } else { 1.0 };
         report.residuals.push(res);
-        tracing::debug!(iteration = report.iterations, residual = res, "steady solve");
+        tracing::debug!(
+            iteration = report.iterations,
+            residual = res,
+            "steady solve"
+        );
         if res < tolerance {
             report.converged = true;
             break;
@@ -434,12 +502,16 @@ fn solve_coupled(grid: &FluidGrid, params: &FlowParams, state: &mut FlowState, t
             let sym = match &symbolic {
                 Some(s) => s.clone(),
                 None => {
-                    let s = SymbolicLu::try_new(m.symbolic()).map_err(|e| SteadyError::Factorization(format!("{e:?}")))?;
+                    let s = SymbolicLu::try_new(m.symbolic())
+                        .map_err(|e| SteadyError::Factorization(format!("{e:?}")))?;
                     symbolic = Some(s.clone());
                     s
                 }
             };
-            lu = Some(Lu::try_new_with_symbolic(sym, m.as_ref()).map_err(|e| SteadyError::Factorization(format!("{e:?}")))?);
+            lu = Some(
+                Lu::try_new_with_symbolic(sym, m.as_ref())
+                    .map_err(|e| SteadyError::Factorization(format!("{e:?}")))?,
+            );
             report.factorizations += 1;
             refactor = false;
         }
@@ -465,7 +537,11 @@ fn solve_coupled(grid: &FluidGrid, params: &FlowParams, state: &mut FlowState, t
 
 /// The transient scheme's explicit right-hand side, through the steady assembly: b - A(u) x
 /// per velocity unknown, unscaled (m/s^2). For consistency tests.
-pub fn momentum_residual(grid: &FluidGrid, params: &FlowParams, state: &FlowState) -> [Vec<f64>; 3] {
+pub fn momentum_residual(
+    grid: &FluidGrid,
+    params: &FlowParams,
+    state: &FlowState,
+) -> [Vec<f64>; 3] {
     let mut st = state.clone();
     st.fill_ghosts(grid);
     let sys = System::new(grid, params);

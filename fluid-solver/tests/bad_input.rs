@@ -13,38 +13,60 @@ fn pack_text() -> String {
 }
 
 fn refused(text: &str) -> String {
-    Scene::parse(text, Path::new("case.toml")).expect_err("the scene must be refused").to_string()
+    Scene::parse(text, Path::new("case.toml"))
+        .expect_err("the scene must be refused")
+        .to_string()
 }
 
 #[test]
 fn unpaired_periodic_sides_are_refused() {
-    let msg = refused(&pack_text().replace(r#"y_max = { kind = "periodic" }"#, r#"y_max = { kind = "wall" }"#));
+    let msg = refused(&pack_text().replace(
+        r#"y_max = { kind = "periodic" }"#,
+        r#"y_max = { kind = "wall" }"#,
+    ));
     assert!(
-        msg.contains("fluid.finite_volume.boundaries.y_max") && msg.contains("periodic sides come in pairs"),
+        msg.contains("fluid.finite_volume.boundaries.y_max")
+            && msg.contains("periodic sides come in pairs"),
         "{msg}"
     );
 }
 
 #[test]
 fn periodic_pairs_that_disagree_with_the_domain_are_refused() {
-    let msg = refused(&pack_text().replace("periodic = [false, true, true]", "periodic = [false, true, false]"));
+    let msg = refused(&pack_text().replace(
+        "periodic = [false, true, true]",
+        "periodic = [false, true, false]",
+    ));
     assert!(
-        msg.contains("domain.periodic[2]") && msg.contains("the fluid and the DEM must see the same periodic pairs"),
+        msg.contains("domain.periodic[2]")
+            && msg.contains("the fluid and the DEM must see the same periodic pairs"),
         "{msg}"
     );
 }
 
 #[test]
 fn obstacles_outside_the_domain_are_refused() {
-    let extra = "obstacles = [{ kind = \"cylinder\", center_m = [5e-3, 0.3e-3], radius_m = 1e-4 }]\n";
-    let msg = refused(&pack_text().replace("vtk_every_steps = 0\n", &format!("vtk_every_steps = 0\n{extra}")));
+    let extra =
+        "obstacles = [{ kind = \"cylinder\", center_m = [5e-3, 0.3e-3], radius_m = 1e-4 }]\n";
+    let msg = refused(&pack_text().replace(
+        "vtk_every_steps = 0\n",
+        &format!("vtk_every_steps = 0\n{extra}"),
+    ));
     assert!(
-        msg.contains("fluid.finite_volume.obstacles[0].center_m") && msg.contains("lies outside the domain"),
+        msg.contains("fluid.finite_volume.obstacles[0].center_m")
+            && msg.contains("lies outside the domain"),
         "{msg}"
     );
-    let extra = "obstacles = [{ kind = \"box\", min_m = [4e-3, 0.0, 0.0], max_m = [5e-3, 1e-3, 1e-3] }]\n";
-    let msg = refused(&pack_text().replace("vtk_every_steps = 0\n", &format!("vtk_every_steps = 0\n{extra}")));
-    assert!(msg.contains("obstacles[0].min_m") && msg.contains("the box lies outside the domain"), "{msg}");
+    let extra =
+        "obstacles = [{ kind = \"box\", min_m = [4e-3, 0.0, 0.0], max_m = [5e-3, 1e-3, 1e-3] }]\n";
+    let msg = refused(&pack_text().replace(
+        "vtk_every_steps = 0\n",
+        &format!("vtk_every_steps = 0\n{extra}"),
+    ));
+    assert!(
+        msg.contains("obstacles[0].min_m") && msg.contains("the box lies outside the domain"),
+        "{msg}"
+    );
 }
 
 #[test]
@@ -53,34 +75,64 @@ fn finite_volume_without_its_section_or_domain_is_refused() {
     let cut = text.find("[fluid.finite_volume]").unwrap();
     let end = text.find("[domain]").unwrap();
     let msg = refused(&format!("{}{}", &text[..cut], &text[end..]));
-    assert!(msg.contains("fluid.solver") && msg.contains("needs a [fluid.finite_volume] section"), "{msg}");
+    assert!(
+        msg.contains("fluid.solver") && msg.contains("needs a [fluid.finite_volume] section"),
+        "{msg}"
+    );
     let cut = text.find("[domain]").unwrap();
     let end = text.find("[dem]").unwrap();
-    let no_domain = format!("{}{}", &text[..cut], &text[end..]).replace("outlet_x_m = 3.74e-3\n", "");
+    let no_domain =
+        format!("{}{}", &text[..cut], &text[end..]).replace("outlet_x_m = 3.74e-3\n", "");
     let msg = refused(&no_domain);
     assert!(msg.contains("needs a [domain]"), "{msg}");
     let msg = refused(&text.replace("cell_size_m = 20e-6 ", "cell_size_m = -1.0 "));
-    assert!(msg.contains("fluid.finite_volume.cell_size_m` = -1"), "{msg}");
+    assert!(
+        msg.contains("fluid.finite_volume.cell_size_m` = -1"),
+        "{msg}"
+    );
 }
 
 #[test]
 fn a_throat_resolved_by_fewer_than_two_cells_is_warned_about() {
     // The throats of the pack are 0.1 mm wide: 1.7 cells of 60 um.
-    let scene = paper_scene(60e-6, 0.002, coupling_protocol::scene::WallTreatment::CutCell);
-    let grid = fluid_solver::grid::FluidGrid::build(&fluid_solver::fv::grid_spec(&scene).unwrap()).unwrap();
+    let scene = paper_scene(
+        60e-6,
+        0.002,
+        coupling_protocol::scene::WallTreatment::CutCell,
+    );
+    let grid = fluid_solver::grid::FluidGrid::build(&fluid_solver::fv::grid_spec(&scene).unwrap())
+        .unwrap();
     assert!(!grid.warnings.is_empty());
-    assert!(grid.warnings[0].contains("fewer than 2 cells cannot resolve the flow"), "{}", grid.warnings[0]);
-    let fine = paper_scene(40e-6, 0.002, coupling_protocol::scene::WallTreatment::CutCell);
-    let grid = fluid_solver::grid::FluidGrid::build(&fluid_solver::fv::grid_spec(&fine).unwrap()).unwrap();
+    assert!(
+        grid.warnings[0].contains("fewer than 2 cells cannot resolve the flow"),
+        "{}",
+        grid.warnings[0]
+    );
+    let fine = paper_scene(
+        40e-6,
+        0.002,
+        coupling_protocol::scene::WallTreatment::CutCell,
+    );
+    let grid =
+        fluid_solver::grid::FluidGrid::build(&fluid_solver::fv::grid_spec(&fine).unwrap()).unwrap();
     assert!(grid.warnings.is_empty(), "{:?}", grid.warnings);
 }
 
 #[test]
 fn an_inlet_without_an_outlet_is_refused() {
-    let text = pack_text().replace(r#"x_max = { kind = "pressure-outlet", pressure_pa = 0.0 }"#, r#"x_max = { kind = "wall" }"#);
+    let text = pack_text().replace(
+        r#"x_max = { kind = "pressure-outlet", pressure_pa = 0.0 }"#,
+        r#"x_max = { kind = "wall" }"#,
+    );
     let scene = Scene::parse(&text, Path::new("case.toml")).unwrap();
-    let err = FiniteVolumeFlow::from_scene(&scene).err().expect("refused").to_string();
-    assert!(err.contains("a velocity inlet needs a pressure outlet"), "{err}");
+    let err = FiniteVolumeFlow::from_scene(&scene)
+        .err()
+        .expect("refused")
+        .to_string();
+    assert!(
+        err.contains("a velocity inlet needs a pressure outlet"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -95,15 +147,28 @@ fn scenes_without_the_new_keys_keep_the_prescribed_flow() {
 fn validation_scenes_reproduce_their_analytic_profiles() {
     for (file, centre, quarter) in [
         // u_max = -G H^2 / (8 mu); at y = H/4: 3/4 of it.
-        ("cases/validation/fluid-poiseuille.toml", 1.25e-3, 0.75 * 1.25e-3),
+        (
+            "cases/validation/fluid-poiseuille.toml",
+            1.25e-3,
+            0.75 * 1.25e-3,
+        ),
         // 1.5 U on the centre line, 1.5 U * 3/4 at y = H/4.
         ("cases/validation/fluid-channel.toml", 0.015, 0.75 * 0.015),
     ] {
         let scene = Scene::load(&root().join(file)).unwrap();
         let flow = FiniteVolumeFlow::from_scene(&scene).unwrap();
         let p = &scene.particles.positions_m;
-        let (u0, u1) = (flow.sample_at(&p[0]).velocity[0], flow.sample_at(&p[1]).velocity[0]);
-        assert!((u0 - centre).abs() < 0.01 * centre, "{file}: centre {u0} vs {centre}");
-        assert!((u1 - quarter).abs() < 0.01 * quarter, "{file}: quarter {u1} vs {quarter}");
+        let (u0, u1) = (
+            flow.sample_at(&p[0]).velocity[0],
+            flow.sample_at(&p[1]).velocity[0],
+        );
+        assert!(
+            (u0 - centre).abs() < 0.01 * centre,
+            "{file}: centre {u0} vs {centre}"
+        );
+        assert!(
+            (u1 - quarter).abs() < 0.01 * quarter,
+            "{file}: quarter {u1} vs {quarter}"
+        );
     }
 }

@@ -61,13 +61,16 @@ fn finite_volume_engine_answers_the_dem_each_coupling_step() {
         .collect();
     let steps = scene.coupling_steps();
     for n in 0..steps {
-        dem.send(n as f64 * 1e-5, particles.len(), |i| particles[i]).unwrap();
+        dem.send(n as f64 * 1e-5, particles.len(), |i| particles[i])
+            .unwrap();
         dem.receive(|header, samples| {
             assert_eq!(header.step, n + 1);
             assert_eq!(samples.len(), particles.len());
             for (s, p) in samples.iter().zip(&particles) {
                 assert_eq!(s.id, p.id);
-                let slip: Vec<f64> = (0..3).map(|k| s.fluid_velocity_m_s[k] - p.velocity_m_s[k]).collect();
+                let slip: Vec<f64> = (0..3)
+                    .map(|k| s.fluid_velocity_m_s[k] - p.velocity_m_s[k])
+                    .collect();
                 let speed = slip.iter().map(|v| v * v).sum::<f64>().sqrt();
                 let k = DragLaw::SchillerNaumann.coefficient(20e-6, speed, RHO, MU);
                 assert!((s.drag_coefficient_n_s_m - k).abs() < 1e-12 * k);
@@ -81,13 +84,21 @@ fn finite_volume_engine_answers_the_dem_each_coupling_step() {
             // faster than the inlet's 2 mm/s and, on this symmetry line, along x; the pressure
             // falls along x.
             let u0 = samples[0].fluid_velocity_m_s;
-            assert!((0.002..0.012).contains(&u0[0]) && u0[1].abs() < 1e-9, "{u0:?}");
-            assert!(samples[0].pressure_gradient_pa_m[0] < 0.0, "{:?}", samples[0].pressure_gradient_pa_m);
+            assert!(
+                (0.002..0.012).contains(&u0[0]) && u0[1].abs() < 1e-9,
+                "{u0:?}"
+            );
+            assert!(
+                samples[0].pressure_gradient_pa_m[0] < 0.0,
+                "{:?}",
+                samples[0].pressure_gradient_pa_m
+            );
         })
         .unwrap();
         dem.advance();
     }
-    dem.send(steps as f64 * 1e-5, particles.len(), |i| particles[i]).unwrap();
+    dem.send(steps as f64 * 1e-5, particles.len(), |i| particles[i])
+        .unwrap();
     dem.finalize().unwrap();
     fluid.join().unwrap().unwrap();
     let flux = std::fs::read_to_string(out.join("fluid_flux.csv")).unwrap();
@@ -95,7 +106,13 @@ fn finite_volume_engine_answers_the_dem_each_coupling_step() {
     let pvd = std::fs::read_to_string(out.join("fluid/fluid.pvd")).unwrap();
     assert_eq!(pvd.matches("<DataSet").count(), 1 + steps as usize);
     let vti = std::fs::read_to_string(out.join("fluid/fluid_0000001.vti")).unwrap();
-    for name in ["velocity", "pressure", "fluid_fraction", "solid_mask", "open_volume_fraction"] {
+    for name in [
+        "velocity",
+        "pressure",
+        "fluid_fraction",
+        "solid_mask",
+        "open_volume_fraction",
+    ] {
         assert!(vti.contains(&format!("Name=\"{name}\"")), "{name}");
     }
     let _ = std::fs::remove_dir_all(&dir);

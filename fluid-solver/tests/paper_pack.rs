@@ -47,7 +47,11 @@ fn permeability(inlet: f64, dp: f64) -> f64 {
 #[test]
 fn paper_geometry_is_eight_full_and_four_half_cylinders_of_porosity_0_370() {
     let scene = paper_scene(20e-6, 0.002, WallTreatment::CutCell);
-    assert_eq!(scene.dem.cylinders.len(), 10, "8 full + 2 cut by y = 0 (= 4 halves)");
+    assert_eq!(
+        scene.dem.cylinders.len(),
+        10,
+        "8 full + 2 cut by y = 0 (= 4 halves)"
+    );
     let d = scene.domain.as_ref().unwrap();
     // Solid area of the lattice (10 discs, the two at y = 0 counted whole: each is two halves).
     let solid = 10.0 * std::f64::consts::PI * 0.25e-3f64.powi(2);
@@ -74,7 +78,11 @@ fn mass_balance_and_pressure_drop_on_the_papers_20_um_grid() {
     // The paper's Table 2 reaches 0.365 % at 18 408 cells; a conservative scheme balances mass
     // to the solver tolerance.
     assert!(r.mass_error.abs() < 0.005 * 1e-6, "{}", r.mass_error);
-    assert!((18_000..22_000).contains(&r.fluid_cells), "{}", r.fluid_cells);
+    assert!(
+        (18_000..22_000).contains(&r.fluid_cells),
+        "{}",
+        r.fluid_cells
+    );
     // Gebart (1992), hexagonal array at solid fraction 0.63: k = 2.6e-10 m^2 (dp ~ 20 Pa).
     let k = permeability(0.002, r.dp);
     assert!((1.5e-10..4e-10).contains(&k), "k = {k:e}");
@@ -84,7 +92,10 @@ fn mass_balance_and_pressure_drop_on_the_papers_20_um_grid() {
     assert!((dp1 - r.dp).abs() < 1e-9 * r.dp, "{dp1} vs {}", r.dp);
     assert_eq!(step.substeps, 1);
     assert!(flow.transient.relative_divergence(&flow.grid, &flow.state) < 1e-11);
-    assert_eq!(flow.transient.pressure.factorizations, 1, "no refactorisation while coefficients stay fixed");
+    assert_eq!(
+        flow.transient.pressure.factorizations, 1,
+        "no refactorisation while coefficients stay fixed"
+    );
 }
 
 #[test]
@@ -113,7 +124,10 @@ fn paper_pack_grid_study() {
                     );
                     assert!(r.mass_error.abs() < 1e-10);
                 }
-                dp.insert((format!("{treatment:?}"), (h * 1e7) as u64, (u * 1e4) as u64), r.dp);
+                dp.insert(
+                    (format!("{treatment:?}"), (h * 1e7) as u64, (u * 1e4) as u64),
+                    r.dp,
+                );
             }
         }
     }

@@ -17,7 +17,13 @@ const G: f64 = 1000.0;
 const H: f64 = 1e-4;
 
 /// Largest |u - u_exact| over the x-velocity nodes at one x-station, relative to u_max.
-fn profile_error(grid: &FluidGrid, st: &FlowState, i_station: isize, exact: impl Fn(f64) -> f64, umax: f64) -> f64 {
+fn profile_error(
+    grid: &FluidGrid,
+    st: &FlowState,
+    i_station: isize,
+    exact: impl Fn(f64) -> f64,
+    umax: f64,
+) -> f64 {
     let f = &grid.faces[0];
     let mut err: f64 = 0.0;
     f.layout.for_each_real(|r| {
@@ -65,7 +71,13 @@ fn poiseuille(n: usize, treatment: WallTreatment, theta: Option<f64>) -> (f64, f
     };
     let (grid, st) = steady(&spec, &params(-G));
     let umax = G * H * H / (8.0 * MU);
-    let exact = |y: f64| if y > a && y < a + H { G / (2.0 * MU) * (y - a) * (a + H - y) } else { 0.0 };
+    let exact = |y: f64| {
+        if y > a && y < a + H {
+            G / (2.0 * MU) * (y - a) * (a + H - y)
+        } else {
+            0.0
+        }
+    };
     (h, profile_error(&grid, &st, 0, exact, umax))
 }
 
@@ -73,10 +85,23 @@ fn poiseuille(n: usize, treatment: WallTreatment, theta: Option<f64>) -> (f64, f
 fn periodic_poiseuille_is_second_order_with_grid_walls_and_cut_cell_walls() {
     for (label, treatment, theta, min_order) in [
         ("walls on the grid", WallTreatment::CutCell, None, 1.95),
-        ("cut-cell walls, theta = 0.3", WallTreatment::CutCell, Some(0.3), 1.9),
-        ("cut-cell walls, theta = 0.8", WallTreatment::CutCell, Some(0.8), 1.9),
+        (
+            "cut-cell walls, theta = 0.3",
+            WallTreatment::CutCell,
+            Some(0.3),
+            1.9,
+        ),
+        (
+            "cut-cell walls, theta = 0.8",
+            WallTreatment::CutCell,
+            Some(0.8),
+            1.9,
+        ),
     ] {
-        let (hs, es): (Vec<f64>, Vec<f64>) = [10, 20, 40].iter().map(|&n| poiseuille(n, treatment, theta)).unzip();
+        let (hs, es): (Vec<f64>, Vec<f64>) = [10, 20, 40]
+            .iter()
+            .map(|&n| poiseuille(n, treatment, theta))
+            .unzip();
         let p = observed_order(&hs, &es);
         println!("Poiseuille, {label}: errors [{}], order {p:.2}", sci(&es));
         assert!(p > min_order, "{label}: order {p}");
@@ -86,8 +111,14 @@ fn periodic_poiseuille_is_second_order_with_grid_walls_and_cut_cell_walls() {
 
 #[test]
 fn staircase_walls_are_first_order_on_the_same_poiseuille_flow() {
-    let (hs, es): (Vec<f64>, Vec<f64>) = [10, 20, 40].iter().map(|&n| poiseuille(n, WallTreatment::Staircase, Some(0.3))).unzip();
-    let (_, cut): (Vec<f64>, Vec<f64>) = [10, 20, 40].iter().map(|&n| poiseuille(n, WallTreatment::CutCell, Some(0.3))).unzip();
+    let (hs, es): (Vec<f64>, Vec<f64>) = [10, 20, 40]
+        .iter()
+        .map(|&n| poiseuille(n, WallTreatment::Staircase, Some(0.3)))
+        .unzip();
+    let (_, cut): (Vec<f64>, Vec<f64>) = [10, 20, 40]
+        .iter()
+        .map(|&n| poiseuille(n, WallTreatment::CutCell, Some(0.3)))
+        .unzip();
     let p = observed_order(&hs, &es);
     println!(
         "Poiseuille, staircase walls (true wall 0.2 h inside the fluid cell): errors [{}], order {p:.2}",
@@ -95,7 +126,12 @@ fn staircase_walls_are_first_order_on_the_same_poiseuille_flow() {
     );
     assert!((0.8..1.3).contains(&p), "staircase order {p}");
     for k in 0..3 {
-        assert!(cut[k] < 0.2 * es[k], "cut-cell {} vs staircase {}", cut[k], es[k]);
+        assert!(
+            cut[k] < 0.2 * es[k],
+            "cut-cell {} vs staircase {}",
+            cut[k],
+            es[k]
+        );
     }
 }
 
@@ -129,7 +165,11 @@ fn channel(n: usize, theta: Option<f64>) -> (f64, f64, f64) {
         origin_m: [0.0; 3],
         length_m: [lx, ly, h],
         cells: [nx, ny, 1],
-        sides: [[Side::Inlet([u_in, 0.0, 0.0]), Side::Outlet(0.0)], [Side::Wall; 2], [Side::Periodic; 2]],
+        sides: [
+            [Side::Inlet([u_in, 0.0, 0.0]), Side::Outlet(0.0)],
+            [Side::Wall; 2],
+            [Side::Periodic; 2],
+        ],
         solids,
         treatment: WallTreatment::CutCell,
     };
@@ -158,7 +198,8 @@ fn channel(n: usize, theta: Option<f64>) -> (f64, f64, f64) {
     let cl = &grid.cells.layout;
     let jc = (ny / 2) as isize;
     let i1 = (3.0 * H / h).round() as isize;
-    let dpdx = (st.p[cl.index([station, jc, 0])] - st.p[cl.index([i1, jc, 0])]) / ((station - i1) as f64 * h);
+    let dpdx = (st.p[cl.index([station, jc, 0])] - st.p[cl.index([i1, jc, 0])])
+        / ((station - i1) as f64 * h);
     let grad_err = (dpdx + 12.0 * MU * u_mean / (H * H)).abs() / (12.0 * MU * u_mean / (H * H));
     let _ = area;
     (h, err, grad_err)
@@ -166,7 +207,10 @@ fn channel(n: usize, theta: Option<f64>) -> (f64, f64, f64) {
 
 #[test]
 fn channel_with_inlet_and_outlet_recovers_the_developed_profile_at_second_order() {
-    for (label, theta) in [("walls on the grid", None), ("cut-cell walls, theta = 0.3", Some(0.3))] {
+    for (label, theta) in [
+        ("walls on the grid", None),
+        ("cut-cell walls, theta = 0.3", Some(0.3)),
+    ] {
         let runs: Vec<(f64, f64, f64)> = [8, 16, 32].iter().map(|&n| channel(n, theta)).collect();
         let hs: Vec<f64> = runs.iter().map(|r| r.0).collect();
         let es: Vec<f64> = runs.iter().map(|r| r.1).collect();
@@ -179,7 +223,12 @@ fn channel_with_inlet_and_outlet_recovers_the_developed_profile_at_second_order(
             sci(&gs)
         );
         assert!(p > 1.8, "{label}: profile order {p}");
-        assert!(es[2] < 5e-3 && gs[2] < 5e-3, "{label}: finest-grid errors {} {}", es[2], gs[2]);
+        assert!(
+            es[2] < 5e-3 && gs[2] < 5e-3,
+            "{label}: finest-grid errors {} {}",
+            es[2],
+            gs[2]
+        );
     }
 }
 
@@ -191,7 +240,11 @@ fn transient_rate_and_steady_residual_are_the_same_operator() {
         origin_m: [0.0; 3],
         length_m: [1e-3, 0.4e-3, 0.1e-3],
         cells: [20, 8, 4],
-        sides: [[Side::Inlet([0.01, 0.001, 0.0]), Side::Outlet(0.0)], [Side::Wall; 2], [Side::Periodic; 2]],
+        sides: [
+            [Side::Inlet([0.01, 0.001, 0.0]), Side::Outlet(0.0)],
+            [Side::Wall; 2],
+            [Side::Periodic; 2],
+        ],
         solids: vec![
             Solid::Cylinder {
                 center_m: [0.5e-3, 0.21e-3],
@@ -213,7 +266,8 @@ fn transient_rate_and_steady_residual_are_the_same_operator() {
         for p in 0..f.layout.len {
             if f.kind[p] == NodeKind::Active {
                 let x = grid.face_position(c, f.layout.coords(p));
-                st.u[c][p] = 0.01 * ((x[0] * 3e3 + c as f64).sin() + (x[1] * 7e3).cos() * (x[2] * 5e4).sin());
+                st.u[c][p] = 0.01
+                    * ((x[0] * 3e3 + c as f64).sin() + (x[1] * 7e3).cos() * (x[2] * 5e4).sin());
             }
         }
     }
@@ -228,7 +282,10 @@ fn transient_rate_and_steady_residual_are_the_same_operator() {
     let scale = rate.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
     for c in 0..3 {
         for (p, (a, b)) in rate[c].iter().zip(&resid[c]).enumerate() {
-            assert!((a - b).abs() <= 1e-7 * scale, "component {c} node {p}: transient {a} vs steady {b}");
+            assert!(
+                (a - b).abs() <= 1e-7 * scale,
+                "component {c} node {p}: transient {a} vs steady {b}"
+            );
         }
     }
 }
@@ -258,7 +315,10 @@ fn transient_from_rest_relaxes_to_the_steady_flow() {
     for _ in 0..steps {
         substeps = transient.advance(&grid, &mut st, dt).substeps;
     }
-    assert!(substeps > 1, "dt = 1e-4 s exceeds the viscous limit here and must be sub-cycled");
+    assert!(
+        substeps > 1,
+        "dt = 1e-4 s exceeds the viscous limit here and must be sub-cycled"
+    );
     let umax = G * H * H / (8.0 * MU);
     let f = &grid.faces[0];
     let diff = (0..f.layout.len)

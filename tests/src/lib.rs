@@ -7,7 +7,10 @@ use std::sync::OnceLock;
 
 /// The workspace root.
 pub fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
 }
 
 /// Path of a release binary of the workspace, built once per test process so that the tests
@@ -16,7 +19,18 @@ pub fn bin(name: &str) -> PathBuf {
     static BUILT: OnceLock<()> = OnceLock::new();
     BUILT.get_or_init(|| {
         let status = Command::new(env!("CARGO"))
-            .args(["build", "--release", "--quiet", "-p", "coupling-protocol", "-p", "fluid-solver", "-p", "dem-solver", "--bins"])
+            .args([
+                "build",
+                "--release",
+                "--quiet",
+                "-p",
+                "coupling-protocol",
+                "-p",
+                "fluid-solver",
+                "-p",
+                "dem-solver",
+                "--bins",
+            ])
             .current_dir(root())
             .status()
             .expect("cargo runs");
@@ -33,7 +47,10 @@ pub fn case(relative: &str) -> PathBuf {
 /// Runs `scripts/run-case` with `args`.
 pub fn run_case(args: &[&str]) -> Output {
     bin("cfddem-run");
-    Command::new(root().join("scripts/run-case")).args(args).output().expect("run-case starts")
+    Command::new(root().join("scripts/run-case"))
+        .args(args)
+        .output()
+        .expect("run-case starts")
 }
 
 pub fn stderr(o: &Output) -> String {
@@ -51,7 +68,9 @@ pub fn shm_leftovers(run_id: &str) -> Vec<PathBuf> {
 }
 
 fn collect_with_prefix(dir: &Path, prefix: &str, found: &mut Vec<PathBuf>) {
-    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
     for entry in entries.flatten() {
         let path = entry.path();
         if entry.file_name().to_string_lossy().starts_with(prefix) {
@@ -77,7 +96,12 @@ pub fn read_particles(path: &Path) -> Vec<ParticleRow> {
         .skip(1)
         .map(|line| {
             let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
-            ParticleRow { time_s: v[0], id: v[1] as u64, position: [v[2], v[3], v[4]], velocity: [v[5], v[6], v[7]] }
+            ParticleRow {
+                time_s: v[0],
+                id: v[1] as u64,
+                position: [v[2], v[3], v[4]],
+                velocity: [v[5], v[6], v[7]],
+            }
         })
         .collect()
 }
@@ -102,13 +126,19 @@ pub fn python_engine() -> PathBuf {
 /// Why the Python engine cannot run here (its packages are missing), or `None` when
 /// `python3 -c 'import iceoryx2, numpy, xxhash'` succeeds.
 pub fn python_engine_unavailable() -> Option<String> {
-    let probe = Command::new("python3").args(["-c", "import iceoryx2, numpy, xxhash"]).output();
+    let probe = Command::new("python3")
+        .args(["-c", "import iceoryx2, numpy, xxhash"])
+        .output();
     match probe {
         Err(e) => Some(format!("python3 cannot be started: {e}")),
         Ok(o) if o.status.success() => None,
         Ok(o) => {
             let err = String::from_utf8_lossy(&o.stderr);
-            let last = err.lines().rev().find(|l| !l.trim().is_empty()).unwrap_or("no message");
+            let last = err
+                .lines()
+                .rev()
+                .find(|l| !l.trim().is_empty())
+                .unwrap_or("no message");
             Some(format!("python3 -c 'import iceoryx2, numpy, xxhash' failed ({last}); scripts/install-python-engine installs them"))
         }
     }
@@ -124,13 +154,17 @@ pub fn print_skip(test: &str, reason: &str) {
 /// Runs the conformance kit (`target/release/conformance`) with `args`, e.g.
 /// `["--fluid", ENGINE]` (the kit plays the DEM) or `["--dem", ENGINE]`.
 pub fn conformance_kit(args: &[&str]) -> Output {
-    Command::new(bin("conformance")).args(args).output().expect("conformance starts")
+    Command::new(bin("conformance"))
+        .args(args)
+        .output()
+        .expect("conformance starts")
 }
 
 /// Time at which `series` (t, value) first reaches `level`, linearly interpolated.
 pub fn crossing_time(series: &[(f64, f64)], level: f64) -> Option<f64> {
     series.windows(2).find_map(|w| {
         let ((t0, v0), (t1, v1)) = (w[0], w[1]);
-        ((v0 - level) * (v1 - level) <= 0.0 && v1 != v0).then(|| t0 + (level - v0) * (t1 - t0) / (v1 - v0))
+        ((v0 - level) * (v1 - level) <= 0.0 && v1 != v0)
+            .then(|| t0 + (level - v0) * (t1 - t0) / (v1 - v0))
     })
 }

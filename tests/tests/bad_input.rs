@@ -22,7 +22,10 @@ fn bad_case(dir: &std::path::Path, from: &str, to: &str) -> std::path::PathBuf {
 fn missing_case_file() {
     let o = run_case(&["/nonexistent/case.toml"]);
     let err = one_line_error(&o);
-    assert!(err.contains("/nonexistent/case.toml: cannot read the case file"), "{err}");
+    assert!(
+        err.contains("/nonexistent/case.toml: cannot read the case file"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -36,24 +39,45 @@ fn malformed_case_names_file_and_line() {
 #[test]
 fn unknown_key_names_key_and_line() {
     let dir = tempfile::tempdir().unwrap();
-    let path = bad_case(dir.path(), "substeps = 100", "substeps = 100\nsubstep_count = 3");
+    let path = bad_case(
+        dir.path(),
+        "substeps = 100",
+        "substeps = 100\nsubstep_count = 3",
+    );
     let err = one_line_error(&run_case(&[path.to_str().unwrap()]));
-    assert!(err.contains("bad.toml:15:") && err.contains("unknown field `substep_count`"), "{err}");
+    assert!(
+        err.contains("bad.toml:15:") && err.contains("unknown field `substep_count`"),
+        "{err}"
+    );
 }
 
 #[test]
 fn out_of_range_value_names_key_and_value() {
     let dir = tempfile::tempdir().unwrap();
-    let path = bad_case(dir.path(), "viscosity_pa_s = 0.001", "viscosity_pa_s = -0.001");
+    let path = bad_case(
+        dir.path(),
+        "viscosity_pa_s = 0.001",
+        "viscosity_pa_s = -0.001",
+    );
     let err = one_line_error(&run_case(&[path.to_str().unwrap()]));
-    assert!(err.contains("`fluid.viscosity_pa_s` = -0.001: must be a finite number > 0"), "{err}");
+    assert!(
+        err.contains("`fluid.viscosity_pa_s` = -0.001: must be a finite number > 0"),
+        "{err}"
+    );
 }
 
 #[test]
 fn missing_engine_binary_is_named() {
-    let o = run_case(&[case("validation/settling-particles.toml").to_str().unwrap(), "--dem", "/opt/no/such-dem"]);
+    let o = run_case(&[
+        case("validation/settling-particles.toml").to_str().unwrap(),
+        "--dem",
+        "/opt/no/such-dem",
+    ]);
     let err = one_line_error(&o);
-    assert!(err.contains("the dem engine binary '/opt/no/such-dem' was not found"), "{err}");
+    assert!(
+        err.contains("the dem engine binary '/opt/no/such-dem' was not found"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -67,18 +91,42 @@ fn truncated_and_corrupted_recordings_name_the_offset() {
     bytes[500] ^= 0x01;
     std::fs::write(&corrupted, &bytes).unwrap();
 
-    let show = |p: &std::path::Path| Command::new(bin("exchange")).arg("show").arg(p).output().unwrap();
+    let show = |p: &std::path::Path| {
+        Command::new(bin("exchange"))
+            .arg("show")
+            .arg(p)
+            .output()
+            .unwrap()
+    };
     let err = one_line_error(&show(&truncated));
     assert!(err.contains("truncated at byte offset"), "{err}");
     let err = one_line_error(&show(&corrupted));
-    assert!(err.contains("checksum mismatch in frame 3 at byte offset 466"), "{err}");
+    assert!(
+        err.contains("checksum mismatch in frame 3 at byte offset 466"),
+        "{err}"
+    );
 
     // An engine asked to replay it refuses the same way.
     let o = Command::new(bin("dem-solver"))
-        .args(["--case", root().join("tests/golden/settling-short.toml").to_str().unwrap()])
-        .args(["--replay", corrupted.to_str().unwrap(), "--out", dir.path().to_str().unwrap()])
+        .args([
+            "--case",
+            root()
+                .join("tests/golden/settling-short.toml")
+                .to_str()
+                .unwrap(),
+        ])
+        .args([
+            "--replay",
+            corrupted.to_str().unwrap(),
+            "--out",
+            dir.path().to_str().unwrap(),
+        ])
         .output()
         .unwrap();
     assert!(!o.status.success());
-    assert!(stderr(&o).contains("checksum mismatch in frame 3 at byte offset 466"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("checksum mismatch in frame 3 at byte offset 466"),
+        "{}",
+        stderr(&o)
+    );
 }

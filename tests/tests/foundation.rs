@@ -12,7 +12,9 @@ const G: f64 = coupling_protocol::scene::STANDARD_GRAVITY_M_S2;
 /// The settling scene with sparse output, for runs that go on until they are killed.
 fn long_run_scene(dir: &Path) -> std::path::PathBuf {
     let text = std::fs::read_to_string(case("validation/settling-particles.toml")).unwrap();
-    let text = text.replace("interval_s = 1e-5\n", "interval_s = 1e-4\n").replace("snapshot_interval_s = 1e-4", "snapshot_interval_s = 1e-2");
+    let text = text
+        .replace("interval_s = 1e-5\n", "interval_s = 1e-4\n")
+        .replace("snapshot_interval_s = 1e-4", "snapshot_interval_s = 1e-2");
     assert!(text.contains("snapshot_interval_s = 1e-2"));
     let path = dir.join("long.toml");
     std::fs::write(&path, text).unwrap();
@@ -26,14 +28,26 @@ fn long_run_scene(dir: &Path) -> std::path::PathBuf {
 fn settling_particles_reach_the_stokes_terminal_velocity_through_the_runner() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
-    let o = run_case(&[case("validation/settling-particles.toml").to_str().unwrap(), "--out", out.to_str().unwrap(), "--run-id", "settle-runner"]);
+    let o = run_case(&[
+        case("validation/settling-particles.toml").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--run-id",
+        "settle-runner",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let vt = stokes_terminal_velocity(20e-6, 2600.0, 998.2, 1e-3, G);
     let last = last_rows(&read_particles(&out.join("particles.csv")));
     assert_eq!(last.len(), 8);
     for r in &last {
         let rel = (-r.velocity[2] - vt).abs() / vt;
-        assert!(rel < 0.005, "particle {}: v_z = {} vs Stokes {vt} ({:.3} %)", r.id, r.velocity[2], rel * 100.0);
+        assert!(
+            rel < 0.005,
+            "particle {}: v_z = {} vs Stokes {vt} ({:.3} %)",
+            r.id,
+            r.velocity[2],
+            rel * 100.0
+        );
     }
     let rec = Recording::read(&out.join("exchange.rec")).unwrap();
     // 2 handshakes, Particles(0..=100), Fluid(1..=100), Stop.
@@ -52,8 +66,22 @@ fn golden_recording_obeys_the_discrete_stokes_recurrence() {
     let k = 3.0 * std::f64::consts::PI * mu * d;
     let g = [0.0, 0.0, -G * (1.0 - rho_f / rho_p)];
     let u = [1e-3, 0.0, 0.0];
-    let particles: Vec<_> = rec.frames.iter().filter_map(|f| match f { Frame::Particles { records, .. } => Some(records.clone()), _ => None }).collect();
-    let fluid: Vec<_> = rec.frames.iter().filter_map(|f| match f { Frame::Fluid { records, .. } => Some(records.clone()), _ => None }).collect();
+    let particles: Vec<_> = rec
+        .frames
+        .iter()
+        .filter_map(|f| match f {
+            Frame::Particles { records, .. } => Some(records.clone()),
+            _ => None,
+        })
+        .collect();
+    let fluid: Vec<_> = rec
+        .frames
+        .iter()
+        .filter_map(|f| match f {
+            Frame::Fluid { records, .. } => Some(records.clone()),
+            _ => None,
+        })
+        .collect();
     assert_eq!((particles.len(), fluid.len()), (21, 20));
     for n in 0..20 {
         for (i, (p0, p1)) in particles[n].iter().zip(&particles[n + 1]).enumerate() {
@@ -63,11 +91,21 @@ fn golden_recording_obeys_the_discrete_stokes_recurrence() {
                 let v = p0.velocity_m_s[c] + a * dt;
                 let x = p0.position_m[c] + p0.velocity_m_s[c] * dt + 0.5 * a * dt * dt;
                 let scale_v = 1e-3;
-                assert!((p1.velocity_m_s[c] - v).abs() < 1e-9 * scale_v, "step {n} particle {i} v[{c}]: {} vs {v}", p1.velocity_m_s[c]);
-                assert!((p1.position_m[c] - x).abs() < 1e-13, "step {n} particle {i} x[{c}]");
+                assert!(
+                    (p1.velocity_m_s[c] - v).abs() < 1e-9 * scale_v,
+                    "step {n} particle {i} v[{c}]: {} vs {v}",
+                    p1.velocity_m_s[c]
+                );
+                assert!(
+                    (p1.position_m[c] - x).abs() < 1e-13,
+                    "step {n} particle {i} x[{c}]"
+                );
                 // The impulse reported to the fluid is the drag part of the momentum change.
                 let j = k * (u[c] - p0.velocity_m_s[c]) * dt;
-                assert!((p1.momentum_from_fluid_n_s[c] - j).abs() <= 1e-9 * (m * scale_v), "step {n} impulse");
+                assert!(
+                    (p1.momentum_from_fluid_n_s[c] - j).abs() <= 1e-9 * (m * scale_v),
+                    "step {n} impulse"
+                );
             }
         }
     }
@@ -75,8 +113,19 @@ fn golden_recording_obeys_the_discrete_stokes_recurrence() {
 
 fn replay(engine: &str, recording: &Path, out: &Path) -> std::process::Output {
     Command::new(bin(engine))
-        .args(["--case", root().join("tests/golden/settling-short.toml").to_str().unwrap()])
-        .args(["--replay", recording.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .args([
+            "--case",
+            root()
+                .join("tests/golden/settling-short.toml")
+                .to_str()
+                .unwrap(),
+        ])
+        .args([
+            "--replay",
+            recording.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
         .output()
         .unwrap()
 }
@@ -98,7 +147,9 @@ fn replay_names_the_first_divergence() {
     let dir = tempfile::tempdir().unwrap();
     let mut rec = Recording::read(&root().join("tests/golden/settling-short.rec")).unwrap();
     // Frames: 0-1 handshakes, then Particles(0), Fluid(1), Particles(1), ...: frame 7 is Fluid(3).
-    let Frame::Fluid { records, .. } = &mut rec.frames[7] else { panic!("frame 7 is Fluid(3)") };
+    let Frame::Fluid { records, .. } = &mut rec.frames[7] else {
+        panic!("frame 7 is Fluid(3)")
+    };
     assert_eq!(records[1].id, 1);
     records[1].drag_force_n[2] *= 1.5;
     let tampered = dir.path().join("tampered.rec");
@@ -108,16 +159,36 @@ fn replay_names_the_first_divergence() {
     let o = replay("dem-solver", &tampered, dir.path());
     assert!(!o.status.success());
     let err = stderr(&o);
-    assert!(err.contains("frame 8: Particles step 3 particle id 1 field position_m[2]"), "{err}");
+    assert!(
+        err.contains("frame 8: Particles step 3 particle id 1 field position_m[2]"),
+        "{err}"
+    );
     // Replaying the fluid side against it, its own Fluid(3) no longer matches the altered one.
     let o = replay("fluid-solver", &tampered, dir.path());
     assert!(!o.status.success());
-    assert!(stderr(&o).contains("frame 7: Fluid step 3 particle id 1 field drag_force_n[2]"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("frame 7: Fluid step 3 particle id 1 field drag_force_n[2]"),
+        "{}",
+        stderr(&o)
+    );
 }
 
-fn engine(name: &str, case: &Path, run_id: &str, out: &Path, extra: &[&str]) -> std::process::Child {
+fn engine(
+    name: &str,
+    case: &Path,
+    run_id: &str,
+    out: &Path,
+    extra: &[&str],
+) -> std::process::Child {
     Command::new(bin(name))
-        .args(["--case", case.to_str().unwrap(), "--run-id", run_id, "--out", out.to_str().unwrap()])
+        .args([
+            "--case",
+            case.to_str().unwrap(),
+            "--run-id",
+            run_id,
+            "--out",
+            out.to_str().unwrap(),
+        ])
         .args(extra)
         .stdin(Stdio::null())
         .stdout(Stdio::null())
@@ -133,15 +204,27 @@ fn engines_with_different_scenes_refuse_the_handshake() {
     let other = dir.path().join("other.toml");
     let text = std::fs::read_to_string(case("validation/settling-particles.toml")).unwrap();
     std::fs::write(&other, text.replace("capacity = 8", "capacity = 9")).unwrap();
-    let f = engine("fluid-solver", &case("validation/settling-particles.toml"), "refuse", dir.path(), &[]);
+    let f = engine(
+        "fluid-solver",
+        &case("validation/settling-particles.toml"),
+        "refuse",
+        dir.path(),
+        &[],
+    );
     let d = engine("dem-solver", &other, "refuse", dir.path(), &[]);
     for (child, role) in [(f, "fluid"), (d, "dem")] {
         let o = child.wait_with_output().unwrap();
         assert!(!o.status.success(), "{role} accepted a different scene");
         let err = stderr(&o);
-        assert!(err.contains("handshake refused: case hash: "), "{role}: {err}");
+        assert!(
+            err.contains("handshake refused: case hash: "),
+            "{role}: {err}"
+        );
         assert!(err.contains("particle capacity: "), "{role}: {err}");
-        assert!(err.contains("has 8") && err.contains("has 9"), "{role}: {err}");
+        assert!(
+            err.contains("has 8") && err.contains("has 9"),
+            "{role}: {err}"
+        );
     }
     assert!(shm_leftovers("refuse").is_empty());
 }
@@ -161,10 +244,17 @@ fn a_killed_peer_is_detected_within_five_seconds_and_nothing_is_left() {
         let csv = dir.path().join("dem_timeseries.csv");
         let start = Instant::now();
         while std::fs::read_to_string(&csv).map_or(0, |t| t.lines().count()) < 3 {
-            assert!(start.elapsed() < Duration::from_secs(300), "the run did not start");
+            assert!(
+                start.elapsed() < Duration::from_secs(300),
+                "the run did not start"
+            );
             std::thread::sleep(Duration::from_millis(20));
         }
-        let (killed, survivor, peer) = if victim == "dem-solver" { (&mut d, f, "dem-solver") } else { (&mut f, d, "fluid-solver") };
+        let (killed, survivor, peer) = if victim == "dem-solver" {
+            (&mut d, f, "dem-solver")
+        } else {
+            (&mut f, d, "fluid-solver")
+        };
         killed.kill().unwrap(); // SIGKILL
         killed.wait().unwrap();
         let t = Instant::now();
@@ -173,7 +263,10 @@ fn a_killed_peer_is_detected_within_five_seconds_and_nothing_is_left() {
         let err = stderr(&o);
         assert!(!o.status.success(), "survivor of {victim} exited 0");
         assert!(waited < Duration::from_secs(5), "survivor took {waited:?}");
-        assert!(err.contains(&format!("peer {peer}")) && err.contains("died"), "{err}");
+        assert!(
+            err.contains(&format!("peer {peer}")) && err.contains("died"),
+            "{err}"
+        );
         let left = shm_leftovers(&run_id);
         assert!(left.is_empty(), "after killing {victim}: {left:?}");
     }
@@ -186,9 +279,24 @@ fn two_runs_at_once_do_not_interfere() {
     let dir = tempfile::tempdir().unwrap();
     let up = dir.path().join("upstream.toml");
     let text = std::fs::read_to_string(case("validation/settling-particles.toml")).unwrap();
-    std::fs::write(&up, text.replace("velocity_m_s = [0.0, 0.0, 0.0]", "velocity_m_s = [0.0, 0.0, 1e-3]")).unwrap();
+    std::fs::write(
+        &up,
+        text.replace(
+            "velocity_m_s = [0.0, 0.0, 0.0]",
+            "velocity_m_s = [0.0, 0.0, 1e-3]",
+        ),
+    )
+    .unwrap();
     let runner = |case: &Path, out: &Path| {
-        Command::new(root().join("scripts/run-case")).args([case.to_str().unwrap(), "--out", out.to_str().unwrap(), "--duration", "2e-3"]).output()
+        Command::new(root().join("scripts/run-case"))
+            .args([
+                case.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+                "--duration",
+                "2e-3",
+            ])
+            .output()
     };
     bin("cfddem-run");
     let (a, b) = (dir.path().join("a"), dir.path().join("b"));
@@ -199,11 +307,21 @@ fn two_runs_at_once_do_not_interfere() {
     });
     let ob = runner(&up, &b).unwrap();
     let oa = ta.join().unwrap();
-    assert!(oa.status.success() && ob.status.success(), "{}\n{}", stderr(&oa), stderr(&ob));
+    assert!(
+        oa.status.success() && ob.status.success(),
+        "{}\n{}",
+        stderr(&oa),
+        stderr(&ob)
+    );
     let vt = stokes_terminal_velocity(20e-6, 2600.0, 998.2, 1e-3, G);
     for (out, expected) in [(&a, -vt), (&b, 1e-3 - vt)] {
         for r in last_rows(&read_particles(&out.join("particles.csv"))) {
-            assert!((r.velocity[2] - expected).abs() < 0.005 * vt, "{}: {} vs {expected}", out.display(), r.velocity[2]);
+            assert!(
+                (r.velocity[2] - expected).abs() < 0.005 * vt,
+                "{}: {} vs {expected}",
+                out.display(),
+                r.velocity[2]
+            );
         }
     }
 }
@@ -212,10 +330,21 @@ fn two_runs_at_once_do_not_interfere() {
 #[test]
 fn the_runner_names_the_side_that_failed() {
     let dir = tempfile::tempdir().unwrap();
-    let o = run_case(&[case("validation/settling-particles.toml").to_str().unwrap(), "--out", dir.path().to_str().unwrap(), "--dem", "/bin/false", "--grace", "1"]);
+    let o = run_case(&[
+        case("validation/settling-particles.toml").to_str().unwrap(),
+        "--out",
+        dir.path().to_str().unwrap(),
+        "--dem",
+        "/bin/false",
+        "--grace",
+        "1",
+    ]);
     assert_eq!(o.status.code(), Some(1));
     let err = stderr(&o);
-    assert!(err.contains("run-case: the dem side (/bin/false) failed with exit code 1"), "{err}");
+    assert!(
+        err.contains("run-case: the dem side (/bin/false) failed with exit code 1"),
+        "{err}"
+    );
 }
 
 /// Ctrl-C on the runner reaches both engines; the run ends at once with 130 and leaves nothing.
@@ -224,14 +353,25 @@ fn ctrl_c_stops_both_engines_and_cleans_up() {
     let dir = tempfile::tempdir().unwrap();
     bin("cfddem-run");
     let mut runner = Command::new(root().join("scripts/run-case"))
-        .args([long_run_scene(dir.path()).to_str().unwrap(), "--out", dir.path().to_str().unwrap(), "--duration", "50", "--run-id", "ctrl-c"])
+        .args([
+            long_run_scene(dir.path()).to_str().unwrap(),
+            "--out",
+            dir.path().to_str().unwrap(),
+            "--duration",
+            "50",
+            "--run-id",
+            "ctrl-c",
+        ])
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
     let csv = dir.path().join("dem_timeseries.csv");
     let start = Instant::now();
     while std::fs::read_to_string(&csv).map_or(0, |t| t.lines().count()) < 3 {
-        assert!(start.elapsed() < Duration::from_secs(300), "the run did not start");
+        assert!(
+            start.elapsed() < Duration::from_secs(300),
+            "the run did not start"
+        );
         std::thread::sleep(Duration::from_millis(20));
     }
     // SAFETY: signalling our own child.

@@ -96,7 +96,14 @@ impl Engine {
                 }
             }
         });
-        Ok(Engine { side, program: command[0].clone(), child, status: None, last_lines, log_thread: Some(log_thread) })
+        Ok(Engine {
+            side,
+            program: command[0].clone(),
+            child,
+            status: None,
+            last_lines,
+            log_thread: Some(log_thread),
+        })
     }
 
     fn poll(&mut self) -> Option<ExitStatus> {
@@ -152,30 +159,60 @@ impl Engine {
             Some(code) => format!("exit code {code}"),
             None => "a signal".to_owned(),
         };
-        let last = self.last_lines.lock().unwrap().iter().rev().find(|l| l.contains("error")).cloned().unwrap_or_default();
-        Some(format!("the {} side ({}) failed with {how}{}{last}", self.side, self.program, if last.is_empty() { "" } else { ": " }))
+        let last = self
+            .last_lines
+            .lock()
+            .unwrap()
+            .iter()
+            .rev()
+            .find(|l| l.contains("error"))
+            .cloned()
+            .unwrap_or_default();
+        Some(format!(
+            "the {} side ({}) failed with {how}{}{last}",
+            self.side,
+            self.program,
+            if last.is_empty() { "" } else { ": " }
+        ))
     }
 }
 
 fn run(args: &Args) -> Result<ExitCode, String> {
     let mut scene = Scene::load(&args.case).map_err(|e| e.to_string())?;
     if let Some(d) = args.duration {
-        scene = scene.with_end_time(d, &args.case).map_err(|e| e.to_string())?;
+        scene = scene
+            .with_end_time(d, &args.case)
+            .map_err(|e| e.to_string())?;
     }
-    let out = args.out.clone().unwrap_or_else(|| Path::new("results").join(&scene.run.name));
-    std::fs::create_dir_all(&out).map_err(|e| format!("{}: cannot create the output folder: {e}", out.display()))?;
-    let run_id = args.run_id.clone().unwrap_or_else(|| fresh_run_id(&scene.run.name));
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| Path::new("results").join(&scene.run.name));
+    std::fs::create_dir_all(&out)
+        .map_err(|e| format!("{}: cannot create the output folder: {e}", out.display()))?;
+    let run_id = args
+        .run_id
+        .clone()
+        .unwrap_or_else(|| fresh_run_id(&scene.run.name));
     let fluid = engine_command("fluid", args.fluid.as_deref(), "fluid-solver")?;
     let dem = engine_command("dem", args.dem.as_deref(), "dem-solver")?;
 
-    let mut common = vec!["--case".to_owned(), args.case.display().to_string(), "--run-id".to_owned(), run_id.clone()];
+    let mut common = vec![
+        "--case".to_owned(),
+        args.case.display().to_string(),
+        "--run-id".to_owned(),
+        run_id.clone(),
+    ];
     common.extend(["--out".to_owned(), out.display().to_string()]);
     if let Some(d) = args.duration {
         common.extend(["--end-time".to_owned(), d.to_string()]);
     }
     let mut fluid_extra = common.clone();
     if args.record || scene.output.record_exchange {
-        fluid_extra.extend(["--record".to_owned(), out.join("exchange.rec").display().to_string()]);
+        fluid_extra.extend([
+            "--record".to_owned(),
+            out.join("exchange.rec").display().to_string(),
+        ]);
     }
 
     // SAFETY: installs a handler that only stores to an atomic.
@@ -183,7 +220,12 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         libc::signal(libc::SIGINT, on_signal as *const () as libc::sighandler_t);
         libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
     }
-    eprintln!("run-case: {} ({}), run id {run_id}, output {}", scene.run.name, args.case.display(), out.display());
+    eprintln!(
+        "run-case: {} ({}), run id {run_id}, output {}",
+        scene.run.name,
+        args.case.display(),
+        out.display()
+    );
     let started = Instant::now();
     let mut engines = vec![Engine::start("fluid", &fluid, &fluid_extra)?];
     match Engine::start("dem", &dem, &common) {
@@ -228,7 +270,10 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     remove_leftovers(&run_id);
     let wall = started.elapsed().as_secs_f64();
     if forwarded {
-        eprintln!("run-case: interrupted after {wall:.1} s; partial output in {}", out.display());
+        eprintln!(
+            "run-case: interrupted after {wall:.1} s; partial output in {}",
+            out.display()
+        );
         return Ok(ExitCode::from(130));
     }
     let failure = first_failure.or_else(|| engines.iter().find_map(Engine::failure));
@@ -238,7 +283,10 @@ fn run(args: &Args) -> Result<ExitCode, String> {
             Ok(ExitCode::FAILURE)
         }
         None => {
-            eprintln!("run-case: finished in {wall:.2} s; output in {}", out.display());
+            eprintln!(
+                "run-case: finished in {wall:.2} s; output in {}",
+                out.display()
+            );
             Ok(ExitCode::SUCCESS)
         }
     }
@@ -249,8 +297,13 @@ fn engine_command(side: &str, given: Option<&str>, default: &str) -> Result<Vec<
     let words: Vec<String> = match given {
         Some(cmd) => cmd.split_whitespace().map(str::to_owned).collect(),
         None => {
-            let dir = std::env::current_exe().ok().and_then(|p| p.parent().map(Path::to_path_buf));
-            vec![dir.map_or(PathBuf::from(default), |d| d.join(default)).display().to_string()]
+            let dir = std::env::current_exe()
+                .ok()
+                .and_then(|p| p.parent().map(Path::to_path_buf));
+            vec![dir
+                .map_or(PathBuf::from(default), |d| d.join(default))
+                .display()
+                .to_string()]
         }
     };
     let program = words.first().ok_or_else(|| format!("--{side} is empty"))?;
@@ -261,17 +314,32 @@ fn engine_command(side: &str, given: Option<&str>, default: &str) -> Result<Vec<
 }
 
 fn find_program(program: &str) -> Option<PathBuf> {
-    let is_exe = |p: &Path| p.is_file() && std::fs::metadata(p).is_ok_and(|m| std::os::unix::fs::PermissionsExt::mode(&m.permissions()) & 0o111 != 0);
+    let is_exe = |p: &Path| {
+        p.is_file()
+            && std::fs::metadata(p).is_ok_and(|m| {
+                std::os::unix::fs::PermissionsExt::mode(&m.permissions()) & 0o111 != 0
+            })
+    };
     if program.contains('/') {
         let p = PathBuf::from(program);
         return is_exe(&p).then_some(p);
     }
-    std::env::var_os("PATH").and_then(|paths| std::env::split_paths(&paths).map(|d| d.join(program)).find(|p| is_exe(p)))
+    std::env::var_os("PATH").and_then(|paths| {
+        std::env::split_paths(&paths)
+            .map(|d| d.join(program))
+            .find(|p| is_exe(p))
+    })
 }
 
 fn fresh_run_id(name: &str) -> String {
-    let stem: String = name.chars().filter(|c| c.is_ascii_alphanumeric() || *c == '-').take(20).collect();
-    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.subsec_nanos());
+    let stem: String = name
+        .chars()
+        .filter(|c| c.is_ascii_alphanumeric() || *c == '-')
+        .take(20)
+        .collect();
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.subsec_nanos());
     format!("{stem}-{}-{nanos:08x}", std::process::id())
 }
 
@@ -289,13 +357,19 @@ fn remove_leftovers(run_id: &str) {
 }
 
 fn remove_with_prefix(dir: &Path, prefix: &str) -> usize {
-    let Ok(entries) = std::fs::read_dir(dir) else { return 0 };
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return 0;
+    };
     let mut removed = 0;
     for entry in entries.flatten() {
         let path = entry.path();
         let name = entry.file_name();
         if name.to_string_lossy().starts_with(prefix) {
-            let ok = if path.is_dir() { std::fs::remove_dir_all(&path) } else { std::fs::remove_file(&path) };
+            let ok = if path.is_dir() {
+                std::fs::remove_dir_all(&path)
+            } else {
+                std::fs::remove_file(&path)
+            };
             removed += ok.is_ok() as usize;
         } else if path.is_dir() {
             removed += remove_with_prefix(&path, prefix);

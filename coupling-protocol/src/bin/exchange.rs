@@ -48,14 +48,23 @@ fn run(args: Args) -> Result<ExitCode, coupling_protocol::record::RecordingError
     match args.command {
         Command::Show { file, records } => {
             let rec = Recording::read(&file)?;
-            println!("{}: protocol version {}, {} frames", file.display(), rec.protocol_version, rec.frames.len());
+            println!(
+                "{}: protocol version {}, {} frames",
+                file.display(),
+                rec.protocol_version,
+                rec.frames.len()
+            );
             for (i, (frame, offset)) in rec.frames.iter().zip(&rec.offsets).enumerate() {
                 let from = frame.sender().map_or("?", |r| r.as_str());
                 println!("{i:>6} @{offset:<10} {from:<5} {}", frame.summary());
                 if records {
                     match frame {
-                        Frame::Particles { records, .. } => records.iter().for_each(|r| println!("         {r:?}")),
-                        Frame::Fluid { records, .. } => records.iter().for_each(|r| println!("         {r:?}")),
+                        Frame::Particles { records, .. } => {
+                            records.iter().for_each(|r| println!("         {r:?}"))
+                        }
+                        Frame::Fluid { records, .. } => {
+                            records.iter().for_each(|r| println!("         {r:?}"))
+                        }
                         _ => {}
                     }
                 }

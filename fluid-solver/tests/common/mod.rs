@@ -32,7 +32,10 @@ pub fn steady(spec: &GridSpec, params: &FlowParams) -> (FluidGrid, FlowState) {
 /// Observed order from errors on grids of spacing h: least-squares slope of log e vs log h.
 pub fn observed_order(h: &[f64], e: &[f64]) -> f64 {
     let n = h.len() as f64;
-    let (lx, ly): (Vec<f64>, Vec<f64>) = (h.iter().map(|x| x.ln()).collect(), e.iter().map(|x| x.ln()).collect());
+    let (lx, ly): (Vec<f64>, Vec<f64>) = (
+        h.iter().map(|x| x.ln()).collect(),
+        e.iter().map(|x| x.ln()).collect(),
+    );
     let (mx, my) = (lx.iter().sum::<f64>() / n, ly.iter().sum::<f64>() / n);
     let sxy: f64 = lx.iter().zip(&ly).map(|(x, y)| (x - mx) * (y - my)).sum();
     let sxx: f64 = lx.iter().map(|x| (x - mx) * (x - mx)).sum();
@@ -63,5 +66,8 @@ pub const PACK_LENGTH_M: f64 = 5.0 * 0.6e-3 * 0.866_025_403_784_438_6;
 
 /// "1.234e-3, 5.678e-4, ..."
 pub fn sci(v: &[f64]) -> String {
-    v.iter().map(|x| format!("{x:.3e}")).collect::<Vec<_>>().join(", ")
+    v.iter()
+        .map(|x| format!("{x:.3e}"))
+        .collect::<Vec<_>>()
+        .join(", ")
 }
