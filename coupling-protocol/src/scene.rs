@@ -530,18 +530,7 @@ impl Scene {
 
     /// Parses and validates scene text; `path` is only used in messages.
     pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
-        let mut scene: Scene = toml::from_str(text).map_err(|e| {
-            let (line, column) = e
-                .span()
-                .map(|s| line_column(text, s.start))
-                .unwrap_or((1, 1));
-            SceneError::Parse {
-                path: path.to_owned(),
-                line,
-                column,
-                message: e.message().trim().to_owned(),
-            }
-        })?;
+        let mut scene: Scene = toml::from_str(text).map_err(|e| parse_error(text, path, &e))?;
         scene.validate(path)?;
         scene.source_hash = xxhash_rust::xxh3::xxh3_64(text.as_bytes());
         Ok(scene)
@@ -981,18 +970,22 @@ impl Check<'_> {
 }
 
 fn parse_table(text: &str, path: &Path) -> Result<toml::Table, SceneError> {
-    text.parse::<toml::Table>().map_err(|e| {
-        let (line, column) = e
-            .span()
-            .map(|s| line_column(text, s.start))
-            .unwrap_or((1, 1));
-        SceneError::Parse {
-            path: path.to_owned(),
-            line,
-            column,
-            message: e.message().trim().to_owned(),
-        }
-    })
+    text.parse::<toml::Table>()
+        .map_err(|e| parse_error(text, path, &e))
+}
+
+/// A TOML error with the file, line and column it points at.
+fn parse_error(text: &str, path: &Path, e: &toml::de::Error) -> SceneError {
+    let (line, column) = e
+        .span()
+        .map(|s| line_column(text, s.start))
+        .unwrap_or((1, 1));
+    SceneError::Parse {
+        path: path.to_owned(),
+        line,
+        column,
+        message: e.message().trim().to_owned(),
+    }
 }
 
 /// Lays `top` over `base`: tables merge key by key, anything else (values, arrays) replaces.
