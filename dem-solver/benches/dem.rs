@@ -15,29 +15,43 @@
 //!   1e-4 m = 5 d, unscreened). Jittered simple-cubic lattice, random velocity components uniform
 //!   in +-0.01 m/s (the paper's inlet speeds are 0.002-0.02 m/s), so that pairs collide and the
 //!   neighbour list is rebuilt as in a flowing suspension.
+//! - `charged-multirate`: the same with `dem.coulomb.refresh_every_steps = 100` (the Coulomb
+//!   sum once per coupling interval, held in between: DESIGN.md's multi-rate lever).
 //! - `uncharged`: the same without charge (Hertz-Mindlin + JKR).
-//! - `bed`: dense bed, Hertz-Mindlin only (no JKR, no charge): an FCC lattice ([001] vertical)
-//!   whose neighbours nearly touch (centre distance d (1 + 1e-4), every coordinate jittered by
-//!   up to 0.25e-4 d: gaps of 0.1 to 2 nm), on a rigid floor plane z = 0, box
-//!   periodic in x and y, about 40 layers high, gravity on (reduced by buoyancy). It starts at
-//!   rest and compresses under its own weight during the warm-up, so that every timed step has
-//!   the contacts of a settled bed (about 7-9 per particle; printed).
+//! - `bed`: dense settled bed, Hertz-Mindlin only (no JKR, no charge), the scene measured side
+//!   by side with LIGGGHTS: an FCC lattice ([001] vertical, nearest-neighbour distance
+//!   d (1 + 1e-5), every coordinate jittered by up to 2.5e-6 d, so pairs start 0.03 to 0.37 nm
+//!   apart) on a rigid floor plane z = 0, box periodic in x and y, 40 layers high, gravity on
+//!   (reduced by buoyancy), settled by this DEM for 1e4 steps (1 ms: the bed falls onto the
+//!   floor, rings, and comes to rest with about 4 contacts per particle). The timed runs (ours
+//!   and LIGGGHTS') start from that settled state: positions, velocities and spins, no contact
+//!   history.
 //!
-//! Each (scene, N) builds the scene as TOML text through `Scene::parse`, runs untimed warm-up
-//! intervals, then times `chunks` chunks of K `advance_interval` calls each and reports
-//! N * steps / seconds per chunk and the median over the chunks (single thread, so per core).
+//! Each (scene, N) builds the scene as TOML text through `Scene::parse` (for the bed, the
+//! lattice; the settled state is then set on `sim.particles`, since settled particles overlap
+//! by nanometres, which a scene file refuses), runs untimed warm-up intervals, then times
+//! `chunks` chunks of K `advance_interval` calls each and reports N * steps / seconds per chunk
+//! and the median over the chunks (one thread, so per core).
 //!
 //! Environment:
 //! - `CFDDEM_DEM_BENCH_SIZES` (default `2000,20000,100000`), `CFDDEM_DEM_BENCH_SCENES`
-//!   (default `charged,uncharged,bed`);
+//!   (default `charged,charged-multirate,uncharged,bed`);
 //! - `CFDDEM_DEM_BENCH_CHUNKS` (default 5), `CFDDEM_DEM_BENCH_CHUNK_WORK` (particle-steps per
-//!   chunk, default 1e7: K = round(work / (100 N)), at least 1);
-//! - `CFDDEM_DEM_BENCH_BED_WARMUP_STEPS` (default 1000; the dilute scenes warm up one chunk);
-//! - `CFDDEM_DEM_BENCH_TRACE=1`: print the contacts per particle after every warm-up interval;
-//! - `CFDDEM_DEM_BENCH_LIGGGHTS_DIR=DIR`: write `DIR/bed-N.data` (LIGGGHTS data file, the same
-//!   particles) and `DIR/bed-N.vars` (the `-var` arguments of `scripts/liggghts/dense-bed.in`:
-//!   material, dt, skin, gravity and the same warm-up/chunk schedule) for every bed size;
-//!   with `CFDDEM_DEM_BENCH_WRITE_ONLY=1`, only that.
+//!   chunk, default 1e7, a fifth of it for `charged`: K = round(work / (100 N)), at least 1);
+//! - `CFDDEM_DEM_BENCH_BED_SETTLE_STEPS` (default 10000), `CFDDEM_DEM_BENCH_BED_WARMUP_STEPS`
+//!   (after settling, default 200; the dilute scenes warm up one chunk, at most 10 intervals);
+//! - `CFDDEM_DEM_BENCH_TRACE=1`: print the contacts per particle after every settling and
+//!   warm-up interval;
+//! - `CFDDEM_DEM_BENCH_LIGGGHTS_DIR=DIR`: for every bed size, settle the bed and write
+//!   `DIR/bed-N.state` (our settled state), `DIR/bed-N.data` (the same particles as a LIGGGHTS
+//!   data file, with velocities and spins) and `DIR/bed-N.vars` (the `-var` arguments of
+//!   `scripts/liggghts/dense-bed.in`: material, dt, skin, gravity and the same warm-up/chunk
+//!   schedule); with `CFDDEM_DEM_BENCH_WRITE_ONLY=1`, only that;
+//!   `CFDDEM_DEM_BENCH_REUSE_STATE=1` reuses a `bed-N.state` already in DIR instead of settling;
+//! - `CFDDEM_DEM_BENCH_BED_STATE_DIR=DIR`: start the bed from `DIR/bed-N.state` instead of
+//!   settling it here;
+//! - `CFDDEM_DEM_BENCH_THREADS` (default 1): threads of the DEM's rayon loops
+//!   (`RAYON_NUM_THREADS`); the per-core figures are the one-thread runs.
 //!
 //! Every timed chunk prints a line `RESULT scene=.. n=.. chunk=.. steps=.. seconds=.. psps=..`
 //! for `scripts/bench-dem`.
@@ -57,6 +71,8 @@ const FRICTION: f64 = 0.8;
 const SURFACE_ENERGY_J_M2: f64 = 0.1;
 const CHARGE_C: f64 = 1e-14;
 const COULOMB_CUTOFF_M: f64 = 1e-4;
+/// Multi-rate Coulomb of the `charged-multirate` scene: once per coupling interval.
+const COULOMB_REFRESH_STEPS: u64 = 100;
 const WATER_DENSITY_KG_M3: f64 = 998.2;
 const DT_DEM_S: f64 = 1e-7;
 const SUBSTEPS: u64 = 100;
@@ -67,9 +83,9 @@ const DILUTE_SPEED_M_S: f64 = 0.01;
 /// FCC unit cells stacked in z for the bed (two atomic layers each): 40 layers.
 const BED_CELL_LAYERS: usize = 20;
 /// Bed lattice: nearest-neighbour distance d (1 + BED_GAP), every coordinate jittered by up to
-/// BED_JITTER d, so pairs start 0.13 to 2 nm apart (never overlapping: 2 sqrt(3) BED_JITTER <
-/// BED_GAP) and the lattice is not perfectly symmetric (in a perfect one the sideways pushes
-/// cancel and the in-layer contacts stay open by round-off).
+/// BED_JITTER d: pairs start 0.03 to 0.37 nm apart (never overlapping: 2 sqrt(3) BED_JITTER <
+/// BED_GAP). The jitter breaks the lattice's symmetry: in a perfect lattice the sideways pushes
+/// cancel exactly and whether in-layer contacts close is decided by round-off.
 const BED_GAP: f64 = 1e-5;
 const BED_JITTER: f64 = 0.25e-5;
 /// Our neighbour-list skin: `SKIN_FRACTION` (0.1) of the diameter, in src/simulation.rs.
@@ -78,6 +94,8 @@ const SKIN_M: f64 = 0.1 * DIAMETER_M;
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Kind {
     Charged,
+    /// `Charged` with the Coulomb sum refreshed every `COULOMB_REFRESH_STEPS` steps.
+    ChargedMultirate,
     Uncharged,
     Bed,
 }
@@ -86,6 +104,7 @@ impl Kind {
     fn name(self) -> &'static str {
         match self {
             Kind::Charged => "charged",
+            Kind::ChargedMultirate => "charged-multirate",
             Kind::Uncharged => "uncharged",
             Kind::Bed => "bed",
         }
@@ -94,6 +113,7 @@ impl Kind {
     fn describe(self) -> &'static str {
         match self {
             Kind::Charged => "dilute 5 %, HM + JKR + Coulomb",
+            Kind::ChargedMultirate => "dilute 5 %, HM + JKR + Coulomb every 100 steps",
             Kind::Uncharged => "dilute 5 %, HM + JKR",
             Kind::Bed => "dense bed, HM only",
         }
@@ -103,7 +123,6 @@ impl Kind {
 /// A scene ready to parse, plus what the scene file cannot say.
 struct Built {
     toml: String,
-    positions: Vec<[f64; 3]>,
     /// Initial velocities (the scene gives one velocity for all).
     velocities: Option<Vec<[f64; 3]>>,
     lo: [f64; 3],
@@ -141,7 +160,8 @@ fn reduced_gravity() -> f64 {
 /// Dilute suspension: N of the n^3 sites of a simple-cubic lattice filling a periodic cube at
 /// 5 % solids, chosen at random, each jittered by less than (spacing - d) / (2 sqrt 3) per
 /// component, so that no two particles overlap (across the periodic faces too).
-fn dilute(n: usize, charged: bool, seed: u64) -> Built {
+/// `coulomb_refresh`: `None` uncharged, else `dem.coulomb.refresh_every_steps`.
+fn dilute(n: usize, coulomb_refresh: Option<u64>, seed: u64) -> Built {
     let side = (n as f64 * particle_volume() / SOLIDS_FRACTION).cbrt();
     let cells = (n as f64).cbrt().ceil() as usize;
     let spacing = side / cells as f64;
@@ -163,14 +183,20 @@ fn dilute(n: usize, charged: bool, seed: u64) -> Built {
             [i, j, k].map(|c| (c as f64 + 0.5) * spacing + jitter * rng.sym())
         })
         .collect();
-    let velocities = (0..n).map(|_| [(); 3].map(|_| DILUTE_SPEED_M_S * rng.sym())).collect();
+    let velocities = (0..n)
+        .map(|_| [(); 3].map(|_| DILUTE_SPEED_M_S * rng.sym()))
+        .collect();
     let (lo, hi) = ([0.0; 3], [side; 3]);
     let mut extra = String::new();
-    if charged {
-        writeln!(extra, "[dem.coulomb]\ncharge_c = {CHARGE_C:e}\ncutoff_m = {COULOMB_CUTOFF_M:e}").unwrap();
+    if let Some(refresh) = coulomb_refresh {
+        writeln!(extra, "[dem.coulomb]\ncharge_c = {CHARGE_C:e}\ncutoff_m = {COULOMB_CUTOFF_M:e}\nrefresh_every_steps = {refresh}").unwrap();
     }
     let toml = scene_toml(
-        if charged { "dem-bench-charged" } else { "dem-bench-uncharged" },
+        if coulomb_refresh.is_some() {
+            "dem-bench-charged"
+        } else {
+            "dem-bench-uncharged"
+        },
         [0.0; 3],
         &positions,
         lo,
@@ -179,7 +205,12 @@ fn dilute(n: usize, charged: bool, seed: u64) -> Built {
         SURFACE_ENERGY_J_M2,
         &extra,
     );
-    Built { toml, positions, velocities: Some(velocities), lo, hi }
+    Built {
+        toml,
+        velocities: Some(velocities),
+        lo,
+        hi,
+    }
 }
 
 /// Dense bed: FCC with the cube axes along x, y, z, nearest neighbours touching, m x m unit
@@ -196,7 +227,11 @@ fn bed(n: usize) -> Built {
     let mut rng = Rng(0xBED + n as u64);
     'fill: for layer in 0..layers {
         // Even layers: (0, 0), (1/2, 1/2) of each cell; odd: (1/2, 0), (0, 1/2).
-        let basis: [[f64; 2]; 2] = if layer % 2 == 0 { [[0.0, 0.0], [0.5, 0.5]] } else { [[0.5, 0.0], [0.0, 0.5]] };
+        let basis: [[f64; 2]; 2] = if layer % 2 == 0 {
+            [[0.0, 0.0], [0.5, 0.5]]
+        } else {
+            [[0.5, 0.0], [0.0, 0.5]]
+        };
         let z = r * (1.0 + BED_GAP) + layer as f64 * 0.5 * a;
         for i in 0..m {
             for j in 0..m {
@@ -204,17 +239,38 @@ fn bed(n: usize) -> Built {
                     if positions.len() == n {
                         break 'fill;
                     }
-                    let x = [(i as f64 + b[0] + 0.25) * a, (j as f64 + b[1] + 0.25) * a, z];
+                    let x = [
+                        (i as f64 + b[0] + 0.25) * a,
+                        (j as f64 + b[1] + 0.25) * a,
+                        z,
+                    ];
                     positions.push(x.map(|c| c + BED_JITTER * DIAMETER_M * rng.sym()));
                 }
             }
         }
     }
     let top = positions.iter().map(|x| x[2]).fold(0.0, f64::max);
-    let (lo, hi) = ([0.0; 3], [m as f64 * a, m as f64 * a, top + 4.0 * DIAMETER_M]);
+    let (lo, hi) = (
+        [0.0; 3],
+        [m as f64 * a, m as f64 * a, top + 4.0 * DIAMETER_M],
+    );
     let extra = "[[dem.planes]]\npoint_m = [0.0, 0.0, 0.0]\nnormal = [0.0, 0.0, 1.0]\n";
-    let toml = scene_toml("dem-bench-bed", [0.0, 0.0, -STANDARD_GRAVITY_M_S2], &positions, lo, hi, [true, true, false], 0.0, extra);
-    Built { toml, positions, velocities: None, lo, hi }
+    let toml = scene_toml(
+        "dem-bench-bed",
+        [0.0, 0.0, -STANDARD_GRAVITY_M_S2],
+        &positions,
+        lo,
+        hi,
+        [true, true, false],
+        0.0,
+        extra,
+    );
+    Built {
+        toml,
+        velocities: None,
+        lo,
+        hi,
+    }
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -230,9 +286,21 @@ fn scene_toml(
 ) -> String {
     let mut t = String::with_capacity(80 * positions.len() + 1024);
     let dt_fluid = DT_DEM_S * SUBSTEPS as f64;
-    writeln!(t, "[run]\nname = \"{name}\"\nend_time_s = 1.0\ngravity_m_s2 = {gravity:?}\n").unwrap();
-    writeln!(t, "[coupling]\ndt_fluid_s = {dt_fluid:e}\ndt_dem_s = {DT_DEM_S:e}\nsubsteps = {SUBSTEPS}\n").unwrap();
-    writeln!(t, "[fluid]\ndensity_kg_m3 = {WATER_DENSITY_KG_M3:?}\nviscosity_pa_s = 0.001\n").unwrap();
+    writeln!(
+        t,
+        "[run]\nname = \"{name}\"\nend_time_s = 1.0\ngravity_m_s2 = {gravity:?}\n"
+    )
+    .unwrap();
+    writeln!(
+        t,
+        "[coupling]\ndt_fluid_s = {dt_fluid:e}\ndt_dem_s = {DT_DEM_S:e}\nsubsteps = {SUBSTEPS}\n"
+    )
+    .unwrap();
+    writeln!(
+        t,
+        "[fluid]\ndensity_kg_m3 = {WATER_DENSITY_KG_M3:?}\nviscosity_pa_s = 0.001\n"
+    )
+    .unwrap();
     writeln!(t, "[particles]\ndiameter_m = {DIAMETER_M:e}\ndensity_kg_m3 = {DENSITY_KG_M3:?}\ncapacity = {}", positions.len()).unwrap();
     t.push_str("positions_m = [\n");
     for x in positions {
@@ -258,49 +326,212 @@ struct Schedule {
 }
 
 fn schedule(kind: Kind, n: usize) -> Schedule {
-    let work = env_f64("CFDDEM_DEM_BENCH_CHUNK_WORK", 1e7);
+    let mut work = env_f64("CFDDEM_DEM_BENCH_CHUNK_WORK", 1e7);
+    if kind == Kind::Charged {
+        // The every-step Coulomb pass is ~20x the cost of the others: a fifth of the work
+        // keeps a chunk near 10 s (at N = 1e5 a chunk is still one interval).
+        work /= 5.0;
+    }
     let chunk_intervals = ((work / (n as f64 * SUBSTEPS as f64)).round() as u64).max(1);
     let chunks = env_f64("CFDDEM_DEM_BENCH_CHUNKS", 5.0) as usize;
     let warmup_intervals = match kind {
-        Kind::Bed => (env_f64("CFDDEM_DEM_BENCH_BED_WARMUP_STEPS", 1000.0) / SUBSTEPS as f64).ceil() as u64,
-        _ => chunk_intervals,
+        Kind::Bed => {
+            (env_f64("CFDDEM_DEM_BENCH_BED_WARMUP_STEPS", 200.0) / SUBSTEPS as f64).ceil() as u64
+        }
+        _ => chunk_intervals.min(10),
     };
-    Schedule { warmup_intervals, chunk_intervals, chunks: chunks.max(1) }
+    Schedule {
+        warmup_intervals,
+        chunk_intervals,
+        chunks: chunks.max(1),
+    }
+}
+
+fn settle_steps() -> u64 {
+    let steps = env_f64("CFDDEM_DEM_BENCH_BED_SETTLE_STEPS", 10000.0);
+    ((steps / SUBSTEPS as f64).ceil() as u64) * SUBSTEPS
+}
+
+fn trace_on() -> bool {
+    std::env::var("CFDDEM_DEM_BENCH_TRACE").is_ok_and(|v| v == "1")
+}
+
+/// Position, velocity and spin of every bed particle, by slot.
+struct BedState {
+    position: Vec<[f64; 3]>,
+    velocity: Vec<[f64; 3]>,
+    omega: Vec<[f64; 3]>,
+}
+
+fn new_sim(b: &Built, name: &str) -> DemSimulation {
+    let scene = Scene::parse(&b.toml, Path::new(name)).unwrap_or_else(|e| panic!("{e}"));
+    let mut sim = DemSimulation::from_scene(&scene).unwrap_or_else(|e| panic!("{e}"));
+    if let Some(v) = &b.velocities {
+        sim.particles.velocity.copy_from_slice(v);
+    }
+    sim
+}
+
+/// Builds the bed lattice and lets it settle under gravity in this DEM.
+fn settle_bed(n: usize) -> BedState {
+    let b = bed(n);
+    let mut sim = new_sim(&b, &format!("bed-{n}.toml"));
+    let t = Instant::now();
+    let intervals = settle_steps() / SUBSTEPS;
+    for k in 0..intervals {
+        sim.advance_interval(k)
+            .unwrap_or_else(|e| panic!("settling: {e}"));
+        if trace_on() {
+            println!(
+                "TRACE scene=bed n={n} settle_step={} contacts_per_particle={:.4}",
+                (k + 1) * SUBSTEPS,
+                sim.contacts().len() as f64 / n as f64
+            );
+        }
+    }
+    let p = &sim.particles;
+    let ke: f64 = p.kinetic_energy();
+    let top = p.position.iter().map(|x| x[2]).fold(0.0, f64::max);
+    println!(
+        "SETTLED n={n} steps={} seconds={:.1} contacts_per_particle={:.4} kinetic_energy_j={ke:.3e} top_m={top:.6e}",
+        intervals * SUBSTEPS,
+        t.elapsed().as_secs_f64(),
+        sim.contacts().len() as f64 / n as f64
+    );
+    BedState {
+        position: p.position.clone(),
+        velocity: p.velocity.clone(),
+        omega: p.omega.clone(),
+    }
+}
+
+fn write_state(path: &Path, s: &BedState) -> std::io::Result<()> {
+    let mut t = String::with_capacity(200 * s.position.len());
+    for i in 0..s.position.len() {
+        let (x, v, w) = (s.position[i], s.velocity[i], s.omega[i]);
+        writeln!(
+            t,
+            "{:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e}",
+            x[0], x[1], x[2], v[0], v[1], v[2], w[0], w[1], w[2]
+        )
+        .unwrap();
+    }
+    std::fs::write(path, t)
+}
+
+fn read_state(path: &Path, n: usize) -> BedState {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut s = BedState {
+        position: Vec::with_capacity(n),
+        velocity: Vec::with_capacity(n),
+        omega: Vec::with_capacity(n),
+    };
+    for line in text.lines() {
+        let v: Vec<f64> = line
+            .split_whitespace()
+            .map(|x| {
+                x.parse()
+                    .unwrap_or_else(|_| panic!("{}: bad number {x}", path.display()))
+            })
+            .collect();
+        assert_eq!(v.len(), 9, "{}: 9 numbers a line", path.display());
+        s.position.push([v[0], v[1], v[2]]);
+        s.velocity.push([v[3], v[4], v[5]]);
+        s.omega.push([v[6], v[7], v[8]]);
+    }
+    assert_eq!(
+        s.position.len(),
+        n,
+        "{}: {} particles, expected {n}",
+        path.display(),
+        s.position.len()
+    );
+    s
 }
 
 fn env_f64(key: &str, default: f64) -> f64 {
     match std::env::var(key) {
-        Ok(v) => v.trim().parse().unwrap_or_else(|_| panic!("{key}={v}: not a number")),
+        Ok(v) => v
+            .trim()
+            .parse()
+            .unwrap_or_else(|_| panic!("{key}={v}: not a number")),
         Err(_) => default,
     }
 }
 
 fn env_list(key: &str, default: &str) -> Vec<String> {
-    std::env::var(key).unwrap_or_else(|_| default.to_owned()).split(',').map(|s| s.trim().to_owned()).filter(|s| !s.is_empty()).collect()
+    std::env::var(key)
+        .unwrap_or_else(|_| default.to_owned())
+        .split(',')
+        .map(|s| s.trim().to_owned())
+        .filter(|s| !s.is_empty())
+        .collect()
 }
 
 fn build(kind: Kind, n: usize) -> Built {
     match kind {
-        Kind::Charged => dilute(n, true, 0xD1CE + n as u64),
-        Kind::Uncharged => dilute(n, false, 0xD1CE + n as u64),
+        Kind::Charged => dilute(n, Some(1), 0xD1CE + n as u64),
+        Kind::ChargedMultirate => dilute(n, Some(COULOMB_REFRESH_STEPS), 0xD1CE + n as u64),
+        Kind::Uncharged => dilute(n, None, 0xD1CE + n as u64),
         Kind::Bed => bed(n),
     }
 }
 
-/// LIGGGHTS data file (atom_style granular: id type diameter density x y z) with the bed's
-/// particles, and the `-var` arguments of scripts/liggghts/dense-bed.in.
+/// Settles the bed and writes our state, the LIGGGHTS data file (atom_style granular: id type
+/// diameter density x y z; velocities: id vx vy vz wx wy wz) with the same particles, and the
+/// `-var` arguments of scripts/liggghts/dense-bed.in.
 fn write_liggghts(dir: &Path, n: usize) -> std::io::Result<PathBuf> {
     let b = bed(n);
+    let state_path = dir.join(format!("bed-{n}.state"));
+    let state = if state_path.exists()
+        && std::env::var("CFDDEM_DEM_BENCH_REUSE_STATE").is_ok_and(|v| v == "1")
+    {
+        println!("SETTLED n={n} reused {}", state_path.display());
+        read_state(&state_path, n)
+    } else {
+        let state = settle_bed(n);
+        write_state(&state_path, &state)?;
+        state
+    };
     let data = dir.join(format!("bed-{n}.data"));
-    let mut t = String::with_capacity(90 * n + 512);
-    writeln!(t, "LIGGGHTS data file: dem-solver benches/dem.rs dense bed, N = {n}\n").unwrap();
+    let mut t = String::with_capacity(200 * n + 512);
+    writeln!(
+        t,
+        "LIGGGHTS data file: dem-solver benches/dem.rs dense bed, N = {n}, settled for {} steps\n",
+        settle_steps()
+    )
+    .unwrap();
     writeln!(t, "{n} atoms\n2 atom types\n").unwrap();
     for (k, axis) in ["x", "y", "z"].iter().enumerate() {
         writeln!(t, "{:e} {:e} {axis}lo {axis}hi", b.lo[k], b.hi[k]).unwrap();
     }
     t.push_str("\nAtoms\n\n");
-    for (i, x) in b.positions.iter().enumerate() {
-        writeln!(t, "{} 1 {DIAMETER_M:e} {DENSITY_KG_M3:?} {:e} {:e} {:e}", i + 1, x[0], x[1], x[2]).unwrap();
+    for (i, x) in state.position.iter().enumerate() {
+        writeln!(
+            t,
+            "{} 1 {DIAMETER_M:e} {DENSITY_KG_M3:?} {:e} {:e} {:e}",
+            i + 1,
+            x[0],
+            x[1],
+            x[2]
+        )
+        .unwrap();
+    }
+    t.push_str("\nVelocities\n\n");
+    for i in 0..n {
+        let (v, w) = (state.velocity[i], state.omega[i]);
+        writeln!(
+            t,
+            "{} {:e} {:e} {:e} {:e} {:e} {:e}",
+            i + 1,
+            v[0],
+            v[1],
+            v[2],
+            w[0],
+            w[1],
+            w[2]
+        )
+        .unwrap();
     }
     std::fs::write(&data, t)?;
     let s = schedule(Kind::Bed, n);
@@ -309,14 +540,13 @@ fn write_liggghts(dir: &Path, n: usize) -> std::io::Result<PathBuf> {
     // compliance is 1e-9 of the particle's.
     let vars = format!(
         "-var data {} -var youngs {youngs:e} -var youngs_wall {:e} -var poisson {POISSON_RATIO:?} -var restitution {RESTITUTION:?} \
-         -var friction {FRICTION:?} -var dt {DT_DEM_S:e} -var skin {SKIN_M:e} -var gravity {:?} -var warmup {} -var steps {} -var chunks {} -var top {:e}\n",
+         -var friction {FRICTION:?} -var dt {DT_DEM_S:e} -var skin {SKIN_M:e} -var gravity {:?} -var warmup {} -var steps {} -var chunks {}\n",
         data.display(),
         youngs * 1e9,
         reduced_gravity(),
         s.warmup_intervals * SUBSTEPS,
         s.chunk_intervals * SUBSTEPS,
         s.chunks,
-        b.hi[2],
     );
     let path = dir.join(format!("bed-{n}.vars"));
     std::fs::write(&path, vars)?;
@@ -343,23 +573,32 @@ fn median(v: &[f64]) -> f64 {
     }
 }
 
-fn run(kind: Kind, n: usize) -> Outcome {
+fn run(kind: Kind, n: usize, state_dir: Option<&Path>) -> Outcome {
     let s = schedule(kind, n);
-    let t0 = Instant::now();
     let b = build(kind, n);
-    let scene = Scene::parse(&b.toml, Path::new(&format!("{}-{n}.toml", kind.name()))).unwrap_or_else(|e| panic!("{e}"));
-    let mut sim = DemSimulation::from_scene(&scene).unwrap_or_else(|e| panic!("{e}"));
-    if let Some(v) = &b.velocities {
-        sim.particles.velocity.copy_from_slice(v);
+    let mut sim = new_sim(&b, &format!("{}-{n}.toml", kind.name()));
+    if kind == Kind::Bed {
+        let state = match state_dir {
+            Some(dir) => read_state(&dir.join(format!("bed-{n}.state")), n),
+            None => settle_bed(n),
+        };
+        let p = &mut sim.particles;
+        p.position.copy_from_slice(&state.position);
+        p.velocity.copy_from_slice(&state.velocity);
+        p.omega.copy_from_slice(&state.omega);
     }
-    let setup_s = t0.elapsed().as_secs_f64();
     let mut interval = 0u64;
-    let trace = std::env::var("CFDDEM_DEM_BENCH_TRACE").is_ok_and(|v| v == "1");
     for _ in 0..s.warmup_intervals {
-        sim.advance_interval(interval).unwrap_or_else(|e| panic!("warm-up: {e}"));
+        sim.advance_interval(interval)
+            .unwrap_or_else(|e| panic!("warm-up: {e}"));
         interval += 1;
-        if trace {
-            println!("TRACE scene={} n={n} step={} contacts_per_particle={:.4}", kind.name(), interval * SUBSTEPS, sim.contacts().len() as f64 / n as f64);
+        if trace_on() {
+            println!(
+                "TRACE scene={} n={n} step={} contacts_per_particle={:.4}",
+                kind.name(),
+                interval * SUBSTEPS,
+                sim.contacts().len() as f64 / n as f64
+            );
         }
     }
     let contacts_start = sim.contacts().len() as f64 / n as f64;
@@ -368,43 +607,70 @@ fn run(kind: Kind, n: usize) -> Outcome {
     for chunk in 0..s.chunks {
         let t = Instant::now();
         for _ in 0..s.chunk_intervals {
-            sim.advance_interval(interval).unwrap_or_else(|e| panic!("{e}"));
+            sim.advance_interval(interval)
+                .unwrap_or_else(|e| panic!("{e}"));
             interval += 1;
         }
         let seconds = t.elapsed().as_secs_f64();
         let rate = (n as u64 * steps) as f64 / seconds;
-        println!("RESULT scene={} n={n} chunk={} steps={steps} seconds={seconds:.6} psps={rate:.1}", kind.name(), chunk + 1);
+        println!(
+            "RESULT scene={} n={n} chunk={} steps={steps} seconds={seconds:.6} psps={rate:.1}",
+            kind.name(),
+            chunk + 1
+        );
         psps.push(rate);
     }
     assert_eq!(sim.particles.len(), n, "particles were lost");
     let contacts_end = sim.contacts().len() as f64 / n as f64;
     println!(
-        "CONTACTS scene={} n={n} per_particle_start={contacts_start:.4} per_particle_end={contacts_end:.4} warmup_steps={} setup_s={setup_s:.3}",
+        "CONTACTS scene={} n={n} per_particle_start={contacts_start:.4} per_particle_end={contacts_end:.4} warmup_steps={}",
         kind.name(),
         s.warmup_intervals * SUBSTEPS
     );
-    Outcome { kind, n, steps_per_chunk: steps, psps, contacts_start, contacts_end }
+    Outcome {
+        kind,
+        n,
+        steps_per_chunk: steps,
+        psps,
+        contacts_start,
+        contacts_end,
+    }
 }
 
 fn loadavg() -> String {
-    std::fs::read_to_string("/proc/loadavg").map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" ")).unwrap_or_default()
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_default()
 }
 
 fn main() {
     // `cargo bench` passes `--bench`; this harness has no options of its own.
+    // Per core: the DEM's rayon loops get one thread unless asked otherwise (set before the
+    // first parallel loop creates the global pool).
+    let threads = std::env::var("CFDDEM_DEM_BENCH_THREADS").unwrap_or_else(|_| "1".to_owned());
+    std::env::set_var("RAYON_NUM_THREADS", &threads);
     let sizes: Vec<usize> = env_list("CFDDEM_DEM_BENCH_SIZES", "2000,20000,100000")
         .iter()
-        .map(|s| s.replace('_', "").parse::<f64>().unwrap_or_else(|_| panic!("CFDDEM_DEM_BENCH_SIZES: {s} is not a number")) as usize)
+        .map(|s| {
+            s.replace('_', "")
+                .parse::<f64>()
+                .unwrap_or_else(|_| panic!("CFDDEM_DEM_BENCH_SIZES: {s} is not a number"))
+                as usize
+        })
         .collect();
-    let kinds: Vec<Kind> = env_list("CFDDEM_DEM_BENCH_SCENES", "charged,uncharged,bed")
+    let kinds: Vec<Kind> = env_list("CFDDEM_DEM_BENCH_SCENES", "charged,charged-multirate,uncharged,bed")
         .iter()
         .map(|s| match s.as_str() {
             "charged" => Kind::Charged,
+            "charged-multirate" => Kind::ChargedMultirate,
             "uncharged" => Kind::Uncharged,
             "bed" => Kind::Bed,
-            other => panic!("CFDDEM_DEM_BENCH_SCENES: unknown scene {other} (charged, uncharged, bed)"),
+            other => panic!("CFDDEM_DEM_BENCH_SCENES: unknown scene {other} (charged, charged-multirate, uncharged, bed)"),
         })
         .collect();
+    let mut state_dir = std::env::var("CFDDEM_DEM_BENCH_BED_STATE_DIR")
+        .ok()
+        .map(PathBuf::from);
     if let Ok(dir) = std::env::var("CFDDEM_DEM_BENCH_LIGGGHTS_DIR") {
         let dir = PathBuf::from(dir);
         std::fs::create_dir_all(&dir).expect("create CFDDEM_DEM_BENCH_LIGGGHTS_DIR");
@@ -412,15 +678,18 @@ fn main() {
             let vars = write_liggghts(&dir, n).expect("write the LIGGGHTS data file");
             println!("LIGGGHTS n={n} vars={}", vars.display());
         }
+        if kinds.contains(&Kind::Bed) {
+            state_dir = Some(dir.clone());
+        }
         if std::env::var("CFDDEM_DEM_BENCH_WRITE_ONLY").is_ok_and(|v| v == "1") {
             return;
         }
     }
-    println!("DEM benchmark: dt = {DT_DEM_S:e} s, {SUBSTEPS} steps per interval, one thread; load average {}", loadavg());
+    println!("DEM benchmark: dt = {DT_DEM_S:e} s, {SUBSTEPS} steps per interval, {threads} thread(s) (CFDDEM_DEM_BENCH_THREADS); load average {}", loadavg());
     let mut outcomes = Vec::new();
     for &kind in &kinds {
         for &n in &sizes {
-            outcomes.push(run(kind, n));
+            outcomes.push(run(kind, n, state_dir.as_deref()));
         }
     }
     println!("\nload average {}\n", loadavg());

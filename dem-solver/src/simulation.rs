@@ -390,17 +390,28 @@ impl DemSimulation {
         };
         let p = &self.particles;
         nl.update(&p.position, &p.id);
-        self.pair_out.resize(nl.pairs.len(), PairOut::default());
         let (periods, dt) = (self.periods, self.dt_s);
-        nl.pairs
-            .par_iter_mut()
-            .zip(self.pair_out.par_iter_mut())
-            .with_min_len(512)
-            .for_each(|(pair, out)| {
-                *out = pair_force(model, p, &periods, dt, pair);
-            });
+        // One thread: compute and sum in one pass, in the same pair order as the two-pass
+        // version, so the bits are the same; it saves the buffer's memory traffic.
+        let serial = rayon::current_num_threads() == 1;
+        if !serial {
+            self.pair_out.resize(nl.pairs.len(), PairOut::default());
+            nl.pairs
+                .par_iter_mut()
+                .zip(self.pair_out.par_iter_mut())
+                .with_min_len(512)
+                .for_each(|(pair, out)| {
+                    *out = pair_force(model, p, &periods, dt, pair);
+                });
+        }
         let mut worst: Option<(f64, usize)> = None;
-        for (k, (pair, out)) in nl.pairs.iter().zip(&self.pair_out).enumerate() {
+        for k in 0..nl.pairs.len() {
+            let out = &if serial {
+                pair_force(model, p, &periods, dt, &mut nl.pairs[k])
+            } else {
+                self.pair_out[k]
+            };
+            let pair = &nl.pairs[k];
             if out.overlap_ratio > OVERLAP_LIMIT && worst.is_none_or(|(w, _)| out.overlap_ratio > w)
             {
                 worst = Some((out.overlap_ratio, k));
