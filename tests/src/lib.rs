@@ -168,3 +168,22 @@ pub fn crossing_time(series: &[(f64, f64)], level: f64) -> Option<f64> {
             .then(|| t0 + (level - v0) * (t1 - t0) / (v1 - v0))
     })
 }
+
+/// The settling-particles validation: all eight particles at the Stokes terminal velocity
+/// within 0.5 % at the last output time of `out/particles.csv`.
+pub fn assert_settled_at_stokes_velocity(out: &Path) {
+    let g = coupling_protocol::scene::STANDARD_GRAVITY_M_S2;
+    let vt = stokes_terminal_velocity(20e-6, 2600.0, 998.2, 1e-3, g);
+    let last = last_rows(&read_particles(&out.join("particles.csv")));
+    assert_eq!(last.len(), 8);
+    for r in &last {
+        let rel = (-r.velocity[2] - vt).abs() / vt;
+        assert!(
+            rel < 0.005,
+            "particle {}: v_z = {} vs Stokes {vt} ({:.3} %)",
+            r.id,
+            r.velocity[2],
+            rel * 100.0
+        );
+    }
+}

@@ -6,7 +6,6 @@ use cfddem_tests::*;
 use coupling_protocol::record::Recording;
 use std::process::Command;
 
-const G: f64 = coupling_protocol::scene::STANDARD_GRAVITY_M_S2;
 
 /// Runs the kit and requires every check to pass, showing the kit's lines when one does not.
 fn passes_the_kit(role_flag: &str, engine: &str) {
@@ -89,19 +88,7 @@ fn python_fluid_engine_and_dem_solver_reach_the_stokes_terminal_velocity() {
         python_engine().to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let vt = stokes_terminal_velocity(20e-6, 2600.0, 998.2, 1e-3, G);
-    let last = last_rows(&read_particles(&out.join("particles.csv")));
-    assert_eq!(last.len(), 8);
-    for r in &last {
-        let rel = (-r.velocity[2] - vt).abs() / vt;
-        assert!(
-            rel < 0.005,
-            "particle {}: v_z = {} vs Stokes {vt} ({:.3} %)",
-            r.id,
-            r.velocity[2],
-            rel * 100.0
-        );
-    }
+    assert_settled_at_stokes_velocity(&out);
     let recording = out.join("exchange.rec");
     let rec = Recording::read(&recording).unwrap();
     assert_eq!(

@@ -36,19 +36,7 @@ fn settling_particles_reach_the_stokes_terminal_velocity_through_the_runner() {
         "settle-runner",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let vt = stokes_terminal_velocity(20e-6, 2600.0, 998.2, 1e-3, G);
-    let last = last_rows(&read_particles(&out.join("particles.csv")));
-    assert_eq!(last.len(), 8);
-    for r in &last {
-        let rel = (-r.velocity[2] - vt).abs() / vt;
-        assert!(
-            rel < 0.005,
-            "particle {}: v_z = {} vs Stokes {vt} ({:.3} %)",
-            r.id,
-            r.velocity[2],
-            rel * 100.0
-        );
-    }
+    assert_settled_at_stokes_velocity(&out);
     let rec = Recording::read(&out.join("exchange.rec")).unwrap();
     // 2 handshakes, Particles(0..=100), Fluid(1..=100), Stop.
     assert_eq!(rec.frames.len(), 2 + 101 + 100 + 1);
