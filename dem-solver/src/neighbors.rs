@@ -132,7 +132,8 @@ impl NeighborList {
         s
     }
 
-    fn rebuild(&mut self, positions: &[[f64; 3]], ids: &[u64]) {
+    /// Rebuilds the list now; `ids` carry the contact history across the rebuild.
+    pub fn rebuild(&mut self, positions: &[[f64; 3]], ids: &[u64]) {
         // Keep the history of every pair that has one, keyed by particle ids.
         let mut history: HashMap<(u64, u64), crate::contact::ContactState> = HashMap::new();
         let old_ids: Vec<u64> = self.old_ids.drain(..).collect();

@@ -343,7 +343,7 @@ impl DemSimulation {
             self.force[i] = self.drag[i];
             self.torque[i] = [0.0; 3];
         }
-        self.sort_before_rebuild();
+        self.refresh_neighbors();
         match self.particle_law {
             Some(ParticleLaw::Hertz(m)) => self.particle_contacts(&m, time_s)?,
             Some(ParticleLaw::Jkr(m)) => self.particle_contacts(&m, time_s)?,
@@ -389,7 +389,6 @@ impl DemSimulation {
             return Ok(());
         };
         let p = &self.particles;
-        nl.update(&p.position, &p.id);
         let (periods, dt) = (self.periods, self.dt_s);
         // One thread: compute and sum in one pass, in the same pair order as the two-pass
         // version, so the bits are the same; it saves the buffer's memory traffic.
@@ -498,26 +497,25 @@ impl DemSimulation {
 
     /// When the neighbour list is about to be rebuilt, store the particles in cell order
     /// first, as LIGGGHTS' atom sorting does: the pair pass then walks memory nearly in order.
-    fn sort_before_rebuild(&mut self) {
+    fn refresh_neighbors(&mut self) {
         let Some(nl) = &self.neighbors else { return };
         if !nl.needs_rebuild(&self.particles.position) {
             return;
         }
         let order = nl.spatial_order(&self.particles.position);
-        if order.iter().enumerate().all(|(k, &i)| k as u32 == i) {
-            return;
+        if !order.iter().enumerate().all(|(k, &i)| k as u32 == i) {
+            use crate::particles::permute;
+            self.particles.permute(&order);
+            permute(&mut self.fluid, &order);
+            permute(&mut self.force, &order);
+            permute(&mut self.torque, &order);
+            permute(&mut self.drag, &order);
+            permute(&mut self.wall_states, &order);
+            permute(&mut self.charges, &order);
+            permute(&mut self.coulomb_force, &order);
         }
-        use crate::particles::permute;
-        self.particles.permute(&order);
-        permute(&mut self.fluid, &order);
-        permute(&mut self.force, &order);
-        permute(&mut self.torque, &order);
-        permute(&mut self.drag, &order);
-        permute(&mut self.wall_states, &order);
-        permute(&mut self.charges, &order);
-        permute(&mut self.coulomb_force, &order);
         if let Some(nl) = self.neighbors.as_mut() {
-            nl.invalidate();
+            nl.rebuild(&self.particles.position, &self.particles.id);
         }
     }
 

@@ -6,7 +6,6 @@ use cfddem_tests::*;
 use coupling_protocol::record::Recording;
 use std::process::Command;
 
-
 /// Runs the kit and requires every check to pass, showing the kit's lines when one does not.
 fn passes_the_kit(role_flag: &str, engine: &str) {
     let o = conformance_kit(&[role_flag, engine]);
