@@ -1,0 +1,407 @@
+//! The scene as a LIGGGHTS 3.8 input: the commands that build the particles, the contact
+//! model, the walls, gravity and the slot the fluid force goes into.
+//!
+//! Every scene key is either mapped onto LIGGGHTS or refused here, naming the key: a force the
+//! scene asks for is never dropped silently. The commands follow
+//! `scripts/liggghts/dense-bed.in` (the side-by-side benchmark with `dem-solver`).
+
+use coupling_protocol::scene::{DragUpdate, MaterialSection, PlaneWall, Scene};
+use std::path::{Path, PathBuf};
+
+/// Id of the `fix property/atom` holding the fluid force of each particle, N (3 columns).
+pub const FLUID_FORCE_FIX: &str = "fluid_force";
+
+/// Wall Young's modulus as a multiple of the particles': a rigid wall, as `dem-solver`'s
+/// `WallElasticity::Rigid` (1e9 E leaves E* = E / (1 - nu^2) to 9 digits; the benchmark's
+/// choice, docs/BENCHMARKS.md).
+const RIGID_WALL_FACTOR: f64 = 1e9;
+/// Neighbour-list skin as a fraction of the particle diameter (`dem-solver`'s SKIN_FRACTION).
+const SKIN_FRACTION: f64 = 0.1;
+/// Half-width of the box around the particles when the scene has no `[domain]`, in particle
+/// diameters; the box is shrink-wrapped (`boundary m m m`), so this only sizes the first bins.
+const FREE_BOX_MARGIN_DIAMETERS: f64 = 5.0;
+
+/// A scene this engine does not run, and why: `<file>: `<key>` = <value>: <reason>`.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{path}: `{key}` = {value}: {reason}")]
+pub struct SceneRefusal {
+    pub path: PathBuf,
+    pub key: String,
+    pub value: String,
+    pub reason: String,
+}
+
+/// The LIGGGHTS side of a scene.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LiggghtsInput {
+    /// Commands in order; after them the system is ready for `run`.
+    pub commands: Vec<String>,
+    /// Gravity less buoyancy, m/s^2: g (1 - rho_f / rho_p), as `dem-solver` applies it.
+    pub reduced_gravity_m_s2: [f64; 3],
+}
+
+/// Builds the LIGGGHTS input of `scene` (read from `path`), or refuses the scene.
+pub fn build(scene: &Scene, path: &Path) -> Result<LiggghtsInput, SceneRefusal> {
+    let refuse = |key: &str, value: String, reason: &str| SceneRefusal {
+        path: path.to_owned(),
+        key: key.to_owned(),
+        value,
+        reason: reason.to_owned(),
+    };
+    check_supported(scene, &refuse)?;
+
+    let p = &scene.particles;
+    let d = p.diameter_m;
+    let dem = &scene.dem;
+    let mut c: Vec<String> = Vec::new();
+    let mut push = |s: String| c.push(s);
+
+    push("units si".into());
+    // The rigid wall's modulus is above 1e9 Pa, which SI units refuse without this.
+    push("hard_particles yes".into());
+    push("atom_style granular".into());
+    // An atom map for lammps_gather_atoms; no sorting, so slots keep their order.
+    push("atom_modify map array sort 0 0.0".into());
+    let (lo, hi, boundary) = match &scene.domain {
+        Some(dom) => {
+            let b: Vec<&str> = dom
+                .periodic
+                .iter()
+                .map(|&per| if per { "p" } else { "f" })
+                .collect();
+            (dom.min_m, dom.max_m, b.join(" "))
+        }
+        None => {
+            let margin = FREE_BOX_MARGIN_DIAMETERS * d;
+            let mut lo = [f64::INFINITY; 3];
+            let mut hi = [f64::NEG_INFINITY; 3];
+            for x in &p.positions_m {
+                for k in 0..3 {
+                    lo[k] = lo[k].min(x[k]);
+                    hi[k] = hi[k].max(x[k]);
+                }
+            }
+            if p.positions_m.is_empty() {
+                (lo, hi) = ([0.0; 3], [0.0; 3]);
+            }
+            (
+                lo.map(|v| v - margin),
+                hi.map(|v| v + margin),
+                "m m m".to_owned(),
+            )
+        }
+    };
+    push(format!("boundary {boundary}"));
+    push("newton off".into());
+    push("communicate single vel yes".into());
+    push("processors 1 1 1".into());
+    push(format!(
+        "region domain block {:e} {:e} {:e} {:e} {:e} {:e} units box",
+        lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]
+    ));
+    // Type 1: the particles; type 2: the walls.
+    push("create_box 2 domain".into());
+    push(format!("neighbor {:e} bin", SKIN_FRACTION * d));
+    // A rebuild check every step, triggered by half-skin displacement, as dem-solver's.
+    push("neigh_modify delay 0".into());
+
+    match &dem.material {
+        Some(m) => {
+            let e = youngs_modulus_pa(m);
+            push(format!(
+                "fix m1 all property/global youngsModulus peratomtype {e:e} {:e}",
+                RIGID_WALL_FACTOR * e
+            ));
+            let nu = m.poisson_ratio;
+            push(format!(
+                "fix m2 all property/global poissonsRatio peratomtype {nu:e} {nu:e}"
+            ));
+            let r = m.restitution;
+            push(format!(
+                "fix m3 all property/global coefficientRestitution peratomtypepair 2 {r:e} {r:e} {r:e} {r:e}"
+            ));
+            let f = m.friction;
+            push(format!(
+                "fix m4 all property/global coefficientFriction peratomtypepair 2 {f:e} {f:e} {f:e} {f:e}"
+            ));
+            push("pair_style gran model hertz tangential history".into());
+            push("pair_coeff * *".into());
+        }
+        None => push("pair_style none".into()),
+    }
+    push(format!("timestep {:e}", scene.coupling.dt_dem_s));
+
+    // Ids 1..=N in scene order: protocol id = LIGGGHTS id - 1, as dem-solver numbers them.
+    for x in &p.positions_m {
+        push(format!(
+            "create_atoms 1 single {:e} {:e} {:e} units box",
+            x[0], x[1], x[2]
+        ));
+    }
+    if !p.positions_m.is_empty() {
+        push(format!("set type 1 diameter {d:e}"));
+        push(format!("set type 1 density {:e}", p.density_kg_m3));
+        let v = p.initial_velocity_m_s;
+        if v != [0.0; 3] {
+            push(format!(
+                "velocity all set {:e} {:e} {:e} units box",
+                v[0], v[1], v[2]
+            ));
+        }
+    }
+
+    let buoyancy = 1.0 - scene.fluid.density_kg_m3 / p.density_kg_m3;
+    let g = scene.run.gravity_m_s2.map(|gk| gk * buoyancy);
+    let g_norm = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+    if g_norm > 0.0 {
+        push(format!(
+            "fix gravity all gravity {g_norm:e} vector {:e} {:e} {:e}",
+            g[0] / g_norm,
+            g[1] / g_norm,
+            g[2] / g_norm
+        ));
+    }
+    if dem.material.is_some() {
+        for (i, w) in dem.planes.iter().enumerate() {
+            let (axis, at) = axis_plane(w).expect("checked in check_supported");
+            push(format!(
+                "fix wall{i} all wall/gran model hertz tangential history primitive type 2 {axis}plane {at:e}"
+            ));
+        }
+    } else if !dem.planes.is_empty() {
+        // As dem-solver: walls act through the contact material only.
+        tracing::warn!("dem.planes without dem.material: the walls exert no force (as in dem-solver)");
+    }
+
+    // The fluid force of the interval: one vector per atom, written from Rust before each
+    // `run`, applied every step by fix addforce through atom-style variables.
+    push(format!(
+        "fix {FLUID_FORCE_FIX} all property/atom fluidForce vector no no no 0. 0. 0."
+    ));
+    for (k, axis) in ["x", "y", "z"].iter().enumerate() {
+        push(format!(
+            "variable fluid_f{axis} atom f_{FLUID_FORCE_FIX}[{}]",
+            k + 1
+        ));
+    }
+    push("fix fluid_drag all addforce v_fluid_fx v_fluid_fy v_fluid_fz".into());
+    push("fix integrate all nve/sphere".into());
+    // Lost atoms are reported by the engine (naming the particle), not by LIGGGHTS' abort.
+    push("thermo 1000000000".into());
+    push("thermo_modify lost ignore".into());
+
+    Ok(LiggghtsInput {
+        commands: c,
+        reduced_gravity_m_s2: g,
+    })
+}
+
+/// Young's modulus E = 2 G (1 + nu) of the particles, Pa (the scene gives G, LIGGGHTS takes E).
+pub fn youngs_modulus_pa(m: &MaterialSection) -> f64 {
+    2.0 * m.shear_modulus_pa * (1.0 + m.poisson_ratio)
+}
+
+/// `("x" | "y" | "z", coordinate)` of a plane whose normal lies along one axis.
+fn axis_plane(w: &PlaneWall) -> Option<(&'static str, f64)> {
+    let n = w.normal;
+    let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+    if !(len > 0.0) {
+        return None;
+    }
+    let k = (0..3).find(|&k| n[k].abs() / len > 1.0 - 1e-12)?;
+    Some((["x", "y", "z"][k], w.point_m[k]))
+}
+
+/// Rayleigh time step of a sphere, s: T_R = pi R sqrt(rho / G) / (0.1631 nu + 0.8766) (Ning &
+/// Thornton's fit, as `dem-solver`'s `rayleigh_time_step_s`, so both refuse the same scenes).
+pub fn rayleigh_time_step_s(radius_m: f64, density: f64, m: &MaterialSection) -> f64 {
+    core::f64::consts::PI * radius_m * (density / m.shear_modulus_pa).sqrt()
+        / (0.1631 * m.poisson_ratio + 0.8766)
+}
+
+fn check_supported(
+    scene: &Scene,
+    refuse: &dyn Fn(&str, String, &str) -> SceneRefusal,
+) -> Result<(), SceneRefusal> {
+    if scene.coupling.drag_update == DragUpdate::Substep {
+        return Err(refuse(
+            "coupling.drag_update",
+            "\"substep\"".into(),
+            "liggghts-engine holds the received drag for the whole interval only; use \"interval\" (or dem-solver)",
+        ));
+    }
+    let dem = &scene.dem;
+    if let Some(m) = &dem.material {
+        if m.surface_energy_j_m2 > 0.0 {
+            return Err(refuse(
+                "dem.material.surface_energy_j_m2",
+                format!("{:e}", m.surface_energy_j_m2),
+                "JKR cohesion is not in this LIGGGHTS build's hertz model; set 0 for plain Hertz-Mindlin (or use dem-solver)",
+            ));
+        }
+        if m.wall_cohesion_j_m3 > 0.0 {
+            return Err(refuse(
+                "dem.material.wall_cohesion_j_m3",
+                format!("{:e}", m.wall_cohesion_j_m3),
+                "the linear wall cohesion of seed eq. 14 is not mapped onto LIGGGHTS; set 0 (or use dem-solver)",
+            ));
+        }
+        let checks = [
+            (
+                "dem.material.shear_modulus_pa",
+                m.shear_modulus_pa,
+                m.shear_modulus_pa.is_finite() && m.shear_modulus_pa > 0.0,
+                "must be finite and > 0",
+            ),
+            (
+                "dem.material.poisson_ratio",
+                m.poisson_ratio,
+                m.poisson_ratio > -1.0 && m.poisson_ratio <= 0.5,
+                "must lie in (-1, 0.5]",
+            ),
+            (
+                "dem.material.restitution",
+                m.restitution,
+                m.restitution > 0.0 && m.restitution <= 1.0,
+                "must lie in (0, 1]",
+            ),
+            (
+                "dem.material.friction",
+                m.friction,
+                m.friction.is_finite() && m.friction >= 0.0,
+                "must be finite and >= 0",
+            ),
+        ];
+        for (key, value, ok, rule) in checks {
+            if !ok {
+                return Err(refuse(key, format!("{value}"), rule));
+            }
+        }
+        let radius = 0.5 * scene.particles.diameter_m;
+        let rayleigh = rayleigh_time_step_s(radius, scene.particles.density_kg_m3, m);
+        let dt = scene.coupling.dt_dem_s;
+        if dt > rayleigh && !dem.allow_dt_above_rayleigh {
+            return Err(refuse(
+                "coupling.dt_dem_s",
+                format!("{dt:e}"),
+                &format!(
+                    "{:.1} % of the Rayleigh time step {rayleigh:e} s: contacts would be unstable; reduce it (or set dem.allow_dt_above_rayleigh = true)",
+                    100.0 * dt / rayleigh
+                ),
+            ));
+        }
+    }
+    for (i, w) in dem.planes.iter().enumerate() {
+        if axis_plane(w).is_none() {
+            return Err(refuse(
+                &format!("dem.planes[{i}].normal"),
+                format!("{:?}", w.normal),
+                "liggghts-engine maps planes onto LIGGGHTS primitive walls, which are normal to x, y or z only",
+            ));
+        }
+    }
+    if let Some(c) = dem.cylinders.first() {
+        return Err(refuse(
+            "dem.cylinders",
+            format!("[{{ center_m = {:?}, radius_m = {:e} }}, ...]", c.center_m, c.radius_m),
+            "the soil-grain cylinders (with their periodic images) are not mapped onto LIGGGHTS yet; use dem-solver",
+        ));
+    }
+    if let Some(c) = &dem.coulomb {
+        if c.charge_c > 0.0 {
+            return Err(refuse(
+                "dem.coulomb.charge_c",
+                format!("{:e}", c.charge_c),
+                "Coulomb repulsion (seed eq. 15) is not in this LIGGGHTS build; remove [dem.coulomb] (or use dem-solver)",
+            ));
+        }
+    }
+    if let Some(ins) = &dem.insertion {
+        return Err(refuse(
+            "dem.insertion.rate_per_s",
+            format!("{:e}", ins.rate_per_s),
+            "insertion is not mapped onto LIGGGHTS' fix insert; remove [dem.insertion] (or use dem-solver)",
+        ));
+    }
+    if let Some(x) = dem.outlet_x_m {
+        return Err(refuse(
+            "dem.outlet_x_m",
+            format!("{x:e}"),
+            "the outlet (removing particles) is not mapped onto LIGGGHTS; remove it (or use dem-solver)",
+        ));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const BED: &str = r#"
+[run]
+name = "t"
+end_time_s = 1e-5
+[coupling]
+dt_fluid_s = 1e-5
+dt_dem_s = 1e-7
+substeps = 100
+[fluid]
+density_kg_m3 = 998.2
+viscosity_pa_s = 0.001
+[particles]
+diameter_m = 20e-6
+density_kg_m3 = 2600
+capacity = 2
+positions_m = [[0.0, 0.0, 1e-5], [3e-5, 0.0, 1e-5]]
+[domain]
+min_m = [-1e-4, -1e-4, 0.0]
+max_m = [1e-4, 1e-4, 1e-3]
+periodic = [true, true, false]
+[dem.material]
+shear_modulus_pa = 1e7
+poisson_ratio = 0.25
+restitution = 0.55
+friction = 0.8
+[[dem.planes]]
+point_m = [0.0, 0.0, 0.0]
+normal = [0.0, 0.0, 1.0]
+"#;
+
+    fn scene(extra: &str) -> Scene {
+        Scene::parse(&format!("{BED}{extra}"), Path::new("t.toml")).unwrap()
+    }
+
+    /// The paper's particles: E = 2 G (1 + nu) = 2.5e7 Pa, buoyancy-reduced gravity 6.0417.
+    #[test]
+    fn maps_the_papers_material_and_gravity() {
+        let input = build(&scene(""), Path::new("t.toml")).unwrap();
+        let all = input.commands.join("\n");
+        assert!(all.contains("youngsModulus peratomtype 2.5e7 2.5e16"), "{all}");
+        assert!(all.contains("boundary p p f"));
+        assert!(all.contains("primitive type 2 zplane 0e0"), "{all}");
+        assert!((input.reduced_gravity_m_s2[2] + 6.041650757692308).abs() < 1e-12);
+        assert_eq!(all.matches("create_atoms 1 single").count(), 2);
+    }
+
+    #[test]
+    fn refuses_what_liggghts_here_lacks_naming_the_key() {
+        let cases = [
+            ("[dem.coulomb]\ncharge_c = 1e-15\ncutoff_m = 1e-4\n", "dem.coulomb.charge_c"),
+            ("[[dem.cylinders]]\ncenter_m = [0.0, 0.0]\nradius_m = 1e-5\n", "dem.cylinders"),
+            ("[[dem.planes]]\npoint_m = [0.0, 0.0, 0.0]\nnormal = [1.0, 1.0, 0.0]\n", "dem.planes[1].normal"),
+        ];
+        for (extra, key) in cases {
+            let e = build(&scene(extra), Path::new("t.toml")).unwrap_err();
+            assert_eq!(e.key, key, "{e}");
+        }
+        let jkr = BED.replace("friction = 0.8", "friction = 0.8\nsurface_energy_j_m2 = 0.01");
+        let e = build(&Scene::parse(&jkr, Path::new("t.toml")).unwrap(), Path::new("t.toml"))
+            .unwrap_err();
+        assert_eq!(e.key, "dem.material.surface_energy_j_m2");
+        let substep = BED.replace("substeps = 100", "substeps = 100\ndrag_update = \"substep\"");
+        let e = build(&Scene::parse(&substep, Path::new("t.toml")).unwrap(), Path::new("t.toml"))
+            .unwrap_err();
+        assert_eq!(e.key, "coupling.drag_update");
+        assert!(e.to_string().starts_with("t.toml: `coupling.drag_update` = \"substep\": "));
+    }
+}

@@ -1,0 +1,16 @@
+//! A DEM engine of the nZVI CFD-DEM co-simulation that hands the particle physics to LIGGGHTS
+//! 3.8 (Debian's `libliggghts`, GPL-2.0-or-later) through its C library interface and speaks
+//! the coupling protocol (`coupling-protocol/PROTOCOL.md`) like `dem-solver`.
+//!
+//! - [`input`]: the scene as LIGGGHTS commands, or a refusal naming the key LIGGGHTS lacks;
+//! - [`ffi`]: the C functions of `library.h` and a safe [`ffi::Liggghts`] instance;
+//! - [`run`]: the coupled step loop;
+//! - [`state`], [`output`]: the particles read back, and `dem-solver`'s CSV columns.
+
+pub mod ffi;
+pub mod input;
+pub mod output;
+pub mod run;
+pub mod state;
+
+pub use run::{run, EngineError, ENGINE_NAME};

@@ -1,0 +1,32 @@
+use clap::Parser;
+use coupling_protocol::cli::{init_logging, EngineArgs};
+use std::process::ExitCode;
+
+/// DEM engine of the nZVI CFD-DEM co-simulation, backed by LIGGGHTS 3.8.
+///
+/// Builds the scene's particles, Hertz-Mindlin material (pair_style gran model hertz
+/// tangential history), axis-aligned plane walls (fix wall/gran) and buoyancy-reduced gravity
+/// in LIGGGHTS, then runs coupling.substeps LIGGGHTS steps per coupling step under the drag
+/// received from the fluid engine (held for the interval). Refuses, naming the key, what
+/// LIGGGHTS cannot do here (JKR, Coulomb, cylinders, insertion, outlet, substep drag).
+/// Writes dem_timeseries.csv, particles.csv and log.liggghts to --out. Logs go to stderr.
+#[derive(Parser, Debug)]
+#[command(version, about, long_about)]
+struct Args {
+    #[command(flatten)]
+    engine: EngineArgs,
+}
+
+fn main() -> ExitCode {
+    init_logging();
+    let args = Args::parse();
+    let result = liggghts_engine::run(&args.engine);
+    liggghts_engine::ffi::mark_finished();
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{}: error: {e}", liggghts_engine::ENGINE_NAME);
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,132 @@
+//! `dem_timeseries.csv` and `particles.csv` with `dem-solver`'s columns, so that the two DEM
+//! engines' outputs compare column by column (no VTK snapshots: LIGGGHTS' own dump does that).
+
+use crate::state::ParticleArrays;
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::Path;
+
+/// `dem-solver`'s header (dem-solver/src/output.rs), column for column.
+pub const TIMESERIES_HEADER: &str = "time_s,particles_in_domain,mass_in_model_kg,inserted,exited,deposited,agglomerates,largest_agglomerate,kinetic_energy_j,contacts,momentum_x_kg_m_s,momentum_y_kg_m_s,momentum_z_kg_m_s,momentum_from_fluid_x_n_s,momentum_from_fluid_y_n_s,momentum_from_fluid_z_n_s";
+pub const PARTICLES_HEADER: &str = "time_s,id,x_m,y_m,z_m,vx_m_s,vy_m_s,vz_m_s";
+
+pub struct DemOutput {
+    timeseries: BufWriter<File>,
+    particles: BufWriter<File>,
+}
+
+impl DemOutput {
+    pub fn create(dir: &Path) -> std::io::Result<Self> {
+        std::fs::create_dir_all(dir)?;
+        let mut timeseries = BufWriter::new(File::create(dir.join("dem_timeseries.csv"))?);
+        writeln!(timeseries, "{TIMESERIES_HEADER}")?;
+        let mut particles = BufWriter::new(File::create(dir.join("particles.csv"))?);
+        writeln!(particles, "{PARTICLES_HEADER}")?;
+        Ok(Self {
+            timeseries,
+            particles,
+        })
+    }
+
+    /// One row of the time series and one row per particle, at `time_s`.
+    pub fn write(
+        &mut self,
+        time_s: f64,
+        p: &ParticleArrays,
+        inserted: u64,
+        periods: &[Option<f64>; 3],
+    ) -> std::io::Result<()> {
+        let contacts = p.contacts(periods);
+        let (agglomerates, largest) = agglomerates(p.len(), &contacts);
+        let m = p.momentum();
+        let mut from_fluid = [0.0; 3];
+        for j in &p.momentum_from_fluid {
+            for k in 0..3 {
+                from_fluid[k] += j[k];
+            }
+        }
+        let row = [
+            time_s,
+            p.len() as f64,
+            p.mass.iter().sum(),
+            inserted as f64,
+            (inserted as usize - p.len()) as f64,
+            0.0, // deposited on cylinders: the engine refuses cylinders
+            agglomerates as f64,
+            largest as f64,
+            p.kinetic_energy(),
+            contacts.len() as f64,
+            m[0],
+            m[1],
+            m[2],
+            from_fluid[0],
+            from_fluid[1],
+            from_fluid[2],
+        ];
+        write_row(&mut self.timeseries, &row)?;
+        for i in 0..p.len() {
+            let (x, v) = (p.position[i], p.velocity[i]);
+            write_row(
+                &mut self.particles,
+                &[time_s, p.id[i] as f64, x[0], x[1], x[2], v[0], v[1], v[2]],
+            )?;
+        }
+        Ok(())
+    }
+
+    pub fn flush(&mut self) -> std::io::Result<()> {
+        self.timeseries.flush()?;
+        self.particles.flush()
+    }
+}
+
+/// Rust's `{:e}` (shortest round-trip digits), as dem-solver writes its CSV.
+fn write_row(w: &mut impl Write, values: &[f64]) -> std::io::Result<()> {
+    for (i, v) in values.iter().enumerate() {
+        if i > 0 {
+            w.write_all(b",")?;
+        }
+        write!(w, "{v:e}")?;
+    }
+    w.write_all(b"\n")
+}
+
+/// (agglomerates of two or more particles, size of the largest) of the contact graph, by
+/// union-find, as dem-solver's `Agglomerates`.
+fn agglomerates(n: usize, contacts: &[(usize, usize)]) -> (usize, usize) {
+    fn find(parent: &mut [usize], mut i: usize) -> usize {
+        while parent[i] != i {
+            parent[i] = parent[parent[i]];
+            i = parent[i];
+        }
+        i
+    }
+    let mut parent: Vec<usize> = (0..n).collect();
+    for &(a, b) in contacts {
+        let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
+        if ra != rb {
+            parent[ra.max(rb)] = ra.min(rb);
+        }
+    }
+    let mut size = vec![0usize; n];
+    for i in 0..n {
+        let r = find(&mut parent, i);
+        size[r] += 1;
+    }
+    (
+        size.iter().filter(|&&s| s >= 2).count(),
+        size.iter().copied().max().unwrap_or(0),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn components_of_a_small_graph() {
+        // 0-1-2 chain, 3-4 pair, 5 alone.
+        assert_eq!(agglomerates(6, &[(0, 1), (2, 1), (3, 4)]), (2, 3));
+        assert_eq!(agglomerates(0, &[]), (0, 0));
+    }
+}

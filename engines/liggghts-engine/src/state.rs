@@ -1,0 +1,113 @@
+//! The particle state read back from LIGGGHTS after each interval, in protocol-id order.
+
+use crate::ffi::Liggghts;
+
+/// All particles, slot `i` = protocol id `i` = LIGGGHTS atom id `i + 1`.
+#[derive(Debug, Clone, Default)]
+pub struct ParticleArrays {
+    pub id: Vec<u64>,
+    /// Centre position, m (wrapped into the periodic box, as dem-solver's).
+    pub position: Vec<[f64; 3]>,
+    /// Velocity, m/s.
+    pub velocity: Vec<[f64; 3]>,
+    /// Radius, m.
+    pub radius: Vec<f64>,
+    /// Mass, kg.
+    pub mass: Vec<f64>,
+    /// Momentum received from the fluid during the interval that just ended, N s.
+    pub momentum_from_fluid: Vec<[f64; 3]>,
+}
+
+impl ParticleArrays {
+    /// Reads every atom from LIGGGHTS (ordered by atom id), keeping `momentum_from_fluid`.
+    pub fn read(&mut self, lmp: &Liggghts) {
+        let n = lmp.natoms();
+        let x = lmp.gather("x", 3);
+        let v = lmp.gather("v", 3);
+        self.radius = lmp.gather("radius", 1);
+        self.mass = lmp.gather("rmass", 1);
+        self.id = (0..n as u64).collect();
+        self.position = x.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+        self.velocity = v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+        self.momentum_from_fluid.resize(n, [0.0; 3]);
+    }
+
+    pub fn len(&self) -> usize {
+        self.id.len()
+    }
+
+    /// Total kinetic energy of translation, J (dem-solver's `kinetic_energy`).
+    pub fn kinetic_energy(&self) -> f64 {
+        self.mass
+            .iter()
+            .zip(&self.velocity)
+            .map(|(m, v)| 0.5 * m * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]))
+            .sum()
+    }
+
+    /// Total linear momentum, kg m/s.
+    pub fn momentum(&self) -> [f64; 3] {
+        let mut p = [0.0; 3];
+        for (m, v) in self.mass.iter().zip(&self.velocity) {
+            for k in 0..3 {
+                p[k] += m * v[k];
+            }
+        }
+        p
+    }
+
+    /// Overlapping pairs (nearest periodic image), for the outputs only: all pairs are
+    /// visited, which is instant for the few thousand particles this engine is used with.
+    pub fn contacts(&self, periods: &[Option<f64>; 3]) -> Vec<(usize, usize)> {
+        let mut out = Vec::new();
+        for i in 0..self.len() {
+            for j in i + 1..self.len() {
+                let mut d2 = 0.0;
+                for k in 0..3 {
+                    let mut dk = self.position[i][k] - self.position[j][k];
+                    if let Some(per) = periods[k] {
+                        dk -= per * (dk / per).round();
+                    }
+                    d2 += dk * dk;
+                }
+                let reach = self.radius[i] + self.radius[j];
+                if d2 < reach * reach {
+                    out.push((i, j));
+                }
+            }
+        }
+        out
+    }
+
+    /// The first particle with a non-finite position or velocity.
+    pub fn first_non_finite(&self) -> Option<(u64, &'static str)> {
+        (0..self.len()).find_map(|i| {
+            if !self.position[i].iter().all(|v| v.is_finite()) {
+                Some((self.id[i], "position"))
+            } else if !self.velocity[i].iter().all(|v| v.is_finite()) {
+                Some((self.id[i], "velocity"))
+            } else {
+                None
+            }
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn contacts_use_the_nearest_periodic_image() {
+        let p = ParticleArrays {
+            id: vec![0, 1, 2],
+            position: vec![[0.05, 0.0, 0.0], [0.95, 0.0, 0.0], [0.5, 0.0, 0.0]],
+            velocity: vec![[0.0; 3]; 3],
+            radius: vec![0.06; 3],
+            mass: vec![1.0; 3],
+            momentum_from_fluid: vec![[0.0; 3]; 3],
+        };
+        assert_eq!(p.contacts(&[Some(1.0), None, None]), vec![(0, 1)]);
+        assert!(p.contacts(&[None; 3]).is_empty());
+    }
+}
