@@ -2,8 +2,9 @@
 //! more than half the skin (or the particle set changed). Periodic axes use the minimum image:
 //! the contact range must be below half of every period (checked at build).
 //!
-//! Each pair appears once (slot i < slot j) with the contact's history, which survives
-//! rebuilds. The force pass takes the minimum image itself, so a particle may wrap around a
+//! Each pair appears once (slot i < slot j). Its contact history is kept apart, in `states`
+//! (same index), so that a pass over pairs out of contact reads only the slots; the history
+//! survives rebuilds. The force pass takes the minimum image itself, so a particle may wrap around a
 //! periodic boundary between rebuilds.
 
 use crate::contact::ContactState;
@@ -15,8 +16,6 @@ pub struct NeighborPair {
     pub i: u32,
     /// Slot of the second particle (> the first's).
     pub j: u32,
-    /// Contact history of the pair.
-    pub state: ContactState,
 }
 
 #[derive(Debug, Clone)]
@@ -24,6 +23,8 @@ pub struct NeighborList {
     /// Pairs of slot i are `pairs[start[i]..start[i + 1]]`.
     pub start: Vec<usize>,
     pub pairs: Vec<NeighborPair>,
+    /// Contact history of `pairs[k]`, by the same index.
+    pub states: Vec<ContactState>,
     /// Largest centre distance at which two particles can interact, m.
     range_m: f64,
     skin_m: f64,
@@ -65,6 +66,7 @@ impl NeighborList {
         Ok(Self {
             start: vec![0],
             pairs: Vec::new(),
+            states: Vec::new(),
             range_m,
             skin_m,
             periods,
@@ -137,12 +139,10 @@ impl NeighborList {
         // Keep the history of every pair that has one, keyed by particle ids.
         let mut history: HashMap<(u64, u64), crate::contact::ContactState> = HashMap::new();
         let old_ids: Vec<u64> = self.old_ids.drain(..).collect();
-        for i in 0..self.start.len().saturating_sub(1) {
-            for p in &self.pairs[self.start[i]..self.start[i + 1]] {
-                if p.state != ContactState::default() {
-                    let (a, b) = (old_ids[i], old_ids[p.j as usize]);
-                    history.insert((a.min(b), a.max(b)), p.state);
-                }
+        for (p, state) in self.pairs.iter().zip(&self.states) {
+            if *state != ContactState::default() {
+                let (a, b) = (old_ids[p.i as usize], old_ids[p.j as usize]);
+                history.insert((a.min(b), a.max(b)), *state);
             }
         }
         let n = positions.len();
@@ -199,6 +199,7 @@ impl NeighborList {
 
         self.start.clear();
         self.pairs.clear();
+        self.states.clear();
         self.start.push(0);
         let cut2 = cut * cut;
         let mut candidates: Vec<u32> = Vec::new();
@@ -249,11 +250,8 @@ impl NeighborList {
                         .get(&(a.min(b), a.max(b)))
                         .copied()
                         .unwrap_or_default();
-                    self.pairs.push(NeighborPair {
-                        i: i as u32,
-                        j,
-                        state,
-                    });
+                    self.pairs.push(NeighborPair { i: i as u32, j });
+                    self.states.push(state);
                 }
             }
             self.start.push(self.pairs.len());
@@ -314,14 +312,15 @@ mod tests {
         let mut nl = NeighborList::new(21e-6, 2e-6, [None; 3], [0.0; 3]).unwrap();
         let pos = vec![[0.0, 0.0, 0.0], [19e-6, 0.0, 0.0], [1e-3, 0.0, 0.0]];
         nl.update(&pos, &[10, 11, 12]);
-        nl.pairs[0].state.attached = true;
+        nl.states[0].attached = true;
         // Reorder slots (as removal and insertion do) and force a rebuild.
         nl.invalidate();
         nl.update(&[pos[2], pos[1], pos[0]], &[12, 11, 10]);
-        let p = nl
+        let (p, _) = nl
             .pairs
             .iter()
-            .find(|p| p.state.attached)
+            .zip(&nl.states)
+            .find(|(_, s)| s.attached)
             .expect("history kept");
         assert_eq!(p.j, 2);
     }

@@ -15,6 +15,10 @@ pub struct ParticleSet {
     pub radius: Vec<f64>,
     /// Mass, kg.
     pub mass: Vec<f64>,
+    /// 1 / mass, 1/kg: the kick multiplies by it (no division per particle and step).
+    pub inv_mass: Vec<f64>,
+    /// 1 / (2/5 m r^2), the inverse moment of inertia of a solid sphere, 1/(kg m^2).
+    pub inv_inertia: Vec<f64>,
     /// Momentum received from the fluid since the last coupling exchange, N s.
     pub momentum_from_fluid: Vec<[f64; 3]>,
 }
@@ -41,7 +45,10 @@ impl ParticleSet {
         self.velocity.push(velocity);
         self.omega.push([0.0; 3]);
         self.radius.push(radius);
-        self.mass.push(density * sphere_volume(radius));
+        let mass = density * sphere_volume(radius);
+        self.mass.push(mass);
+        self.inv_mass.push(1.0 / mass);
+        self.inv_inertia.push(1.0 / (0.4 * mass * radius * radius));
         self.momentum_from_fluid.push([0.0; 3]);
     }
 
@@ -53,6 +60,8 @@ impl ParticleSet {
         self.omega.swap_remove(i);
         self.radius.swap_remove(i);
         self.mass.swap_remove(i);
+        self.inv_mass.swap_remove(i);
+        self.inv_inertia.swap_remove(i);
         self.momentum_from_fluid.swap_remove(i);
     }
 
@@ -64,6 +73,8 @@ impl ParticleSet {
         permute(&mut self.omega, order);
         permute(&mut self.radius, order);
         permute(&mut self.mass, order);
+        permute(&mut self.inv_mass, order);
+        permute(&mut self.inv_inertia, order);
         permute(&mut self.momentum_from_fluid, order);
     }
 

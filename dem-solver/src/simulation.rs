@@ -119,6 +119,10 @@ pub struct DemSimulation {
     neighbors: Option<NeighborList>,
     /// Per-pair results of the parallel contact pass (reused).
     pair_out: Vec<PairOut>,
+    /// The pair pass's minimum image along the periodic axes.
+    image: MinimumImage,
+    /// One radius and mass for every particle, as of the last neighbour-list rebuild.
+    monodisperse: Option<Monodisperse>,
     /// The Coulomb pass, its cell list and every particle's charge (C, by slot).
     coulomb: Option<(CoulombRepulsion, CoulombCells, f64)>,
     charges: Vec<f64>,
@@ -232,6 +236,8 @@ impl DemSimulation {
             walls,
             neighbors,
             pair_out: Vec::new(),
+            image: MinimumImage::new(&periods),
+            monodisperse: None,
             charges: vec![dem.coulomb.as_ref().map_or(0.0, |c| c.charge_c); n],
             coulomb_force: vec![[0.0; 3]; n],
             coulomb_every: dem.coulomb.as_ref().map_or(1, |c| c.refresh_every_steps),
@@ -310,8 +316,7 @@ impl DemSimulation {
     fn kick(&mut self, half: f64, g: [f64; 3]) {
         let p = &mut self.particles;
         for i in 0..p.len() {
-            let inv_m = 1.0 / p.mass[i];
-            let inv_i = 1.0 / (0.4 * p.mass[i] * p.radius[i] * p.radius[i]);
+            let (inv_m, inv_i) = (p.inv_mass[i], p.inv_inertia[i]);
             for k in 0..3 {
                 p.velocity[i][k] += (g[k] + self.force[i][k] * inv_m) * half;
                 p.omega[i][k] += self.torque[i][k] * inv_i * half;
@@ -377,56 +382,88 @@ impl DemSimulation {
         Ok(())
     }
 
-    /// Contact forces of every listed pair. Each pair's force is a pure function of the state,
-    /// computed in parallel into `pair_out`; the forces are then summed onto the particles in
-    /// pair order on one thread, so the result is bitwise the same for any thread count.
+    /// Contact forces of every listed pair. Each pair's force is a pure function of the state;
+    /// the forces are summed onto the particles in pair order, so the result is bitwise the
+    /// same for any thread count.
     fn particle_contacts<M: ContactModel + Sync>(
         &mut self,
         model: &M,
+        time_s: f64,
+    ) -> Result<(), NumericalError> {
+        match self.monodisperse {
+            Some(sizes) => self.pair_pass(model, &sizes, time_s),
+            None => self.pair_pass(model, &PerParticle, time_s),
+        }
+    }
+
+    fn pair_pass<M: ContactModel + Sync, S: Sizes>(
+        &mut self,
+        model: &M,
+        sizes: &S,
         time_s: f64,
     ) -> Result<(), NumericalError> {
         let Some(nl) = self.neighbors.as_mut() else {
             return Ok(());
         };
         let p = &self.particles;
-        let (periods, dt) = (self.periods, self.dt_s);
-        // One thread: compute and sum in one pass, in the same pair order as the two-pass
-        // version, so the bits are the same; it saves the buffer's memory traffic.
-        let serial = rayon::current_num_threads() == 1;
-        if !serial {
+        let (image, dt) = (self.image, self.dt_s);
+        let mut worst: Option<(f64, usize)> = None;
+        if rayon::current_num_threads() == 1 {
+            // One thread: compute and sum each pair in one go, without a hand-off to the pool
+            // or a buffer. Particle i's sums stay in locals over its block of pairs (i, j > i).
+            // Every pair (h, i) with h < i comes before that block, so each particle receives
+            // the same additions in the same order as in the two-pass version below: the bits
+            // are the same.
+            for i in 0..nl.start.len() - 1 {
+                let bi = Body::of(p, i);
+                let (mut fi, mut ti) = (self.force[i], self.torque[i]);
+                for k in nl.start[i]..nl.start[i + 1] {
+                    let j = nl.pairs[k].j as usize;
+                    let s = sizes.pair(p, i, j);
+                    let out = pair_contact(model, &bi, p, j, &s, &image, dt, &mut nl.states[k]);
+                    note_overlap(&mut worst, out.overlap_ratio, k);
+                    if !out.active {
+                        continue;
+                    }
+                    let (fj, tj) = (&mut self.force[j], &mut self.torque[j]);
+                    for c in 0..3 {
+                        fi[c] += out.force[c];
+                        fj[c] -= out.force[c];
+                        // Torques about each centre, from the force at the contact point:
+                        // (-r_i n) x f and (r_j n) x (-f), both -r (n x f).
+                        ti[c] -= s.r_i * out.n_cross_f[c];
+                        tj[c] -= s.r_j * out.n_cross_f[c];
+                    }
+                }
+                self.force[i] = fi;
+                self.torque[i] = ti;
+            }
+        } else {
+            // Each pair into `pair_out` in parallel, then summed in pair order on one thread.
             self.pair_out.resize(nl.pairs.len(), PairOut::default());
             nl.pairs
-                .par_iter_mut()
+                .par_iter()
+                .zip(nl.states.par_iter_mut())
                 .zip(self.pair_out.par_iter_mut())
                 .with_min_len(512)
-                .for_each(|(pair, out)| {
-                    *out = pair_force(model, p, &periods, dt, pair);
+                .for_each(|((pair, state), out)| {
+                    let (i, j) = (pair.i as usize, pair.j as usize);
+                    let s = sizes.pair(p, i, j);
+                    *out = pair_contact(model, &Body::of(p, i), p, j, &s, &image, dt, state);
                 });
-        }
-        let mut worst: Option<(f64, usize)> = None;
-        for k in 0..nl.pairs.len() {
-            let out = &if serial {
-                pair_force(model, p, &periods, dt, &mut nl.pairs[k])
-            } else {
-                self.pair_out[k]
-            };
-            let pair = &nl.pairs[k];
-            if out.overlap_ratio > OVERLAP_LIMIT && worst.is_none_or(|(w, _)| out.overlap_ratio > w)
-            {
-                worst = Some((out.overlap_ratio, k));
-            }
-            if !out.active {
-                continue;
-            }
-            let (i, j) = (pair.i as usize, pair.j as usize);
-            let (ri, rj) = (p.radius[i], p.radius[j]);
-            for k in 0..3 {
-                self.force[i][k] += out.force[k];
-                self.force[j][k] -= out.force[k];
-                // Torques about each centre, from the force at the contact point:
-                // (-r_i n) x f and (r_j n) x (-f), both -r (n x f).
-                self.torque[i][k] -= ri * out.n_cross_f[k];
-                self.torque[j][k] -= rj * out.n_cross_f[k];
+            for (k, (pair, out)) in nl.pairs.iter().zip(&self.pair_out).enumerate() {
+                note_overlap(&mut worst, out.overlap_ratio, k);
+                if !out.active {
+                    continue;
+                }
+                let (i, j) = (pair.i as usize, pair.j as usize);
+                let s = sizes.pair(p, i, j);
+                for c in 0..3 {
+                    self.force[i][c] += out.force[c];
+                    self.force[j][c] -= out.force[c];
+                    self.torque[i][c] -= s.r_i * out.n_cross_f[c];
+                    self.torque[j][c] -= s.r_j * out.n_cross_f[c];
+                }
             }
         }
         if let Some((ratio, k)) = worst {
@@ -442,57 +479,76 @@ impl DemSimulation {
         Ok(())
     }
 
-    /// Wall contacts, particle by particle in parallel (each particle's walls in wall order, so
-    /// the sums do not depend on the thread count).
+    /// Wall contacts, particle by particle (each particle's walls in wall order, so the sums do
+    /// not depend on the thread count), in parallel unless the pool has one thread.
     fn wall_contacts<M: ContactModel + Sync>(&mut self, model: &M) {
         let p = &self.particles;
         let (walls, periods, dt) = (&self.walls, &self.periods, self.dt_s);
-        self.wall_states
-            .par_iter_mut()
-            .zip(self.force.par_iter_mut())
-            .zip(self.torque.par_iter_mut())
-            .enumerate()
-            .with_min_len(256)
-            .for_each(|(i, ((states, force), torque))| {
-                let (x, r) = (p.position[i], p.radius[i]);
-                let reach = model.reach_m(r);
-                for (w, wall) in walls.iter().enumerate() {
-                    let c = wall.contact(&x, r, periods);
-                    let slot = states.iter().position(|(k, _)| *k as usize == w);
-                    if c.overlap_m < -reach || (c.overlap_m < 0.0 && slot.is_none()) {
-                        if let Some(s) = slot {
-                            states.swap_remove(s);
-                        }
-                        continue;
+        type Slot<'a> = (
+            usize,
+            (
+                (&'a mut Vec<(u16, ContactState)>, &'a mut [f64; 3]),
+                &'a mut [f64; 3],
+            ),
+        );
+        let particle = |(i, ((states, force), torque)): Slot| {
+            let (x, r) = (p.position[i], p.radius[i]);
+            let reach = model.reach_m(r);
+            for (w, wall) in walls.iter().enumerate() {
+                let c = wall.contact(&x, r, periods);
+                let slot = states.iter().position(|(k, _)| *k as usize == w);
+                if c.overlap_m < -reach || (c.overlap_m < 0.0 && slot.is_none()) {
+                    if let Some(s) = slot {
+                        states.swap_remove(s);
                     }
-                    let nrm = c.normal;
-                    let cw = cross(&p.omega[i], &nrm);
-                    let rel = core::array::from_fn(|k| p.velocity[i][k] - r * cw[k]);
-                    let geometry = PairGeometry {
-                        overlap_m: c.overlap_m,
-                        normal: nrm,
-                        rel_velocity_m_s: rel,
-                        r_star_m: r,
-                        m_star_kg: p.mass[i],
-                    };
-                    let s = slot.unwrap_or_else(|| {
-                        states.push((w as u16, ContactState::default()));
-                        states.len() - 1
-                    });
-                    match model.force(&geometry, &mut states[s].1, dt) {
-                        Some(ContactForce { force_n: f, .. }) => {
-                            let t = cross(&[-r * nrm[0], -r * nrm[1], -r * nrm[2]], &f);
-                            for k in 0..3 {
-                                force[k] += f[k];
-                                torque[k] += t[k];
-                            }
+                    continue;
+                }
+                let nrm = c.normal;
+                let cw = cross(&p.omega[i], &nrm);
+                let v = p.velocity[i];
+                let rel = [v[0] - r * cw[0], v[1] - r * cw[1], v[2] - r * cw[2]];
+                let geometry = PairGeometry {
+                    overlap_m: c.overlap_m,
+                    normal: nrm,
+                    rel_velocity_m_s: rel,
+                    r_star_m: r,
+                    m_star_kg: p.mass[i],
+                };
+                let s = slot.unwrap_or_else(|| {
+                    states.push((w as u16, ContactState::default()));
+                    states.len() - 1
+                });
+                match model.force(&geometry, &mut states[s].1, dt) {
+                    Some(ContactForce { force_n: f, .. }) => {
+                        let t = cross(&[-r * nrm[0], -r * nrm[1], -r * nrm[2]], &f);
+                        for k in 0..3 {
+                            force[k] += f[k];
+                            torque[k] += t[k];
                         }
-                        None => {
-                            states.swap_remove(s);
-                        }
+                    }
+                    None => {
+                        states.swap_remove(s);
                     }
                 }
-            });
+            }
+        };
+        if rayon::current_num_threads() == 1 {
+            // No hand-off to the pool's one worker and back, once per step.
+            self.wall_states
+                .iter_mut()
+                .zip(self.force.iter_mut())
+                .zip(self.torque.iter_mut())
+                .enumerate()
+                .for_each(particle);
+        } else {
+            self.wall_states
+                .par_iter_mut()
+                .zip(self.force.par_iter_mut())
+                .zip(self.torque.par_iter_mut())
+                .enumerate()
+                .with_min_len(256)
+                .for_each(particle);
+        }
     }
 
     /// When the neighbour list is about to be rebuilt, store the particles in cell order
@@ -517,6 +573,8 @@ impl DemSimulation {
         if let Some(nl) = self.neighbors.as_mut() {
             nl.rebuild(&self.particles.position, &self.particles.id);
         }
+        // Insertion and removal invalidate the list, so a changed set passes here.
+        self.monodisperse = Monodisperse::of(&self.particles);
     }
 
     fn remove_slot(&mut self, i: usize) {
@@ -656,11 +714,12 @@ impl DemSimulation {
             return Vec::new();
         };
         let mut out = Vec::new();
-        for i in 0..nl.start.len().saturating_sub(1).min(self.particles.len()) {
-            for p in &nl.pairs[nl.start[i]..nl.start[i + 1]] {
-                if p.state != ContactState::default() || self.overlapping(i, p.j as usize) {
-                    out.push((i, p.j as usize));
-                }
+        let n = self.particles.len();
+        for (p, state) in nl.pairs.iter().zip(&nl.states) {
+            let (i, j) = (p.i as usize, p.j as usize);
+            // Slots past the end are of particles removed since the last rebuild.
+            if j < n && (*state != ContactState::default() || self.overlapping(i, j)) {
+                out.push((i, j));
             }
         }
         out
@@ -708,45 +767,165 @@ struct PairOut {
     overlap_ratio: f64,
 }
 
-#[inline]
-fn pair_force<M: ContactModel>(
-    model: &M,
-    p: &ParticleSet,
-    periods: &[Option<f64>; 3],
-    dt: f64,
-    pair: &mut crate::neighbors::NeighborPair,
-) -> PairOut {
-    let (i, j) = (pair.i as usize, pair.j as usize);
-    let (xi, xj) = (p.position[i], p.position[j]);
-    let mut d = [xi[0] - xj[0], xi[1] - xj[1], xi[2] - xj[2]];
-    for k in 0..3 {
-        if let Some(per) = periods[k] {
-            d[k] -= per * (d[k] / per).round();
+/// Minimum image of the separation of two particles along the periodic axes. Positions are
+/// wrapped into the box every step, so |d| < period and at most one period is added or taken
+/// away: a compare and a subtraction instead of `d -= p * (d / p).round()`, with the same
+/// result for every pair within reach (they differ only at exactly half a period). `round` is a
+/// libm call on the baseline x86-64 target: it was 10 % of the pair pass's instructions
+/// (docs/BENCHMARKS.md).
+#[derive(Debug, Clone, Copy)]
+struct MinimumImage {
+    /// Period along each axis, m (0 on a non-periodic axis).
+    period: [f64; 3],
+    /// Half the period, m (infinite on a non-periodic axis: nothing is ever shifted).
+    half: [f64; 3],
+}
+
+impl MinimumImage {
+    fn new(periods: &[Option<f64>; 3]) -> Self {
+        Self {
+            period: periods.map(|p| p.unwrap_or(0.0)),
+            half: periods.map(|p| p.map_or(f64::INFINITY, |p| 0.5 * p)),
         }
     }
+
+    #[inline(always)]
+    fn apply(&self, d: &mut [f64; 3]) {
+        for k in 0..3 {
+            if d[k] > self.half[k] {
+                d[k] -= self.period[k];
+            } else if d[k] < -self.half[k] {
+                d[k] += self.period[k];
+            }
+        }
+    }
+}
+
+/// Radii and effective values of one pair, m and kg.
+#[derive(Debug, Clone, Copy)]
+struct PairSizes {
+    r_i: f64,
+    r_j: f64,
+    /// R* = r_i r_j / (r_i + r_j).
+    r_star: f64,
+    /// m* = m_i m_j / (m_i + m_j).
+    m_star: f64,
+    /// 1 / min(r_i, r_j), for the overlap ratio.
+    inv_min_r: f64,
+}
+
+/// Where the pair pass gets its radii and masses from; picked once per pass, so the pair loop
+/// does not branch on it.
+trait Sizes: Sync {
+    fn pair(&self, p: &ParticleSet, i: usize, j: usize) -> PairSizes;
+}
+
+/// Every particle has the same radius and mass (the scene has one diameter and one density,
+/// and insertion adds the same particles). R*, m* and 1/r are computed once, by the same
+/// expressions as per pair, so the bits are those of [`PerParticle`]; the pair loop saves three
+/// divisions and four loads.
+#[derive(Debug, Clone, Copy)]
+struct Monodisperse(PairSizes);
+
+impl Monodisperse {
+    /// `None` unless every particle has the radius and the mass of the first.
+    fn of(p: &ParticleSet) -> Option<Self> {
+        let (&r, &m) = (p.radius.first()?, p.mass.first()?);
+        let same = p.radius.iter().all(|&x| x == r) && p.mass.iter().all(|&x| x == m);
+        same.then(|| Self(PerParticle.pair(p, 0, 0)))
+    }
+}
+
+impl Sizes for Monodisperse {
+    #[inline(always)]
+    fn pair(&self, _: &ParticleSet, _: usize, _: usize) -> PairSizes {
+        self.0
+    }
+}
+
+/// Radii and masses read per particle.
+struct PerParticle;
+
+impl Sizes for PerParticle {
+    #[inline(always)]
+    fn pair(&self, p: &ParticleSet, i: usize, j: usize) -> PairSizes {
+        let (r_i, r_j, m_i, m_j) = (p.radius[i], p.radius[j], p.mass[i], p.mass[j]);
+        PairSizes {
+            r_i,
+            r_j,
+            r_star: r_i * r_j / (r_i + r_j),
+            m_star: m_i * m_j / (m_i + m_j),
+            inv_min_r: 1.0 / r_i.min(r_j),
+        }
+    }
+}
+
+/// Position, velocity and spin of the first particle of a pair, loaded once for its whole
+/// block of pairs in the one-thread pass.
+#[derive(Debug, Clone, Copy)]
+struct Body {
+    x: [f64; 3],
+    v: [f64; 3],
+    w: [f64; 3],
+}
+
+impl Body {
+    #[inline(always)]
+    fn of(p: &ParticleSet, i: usize) -> Self {
+        Self {
+            x: p.position[i],
+            v: p.velocity[i],
+            w: p.omega[i],
+        }
+    }
+}
+
+/// The contact of particle `bi` with slot `j`: a pure function of the state and the pair's
+/// history, which it updates. Pairs apart (and not attached) read only j's position and leave
+/// the history alone unless there is one to drop.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)] // the hot loop's values, nothing to build per pair
+fn pair_contact<M: ContactModel>(
+    model: &M,
+    bi: &Body,
+    p: &ParticleSet,
+    j: usize,
+    s: &PairSizes,
+    image: &MinimumImage,
+    dt: f64,
+    state: &mut ContactState,
+) -> PairOut {
+    let xj = p.position[j];
+    let mut d = [bi.x[0] - xj[0], bi.x[1] - xj[1], bi.x[2] - xj[2]];
+    image.apply(&mut d);
     let dist = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-    let (ri, rj) = (p.radius[i], p.radius[j]);
-    let overlap = ri + rj - dist;
-    if overlap < 0.0 && !pair.state.attached {
-        pair.state = ContactState::default();
+    let overlap = s.r_i + s.r_j - dist;
+    if overlap < 0.0 && !state.attached {
+        if *state != ContactState::default() {
+            *state = ContactState::default();
+        }
         return PairOut::default();
     }
-    let nrm = [d[0] / dist, d[1] / dist, d[2] / dist];
+    let inv_dist = 1.0 / dist;
+    let nrm = [d[0] * inv_dist, d[1] * inv_dist, d[2] * inv_dist];
+    let (vj, wj) = (p.velocity[j], p.omega[j]);
     // Contact-point velocities: v + w x (-r n) for i, v + w x (r n) for j.
-    let ci = cross(&p.omega[i], &nrm);
-    let cj = cross(&p.omega[j], &nrm);
-    let rel =
-        core::array::from_fn(|k| p.velocity[i][k] - ri * ci[k] - p.velocity[j][k] - rj * cj[k]);
-    let (mi, mj) = (p.mass[i], p.mass[j]);
+    let ci = cross(&bi.w, &nrm);
+    let cj = cross(&wj, &nrm);
+    let rel = [
+        bi.v[0] - s.r_i * ci[0] - vj[0] - s.r_j * cj[0],
+        bi.v[1] - s.r_i * ci[1] - vj[1] - s.r_j * cj[1],
+        bi.v[2] - s.r_i * ci[2] - vj[2] - s.r_j * cj[2],
+    ];
     let geometry = PairGeometry {
         overlap_m: overlap,
         normal: nrm,
         rel_velocity_m_s: rel,
-        r_star_m: ri * rj / (ri + rj),
-        m_star_kg: mi * mj / (mi + mj),
+        r_star_m: s.r_star,
+        m_star_kg: s.m_star,
     };
-    let overlap_ratio = overlap / ri.min(rj);
-    match model.force(&geometry, &mut pair.state, dt) {
+    let overlap_ratio = overlap * s.inv_min_r;
+    match model.force(&geometry, state, dt) {
         Some(ContactForce { force_n: f, .. }) => PairOut {
             active: true,
             force: f,
@@ -754,12 +933,20 @@ fn pair_force<M: ContactModel>(
             overlap_ratio,
         },
         None => {
-            pair.state = ContactState::default();
+            *state = ContactState::default();
             PairOut {
                 overlap_ratio,
                 ..PairOut::default()
             }
         }
+    }
+}
+
+/// Keeps the pair with the largest overlap ratio above the limit.
+#[inline(always)]
+fn note_overlap(worst: &mut Option<(f64, usize)>, ratio: f64, k: usize) {
+    if ratio > OVERLAP_LIMIT && worst.is_none_or(|(w, _)| ratio > w) {
+        *worst = Some((ratio, k));
     }
 }
 

@@ -103,7 +103,8 @@ impl HertzMindlin {
 }
 
 impl ContactModel for HertzMindlin {
-    #[inline]
+    // Always inlined: the pair pass is this function plus a few loads (docs/BENCHMARKS.md).
+    #[inline(always)]
     fn force(
         &self,
         pair: &PairGeometry,

@@ -215,7 +215,7 @@ impl HertzMindlinJkr {
 }
 
 impl ContactModel for HertzMindlinJkr {
-    #[inline]
+    #[inline(always)]
     fn force(
         &self,
         pair: &PairGeometry,
