@@ -190,12 +190,75 @@ pub struct CouplingSection {
     /// Drag law used by the fluid engine (see `drag::DragLaw`).
     #[serde(default)]
     pub drag_law: crate::drag::DragLaw,
+    /// Order of the two solvers within a coupling step. Default: sequential.
+    #[serde(default)]
+    pub scheme: CouplingScheme,
+    /// Whether the particles act back on the fluid. Default: two-way for a transient
+    /// finite-volume fluid, one-way for a prescribed or frozen (steady) one, which cannot.
+    #[serde(default)]
+    pub mode: Option<CouplingMode>,
+    /// Buoyancy -V rho_f g on every particle (default on).
+    #[serde(default = "default_true")]
+    pub buoyancy: bool,
+    /// Pressure-gradient force -V grad p on every particle (p without the hydrostatic part),
+    /// from the received fluid sample (default off: the paper's eqs. 19-21 have drag only).
+    #[serde(default)]
+    pub pressure_gradient_force: bool,
+    /// Half-width of the tent kernel that spreads each particle's volume and momentum over
+    /// the grid, m. Default: twice the particle diameter (seed grid: 2 cells). One cell size
+    /// is cloud-in-cell.
+    #[serde(default)]
+    pub mapping_half_width_m: Option<f64>,
+    /// Smallest fluid fraction the fluid equations use; mapped values below it are clamped
+    /// (and counted in the fluid time series). Default 0.05.
+    #[serde(default = "default_min_fluid_fraction")]
+    pub min_fluid_fraction: f64,
+    /// The pressure matrix is refactorised only when the mapped fluid fraction moved by more
+    /// than this (max over cells) since the last factorisation; 0 = every step. Default 1e-3.
+    #[serde(default = "default_fluid_fraction_tolerance")]
+    pub fluid_fraction_tolerance: f64,
     /// Longest wait for the peer's next message, seconds. Default 60.
     #[serde(default = "default_timeout")]
     pub timeout_s: f64,
     /// Longest wait for the peer to start and shake hands, seconds. Default 30.
     #[serde(default = "default_connect_timeout")]
     pub connect_timeout_s: f64,
+}
+
+fn default_true() -> bool {
+    true
+}
+
+fn default_min_fluid_fraction() -> f64 {
+    0.05
+}
+
+fn default_fluid_fraction_tolerance() -> f64 {
+    1e-3
+}
+
+/// Order of the solvers within a coupling step (`coupling.scheme`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum CouplingScheme {
+    /// The fluid advances with Particles(n), then samples the new flow for the DEM: the DEM
+    /// waits for the fluid and the fluid for the DEM (DESIGN.md, "One coupling step").
+    #[default]
+    Sequential,
+    /// Jacobi: the fluid samples its current flow for Particles(n) and answers at once, then
+    /// both advance at the same time from the same exchanged state (the DEM sees the flow
+    /// one fluid step older).
+    Parallel,
+}
+
+/// Whether the particles act back on the fluid (`coupling.mode`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CouplingMode {
+    /// Particle volume (fluid fraction) and momentum sources enter the flow.
+    TwoWay,
+    /// The flow carries the particles but does not feel them.
+    OneWay,
 }
 
 fn default_timeout() -> f64 {
@@ -543,6 +606,34 @@ impl Scene {
         Ok(self)
     }
 
+    /// Whether the fluid can feel the particles: a transient finite-volume flow.
+    fn fluid_can_take_feedback(&self) -> bool {
+        self.fluid.solver == FluidSolverKind::FiniteVolume
+            && self
+                .fluid
+                .finite_volume
+                .as_ref()
+                .is_some_and(|f| f.mode == FluidMode::Transient)
+    }
+
+    /// `coupling.mode`, or its default: two-way where the fluid can feel the particles.
+    pub fn coupling_mode(&self) -> CouplingMode {
+        self.coupling
+            .mode
+            .unwrap_or(if self.fluid_can_take_feedback() {
+                CouplingMode::TwoWay
+            } else {
+                CouplingMode::OneWay
+            })
+    }
+
+    /// `coupling.mapping_half_width_m`, or its default: twice the particle diameter.
+    pub fn mapping_half_width_m(&self) -> f64 {
+        self.coupling
+            .mapping_half_width_m
+            .unwrap_or(2.0 * self.particles.diameter_m)
+    }
+
     /// Number of coupling steps from t = 0 to the end time.
     pub fn coupling_steps(&self) -> u64 {
         (self.run.end_time_s / self.coupling.dt_fluid_s).round() as u64
@@ -606,6 +697,27 @@ impl Scene {
                 ),
             ));
         }
+        if c.mode == Some(CouplingMode::TwoWay) && !self.fluid_can_take_feedback() {
+            return Err(check.invalid(
+                "coupling.mode",
+                "\"two-way\"",
+                "needs fluid.solver = \"finite-volume\" with fluid.finite_volume.mode = \"transient\" (a prescribed or frozen flow cannot feel the particles); set coupling.mode = \"one-way\"",
+            ));
+        }
+        if let Some(w) = c.mapping_half_width_m {
+            check.positive("coupling.mapping_half_width_m", w)?;
+        }
+        if !(c.min_fluid_fraction > 0.0 && c.min_fluid_fraction < 1.0) {
+            return Err(check.invalid(
+                "coupling.min_fluid_fraction",
+                c.min_fluid_fraction,
+                "must lie in (0, 1)",
+            ));
+        }
+        check.non_negative(
+            "coupling.fluid_fraction_tolerance",
+            c.fluid_fraction_tolerance,
+        )?;
         check.positive("coupling.timeout_s", c.timeout_s)?;
         check.positive("coupling.connect_timeout_s", c.connect_timeout_s)?;
         check.positive("fluid.density_kg_m3", self.fluid.density_kg_m3)?;
@@ -1044,6 +1156,33 @@ positions_m = [[0.0, 0.0, 0.0]]
         assert_eq!(s.coupling_steps(), 10);
         assert_eq!(s.run.gravity_m_s2[2], -STANDARD_GRAVITY_M_S2);
         assert_eq!(s.output_every_steps(), 1);
+    }
+
+    #[test]
+    fn coupling_mode_defaults_to_what_the_fluid_can_do_and_refuses_two_way_otherwise() {
+        let s = parse(MINIMAL).unwrap();
+        // The minimal scene has a prescribed flow: one-way by default, no mapping.
+        assert_eq!(s.coupling_mode(), CouplingMode::OneWay);
+        assert_eq!(s.coupling.scheme, CouplingScheme::Sequential);
+        assert_eq!(s.mapping_half_width_m(), 40e-6);
+        let text = MINIMAL.replace("substeps = 100", "substeps = 100\nmode = \"two-way\"");
+        let msg = parse(&text).unwrap_err().to_string();
+        assert!(
+            msg.contains("coupling.mode") && msg.contains("one-way"),
+            "{msg}"
+        );
+        for (key, value) in [
+            ("min_fluid_fraction", "1.0"),
+            ("mapping_half_width_m", "0.0"),
+            ("fluid_fraction_tolerance", "-1e-3"),
+        ] {
+            let text = MINIMAL.replace(
+                "substeps = 100",
+                &format!("substeps = 100\n{key} = {value}"),
+            );
+            let msg = parse(&text).unwrap_err().to_string();
+            assert!(msg.contains(&format!("coupling.{key}")), "{msg}");
+        }
     }
 
     #[test]

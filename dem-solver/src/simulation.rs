@@ -20,6 +20,18 @@ pub struct FluidForce {
     pub drag_coefficient: f64,
     /// Drag force evaluated by the fluid at the start of the interval, N.
     pub drag: [f64; 3],
+    /// Pressure-gradient force -V grad p (`coupling.pressure_gradient_force`), else 0, N.
+    pub pressure: [f64; 3],
+}
+
+/// A particle that left through the outlet during the last interval: still reported to the
+/// fluid once (radius 0, so without volume), with the momentum it took from the fluid.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Departed {
+    pub id: u64,
+    pub position: [f64; 3],
+    pub velocity: [f64; 3],
+    pub momentum_from_fluid: [f64; 3],
 }
 
 /// Numerical trouble or a scene the DEM cannot run; each says what, where, and what to change.
@@ -134,6 +146,9 @@ pub struct DemSimulation {
     domain: Option<([f64; 3], [f64; 3])>,
     periods: [Option<f64>; 3],
     outlet_x_m: Option<f64>,
+    /// Particles removed at the outlet since the last message to the fluid.
+    pub departed: Vec<Departed>,
+    pressure_gradient_force: bool,
     insertion: Option<Insertion>,
     density: f64,
     radius: f64,
@@ -155,7 +170,11 @@ impl DemSimulation {
                 p.density_kg_m3,
             );
         }
-        let buoyancy = 1.0 - scene.fluid.density_kg_m3 / p.density_kg_m3;
+        let buoyancy = if scene.coupling.buoyancy {
+            1.0 - scene.fluid.density_kg_m3 / p.density_kg_m3
+        } else {
+            1.0
+        };
         let g = scene.run.gravity_m_s2;
         let dem = &scene.dem;
         let periods = scene.domain.as_ref().map_or([None; 3], |d| d.periods());
@@ -246,6 +265,8 @@ impl DemSimulation {
             domain: scene.domain.as_ref().map(|d| (d.min_m, d.max_m)),
             periods,
             outlet_x_m: dem.outlet_x_m,
+            departed: Vec::new(),
+            pressure_gradient_force: scene.coupling.pressure_gradient_force,
             insertion: dem.insertion.clone().map(|spec| Insertion {
                 rng: SplitMix64(spec.seed),
                 spec,
@@ -265,11 +286,19 @@ impl DemSimulation {
     /// Takes the fluid samples of the interval (same particle order as sent).
     pub fn set_fluid(&mut self, samples: &[FluidSample]) {
         self.fluid.clear();
-        self.fluid.extend(samples.iter().map(|s| FluidForce {
-            velocity: s.fluid_velocity_m_s,
-            drag_coefficient: s.drag_coefficient_n_s_m,
-            drag: s.drag_force_n,
-        }));
+        let volume = |r: f64| 4.0 / 3.0 * core::f64::consts::PI * r * r * r;
+        let with_pressure = self.pressure_gradient_force;
+        self.fluid
+            .extend(samples.iter().zip(&self.particles.radius).map(|(s, &r)| {
+                let g = s.pressure_gradient_pa_m;
+                let v = if with_pressure { -volume(r) } else { 0.0 };
+                FluidForce {
+                    velocity: s.fluid_velocity_m_s,
+                    drag_coefficient: s.drag_coefficient_n_s_m,
+                    drag: s.drag_force_n,
+                    pressure: [v * g[0], v * g[1], v * g[2]],
+                }
+            }));
         // The stored force carries the previous interval's drag: swap in the new one, so the
         // first half kick of the interval already uses it.
         for i in 0..self.particles.len() {
@@ -603,6 +632,13 @@ impl DemSimulation {
             } else {
                 i += 1;
             }
+                let p = &self.particles;
+                self.departed.push(Departed {
+                    id: p.id[i],
+                    position: p.position[i],
+                    velocity: p.velocity[i],
+                    momentum_from_fluid: p.momentum_from_fluid[i],
+                });
         }
     }
 
@@ -968,13 +1004,13 @@ impl DragForce for DragUpdate {
     #[inline]
     fn force(&self, f: &FluidForce, v: &[f64; 3]) -> [f64; 3] {
         match self {
-            DragUpdate::Interval => f.drag,
+            DragUpdate::Interval => [f.drag[0] + p[0], f.drag[1] + p[1], f.drag[2] + p[2]],
             DragUpdate::Substep => {
                 let k = f.drag_coefficient;
                 [
-                    k * (f.velocity[0] - v[0]),
-                    k * (f.velocity[1] - v[1]),
-                    k * (f.velocity[2] - v[2]),
+                    k * (f.velocity[0] - v[0]) + p[0],
+                    k * (f.velocity[1] - v[1]) + p[1],
+                    k * (f.velocity[2] - v[2]) + p[2],
                 ]
             }
         }
@@ -984,6 +1020,7 @@ impl DragForce for DragUpdate {
 #[cfg(test)]
 mod tests {
     use super::*;
+        let p = f.pressure;
     use std::path::Path;
 
     fn scene(drag_update: &str, extra: &str) -> Scene {

@@ -48,15 +48,16 @@ pub struct FlowState {
     pub u: [Vec<f64>; 3],
     /// Pressure without the driving part G . x, Pa.
     pub p: Vec<f64>,
-    /// Fluid volume fraction left by the particles, per cell (1 = no particles).
-    // NOTE: two-way coupling hook. Today it stays 1: mapping particle volumes onto cells is a
-    // later issue. The continuity equation and the pressure matrix already carry it.
+    /// Fluid volume fraction left by the particles, per cell (1 = no particles); written by
+    /// [`crate::coupling::ParticleMapper`] in two-way coupling.
     pub eps: Vec<f64>,
-    /// Momentum source from the particles on each velocity face, N/m^3 (hook, today 0).
+    /// Momentum source from the particles on each velocity face, N/m^3.
     pub source: [Vec<f64>; 3],
-    /// Bumped by whoever changes `eps` or `source`, so that the solvers rebuild what depends
-    /// on them (and refactorise the pressure matrix) only then.
+    /// Bumped by whoever changes `eps`, so that the solvers rebuild what depends on it (and
+    /// refactorise the pressure matrix) only then.
     pub coupling_revision: u64,
+    /// Bumped by whoever changes `source`.
+    pub source_revision: u64,
     /// Simulated time, s.
     pub time: f64,
 }
@@ -70,6 +71,7 @@ impl FlowState {
             eps: vec![1.0; grid.cells.layout.len],
             source: core::array::from_fn(|c| vec![0.0; grid.faces[c].layout.len]),
             coupling_revision: 0,
+            source_revision: 0,
             time: 0.0,
         };
         s.fill_ghosts(grid);
@@ -126,6 +128,8 @@ pub struct TransientSolver {
     pub pressure: PressureSolver,
     /// `FlowState::coupling_revision` the coefficients below were built for.
     revision: u64,
+    /// `FlowState::source_revision` the body acceleration was built for.
+    source_revision: u64,
     face_fraction: [Vec<f64>; 3],
     /// open area * face fluid fraction, m^2.
     flux_weight: [Vec<f64>; 3],
@@ -151,6 +155,7 @@ impl TransientSolver {
             params,
             pressure,
             revision: state.coupling_revision,
+            source_revision: state.source_revision,
             face_fraction,
             flux_weight,
             body,
@@ -170,15 +175,23 @@ impl TransientSolver {
         grid: &FluidGrid,
         state: &FlowState,
     ) -> Result<bool, PressureError> {
-        if state.coupling_revision == self.revision {
+        let eps_changed = state.coupling_revision != self.revision;
+        if !eps_changed && state.source_revision == self.source_revision {
             return Ok(false);
         }
         self.revision = state.coupling_revision;
-        self.face_fraction = state.face_fraction(grid);
-        self.flux_weight = flux_weights(grid, &self.face_fraction);
+        self.source_revision = state.source_revision;
+        if eps_changed {
+            self.face_fraction = state.face_fraction(grid);
+            self.flux_weight = flux_weights(grid, &self.face_fraction);
+        }
         self.body = body_acceleration(grid, state, &self.params, &self.face_fraction);
-        self.pressure
-            .update(grid, &face_weights(grid, &self.face_fraction))
+        if eps_changed {
+            self.pressure
+                .update(grid, &face_weights(grid, &self.face_fraction))
+        } else {
+            Ok(false)
+        }
     }
 
     /// sum_k |u_k|max / h_k (1/s) and sum_k |u_k|max^2 (m^2/s^2) over the active nodes.

@@ -1,6 +1,7 @@
 //! The finite-volume flow model as the coupled run uses it: built from the scene, stepped once
 //! per coupling step (or solved once, steady/frozen), sampled at the particles.
 
+use crate::coupling::{MappingError, MappingParams, MappingReport, ParticleMapper};
 use crate::flow::{
     side_outflow, side_pressure, FlowParams, FlowState, StepReport, TransientSolver,
 };
@@ -11,9 +12,10 @@ use crate::sample::{PointSample, Sampler};
 use crate::steady::{solve_steady, SteadyError, SteadyReport};
 use coupling_protocol::drag::DragLaw;
 use coupling_protocol::scene::{
-    FiniteVolumeSection, FluidBoundary, FluidMode, FluidObstacle, InitialFlow, Scene,
+    CouplingMode, FiniteVolumeSection, FluidBoundary, FluidMode, FluidObstacle, InitialFlow, Scene,
 };
 use coupling_protocol::{FluidSample, ParticleState};
+use std::collections::HashMap;
 
 #[derive(Debug, thiserror::Error)]
 pub enum FvError {
@@ -25,6 +27,8 @@ pub enum FvError {
     Steady(#[from] SteadyError),
     #[error("the scene has no [fluid.finite_volume] section or no [domain]")]
     NotConfigured,
+    #[error(transparent)]
+    Mapping(#[from] MappingError),
 }
 
 /// The grid specification of a scene: the domain box, its sides, `dem.cylinders` (solid for
@@ -129,6 +133,16 @@ pub struct FiniteVolumeFlow {
     pub mode: FluidMode,
     pub steady_report: Option<SteadyReport>,
     drag_law: DragLaw,
+    /// Two-way coupling: maps the particles onto the grid (None: one-way).
+    pub mapper: Option<ParticleMapper>,
+    /// Whether the DEM applies -V grad p (`coupling.pressure_gradient_force`): the fluid then
+    /// carries that force's reaction through its -eps grad p term, not as a source.
+    pressure_gradient_force: bool,
+    /// Per particle id, the impulse -V grad p dt the DEM applies over the interval of the last
+    /// sample sent, N s.
+    pressure_impulse: HashMap<u64, [f64; 3]>,
+    /// Scratch: that impulse in the order of the particles being mapped.
+    reaction: Vec<[f64; 3]>,
 }
 
 impl FiniteVolumeFlow {
@@ -141,6 +155,17 @@ impl FiniteVolumeFlow {
         let grid = FluidGrid::build(&grid_spec(scene)?)?;
         let params = flow_params(scene, fv);
         let mut flow = Self::new(grid, params, fv.mode, scene.coupling.drag_law)?;
+        if scene.coupling_mode() == CouplingMode::TwoWay {
+            flow.mapper = Some(ParticleMapper::new(
+                &flow.grid,
+                MappingParams {
+                    half_width_m: scene.mapping_half_width_m(),
+                    min_fluid_fraction: scene.coupling.min_fluid_fraction,
+                    fluid_fraction_tolerance: scene.coupling.fluid_fraction_tolerance,
+                },
+            ));
+        }
+        flow.pressure_gradient_force = scene.coupling.pressure_gradient_force;
         if fv.mode == FluidMode::Steady || fv.initial == InitialFlow::Steady {
             flow.solve_steady(fv.steady_tolerance, fv.steady_max_iterations as u32)?;
         }
@@ -174,6 +199,10 @@ impl FiniteVolumeFlow {
             mode,
             steady_report: None,
             drag_law,
+            mapper: None,
+            pressure_gradient_force: false,
+            pressure_impulse: HashMap::new(),
+            reaction: Vec::new(),
         })
     }
 
@@ -202,6 +231,30 @@ impl FiniteVolumeFlow {
         self.sampler.refresh(&self.grid, &self.state, &self.params);
         self.steady_report = Some(report);
         Ok(self.steady_report.as_ref().unwrap())
+    }
+
+    /// Two-way coupling: maps `particles` (their volume, and the momentum they report from
+    /// the last interval of `dt_s`) onto the grid for the next step. `None` in one-way
+    /// coupling.
+    pub fn map_particles(
+        &mut self,
+        particles: &[ParticleState],
+        dt_s: f64,
+    ) -> Result<Option<MappingReport>, FvError> {
+        let Some(mapper) = self.mapper.as_mut() else {
+            return Ok(None);
+        };
+        self.reaction.clear();
+        if self.pressure_gradient_force {
+            self.reaction.extend(particles.iter().map(|p| {
+                self.pressure_impulse
+                    .get(&p.id)
+                    .copied()
+                    .unwrap_or_default()
+            }));
+        }
+        let report = mapper.map(&self.grid, particles, &self.reaction, dt_s, &mut self.state)?;
+        Ok(Some(report))
     }
 
     /// One coupling step of `dt_s` (transient mode); nothing in steady (frozen) mode.
@@ -236,7 +289,26 @@ impl FiniteVolumeFlow {
             .sample(&self.grid, &self.state, &self.params, x)
     }
 
+    /// Forgets the pressure impulses of the last interval; call before sampling a new one.
+    pub fn begin_samples(&mut self) {
+        self.pressure_impulse.clear();
+    }
+
+    /// [`FiniteVolumeFlow::sample`], remembering the pressure-gradient impulse the DEM will
+    /// apply over the interval of `dt_s` (for the momentum balance of the next mapping).
+    pub fn sample_for_interval(&mut self, p: &ParticleState, dt_s: f64) -> FluidSample {
+        let s = self.sample(p);
+        if self.pressure_gradient_force && self.mapper.is_some() {
+            let v = 4.0 / 3.0 * core::f64::consts::PI * p.radius_m.powi(3);
+            let g = s.pressure_gradient_pa_m;
+            self.pressure_impulse
+                .insert(p.id, [-v * g[0] * dt_s, -v * g[1] * dt_s, -v * g[2] * dt_s]);
+        }
+        s
+    }
+
     /// The fluid sample and drag for one particle (seed eqs. 19-21), as `prescribed.rs` does.
+    /// The drag law sees the local fluid fraction (only voidage-corrected laws use it).
     pub fn sample(&self, p: &ParticleState) -> FluidSample {
         let s = self.sample_at(&p.position_m);
         let u = s.velocity;
@@ -246,11 +318,12 @@ impl FiniteVolumeFlow {
             u[2] - p.velocity_m_s[2],
         ];
         let speed = (slip[0] * slip[0] + slip[1] * slip[1] + slip[2] * slip[2]).sqrt();
-        let k = self.drag_law.coefficient(
+        let k = self.drag_law.coefficient_in(
             2.0 * p.radius_m,
             speed,
             self.params.density,
             self.params.viscosity,
+            s.fluid_fraction,
         );
         FluidSample {
             id: p.id,

@@ -5,9 +5,12 @@
 //!   Cartesian grid with cut-cell solids ([`grid`]), a projection scheme for the transient
 //!   ([`flow`]), a coupled steady solver ([`steady`]), faer sparse factorisations for the
 //!   pressure ([`pressure`]), point sampling ([`sample`]) and VTK/CSV output ([`output`]).
+//!   In two-way coupling the particles' volume and momentum are mapped onto the grid by
+//!   [`coupling`].
 //!
 //! docs/FLUID.md describes the discretisation and its verification.
 
+pub mod coupling;
 pub mod flow;
 pub mod fv;
 pub mod geometry;

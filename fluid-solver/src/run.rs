@@ -1,12 +1,13 @@
 //! The coupled run loop of the fluid engine (time master). The flow model comes from the
 //! scene's `fluid.solver`: the prescribed field, or the finite-volume solver.
 
+use crate::coupling::MappingReport;
 use crate::fv::{FiniteVolumeFlow, FvError};
 use crate::output::{flux_csv_row, VtkSeries, FLUX_CSV_HEADER};
 use crate::prescribed::PrescribedFlowField;
-use coupling_protocol::scene::{FluidSolverKind, SceneError};
+use coupling_protocol::scene::{CouplingScheme, FluidSolverKind, SceneError};
 use coupling_protocol::{
-    cli::EngineArgs, CouplingError, FluidEndpoint, FluidSample, Handshake, ParticleState, Role,
+    cli::EngineArgs, CouplingError, FluidEndpoint, Handshake, ParticleState, Role,
 };
 use std::io::Write;
 
@@ -20,6 +21,13 @@ pub enum FluidError {
     Coupling(#[from] CouplingError),
     #[error(transparent)]
     FiniteVolume(#[from] FvError),
+    #[error("momentum balance broken at coupling step {step}: the particles received {given:?} N s from the fluid, the fluid gave up {taken:?} N s (relative imbalance {imbalance:e} > 1e-10); check coupling.mapping_half_width_m and that every particle lies in the fluid")]
+    MomentumBalance {
+        step: u64,
+        given: [f64; 3],
+        taken: [f64; 3],
+        imbalance: f64,
+    },
     #[error("{path}: cannot write output: {source}")]
     Output {
         path: String,
@@ -33,11 +41,88 @@ enum FlowModel {
     FiniteVolume(Box<FiniteVolumeFlow>),
 }
 
-impl FlowModel {
-    fn sample(&self, p: &ParticleState) -> FluidSample {
-        match self {
-            FlowModel::Prescribed(f) => f.sample(p),
-            FlowModel::FiniteVolume(f) => f.sample(p),
+/// Sends the samples of the current flow at `particles`, answering their message.
+fn send_samples(
+    endpoint: &mut FluidEndpoint,
+    model: &mut FlowModel,
+    particles: &[ParticleState],
+    time_s: f64,
+    dt_s: f64,
+) -> Result<(), CouplingError> {
+    match model {
+        FlowModel::Prescribed(f) => {
+            endpoint.send(time_s, particles.len(), |i| f.sample(&particles[i]))
+        }
+        FlowModel::FiniteVolume(f) => {
+            f.begin_samples();
+            endpoint.send(time_s, particles.len(), |i| {
+                f.sample_for_interval(&particles[i], dt_s)
+            })
+        }
+    }
+}
+
+/// Largest relative difference between the momentum the particles received from the fluid
+/// and the momentum the fluid gives up for it, per step, before the run stops.
+pub const MAX_MOMENTUM_IMBALANCE: f64 = 1e-10;
+
+/// One row of `fluid_timeseries.csv`: the momentum balance of a coupling step.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct MomentumBalance {
+    /// Momentum the particles report from the fluid over the last interval, N s.
+    pub to_particles: [f64; 3],
+    /// Momentum the fluid gives up for it (two-way), N s; 0 in one-way coupling.
+    pub from_fluid: [f64; 3],
+    /// Relative imbalance (two-way), else 0.
+    pub imbalance: f64,
+    pub mapping: Option<MappingReport>,
+}
+
+impl MomentumBalance {
+    pub const CSV_HEADER: &'static str = "time_s,particles,momentum_to_particles_x_n_s,momentum_to_particles_y_n_s,momentum_to_particles_z_n_s,momentum_from_fluid_x_n_s,momentum_from_fluid_y_n_s,momentum_from_fluid_z_n_s,momentum_imbalance,particle_volume_m3,mapped_volume_m3,clamped_cells,fluid_fraction_updated";
+
+    fn csv_row(&self, time_s: f64, particles: usize) -> String {
+        let m = self.mapping.unwrap_or_default();
+        let (j, f) = (self.to_particles, self.from_fluid);
+        format!(
+            "{time_s:e},{particles},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{},{}",
+            j[0],
+            j[1],
+            j[2],
+            f[0],
+            f[1],
+            f[2],
+            self.imbalance,
+            m.particle_volume_m3,
+            m.mapped_volume_m3,
+            m.clamped_cells,
+            u8::from(m.fluid_fraction_updated)
+        )
+    }
+}
+
+fn momentum_balance(
+    particles: &[ParticleState],
+    mapping: Option<&MappingReport>,
+) -> MomentumBalance {
+    match mapping {
+        Some(m) => MomentumBalance {
+            to_particles: m.momentum_to_particles_n_s,
+            from_fluid: m.momentum_from_fluid_n_s,
+            imbalance: m.momentum_imbalance(),
+            mapping: Some(*m),
+        },
+        None => {
+            let mut j = [0.0; 3];
+            for p in particles {
+                for k in 0..3 {
+                    j[k] += p.momentum_from_fluid_n_s[k];
+                }
+            }
+            MomentumBalance {
+                to_particles: j,
+                ..Default::default()
+            }
         }
     }
 }
@@ -52,11 +137,7 @@ pub fn run(args: &EngineArgs) -> Result<(), FluidError> {
     std::fs::create_dir_all(&args.out).map_err(out_err)?;
     let path = args.out.join("fluid_timeseries.csv");
     let mut csv = std::io::BufWriter::new(std::fs::File::create(&path).map_err(out_err)?);
-    writeln!(
-        csv,
-        "time_s,particles,momentum_to_particles_x_n_s,momentum_to_particles_y_n_s,momentum_to_particles_z_n_s"
-    )
-    .map_err(out_err)?;
+    writeln!(csv, "{}", MomentumBalance::CSV_HEADER).map_err(out_err)?;
 
     // Built before the handshake: a steady start may take seconds, and the peer waits for it
     // (coupling.connect_timeout_s).
@@ -102,6 +183,7 @@ pub fn run(args: &EngineArgs) -> Result<(), FluidError> {
     tracing::info!(steps, dt_fluid_s = dt, solver = ?scene.fluid.solver, "fluid run starts");
 
     let mut particles: Vec<ParticleState> = Vec::with_capacity(scene.particles.capacity as usize);
+    let parallel = scene.coupling.scheme == CouplingScheme::Parallel;
     let mut step_loop = || -> Result<(), FluidError> {
         let mut last_substeps = 1;
         for n in 0..=steps {
@@ -109,28 +191,36 @@ pub fn run(args: &EngineArgs) -> Result<(), FluidError> {
                 particles.clear();
                 particles.extend_from_slice(records);
             })?;
-            // Momentum the particles took from the fluid during the interval that just ended.
-            // NOTE: two-way coupling hook. Today it is reported, not removed from the flow:
-            // mapping it (and the particle volume) onto the grid is a later issue; the
-            // finite-volume state already carries `source` and `eps` for it.
-            let mut j = [0.0; 3];
-            for p in &particles {
-                for k in 0..3 {
-                    j[k] += p.momentum_from_fluid_n_s[k];
-                }
+            // Two-way coupling: the particles' volume, and the momentum they took from the
+            // fluid during the interval that just ended, go onto the grid for the next step.
+            let mapping = match &mut model {
+                FlowModel::FiniteVolume(flow) if n < steps => flow.map_particles(&particles, dt)?,
+                _ => None,
+            };
+            let balance = momentum_balance(&particles, mapping.as_ref());
+            writeln!(csv, "{}", balance.csv_row(n as f64 * dt, particles.len()))
+                .map_err(out_err)?;
+            if balance.imbalance > MAX_MOMENTUM_IMBALANCE {
+                return Err(FluidError::MomentumBalance {
+                    step: n,
+                    given: balance.to_particles,
+                    taken: balance.from_fluid,
+                    imbalance: balance.imbalance,
+                });
             }
-            writeln!(
-                csv,
-                "{:e},{},{:e},{:e},{:e}",
-                n as f64 * dt,
-                particles.len(),
-                j[0],
-                j[1],
-                j[2]
-            )
-            .map_err(out_err)?;
             if n == steps {
                 break;
+            }
+            // Parallel (Jacobi) scheme: answer from the current flow at once, so that the DEM
+            // runs its interval while the fluid steps.
+            if parallel {
+                send_samples(
+                    &mut endpoint,
+                    &mut model,
+                    &particles,
+                    (n + 1) as f64 * dt,
+                    dt,
+                )?;
             }
             if let FlowModel::FiniteVolume(flow) = &mut model {
                 let report = flow.step(dt)?;
@@ -166,9 +256,15 @@ pub fn run(args: &EngineArgs) -> Result<(), FluidError> {
                         .map_err(out_err)?;
                 }
             }
-            endpoint.send((n + 1) as f64 * dt, particles.len(), |i| {
-                model.sample(&particles[i])
-            })?;
+            if !parallel {
+                send_samples(
+                    &mut endpoint,
+                    &mut model,
+                    &particles,
+                    (n + 1) as f64 * dt,
+                    dt,
+                )?;
+            }
             endpoint.advance();
         }
         if let Some((_, flux)) = fv_out.as_mut() {

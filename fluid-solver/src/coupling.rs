@@ -1,0 +1,595 @@
+//! Particle-to-grid mapping for two-way coupling: each particle's volume becomes solid volume in
+//! the cells (the fluid fraction eps), and the momentum it took from the fluid becomes a
+//! momentum source on the velocity faces, with the opposite sign.
+//!
+//! Both use one separable tent kernel of half-width L (`coupling.mapping_half_width_m`):
+//! w(x) = prod_a max(0, 1 - |x_a - x_node,a| / L), evaluated on each field's own lattice (cell
+//! centres for the volume, the staggered faces for each momentum component). L = h is
+//! cloud-in-cell; the default L = 2 d spreads a 20 um particle over about 4 x 4 x 4 cells of
+//! 20 um, so that a particle crossing a cell changes eps by a few per cent, not by half
+//! (cells here hold only 1.9 particle volumes).
+//!
+//! Conservation is exact by construction: the weights of a particle are multiplied by what each
+//! node can hold (the open volume of a cell, the open area of an active face; 0 for solid
+//! cells, walls, inlets and anything outside the domain) and renormalised to sum to one. A
+//! particle next to a cylinder or the inlet therefore puts all of its volume and momentum into
+//! the fluid nodes around it. The mapped totals are recomputed from the fields (not from the
+//! particles) for the momentum balance of [`MappingReport`].
+//!
+//! Periodic axes wrap (a kernel wider than the period visits a node more than once, which is
+//! still a partition of one).
+
+use crate::flow::FlowState;
+use crate::grid::{FluidGrid, Layout, NodeKind, NONE};
+use coupling_protocol::ParticleState;
+
+/// What a mapping did, for the time series and the momentum balance.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct MappingReport {
+    /// Volume of the particles, m^3 (4/3 pi r^3 summed).
+    pub particle_volume_m3: f64,
+    /// Solid volume the cells hold after the mapping, m^3: equals the particle volume to
+    /// round-off.
+    pub mapped_volume_m3: f64,
+    /// Cells whose fluid fraction fell below `coupling.min_fluid_fraction` and was clamped.
+    pub clamped_cells: usize,
+    /// Momentum the particles report from the fluid over the last interval, N s.
+    pub momentum_to_particles_n_s: [f64; 3],
+    /// Momentum the sources take out of the fluid over one step, N s (sum of source x face
+    /// volume x dt, plus the pressure-gradient force's reaction when that force is on).
+    pub momentum_from_fluid_n_s: [f64; 3],
+    /// Largest |eps_mapped - eps_in_use| over the cells after this mapping.
+    pub fluid_fraction_drift: f64,
+    /// Whether the fluid fraction in use was replaced (the pressure matrix is refactorised).
+    pub fluid_fraction_updated: bool,
+}
+
+impl MappingReport {
+    /// |given - taken| / max(|given|, |taken|), over the components; 0 when nothing moved.
+    pub fn momentum_imbalance(&self) -> f64 {
+        let (mut diff, mut scale) = (0.0f64, 0.0f64);
+        for k in 0..3 {
+            let (a, b) = (
+                self.momentum_to_particles_n_s[k],
+                self.momentum_from_fluid_n_s[k],
+            );
+            diff = diff.max((a - b).abs());
+            scale = scale.max(a.abs()).max(b.abs());
+        }
+        if scale > 0.0 {
+            diff / scale
+        } else {
+            0.0
+        }
+    }
+
+    /// (mapped - particle volume) / particle volume; 0 without particles.
+    pub fn volume_error(&self) -> f64 {
+        if self.particle_volume_m3 > 0.0 {
+            (self.mapped_volume_m3 - self.particle_volume_m3) / self.particle_volume_m3
+        } else {
+            self.mapped_volume_m3
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MappingError {
+    #[error("particle {id} at ({:e}, {:e}, {:e}) m has no fluid {what} within four times the mapping kernel (coupling.mapping_half_width_m = {half_width_m:e} m): is it inside a solid? Widen the kernel or check the DEM walls", position[0], position[1], position[2])]
+    NoFluidNode {
+        id: u64,
+        position: [f64; 3],
+        what: &'static str,
+        half_width_m: f64,
+    },
+}
+
+/// Settings of the mapping (from `[coupling]`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MappingParams {
+    pub half_width_m: f64,
+    pub min_fluid_fraction: f64,
+    /// Replace the fluid fraction in use only when it moved by more than this.
+    pub fluid_fraction_tolerance: f64,
+}
+
+/// One lattice the kernel spreads onto: node positions, and what each node can hold.
+struct Lattice {
+    layout: Layout,
+    /// Node position along axis a of real index i: origin_a + (i + shift_a) h_a.
+    shift: [f64; 3],
+    /// Capacity per padded node (open volume or open-area fraction); 0 = takes nothing.
+    capacity: Vec<f64>,
+}
+
+/// Maps particles onto a grid; keeps its scratch between calls.
+pub struct ParticleMapper {
+    params: MappingParams,
+    cells: Lattice,
+    faces: [Lattice; 3],
+    /// Solid volume per padded cell, m^3, as mapped this step.
+    solid: Vec<f64>,
+    /// Kernel nodes of the current particle: (padded index, weight).
+    nodes: Vec<(usize, f64)>,
+    axis_nodes: [Vec<(isize, f64)>; 3],
+}
+
+impl ParticleMapper {
+    pub fn new(grid: &FluidGrid, params: MappingParams) -> ParticleMapper {
+        let cl = &grid.cells.layout;
+        let mut cell_capacity = vec![0.0; cl.len];
+        cl.for_each_real(|r| {
+            let p = cl.index(r);
+            if grid.cells.unknown[p] != NONE {
+                cell_capacity[p] = grid.cells.open_volume[p];
+            }
+        });
+        let faces = core::array::from_fn(|c| {
+            let f = &grid.faces[c];
+            let full: f64 = (0..3).filter(|&a| a != c).map(|a| grid.h[a]).product();
+            let capacity = f
+                .kind
+                .iter()
+                .zip(&f.open_area)
+                .map(|(k, a)| {
+                    if *k == NodeKind::Active {
+                        a / full
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
+            Lattice {
+                layout: f.layout.clone(),
+                shift: core::array::from_fn(|a| if a == c { 0.0 } else { 0.5 }),
+                capacity,
+            }
+        });
+        ParticleMapper {
+            params,
+            cells: Lattice {
+                layout: cl.clone(),
+                shift: [0.5; 3],
+                capacity: cell_capacity,
+            },
+            faces,
+            solid: vec![0.0; cl.len],
+            nodes: Vec::new(),
+            axis_nodes: Default::default(),
+        }
+    }
+
+    pub fn params(&self) -> &MappingParams {
+        &self.params
+    }
+
+    /// Maps `particles` into `state`: the fluid fraction (replaced in `state.eps` when it moved
+    /// by more than the tolerance) and the momentum source of the next step of `dt_s`, which
+    /// removes from the fluid what the particles report in `momentum_from_fluid_n_s`, less
+    /// `reaction_n_s[i]` (momentum whose reaction the fluid already carries, e.g. through its
+    /// -eps grad p term; empty = none).
+    pub fn map(
+        &mut self,
+        grid: &FluidGrid,
+        particles: &[ParticleState],
+        reaction_n_s: &[[f64; 3]],
+        dt_s: f64,
+        state: &mut FlowState,
+    ) -> Result<MappingReport, MappingError> {
+        let mut report = MappingReport::default();
+        let cell_volume = grid.h[0] * grid.h[1] * grid.h[2];
+        self.solid.fill(0.0);
+        for c in 0..3 {
+            state.source[c].fill(0.0);
+        }
+        let l = self.params.half_width_m;
+        for (i, p) in particles.iter().enumerate() {
+            let volume = 4.0 / 3.0 * core::f64::consts::PI * p.radius_m.powi(3);
+            report.particle_volume_m3 += volume;
+            let mut j = p.momentum_from_fluid_n_s;
+            for k in 0..3 {
+                report.momentum_to_particles_n_s[k] += j[k];
+            }
+            if let Some(r) = reaction_n_s.get(i) {
+                for k in 0..3 {
+                    j[k] -= r[k];
+                    report.momentum_from_fluid_n_s[k] += r[k];
+                }
+            }
+            if volume > 0.0 {
+                kernel(
+                    grid,
+                    &self.cells,
+                    l,
+                    &p.position_m,
+                    &mut self.axis_nodes,
+                    &mut self.nodes,
+                )
+                .ok_or(MappingError::NoFluidNode {
+                    id: p.id,
+                    position: p.position_m,
+                    what: "cell",
+                    half_width_m: l,
+                })?;
+                for &(node, w) in &self.nodes {
+                    self.solid[node] += volume * w;
+                }
+            }
+            for c in 0..3 {
+                if j[c] == 0.0 {
+                    continue;
+                }
+                kernel(
+                    grid,
+                    &self.faces[c],
+                    l,
+                    &p.position_m,
+                    &mut self.axis_nodes,
+                    &mut self.nodes,
+                )
+                .ok_or(MappingError::NoFluidNode {
+                    id: p.id,
+                    position: p.position_m,
+                    what: "velocity face",
+                    half_width_m: l,
+                })?;
+                // N/m^3 on a face of volume h^3 for dt: -j w / (h^3 dt).
+                let s = -j[c] / (cell_volume * dt_s);
+                for &(node, w) in &self.nodes {
+                    state.source[c][node] += s * w;
+                }
+            }
+        }
+        // The totals, from the fields.
+        for c in 0..3 {
+            let taken: f64 = state.source[c].iter().sum::<f64>() * cell_volume * dt_s;
+            report.momentum_from_fluid_n_s[c] -= taken;
+            grid.faces[c].ghosts.apply_copy(&mut state.source[c]);
+        }
+        state.source_revision += 1;
+        report.mapped_volume_m3 = self.solid.iter().sum();
+
+        // eps = 1 - solid / open volume; replaced in use only past the tolerance.
+        let cl = &grid.cells.layout;
+        let (min_eps, cap) = (self.params.min_fluid_fraction, &self.cells.capacity);
+        let mut drift: f64 = 0.0;
+        let mut clamped = 0;
+        let mapped_eps = |p: usize| -> f64 {
+            if cap[p] > 0.0 {
+                1.0 - self.solid[p] / (cap[p] * cell_volume)
+            } else {
+                1.0
+            }
+        };
+        cl.for_each_real(|r| {
+            let p = cl.index(r);
+            let e = mapped_eps(p).max(min_eps);
+            drift = drift.max((e - state.eps[p]).abs());
+        });
+        if drift > self.params.fluid_fraction_tolerance {
+            cl.for_each_real(|r| {
+                let p = cl.index(r);
+                let e = mapped_eps(p);
+                if e < min_eps {
+                    clamped += 1;
+                }
+                state.eps[p] = e.max(min_eps);
+            });
+            grid.cells.scalar_ghosts.apply(&mut state.eps, 1.0);
+            state.coupling_revision += 1;
+            report.fluid_fraction_updated = true;
+            report.fluid_fraction_drift = 0.0;
+        } else {
+            report.fluid_fraction_drift = drift;
+            cl.for_each_real(|r| {
+                if mapped_eps(cl.index(r)) < min_eps {
+                    clamped += 1;
+                }
+            });
+        }
+        report.clamped_cells = clamped;
+        Ok(report)
+    }
+}
+
+/// The kernel nodes of a particle at `x` on `lattice`, weights renormalised over the nodes'
+/// capacities. A particle whose kernel holds no node that can take anything (in a narrow gap of
+/// a staircase wall, say) gets a kernel twice, then four times as wide. `None` after that.
+fn kernel(
+    grid: &FluidGrid,
+    lattice: &Lattice,
+    half_width: f64,
+    x: &[f64; 3],
+    axis_nodes: &mut [Vec<(isize, f64)>; 3],
+    nodes: &mut Vec<(usize, f64)>,
+) -> Option<()> {
+    [1.0, 2.0, 4.0]
+        .into_iter()
+        .find_map(|f| kernel_of_width(grid, lattice, f * half_width, x, axis_nodes, nodes))
+}
+
+fn kernel_of_width(
+    grid: &FluidGrid,
+    lattice: &Lattice,
+    half_width: f64,
+    x: &[f64; 3],
+    axis_nodes: &mut [Vec<(isize, f64)>; 3],
+    nodes: &mut Vec<(usize, f64)>,
+) -> Option<()> {
+    let dims = lattice.layout.dims;
+    for a in 0..3 {
+        let out = &mut axis_nodes[a];
+        out.clear();
+        let h = grid.h[a];
+        let s = (x[a] - grid.origin[a]) / h - lattice.shift[a];
+        let w = half_width / h;
+        let (lo, hi) = ((s - w).ceil() as isize, (s + w).floor() as isize);
+        let n = dims[a] as isize;
+        for i in lo..=hi {
+            let weight = 1.0 - (s - i as f64).abs() / w;
+            if weight <= 0.0 {
+                continue;
+            }
+            let i = if grid.periodic[a] {
+                i.rem_euclid(n)
+            } else if (0..n).contains(&i) {
+                i
+            } else {
+                continue;
+            };
+            out.push((i, weight));
+        }
+    }
+    nodes.clear();
+    let mut total = 0.0;
+    for &(k, wk) in &axis_nodes[2] {
+        for &(j, wj) in &axis_nodes[1] {
+            for &(i, wi) in &axis_nodes[0] {
+                let p = lattice.layout.index([i, j, k]);
+                let w = wi * wj * wk * lattice.capacity[p];
+                if w > 0.0 {
+                    nodes.push((p, w));
+                    total += w;
+                }
+            }
+        }
+    }
+    if total <= 0.0 {
+        return None;
+    }
+    for (_, w) in nodes.iter_mut() {
+        *w /= total;
+    }
+    Some(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::Solid;
+    use crate::grid::{GridSpec, Side};
+    use coupling_protocol::scene::WallTreatment;
+
+    /// A periodic box 6 x 5 x 3 cells of 20 um, with a cylinder along z in the middle.
+    fn grid(with_cylinder: bool, treatment: WallTreatment) -> FluidGrid {
+        grid_with(if with_cylinder { 1.2 } else { 0.0 }, treatment)
+    }
+
+    fn grid_with(cylinder_radius_cells: f64, treatment: WallTreatment) -> FluidGrid {
+        let h = 20e-6;
+        FluidGrid::build(&GridSpec {
+            origin_m: [0.0; 3],
+            length_m: [6.0 * h, 5.0 * h, 3.0 * h],
+            cells: [6, 5, 3],
+            sides: [
+                [Side::Inlet([1e-3, 0.0, 0.0]), Side::Outlet(0.0)],
+                [Side::Periodic; 2],
+                [Side::Periodic; 2],
+            ],
+            solids: if cylinder_radius_cells > 0.0 {
+                vec![Solid::Cylinder {
+                    center_m: [3.0 * h, 2.5 * h],
+                    radius_m: cylinder_radius_cells * h,
+                }]
+            } else {
+                Vec::new()
+            },
+            treatment,
+        })
+        .unwrap()
+    }
+
+    fn particle(id: u64, x: [f64; 3], j: [f64; 3]) -> ParticleState {
+        ParticleState {
+            id,
+            position_m: x,
+            velocity_m_s: [0.0; 3],
+            radius_m: 10e-6,
+            momentum_from_fluid_n_s: j,
+        }
+    }
+
+    fn params(half_width_m: f64) -> MappingParams {
+        MappingParams {
+            half_width_m,
+            min_fluid_fraction: 1e-6,
+            fluid_fraction_tolerance: 0.0,
+        }
+    }
+
+    /// A deterministic spread of positions over the box (also next to the cylinder, the inlet
+    /// and across the periodic seams), with momenta of every sign.
+    fn scattered(n: usize, g: &FluidGrid) -> Vec<ParticleState> {
+        let mut out = Vec::new();
+        let mut s = 0x2545_f491_4f6c_dd1du64;
+        let mut next = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        while out.len() < n {
+            let x = [
+                next() * g.length[0],
+                next() * g.length[1],
+                next() * g.length[2],
+            ];
+            if g.solids.is_solid(&x) {
+                continue;
+            }
+            let j = [next() - 0.5, next() - 0.5, next() - 0.5].map(|v| v * 1e-15);
+            out.push(particle(out.len() as u64, x, j));
+        }
+        out
+    }
+
+    #[test]
+    fn volume_and_momentum_are_conserved_to_round_off_next_to_solids_and_sides() {
+        for treatment in [WallTreatment::CutCell, WallTreatment::Staircase] {
+            for half_width in [20e-6, 40e-6, 70e-6] {
+                let g = grid(true, treatment);
+                let mut state = FlowState::at_rest(&g);
+                let mut mapper = ParticleMapper::new(&g, params(half_width));
+                let ps = scattered(12, &g);
+                let r = mapper.map(&g, &ps, &[], 1e-5, &mut state).unwrap();
+                assert_eq!(r.clamped_cells, 0, "{treatment:?} {half_width}");
+                // Conservation law: the cells hold the particles' volume, the sources remove
+                // the particles' momentum, to round-off.
+                assert!(
+                    r.volume_error().abs() < 1e-13,
+                    "{treatment:?} {half_width}: {r:?}"
+                );
+                assert!(
+                    r.momentum_imbalance() < 1e-12,
+                    "{treatment:?} {half_width}: {r:?}"
+                );
+                // The solid volume recomputed from eps agrees too (nothing clamped here).
+                let cv = 8e-15;
+                let mut from_eps = 0.0;
+                g.cells.layout.for_each_real(|q| {
+                    let p = g.cells.layout.index(q);
+                    from_eps += (1.0 - state.eps[p]) * mapper.cells.capacity[p] * cv;
+                });
+                assert!(
+                    (from_eps - r.particle_volume_m3).abs() < 1e-12 * r.particle_volume_m3,
+                    "{from_eps} {}",
+                    r.particle_volume_m3
+                );
+                // Nothing lands on a solid cell or a fixed face.
+                g.cells.layout.for_each_real(|q| {
+                    let p = g.cells.layout.index(q);
+                    if mapper.cells.capacity[p] == 0.0 {
+                        assert_eq!(state.eps[p], 1.0);
+                    }
+                });
+                for c in 0..3 {
+                    let f = &g.faces[c];
+                    f.layout.for_each_real(|q| {
+                        let p = f.layout.index(q);
+                        if f.kind[p] != NodeKind::Active {
+                            assert_eq!(state.source[c][p], 0.0);
+                        }
+                    });
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_particle_moving_across_cells_changes_the_fluid_fraction_continuously() {
+        // Smoothness: the largest change of eps when the particle moves by 1 % of a cell is
+        // about 1 % of its peak value (a Lipschitz kernel), and the peak with the default
+        // kernel (2 d) is a few per cent of a cell, not the 52 % of a particle-centre mapping.
+        let g = grid(false, WallTreatment::CutCell);
+        let mut mapper = ParticleMapper::new(&g, params(40e-6));
+        let mut prev: Option<Vec<f64>> = None;
+        let mut peak: f64 = 0.0;
+        let mut largest_step: f64 = 0.0;
+        for s in 0..=300 {
+            let x = [30e-6 + s as f64 * 0.2e-6, 50e-6, 30e-6];
+            let mut state = FlowState::at_rest(&g);
+            mapper
+                .map(&g, &[particle(0, x, [0.0; 3])], &[], 1e-5, &mut state)
+                .unwrap();
+            for e in &state.eps {
+                peak = peak.max(1.0 - e);
+            }
+            if let Some(p) = &prev {
+                for (a, b) in p.iter().zip(&state.eps) {
+                    largest_step = largest_step.max((a - b).abs());
+                }
+            }
+            prev = Some(state.eps.clone());
+        }
+        let particle_share = 4.0 / 3.0 * core::f64::consts::PI * 1e-15 / 8e-15;
+        assert!(
+            peak < 0.1 * particle_share * 1.5,
+            "peak solid fraction {peak}"
+        );
+        assert!(
+            largest_step < 0.02 * peak,
+            "step {largest_step} vs peak {peak}"
+        );
+    }
+
+    #[test]
+    fn cloud_in_cell_puts_a_centred_particle_into_its_cell() {
+        // L = h is cloud-in-cell: a particle at a cell centre belongs to that cell alone.
+        let g = grid(false, WallTreatment::CutCell);
+        let mut mapper = ParticleMapper::new(&g, params(20e-6));
+        let mut state = FlowState::at_rest(&g);
+        let x = [50e-6, 50e-6, 30e-6];
+        mapper
+            .map(&g, &[particle(0, x, [0.0; 3])], &[], 1e-5, &mut state)
+            .unwrap();
+        let p = g.cells.layout.index([2, 2, 1]);
+        let expected = 1.0 - 4.0 / 3.0 * core::f64::consts::PI * 1e-15 / 8e-15;
+        assert!((state.eps[p] - expected).abs() < 1e-12, "{}", state.eps[p]);
+    }
+
+    #[test]
+    fn the_fluid_fraction_in_use_changes_only_past_the_tolerance() {
+        let g = grid(false, WallTreatment::CutCell);
+        let mut mapper = ParticleMapper::new(
+            &g,
+            MappingParams {
+                fluid_fraction_tolerance: 1e-3,
+                ..params(40e-6)
+            },
+        );
+        let mut state = FlowState::at_rest(&g);
+        let at = |x: f64| [particle(0, [x, 50e-6, 30e-6], [0.0; 3])];
+        let r = mapper.map(&g, &at(50e-6), &[], 1e-5, &mut state).unwrap();
+        assert!(r.fluid_fraction_updated);
+        let rev = state.coupling_revision;
+        // 20 nm: a fluid step's travel at 2 mm/s; eps moves by ~1e-4.
+        let r = mapper
+            .map(&g, &at(50.02e-6), &[], 1e-5, &mut state)
+            .unwrap();
+        assert!(
+            !r.fluid_fraction_updated && r.fluid_fraction_drift > 0.0,
+            "{r:?}"
+        );
+        assert_eq!(state.coupling_revision, rev);
+        let r = mapper.map(&g, &at(52e-6), &[], 1e-5, &mut state).unwrap();
+        assert!(r.fluid_fraction_updated, "{r:?}");
+    }
+
+    #[test]
+    fn a_particle_inside_a_solid_is_an_error_naming_it() {
+        // Deep in a cylinder of radius 2.4 cells: no fluid node even with the widest kernel.
+        let g = grid_with(2.4, WallTreatment::Staircase);
+        let mut mapper = ParticleMapper::new(&g, params(5e-6));
+        let mut state = FlowState::at_rest(&g);
+        let e = mapper
+            .map(
+                &g,
+                &[particle(7, [60e-6, 50e-6, 30e-6], [0.0; 3])],
+                &[],
+                1e-5,
+                &mut state,
+            )
+            .unwrap_err();
+        assert!(e.to_string().contains("particle 7"), "{e}");
+    }
+}

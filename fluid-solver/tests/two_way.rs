@@ -1,0 +1,98 @@
+//! Two-way coupling inside the fluid engine: what the particles report taking from the fluid
+//! is what the fluid loses, checked against the fluid's own momentum integral.
+
+use coupling_protocol::drag::DragLaw;
+use coupling_protocol::scene::{FluidMode, WallTreatment};
+use coupling_protocol::ParticleState;
+use fluid_solver::coupling::{MappingParams, ParticleMapper};
+use fluid_solver::flow::FlowParams;
+use fluid_solver::fv::FiniteVolumeFlow;
+use fluid_solver::grid::{FluidGrid, GridSpec, NodeKind, Side};
+
+/// rho sum over the active faces of u h^3, N s, per component.
+fn fluid_momentum(flow: &FiniteVolumeFlow) -> [f64; 3] {
+    let g = &flow.grid;
+    let v = g.h[0] * g.h[1] * g.h[2];
+    core::array::from_fn(|c| {
+        let f = &g.faces[c];
+        let mut sum = 0.0;
+        f.layout.for_each_real(|r| {
+            let p = f.layout.index(r);
+            if f.kind[p] == NodeKind::Active {
+                sum += flow.state.u[c][p];
+            }
+        });
+        flow.params.density * sum * v
+    })
+}
+
+/// A fully periodic box of water at rest (no wall, no inlet: no external force on the fluid),
+/// with point-like particles (radius 1 nm, so the fluid fraction stays 1 - 1e-14) that report
+/// a momentum from the fluid every step. Conservation law: the fluid's momentum after each step
+/// is minus the sum of everything the particles reported, to round-off (the velocities stay
+/// ~1e-10 m/s: advection, quadratic in u and not conservative in this form, is ~1e-12 of it).
+#[test]
+fn the_fluid_loses_exactly_the_momentum_the_particles_report() {
+    let h = 20e-6;
+    let grid = FluidGrid::build(&GridSpec {
+        origin_m: [0.0; 3],
+        length_m: [8.0 * h, 6.0 * h, 4.0 * h],
+        cells: [8, 6, 4],
+        sides: [[Side::Periodic; 2]; 3],
+        solids: Vec::new(),
+        treatment: WallTreatment::CutCell,
+    })
+    .unwrap();
+    let params = FlowParams {
+        density: 998.2,
+        viscosity: 1e-3,
+        driving_gradient: [0.0; 3],
+        max_cfl: 0.5,
+        max_viscous_number: 0.4,
+    };
+    let mut flow =
+        FiniteVolumeFlow::new(grid, params, FluidMode::Transient, DragLaw::Stokes).unwrap();
+    flow.mapper = Some(ParticleMapper::new(
+        &flow.grid,
+        MappingParams {
+            half_width_m: 40e-6,
+            min_fluid_fraction: 0.05,
+            fluid_fraction_tolerance: 0.0,
+        },
+    ));
+    let dt = 1e-5;
+    let mut reported = [0.0; 3];
+    let mut largest_error: f64 = 0.0;
+    for n in 0..50 {
+        // Three particles, one across the periodic corner, with impulses of both signs.
+        let t = n as f64;
+        let particles = [
+            ([10e-6, 10e-6, 5e-6], [1e-21, -2e-21, 3e-21]),
+            (
+                [155e-6, 118e-6, 79e-6],
+                [-0.5e-21, 1e-21 * (t / 50.0), 2e-21],
+            ),
+            ([80e-6 + 0.3e-6 * t, 60e-6, 40e-6], [2e-21, 0.0, -1e-21]),
+        ]
+        .map(|(x, j)| ParticleState {
+            id: 0,
+            position_m: x,
+            velocity_m_s: [0.0; 3],
+            radius_m: 1e-9,
+            momentum_from_fluid_n_s: j,
+        });
+        let m = flow.map_particles(&particles, dt).unwrap().unwrap();
+        assert!(m.momentum_imbalance() < 1e-14, "{m:?}");
+        for p in &particles {
+            for k in 0..3 {
+                reported[k] += p.momentum_from_fluid_n_s[k];
+            }
+        }
+        flow.step(dt).unwrap();
+        let fluid = fluid_momentum(&flow);
+        for k in 0..3 {
+            largest_error = largest_error.max((fluid[k] + reported[k]).abs() / reported[k].abs());
+        }
+    }
+    assert!(largest_error < 1e-10, "relative error {largest_error:e}");
+}
