@@ -10,6 +10,7 @@ pub mod drag;
 pub mod endpoint;
 pub mod handshake;
 pub mod messages;
+pub mod progress;
 pub mod record;
 pub mod scene;
 

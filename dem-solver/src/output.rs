@@ -39,7 +39,12 @@ impl CsvFile {
 
 const TIMESERIES_HEADER: &str = "time_s,particles_in_domain,mass_in_model_kg,inserted,exited,deposited,agglomerates,largest_agglomerate,kinetic_energy_j,contacts,momentum_x_kg_m_s,momentum_y_kg_m_s,momentum_z_kg_m_s,momentum_from_fluid_x_n_s,momentum_from_fluid_y_n_s,momentum_from_fluid_z_n_s";
 
-/// `dem_timeseries.csv`, `particles.csv`, and `particles/particles_NNNNNN.vtp` with
+/// The final state of every particle, written once at the end of a run.
+pub const FINAL_PARTICLES_FILE: &str = "particles_final.csv";
+pub const FINAL_PARTICLES_HEADER: &str =
+    "time_s,id,x_m,y_m,z_m,vx_m_s,vy_m_s,vz_m_s,radius_m,agglomerate,agglomerate_size";
+
+/// `dem_timeseries.csv`, `particles.csv`, `particles_final.csv`, and `particles/particles_NNNNNN.vtp` with
 /// `particles.pvd`.
 pub struct DemOutput {
     dir: PathBuf,
@@ -70,7 +75,10 @@ impl DemOutput {
         let agg = Agglomerates::from_contacts(p.len(), &contacts);
         let m = p.momentum();
         let mut from_fluid = [0.0; 3];
-        for j in &p.momentum_from_fluid {
+        // With the particles that left through the outlet during the interval: the fluid gave
+        // them momentum too.
+        let departed = sim.departed.iter().map(|d| &d.momentum_from_fluid);
+        for j in p.momentum_from_fluid.iter().chain(departed) {
             for k in 0..3 {
                 from_fluid[k] += j[k];
             }
@@ -110,6 +118,34 @@ impl DemOutput {
         )?;
         self.snapshots.push((time_s, name));
         write_pvd(&self.dir.join("particles.pvd"), &self.snapshots)
+    }
+
+    /// `particles_final.csv`: every particle at the end of the run with its agglomerate (the
+    /// component label of the contact graph) and that agglomerate's size (1 = a singleton),
+    /// for the particle-distribution pictures of the paper report.
+    pub fn write_final(&mut self, sim: &DemSimulation) -> std::io::Result<()> {
+        let p = &sim.particles;
+        let agg = Agglomerates::from_contacts(p.len(), &sim.contacts());
+        let mut csv =
+            CsvFile::create(&self.dir.join(FINAL_PARTICLES_FILE), FINAL_PARTICLES_HEADER)?;
+        for i in 0..p.len() {
+            let (x, v) = (p.position[i], p.velocity[i]);
+            let label = agg.label[i];
+            csv.row(&[
+                sim.time_s,
+                p.id[i] as f64,
+                x[0],
+                x[1],
+                x[2],
+                v[0],
+                v[1],
+                v[2],
+                p.radius[i],
+                label as f64,
+                agg.sizes[label as usize] as f64,
+            ])?;
+        }
+        csv.flush()
     }
 
     pub fn flush(&mut self) -> std::io::Result<()> {

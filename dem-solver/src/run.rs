@@ -3,6 +3,7 @@
 use crate::output::DemOutput;
 use crate::simulation::{DemSimulation, NumericalError};
 use coupling_protocol::cli::EngineArgs;
+use coupling_protocol::progress::{RunProgress, PROGRESS_INTERVAL_S};
 use coupling_protocol::scene::SceneError;
 use coupling_protocol::{CouplingError, DemEndpoint, Handshake, ParticleState, Role};
 
@@ -46,6 +47,8 @@ pub fn run(args: &EngineArgs) -> Result<(), DemError> {
     let every = scene.output_every_steps();
     tracing::info!(particles = sim.particles.len(), steps, "DEM run starts");
     let progress_every = (steps / 10).max(1);
+    // The runner's progress display reads this file (coupling_protocol::progress).
+    let mut progress = ProgressFile::new(&args.out, scene.run.end_time_s, steps);
     // (t, fall velocity, fall distance) of the first particle, for the settling figure.
     let mut settling: Vec<[f64; 3]> = Vec::new();
     let z0 = sim.particles.position.first().map_or(0.0, |x| x[2]);
@@ -55,11 +58,10 @@ pub fn run(args: &EngineArgs) -> Result<(), DemError> {
         output.write(&sim, true).map_err(out_err)?;
         let snapshot_every = scene.snapshot_every_steps();
         for n in 0..steps {
-            send_particles(&mut endpoint, &sim)?;
+            let sent = send_particles(&mut endpoint, &mut sim)?;
             endpoint.receive(|header, samples| {
                 let p = &sim.particles;
-                if samples.len() != p.len() || samples.iter().zip(&p.id).any(|(s, id)| s.id != *id)
-                {
+                if samples.len() != sent || samples.iter().zip(&p.id).any(|(s, id)| s.id != *id) {
                     return Err(DemError::FluidMismatch {
                         step: header.step,
                         expected: p.len(),
@@ -71,6 +73,7 @@ pub fn run(args: &EngineArgs) -> Result<(), DemError> {
             })??;
             sim.advance_interval(n)?;
             endpoint.advance();
+            progress.update(n + 1, &sim);
             if (n + 1) % progress_every == 0 {
                 let rate = (n + 1) as f64 / started.elapsed().as_secs_f64();
                 let left_s = (steps - n - 1) as f64 / rate;
@@ -93,8 +96,10 @@ pub fn run(args: &EngineArgs) -> Result<(), DemError> {
                 }
             }
         }
-        send_particles(&mut endpoint, &sim)?;
+        send_particles(&mut endpoint, &mut sim)?;
+        output.write_final(&sim).map_err(out_err)?;
         output.flush().map_err(out_err)?;
+        progress.write(steps, &sim);
         if scene.output.settling_figure {
             let every = (scene.output.interval_s.max(scene.coupling.dt_fluid_s) / 1e-5)
                 .round()
@@ -123,13 +128,88 @@ pub fn run(args: &EngineArgs) -> Result<(), DemError> {
     }
 }
 
-fn send_particles(endpoint: &mut DemEndpoint, sim: &DemSimulation) -> Result<(), CouplingError> {
+/// Writes `OUT/progress` at most every `PROGRESS_INTERVAL_S` of wall time. A failed write is
+/// logged once and otherwise ignored: the display is a convenience, never a reason to stop.
+struct ProgressFile {
+    dir: std::path::PathBuf,
+    end_time_s: f64,
+    steps: u64,
+    started: std::time::Instant,
+    last_write_s: f64,
+    warned: bool,
+}
+
+impl ProgressFile {
+    fn new(dir: &std::path::Path, end_time_s: f64, steps: u64) -> Self {
+        Self {
+            dir: dir.to_owned(),
+            end_time_s,
+            steps,
+            started: std::time::Instant::now(),
+            last_write_s: f64::NEG_INFINITY,
+            warned: false,
+        }
+    }
+
+    fn update(&mut self, step: u64, sim: &DemSimulation) {
+        if self.started.elapsed().as_secs_f64() - self.last_write_s >= PROGRESS_INTERVAL_S {
+            self.write(step, sim);
+        }
+    }
+
+    fn write(&mut self, step: u64, sim: &DemSimulation) {
+        let wall_s = self.started.elapsed().as_secs_f64();
+        self.last_write_s = wall_s;
+        let progress = RunProgress {
+            time_s: sim.time_s,
+            end_time_s: self.end_time_s,
+            step,
+            steps: self.steps,
+            particles: sim.particles.len() as u64,
+            wall_s,
+        };
+        if let Err(e) = progress.write(&self.dir) {
+            if !std::mem::replace(&mut self.warned, true) {
+                tracing::warn!(
+                    "{}: cannot write the progress file: {e}",
+                    self.dir.display()
+                );
+            }
+        }
+    }
+}
+
+/// Sends the particles, then those that left through the outlet during the interval (radius 0:
+/// they carry only the momentum they took from the fluid, for the fluid's balance). Returns
+/// the number of records sent; the fluid answers each, and the answers beyond the particles
+/// are dropped.
+fn send_particles(
+    endpoint: &mut DemEndpoint,
+    sim: &mut DemSimulation,
+) -> Result<usize, CouplingError> {
     let p = &sim.particles;
-    endpoint.send(sim.time_s, p.len(), |i| ParticleState {
+    let (live, departed) = (p.len(), &sim.departed);
+    let sent = live + departed.len();
+    endpoint.send(sim.time_s, sent, |i| match i.checked_sub(live) {
+        Some(d) => ParticleState {
+            id: departed[d].id,
+            position_m: departed[d].position,
+            velocity_m_s: departed[d].velocity,
+            radius_m: 0.0,
+            momentum_from_fluid_n_s: departed[d].momentum_from_fluid,
+        },
+        None => live_record(p, i),
+    })?;
+    sim.departed.clear();
+    Ok(sent)
+}
+
+fn live_record(p: &crate::particles::ParticleSet, i: usize) -> ParticleState {
+    ParticleState {
         id: p.id[i],
         position_m: p.position[i],
         velocity_m_s: p.velocity[i],
         radius_m: p.radius[i],
         momentum_from_fluid_n_s: p.momentum_from_fluid[i],
-    })
+    }
 }

@@ -1,11 +1,19 @@
 //! `cfddem-run` (called by `scripts/run-case`): starts a fluid and a DEM engine on one scene
 //! with a fresh run id, forwards Ctrl-C, and when either side fails stops the other and exits
 //! non-zero naming the side that failed.
+//!
+//! While the engines run it shows their progress (simulated time, coupling steps per second,
+//! time left, particles in the domain) from the `OUT/progress` file an engine writes
+//! (`coupling_protocol::progress`): one line redrawn in place when stderr is a terminal, a
+//! plain log line every `--log-progress-every` seconds otherwise (CI logs, files). At the end
+//! it writes `OUT/run.json`: scene, simulated duration, wall time and exit status.
 
 use clap::Parser;
 use coupling_protocol::endpoint::resource_prefix;
+use coupling_protocol::progress::RunProgress;
 use coupling_protocol::Scene;
-use std::io::{BufRead, BufReader, Write};
+use std::collections::VecDeque;
+use std::io::{BufRead, BufReader, IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitCode, ExitStatus, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -45,6 +53,9 @@ struct Args {
     /// it is terminated.
     #[arg(long, value_name = "S", default_value_t = 10.0)]
     grace: f64,
+    /// When stderr is not a terminal: seconds between two progress log lines (0: none).
+    #[arg(long, value_name = "S", default_value_t = 10.0)]
+    log_progress_every: f64,
 }
 
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
@@ -75,7 +86,12 @@ struct Engine {
 }
 
 impl Engine {
-    fn start(side: &'static str, command: &[String], extra: &[String]) -> Result<Engine, String> {
+    fn start(
+        side: &'static str,
+        command: &[String],
+        extra: &[String],
+        display: &Arc<Display>,
+    ) -> Result<Engine, String> {
         let mut child = Command::new(&command[0])
             .args(&command[1..])
             .args(extra)
@@ -86,9 +102,10 @@ impl Engine {
         let last_lines = Arc::new(Mutex::new(Vec::new()));
         let stderr = child.stderr.take().expect("stderr is piped");
         let lines = last_lines.clone();
+        let display = display.clone();
         let log_thread = std::thread::spawn(move || {
             for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-                let _ = writeln!(std::io::stderr(), "[{side}] {line}");
+                display.log(&format!("[{side}] {line}"));
                 let mut kept = lines.lock().unwrap();
                 kept.push(line);
                 if kept.len() > 5 {
@@ -226,9 +243,13 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         args.case.display(),
         out.display()
     );
+    let display = Arc::new(Display::new(std::io::stderr().is_terminal()));
+    // A progress file left by an earlier run in the same folder is not this run's.
+    let _ = std::fs::remove_file(out.join(coupling_protocol::progress::PROGRESS_FILE));
+    let mut progress = ProgressMonitor::new(&scene.run.name, &out, args.log_progress_every);
     let started = Instant::now();
-    let mut engines = vec![Engine::start("fluid", &fluid, &fluid_extra)?];
-    match Engine::start("dem", &dem, &common) {
+    let mut engines = vec![Engine::start("fluid", &fluid, &fluid_extra, &display)?];
+    match Engine::start("dem", &dem, &common, &display) {
         Ok(e) => engines.push(e),
         Err(e) => {
             engines[0].stop();
@@ -242,7 +263,7 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     loop {
         if INTERRUPTED.load(Ordering::SeqCst) && !forwarded {
             forwarded = true;
-            eprintln!("run-case: interrupted, stopping both engines");
+            display.log("run-case: interrupted, stopping both engines");
             engines.iter().for_each(|e| e.signal(libc::SIGINT));
         }
         let exited: Vec<usize> = (0..2).filter(|&i| engines[i].poll().is_some()).collect();
@@ -256,19 +277,46 @@ fn run(args: &Args) -> Result<ExitCode, String> {
                 // The survivor notices the abort or the dead peer by itself; give it the
                 // grace period to report, then stop it.
                 if engines[other].wait_up_to(grace).is_none() {
-                    eprintln!("run-case: the {} side did not exit within {:.0} s of its peer's failure; stopping it", engines[other].side, grace.as_secs_f64());
+                    display.log(&format!("run-case: the {} side did not exit within {:.0} s of its peer's failure; stopping it", engines[other].side, grace.as_secs_f64()));
                     engines[other].stop();
                 }
                 break;
             }
         }
+        progress.poll(&display);
         std::thread::sleep(Duration::from_millis(20));
     }
     for e in engines.iter_mut() {
         e.finish_logs();
     }
+    display.clear();
     remove_leftovers(&run_id);
     let wall = started.elapsed().as_secs_f64();
+    let failure = first_failure.or_else(|| engines.iter().find_map(Engine::failure));
+    let (status, code) = match (&failure, forwarded) {
+        (_, true) => ("interrupted", 130),
+        (Some(_), false) => ("failed", 1),
+        (None, false) => ("finished", 0),
+    };
+    let record = serde_json::json!({
+        "scene": std::fs::canonicalize(&args.case).unwrap_or_else(|_| args.case.clone()),
+        "name": scene.run.name,
+        "run_id": run_id,
+        "duration_s": scene.run.end_time_s,
+        "wall_time_s": wall,
+        "exit_status": status,
+        "exit_code": code,
+        "failure": if forwarded { None } else { failure.clone() },
+        "fluid": fluid.join(" "),
+        "dem": dem.join(" "),
+        "progress": RunProgress::read(&out),
+    });
+    if let Err(e) = std::fs::write(
+        out.join("run.json"),
+        serde_json::to_string_pretty(&record).expect("plain JSON") + "\n",
+    ) {
+        eprintln!("run-case: {}: cannot write run.json: {e}", out.display());
+    }
     if forwarded {
         eprintln!(
             "run-case: interrupted after {wall:.1} s; partial output in {}",
@@ -276,7 +324,6 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         );
         return Ok(ExitCode::from(130));
     }
-    let failure = first_failure.or_else(|| engines.iter().find_map(Engine::failure));
     match failure {
         Some(f) => {
             eprintln!("run-case: {f}");
@@ -289,6 +336,150 @@ fn run(args: &Args) -> Result<ExitCode, String> {
             );
             Ok(ExitCode::SUCCESS)
         }
+    }
+}
+
+/// The runner's stderr: engine log lines, and on a terminal one status line kept below them
+/// (cleared before each log line and drawn again after it). Written by hand rather than with
+/// a progress-bar crate: it is one line of text, and the log lines of two threads must
+/// interleave with it, which a mutex around stderr does directly.
+struct Display {
+    tty: bool,
+    status: Mutex<String>,
+}
+
+impl Display {
+    fn new(tty: bool) -> Self {
+        Self {
+            tty,
+            status: Mutex::new(String::new()),
+        }
+    }
+
+    fn log(&self, line: &str) {
+        let status = self.status.lock().unwrap();
+        let mut err = std::io::stderr().lock();
+        if self.tty && !status.is_empty() {
+            let _ = write!(err, "\r\x1b[2K{line}\n{status}");
+        } else {
+            let _ = writeln!(err, "{line}");
+        }
+        let _ = err.flush();
+    }
+
+    /// Replaces the status line (terminal only).
+    fn set_status(&self, text: String) {
+        let mut status = self.status.lock().unwrap();
+        let mut err = std::io::stderr().lock();
+        let text: String = text
+            .chars()
+            .take(terminal_width().saturating_sub(1))
+            .collect();
+        let _ = write!(err, "\r\x1b[2K{text}");
+        let _ = err.flush();
+        *status = text;
+    }
+
+    fn clear(&self) {
+        let mut status = self.status.lock().unwrap();
+        if self.tty && !status.is_empty() {
+            let _ = write!(std::io::stderr(), "\r\x1b[2K");
+            status.clear();
+        }
+    }
+}
+
+/// Columns of the terminal on stderr (80 when it cannot be asked).
+fn terminal_width() -> usize {
+    // SAFETY: TIOCGWINSZ fills a winsize struct we own.
+    let mut size: libc::winsize = unsafe { std::mem::zeroed() };
+    let ok = unsafe { libc::ioctl(libc::STDERR_FILENO, libc::TIOCGWINSZ, &mut size) } == 0;
+    if ok && size.ws_col > 0 {
+        size.ws_col as usize
+    } else {
+        80
+    }
+}
+
+/// Polls `OUT/progress` and turns it into the status line or a log line.
+struct ProgressMonitor {
+    name: String,
+    dir: PathBuf,
+    log_every: Option<Duration>,
+    last_poll: Instant,
+    last_log: Instant,
+    /// (wall s, step) of recent readings, for a rate over the last `RATE_WINDOW_S`.
+    samples: VecDeque<(f64, u64)>,
+}
+
+/// The steps/s shown, and the time left, are measured over this much recent wall time: the
+/// rate falls as particles fill the domain, so the whole-run average would be too hopeful.
+const RATE_WINDOW_S: f64 = 30.0;
+
+impl ProgressMonitor {
+    fn new(name: &str, dir: &Path, log_every_s: f64) -> Self {
+        let now = Instant::now();
+        Self {
+            name: name.to_owned(),
+            dir: dir.to_owned(),
+            log_every: (log_every_s > 0.0).then(|| Duration::from_secs_f64(log_every_s)),
+            last_poll: now,
+            last_log: now,
+            samples: VecDeque::new(),
+        }
+    }
+
+    fn poll(&mut self, display: &Display) {
+        if self.last_poll.elapsed() < Duration::from_millis(500) {
+            return;
+        }
+        self.last_poll = Instant::now();
+        let Some(p) = RunProgress::read(&self.dir) else {
+            return;
+        };
+        if self.samples.back().is_none_or(|s| s.1 != p.step) {
+            self.samples.push_back((p.wall_s, p.step));
+        }
+        while self.samples.len() > 2 && p.wall_s - self.samples[1].0 > RATE_WINDOW_S {
+            self.samples.pop_front();
+        }
+        let rate = match (self.samples.front(), self.samples.back()) {
+            (Some(a), Some(b)) if b.0 > a.0 => (b.1 - a.1) as f64 / (b.0 - a.0),
+            _ if p.wall_s > 0.0 => p.step as f64 / p.wall_s,
+            _ => 0.0,
+        };
+        let left = if rate > 0.0 {
+            format_duration(p.steps.saturating_sub(p.step) as f64 / rate)
+        } else {
+            "?".to_owned()
+        };
+        let text = format!(
+            "{}: t = {:.4} of {} s ({:.1} %), {rate:.0} coupling steps/s, {left} left, {} particles in domain",
+            self.name,
+            p.time_s,
+            p.end_time_s,
+            100.0 * p.fraction(),
+            p.particles
+        );
+        if display.tty {
+            display.set_status(text);
+        } else if self
+            .log_every
+            .is_some_and(|every| self.last_log.elapsed() >= every)
+        {
+            self.last_log = Instant::now();
+            display.log(&format!("run-case: {text}"));
+        }
+    }
+}
+
+/// 75 -> "1m15s", 4000 -> "1h06m".
+fn format_duration(seconds: f64) -> String {
+    let s = seconds.max(0.0).round() as u64;
+    match s {
+        0..60 => format!("{s}s"),
+        60..3600 => format!("{}m{:02}s", s / 60, s % 60),
+        _ => format!("{}h{:02}m", s / 3600, (s % 3600) / 60),
     }
 }
 
