@@ -131,3 +131,205 @@ pub fn write_settling_figure(
     }
     root.present().map_err(|e| fail(&e))
 }
+
+/// A circle in the x-y plane (a soil grain seen from above), m.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Circle2 {
+    pub center_m: [f64; 2],
+    pub radius_m: f64,
+}
+
+impl Circle2 {
+    pub fn contains(&self, p: [f64; 2]) -> bool {
+        let (dx, dy) = (p[0] - self.center_m[0], p[1] - self.center_m[1]);
+        dx * dx + dy * dy < self.radius_m * self.radius_m
+    }
+}
+
+/// One line of a mass-in-model figure: (t s, mass kg) points.
+pub struct MassSeries {
+    pub label: String,
+    pub points: Vec<(f64, f64)>,
+}
+
+/// Colours of the lines and agglomerates: distinct on white, none of them grey.
+const PALETTE: [RGBColor; 10] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(255, 127, 14),
+    RGBColor(148, 103, 189),
+    RGBColor(23, 190, 207),
+    RGBColor(227, 119, 194),
+    RGBColor(140, 86, 75),
+    RGBColor(188, 189, 34),
+    RGBColor(0, 0, 128),
+];
+
+/// The paper's Figures 3a, 4a and 5a: mass of particles in the model against time, one line
+/// per case, in micrograms.
+pub fn write_mass_figure(
+    path: &Path,
+    title: &str,
+    series: &[MassSeries],
+) -> Result<(), FigureError> {
+    register_font()?;
+    let fail = |e: &dyn std::fmt::Display| FigureError::Draw {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    };
+    let t_end = series
+        .iter()
+        .flat_map(|s| s.points.iter().map(|p| p.0))
+        .fold(0.0f64, f64::max);
+    let top_ug = series
+        .iter()
+        .flat_map(|s| s.points.iter().map(|p| p.1 * 1e9))
+        .fold(0.0f64, f64::max)
+        * 1.1;
+    let root = BitMapBackend::new(path, (900, 560)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| fail(&e))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 22))
+        .margin(14)
+        .x_label_area_size(45)
+        .y_label_area_size(75)
+        .build_cartesian_2d(0.0..t_end.max(1e-12), 0.0..top_ug.max(1e-6))
+        .map_err(|e| fail(&e))?;
+    chart
+        .configure_mesh()
+        .x_desc("time (s)")
+        .y_desc("mass in model (ug)")
+        .draw()
+        .map_err(|e| fail(&e))?;
+    for (k, s) in series.iter().enumerate() {
+        let colour = PALETTE[k % PALETTE.len()];
+        chart
+            .draw_series(LineSeries::new(
+                s.points.iter().map(|&(t, m)| (t, m * 1e9)),
+                colour.stroke_width(2),
+            ))
+            .map_err(|e| fail(&e))?
+            .label(&s.label)
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], colour.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::UpperLeft)
+        .draw()
+        .map_err(|e| fail(&e))?;
+    root.present().map_err(|e| fail(&e))
+}
+
+/// What a particle-distribution picture shows besides the particles.
+pub struct DistributionView {
+    /// The domain in x and y, m.
+    pub x_range_m: (f64, f64),
+    pub y_range_m: (f64, f64),
+    /// The grains, periodic images included: each is clipped to the domain.
+    pub grains: Vec<Circle2>,
+    /// The insertion plane, drawn as a dashed line.
+    pub insertion_x_m: Option<f64>,
+}
+
+/// The paper's Figures 3b-d, 4b-d, 5b-c: the particles in the pores seen from above (x-y),
+/// the grains in tan, singletons grey, each agglomerate in one colour.
+pub fn write_distribution_figure(
+    path: &Path,
+    title: &str,
+    view: &DistributionView,
+    particles: &[crate::paper::FinalParticle],
+) -> Result<(), FigureError> {
+    register_font()?;
+    let fail = |e: &dyn std::fmt::Display| FigureError::Draw {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    };
+    let mm = |m: f64| m * 1e3;
+    let (x0, x1) = (mm(view.x_range_m.0), mm(view.x_range_m.1));
+    let (y0, y1) = (mm(view.y_range_m.0), mm(view.y_range_m.1));
+    // 400 px per mm keeps a 20 um particle 8 px across on the paper's 3.74 mm domain.
+    let px_per_mm = (1500.0 / (x1 - x0).max(1e-9)).min(400.0);
+    let (plot_w, plot_h) = (
+        ((x1 - x0) * px_per_mm).round() as u32,
+        ((y1 - y0) * px_per_mm).round().max(1.0) as u32,
+    );
+    let (left, bottom, margin, caption) = (60, 45, 12, 34);
+    let size = (
+        plot_w + left + 2 * margin,
+        plot_h + bottom + 2 * margin + caption,
+    );
+    let root = BitMapBackend::new(path, size).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| fail(&e))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 18))
+        .margin(margin)
+        .x_label_area_size(bottom)
+        .y_label_area_size(left)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(|e| fail(&e))?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc("x (mm), flow direction")
+        .y_desc("y (mm)")
+        .draw()
+        .map_err(|e| fail(&e))?;
+    let tan = RGBColor(222, 196, 150);
+    for g in &view.grains {
+        // A polygon of the circle with y clamped to the domain is exactly the part of the
+        // grain inside it (the clamped points trace the cut chord).
+        let outline: Vec<(f64, f64)> = (0..=180)
+            .map(|k| {
+                let a = k as f64 / 180.0 * std::f64::consts::TAU;
+                (
+                    mm(g.center_m[0] + g.radius_m * a.cos()).clamp(x0, x1),
+                    mm(g.center_m[1] + g.radius_m * a.sin()).clamp(y0, y1),
+                )
+            })
+            .collect();
+        if outline.iter().all(|p| p.1 == y0) || outline.iter().all(|p| p.1 == y1) {
+            continue;
+        }
+        chart
+            .draw_series(std::iter::once(Polygon::new(outline.clone(), tan.filled())))
+            .map_err(|e| fail(&e))?;
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                outline,
+                RGBColor(150, 120, 80),
+            )))
+            .map_err(|e| fail(&e))?;
+    }
+    if let Some(x) = view.insertion_x_m {
+        let dashes = (0..40).map(|k| {
+            let (a, b) = (
+                y0 + (y1 - y0) * k as f64 / 40.0,
+                y0 + (y1 - y0) * (k as f64 + 0.5) / 40.0,
+            );
+            PathElement::new([(mm(x), a), (mm(x), b)], BLACK.mix(0.5))
+        });
+        chart.draw_series(dashes).map_err(|e| fail(&e))?;
+    }
+    let grey = RGBColor(150, 150, 150);
+    // Singletons first, so agglomerates are drawn on top.
+    let mut order: Vec<&crate::paper::FinalParticle> = particles.iter().collect();
+    order.sort_by_key(|p| p.agglomerate_size >= 2);
+    let dots = order.into_iter().map(|p| {
+        let colour = if p.agglomerate_size >= 2 {
+            PALETTE[p.agglomerate as usize % PALETTE.len()]
+        } else {
+            grey
+        };
+        let r_px = (p.radius_m * 1e3 * px_per_mm).max(1.5).round() as i32;
+        Circle::new(
+            (mm(p.position_m[0]), mm(p.position_m[1])),
+            r_px,
+            colour.filled(),
+        )
+    });
+    chart.draw_series(dots).map_err(|e| fail(&e))?;
+    root.present().map_err(|e| fail(&e))
+}

@@ -7,6 +7,7 @@ pub mod coulomb;
 pub mod figures;
 pub mod neighbors;
 pub mod output;
+pub mod paper;
 pub mod particles;
 pub mod physics;
 pub mod run;
