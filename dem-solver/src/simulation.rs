@@ -320,19 +320,21 @@ impl DemSimulation {
         for j in self.particles.momentum_from_fluid.iter_mut() {
             *j = [0.0; 3];
         }
+        // Velocity-Verlet: half kick, drift, forces at the new state, half kick. The closing
+        // half kick of a step and the opening half kick and drift of the next are one pass
+        // over the particles: the same operations in the same order, one memory pass fewer
+        // (the passes over the particles were a third of the bed's cache misses).
+        if self.substeps > 0 {
+            self.kick::<1, true>(half, g);
+        }
         for s in 0..self.substeps {
-            // Velocity-Verlet: half kick, drift, forces at the new state, half kick.
-            self.kick(half, g);
-            let p = &mut self.particles;
-            for i in 0..p.len() {
-                for k in 0..3 {
-                    p.position[i][k] += p.velocity[i][k] * self.dt_s;
-                }
-            }
-            self.wrap_periodic();
             let t = self.time_s + (s + 1) as f64 * self.dt_s;
             self.compute_forces(t)?;
-            self.kick(half, g);
+            if s + 1 < self.substeps {
+                self.kick::<2, true>(half, g);
+            } else {
+                self.kick::<1, false>(half, g);
+            }
         }
         self.time_s = (interval_index + 1) as f64 * self.interval_s;
         self.check_finite()?;
@@ -342,26 +344,29 @@ impl DemSimulation {
         Ok(())
     }
 
-    fn kick(&mut self, half: f64, g: [f64; 3]) {
+    /// `KICKS` half kicks of every particle, one after the other (1, or 2: the closing one of
+    /// a step and the opening one of the next), then with `DRIFT` the drift x += v dt and the
+    /// wrap into the periodic box.
+    fn kick<const KICKS: usize, const DRIFT: bool>(&mut self, half: f64, g: [f64; 3]) {
+        let (dt, periods) = (self.dt_s, self.periods);
+        let lo = self.domain.map(|(lo, _)| lo);
         let p = &mut self.particles;
         for i in 0..p.len() {
             let (inv_m, inv_i) = (p.inv_mass[i], p.inv_inertia[i]);
-            for k in 0..3 {
-                p.velocity[i][k] += (g[k] + self.force[i][k] * inv_m) * half;
-                p.omega[i][k] += self.torque[i][k] * inv_i * half;
-                p.momentum_from_fluid[i][k] += self.drag[i][k] * half;
+            for _ in 0..KICKS {
+                for k in 0..3 {
+                    p.velocity[i][k] += (g[k] + self.force[i][k] * inv_m) * half;
+                    p.omega[i][k] += self.torque[i][k] * inv_i * half;
+                    p.momentum_from_fluid[i][k] += self.drag[i][k] * half;
+                }
             }
-        }
-    }
-
-    fn wrap_periodic(&mut self) {
-        let Some((lo, _)) = self.domain else { return };
-        for x in self.particles.position.iter_mut() {
-            for k in 0..3 {
-                if let Some(p) = self.periods[k] {
-                    if x[k] < lo[k] || x[k] >= lo[k] + p {
-                        x[k] -= p * ((x[k] - lo[k]) / p).floor();
-                    }
+            if DRIFT {
+                let x = &mut p.position[i];
+                for k in 0..3 {
+                    x[k] += p.velocity[i][k] * dt;
+                }
+                if let Some(lo) = lo {
+                    wrap_periodic(x, &lo, &periods);
                 }
             }
         }
@@ -983,6 +988,18 @@ fn pair_contact<M: ContactModel>(
 fn note_overlap(worst: &mut Option<(f64, usize)>, ratio: f64, k: usize) {
     if ratio > OVERLAP_LIMIT && worst.is_none_or(|(w, _)| ratio > w) {
         *worst = Some((ratio, k));
+    }
+}
+
+/// Wraps a position into the box [lo, lo + period) along the periodic axes.
+#[inline(always)]
+fn wrap_periodic(x: &mut [f64; 3], lo: &[f64; 3], periods: &[Option<f64>; 3]) {
+    for k in 0..3 {
+        if let Some(p) = periods[k] {
+            if x[k] < lo[k] || x[k] >= lo[k] + p {
+                x[k] -= p * ((x[k] - lo[k]) / p).floor();
+            }
+        }
     }
 }
 
