@@ -1,13 +1,21 @@
 //! Links the LIGGGHTS shared library of Debian's `libliggghts-dev` (`libliggghts.so`).
 //! The few C functions used are declared by hand in `src/ffi.rs` (no bindgen).
+//!
+//! Without the library the crate still builds, with `cfg(liggghts_missing)`: the engine then
+//! refuses to start, saying how to install it, and the tests skip with that reason.
 
 use std::path::Path;
 
 /// Where Debian puts the unversioned link name (`libliggghts-dev` 3.8.0+repack1).
-const DEBIAN_LIB_DIRS: &[&str] = &["/usr/lib/x86_64-linux-gnu", "/usr/lib/aarch64-linux-gnu", "/usr/lib"];
+const DEBIAN_LIB_DIRS: &[&str] = &[
+    "/usr/lib/x86_64-linux-gnu",
+    "/usr/lib/aarch64-linux-gnu",
+    "/usr/lib",
+];
 
 fn main() {
     println!("cargo:rerun-if-env-changed=LIGGGHTS_LIB_DIR");
+    println!("cargo::rustc-check-cfg=cfg(liggghts_missing)");
     let dir = std::env::var("LIGGGHTS_LIB_DIR").ok().or_else(|| {
         DEBIAN_LIB_DIRS
             .iter()
@@ -16,13 +24,19 @@ fn main() {
     });
     match dir {
         Some(d) => {
+            println!("cargo:rerun-if-changed={d}/libliggghts.so");
             println!("cargo:rustc-link-search=native={d}");
             println!("cargo:rustc-link-lib=dylib=liggghts");
         }
-        None => panic!(
-            "liggghts-engine: libliggghts.so not found: install Debian's LIGGGHTS library \
-             (scripts/install-liggghts, or apt-get install -y --no-install-recommends liggghts libliggghts-dev), \
-             or set LIGGGHTS_LIB_DIR"
-        ),
+        None => {
+            for d in DEBIAN_LIB_DIRS {
+                println!("cargo:rerun-if-changed={d}/libliggghts.so");
+            }
+            println!(
+                "cargo:warning=libliggghts.so not found: liggghts-engine is built without LIGGGHTS and will refuse to run \
+                 (install it with scripts/install-liggghts, or set LIGGGHTS_LIB_DIR)"
+            );
+            println!("cargo:rustc-cfg=liggghts_missing");
+        }
     }
 }

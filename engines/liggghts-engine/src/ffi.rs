@@ -12,28 +12,84 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::OnceLock;
 
-extern "C" {
-    fn lammps_open_no_mpi(argc: c_int, argv: *mut *mut c_char, ptr: *mut *mut c_void);
-    fn lammps_close(ptr: *mut c_void);
-    fn lammps_command(ptr: *mut c_void, cmd: *const c_char) -> *mut c_char;
-    fn lammps_extract_atom(ptr: *mut c_void, name: *const c_char) -> *mut c_void;
-    fn lammps_extract_global(ptr: *mut c_void, name: *const c_char) -> *mut c_void;
-    fn lammps_extract_fix(
-        ptr: *mut c_void,
-        id: *const c_char,
-        style: c_int,
-        kind: c_int,
-        i: c_int,
-        j: c_int,
-    ) -> *mut c_void;
-    fn lammps_get_natoms(ptr: *mut c_void) -> c_int;
-    fn lammps_gather_atoms(
-        ptr: *mut c_void,
-        name: *const c_char,
-        kind: c_int,
-        count: c_int,
-        data: *mut c_void,
-    );
+/// How to get the library, for the refusal of a build without it.
+pub const INSTALL_HINT: &str = "install Debian's LIGGGHTS library (scripts/install-liggghts, or apt-get install -y --no-install-recommends liggghts libliggghts-dev) and rebuild liggghts-engine";
+
+/// Whether this build links LIGGGHTS (`build.rs` found `libliggghts.so`).
+pub const LINKED: bool = !cfg!(liggghts_missing);
+
+#[cfg(not(liggghts_missing))]
+use sys::*;
+#[cfg(not(liggghts_missing))]
+mod sys {
+    use std::ffi::{c_char, c_int, c_void};
+    extern "C" {
+        pub fn lammps_open_no_mpi(argc: c_int, argv: *mut *mut c_char, ptr: *mut *mut c_void);
+        pub fn lammps_close(ptr: *mut c_void);
+        pub fn lammps_command(ptr: *mut c_void, cmd: *const c_char) -> *mut c_char;
+        pub fn lammps_extract_atom(ptr: *mut c_void, name: *const c_char) -> *mut c_void;
+        pub fn lammps_extract_global(ptr: *mut c_void, name: *const c_char) -> *mut c_void;
+        pub fn lammps_extract_fix(
+            ptr: *mut c_void,
+            id: *const c_char,
+            style: c_int,
+            kind: c_int,
+            i: c_int,
+            j: c_int,
+        ) -> *mut c_void;
+        pub fn lammps_get_natoms(ptr: *mut c_void) -> c_int;
+        pub fn lammps_gather_atoms(
+            ptr: *mut c_void,
+            name: *const c_char,
+            kind: c_int,
+            count: c_int,
+            data: *mut c_void,
+        );
+    }
+}
+
+/// A build without the library: the same names, never reached past [`Liggghts::open`].
+#[cfg(liggghts_missing)]
+use missing::*;
+#[cfg(liggghts_missing)]
+#[allow(clippy::missing_safety_doc)]
+mod missing {
+    use std::ffi::{c_char, c_int, c_void};
+    pub unsafe fn lammps_open_no_mpi(_: c_int, _: *mut *mut c_char, ptr: *mut *mut c_void) {
+        *ptr = std::ptr::null_mut();
+    }
+    pub unsafe fn lammps_close(_: *mut c_void) {}
+    pub unsafe fn lammps_command(_: *mut c_void, _: *const c_char) -> *mut c_char {
+        unreachable!("no LIGGGHTS instance without the library")
+    }
+    pub unsafe fn lammps_extract_atom(_: *mut c_void, _: *const c_char) -> *mut c_void {
+        unreachable!("no LIGGGHTS instance without the library")
+    }
+    pub unsafe fn lammps_extract_global(_: *mut c_void, _: *const c_char) -> *mut c_void {
+        unreachable!("no LIGGGHTS instance without the library")
+    }
+    pub unsafe fn lammps_extract_fix(
+        _: *mut c_void,
+        _: *const c_char,
+        _: c_int,
+        _: c_int,
+        _: c_int,
+        _: c_int,
+    ) -> *mut c_void {
+        unreachable!("no LIGGGHTS instance without the library")
+    }
+    pub unsafe fn lammps_get_natoms(_: *mut c_void) -> c_int {
+        unreachable!("no LIGGGHTS instance without the library")
+    }
+    pub unsafe fn lammps_gather_atoms(
+        _: *mut c_void,
+        _: *const c_char,
+        _: c_int,
+        _: c_int,
+        _: *mut c_void,
+    ) {
+        unreachable!("no LIGGGHTS instance without the library")
+    }
 }
 
 /// `type` argument of `lammps_gather_atoms`: 1 = double (0 = int).
@@ -50,7 +106,12 @@ pub struct Liggghts {
 impl Liggghts {
     /// Starts LIGGGHTS with its screen output off and its log in `log`. Initialises MPI as a
     /// singleton when nobody has (no `mpirun` needed).
-    pub fn open(log: &Path) -> Self {
+    pub fn open(log: &Path) -> Result<Self, String> {
+        if !LINKED {
+            return Err(format!(
+                "this liggghts-engine was built without libliggghts.so: {INSTALL_HINT}"
+            ));
+        }
         let args = [
             "liggghts-engine",
             "-screen",
@@ -67,8 +128,10 @@ impl Liggghts {
         // SAFETY: argv holds argc valid C strings that outlive the call (LAMMPS copies what it
         // keeps); handle receives the instance.
         unsafe { lammps_open_no_mpi(argv.len() as c_int, argv.as_mut_ptr(), &mut handle) };
-        assert!(!handle.is_null(), "lammps_open_no_mpi returned no instance");
-        Self { handle }
+        if handle.is_null() {
+            return Err("lammps_open_no_mpi returned no instance".into());
+        }
+        Ok(Self { handle })
     }
 
     /// Runs one input command. A command LIGGGHTS refuses ends the process (see the module
@@ -143,9 +206,9 @@ impl Liggghts {
         let ids = self.local_ids();
         let c = CString::new(fix).unwrap();
         // SAFETY: valid instance; the fix's array_atom pointer (double**), or null.
-        let rows = unsafe {
-            lammps_extract_fix(self.handle, c.as_ptr(), FIX_PER_ATOM, FIX_ARRAY, 0, 0)
-        } as *mut *mut f64;
+        let rows =
+            unsafe { lammps_extract_fix(self.handle, c.as_ptr(), FIX_PER_ATOM, FIX_ARRAY, 0, 0) }
+                as *mut *mut f64;
         if rows.is_null() {
             return Err(format!("LIGGGHTS has no per-atom array for fix {fix}"));
         }

@@ -132,7 +132,16 @@ pub fn build(scene: &Scene, path: &Path) -> Result<LiggghtsInput, SceneRefusal> 
     push(format!("timestep {:e}", scene.coupling.dt_dem_s));
 
     // Ids 1..=N in scene order: protocol id = LIGGGHTS id - 1, as dem-solver numbers them.
+    let periods = scene.domain.as_ref().map_or([None; 3], |dom| dom.periods());
     for x in &p.positions_m {
+        // Into the periodic box, as dem-solver's first drift puts them (LIGGGHTS creates
+        // no atom outside [lo, hi)).
+        let x: [f64; 3] = core::array::from_fn(|k| match periods[k] {
+            Some(per) if x[k] < lo[k] || x[k] >= lo[k] + per => {
+                x[k] - per * ((x[k] - lo[k]) / per).floor()
+            }
+            _ => x[k],
+        });
         push(format!(
             "create_atoms 1 single {:e} {:e} {:e} units box",
             x[0], x[1], x[2]
@@ -170,7 +179,9 @@ pub fn build(scene: &Scene, path: &Path) -> Result<LiggghtsInput, SceneRefusal> 
         }
     } else if !dem.planes.is_empty() {
         // As dem-solver: walls act through the contact material only.
-        tracing::warn!("dem.planes without dem.material: the walls exert no force (as in dem-solver)");
+        tracing::warn!(
+            "dem.planes without dem.material: the walls exert no force (as in dem-solver)"
+        );
     }
 
     // The fluid force of the interval: one vector per atom, written from Rust before each
@@ -376,7 +387,10 @@ normal = [0.0, 0.0, 1.0]
     fn maps_the_papers_material_and_gravity() {
         let input = build(&scene(""), Path::new("t.toml")).unwrap();
         let all = input.commands.join("\n");
-        assert!(all.contains("youngsModulus peratomtype 2.5e7 2.5e16"), "{all}");
+        assert!(
+            all.contains("youngsModulus peratomtype 2.5e7 2.5e16"),
+            "{all}"
+        );
         assert!(all.contains("boundary p p f"));
         assert!(all.contains("primitive type 2 zplane 0e0"), "{all}");
         assert!((input.reduced_gravity_m_s2[2] + 6.041650757692308).abs() < 1e-12);
@@ -386,22 +400,45 @@ normal = [0.0, 0.0, 1.0]
     #[test]
     fn refuses_what_liggghts_here_lacks_naming_the_key() {
         let cases = [
-            ("[dem.coulomb]\ncharge_c = 1e-15\ncutoff_m = 1e-4\n", "dem.coulomb.charge_c"),
-            ("[[dem.cylinders]]\ncenter_m = [0.0, 0.0]\nradius_m = 1e-5\n", "dem.cylinders"),
-            ("[[dem.planes]]\npoint_m = [0.0, 0.0, 0.0]\nnormal = [1.0, 1.0, 0.0]\n", "dem.planes[1].normal"),
+            (
+                "[dem.coulomb]\ncharge_c = 1e-15\ncutoff_m = 1e-4\n",
+                "dem.coulomb.charge_c",
+            ),
+            (
+                "[[dem.cylinders]]\ncenter_m = [0.0, 0.0]\nradius_m = 1e-5\n",
+                "dem.cylinders",
+            ),
+            (
+                "[[dem.planes]]\npoint_m = [0.0, 0.0, 0.0]\nnormal = [1.0, 1.0, 0.0]\n",
+                "dem.planes[1].normal",
+            ),
         ];
         for (extra, key) in cases {
             let e = build(&scene(extra), Path::new("t.toml")).unwrap_err();
             assert_eq!(e.key, key, "{e}");
         }
-        let jkr = BED.replace("friction = 0.8", "friction = 0.8\nsurface_energy_j_m2 = 0.01");
-        let e = build(&Scene::parse(&jkr, Path::new("t.toml")).unwrap(), Path::new("t.toml"))
-            .unwrap_err();
+        let jkr = BED.replace(
+            "friction = 0.8",
+            "friction = 0.8\nsurface_energy_j_m2 = 0.01",
+        );
+        let e = build(
+            &Scene::parse(&jkr, Path::new("t.toml")).unwrap(),
+            Path::new("t.toml"),
+        )
+        .unwrap_err();
         assert_eq!(e.key, "dem.material.surface_energy_j_m2");
-        let substep = BED.replace("substeps = 100", "substeps = 100\ndrag_update = \"substep\"");
-        let e = build(&Scene::parse(&substep, Path::new("t.toml")).unwrap(), Path::new("t.toml"))
-            .unwrap_err();
+        let substep = BED.replace(
+            "substeps = 100",
+            "substeps = 100\ndrag_update = \"substep\"",
+        );
+        let e = build(
+            &Scene::parse(&substep, Path::new("t.toml")).unwrap(),
+            Path::new("t.toml"),
+        )
+        .unwrap_err();
         assert_eq!(e.key, "coupling.drag_update");
-        assert!(e.to_string().starts_with("t.toml: `coupling.drag_update` = \"substep\": "));
+        assert!(e
+            .to_string()
+            .starts_with("t.toml: `coupling.drag_update` = \"substep\": "));
     }
 }

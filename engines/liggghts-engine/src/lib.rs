@@ -6,7 +6,9 @@
 //! - [`ffi`]: the C functions of `library.h` and a safe [`ffi::Liggghts`] instance;
 //! - [`run`]: the coupled step loop;
 //! - [`state`], [`output`]: the particles read back, and `dem-solver`'s CSV columns.
+//! - [`compare`]: two DEM engines' outputs of one scene, side by side.
 
+pub mod compare;
 pub mod ffi;
 pub mod input;
 pub mod output;

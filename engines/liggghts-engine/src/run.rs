@@ -32,7 +32,13 @@ pub enum EngineError {
         found: usize,
     },
     #[error("{lost} particle(s) left the domain through a non-periodic side by t = {time_s:e} s (first: id {first}); check the walls, or reduce coupling.dt_dem_s")]
-    LeftDomain { lost: usize, first: u64, time_s: f64 },
+    LeftDomain {
+        lost: usize,
+        first: u64,
+        time_s: f64,
+    },
+    #[error("particle {id} at {position:?} m lies outside the [domain] box, where LIGGGHTS creates no atom")]
+    OutsideBox { id: u64, position: [f64; 3] },
     #[error("particle {id} has a non-finite {what} at t = {time_s:e} s; reduce coupling.dt_dem_s or check the fluid forces")]
     NonFinite {
         id: u64,
@@ -55,7 +61,7 @@ pub fn run(args: &EngineArgs) -> Result<(), EngineError> {
     let mut output = DemOutput::create(&args.out).map_err(out_err)?;
     let log = args.out.join("log.liggghts");
     ffi::install_exit_report(&log);
-    let mut lmp = Liggghts::open(&log);
+    let mut lmp = Liggghts::open(&log).map_err(EngineError::Liggghts)?;
     for c in &lig_input.commands {
         lmp.command(c);
     }
@@ -63,6 +69,12 @@ pub fn run(args: &EngineArgs) -> Result<(), EngineError> {
     // LIGGGHTS failure comes before the peer waits; every interval then runs `pre no`.
     lmp.command("run 0 post no");
     let n_particles = scene.particles.positions_m.len();
+    if let Err(EngineError::LeftDomain { first, .. }) = check_all_present(&lmp, n_particles, 0.0) {
+        return Err(EngineError::OutsideBox {
+            id: first,
+            position: scene.particles.positions_m[first as usize],
+        });
+    }
     let mut p = ParticleArrays::default();
     p.read(&lmp);
     tracing::info!(
@@ -91,8 +103,7 @@ pub fn run(args: &EngineArgs) -> Result<(), EngineError> {
         for n in 0..steps {
             send_particles(&mut endpoint, time_s, &p)?;
             let drag: Vec<[f64; 3]> = endpoint.receive(|header, samples| {
-                if samples.len() != p.len()
-                    || samples.iter().zip(&p.id).any(|(s, id)| s.id != *id)
+                if samples.len() != p.len() || samples.iter().zip(&p.id).any(|(s, id)| s.id != *id)
                 {
                     return Err(EngineError::FluidMismatch {
                         step: header.step,

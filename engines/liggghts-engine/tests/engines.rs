@@ -1,0 +1,210 @@
+//! liggghts-engine end to end: side by side with dem-solver on cases/engines/settling-bed.toml
+//! under the same prescribed-flow fluid, the conformance kit, and the refusal of a scene it
+//! cannot run. Every test skips, printing why, when this build has no libliggghts.so.
+
+use liggghts_engine::compare::{compare, RowAgreement};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::Mutex;
+use std::time::Instant;
+
+/// The engines run one at a time: the checks have time limits, and the machine has 2 cores.
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+/// Simulated time of the side-by-side run, s: the bottom layer has landed (1.4 ms) and the
+/// middle one is rolling into the hollows.
+const COMPARE_DURATION_S: f64 = 4e-3;
+/// Largest distance allowed between the two engines' positions of one particle, m: 0.5 % of
+/// the 20 um diameter. Seen: 3.1e-10 m at 4 ms, 6.3e-8 m at 10 ms (docs/ENGINES.md).
+const POSITION_TOLERANCE_M: f64 = 1e-7;
+/// Largest relative difference of the kinetic energy allowed, while the bed moves (seen:
+/// 0.1 % up to 4 ms; the engines differ in how friction is capped, docs/ENGINES.md).
+const KINETIC_ENERGY_TOLERANCE: f64 = 0.01;
+
+fn skip() -> bool {
+    if liggghts_engine::ffi::LINKED {
+        return false;
+    }
+    // Straight to stderr, past the harness's capture, so that the reason is seen.
+    use std::io::Write;
+    let _ = writeln!(
+        std::io::stderr(),
+        "liggghts-engine tests: skipped: this build has no libliggghts.so; {}",
+        liggghts_engine::ffi::INSTALL_HINT
+    );
+    true
+}
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../..")
+        .canonicalize()
+        .unwrap()
+}
+
+fn engine() -> PathBuf {
+    PathBuf::from(env!("CARGO_BIN_EXE_liggghts-engine"))
+}
+
+/// The main workspace's release binaries (runner, fluid-solver, dem-solver, conformance),
+/// built as scripts/run-case builds them, into the main target folder.
+fn main_binaries() -> PathBuf {
+    let root = root();
+    let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+    let status = Command::new(cargo)
+        .env_remove("CARGO_TARGET_DIR")
+        .args(["build", "--release", "--quiet", "--manifest-path"])
+        .arg(root.join("Cargo.toml"))
+        .args([
+            "-p",
+            "coupling-protocol",
+            "-p",
+            "fluid-solver",
+            "-p",
+            "dem-solver",
+            "--bins",
+        ])
+        .status()
+        .expect("cargo runs");
+    assert!(
+        status.success(),
+        "building the main workspace's binaries failed"
+    );
+    root.join("target/release")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// Runs the scene through the runner with the given DEM command; returns the wall time, s.
+fn run_case(bin: &Path, case: &Path, out: &Path, dem: Option<&Path>) -> f64 {
+    let mut cmd = Command::new(bin.join("cfddem-run"));
+    cmd.arg(case)
+        .arg("--out")
+        .arg(out)
+        .arg("--duration")
+        .arg(COMPARE_DURATION_S.to_string());
+    if let Some(dem) = dem {
+        cmd.arg("--dem").arg(dem);
+    }
+    let started = Instant::now();
+    let output = cmd.output().expect("the runner starts");
+    let wall = started.elapsed().as_secs_f64();
+    assert!(
+        output.status.success(),
+        "run with --dem {dem:?} failed:\n{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    wall
+}
+
+#[test]
+fn liggghts_engine_agrees_with_dem_solver_on_the_settling_bed() {
+    if skip() {
+        return;
+    }
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let bin = main_binaries();
+    let case = root().join("cases/engines/settling-bed.toml");
+    let dir = scratch("settling-bed");
+    let wall_dem = run_case(&bin, &case, &dir.join("dem-solver"), None);
+    let wall_lig = run_case(&bin, &case, &dir.join("liggghts"), Some(&engine()));
+    let scene = coupling_protocol::Scene::load(&case).unwrap();
+    let periods = scene.domain.as_ref().unwrap().periods();
+    let rows = compare(&dir.join("dem-solver"), &dir.join("liggghts"), periods).unwrap();
+    assert_eq!(rows.len(), 41, "one row per 1e-4 s over 4 ms, and t = 0");
+    eprintln!(
+        "wall time of the whole run: dem-solver {wall_dem:.2} s, liggghts-engine {wall_lig:.2} s"
+    );
+    eprintln!("t_s, max |dx| m, max |dv| m/s, KE dem-solver J, KE liggghts J, contacts");
+    let ke_max = rows
+        .iter()
+        .map(|r| r.kinetic_energy_j[0])
+        .fold(0.0, f64::max);
+    let mut worst: Option<RowAgreement> = None;
+    for r in &rows {
+        eprintln!(
+            "{:.1e}, {:.2e}, {:.2e}, {:.4e}, {:.4e}, {} / {}",
+            r.time_s,
+            r.max_position_diff_m,
+            r.max_velocity_diff_m_s,
+            r.kinetic_energy_j[0],
+            r.kinetic_energy_j[1],
+            r.contacts[0],
+            r.contacts[1]
+        );
+        assert!(
+            r.max_position_diff_m <= POSITION_TOLERANCE_M,
+            "t = {:e} s: a particle is {:e} m apart in the two engines (tolerance {POSITION_TOLERANCE_M:e} m)",
+            r.time_s,
+            r.max_position_diff_m
+        );
+        let [a, b] = r.kinetic_energy_j;
+        if a > 1e-3 * ke_max {
+            assert!(
+                (a - b).abs() <= KINETIC_ENERGY_TOLERANCE * a,
+                "t = {:e} s: kinetic energy {a:e} J (dem-solver) vs {b:e} J (liggghts-engine)",
+                r.time_s
+            );
+        }
+        if worst.is_none_or(|w| r.max_position_diff_m > w.max_position_diff_m) {
+            worst = Some(*r);
+        }
+    }
+    // The bed really settled onto the floor in both: contacts formed, and the same number.
+    let last = rows.last().unwrap();
+    assert!(last.contacts[0] > 20.0, "{last:?}");
+    assert!(
+        (last.contacts[0] - last.contacts[1]).abs() <= 3.0,
+        "{last:?}"
+    );
+    let _ = writeln!(std::io::stderr(), "settling bed: largest position difference {worst:?}");
+}
+
+#[test]
+fn liggghts_engine_passes_the_conformance_kit() {
+    if skip() {
+        return;
+    }
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let bin = main_binaries();
+    let dir = scratch("conformance");
+    let output = Command::new(bin.join("conformance"))
+        .arg("--dem")
+        .arg(engine())
+        .current_dir(&dir)
+        .output()
+        .expect("the kit starts");
+    let text = String::from_utf8_lossy(&output.stdout);
+    eprintln!("{text}{}", String::from_utf8_lossy(&output.stderr));
+    assert!(output.status.success(), "conformance kit failed:\n{text}");
+    assert!(!text.contains("FAIL"), "{text}");
+}
+
+#[test]
+fn refuses_substep_drag_naming_the_key() {
+    if skip() {
+        return;
+    }
+    let case = root().join("cases/validation/settling-particles.toml");
+    let dir = scratch("refusal");
+    let output = Command::new(engine())
+        .arg("--case")
+        .arg(&case)
+        .args(["--run-id", "refusal-test", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(1), "{err}");
+    let line = err.lines().last().unwrap_or_default();
+    assert!(
+        line.starts_with("liggghts-engine: error: ")
+            && line.contains("`coupling.drag_update` = \"substep\""),
+        "{err}"
+    );
+}
