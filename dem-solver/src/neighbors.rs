@@ -114,8 +114,21 @@ impl NeighborList {
         order
     }
 
+    /// Will the list have to be rebuilt, for `n` particles of which some moved more than half
+    /// the skin (`moved_too_far`, checked by the caller against `displacement_check`)?
+    pub fn needs_rebuild_after(&self, n: usize, moved_too_far: bool) -> bool {
+        self.dirty || self.reference.len() != n || moved_too_far
+    }
+
+    /// The positions at the last build, and the square of half the skin, m^2: a particle
+    /// farther than that from its reference may have a neighbour the list misses. For a caller
+    /// that checks each particle as it moves it, in the same pass.
+    pub fn displacement_check(&self) -> (&[[f64; 3]], f64) {
+        (&self.reference, 0.25 * self.skin_m * self.skin_m)
+    }
+
     fn moved_too_far(&self, positions: &[[f64; 3]]) -> bool {
-        let limit2 = 0.25 * self.skin_m * self.skin_m;
+        let (_, limit2) = self.displacement_check();
         positions.iter().zip(&self.reference).any(|(x, r)| {
             let d = [x[0] - r[0], x[1] - r[1], x[2] - r[2]];
             d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > limit2

@@ -135,6 +135,9 @@ pub struct DemSimulation {
     image: MinimumImage,
     /// One radius and mass for every particle, as of the last neighbour-list rebuild.
     monodisperse: Option<Monodisperse>,
+    /// The last drift took a particle more than half the skin from where the neighbour list
+    /// was built.
+    moved_too_far: bool,
     /// The Coulomb pass, its cell list and every particle's charge (C, by slot).
     coulomb: Option<(CoulombRepulsion, CoulombCells, f64)>,
     charges: Vec<f64>,
@@ -257,6 +260,7 @@ impl DemSimulation {
             pair_out: Vec::new(),
             image: MinimumImage::new(&periods),
             monodisperse: None,
+            moved_too_far: false,
             charges: vec![dem.coulomb.as_ref().map_or(0.0, |c| c.charge_c); n],
             coulomb_force: vec![[0.0; 3]; n],
             coulomb_every: dem.coulomb.as_ref().map_or(1, |c| c.refresh_every_steps),
@@ -346,10 +350,16 @@ impl DemSimulation {
 
     /// `KICKS` half kicks of every particle, one after the other (1, or 2: the closing one of
     /// a step and the opening one of the next), then with `DRIFT` the drift x += v dt and the
-    /// wrap into the periodic box.
+    /// wrap into the periodic box, checking the neighbour list's displacement criterion on the
+    /// way (one pass over the positions fewer).
     fn kick<const KICKS: usize, const DRIFT: bool>(&mut self, half: f64, g: [f64; 3]) {
         let (dt, periods) = (self.dt_s, self.periods);
         let lo = self.domain.map(|(lo, _)| lo);
+        let (reference, limit2) = self
+            .neighbors
+            .as_ref()
+            .map_or((&[][..], 0.0), |nl| nl.displacement_check());
+        let mut moved_too_far = false;
         let p = &mut self.particles;
         for i in 0..p.len() {
             let (inv_m, inv_i) = (p.inv_mass[i], p.inv_inertia[i]);
@@ -368,7 +378,14 @@ impl DemSimulation {
                 if let Some(lo) = lo {
                     wrap_periodic(x, &lo, &periods);
                 }
+                if let Some(r) = reference.get(i) {
+                    let d = [x[0] - r[0], x[1] - r[1], x[2] - r[2]];
+                    moved_too_far |= d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > limit2;
+                }
             }
+        }
+        if DRIFT {
+            self.moved_too_far = moved_too_far;
         }
     }
 
@@ -589,7 +606,8 @@ impl DemSimulation {
     /// first, as LIGGGHTS' atom sorting does: the pair pass then walks memory nearly in order.
     fn refresh_neighbors(&mut self) {
         let Some(nl) = &self.neighbors else { return };
-        if !nl.needs_rebuild(&self.particles.position) {
+        // Every force pass follows a drift, which checked the displacements.
+        if !nl.needs_rebuild_after(self.particles.len(), self.moved_too_far) {
             return;
         }
         let order = nl.spatial_order(&self.particles.position);
