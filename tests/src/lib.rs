@@ -187,3 +187,39 @@ pub fn assert_settled_at_stokes_velocity(out: &Path) {
         );
     }
 }
+
+/// A CSV file of numbers with a header row: (column names, rows).
+pub fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut lines = text.lines();
+    let header = lines
+        .next()
+        .unwrap_or_else(|| panic!("{}: empty", path.display()))
+        .split(',')
+        .map(str::to_owned)
+        .collect();
+    let rows = lines
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    (header, rows)
+}
+
+/// The last value of column `name` of a CSV file.
+pub fn last_csv_value(path: &Path, name: &str) -> f64 {
+    let (header, rows) = read_csv(path);
+    let k = header
+        .iter()
+        .position(|h| h == name)
+        .unwrap_or_else(|| panic!("{}: no column {name}", path.display()));
+    rows.last().expect("rows")[k]
+}
+
+/// Width and height of a PNG file: its signature and IHDR chunk must be there.
+pub fn png_size(path: &Path) -> Result<(u32, u32), String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    if bytes.len() < 33 || &bytes[..8] != b"\x89PNG\r\n\x1a\n" || &bytes[12..16] != b"IHDR" {
+        return Err(format!("{}: not a PNG file", path.display()));
+    }
+    let be = |i: usize| u32::from_be_bytes(bytes[i..i + 4].try_into().unwrap());
+    Ok((be(16), be(20)))
+}

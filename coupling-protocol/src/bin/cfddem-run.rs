@@ -568,3 +568,16 @@ fn remove_with_prefix(dir: &Path, prefix: &str) -> usize {
     }
     removed
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn time_left_reads_in_seconds_minutes_or_hours() {
+        assert_eq!(format_duration(7.4), "7s");
+        assert_eq!(format_duration(75.0), "1m15s");
+        assert_eq!(format_duration(4000.0), "1h06m");
+        assert_eq!(format_duration(-3.0), "0s");
+    }
+}

@@ -1,0 +1,135 @@
+//! The paper's eight cases end to end, on a very short duration: scripts/reproduce-paper runs
+//! the cases through the runner and writes the report, and the report agrees with the time
+//! series it was made from.
+
+use cfddem_tests::*;
+use std::path::Path;
+use std::process::Command;
+
+fn json(path: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// Cases 1 and 8 for 2 ms (200 coupling steps each): summary.json is the last row of the time
+/// series, the figures are PNGs, REPORT.md names every finding and says the run is short.
+#[test]
+fn reproduce_paper_writes_summaries_figures_and_the_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("paper");
+    bin("paper-report");
+    let o = Command::new(root().join("scripts/reproduce-paper"))
+        .args(["--duration", "0.002", "--cases", "1,8", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+
+    for n in [1, 8] {
+        let case = out.join(format!("case{n}"));
+        let ts = case.join("dem_timeseries.csv");
+        let s = json(&case.join("summary.json"));
+        let run = json(&case.join("run.json"));
+        assert_eq!(run["exit_status"], "finished", "case {n}");
+        assert_eq!(s["case"], n);
+        for (key, column) in [
+            ("final_mass_in_model_kg", "mass_in_model_kg"),
+            ("final_particles_in_domain", "particles_in_domain"),
+            ("inserted", "inserted"),
+            ("exited", "exited"),
+            ("agglomerates", "agglomerates"),
+            ("largest_agglomerate", "largest_agglomerate"),
+            ("deposited_on_cylinders", "deposited"),
+            ("simulated_duration_s", "time_s"),
+        ] {
+            assert_eq!(
+                s[key].as_f64(),
+                Some(last_csv_value(&ts, column)),
+                "case {n}: summary {key} vs the last row's {column}"
+            );
+        }
+        assert_eq!(s["simulated_duration_s"].as_f64(), Some(0.002));
+        assert!(
+            s["final_mass_in_model_kg"].as_f64().unwrap() > 0.0,
+            "case {n}: particles were inserted"
+        );
+        assert_eq!(s["wall_time_s"], run["wall_time_s"]);
+        // 2 ms cannot show an equilibrium, and the hold-up cannot exceed what was inserted.
+        assert_eq!(s["equilibrium_reached"], false);
+        assert_eq!(s["clogged"], false);
+        for key in ["equilibrium_criterion", "clogging_criterion"] {
+            assert!(
+                s[key].as_str().is_some_and(|c| !c.is_empty()),
+                "case {n}: {key}"
+            );
+        }
+        // The final particles file has one row per particle in the domain.
+        let (_, rows) = read_csv(&case.join("particles_final.csv"));
+        assert_eq!(
+            rows.len() as f64,
+            last_csv_value(&ts, "particles_in_domain")
+        );
+        assert!(case.join("particles.pvd").exists() && case.join("fluid_timeseries.csv").exists());
+        let (w, h) = png_size(&case.join("distribution.png")).unwrap();
+        // The picture keeps the domain's 3.74 x 1.2 mm aspect (plus axes and title).
+        assert!(w > 2 * h && h > 300, "case {n}: {w} x {h}");
+    }
+    for figure in ["mass_charge.png", "mass_sed.png"] {
+        png_size(&out.join(figure)).unwrap();
+    }
+    assert!(
+        !out.join("mass_velocity.png").exists(),
+        "no case of the velocity series ran"
+    );
+
+    let report = std::fs::read_to_string(out.join("REPORT.md")).unwrap();
+    for finding in [
+        "Case 1: clogging at the entrance; most mass retained",
+        "Case 2: no clog, agglomerates; equilibrium after ~0.6 s",
+        "Case 3: fewer, smaller agglomerates than case 2; least mass of cases 1-3",
+        "Case 5: earlier equilibrium, lower mass than case 4",
+        "Case 6: earliest equilibrium, lowest mass of cases 4-6; a few agglomerates",
+        "Case 8: more mass in the model than case 7, more uniform, fewer agglomerates",
+    ] {
+        assert!(
+            report.contains(&format!("### {finding}")),
+            "REPORT.md lacks '{finding}'"
+        );
+    }
+    assert!(report.contains("shorter than the paper's 1 s"), "{report}");
+    assert!(report.contains("30-168 h"), "{report}");
+    assert!(report.contains("case 2, 3 not run"), "{report}");
+}
+
+/// Off a terminal the runner logs its progress as plain lines (CI logs) and leaves run.json.
+#[test]
+fn the_runner_logs_progress_lines_off_a_terminal() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = run_case(&[
+        case("validation/settling-particles.toml").to_str().unwrap(),
+        "--out",
+        dir.path().to_str().unwrap(),
+        "--duration",
+        "0.02",
+        "--log-progress-every",
+        "0.2",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let err = stderr(&o);
+    let line = err
+        .lines()
+        .find(|l| l.starts_with("run-case: settling-particles: t = "))
+        .unwrap_or_else(|| panic!("no progress line in:\n{err}"));
+    assert!(
+        line.contains("coupling steps/s")
+            && line.contains("left")
+            && line.contains("8 particles in domain"),
+        "{line}"
+    );
+    assert!(!err.contains('\r'), "no terminal redraws in a log");
+    let run = json(&dir.path().join("run.json"));
+    assert_eq!(run["exit_status"], "finished");
+    assert_eq!(run["exit_code"], 0);
+    assert_eq!(run["duration_s"].as_f64(), Some(0.02));
+    assert!(run["wall_time_s"].as_f64().unwrap() > 0.0);
+}
