@@ -3,6 +3,7 @@
 //! cannot run. Every test skips, printing why, when this build has no libliggghts.so.
 
 use liggghts_engine::compare::{compare, RowAgreement};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::Mutex;
@@ -26,7 +27,7 @@ fn skip() -> bool {
         return false;
     }
     // Straight to stderr, past the harness's capture, so that the reason is seen.
-    use std::io::Write;
+
     let _ = writeln!(
         std::io::stderr(),
         "liggghts-engine tests: skipped: this build has no libliggghts.so; {}",
@@ -117,8 +118,9 @@ fn liggghts_engine_agrees_with_dem_solver_on_the_settling_bed() {
     let periods = scene.domain.as_ref().unwrap().periods();
     let rows = compare(&dir.join("dem-solver"), &dir.join("liggghts"), periods).unwrap();
     assert_eq!(rows.len(), 41, "one row per 1e-4 s over 4 ms, and t = 0");
-    eprintln!(
-        "wall time of the whole run: dem-solver {wall_dem:.2} s, liggghts-engine {wall_lig:.2} s"
+    let _ = writeln!(
+        std::io::stderr(),
+        "settling bed, {COMPARE_DURATION_S} s: wall time dem-solver {wall_dem:.2} s, liggghts-engine {wall_lig:.2} s"
     );
     eprintln!("t_s, max |dx| m, max |dv| m/s, KE dem-solver J, KE liggghts J, contacts");
     let ke_max = rows
@@ -162,7 +164,10 @@ fn liggghts_engine_agrees_with_dem_solver_on_the_settling_bed() {
         (last.contacts[0] - last.contacts[1]).abs() <= 3.0,
         "{last:?}"
     );
-    let _ = writeln!(std::io::stderr(), "settling bed: largest position difference {worst:?}");
+    let _ = writeln!(
+        std::io::stderr(),
+        "settling bed: largest position difference {worst:?}"
+    );
 }
 
 #[test]
