@@ -16,12 +16,15 @@ const DEBIAN_LIB_DIRS: &[&str] = &[
 fn main() {
     println!("cargo:rerun-if-env-changed=LIGGGHTS_LIB_DIR");
     println!("cargo::rustc-check-cfg=cfg(liggghts_missing)");
-    let dir = std::env::var("LIGGGHTS_LIB_DIR").ok().or_else(|| {
-        DEBIAN_LIB_DIRS
-            .iter()
-            .find(|d| Path::new(d).join("libliggghts.so").exists())
-            .map(|d| d.to_string())
-    });
+    // LIGGGHTS_LIB_DIR: look there only (a folder without the library builds the stub, which
+    // is how the skip path is tried on a machine that has it).
+    let candidates: Vec<String> = match std::env::var("LIGGGHTS_LIB_DIR") {
+        Ok(d) => vec![d],
+        Err(_) => DEBIAN_LIB_DIRS.iter().map(|d| d.to_string()).collect(),
+    };
+    let dir = candidates
+        .into_iter()
+        .find(|d| Path::new(d).join("libliggghts.so").exists());
     match dir {
         Some(d) => {
             println!("cargo:rerun-if-changed={d}/libliggghts.so");

@@ -216,7 +216,7 @@ pub fn youngs_modulus_pa(m: &MaterialSection) -> f64 {
 fn axis_plane(w: &PlaneWall) -> Option<(&'static str, f64)> {
     let n = w.normal;
     let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
-    if !(len > 0.0) {
+    if len.is_nan() || len <= 0.0 {
         return None;
     }
     let k = (0..3).find(|&k| n[k].abs() / len > 1.0 - 1e-12)?;
@@ -243,6 +243,15 @@ fn check_supported(
     }
     let dem = &scene.dem;
     if let Some(m) = &dem.material {
+        if scene.particles.positions_m.is_empty() {
+            // LIGGGHTS' granular models read their material per atom type at set-up and stop
+            // ("Atom types must start from 1") when there is no atom.
+            return Err(refuse(
+                "particles.positions_m",
+                "[]".into(),
+                "LIGGGHTS cannot set up granular contacts without particles, and liggghts-engine inserts none; give the starting particles",
+            ));
+        }
         if m.surface_energy_j_m2 > 0.0 {
             return Err(refuse(
                 "dem.material.surface_energy_j_m2",
@@ -427,6 +436,16 @@ normal = [0.0, 0.0, 1.0]
         )
         .unwrap_err();
         assert_eq!(e.key, "dem.material.surface_energy_j_m2");
+        let empty = BED.replace(
+            "positions_m = [[0.0, 0.0, 1e-5], [3e-5, 0.0, 1e-5]]",
+            "positions_m = []",
+        );
+        let e = build(
+            &Scene::parse(&empty, Path::new("t.toml")).unwrap(),
+            Path::new("t.toml"),
+        )
+        .unwrap_err();
+        assert_eq!(e.key, "particles.positions_m");
         let substep = BED.replace(
             "substeps = 100",
             "substeps = 100\ndrag_update = \"substep\"",

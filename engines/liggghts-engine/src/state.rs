@@ -36,6 +36,10 @@ impl ParticleArrays {
         self.id.len()
     }
 
+    pub fn is_empty(&self) -> bool {
+        self.id.is_empty()
+    }
+
     /// Total kinetic energy of translation, J (dem-solver's `kinetic_energy`).
     pub fn kinetic_energy(&self) -> f64 {
         self.mass
@@ -58,6 +62,7 @@ impl ParticleArrays {
 
     /// Overlapping pairs (nearest periodic image), for the outputs only: all pairs are
     /// visited, which is instant for the few thousand particles this engine is used with.
+    #[allow(clippy::needless_range_loop)] // k indexes three arrays at once
     pub fn contacts(&self, periods: &[Option<f64>; 3]) -> Vec<(usize, usize)> {
         let mut out = Vec::new();
         for i in 0..self.len() {
