@@ -611,18 +611,35 @@ pub fn findings(summaries: &[CaseSummary]) -> Vec<Finding> {
         (!m.is_empty()).then(|| format!("case {} not run", m.join(", ")))
     };
     let mut out = Vec::new();
-    let mut push =
-        |title: &'static str, needs: &[u32], check: &dyn Fn() -> Vec<(String, Claim)>| {
-            let (verdict, evidence) = match missing(needs) {
-                Some(why) => (Verdict::CannotTell(why), Vec::new()),
-                None => combine(&check()),
-            };
-            out.push(Finding {
-                title,
-                verdict,
-                evidence,
-            });
+    let mut push = |title: &'static str,
+                    needs: &[u32],
+                    check: &dyn Fn() -> Vec<(String, Claim)>| {
+        let (verdict, evidence) = match missing(needs) {
+            Some(why) => (Verdict::CannotTell(why), Vec::new()),
+            None => {
+                let (verdict, evidence) = combine(&check());
+                // A "no" on a run shorter than the paper's is our early state against the
+                // paper's state at 1 s: it does not refute the finding.
+                let shortest = needs
+                    .iter()
+                    .filter_map(|n| get(*n))
+                    .map(|s| s.simulated_duration_s)
+                    .fold(f64::INFINITY, f64::min);
+                let verdict = match verdict {
+                    Verdict::NotReproduced if shortest < PAPER_DURATION_S => Verdict::CannotTell(format!(
+                        "not yet: a 'no' below is the state at {shortest} s, shorter than the paper's {PAPER_DURATION_S} s"
+                    )),
+                    v => v,
+                };
+                (verdict, evidence)
+            }
         };
+        out.push(Finding {
+            title,
+            verdict,
+            evidence,
+        });
+    };
     let clog_text = |s: &CaseSummary| {
         format!(
             "case {}: {} particles upstream of the first column vs {:.1} free-stream; pressure drop rise {}",
@@ -902,8 +919,9 @@ pub fn report_markdown(summaries: &[CaseSummary], mass_figures: &[(&str, &str)])
     let total_wall: f64 = summaries.iter().filter_map(|s| s.wall_time_s).sum();
     let _ = writeln!(
         r,
-        "\nWall time: {} for all {} cases here (the runner's run.json), against the paper's 30-168 h \
-         per case on an 8-core i9-9900K (ANSYS FLUENT + EDEM).\n",
+        "\nWall time: {} summed over the {} cases here (each case's run.json; cases may run two at \
+         a time), against the paper's 30-168 h per case on an 8-core i9-9900K (ANSYS FLUENT + \
+         EDEM).\n",
         hours(total_wall),
         summaries.len()
     );
@@ -1160,6 +1178,13 @@ mod tests {
         for title in FINDING_TITLES {
             assert!(text.contains(title), "{title}");
         }
+        // On runs shorter than the paper's 1 s a "no" cannot refute the finding.
+        let mut short = s.clone();
+        short.iter_mut().for_each(|c| c.simulated_duration_s = 0.01);
+        assert!(matches!(
+            findings(&short)[5].verdict,
+            Verdict::CannotTell(_)
+        ));
         // Without case 1 the findings that need it cannot be told.
         let f = findings(&s[1..]);
         assert!(matches!(f[0].verdict, Verdict::CannotTell(_)));

@@ -101,7 +101,8 @@ fn reproduce_paper_writes_summaries_figures_and_the_report() {
     assert!(report.contains("case 2, 3 not run"), "{report}");
 }
 
-/// Off a terminal the runner logs its progress as plain lines (CI logs) and leaves run.json.
+/// Off a terminal the runner logs its progress as plain lines (CI logs), the last at the end
+/// of the run, and leaves run.json.
 #[test]
 fn the_runner_logs_progress_lines_off_a_terminal() {
     let dir = tempfile::tempdir().unwrap();
@@ -118,10 +119,13 @@ fn the_runner_logs_progress_lines_off_a_terminal() {
     let err = stderr(&o);
     let line = err
         .lines()
-        .find(|l| l.starts_with("run-case: settling-particles: t = "))
+        .filter(|l| l.starts_with("run-case: settling-particles: t = "))
+        .last()
         .unwrap_or_else(|| panic!("no progress line in:\n{err}"));
+    // The last one is the run's end, logged whatever the interval.
     assert!(
-        line.contains("coupling steps/s")
+        line.contains("t = 0.0200 of 0.02 s (100.0 %)")
+            && line.contains("coupling steps/s")
             && line.contains("left")
             && line.contains("8 particles in domain"),
         "{line}"

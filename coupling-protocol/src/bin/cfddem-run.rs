@@ -289,6 +289,7 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     for e in engines.iter_mut() {
         e.finish_logs();
     }
+    progress.finish(&display);
     display.clear();
     remove_leftovers(&run_id);
     let wall = started.elapsed().as_secs_f64();
@@ -429,10 +430,23 @@ impl ProgressMonitor {
         }
     }
 
-    fn poll(&mut self, display: &Display) {
-        if self.last_poll.elapsed() < Duration::from_millis(500) {
-            return;
+    /// Off a terminal, the last reading as a log line once the engines are done, so that
+    /// every log ends with how far the run got.
+    fn finish(&mut self, display: &Display) {
+        if !display.tty && self.log_every.is_some() {
+            self.read(display, true);
         }
+    }
+
+    fn poll(&mut self, display: &Display) {
+        if self.last_poll.elapsed() >= Duration::from_millis(500) {
+            self.read(display, false);
+        }
+    }
+
+    /// Reads the progress file and shows it; `log_now` logs it off a terminal whatever the
+    /// time since the last log line.
+    fn read(&mut self, display: &Display, log_now: bool) {
         self.last_poll = Instant::now();
         let Some(p) = RunProgress::read(&self.dir) else {
             return;
@@ -463,9 +477,10 @@ impl ProgressMonitor {
         );
         if display.tty {
             display.set_status(text);
-        } else if self
-            .log_every
-            .is_some_and(|every| self.last_log.elapsed() >= every)
+        } else if log_now
+            || self
+                .log_every
+                .is_some_and(|every| self.last_log.elapsed() >= every)
         {
             self.last_log = Instant::now();
             display.log(&format!("run-case: {text}"));
