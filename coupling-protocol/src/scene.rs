@@ -213,8 +213,10 @@ pub struct CouplingSection {
     /// (and counted in the fluid time series). Default 0.05.
     #[serde(default = "default_min_fluid_fraction")]
     pub min_fluid_fraction: f64,
-    /// The pressure matrix is refactorised only when the mapped fluid fraction moved by more
-    /// than this (max over cells) since the last factorisation; 0 = every step. Default 1e-3.
+    /// The fluid fraction in use is replaced by the mapped one only when they differ by more
+    /// than this (max over cells); 0 = every step. Default 1e-3: on the paper's grid the
+    /// particles move it by ~3e-5 per fluid step, so it is replaced every ~30 steps. A
+    /// replacement rebuilds the pressure matrix (see fluid-solver's pressure.rs).
     #[serde(default = "default_fluid_fraction_tolerance")]
     pub fluid_fraction_tolerance: f64,
     /// Longest wait for the peer's next message, seconds. Default 60.

@@ -70,6 +70,24 @@ fn main() {
             steps.push(t0.elapsed().as_secs_f64());
         }
         let step = median(steps[2..].to_vec());
+        // What two-way coupling adds when the fluid fraction changes: a numeric factorisation,
+        // against one solve with the factor.
+        let mut factor = Vec::new();
+        let mut solve = Vec::new();
+        let mut rhs = vec![1e-3; flow.transient.pressure.unknowns()];
+        for _ in 0..5 {
+            let t0 = Instant::now();
+            flow.transient.pressure.refactorize().unwrap();
+            factor.push(t0.elapsed().as_secs_f64());
+            let t0 = Instant::now();
+            flow.transient.pressure.solve(&mut rhs);
+            solve.push(t0.elapsed().as_secs_f64());
+        }
+        println!(
+            "{um} um: numeric factorisation {} median, solve {} median (5 each)",
+            fmt(median(factor)),
+            fmt(median(solve))
+        );
         if um == 20 && step > 2e-3 {
             slow = true;
         }

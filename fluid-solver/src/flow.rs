@@ -120,6 +120,8 @@ pub struct StepReport {
     pub viscous_number: f64,
     /// Whether the pressure matrix was refactorised (its coefficients changed).
     pub refactorized: bool,
+    /// Conjugate-gradient iterations of the pressure solves (0: direct solves with the factor).
+    pub pressure_iterations: u32,
 }
 
 /// The transient solver: scratch fields and the pressure factorisation.
@@ -175,9 +177,10 @@ impl TransientSolver {
         grid: &FluidGrid,
         state: &FlowState,
     ) -> Result<bool, PressureError> {
+        let renewed = self.pressure.renew_if_slow()?;
         let eps_changed = state.coupling_revision != self.revision;
         if !eps_changed && state.source_revision == self.source_revision {
-            return Ok(false);
+            return Ok(renewed);
         }
         self.revision = state.coupling_revision;
         self.source_revision = state.source_revision;
@@ -187,10 +190,12 @@ impl TransientSolver {
         }
         self.body = body_acceleration(grid, state, &self.params, &self.face_fraction);
         if eps_changed {
-            self.pressure
-                .update(grid, &face_weights(grid, &self.face_fraction))
+            let refactorized = self
+                .pressure
+                .update(grid, &face_weights(grid, &self.face_fraction))?;
+            Ok(renewed || refactorized)
         } else {
-            Ok(false)
+            Ok(renewed)
         }
     }
 
@@ -241,8 +246,10 @@ impl TransientSolver {
         let (rate, speed2) = Self::speeds(grid, state);
         let substeps = (dt / self.limit(grid, rate, speed2)).ceil().max(1.0) as u32;
         let h = dt / substeps as f64;
+        let mut pressure_iterations = 0;
         for _ in 0..substeps {
             self.substep(grid, state, h);
+            pressure_iterations += self.pressure.last_cg_iterations;
         }
         StepReport {
             substeps,
@@ -252,6 +259,7 @@ impl TransientSolver {
                 * h
                 * grid.h.iter().map(|x| 1.0 / (x * x)).sum::<f64>(),
             refactorized: false,
+            pressure_iterations,
         }
     }
 

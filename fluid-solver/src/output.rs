@@ -147,9 +147,8 @@ impl VtkSeries {
 }
 
 /// Header of the per-step flux CSV.
-pub const FLUX_CSV_HEADER: &str = "step,time_s,substeps,cfl,viscous_number,inlet_flux_m3_s,outlet_flux_m3_s,inlet_mean_velocity_m_s,outlet_mean_velocity_m_s,mass_error,inlet_pressure_pa,outlet_pressure_pa,pressure_drop_pa,divergence";
+pub const FLUX_CSV_HEADER: &str = "step,time_s,substeps,cfl,viscous_number,inlet_flux_m3_s,outlet_flux_m3_s,inlet_mean_velocity_m_s,outlet_mean_velocity_m_s,mass_error,inlet_pressure_pa,outlet_pressure_pa,pressure_drop_pa,divergence,refactorized,pressure_cg_iterations";
 
-/// One CSV row.
 /// One CSV row; `divergence` is max |D u| relative to the largest face flux.
 pub fn flux_csv_row(
     step: u64,
@@ -159,7 +158,7 @@ pub fn flux_csv_row(
     divergence: f64,
 ) -> String {
     format!(
-        "{step},{time_s:e},{},{:.4e},{:.4e},{:.9e},{:.9e},{:.9e},{:.9e},{:.3e},{:.9e},{:.9e},{:.9e},{:.3e}",
+        "{step},{time_s:e},{},{:.4e},{:.4e},{:.9e},{:.9e},{:.9e},{:.9e},{:.3e},{:.9e},{:.9e},{:.9e},{:.3e},{},{}",
         r.substeps,
         r.cfl,
         r.viscous_number,
@@ -171,6 +170,8 @@ pub fn flux_csv_row(
         b.inlet_pressure_pa,
         b.outlet_pressure_pa,
         b.pressure_drop_pa(),
-        divergence
+        divergence,
+        u8::from(r.refactorized),
+        r.pressure_iterations
     )
 }

@@ -3,6 +3,16 @@
 //! coupling). Solved by faer's sparse Cholesky with the symbolic/numeric split: the symbolic
 //! analysis (AMD ordering, elimination tree, supernodes) is done once per grid; the numeric
 //! factorisation is redone only when the coefficients change; solves reuse it.
+//!
+//! In two-way coupling the coefficients change whenever the fluid fraction in use is replaced.
+//! A numeric factorisation costs about 12 solves with the factor on the paper's grid (measured
+//! with perf: 55 % of a run's time for 223 factorisations against 6 % for 300 solves), so a
+//! small change keeps the factor and solves the *current* matrix by conjugate gradients
+//! preconditioned with it, to round-off. The factor is renewed when the coefficients moved by
+//! more than [`REFACTOR_CHANGE`] relative, or once the CG iterations since the last
+//! factorisation cost more than one ([`REFACTOR_ITERATIONS`]): never much worse than
+//! refactorising every time, much cheaper when changes are rare or small. The choice depends on
+//! iteration counts only, so runs stay bitwise reproducible.
 
 use crate::grid::{FluidGrid, NodeKind};
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
@@ -46,17 +56,36 @@ pub fn face_weights(grid: &FluidGrid, face_fraction: &[Vec<f64>; 3]) -> [Vec<f64
     })
 }
 
+/// Largest relative change of a face weight since the factorisation that is still solved with
+/// the old factor as a CG preconditioner.
+pub const REFACTOR_CHANGE: f64 = 0.2;
+/// CG iterations since the last factorisation above which the next update refactorises (about
+/// the cost of one factorisation).
+pub const REFACTOR_ITERATIONS: u32 = 12;
+/// CG stops at |r| <= CG_TOLERANCE |b| (round-off of the direct solve is ~1e-15).
+const CG_TOLERANCE: f64 = 1e-13;
+const CG_MAX_ITERATIONS: u32 = 500;
+
 /// The pressure solver of one grid.
 pub struct PressureSolver {
     n: usize,
-    /// Lower triangle of M.
+    /// Lower triangle of the factorised M.
     pattern: SparseColMat<u32, f64>,
+    /// Lower triangle of the current M when it differs from the factorised one (CG).
+    current: Option<SparseColMat<u32, f64>>,
+    /// CG iterations of the last solve (0: direct).
+    pub last_cg_iterations: u32,
+    /// CG iterations since the last factorisation.
+    cg_iterations_since_factor: u32,
+    cg: [Vec<f64>; 4],
     symbolic: SymbolicCholesky<u32>,
     factor: Vec<f64>,
     mem: MemBuffer,
     rhs: Mat<f64>,
     /// The weights of the current factorisation, to detect changes.
     weights: Vec<f64>,
+    /// The weights of the current matrix.
+    current_weights: Vec<f64>,
     /// The cell whose pressure is pinned when no Dirichlet condition fixes the level: the
     /// matrix is M + w e_p e_p^T, whose solution for a compatible right-hand side (zero sum)
     /// has phi_p = 0 and solves M phi = rhs.
@@ -102,6 +131,11 @@ impl PressureSolver {
             symbolic,
             mem,
             rhs: Mat::zeros(n, 1),
+            current: None,
+            last_cg_iterations: 0,
+            cg_iterations_since_factor: 0,
+            cg: core::array::from_fn(|_| vec![0.0; n]),
+            current_weights: flat.clone(),
             weights: flat,
             pinned,
             factorizations: 0,
@@ -126,15 +160,16 @@ impl PressureSolver {
         Ok(())
     }
 
-    /// Updates the coefficients; refactorises (numeric only) only if they changed.
-    /// Returns whether a factorisation ran.
+    /// Updates the coefficients. A small change keeps the factorisation, which then
+    /// preconditions CG on the new matrix; a large one (or a slow last CG) refactorises
+    /// (numeric only). Returns whether a factorisation ran.
     pub fn update(
         &mut self,
         grid: &FluidGrid,
         weights: &[Vec<f64>; 3],
     ) -> Result<bool, PressureError> {
         let flat: Vec<f64> = weights.iter().flatten().copied().collect();
-        if flat == self.weights {
+        if flat == self.current_weights {
             return Ok(false);
         }
         let (matrix, flat, _) = assemble(grid, weights)?;
@@ -143,23 +178,58 @@ impl PressureSolver {
             matrix.symbolic().col_ptr(),
             self.pattern.symbolic().col_ptr()
         );
+        let change = flat
+            .iter()
+            .zip(&self.weights)
+            .map(|(a, b)| {
+                if *b != 0.0 {
+                    (a - b).abs() / b
+                } else {
+                    (a != b) as u8 as f64
+                }
+            })
+            .fold(0.0, f64::max);
+        self.current_weights = flat;
+        if change <= REFACTOR_CHANGE && self.cg_iterations_since_factor <= REFACTOR_ITERATIONS {
+            self.current = (change > 0.0).then_some(matrix);
+            return Ok(false);
+        }
         self.pattern = matrix;
-        self.weights = flat;
+        self.current = None;
+        self.weights = self.current_weights.clone();
         self.factorize()?;
+        self.cg_iterations_since_factor = 0;
         Ok(true)
     }
 
-    pub fn unknowns(&self) -> usize {
-        self.n
+    /// Refactorises the current matrix now (benchmarks measure what a renewal costs).
+    pub fn refactorize(&mut self) -> Result<(), PressureError> {
+        if let Some(current) = self.current.take() {
+            self.pattern = current;
+            self.weights = self.current_weights.clone();
+        }
+        self.cg_iterations_since_factor = 0;
+        self.factorize()
     }
 
-    pub fn factor_nonzeros(&self) -> usize {
-        self.factor.len()
+    /// Refactorises the current matrix once the CG iterations since the last factorisation
+    /// cost more than a factorisation. Returns whether it did.
+    pub fn renew_if_slow(&mut self) -> Result<bool, PressureError> {
+        if self.cg_iterations_since_factor <= REFACTOR_ITERATIONS {
+            return Ok(false);
+        }
+        let Some(current) = self.current.take() else {
+            return Ok(false);
+        };
+        self.pattern = current;
+        self.weights = self.current_weights.clone();
+        self.factorize()?;
+        self.cg_iterations_since_factor = 0;
+        Ok(true)
     }
 
-    /// Solves M phi = rhs in place (`rhs` indexed by pressure unknown).
-    pub fn solve(&mut self, rhs: &mut [f64]) {
-        assert_eq!(rhs.len(), self.n);
+    /// Solves with the factor: `rhs` holds b in, x = L^-T L^-1 b out.
+    fn factor_solve(&mut self, rhs: &mut [f64]) {
         let mut col = self.rhs.as_mut();
         for (i, v) in rhs.iter().enumerate() {
             col[(i, 0)] = *v;
@@ -172,6 +242,85 @@ impl PressureSolver {
         );
         for (i, v) in rhs.iter_mut().enumerate() {
             *v = self.rhs[(i, 0)];
+        }
+    }
+
+    pub fn unknowns(&self) -> usize {
+        self.n
+    }
+
+    pub fn factor_nonzeros(&self) -> usize {
+        self.factor.len()
+    }
+
+    /// Solves M phi = rhs in place (`rhs` indexed by pressure unknown): directly with the
+    /// factor, or by CG preconditioned with it when M moved since the factorisation.
+    pub fn solve(&mut self, rhs: &mut [f64]) {
+        assert_eq!(rhs.len(), self.n);
+        if self.current.is_none() {
+            self.factor_solve(rhs);
+            self.last_cg_iterations = 0;
+            return;
+        }
+        let [mut x, mut r, mut z, mut q] = std::mem::take(&mut self.cg);
+        let b_norm = rhs.iter().map(|v| v * v).sum::<f64>().sqrt();
+        // x0 = P^-1 b: the old matrix's solution, already close.
+        x.copy_from_slice(rhs);
+        self.factor_solve(&mut x);
+        let m = self.current.as_ref().expect("current matrix");
+        sym_lower_mul(m, &x, &mut q);
+        for i in 0..self.n {
+            r[i] = rhs[i] - q[i];
+        }
+        z.copy_from_slice(&r);
+        self.factor_solve(&mut z);
+        let mut d = z.clone();
+        let mut rz: f64 = r.iter().zip(&z).map(|(a, b)| a * b).sum();
+        let mut iterations = 0;
+        while iterations < CG_MAX_ITERATIONS {
+            let r_norm = r.iter().map(|v| v * v).sum::<f64>().sqrt();
+            if r_norm <= CG_TOLERANCE * b_norm || rz == 0.0 {
+                break;
+            }
+            iterations += 1;
+            let m = self.current.as_ref().expect("current matrix");
+            sym_lower_mul(m, &d, &mut q);
+            let alpha = rz / d.iter().zip(&q).map(|(a, b)| a * b).sum::<f64>();
+            for i in 0..self.n {
+                x[i] += alpha * d[i];
+                r[i] -= alpha * q[i];
+            }
+            z.copy_from_slice(&r);
+            self.factor_solve(&mut z);
+            let rz_new: f64 = r.iter().zip(&z).map(|(a, b)| a * b).sum();
+            let beta = rz_new / rz;
+            rz = rz_new;
+            for i in 0..self.n {
+                d[i] = z[i] + beta * d[i];
+            }
+        }
+        rhs.copy_from_slice(&x);
+        self.last_cg_iterations = iterations;
+        self.cg_iterations_since_factor += iterations;
+        self.cg = [x, r, z, q];
+    }
+}
+
+/// y = M x for a symmetric M stored as its lower triangle (CSC).
+fn sym_lower_mul(m: &SparseColMat<u32, f64>, x: &[f64], y: &mut [f64]) {
+    y.fill(0.0);
+    let col_ptr = m.symbolic().col_ptr();
+    let row_idx = m.symbolic().row_idx();
+    let val = m.val();
+    for j in 0..x.len() {
+        let (a, b) = (col_ptr[j] as usize, col_ptr[j + 1] as usize);
+        for k in a..b {
+            let i = row_idx[k] as usize;
+            let v = val[k];
+            y[i] += v * x[j];
+            if i != j {
+                y[j] += v * x[i];
+            }
         }
     }
 }

@@ -77,7 +77,14 @@ fn finite_volume_engine_answers_the_dem_each_coupling_step() {
                 for c in 0..3 {
                     assert!((s.drag_force_n[c] - k * slip[c]).abs() <= 1e-12 * k * speed);
                 }
-                assert_eq!(s.fluid_fraction, 1.0);
+                // Two-way (the default for a transient finite-volume fluid): the particle's own
+                // volume (5 % of a 40 um cell here) is in the fraction, spread over the cells
+                // within 40 um.
+                assert!(
+                    (0.95..1.0).contains(&s.fluid_fraction),
+                    "{}",
+                    s.fluid_fraction
+                );
             }
             // At x = 0.5 mm, y = 0.6 mm the flow heads for the 0.1 mm throat between the first
             // column's cylinders (y = 0.3 and 0.9 mm), where the mean speed is 6 x 2 mm/s: it is
