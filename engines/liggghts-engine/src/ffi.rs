@@ -194,15 +194,13 @@ impl Liggghts {
         unsafe { std::slice::from_raw_parts(p, n) }.to_vec()
     }
 
-    /// Writes `value(id)` into the per-atom array of fix `fix` (a `fix property/atom` of
-    /// `columns` columns), for every local atom.
-    pub fn set_fix_per_atom(
+    /// Writes `value(id)` into the per-atom array of fix `fix` (a `fix property/atom` of `C`
+    /// columns), for every local atom.
+    pub fn set_fix_per_atom<const C: usize>(
         &mut self,
         fix: &str,
-        columns: usize,
-        mut value: impl FnMut(i32) -> [f64; 3],
+        mut value: impl FnMut(i32) -> [f64; C],
     ) -> Result<(), String> {
-        assert!(columns <= 3);
         let ids = self.local_ids();
         let c = CString::new(fix).unwrap();
         // SAFETY: valid instance; the fix's array_atom pointer (double**), or null.
@@ -214,11 +212,12 @@ impl Liggghts {
         }
         for (i, id) in ids.iter().enumerate() {
             let v = value(*id);
-            // SAFETY: array_atom has at least nlocal rows of `columns` doubles (grown with the
-            // atom arrays), and nothing in LIGGGHTS runs while we write.
+            // SAFETY: array_atom has at least nlocal rows of C doubles (the fix was declared
+            // with C values and grows with the atom arrays), and nothing in LIGGGHTS runs
+            // while we write.
             unsafe {
                 let row = *rows.add(i);
-                for (k, vk) in v.iter().enumerate().take(columns) {
+                for (k, vk) in v.iter().enumerate() {
                     *row.add(k) = *vk;
                 }
             }

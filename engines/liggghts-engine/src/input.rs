@@ -8,8 +8,12 @@
 use coupling_protocol::scene::{DragUpdate, MaterialSection, PlaneWall, Scene};
 use std::path::{Path, PathBuf};
 
-/// Id of the `fix property/atom` holding the fluid force of each particle, N (3 columns).
+/// Id of the `fix property/atom` holding the fluid's part of each particle (see
+/// `FLUID_COLUMNS`).
 pub const FLUID_FORCE_FIX: &str = "fluid_force";
+/// Its columns: "interval": F_x, F_y, F_z (N), 0...; "substep": u_x, u_y, u_z (m/s), K_D
+/// (N s/m), F_p,x, F_p,y, F_p,z (N).
+pub const FLUID_COLUMNS: usize = 7;
 
 /// Wall Young's modulus as a multiple of the particles': a rigid wall, as `dem-solver`'s
 /// `WallElasticity::Rigid` (1e9 E leaves E* = E / (1 - nu^2) to 9 digits; the benchmark's
@@ -36,7 +40,8 @@ pub struct SceneRefusal {
 pub struct LiggghtsInput {
     /// Commands in order; after them the system is ready for `run`.
     pub commands: Vec<String>,
-    /// Gravity less buoyancy, m/s^2: g (1 - rho_f / rho_p), as `dem-solver` applies it.
+    /// Gravity less buoyancy, m/s^2: g (1 - rho_f / rho_p) (g with `coupling.buoyancy =
+    /// false`), as `dem-solver` applies it.
     pub reduced_gravity_m_s2: [f64; 3],
 }
 
@@ -159,7 +164,11 @@ pub fn build(scene: &Scene, path: &Path) -> Result<LiggghtsInput, SceneRefusal> 
         }
     }
 
-    let buoyancy = 1.0 - scene.fluid.density_kg_m3 / p.density_kg_m3;
+    let buoyancy = if scene.coupling.buoyancy {
+        1.0 - scene.fluid.density_kg_m3 / p.density_kg_m3
+    } else {
+        1.0
+    };
     let g = scene.run.gravity_m_s2.map(|gk| gk * buoyancy);
     let g_norm = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
     if g_norm > 0.0 {
@@ -184,16 +193,23 @@ pub fn build(scene: &Scene, path: &Path) -> Result<LiggghtsInput, SceneRefusal> 
         );
     }
 
-    // The fluid force of the interval: one vector per atom, written from Rust before each
-    // `run`, applied every step by fix addforce through atom-style variables.
+    // The fluid's part of each atom, written from Rust before each `run` (FLUID_COLUMNS):
+    // "interval": the received force F (drag plus pressure-gradient force), held; "substep":
+    // u, K_D and the pressure-gradient force F_p, giving K_D (u - v) + F_p at every step
+    // from the atom's velocity then (the half-step one, as dem-solver's force pass).
     push(format!(
-        "fix {FLUID_FORCE_FIX} all property/atom fluidForce vector no no no 0. 0. 0."
+        "fix {FLUID_FORCE_FIX} all property/atom fluidForce vector no no no 0. 0. 0. 0. 0. 0. 0."
     ));
     for (k, axis) in ["x", "y", "z"].iter().enumerate() {
-        push(format!(
-            "variable fluid_f{axis} atom f_{FLUID_FORCE_FIX}[{}]",
-            k + 1
-        ));
+        let expr = match scene.coupling.drag_update {
+            DragUpdate::Interval => format!("f_{FLUID_FORCE_FIX}[{}]", k + 1),
+            DragUpdate::Substep => format!(
+                "f_{FLUID_FORCE_FIX}[4]*(f_{FLUID_FORCE_FIX}[{}]-v{axis})+f_{FLUID_FORCE_FIX}[{}]",
+                k + 1,
+                k + 5
+            ),
+        };
+        push(format!("variable fluid_f{axis} atom {expr}"));
     }
     push("fix fluid_drag all addforce v_fluid_fx v_fluid_fy v_fluid_fz".into());
     push("fix integrate all nve/sphere".into());
@@ -234,13 +250,6 @@ fn check_supported(
     scene: &Scene,
     refuse: &dyn Fn(&str, String, &str) -> SceneRefusal,
 ) -> Result<(), SceneRefusal> {
-    if scene.coupling.drag_update == DragUpdate::Substep {
-        return Err(refuse(
-            "coupling.drag_update",
-            "\"substep\"".into(),
-            "liggghts-engine holds the received drag for the whole interval only; use \"interval\" (or dem-solver)",
-        ));
-    }
     let dem = &scene.dem;
     if let Some(m) = &dem.material {
         if scene.particles.positions_m.is_empty() {
@@ -450,14 +459,12 @@ normal = [0.0, 0.0, 1.0]
             "substeps = 100",
             "substeps = 100\ndrag_update = \"substep\"",
         );
-        let e = build(
+        let input = build(
             &Scene::parse(&substep, Path::new("t.toml")).unwrap(),
             Path::new("t.toml"),
         )
-        .unwrap_err();
-        assert_eq!(e.key, "coupling.drag_update");
-        assert!(e
-            .to_string()
-            .starts_with("t.toml: `coupling.drag_update` = \"substep\": "));
+        .unwrap();
+        assert!(input.commands.iter().any(|c| c
+            == "variable fluid_fz atom f_fluid_force[4]*(f_fluid_force[3]-vz)+f_fluid_force[7]"));
     }
 }

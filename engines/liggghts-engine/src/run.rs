@@ -3,12 +3,12 @@
 //! received for that interval.
 
 use crate::ffi::{self, Liggghts};
-use crate::input::{self, SceneRefusal, FLUID_FORCE_FIX};
+use crate::input::{self, SceneRefusal, FLUID_COLUMNS, FLUID_FORCE_FIX};
 use crate::output::DemOutput;
 use crate::state::ParticleArrays;
 use coupling_protocol::cli::EngineArgs;
-use coupling_protocol::scene::SceneError;
-use coupling_protocol::{CouplingError, DemEndpoint, Handshake, ParticleState, Role};
+use coupling_protocol::scene::{DragUpdate, SceneError};
+use coupling_protocol::{CouplingError, DemEndpoint, FluidSample, Handshake, ParticleState, Role};
 
 pub const ENGINE_NAME: &str = "liggghts-engine";
 
@@ -91,6 +91,13 @@ pub fn run(args: &EngineArgs) -> Result<(), EngineError> {
     let dt_fluid = scene.coupling.dt_fluid_s;
     let periods = scene.domain.as_ref().map_or([None; 3], |d| d.periods());
     let run_interval = format!("run {} pre no post no", scene.coupling.substeps);
+    let drag_update = scene.coupling.drag_update;
+    let with_pressure = scene.coupling.pressure_gradient_force;
+    let stepping = Stepping {
+        dt_s: scene.coupling.dt_dem_s,
+        steps: scene.coupling.substeps,
+        periods,
+    };
     tracing::info!(steps, "DEM run starts (LIGGGHTS)");
     let progress_every = (steps / 10).max(1);
     let started = std::time::Instant::now();
@@ -102,7 +109,7 @@ pub fn run(args: &EngineArgs) -> Result<(), EngineError> {
             .map_err(out_err)?;
         for n in 0..steps {
             send_particles(&mut endpoint, time_s, &p)?;
-            let drag: Vec<[f64; 3]> = endpoint.receive(|header, samples| {
+            let fluid: Vec<FluidPart> = endpoint.receive(|header, samples| {
                 if samples.len() != p.len() || samples.iter().zip(&p.id).any(|(s, id)| s.id != *id)
                 {
                     return Err(EngineError::FluidMismatch {
@@ -111,21 +118,44 @@ pub fn run(args: &EngineArgs) -> Result<(), EngineError> {
                         found: samples.len(),
                     });
                 }
-                Ok(samples.iter().map(|s| s.drag_force_n).collect())
+                Ok(samples
+                    .iter()
+                    .zip(&p.radius)
+                    .map(|(s, &r)| FluidPart::new(s, r, with_pressure))
+                    .collect())
             })??;
-            // The drag is held for the interval (coupling.drag_update = "interval"), so the
-            // momentum the particle receives is exactly F dt_fluid.
-            for (j, f) in p.momentum_from_fluid.iter_mut().zip(&drag) {
-                *j = f.map(|fk| fk * dt_fluid);
+            match drag_update {
+                DragUpdate::Interval => {
+                    // Held for the interval: the momentum received is exactly F dt_fluid.
+                    for (j, f) in p.momentum_from_fluid.iter_mut().zip(&fluid) {
+                        *j = core::array::from_fn(|k| (f.drag[k] + f.pressure[k]) * dt_fluid);
+                    }
+                    lmp.set_fix_per_atom(FLUID_FORCE_FIX, |id| {
+                        let f = &fluid[(id - 1) as usize];
+                        let mut row = [0.0; FLUID_COLUMNS];
+                        for (k, r) in row.iter_mut().take(3).enumerate() {
+                            *r = f.drag[k] + f.pressure[k];
+                        }
+                        row
+                    })
+                }
+                DragUpdate::Substep => lmp.set_fix_per_atom(FLUID_FORCE_FIX, |id| {
+                    let f = &fluid[(id - 1) as usize];
+                    let (u, fp) = (f.velocity, f.pressure);
+                    [u[0], u[1], u[2], f.drag_coefficient, fp[0], fp[1], fp[2]]
+                }),
             }
-            lmp.set_fix_per_atom(FLUID_FORCE_FIX, 3, |id| drag[(id - 1) as usize])
-                .map_err(EngineError::Liggghts)?;
+            .map_err(EngineError::Liggghts)?;
+            let start = (p.position.clone(), p.velocity.clone());
             lmp.command(&run_interval);
             time_s = (n + 1) as f64 * dt_fluid;
             check_all_present(&lmp, n_particles, time_s)?;
             p.read(&lmp);
             if let Some((id, what)) = p.first_non_finite() {
                 return Err(EngineError::NonFinite { id, what, time_s });
+            }
+            if drag_update == DragUpdate::Substep {
+                substep_momentum(&mut p, &fluid, &start, &lmp.gather("f", 3), &stepping);
             }
             endpoint.advance();
             if (n + 1) % progress_every == 0 {
@@ -160,6 +190,74 @@ pub fn run(args: &EngineArgs) -> Result<(), EngineError> {
             let _ = output.flush();
             endpoint.abort(&format!("{ENGINE_NAME}: {e}"));
             Err(e)
+        }
+    }
+}
+
+/// What the fluid sent for one particle, with the pressure-gradient force made from it.
+struct FluidPart {
+    /// Fluid velocity u at the particle, m/s.
+    velocity: [f64; 3],
+    /// K_D, N s/m.
+    drag_coefficient: f64,
+    /// Drag the fluid evaluated for the sent velocity, N.
+    drag: [f64; 3],
+    /// -V grad p with `coupling.pressure_gradient_force`, else 0, N (as dem-solver's).
+    pressure: [f64; 3],
+}
+
+impl FluidPart {
+    fn new(s: &FluidSample, radius_m: f64, with_pressure: bool) -> Self {
+        let volume = 4.0 / 3.0 * core::f64::consts::PI * radius_m * radius_m * radius_m;
+        let v = if with_pressure { -volume } else { 0.0 };
+        let g = s.pressure_gradient_pa_m;
+        Self {
+            velocity: s.fluid_velocity_m_s,
+            drag_coefficient: s.drag_coefficient_n_s_m,
+            drag: s.drag_force_n,
+            pressure: [v * g[0], v * g[1], v * g[2]],
+        }
+    }
+}
+
+/// The DEM steps of one interval.
+struct Stepping {
+    /// LIGGGHTS' time step, s.
+    dt_s: f64,
+    /// Steps per interval.
+    steps: u64,
+    /// Periodic axes, m (displacements by nearest image).
+    periods: [Option<f64>; 3],
+}
+
+/// The momentum the fluid gave each particle over an interval with substep drag, N s: exactly
+/// the impulse velocity-Verlet applied, as dem-solver sums it half kick by half kick.
+///
+/// NOTE: with F_k = K (u - v_(k-1/2)) the force of step k (k = 1..N; F_0 = K (u - v_0) at the
+/// interval's set-up), the half kicks apply dt/2 F_0 + dt (F_1 + ... + F_(N-1)) + dt/2 F_N.
+/// The drifts give dt (v_(1/2) + ... + v_(N-1/2)) = x_N - x_0, so the impulse is
+///   K (u N dt - (x_N - x_0) - dt/2 v_0 + dt/2 v_(N-1/2)) + N dt F_p,
+/// and v_(N-1/2) = v_N - dt/2 f_N / m from the last total force f_N LIGGGHTS computed.
+fn substep_momentum(
+    p: &mut ParticleArrays,
+    fluid: &[FluidPart],
+    (x0, v0): &(Vec<[f64; 3]>, Vec<[f64; 3]>),
+    force: &[f64],
+    s: &Stepping,
+) {
+    let half = 0.5 * s.dt_s;
+    let t = s.steps as f64 * s.dt_s;
+    for i in 0..p.len() {
+        let f = &fluid[i];
+        for k in 0..3 {
+            let mut dx = p.position[i][k] - x0[i][k];
+            if let Some(per) = s.periods[k] {
+                dx -= per * (dx / per).round();
+            }
+            let v_half = p.velocity[i][k] - half * force[3 * i + k] / p.mass[i];
+            p.momentum_from_fluid[i][k] = f.drag_coefficient
+                * (f.velocity[k] * t - dx - half * v0[i][k] + half * v_half)
+                + t * f.pressure[k];
         }
     }
 }

@@ -1,8 +1,8 @@
 //! liggghts-engine end to end: side by side with dem-solver on cases/engines/settling-bed.toml
-//! under the same prescribed-flow fluid, the conformance kit, and the refusal of a scene it
-//! cannot run. Every test skips, printing why, when this build has no libliggghts.so.
+//! (contacts, held drag) and cases/validation/settling-particles.toml (substep drag) under the
+//! same prescribed-flow fluid, the conformance kit, and the refusal of a scene it cannot run. Every test skips, printing why, when this build has no libliggghts.so.
 
-use liggghts_engine::compare::{compare, RowAgreement};
+use liggghts_engine::compare::{compare, RowAgreement, Table};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -190,18 +190,77 @@ fn liggghts_engine_passes_the_conformance_kit() {
     assert!(!text.contains("FAIL"), "{text}");
 }
 
+/// Free particles with drag re-evaluated every DEM step (cases/validation/settling-particles.toml):
+/// the same velocity-Verlet steps under the same forces, so the two engines agree to
+/// round-off, and so does the momentum each particle took from the fluid.
 #[test]
-fn refuses_substep_drag_naming_the_key() {
+fn substep_drag_matches_dem_solver_on_the_settling_particles() {
     if skip() {
         return;
     }
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let bin = main_binaries();
     let case = root().join("cases/validation/settling-particles.toml");
+    let dir = scratch("settling-particles");
+    for (name, dem) in [("dem-solver", None), ("liggghts", Some(engine()))] {
+        let mut cmd = Command::new(bin.join("cfddem-run"));
+        cmd.arg(&case).arg("--out").arg(dir.join(name));
+        if let Some(dem) = dem {
+            cmd.arg("--dem").arg(dem);
+        }
+        let output = cmd.output().unwrap();
+        assert!(
+            output.status.success(),
+            "{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+    }
+    let rows = compare(&dir.join("dem-solver"), &dir.join("liggghts"), [None; 3]).unwrap();
+    // Stokes terminal velocity of the scene, m/s (its header comment).
+    let v_t = 3.49e-4;
+    for r in &rows {
+        assert!(r.max_position_diff_m < 1e-12, "{r:?}");
+        assert!(r.max_velocity_diff_m_s < 1e-5 * v_t, "{r:?}");
+    }
+    let column = |name: &str, run: &str| {
+        Table::read(&dir.join(run).join("dem_timeseries.csv"))
+            .unwrap()
+            .column(name)
+            .unwrap()
+    };
+    let (a, b) = (
+        column("momentum_from_fluid_z_n_s", "dem-solver"),
+        column("momentum_from_fluid_z_n_s", "liggghts"),
+    );
+    for (x, y) in a.iter().zip(&b).skip(1) {
+        assert!(
+            (x - y).abs() <= 1e-4 * x.abs(),
+            "momentum from the fluid {x:e} vs {y:e} N s"
+        );
+    }
+}
+
+#[test]
+fn refuses_jkr_naming_the_key() {
+    if skip() {
+        return;
+    }
     let dir = scratch("refusal");
+    let bed = std::fs::read_to_string(root().join("cases/engines/settling-bed.toml")).unwrap();
+    let case = dir.join("jkr.toml");
+    std::fs::write(
+        &case,
+        bed.replace(
+            "friction = 0.8 ",
+            "friction = 0.8\nsurface_energy_j_m2 = 0.01 ",
+        ),
+    )
+    .unwrap();
     let output = Command::new(engine())
         .arg("--case")
         .arg(&case)
         .args(["--run-id", "refusal-test", "--out"])
-        .arg(&dir)
+        .arg(dir.join("out"))
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&output.stderr);
@@ -209,7 +268,7 @@ fn refuses_substep_drag_naming_the_key() {
     let line = err.lines().last().unwrap_or_default();
     assert!(
         line.starts_with("liggghts-engine: error: ")
-            && line.contains("`coupling.drag_update` = \"substep\""),
+            && line.contains("`dem.material.surface_energy_j_m2` = 1e-2: JKR"),
         "{err}"
     );
 }
