@@ -401,14 +401,13 @@ impl DemSimulation {
         }
         self.refresh_neighbors();
         match self.particle_law {
-            Some(ParticleLaw::Hertz(m)) => self.particle_contacts(&m, time_s)?,
-            Some(ParticleLaw::Jkr(m)) => self.particle_contacts(&m, time_s)?,
-            None => {}
-        }
-        match self.wall_law {
-            Some(WallLaw::Hertz(m)) => self.wall_contacts(&m),
-            Some(WallLaw::Cohesive(m)) => self.wall_contacts(&m),
-            None => {}
+            Some(ParticleLaw::Hertz(m)) => self.contacts_with_walls(&m, time_s)?,
+            Some(ParticleLaw::Jkr(m)) => self.contacts_with_walls(&m, time_s)?,
+            None => match self.wall_law {
+                Some(WallLaw::Hertz(w)) => self.wall_contacts(&w),
+                Some(WallLaw::Cohesive(w)) => self.wall_contacts(&w),
+                None => {}
+            },
         }
         if let Some((model, cells, _)) = self.coulomb.as_mut() {
             if self.coulomb_age >= self.coulomb_every - 1 || self.coulomb_force.len() != n {
@@ -436,30 +435,58 @@ impl DemSimulation {
     /// Contact forces of every listed pair. Each pair's force is a pure function of the state;
     /// the forces are summed onto the particles in pair order, so the result is bitwise the
     /// same for any thread count.
-    fn particle_contacts<M: ContactModel + Sync>(
+    fn contacts_with_walls<M: ContactModel + Sync>(
         &mut self,
         model: &M,
         time_s: f64,
     ) -> Result<(), NumericalError> {
-        match self.monodisperse {
-            Some(sizes) => self.pair_pass(model, &sizes, time_s),
-            None => self.pair_pass(model, &PerParticle, time_s),
+        match self.wall_law {
+            Some(WallLaw::Hertz(w)) => self.particle_contacts(model, Some(&w), time_s),
+            Some(WallLaw::Cohesive(w)) => self.particle_contacts(model, Some(&w), time_s),
+            None => self.particle_contacts::<M, crate::contact::HertzMindlin>(model, None, time_s),
         }
     }
 
-    fn pair_pass<M: ContactModel + Sync, S: Sizes>(
+    /// Particle contacts, then the walls' (`wall_model`), particle by particle.
+    fn particle_contacts<M: ContactModel + Sync, W: ContactModel + Sync>(
         &mut self,
         model: &M,
+        wall_model: Option<&W>,
+        time_s: f64,
+    ) -> Result<(), NumericalError> {
+        match self.monodisperse {
+            Some(sizes) => self.pair_pass(model, wall_model, &sizes, time_s),
+            None => self.pair_pass(model, wall_model, &PerParticle, time_s),
+        }
+    }
+
+    fn pair_pass<M: ContactModel + Sync, W: ContactModel + Sync, S: Sizes>(
+        &mut self,
+        model: &M,
+        wall_model: Option<&W>,
         sizes: &S,
         time_s: f64,
     ) -> Result<(), NumericalError> {
         let Some(nl) = self.neighbors.as_mut() else {
+            if let Some(w) = wall_model {
+                self.wall_contacts(w);
+            }
             return Ok(());
         };
+        // One thread, and a list of every particle (always so after `refresh_neighbors`): the
+        // walls in the same loop, so each particle's position, force and torque are read once.
+        let one_thread = rayon::current_num_threads() == 1;
+        let fused = one_thread && nl.start.len() == self.particles.len() + 1;
+        let walls = wall_model.map(|model| WallPass {
+            model,
+            walls: &self.walls,
+            periods: self.periods,
+            dt: self.dt_s,
+        });
         let p = &self.particles;
         let (image, dt) = (self.image, self.dt_s);
         let mut worst: Option<(f64, usize)> = None;
-        if rayon::current_num_threads() == 1 {
+        if fused {
             // One thread: compute and sum each pair in one go, without a hand-off to the pool
             // or a buffer. Particle i's sums stay in locals over its block of pairs (i, j > i).
             // Every pair (h, i) with h < i comes before that block, so each particle receives
@@ -485,6 +512,10 @@ impl DemSimulation {
                         ti[c] -= s.r_i * out.n_cross_f[c];
                         tj[c] -= s.r_j * out.n_cross_f[c];
                     }
+                }
+                // The walls last, as in the separate wall pass: every pair force on i is in.
+                if let Some(walls) = &walls {
+                    walls.add(p, i, &bi.x, &mut self.wall_states[i], &mut fi, &mut ti);
                 }
                 self.force[i] = fi;
                 self.torque[i] = ti;
@@ -517,24 +548,35 @@ impl DemSimulation {
                 }
             }
         }
-        if let Some((ratio, k)) = worst {
+        let overlap = worst.map(|(ratio, k)| {
             let pair = nl.pairs[k];
-            return Err(NumericalError::Overlap {
+            NumericalError::Overlap {
                 a: p.id[pair.i as usize],
                 b: p.id[pair.j as usize],
                 percent: 100.0 * ratio,
                 limit: 100.0 * OVERLAP_LIMIT,
                 time_s,
-            });
+            }
+        });
+        if !fused {
+            if let Some(w) = wall_model {
+                self.wall_contacts(w);
+            }
         }
-        Ok(())
+        overlap.map_or(Ok(()), Err)
     }
 
     /// Wall contacts, particle by particle (each particle's walls in wall order, so the sums do
-    /// not depend on the thread count), in parallel unless the pool has one thread.
+    /// not depend on the thread count), in parallel unless the pool has one thread. (With one
+    /// thread and particle contacts, `pair_pass` does this particle by particle instead.)
     fn wall_contacts<M: ContactModel + Sync>(&mut self, model: &M) {
         let p = &self.particles;
-        let (walls, periods, dt) = (&self.walls, &self.periods, self.dt_s);
+        let walls = WallPass {
+            model,
+            walls: &self.walls,
+            periods: self.periods,
+            dt: self.dt_s,
+        };
         type Slot<'a> = (
             usize,
             (
@@ -543,45 +585,7 @@ impl DemSimulation {
             ),
         );
         let particle = |(i, ((states, force), torque)): Slot| {
-            let (x, r) = (p.position[i], p.radius[i]);
-            let reach = model.reach_m(r);
-            for (w, wall) in walls.iter().enumerate() {
-                let c = wall.contact(&x, r, periods);
-                let slot = states.iter().position(|(k, _)| *k as usize == w);
-                if c.overlap_m < -reach || (c.overlap_m < 0.0 && slot.is_none()) {
-                    if let Some(s) = slot {
-                        states.swap_remove(s);
-                    }
-                    continue;
-                }
-                let nrm = c.normal;
-                let cw = cross(&p.omega[i], &nrm);
-                let v = p.velocity[i];
-                let rel = [v[0] - r * cw[0], v[1] - r * cw[1], v[2] - r * cw[2]];
-                let geometry = PairGeometry {
-                    overlap_m: c.overlap_m,
-                    normal: nrm,
-                    rel_velocity_m_s: rel,
-                    r_star_m: r,
-                    m_star_kg: p.mass[i],
-                };
-                let s = slot.unwrap_or_else(|| {
-                    states.push((w as u16, ContactState::default()));
-                    states.len() - 1
-                });
-                match model.force(&geometry, &mut states[s].1, dt) {
-                    Some(ContactForce { force_n: f, .. }) => {
-                        let t = cross(&[-r * nrm[0], -r * nrm[1], -r * nrm[2]], &f);
-                        for k in 0..3 {
-                            force[k] += f[k];
-                            torque[k] += t[k];
-                        }
-                    }
-                    None => {
-                        states.swap_remove(s);
-                    }
-                }
-            }
+            walls.add(p, i, &p.position[i], states, force, torque);
         };
         if rayon::current_num_threads() == 1 {
             // No hand-off to the pool's one worker and back, once per step.
@@ -1006,6 +1010,69 @@ fn pair_contact<M: ContactModel>(
 fn note_overlap(worst: &mut Option<(f64, usize)>, ratio: f64, k: usize) {
     if ratio > OVERLAP_LIMIT && worst.is_none_or(|(w, _)| ratio > w) {
         *worst = Some((ratio, k));
+    }
+}
+
+/// The walls' contacts with one particle, in wall order.
+struct WallPass<'a, M> {
+    model: &'a M,
+    walls: &'a [Wall],
+    periods: [Option<f64>; 3],
+    dt: f64,
+}
+
+impl<M: ContactModel> WallPass<'_, M> {
+    /// Adds the walls' forces and torques on particle `i` (at `x`) to `force` and `torque`,
+    /// updating its wall contacts `states`.
+    #[inline(always)]
+    fn add(
+        &self,
+        p: &ParticleSet,
+        i: usize,
+        x: &[f64; 3],
+        states: &mut Vec<(u16, ContactState)>,
+        force: &mut [f64; 3],
+        torque: &mut [f64; 3],
+    ) {
+        let r = p.radius[i];
+        let reach = self.model.reach_m(r);
+        for (w, wall) in self.walls.iter().enumerate() {
+            let c = wall.contact(x, r, &self.periods);
+            let slot = states.iter().position(|(k, _)| *k as usize == w);
+            if c.overlap_m < -reach || (c.overlap_m < 0.0 && slot.is_none()) {
+                if let Some(s) = slot {
+                    states.swap_remove(s);
+                }
+                continue;
+            }
+            let nrm = c.normal;
+            let cw = cross(&p.omega[i], &nrm);
+            let v = p.velocity[i];
+            let rel = [v[0] - r * cw[0], v[1] - r * cw[1], v[2] - r * cw[2]];
+            let geometry = PairGeometry {
+                overlap_m: c.overlap_m,
+                normal: nrm,
+                rel_velocity_m_s: rel,
+                r_star_m: r,
+                m_star_kg: p.mass[i],
+            };
+            let s = slot.unwrap_or_else(|| {
+                states.push((w as u16, ContactState::default()));
+                states.len() - 1
+            });
+            match self.model.force(&geometry, &mut states[s].1, self.dt) {
+                Some(ContactForce { force_n: f, .. }) => {
+                    let t = cross(&[-r * nrm[0], -r * nrm[1], -r * nrm[2]], &f);
+                    for k in 0..3 {
+                        force[k] += f[k];
+                        torque[k] += t[k];
+                    }
+                }
+                None => {
+                    states.swap_remove(s);
+                }
+            }
+        }
     }
 }
 
