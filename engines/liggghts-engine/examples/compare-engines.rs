@@ -1,7 +1,7 @@
 //! The side-by-side figure and table of docs/ENGINES.md: two output folders of the same scene
 //! (dem-solver's and liggghts-engine's), compared by `liggghts_engine::compare`.
 //!
-//!   cargo run --release --example compare-engines -- CASE.toml DIR_A DIR_B OUT.png
+//!   cargo run --release --features figure --example compare-engines -- CASE.toml DIR_A DIR_B OUT.png
 //!
 //! Prints a Markdown table (every 1 ms) and draws kinetic energy, mean height and the largest
 //! position difference against time.
