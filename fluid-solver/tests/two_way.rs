@@ -94,5 +94,6 @@ fn the_fluid_loses_exactly_the_momentum_the_particles_report() {
             largest_error = largest_error.max((fluid[k] + reported[k]).abs() / reported[k].abs());
         }
     }
+    println!("fluid momentum against the particles' reports: relative error {largest_error:e}");
     assert!(largest_error < 1e-10, "relative error {largest_error:e}");
 }

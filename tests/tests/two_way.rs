@@ -215,3 +215,61 @@ fn momentum_balance_holds_every_step_in_both_schemes() {
         );
     }
 }
+
+/// The options for dilute scenes: one-way coupling leaves the fluid fraction at 1 and takes
+/// no momentum from the fluid; frozen flow (the steady field solved once) does not step the
+/// fluid at all. Both are read back from the run's own outputs and recording.
+#[test]
+fn one_way_and_frozen_flow_leave_the_fluid_untouched() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = std::fs::read_to_string(busy_paper_scene(dir.path(), "sequential")).unwrap();
+    for (name, extra, frozen) in [
+        ("one-way", "mode = \"one-way\"", false),
+        ("frozen", "mode = \"one-way\"", true),
+    ] {
+        let mut text = base.replace(
+            "scheme = \"sequential\"",
+            &format!("scheme = \"sequential\"\n{extra}"),
+        );
+        if frozen {
+            text = text.replace("mode = \"transient\"", "mode = \"steady\"");
+            assert!(text.contains("mode = \"steady\""));
+        }
+        let case = dir.path().join(format!("{name}.toml"));
+        std::fs::write(&case, text).unwrap();
+        let out = dir.path().join(name);
+        let o = run_case(&[
+            case.to_str().unwrap(),
+            "--duration",
+            "0.001",
+            "--record",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{name}: {}", stderr(&o));
+        let rec = Recording::read(&out.join("exchange.rec")).unwrap();
+        let (particles, fluid) = frames(&rec);
+        assert!(particles.last().unwrap().len() > 20, "{name}");
+        assert!(
+            // 1 up to the round-off of the trilinear weights.
+            fluid
+                .iter()
+                .flatten()
+                .all(|s| (s.fluid_fraction - 1.0).abs() < 1e-14),
+            "{name}"
+        );
+        let (h, rows) = read_csv(&out.join("fluid_timeseries.csv"));
+        let taken = column(&h, "momentum_from_fluid_z_n_s");
+        let given = column(&h, "momentum_to_particles_z_n_s");
+        assert!(rows.iter().all(|r| r[taken] == 0.0), "{name}");
+        assert!(rows.iter().any(|r| r[given] != 0.0), "{name}");
+        let (fh, flux) = read_csv(&out.join("fluid_flux.csv"));
+        let substeps = column(&fh, "substeps");
+        let stepped = flux.iter().skip(1).filter(|r| r[substeps] > 0.0).count();
+        assert_eq!(
+            stepped == 0,
+            frozen,
+            "{name}: {stepped} fluid steps computed"
+        );
+    }
+}
