@@ -109,9 +109,35 @@ pub struct ParticleMapper {
     faces: [Lattice; 3],
     /// Solid volume per padded cell, m^3, as mapped this step.
     solid: Vec<f64>,
-    /// Kernel nodes of the current particle: (padded index, weight).
-    nodes: Vec<(usize, f64)>,
+    scratch: KernelScratch,
+}
+
+/// Kernel nodes of the current particle: per axis, and their products (padded index, weight).
+#[derive(Default)]
+struct KernelScratch {
     axis_nodes: [Vec<(isize, f64)>; 3],
+    nodes: Vec<(usize, f64)>,
+}
+
+/// The kernel of particle `p` on `lattice`, or the error naming it.
+fn spread<'a>(
+    grid: &FluidGrid,
+    lattice: &Lattice,
+    half_width: f64,
+    p: &ParticleState,
+    what: &'static str,
+    scratch: &'a mut KernelScratch,
+) -> Result<&'a [(usize, f64)], MappingError> {
+    let KernelScratch { axis_nodes, nodes } = scratch;
+    kernel(grid, lattice, half_width, &p.position_m, axis_nodes, nodes).ok_or(
+        MappingError::NoFluidNode {
+            id: p.id,
+            position: p.position_m,
+            what,
+            half_width_m: half_width,
+        },
+    )?;
+    Ok(nodes)
 }
 
 impl ParticleMapper {
@@ -154,8 +180,7 @@ impl ParticleMapper {
             },
             faces,
             solid: vec![0.0; cl.len],
-            nodes: Vec::new(),
-            axis_nodes: Default::default(),
+            scratch: KernelScratch::default(),
         }
     }
 
@@ -197,21 +222,8 @@ impl ParticleMapper {
                 }
             }
             if volume > 0.0 {
-                kernel(
-                    grid,
-                    &self.cells,
-                    l,
-                    &p.position_m,
-                    &mut self.axis_nodes,
-                    &mut self.nodes,
-                )
-                .ok_or(MappingError::NoFluidNode {
-                    id: p.id,
-                    position: p.position_m,
-                    what: "cell",
-                    half_width_m: l,
-                })?;
-                for &(node, w) in &self.nodes {
+                let nodes = spread(grid, &self.cells, l, p, "cell", &mut self.scratch)?;
+                for &(node, w) in nodes {
                     self.solid[node] += volume * w;
                 }
             }
@@ -219,23 +231,17 @@ impl ParticleMapper {
                 if j[c] == 0.0 {
                     continue;
                 }
-                kernel(
+                let nodes = spread(
                     grid,
                     &self.faces[c],
                     l,
-                    &p.position_m,
-                    &mut self.axis_nodes,
-                    &mut self.nodes,
-                )
-                .ok_or(MappingError::NoFluidNode {
-                    id: p.id,
-                    position: p.position_m,
-                    what: "velocity face",
-                    half_width_m: l,
-                })?;
+                    p,
+                    "velocity face",
+                    &mut self.scratch,
+                )?;
                 // N/m^3 on a face of volume h^3 for dt: -j w / (h^3 dt).
                 let s = -j[c] / (cell_volume * dt_s);
-                for &(node, w) in &self.nodes {
+                for &(node, w) in nodes {
                     state.source[c][node] += s * w;
                 }
             }
@@ -303,64 +309,55 @@ fn kernel(
     axis_nodes: &mut [Vec<(isize, f64)>; 3],
     nodes: &mut Vec<(usize, f64)>,
 ) -> Option<()> {
-    [1.0, 2.0, 4.0]
-        .into_iter()
-        .find_map(|f| kernel_of_width(grid, lattice, f * half_width, x, axis_nodes, nodes))
-}
-
-fn kernel_of_width(
-    grid: &FluidGrid,
-    lattice: &Lattice,
-    half_width: f64,
-    x: &[f64; 3],
-    axis_nodes: &mut [Vec<(isize, f64)>; 3],
-    nodes: &mut Vec<(usize, f64)>,
-) -> Option<()> {
-    let dims = lattice.layout.dims;
-    for a in 0..3 {
-        let out = &mut axis_nodes[a];
-        out.clear();
-        let h = grid.h[a];
-        let s = (x[a] - grid.origin[a]) / h - lattice.shift[a];
-        let w = half_width / h;
-        let (lo, hi) = ((s - w).ceil() as isize, (s + w).floor() as isize);
-        let n = dims[a] as isize;
-        for i in lo..=hi {
-            let weight = 1.0 - (s - i as f64).abs() / w;
-            if weight <= 0.0 {
-                continue;
+    for widen in [1.0, 2.0, 4.0] {
+        let half_width = widen * half_width;
+        let dims = lattice.layout.dims;
+        for a in 0..3 {
+            let out = &mut axis_nodes[a];
+            out.clear();
+            let h = grid.h[a];
+            let s = (x[a] - grid.origin[a]) / h - lattice.shift[a];
+            let w = half_width / h;
+            let (lo, hi) = ((s - w).ceil() as isize, (s + w).floor() as isize);
+            let n = dims[a] as isize;
+            for i in lo..=hi {
+                let weight = 1.0 - (s - i as f64).abs() / w;
+                if weight <= 0.0 {
+                    continue;
+                }
+                let i = if grid.periodic[a] {
+                    i.rem_euclid(n)
+                } else if (0..n).contains(&i) {
+                    i
+                } else {
+                    continue;
+                };
+                out.push((i, weight));
             }
-            let i = if grid.periodic[a] {
-                i.rem_euclid(n)
-            } else if (0..n).contains(&i) {
-                i
-            } else {
-                continue;
-            };
-            out.push((i, weight));
         }
-    }
-    nodes.clear();
-    let mut total = 0.0;
-    for &(k, wk) in &axis_nodes[2] {
-        for &(j, wj) in &axis_nodes[1] {
-            for &(i, wi) in &axis_nodes[0] {
-                let p = lattice.layout.index([i, j, k]);
-                let w = wi * wj * wk * lattice.capacity[p];
-                if w > 0.0 {
-                    nodes.push((p, w));
-                    total += w;
+        nodes.clear();
+        let mut total = 0.0;
+        for &(k, wk) in &axis_nodes[2] {
+            for &(j, wj) in &axis_nodes[1] {
+                for &(i, wi) in &axis_nodes[0] {
+                    let p = lattice.layout.index([i, j, k]);
+                    let w = wi * wj * wk * lattice.capacity[p];
+                    if w > 0.0 {
+                        nodes.push((p, w));
+                        total += w;
+                    }
                 }
             }
         }
+        if total <= 0.0 {
+            continue;
+        }
+        for (_, w) in nodes.iter_mut() {
+            *w /= total;
+        }
+        return Some(());
     }
-    if total <= 0.0 {
-        return None;
-    }
-    for (_, w) in nodes.iter_mut() {
-        *w /= total;
-    }
-    Some(())
+    None
 }
 
 #[cfg(test)]
