@@ -186,7 +186,21 @@ pub fn build(scene: &Scene, path: &Path) -> Result<LiggghtsInput, SceneRefusal> 
                 "fix wall{i} all wall/gran model hertz tangential history primitive type 2 {axis}plane {at:e}"
             ));
         }
-    } else if !dem.planes.is_empty() {
+        // Solid cylinders along z (the soil grains): LIGGGHTS' primitive cylinder, plus its
+        // periodic images near a periodic side, where dem-solver takes the nearest image of
+        // the axis.
+        for (i, c) in dem.cylinders.iter().enumerate() {
+            for (j, [cx, cy]) in cylinder_images(c.center_m, c.radius_m + d, &scene.domain)
+                .into_iter()
+                .enumerate()
+            {
+                push(format!(
+                    "fix cylinder{i}_{j} all wall/gran model hertz tangential history primitive type 2 zcylinder {:e} {cx:e} {cy:e}",
+                    c.radius_m
+                ));
+            }
+        }
+    } else if !dem.planes.is_empty() || !dem.cylinders.is_empty() {
         // As dem-solver: walls act through the contact material only.
         tracing::warn!(
             "dem.planes without dem.material: the walls exert no force (as in dem-solver)"
@@ -221,6 +235,41 @@ pub fn build(scene: &Scene, path: &Path) -> Result<LiggghtsInput, SceneRefusal> 
         commands: c,
         reduced_gravity_m_s2: g,
     })
+}
+
+/// Axis positions of a z cylinder and of each periodic image whose surface comes within
+/// `reach_m` (cylinder radius plus a particle diameter) of the box, along periodic x and y.
+pub fn cylinder_images(
+    center: [f64; 2],
+    reach_m: f64,
+    domain: &Option<coupling_protocol::scene::DomainSection>,
+) -> Vec<[f64; 2]> {
+    let Some(dom) = domain else {
+        return vec![center];
+    };
+    let periods = dom.periods();
+    let shifts = |k: usize| -> Vec<f64> {
+        match periods[k] {
+            Some(per) => [-per, 0.0, per]
+                .into_iter()
+                .filter(|s| {
+                    let c = center[k] + s;
+                    c + reach_m > dom.min_m[k] && c - reach_m < dom.max_m[k]
+                })
+                .collect(),
+            None => vec![0.0],
+        }
+    };
+    let (sx, sy) = (shifts(0), shifts(1));
+    let mut out = vec![center];
+    for &dx in &sx {
+        for &dy in &sy {
+            if (dx, dy) != (0.0, 0.0) {
+                out.push([center[0] + dx, center[1] + dy]);
+            }
+        }
+    }
+    out
 }
 
 /// Young's modulus E = 2 G (1 + nu) of the particles, Pa (the scene gives G, LIGGGHTS takes E).
@@ -329,13 +378,6 @@ fn check_supported(
             ));
         }
     }
-    if let Some(c) = dem.cylinders.first() {
-        return Err(refuse(
-            "dem.cylinders",
-            format!("[{{ center_m = {:?}, radius_m = {:e} }}, ...]", c.center_m, c.radius_m),
-            "the soil-grain cylinders (with their periodic images) are not mapped onto LIGGGHTS yet; use dem-solver",
-        ));
-    }
     if let Some(c) = &dem.coulomb {
         if c.charge_c > 0.0 {
             return Err(refuse(
@@ -415,16 +457,32 @@ normal = [0.0, 0.0, 1.0]
         assert_eq!(all.matches("create_atoms 1 single").count(), 2);
     }
 
+    /// A cylinder on the periodic corner also acts from x = L and y = L (dem-solver's nearest
+    /// image of the axis).
+    #[test]
+    fn cylinders_get_their_periodic_images() {
+        let s = scene("[[dem.cylinders]]\ncenter_m = [-1e-4, -1e-4]\nradius_m = 1e-5\n");
+        let images = cylinder_images([-1e-4, -1e-4], 3e-5, &s.domain);
+        assert_eq!(images.len(), 4, "{images:?}");
+        assert!(images.contains(&[1e-4, 1e-4]), "{images:?}");
+        assert_eq!(cylinder_images([0.0, 0.0], 3e-5, &None), vec![[0.0, 0.0]]);
+        assert_eq!(
+            cylinder_images([0.0, 0.0], 3e-5, &s.domain),
+            vec![[0.0, 0.0]]
+        );
+        let all = build(&s, Path::new("t.toml")).unwrap().commands.join("\n");
+        assert!(
+            all.contains("primitive type 2 zcylinder 1e-5 -1e-4 -1e-4"),
+            "{all}"
+        );
+    }
+
     #[test]
     fn refuses_what_liggghts_here_lacks_naming_the_key() {
         let cases = [
             (
                 "[dem.coulomb]\ncharge_c = 1e-15\ncutoff_m = 1e-4\n",
                 "dem.coulomb.charge_c",
-            ),
-            (
-                "[[dem.cylinders]]\ncenter_m = [0.0, 0.0]\nradius_m = 1e-5\n",
-                "dem.cylinders",
             ),
             (
                 "[[dem.planes]]\npoint_m = [0.0, 0.0, 0.0]\nnormal = [1.0, 1.0, 0.0]\n",

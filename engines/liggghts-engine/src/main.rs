@@ -5,11 +5,11 @@ use std::process::ExitCode;
 /// DEM engine of the nZVI CFD-DEM co-simulation, backed by LIGGGHTS 3.8.
 ///
 /// Builds the scene's particles, Hertz-Mindlin material (pair_style gran model hertz
-/// tangential history), axis-aligned plane walls (fix wall/gran) and buoyancy-reduced gravity
-/// in LIGGGHTS, then runs coupling.substeps LIGGGHTS steps per coupling step under the drag
+/// tangential history), axis-aligned planes and z cylinders (fix wall/gran) and gravity less
+/// buoyancy in LIGGGHTS, then runs coupling.substeps LIGGGHTS steps per coupling step under the drag
 /// received from the fluid engine (held for the interval, or K_D (u - v) every step with
 /// coupling.drag_update = "substep"). Refuses, naming the key, what LIGGGHTS cannot do here
-/// (JKR, wall cohesion, Coulomb, cylinders, insertion, outlet).
+/// (JKR, wall cohesion, Coulomb, insertion, outlet).
 /// Writes dem_timeseries.csv, particles.csv and log.liggghts to --out. Logs go to stderr.
 #[derive(Parser, Debug)]
 #[command(version, about, long_about)]

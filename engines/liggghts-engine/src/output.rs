@@ -2,6 +2,7 @@
 //! engines' outputs compare column by column (no VTK snapshots: LIGGGHTS' own dump does that).
 
 use crate::state::ParticleArrays;
+use coupling_protocol::scene::CylinderWall;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::Path;
@@ -35,6 +36,7 @@ impl DemOutput {
         p: &ParticleArrays,
         inserted: u64,
         periods: &[Option<f64>; 3],
+        cylinders: &[CylinderWall],
     ) -> std::io::Result<()> {
         let contacts = p.contacts(periods);
         let (agglomerates, largest) = agglomerates(p.len(), &contacts);
@@ -51,7 +53,7 @@ impl DemOutput {
             p.mass.iter().sum(),
             inserted as f64,
             (inserted as usize - p.len()) as f64,
-            0.0, // deposited on cylinders: the engine refuses cylinders
+            p.deposited(cylinders, periods) as f64,
             agglomerates as f64,
             largest as f64,
             p.kinetic_energy(),

@@ -105,7 +105,7 @@ pub fn run(args: &EngineArgs) -> Result<(), EngineError> {
 
     let result = (|| -> Result<(), EngineError> {
         output
-            .write(0.0, &p, n_particles as u64, &periods)
+            .write(0.0, &p, n_particles as u64, &periods, &scene.dem.cylinders)
             .map_err(out_err)?;
         for n in 0..steps {
             send_particles(&mut endpoint, time_s, &p)?;
@@ -168,7 +168,13 @@ pub fn run(args: &EngineArgs) -> Result<(), EngineError> {
             }
             if (n + 1) % every == 0 || n + 1 == steps {
                 output
-                    .write(time_s, &p, n_particles as u64, &periods)
+                    .write(
+                        time_s,
+                        &p,
+                        n_particles as u64,
+                        &periods,
+                        &scene.dem.cylinders,
+                    )
                     .map_err(out_err)?;
             }
         }

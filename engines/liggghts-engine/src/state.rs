@@ -1,6 +1,7 @@
 //! The particle state read back from LIGGGHTS after each interval, in protocol-id order.
 
 use crate::ffi::Liggghts;
+use coupling_protocol::scene::CylinderWall;
 
 /// All particles, slot `i` = protocol id `i` = LIGGGHTS atom id `i + 1`.
 #[derive(Debug, Clone, Default)]
@@ -82,6 +83,26 @@ impl ParticleArrays {
             }
         }
         out
+    }
+
+    /// Particles touching a soil-grain cylinder (nearest image of its axis), as dem-solver's
+    /// `deposited`.
+    pub fn deposited(&self, cylinders: &[CylinderWall], periods: &[Option<f64>; 3]) -> usize {
+        (0..self.len())
+            .filter(|&i| {
+                cylinders.iter().any(|c| {
+                    let mut d2 = 0.0;
+                    for k in 0..2 {
+                        let mut dk = self.position[i][k] - c.center_m[k];
+                        if let Some(per) = periods[k] {
+                            dk -= per * (dk / per).round();
+                        }
+                        d2 += dk * dk;
+                    }
+                    d2.sqrt() < c.radius_m + self.radius[i]
+                })
+            })
+            .count()
     }
 
     /// The first particle with a non-finite position or velocity.

@@ -1,6 +1,6 @@
 //! liggghts-engine end to end: side by side with dem-solver on cases/engines/settling-bed.toml
-//! (contacts, held drag) and cases/validation/settling-particles.toml (substep drag) under the
-//! same prescribed-flow fluid, the conformance kit, and the refusal of a scene it cannot run. Every test skips, printing why, when this build has no libliggghts.so.
+//! (contacts, held drag), cases/engines/cylinder-graze.toml (cylinders, periodic images) and
+//! cases/validation/settling-particles.toml (substep drag) under the same prescribed-flow fluid, the conformance kit, and the refusal of a scene it cannot run. Every test skips, printing why, when this build has no libliggghts.so.
 
 use liggghts_engine::compare::{compare, RowAgreement, Table};
 use std::io::Write;
@@ -168,6 +168,36 @@ fn liggghts_engine_agrees_with_dem_solver_on_the_settling_bed() {
         std::io::stderr(),
         "settling bed: largest position difference {worst:?}"
     );
+}
+
+/// Two particles carried onto a soil-grain cylinder whose axis lies on a periodic side: each
+/// slides round a different image of it (cases/engines/cylinder-graze.toml).
+#[test]
+fn cylinders_and_their_periodic_images_match_dem_solver() {
+    if skip() {
+        return;
+    }
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let bin = main_binaries();
+    let case = root().join("cases/engines/cylinder-graze.toml");
+    let dir = scratch("cylinder-graze");
+    run_case(&bin, &case, &dir.join("dem-solver"), None);
+    run_case(&bin, &case, &dir.join("liggghts"), Some(&engine()));
+    let scene = coupling_protocol::Scene::load(&case).unwrap();
+    let periods = scene.domain.as_ref().unwrap().periods();
+    let rows = compare(&dir.join("dem-solver"), &dir.join("liggghts"), periods).unwrap();
+    // Seen: 9.1e-9 m after 2.9 ms of sliding (the friction caps differ, docs/ENGINES.md).
+    for r in &rows {
+        assert!(r.max_position_diff_m < 5e-8, "{r:?}");
+    }
+    let deposited = |run: &str| {
+        Table::read(&dir.join(run).join("dem_timeseries.csv"))
+            .unwrap()
+            .column("deposited")
+            .unwrap()
+    };
+    assert_eq!(deposited("dem-solver"), deposited("liggghts"));
+    assert_eq!(deposited("liggghts").last(), Some(&2.0));
 }
 
 #[test]
