@@ -861,7 +861,9 @@ impl Scene {
                 ));
             }
         }
-        // Initial particles must not overlap (sorted sweep along x: O(N log N)).
+        // Initial particles must not overlap, also across a periodic side (sorted sweep along
+        // x with the nearest image along the periodic axes: O(N log N); along a periodic x,
+        // the particles within a diameter of the two ends are compared across the seam).
         let p = &self.particles.positions_m;
         let mut order: Vec<usize> = (0..p.len()).collect();
         order.sort_by(|&a, &b| p[a][0].total_cmp(&p[b][0]));
@@ -871,13 +873,15 @@ impl Scene {
                 if p[b][0] - p[a][0] >= d {
                     break;
                 }
-                let dist = ((0..3).map(|c| (p[a][c] - p[b][c]).powi(2)).sum::<f64>()).sqrt();
-                if dist < d {
-                    return Err(check.invalid(
-                        &format!("particles.positions_m[{}]", a.max(b)),
-                        format!("{:?}", p[a.max(b)]),
-                        &format!("overlaps particles.positions_m[{}] (centres {dist:e} m apart, diameter {d:e} m)", a.min(b)),
-                    ));
+                overlap(a, b)?;
+            }
+        }
+        if let (Some(_), Some(dm)) = (periods[0], &self.domain) {
+            let low = order.iter().take_while(|&&a| p[a][0] < dm.min_m[0] + d);
+            for &a in low {
+                let high = order.iter().rev().take_while(|&&b| p[b][0] > dm.max_m[0] - d);
+                for &b in high.filter(|&&b| b != a) {
+                    overlap(a, b)?;
                 }
             }
         }
@@ -888,9 +892,38 @@ impl Scene {
 impl Scene {
     /// The `finite-volume` fluid: grid, boundaries (periodic pairs consistent with each other
     /// and with `domain.periodic`), obstacles inside the domain, solver limits.
+        let periods: [Option<f64>; 3] = core::array::from_fn(|k| {
+            self.domain
+                .as_ref()
+                .filter(|dm| dm.periodic[k])
+                .map(|dm| dm.max_m[k] - dm.min_m[k])
+        });
+        let distance = |a: usize, b: usize| -> f64 {
+            (0..3)
+                .map(|c| {
+                    let mut dx = p[a][c] - p[b][c];
+                    if let Some(l) = periods[c] {
+                        dx -= l * (dx / l).round();
+                    }
+                    dx * dx
+                })
+                .sum::<f64>()
+                .sqrt()
+        };
     fn validate_fluid(&self, check: &Check) -> Result<(), SceneError> {
         let Some(fv) = &self.fluid.finite_volume else {
             if self.fluid.solver == FluidSolverKind::FiniteVolume {
+        let overlap = |a: usize, b: usize| -> Result<(), SceneError> {
+            let dist = distance(a, b);
+            if dist < d {
+                return Err(check.invalid(
+                    &format!("particles.positions_m[{}]", a.max(b)),
+                    format!("{:?}", p[a.max(b)]),
+                    &format!("overlaps particles.positions_m[{}] (centres {dist:e} m apart, diameter {d:e} m)", a.min(b)),
+                ));
+            }
+            Ok(())
+        };
                 return Err(check.invalid(
                     "fluid.solver",
                     "\"finite-volume\"",
@@ -1338,6 +1371,21 @@ positions_m = [[0.0, 0.0, 0.0]]
                 .unwrap()
                 .hash()
         );
+        // Across a periodic side: 1 um and 999 um in a 1 mm periodic box are 2 um apart.
+        for axis in 0..3 {
+            let mut a = [5e-4; 3];
+            let mut b = [5e-4; 3];
+            a[axis] = 1e-6;
+            b[axis] = 999e-6;
+            let text = MINIMAL.replace(
+                "positions_m = [[0.0, 0.0, 0.0]]",
+                &format!(
+                    "positions_m = [{a:?}, {b:?}]\n[domain]\nmin_m = [0.0, 0.0, 0.0]\nmax_m = [1e-3, 1e-3, 1e-3]\nperiodic = [true, true, true]"
+                ),
+            );
+            let msg = parse(&text).unwrap_err().to_string();
+            assert!(msg.contains("overlaps particles.positions_m[0]"), "axis {axis}: {msg}");
+        }
         assert_ne!(
             a.hash(),
             parse(&MINIMAL.replace("capacity = 4", "capacity = 4 # note"))
