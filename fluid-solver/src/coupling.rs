@@ -109,6 +109,12 @@ pub struct ParticleMapper {
     faces: [Lattice; 3],
     /// Solid volume per padded cell, m^3, as mapped this step.
     solid: Vec<f64>,
+    /// The cells holding solid volume this step (each once).
+    touched: Vec<usize>,
+    /// The cells whose fluid fraction in use is not 1, as of `FlowState::coupling_revision`
+    /// `in_use_revision` (rescanned when someone else changed it).
+    in_use: Vec<usize>,
+    in_use_revision: Option<u64>,
     scratch: KernelScratch,
 }
 
@@ -180,6 +186,9 @@ impl ParticleMapper {
             },
             faces,
             solid: vec![0.0; cl.len],
+            touched: Vec::new(),
+            in_use: Vec::new(),
+            in_use_revision: None,
             scratch: KernelScratch::default(),
         }
     }
@@ -203,7 +212,10 @@ impl ParticleMapper {
     ) -> Result<MappingReport, MappingError> {
         let mut report = MappingReport::default();
         let cell_volume = grid.h[0] * grid.h[1] * grid.h[2];
-        self.solid.fill(0.0);
+        for &c in &self.touched {
+            self.solid[c] = 0.0;
+        }
+        self.touched.clear();
         for c in 0..3 {
             state.source[c].fill(0.0);
         }
@@ -224,6 +236,9 @@ impl ParticleMapper {
             if volume > 0.0 {
                 let nodes = spread(grid, &self.cells, l, p, "cell", &mut self.scratch)?;
                 for &(node, w) in nodes {
+                    if self.solid[node] == 0.0 {
+                        self.touched.push(node);
+                    }
                     self.solid[node] += volume * w;
                 }
             }
@@ -253,45 +268,60 @@ impl ParticleMapper {
             grid.faces[c].ghosts.apply_copy(&mut state.source[c]);
         }
         state.source_revision += 1;
-        report.mapped_volume_m3 = self.solid.iter().sum();
+        report.mapped_volume_m3 = self.touched.iter().map(|&c| self.solid[c]).sum();
 
-        // eps = 1 - solid / open volume; replaced in use only past the tolerance.
+        // eps = 1 - solid / open volume; replaced in use only past the tolerance. Only the
+        // cells holding solid now or in the fraction in use can differ.
         let cl = &grid.cells.layout;
-        let (min_eps, cap) = (self.params.min_fluid_fraction, &self.cells.capacity);
-        let mut drift: f64 = 0.0;
-        let mut clamped = 0;
+        if self.in_use_revision != Some(state.coupling_revision) {
+            self.in_use.clear();
+            cl.for_each_real(|r| {
+                let p = cl.index(r);
+                if state.eps[p] != 1.0 {
+                    self.in_use.push(p);
+                }
+            });
+        }
+        let (min_eps, cap, solid) = (
+            self.params.min_fluid_fraction,
+            &self.cells.capacity,
+            &self.solid,
+        );
         let mapped_eps = |p: usize| -> f64 {
             if cap[p] > 0.0 {
-                1.0 - self.solid[p] / (cap[p] * cell_volume)
+                1.0 - solid[p] / (cap[p] * cell_volume)
             } else {
                 1.0
             }
         };
-        cl.for_each_real(|r| {
-            let p = cl.index(r);
-            let e = mapped_eps(p).max(min_eps);
-            drift = drift.max((e - state.eps[p]).abs());
-        });
+        let drift = self
+            .touched
+            .iter()
+            .chain(&self.in_use)
+            .map(|&p| (mapped_eps(p).max(min_eps) - state.eps[p]).abs())
+            .fold(0.0, f64::max);
+        let clamped = self
+            .touched
+            .iter()
+            .filter(|&&p| mapped_eps(p) < min_eps)
+            .count();
         if drift > self.params.fluid_fraction_tolerance {
-            cl.for_each_real(|r| {
-                let p = cl.index(r);
-                let e = mapped_eps(p);
-                if e < min_eps {
-                    clamped += 1;
-                }
-                state.eps[p] = e.max(min_eps);
-            });
+            for &p in &self.in_use {
+                state.eps[p] = 1.0;
+            }
+            for &p in &self.touched {
+                state.eps[p] = mapped_eps(p).max(min_eps);
+            }
             grid.cells.scalar_ghosts.apply(&mut state.eps, 1.0);
             state.coupling_revision += 1;
+            self.in_use.clear();
+            self.in_use
+                .extend(self.touched.iter().filter(|&&p| state.eps[p] != 1.0));
+            self.in_use_revision = Some(state.coupling_revision);
             report.fluid_fraction_updated = true;
             report.fluid_fraction_drift = 0.0;
         } else {
             report.fluid_fraction_drift = drift;
-            cl.for_each_real(|r| {
-                if mapped_eps(cl.index(r)) < min_eps {
-                    clamped += 1;
-                }
-            });
         }
         report.clamped_cells = clamped;
         Ok(report)
