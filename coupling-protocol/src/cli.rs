@@ -40,6 +40,13 @@ pub struct EngineArgs {
     /// Override the scene's run.end_time_s, seconds (the runner's --duration).
     #[arg(long, value_name = "S")]
     pub end_time: Option<f64>,
+
+    /// Continue a stopped run from a checkpoint: this engine's checkpoint file, or an output
+    /// folder (the newest step for which both engines' checkpoints are valid, see
+    /// `coupling_protocol::checkpoint`). The peer must resume from the same step. A recording
+    /// starts at step 0, so neither --record nor --replay goes with it.
+    #[arg(long, value_name = "DIR-or-FILE", conflicts_with_all = ["record", "replay"])]
+    pub resume: Option<PathBuf>,
 }
 
 impl EngineArgs {

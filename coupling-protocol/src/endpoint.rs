@@ -347,6 +347,13 @@ impl<Tx: FramedRecord, Rx: FramedRecord> CouplingEndpoint<Tx, Rx> {
         }
     }
 
+    /// Continues a run from a checkpoint of coupling step `step` (`--resume`): the next messages
+    /// are those of that step. The peer must resume from the same step; the step check of the
+    /// first message catches one that does not.
+    pub fn resume_at(&mut self, step: u64) {
+        self.step = step;
+    }
+
     /// Moves on to the next coupling step.
     pub fn advance(&mut self) {
         self.step += 1;

@@ -4,6 +4,7 @@
 //!
 //! The wire format is specified language-neutrally in `PROTOCOL.md`.
 
+pub mod checkpoint;
 pub mod cli;
 pub mod conformance;
 pub mod drag;

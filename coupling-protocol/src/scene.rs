@@ -496,6 +496,11 @@ pub struct OutputSection {
     /// eq. 23 integrated for the scene's drag law (the paper's Figure 2b).
     #[serde(default)]
     pub settling_figure: bool,
+    /// Interval between checkpoints of both engines (`OUT/checkpoint/`, for `--resume`),
+    /// seconds: a whole number of coupling steps. 0 or absent: no checkpoints (our default: a
+    /// short run is cheaper to repeat than to checkpoint).
+    #[serde(default)]
+    pub checkpoint_interval_s: f64,
 }
 
 impl Default for OutputSection {
@@ -505,6 +510,7 @@ impl Default for OutputSection {
             record_exchange: false,
             snapshot_interval_s: None,
             settling_figure: false,
+            checkpoint_interval_s: 0.0,
         }
     }
 }
@@ -654,6 +660,12 @@ impl Scene {
         }
     }
 
+    /// Number of coupling steps between checkpoints; `None`: no checkpoints.
+    pub fn checkpoint_every_steps(&self) -> Option<u64> {
+        let s = self.output.checkpoint_interval_s;
+        (s > 0.0).then(|| ((s / self.coupling.dt_fluid_s).round() as u64).max(1))
+    }
+
     /// The case hash of the handshake: xxh3-64 of the scene file's bytes with the effective end
     /// time's IEEE-754 bits as the seed. Language-neutral (any xxh3 implementation with a seed
     /// computes it) and independent of how this crate's types evolve; two engines agree exactly
@@ -761,6 +773,19 @@ impl Scene {
         if !(self.output.interval_s >= 0.0 && self.output.interval_s.is_finite()) {
             return Err(check.invalid("output.interval_s", self.output.interval_s, "must be >= 0"));
         }
+        let every = self.output.checkpoint_interval_s;
+        check.non_negative("output.checkpoint_interval_s", every)?;
+        let steps = every / c.dt_fluid_s;
+        if every > 0.0 && ((steps - steps.round()).abs() > 1e-6 || steps.round() < 1.0) {
+            return Err(check.invalid(
+                "output.checkpoint_interval_s",
+                every,
+                &format!(
+                    "must be a whole number (>= 1) of coupling steps of {} s (0: no checkpoints)",
+                    c.dt_fluid_s
+                ),
+            ));
+        }
         Ok(())
     }
 }
@@ -865,9 +890,38 @@ impl Scene {
         // x with the nearest image along the periodic axes: O(N log N); along a periodic x,
         // the particles within a diameter of the two ends are compared across the seam).
         let p = &self.particles.positions_m;
+        let periods: [Option<f64>; 3] = core::array::from_fn(|k| {
+            self.domain
+                .as_ref()
+                .filter(|dm| dm.periodic[k])
+                .map(|dm| dm.max_m[k] - dm.min_m[k])
+        });
+        let distance = |a: usize, b: usize| -> f64 {
+            (0..3)
+                .map(|c| {
+                    let mut dx = p[a][c] - p[b][c];
+                    if let Some(l) = periods[c] {
+                        dx -= l * (dx / l).round();
+                    }
+                    dx * dx
+                })
+                .sum::<f64>()
+                .sqrt()
+        };
         let mut order: Vec<usize> = (0..p.len()).collect();
         order.sort_by(|&a, &b| p[a][0].total_cmp(&p[b][0]));
         let d = 2.0 * radius;
+        let overlap = |a: usize, b: usize| -> Result<(), SceneError> {
+            let dist = distance(a, b);
+            if dist < d {
+                return Err(check.invalid(
+                    &format!("particles.positions_m[{}]", a.max(b)),
+                    format!("{:?}", p[a.max(b)]),
+                    &format!("overlaps particles.positions_m[{}] (centres {dist:e} m apart, diameter {d:e} m)", a.min(b)),
+                ));
+            }
+            Ok(())
+        };
         for (k, &a) in order.iter().enumerate() {
             for &b in &order[k + 1..] {
                 if p[b][0] - p[a][0] >= d {
@@ -892,38 +946,9 @@ impl Scene {
 impl Scene {
     /// The `finite-volume` fluid: grid, boundaries (periodic pairs consistent with each other
     /// and with `domain.periodic`), obstacles inside the domain, solver limits.
-        let periods: [Option<f64>; 3] = core::array::from_fn(|k| {
-            self.domain
-                .as_ref()
-                .filter(|dm| dm.periodic[k])
-                .map(|dm| dm.max_m[k] - dm.min_m[k])
-        });
-        let distance = |a: usize, b: usize| -> f64 {
-            (0..3)
-                .map(|c| {
-                    let mut dx = p[a][c] - p[b][c];
-                    if let Some(l) = periods[c] {
-                        dx -= l * (dx / l).round();
-                    }
-                    dx * dx
-                })
-                .sum::<f64>()
-                .sqrt()
-        };
     fn validate_fluid(&self, check: &Check) -> Result<(), SceneError> {
         let Some(fv) = &self.fluid.finite_volume else {
             if self.fluid.solver == FluidSolverKind::FiniteVolume {
-        let overlap = |a: usize, b: usize| -> Result<(), SceneError> {
-            let dist = distance(a, b);
-            if dist < d {
-                return Err(check.invalid(
-                    &format!("particles.positions_m[{}]", a.max(b)),
-                    format!("{:?}", p[a.max(b)]),
-                    &format!("overlaps particles.positions_m[{}] (centres {dist:e} m apart, diameter {d:e} m)", a.min(b)),
-                ));
-            }
-            Ok(())
-        };
                 return Err(check.invalid(
                     "fluid.solver",
                     "\"finite-volume\"",
@@ -1221,6 +1246,21 @@ positions_m = [[0.0, 0.0, 0.0]]
     }
 
     #[test]
+    fn checkpoint_interval_is_a_whole_number_of_coupling_steps() {
+        assert_eq!(parse(MINIMAL).unwrap().checkpoint_every_steps(), None);
+        let with = |v: &str| format!("{MINIMAL}\n[output]\ncheckpoint_interval_s = {v}\n");
+        assert_eq!(
+            parse(&with("3e-5")).unwrap().checkpoint_every_steps(),
+            Some(3)
+        );
+        assert_eq!(parse(&with("0")).unwrap().checkpoint_every_steps(), None);
+        for bad in ["1.5e-5", "-1e-5"] {
+            let msg = parse(&with(bad)).unwrap_err().to_string();
+            assert!(msg.contains("output.checkpoint_interval_s"), "{msg}");
+        }
+    }
+
+    #[test]
     fn unknown_key_is_named_with_its_line() {
         let text = MINIMAL.replace("capacity = 4", "capacity = 4\ncolour = \"red\"");
         let msg = parse(&text).unwrap_err().to_string();
@@ -1331,6 +1371,21 @@ positions_m = [[0.0, 0.0, 0.0]]
             "positions_m = [[0.0, 0.0, 0.0], [2e-5, 0.0, 0.0]]",
         );
         assert!(parse(&apart).is_ok(), "touching is not overlapping");
+        // Across a periodic side: 1 um and 999 um in a 1 mm periodic box are 2 um apart.
+        for axis in 0..3 {
+            let mut a = [5e-4; 3];
+            let mut b = [5e-4; 3];
+            a[axis] = 1e-6;
+            b[axis] = 999e-6;
+            let text = MINIMAL.replace(
+                "positions_m = [[0.0, 0.0, 0.0]]",
+                &format!(
+                    "positions_m = [{a:?}, {b:?}]\n[domain]\nmin_m = [0.0, 0.0, 0.0]\nmax_m = [1e-3, 1e-3, 1e-3]\nperiodic = [true, true, true]"
+                ),
+            );
+            let msg = parse(&text).unwrap_err().to_string();
+            assert!(msg.contains("overlaps particles.positions_m[0]"), "axis {axis}: {msg}");
+        }
     }
 
     #[test]
@@ -1371,21 +1426,6 @@ positions_m = [[0.0, 0.0, 0.0]]
                 .unwrap()
                 .hash()
         );
-        // Across a periodic side: 1 um and 999 um in a 1 mm periodic box are 2 um apart.
-        for axis in 0..3 {
-            let mut a = [5e-4; 3];
-            let mut b = [5e-4; 3];
-            a[axis] = 1e-6;
-            b[axis] = 999e-6;
-            let text = MINIMAL.replace(
-                "positions_m = [[0.0, 0.0, 0.0]]",
-                &format!(
-                    "positions_m = [{a:?}, {b:?}]\n[domain]\nmin_m = [0.0, 0.0, 0.0]\nmax_m = [1e-3, 1e-3, 1e-3]\nperiodic = [true, true, true]"
-                ),
-            );
-            let msg = parse(&text).unwrap_err().to_string();
-            assert!(msg.contains("overlaps particles.positions_m[0]"), "axis {axis}: {msg}");
-        }
         assert_ne!(
             a.hash(),
             parse(&MINIMAL.replace("capacity = 4", "capacity = 4 # note"))

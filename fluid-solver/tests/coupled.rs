@@ -34,6 +34,7 @@ fn finite_volume_engine_answers_the_dem_each_coupling_step() {
         replay: None,
         replay_tolerance: None,
         end_time: None,
+        resume: None,
     };
     let fluid = std::thread::spawn(move || fluid_solver::run(&args).map_err(|e| e.to_string()));
 

@@ -1,0 +1,577 @@
+//! Checkpoint files: the container both engines write their state into, so that `--resume`
+//! continues a stopped or killed run to the same bits as an uninterrupted one.
+//!
+//! Both engines checkpoint at the same coupling step n, at the top of step n: the DEM before it
+//! sends `Particles(n)`, the fluid before it receives it (PROTOCOL.md 6.2). No message is in
+//! flight then, and each side's state is a function of steps 0..n only. Each engine writes
+//! `OUT/checkpoint/<role>.<step>.ckpt` atomically (a temporary file, fsync, rename, fsync of the
+//! folder), so a kill leaves either the whole file or none.
+//!
+//! A step can be resumed from only when *both* engines' files of that step are there and valid
+//! (a "complete pair"). An engine deletes its older files only once it knows the pair of the new
+//! step is complete: after the first receive of step n, which the peer sends only after its own
+//! checkpoint of step n is on disk. So at any moment the newest complete pair exists, and the
+//! reader ([`latest_pair`]) takes the newest step whose two files both pass the checks, falling
+//! back to an older one when the newest is incomplete or damaged. No message of the protocol
+//! changes.
+//!
+//! File layout (little-endian):
+//!
+//! | offset | size | field |
+//! | --- | --- | --- |
+//! | 0 | 8 | magic, ASCII `CFDDEMCK` |
+//! | 8 | 4 | format version, u32, [`CHECKPOINT_FORMAT_VERSION`] |
+//! | 12 | 4 | role, u32 (1 fluid, 2 dem, as in the handshake) |
+//! | 16 | 8 | case hash, u64 ([`crate::Scene::hash`]) |
+//! | 24 | 8 | step n, u64 |
+//! | 32 | 8 | time t_n, f64, s |
+//! | 40 | 8 | payload length L, u64 |
+//! | 48 | 4 | CRC-32 of bytes 0..48 followed by the payload |
+//! | 52 | L | payload: the engine's state, bincode 2 `config::standard()` through serde |
+//!
+//! The payload is private to each engine (its own state types); only the engine that wrote a
+//! file reads its payload.
+
+use crate::handshake::Role;
+use serde::de::DeserializeOwned;
+use serde::Serialize;
+use std::fs::File;
+use std::io::{BufWriter, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+
+/// Folder of the checkpoints inside a run's output folder.
+pub const CHECKPOINT_DIR: &str = "checkpoint";
+pub const CHECKPOINT_MAGIC: &[u8; 8] = b"CFDDEMCK";
+/// Bumped whenever the header or an engine's payload changes shape.
+pub const CHECKPOINT_FORMAT_VERSION: u32 = 1;
+const HEADER_LEN: usize = 52;
+
+/// What a checkpoint says about itself.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CheckpointHeader {
+    pub role: Role,
+    /// [`crate::Scene::hash`] of the run that wrote it.
+    pub case_hash: u64,
+    /// The coupling step n the state belongs to (the top of step n).
+    pub step: u64,
+    /// t_n = n dt_fluid_s, s.
+    pub time_s: f64,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: not a checkpoint file (no CFDDEMCK magic at byte 0)")]
+    NotACheckpoint { path: PathBuf },
+    #[error("{path}: checkpoint format version {found}, this engine reads version {CHECKPOINT_FORMAT_VERSION}")]
+    Version { path: PathBuf, found: u32 },
+    #[error("{path}: truncated checkpoint: the {what} needs bytes up to {needed}, the file ends at byte {len}")]
+    Truncated {
+        path: PathBuf,
+        what: &'static str,
+        needed: u64,
+        len: u64,
+    },
+    #[error("{path}: {extra} bytes after the payload's end at byte {end}: not a checkpoint this engine wrote")]
+    TrailingBytes { path: PathBuf, end: u64, extra: u64 },
+    #[error("{path}: checkpoint checksum mismatch (stored {stored:08x}, computed {computed:08x}): the file is corrupt")]
+    Checksum {
+        path: PathBuf,
+        stored: u32,
+        computed: u32,
+    },
+    #[error("{path}: the checkpoint payload (from byte 52) does not decode: {detail}")]
+    Decode { path: PathBuf, detail: String },
+    #[error("{path}: a checkpoint of the {found} engine, but this is the {expected} engine")]
+    WrongRole {
+        path: PathBuf,
+        expected: Role,
+        found: Role,
+    },
+    #[error("{path}: written for case hash {found:016x}, this run's is {expected:016x}: resume with the scene and --duration of the stopped run")]
+    WrongCase {
+        path: PathBuf,
+        found: u64,
+        expected: u64,
+    },
+    #[error("{dir}: no step with a valid checkpoint of both engines to resume from")]
+    NoPair { dir: PathBuf },
+}
+
+impl CheckpointError {
+    fn io(path: &Path) -> impl FnOnce(std::io::Error) -> CheckpointError + '_ {
+        move |source| CheckpointError::Io {
+            path: path.to_owned(),
+            source,
+        }
+    }
+}
+
+/// `<role>.<step, 10 digits>.ckpt`: names sort by step.
+pub fn file_name(role: Role, step: u64) -> String {
+    format!("{}.{step:010}.ckpt", role.as_str())
+}
+
+/// The role and step of a checkpoint file name.
+pub fn parse_file_name(name: &str) -> Option<(Role, u64)> {
+    let rest = name.strip_suffix(".ckpt")?;
+    let (role, step) = rest.split_once('.')?;
+    let role = match role {
+        "fluid" => Role::Fluid,
+        "dem" => Role::Dem,
+        _ => return None,
+    };
+    Some((role, step.parse().ok()?))
+}
+
+/// Writes a checkpoint into `dir` atomically; returns its path and size in bytes.
+pub fn write<T: Serialize>(
+    dir: &Path,
+    header: &CheckpointHeader,
+    payload: &T,
+) -> Result<(PathBuf, u64), CheckpointError> {
+    std::fs::create_dir_all(dir).map_err(CheckpointError::io(dir))?;
+    let body =
+        bincode::serde::encode_to_vec(payload, bincode::config::standard()).map_err(|e| {
+            CheckpointError::Decode {
+                path: dir.to_owned(),
+                detail: format!("encoding: {e}"),
+            }
+        })?;
+    let mut bytes = Vec::with_capacity(HEADER_LEN + body.len());
+    bytes.extend_from_slice(CHECKPOINT_MAGIC);
+    bytes.extend_from_slice(&CHECKPOINT_FORMAT_VERSION.to_le_bytes());
+    bytes.extend_from_slice(&(header.role as u32).to_le_bytes());
+    bytes.extend_from_slice(&header.case_hash.to_le_bytes());
+    bytes.extend_from_slice(&header.step.to_le_bytes());
+    bytes.extend_from_slice(&header.time_s.to_le_bytes());
+    bytes.extend_from_slice(&(body.len() as u64).to_le_bytes());
+    let crc = checksum(&bytes, &body);
+    bytes.extend_from_slice(&crc.to_le_bytes());
+    bytes.extend_from_slice(&body);
+    let path = dir.join(file_name(header.role, header.step));
+    let tmp = dir.join(format!(".{}.tmp", file_name(header.role, header.step)));
+    {
+        let mut f = File::create(&tmp).map_err(CheckpointError::io(&tmp))?;
+        f.write_all(&bytes).map_err(CheckpointError::io(&tmp))?;
+        f.sync_all().map_err(CheckpointError::io(&tmp))?;
+    }
+    std::fs::rename(&tmp, &path).map_err(CheckpointError::io(&path))?;
+    // The rename itself is durable only once the folder is synced.
+    File::open(dir)
+        .and_then(|d| d.sync_all())
+        .map_err(CheckpointError::io(dir))?;
+    Ok((path, bytes.len() as u64))
+}
+
+fn checksum(header: &[u8], body: &[u8]) -> u32 {
+    let mut h = crc32fast::Hasher::new();
+    h.update(&header[..48]);
+    h.update(body);
+    h.finalize()
+}
+
+/// Reads and checks a checkpoint's header and checksum; returns the header and the payload.
+pub fn read_bytes(path: &Path) -> Result<(CheckpointHeader, Vec<u8>), CheckpointError> {
+    let mut bytes = std::fs::read(path).map_err(CheckpointError::io(path))?;
+    let len = bytes.len() as u64;
+    if len < 8 {
+        return Err(CheckpointError::Truncated {
+            path: path.to_owned(),
+            what: "magic",
+            needed: 8,
+            len,
+        });
+    }
+    if &bytes[..8] != CHECKPOINT_MAGIC {
+        return Err(CheckpointError::NotACheckpoint {
+            path: path.to_owned(),
+        });
+    }
+    if len < HEADER_LEN as u64 {
+        return Err(CheckpointError::Truncated {
+            path: path.to_owned(),
+            what: "header",
+            needed: HEADER_LEN as u64,
+            len,
+        });
+    }
+    let u32_at = |i: usize| u32::from_le_bytes(bytes[i..i + 4].try_into().unwrap());
+    let u64_at = |i: usize| u64::from_le_bytes(bytes[i..i + 8].try_into().unwrap());
+    let version = u32_at(8);
+    if version != CHECKPOINT_FORMAT_VERSION {
+        return Err(CheckpointError::Version {
+            path: path.to_owned(),
+            found: version,
+        });
+    }
+    let body_len = u64_at(40);
+    let end = (HEADER_LEN as u64).saturating_add(body_len);
+    if end > len {
+        return Err(CheckpointError::Truncated {
+            path: path.to_owned(),
+            what: "payload",
+            needed: end,
+            len,
+        });
+    }
+    if end < len {
+        return Err(CheckpointError::TrailingBytes {
+            path: path.to_owned(),
+            end,
+            extra: len - end,
+        });
+    }
+    let stored = u32_at(48);
+    let computed = checksum(&bytes[..HEADER_LEN], &bytes[HEADER_LEN..]);
+    if stored != computed {
+        return Err(CheckpointError::Checksum {
+            path: path.to_owned(),
+            stored,
+            computed,
+        });
+    }
+    let role = Role::from_u32(u32_at(12)).ok_or_else(|| CheckpointError::Decode {
+        path: path.to_owned(),
+        detail: format!("role {} at byte 12", u32_at(12)),
+    })?;
+    let header = CheckpointHeader {
+        role,
+        case_hash: u64_at(16),
+        step: u64_at(24),
+        time_s: f64::from_le_bytes(bytes[32..40].try_into().unwrap()),
+    };
+    let payload = bytes.split_off(HEADER_LEN);
+    Ok((header, payload))
+}
+
+/// Reads this engine's checkpoint: checks the file, that it is of `role` and of the run with
+/// `case_hash`, and decodes the payload.
+pub fn read<T: DeserializeOwned>(
+    path: &Path,
+    role: Role,
+    case_hash: u64,
+) -> Result<(CheckpointHeader, T), CheckpointError> {
+    let (header, payload) = read_bytes(path)?;
+    if header.role != role {
+        return Err(CheckpointError::WrongRole {
+            path: path.to_owned(),
+            expected: role,
+            found: header.role,
+        });
+    }
+    if header.case_hash != case_hash {
+        return Err(CheckpointError::WrongCase {
+            path: path.to_owned(),
+            found: header.case_hash,
+            expected: case_hash,
+        });
+    }
+    let (state, used) =
+        bincode::serde::decode_from_slice::<T, _>(&payload, bincode::config::standard()).map_err(
+            |e| CheckpointError::Decode {
+                path: path.to_owned(),
+                detail: e.to_string(),
+            },
+        )?;
+    if used != payload.len() {
+        return Err(CheckpointError::Decode {
+            path: path.to_owned(),
+            detail: format!(
+                "the state ends at byte {} of {}",
+                HEADER_LEN + used,
+                HEADER_LEN + payload.len()
+            ),
+        });
+    }
+    Ok((header, state))
+}
+
+/// The two files of one step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CheckpointPair {
+    pub step: u64,
+    pub fluid: PathBuf,
+    pub dem: PathBuf,
+}
+
+impl CheckpointPair {
+    pub fn of(&self, role: Role) -> &Path {
+        match role {
+            Role::Fluid => &self.fluid,
+            Role::Dem => &self.dem,
+        }
+    }
+}
+
+/// Checkpoint files in `dir`: (step, role, path), newest step first.
+fn list(dir: &Path) -> Result<Vec<(u64, Role, PathBuf)>, CheckpointError> {
+    let entries = match std::fs::read_dir(dir) {
+        Ok(e) => e,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => return Err(CheckpointError::io(dir)(e)),
+    };
+    let mut found = Vec::new();
+    for entry in entries.flatten() {
+        if let Some((role, step)) = parse_file_name(&entry.file_name().to_string_lossy()) {
+            found.push((step, role, entry.path()));
+        }
+    }
+    found.sort_by(|a, b| b.0.cmp(&a.0).then((a.1 as u32).cmp(&(b.1 as u32))));
+    Ok(found)
+}
+
+/// The newest step of `dir` (a checkpoint folder) whose fluid and DEM checkpoints both pass
+/// [`read_bytes`] and agree on the run; `None` when there is none. A newer step with a missing
+/// or damaged file is skipped with a warning naming the file.
+pub fn latest_pair(dir: &Path) -> Result<Option<CheckpointPair>, CheckpointError> {
+    let files = list(dir)?;
+    let mut steps: Vec<u64> = files.iter().map(|f| f.0).collect();
+    steps.dedup();
+    for step in steps {
+        let path = |role| files.iter().find(|f| f.0 == step && f.1 == role);
+        let (Some(fluid), Some(dem)) = (path(Role::Fluid), path(Role::Dem)) else {
+            tracing::info!(
+                step,
+                "checkpoint of step {step} is incomplete (one engine's file only); trying an older one"
+            );
+            continue;
+        };
+        match (read_bytes(&fluid.2), read_bytes(&dem.2)) {
+            (Ok((f, _)), Ok((d, _)))
+                if f.case_hash == d.case_hash && f.step == step && d.step == step =>
+            {
+                return Ok(Some(CheckpointPair {
+                    step,
+                    fluid: fluid.2.clone(),
+                    dem: dem.2.clone(),
+                }))
+            }
+            (Ok(_), Ok(_)) => tracing::warn!(
+                step,
+                "checkpoints of step {step} disagree on the run or step; trying an older one"
+            ),
+            (Err(e), _) | (_, Err(e)) => {
+                tracing::warn!("{e}; trying an older checkpoint")
+            }
+        }
+    }
+    Ok(None)
+}
+
+/// The checkpoint of `role` that `--resume PATH` names: PATH itself when it is a file, else the
+/// `role` file of the [`latest_pair`] in PATH/checkpoint (or in PATH, when it is the checkpoint
+/// folder itself).
+pub fn resolve(path: &Path, role: Role) -> Result<PathBuf, CheckpointError> {
+    if path.is_file() {
+        return Ok(path.to_owned());
+    }
+    let inner = path.join(CHECKPOINT_DIR);
+    let dir = if inner.is_dir() {
+        inner
+    } else {
+        path.to_owned()
+    };
+    match latest_pair(&dir)? {
+        Some(pair) => Ok(pair.of(role).to_owned()),
+        None => Err(CheckpointError::NoPair { dir }),
+    }
+}
+
+/// Deletes `role`'s checkpoints in `dir` whose step is not `keep` and lies on the side of it
+/// `older` says. A file that cannot be deleted is logged and left.
+pub fn remove_others(dir: &Path, role: Role, keep: u64, older: bool) {
+    let Ok(files) = list(dir) else { return };
+    for (step, r, path) in files {
+        if r == role && step != keep && (step < keep) == older {
+            if let Err(e) = std::fs::remove_file(&path) {
+                tracing::warn!("{}: cannot delete an old checkpoint: {e}", path.display());
+            }
+        }
+    }
+}
+
+/// Flushes an output file, forces it to disk and returns its length: the mark a checkpoint keeps
+/// so that a resumed run can cut the file back to it.
+pub fn sync_mark(w: &mut BufWriter<File>) -> std::io::Result<u64> {
+    w.flush()?;
+    let f = w.get_mut();
+    f.sync_data()?;
+    Ok(f.metadata()?.len())
+}
+
+/// Opens an output file of a resumed run for writing after its first `len` bytes (what it held
+/// at the checkpoint), dropping what the stopped run wrote after the checkpoint.
+pub fn reopen_at(path: &Path, len: u64) -> std::io::Result<File> {
+    let mut f = std::fs::OpenOptions::new().write(true).open(path)?;
+    let found = f.metadata()?.len();
+    if found < len {
+        return Err(std::io::Error::other(format!(
+            "holds {found} bytes, fewer than the {len} it held at the checkpoint (was it replaced?)"
+        )));
+    }
+    f.set_len(len)?;
+    f.seek(SeekFrom::End(0))?;
+    Ok(f)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn header(role: Role, step: u64) -> CheckpointHeader {
+        CheckpointHeader {
+            role,
+            case_hash: 0xfeed,
+            step,
+            time_s: step as f64 * 1e-5,
+        }
+    }
+
+    #[test]
+    fn a_checkpoint_round_trips() {
+        let dir = tempdir();
+        let state = (vec![1.5f64, -0.0, f64::MIN_POSITIVE], 7u64);
+        let (path, size) = write(&dir, &header(Role::Dem, 3), &state).unwrap();
+        assert_eq!(path.file_name().unwrap(), "dem.0000000003.ckpt");
+        assert_eq!(size, std::fs::metadata(&path).unwrap().len());
+        let (h, back): (_, (Vec<f64>, u64)) = read(&path, Role::Dem, 0xfeed).unwrap();
+        assert_eq!(h, header(Role::Dem, 3));
+        assert_eq!(back.0[1].to_bits(), (-0.0f64).to_bits());
+        assert_eq!(back, state);
+        let e = read::<(Vec<f64>, u64)>(&path, Role::Dem, 0xbeef)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("case hash 000000000000feed, this run's is 000000000000beef"),
+            "{e}"
+        );
+        let e = read::<(Vec<f64>, u64)>(&path, Role::Fluid, 0xfeed)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("a checkpoint of the dem engine"), "{e}");
+    }
+
+    #[test]
+    fn a_truncated_or_corrupted_checkpoint_is_refused_with_one_line() {
+        let dir = tempdir();
+        let (path, size) = write(&dir, &header(Role::Fluid, 2), &vec![0.25f64; 100]).unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        std::fs::write(&path, &bytes[..size as usize - 10]).unwrap();
+        let e = read_bytes(&path).unwrap_err().to_string();
+        assert_eq!(
+            e,
+            format!(
+                "{}: truncated checkpoint: the payload needs bytes up to {size}, the file ends at byte {}",
+                path.display(),
+                size - 10
+            )
+        );
+        std::fs::write(&path, &bytes[..30]).unwrap();
+        let e = read_bytes(&path).unwrap_err().to_string();
+        assert!(
+            e.contains("the header needs bytes up to 52, the file ends at byte 30"),
+            "{e}"
+        );
+        let mut flipped = bytes.clone();
+        flipped[400] ^= 0x10;
+        std::fs::write(&path, &flipped).unwrap();
+        let e = read_bytes(&path).unwrap_err().to_string();
+        assert!(
+            e.contains("checkpoint checksum mismatch") && !e.contains('\n'),
+            "{e}"
+        );
+        // The step in the header is covered too.
+        let mut flipped = bytes.clone();
+        flipped[24] ^= 1;
+        std::fs::write(&path, &flipped).unwrap();
+        assert!(matches!(
+            read_bytes(&path),
+            Err(CheckpointError::Checksum { .. })
+        ));
+        std::fs::write(
+            &path,
+            b"not a checkpoint at all, longer than 52 bytes ........",
+        )
+        .unwrap();
+        let e = read_bytes(&path).unwrap_err().to_string();
+        assert!(e.contains("not a checkpoint file"), "{e}");
+    }
+
+    #[test]
+    fn an_incomplete_or_damaged_pair_falls_back_to_the_previous_complete_one() {
+        let dir = tempdir();
+        assert_eq!(latest_pair(&dir).unwrap(), None);
+        for step in [10, 20] {
+            write(&dir, &header(Role::Fluid, step), &step).unwrap();
+            write(&dir, &header(Role::Dem, step), &step).unwrap();
+        }
+        // Killed between the two engines' writes of step 30: only the DEM's is there.
+        write(&dir, &header(Role::Dem, 30), &30u64).unwrap();
+        // A leftover temporary file is not a checkpoint.
+        std::fs::write(dir.join(".fluid.0000000030.ckpt.tmp"), b"partial").unwrap();
+        let pair = latest_pair(&dir).unwrap().unwrap();
+        assert_eq!(pair.step, 20);
+        assert_eq!(pair.fluid, dir.join("fluid.0000000020.ckpt"));
+        // A damaged file of step 20 sends the reader back to step 10.
+        let f20 = dir.join("fluid.0000000020.ckpt");
+        let len = std::fs::metadata(&f20).unwrap().len();
+        std::fs::OpenOptions::new()
+            .write(true)
+            .open(&f20)
+            .unwrap()
+            .set_len(len - 1)
+            .unwrap();
+        assert_eq!(latest_pair(&dir).unwrap().unwrap().step, 10);
+        assert_eq!(
+            resolve(&dir, Role::Dem).unwrap(),
+            dir.join("dem.0000000010.ckpt")
+        );
+        remove_others(&dir, Role::Dem, 20, true);
+        assert!(!dir.join("dem.0000000010.ckpt").exists());
+        assert!(dir.join("dem.0000000030.ckpt").exists());
+        remove_others(&dir, Role::Dem, 20, false);
+        assert!(!dir.join("dem.0000000030.ckpt").exists());
+        assert!(dir.join("dem.0000000020.ckpt").exists());
+        let empty = dir.join("empty");
+        std::fs::create_dir(&empty).unwrap();
+        let e = resolve(&empty, Role::Fluid).unwrap_err().to_string();
+        assert!(
+            e.ends_with("no step with a valid checkpoint of both engines to resume from"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn an_output_file_is_cut_back_to_its_mark() {
+        let dir = tempdir();
+        let path = dir.join("series.csv");
+        let mut w = BufWriter::new(File::create(&path).unwrap());
+        writeln!(w, "a,b\n1,2").unwrap();
+        let mark = sync_mark(&mut w).unwrap();
+        writeln!(w, "3,4").unwrap();
+        drop(w);
+        let mut f = reopen_at(&path, mark).unwrap();
+        writeln!(f, "5,6").unwrap();
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "a,b\n1,2\n5,6\n");
+        let e = reopen_at(&path, 1000).unwrap_err().to_string();
+        assert!(e.contains("fewer than the 1000"), "{e}");
+    }
+
+    fn tempdir() -> PathBuf {
+        use std::sync::atomic::{AtomicU32, Ordering};
+        static N: AtomicU32 = AtomicU32::new(0);
+        let dir = std::env::temp_dir().join(format!(
+            "cfddem-ckpt-test-{}-{}",
+            std::process::id(),
+            N.fetch_add(1, Ordering::SeqCst)
+        ));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        dir
+    }
+}
