@@ -43,7 +43,7 @@ impl FlowParams {
 }
 
 /// The fields. Velocities on faces, pressure and fluid fraction at cells, all padded.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct FlowState {
     pub u: [Vec<f64>; 3],
     /// Pressure without the driving part G . x, Pa.
@@ -124,6 +124,22 @@ pub struct StepReport {
     pub pressure_iterations: u32,
 }
 
+/// What of a [`TransientSolver`] the next steps depend on beyond the [`FlowState`]: the fields
+/// built at the last coupling update (which may lag the state by a mapping) and the scratch
+/// fields whose untouched entries carry over between substeps, so that a resumed run continues
+/// bit for bit.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct TransientCheckpoint {
+    revision: u64,
+    source_revision: u64,
+    face_fraction: [Vec<f64>; 3],
+    flux_weight: [Vec<f64>; 3],
+    body: [Vec<f64>; 3],
+    ustar: [Vec<f64>; 3],
+    phi: Vec<f64>,
+    pressure: crate::pressure::PressureCheckpoint,
+}
+
 /// The transient solver: scratch fields and the pressure factorisation.
 pub struct TransientSolver {
     pub params: FlowParams,
@@ -167,6 +183,36 @@ impl TransientSolver {
             phi: vec![0.0; grid.cells.layout.len],
             rhs: vec![0.0; grid.fluid_cell_count()],
         })
+    }
+
+    pub fn checkpoint(&self) -> TransientCheckpoint {
+        TransientCheckpoint {
+            revision: self.revision,
+            source_revision: self.source_revision,
+            face_fraction: self.face_fraction.clone(),
+            flux_weight: self.flux_weight.clone(),
+            body: self.body.clone(),
+            ustar: self.ustar.clone(),
+            phi: self.phi.clone(),
+            pressure: self.pressure.checkpoint(),
+        }
+    }
+
+    /// Takes the state of a checkpoint written by a solver of the same grid.
+    pub fn restore(
+        &mut self,
+        grid: &FluidGrid,
+        c: TransientCheckpoint,
+    ) -> Result<(), PressureError> {
+        self.pressure.restore(grid, c.pressure)?;
+        self.revision = c.revision;
+        self.source_revision = c.source_revision;
+        self.face_fraction = c.face_fraction;
+        self.flux_weight = c.flux_weight;
+        self.body = c.body;
+        self.ustar = c.ustar;
+        self.phi = c.phi;
+        Ok(())
     }
 
     /// Re-reads the particle fields of `state` (fluid fraction and momentum source) when its

@@ -123,6 +123,16 @@ impl FlowBalance {
     }
 }
 
+/// Everything of a [`FiniteVolumeFlow`] that the next steps depend on (the grid, parameters,
+/// sampler and mapper follow from the scene and the state).
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct FvCheckpoint {
+    state: FlowState,
+    transient: crate::flow::TransientCheckpoint,
+    /// The pressure impulses of the last samples sent, by particle id (sorted).
+    pressure_impulse: Vec<(u64, [f64; 3])>,
+}
+
 /// The finite-volume fluid of a run.
 pub struct FiniteVolumeFlow {
     pub grid: FluidGrid,
@@ -204,6 +214,36 @@ impl FiniteVolumeFlow {
             pressure_impulse: HashMap::new(),
             reaction: Vec::new(),
         })
+    }
+
+    pub fn checkpoint(&self) -> FvCheckpoint {
+        let mut pressure_impulse: Vec<_> = self
+            .pressure_impulse
+            .iter()
+            .map(|(k, v)| (*k, *v))
+            .collect();
+        pressure_impulse.sort_by_key(|e| e.0);
+        FvCheckpoint {
+            state: self.state.clone(),
+            transient: self.transient.checkpoint(),
+            pressure_impulse,
+        }
+    }
+
+    /// Takes the state of a checkpoint written by a flow built from the same scene.
+    pub fn restore(&mut self, c: FvCheckpoint) -> Result<(), FvError> {
+        if c.state.p.len() != self.state.p.len() {
+            return Err(FvError::Pressure(PressureError::Build(format!(
+                "checkpoint has {} pressure nodes, this grid {}",
+                c.state.p.len(),
+                self.state.p.len()
+            ))));
+        }
+        self.transient.restore(&self.grid, c.transient)?;
+        self.state = c.state;
+        self.pressure_impulse = c.pressure_impulse.into_iter().collect();
+        self.sampler.refresh(&self.grid, &self.state, &self.params);
+        Ok(())
     }
 
     /// Solves the steady flow from the current state, logging the residual.

@@ -10,6 +10,7 @@
 //!
 //! docs/FLUID.md describes the discretisation and its verification.
 
+pub mod checkpoint;
 pub mod coupling;
 pub mod flow;
 pub mod fv;

@@ -112,6 +112,16 @@ impl VtkSeries {
         })
     }
 
+    /// The snapshots so far, (time s, file name), for a checkpoint.
+    pub fn entries(&self) -> &[(f64, String)] {
+        &self.entries
+    }
+
+    /// Continues a series from a checkpoint's entries.
+    pub fn resume(&mut self, entries: Vec<(f64, String)>) {
+        self.entries = entries;
+    }
+
     /// Writes snapshot `step` at `time_s` and rewrites the `.pvd` (valid after every call).
     pub fn write(
         &mut self,

@@ -66,6 +66,20 @@ pub const REFACTOR_ITERATIONS: u32 = 12;
 const CG_TOLERANCE: f64 = 1e-13;
 const CG_MAX_ITERATIONS: u32 = 500;
 
+/// What a [`PressureSolver`] carries from one solve to the next, for checkpoints. The matrices
+/// and the factor are rebuilt from the weights on restore: assembly and the numeric
+/// factorisation are deterministic, so the rebuilt factor has the same bits.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct PressureCheckpoint {
+    weights: Vec<f64>,
+    current_weights: Vec<f64>,
+    /// Whether the current matrix differs from the factorised one (CG).
+    has_current: bool,
+    last_cg_iterations: u32,
+    cg_iterations_since_factor: u32,
+    factorizations: u64,
+}
+
 /// The pressure solver of one grid.
 pub struct PressureSolver {
     n: usize,
@@ -200,6 +214,53 @@ impl PressureSolver {
         self.factorize()?;
         self.cg_iterations_since_factor = 0;
         Ok(true)
+    }
+
+    pub fn checkpoint(&self) -> PressureCheckpoint {
+        PressureCheckpoint {
+            weights: self.weights.clone(),
+            current_weights: self.current_weights.clone(),
+            has_current: self.current.is_some(),
+            last_cg_iterations: self.last_cg_iterations,
+            cg_iterations_since_factor: self.cg_iterations_since_factor,
+            factorizations: self.factorizations,
+        }
+    }
+
+    /// Takes the state of a checkpoint of a solver of the same grid: reassembles the factorised
+    /// and the current matrix from their weights and refactorises (one numeric factorisation).
+    pub fn restore(
+        &mut self,
+        grid: &FluidGrid,
+        c: PressureCheckpoint,
+    ) -> Result<(), PressureError> {
+        let unflatten = |flat: &[f64]| -> Result<[Vec<f64>; 3], PressureError> {
+            let lens: [usize; 3] = core::array::from_fn(|k| grid.faces[k].layout.len);
+            if flat.len() != lens.iter().sum::<usize>() {
+                return Err(PressureError::Build(format!(
+                    "checkpoint has {} face weights, this grid {}",
+                    flat.len(),
+                    lens.iter().sum::<usize>()
+                )));
+            }
+            let (a, rest) = flat.split_at(lens[0]);
+            let (b, c) = rest.split_at(lens[1]);
+            Ok([a.to_vec(), b.to_vec(), c.to_vec()])
+        };
+        let (factored, weights, _) = assemble(grid, &unflatten(&c.weights)?)?;
+        self.current = if c.has_current {
+            Some(assemble(grid, &unflatten(&c.current_weights)?)?.0)
+        } else {
+            None
+        };
+        self.pattern = factored;
+        self.weights = weights;
+        self.current_weights = c.current_weights;
+        self.factorize()?;
+        self.last_cg_iterations = c.last_cg_iterations;
+        self.cg_iterations_since_factor = c.cg_iterations_since_factor;
+        self.factorizations = c.factorizations;
+        Ok(())
     }
 
     /// Refactorises the current matrix now (benchmarks measure what a renewal costs).

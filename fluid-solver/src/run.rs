@@ -1,10 +1,12 @@
 //! The coupled run loop of the fluid engine (time master). The flow model comes from the
 //! scene's `fluid.solver`: the prescribed field, or the finite-volume solver.
 
+use crate::checkpoint::FluidCheckpoint;
 use crate::coupling::MappingReport;
 use crate::fv::{FiniteVolumeFlow, FvError};
 use crate::output::{flux_csv_row, VtkSeries, FLUX_CSV_HEADER};
 use crate::prescribed::PrescribedFlowField;
+use coupling_protocol::checkpoint::{self as ckpt, CheckpointError, CHECKPOINT_DIR};
 use coupling_protocol::scene::{CouplingScheme, FluidSolverKind, SceneError};
 use coupling_protocol::{
     cli::EngineArgs, CouplingError, FluidEndpoint, Handshake, ParticleState, Role,
@@ -21,6 +23,8 @@ pub enum FluidError {
     Coupling(#[from] CouplingError),
     #[error(transparent)]
     FiniteVolume(#[from] FvError),
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
     #[error("momentum balance broken at coupling step {step}: the particles received {given:?} N s from the fluid, the fluid gave up {taken:?} N s (relative imbalance {imbalance:e} > 1e-10); check coupling.mapping_half_width_m and that every particle lies in the fluid")]
     MomentumBalance {
         step: u64,
@@ -135,9 +139,30 @@ pub fn run(args: &EngineArgs) -> Result<(), FluidError> {
         source,
     };
     std::fs::create_dir_all(&args.out).map_err(out_err)?;
+    // --resume: the state of step `start`, and where the outputs stood then.
+    let (start, mut resumed) = match &args.resume {
+        Some(path) => {
+            let (step, state) = crate::checkpoint::read(path, &scene)?;
+            (step, Some(state))
+        }
+        None => (0, None),
+    };
+    let reopen = |name: &str, len: u64| {
+        let path = args.out.join(name);
+        ckpt::reopen_at(&path, len).map_err(|source| FluidError::Output {
+            path: path.display().to_string(),
+            source,
+        })
+    };
     let path = args.out.join("fluid_timeseries.csv");
-    let mut csv = std::io::BufWriter::new(std::fs::File::create(&path).map_err(out_err)?);
-    writeln!(csv, "{}", MomentumBalance::CSV_HEADER).map_err(out_err)?;
+    let mut csv = match &resumed {
+        Some(r) => std::io::BufWriter::new(reopen("fluid_timeseries.csv", r.timeseries_len)?),
+        None => {
+            let mut csv = std::io::BufWriter::new(std::fs::File::create(&path).map_err(out_err)?);
+            writeln!(csv, "{}", MomentumBalance::CSV_HEADER).map_err(out_err)?;
+            csv
+        }
+    };
 
     // Built before the handshake: a steady start may take seconds, and the peer waits for it
     // (coupling.connect_timeout_s).
@@ -154,7 +179,21 @@ pub fn run(args: &EngineArgs) -> Result<(), FluidError> {
         .finite_volume
         .as_ref()
         .map_or(0, |f| f.vtk_every_steps);
+    let mut last_substeps = 1;
+    if let Some(r) = resumed.as_mut() {
+        last_substeps = r.last_substeps;
+        if let (FlowModel::FiniteVolume(flow), Some(state)) = (&mut model, r.flow.take()) {
+            flow.restore(state)?;
+        }
+    }
     let mut fv_out = match &mut model {
+        FlowModel::FiniteVolume(_) if resumed.is_some() => {
+            let r = resumed.as_ref().expect("resumed");
+            let mut series = VtkSeries::new(&args.out.join("fluid"), "fluid").map_err(out_err)?;
+            series.resume(r.vtk_entries.clone());
+            let flux = reopen("fluid_flux.csv", r.flux_len.unwrap_or(0))?;
+            Some((series, std::io::BufWriter::new(flux)))
+        }
         FlowModel::FiniteVolume(flow) => {
             let mut series = VtkSeries::new(&args.out.join("fluid"), "fluid").map_err(out_err)?;
             series
@@ -178,6 +217,13 @@ pub fn run(args: &EngineArgs) -> Result<(), FluidError> {
 
     let handshake = Handshake::new(Role::Fluid, &scene, ENGINE_NAME, env!("CARGO_PKG_VERSION"));
     let mut endpoint = FluidEndpoint::initialize(args.endpoint_config(&scene, handshake))?;
+    endpoint.resume_at(start);
+    let checkpoint_dir = args.out.join(CHECKPOINT_DIR);
+    if resumed.is_some() {
+        // What the stopped run wrote after this step is replaced as the run gets there again.
+        ckpt::remove_others(&checkpoint_dir, Role::Fluid, start, false);
+    }
+    let checkpoint_every = scene.checkpoint_every_steps();
     let steps = scene.coupling_steps();
     let dt = scene.coupling.dt_fluid_s;
     tracing::info!(steps, dt_fluid_s = dt, solver = ?scene.fluid.solver, "fluid run starts");
@@ -185,12 +231,46 @@ pub fn run(args: &EngineArgs) -> Result<(), FluidError> {
     let mut particles: Vec<ParticleState> = Vec::with_capacity(scene.particles.capacity as usize);
     let parallel = scene.coupling.scheme == CouplingScheme::Parallel;
     let mut step_loop = || -> Result<(), FluidError> {
-        let mut last_substeps = 1;
-        for n in 0..=steps {
+        // The step whose checkpoint pair becomes complete with the next receive.
+        let mut completes = resumed.is_some().then_some(start);
+        for n in start..=steps {
+            if n > start && n < steps && checkpoint_every.is_some_and(|e| n % e == 0) {
+                let t0 = std::time::Instant::now();
+                let flux = fv_out.as_mut();
+                let state = FluidCheckpoint {
+                    timeseries_len: ckpt::sync_mark(&mut csv).map_err(out_err)?,
+                    flux_len: match flux {
+                        Some((_, f)) => Some(ckpt::sync_mark(f).map_err(out_err)?),
+                        None => None,
+                    },
+                    vtk_entries: fv_out
+                        .as_ref()
+                        .map_or(Vec::new(), |(s, _)| s.entries().to_vec()),
+                    last_substeps,
+                    flow: match &model {
+                        FlowModel::FiniteVolume(flow) => Some(flow.checkpoint()),
+                        FlowModel::Prescribed(_) => None,
+                    },
+                };
+                let (path, bytes) = crate::checkpoint::write(&args.out, &scene, n, &state)?;
+                tracing::info!(
+                    step = n,
+                    bytes,
+                    seconds = t0.elapsed().as_secs_f64(),
+                    "checkpoint {}",
+                    path.display()
+                );
+                completes = Some(n);
+            }
             endpoint.receive(|_, records| {
                 particles.clear();
                 particles.extend_from_slice(records);
             })?;
+            // The DEM sends Particles(n) only after writing its checkpoint of step n: the pair
+            // is complete, the older ones can go.
+            if let Some(c) = completes.take() {
+                ckpt::remove_others(&checkpoint_dir, Role::Fluid, c, true);
+            }
             // Two-way coupling: the particles' volume, and the momentum they took from the
             // fluid during the interval that just ended, go onto the grid for the next step.
             let mapping = match &mut model {

@@ -1,0 +1,122 @@
+//! The fluid engine's checkpoint: what `--resume` needs to continue a run bit for bit, in the
+//! container of [`coupling_protocol::checkpoint`] (written at the top of coupling step n, before
+//! `Particles(n)` is received).
+
+use crate::fv::FvCheckpoint;
+use coupling_protocol::checkpoint::{self, CheckpointError, CheckpointHeader, CHECKPOINT_DIR};
+use coupling_protocol::{Role, Scene};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// The fluid's state at the top of a coupling step, and where its outputs stood.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct FluidCheckpoint {
+    /// Bytes of `fluid_timeseries.csv` (rows of steps 0..n-1).
+    pub timeseries_len: u64,
+    /// Bytes of `fluid_flux.csv` (finite volume: rows of steps 0..n).
+    pub flux_len: Option<u64>,
+    /// The `fluid.pvd` series so far (time s, file).
+    pub vtk_entries: Vec<(f64, String)>,
+    /// Substeps of the last fluid step (the run logs when it changes).
+    pub last_substeps: u32,
+    /// The finite-volume flow; `None` for the prescribed flow, which has no state.
+    pub flow: Option<FvCheckpoint>,
+}
+
+/// Writes the checkpoint of step `step` into `OUT/checkpoint/`; returns its path and size.
+pub fn write(
+    out: &Path,
+    scene: &Scene,
+    step: u64,
+    state: &FluidCheckpoint,
+) -> Result<(PathBuf, u64), CheckpointError> {
+    let header = CheckpointHeader {
+        role: Role::Fluid,
+        case_hash: scene.hash(),
+        step,
+        time_s: step as f64 * scene.coupling.dt_fluid_s,
+    };
+    checkpoint::write(&out.join(CHECKPOINT_DIR), &header, state)
+}
+
+/// Reads the fluid checkpoint `--resume PATH` names (a file, or an output folder's newest
+/// complete pair); returns its step and state.
+pub fn read(path: &Path, scene: &Scene) -> Result<(u64, FluidCheckpoint), CheckpointError> {
+    let file = checkpoint::resolve(path, Role::Fluid)?;
+    let (header, state) = checkpoint::read(&file, Role::Fluid, scene.hash())?;
+    tracing::info!(
+        step = header.step,
+        time_s = header.time_s,
+        "resuming from {}",
+        file.display()
+    );
+    Ok((header.step, state))
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::fv::{FiniteVolumeFlow, FvCheckpoint};
+    use coupling_protocol::{ParticleState, Scene};
+
+    fn particles(n: u64) -> Vec<ParticleState> {
+        (0..6)
+            .map(|i| ParticleState {
+                id: i,
+                position_m: [
+                    0.03e-3 + 0.025e-3 * i as f64 + 1e-6 * n as f64,
+                    0.05e-3,
+                    0.03e-3,
+                ],
+                velocity_m_s: [0.01, 0.0, 0.0],
+                radius_m: 10e-6,
+                momentum_from_fluid_n_s: [1e-13 * (n + 1) as f64, -2e-14, 0.0],
+            })
+            .collect()
+    }
+
+    fn step(flow: &mut FiniteVolumeFlow, n: u64) {
+        let p = particles(n);
+        flow.map_particles(&p, 1e-5).unwrap();
+        flow.step(1e-5).unwrap();
+        flow.begin_samples();
+        for q in &p {
+            flow.sample_for_interval(q, 1e-5);
+        }
+    }
+
+    fn bytes(c: &FvCheckpoint) -> Vec<u8> {
+        bincode::serde::encode_to_vec(c, bincode::config::standard()).unwrap()
+    }
+
+    /// Two-way coupling with the fluid fraction replaced every step: the pressure solver runs
+    /// CG on a matrix newer than its factor, which the restored solver must rebuild exactly.
+    #[test]
+    fn a_restored_flow_continues_bit_for_bit() {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../tests/golden/two-way-short.toml"
+        );
+        let scene = Scene::load(std::path::Path::new(path)).unwrap();
+        let mut flow = FiniteVolumeFlow::from_scene(&scene).unwrap();
+        for n in 0..5 {
+            step(&mut flow, n);
+        }
+        let saved = bytes(&flow.checkpoint());
+        let (c, _): (FvCheckpoint, _) =
+            bincode::serde::decode_from_slice(&saved, bincode::config::standard()).unwrap();
+        let mut restored = FiniteVolumeFlow::from_scene(&scene).unwrap();
+        restored.restore(c).unwrap();
+        assert_eq!(bytes(&restored.checkpoint()), saved);
+        for n in 5..10 {
+            step(&mut flow, n);
+            step(&mut restored, n);
+        }
+        assert!(flow.transient.pressure.last_cg_iterations > 0);
+        assert_eq!(bytes(&restored.checkpoint()), bytes(&flow.checkpoint()));
+        let probe = &particles(3)[2];
+        assert_eq!(
+            format!("{:?}", flow.sample(probe)),
+            format!("{:?}", restored.sample(probe))
+        );
+    }
+}
