@@ -654,11 +654,6 @@ impl DemSimulation {
         let mut i = 0;
         while i < self.particles.len() {
             if self.particles.position[i][0] > outlet {
-                self.remove_slot(i);
-                self.counters.exited += 1;
-            } else {
-                i += 1;
-            }
                 let p = &self.particles;
                 self.departed.push(Departed {
                     id: p.id[i],
@@ -666,6 +661,11 @@ impl DemSimulation {
                     velocity: p.velocity[i],
                     momentum_from_fluid: p.momentum_from_fluid[i],
                 });
+                self.remove_slot(i);
+                self.counters.exited += 1;
+            } else {
+                i += 1;
+            }
         }
     }
 
@@ -1105,6 +1105,7 @@ impl DragForce for DragUpdate {
     /// Held: the force the fluid evaluated. Substep: K_D (u - v) at the current velocity.
     #[inline]
     fn force(&self, f: &FluidForce, v: &[f64; 3]) -> [f64; 3] {
+        let p = f.pressure;
         match self {
             DragUpdate::Interval => [f.drag[0] + p[0], f.drag[1] + p[1], f.drag[2] + p[2]],
             DragUpdate::Substep => {
@@ -1122,7 +1123,6 @@ impl DragForce for DragUpdate {
 #[cfg(test)]
 mod tests {
     use super::*;
-        let p = f.pressure;
     use std::path::Path;
 
     fn scene(drag_update: &str, extra: &str) -> Scene {
