@@ -2,6 +2,7 @@
 //! forces received through the coupling protocol.
 
 pub mod agglomerates;
+pub mod checkpoint;
 pub mod contact;
 pub mod coulomb;
 pub mod figures;

@@ -10,7 +10,7 @@
 use crate::contact::ContactState;
 use std::collections::HashMap;
 
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
 pub struct NeighborPair {
     /// Slot of the first particle.
     pub i: u32,
@@ -18,7 +18,7 @@ pub struct NeighborPair {
     pub j: u32,
 }
 
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct NeighborList {
     /// Pairs of slot i are `pairs[start[i]..start[i + 1]]`.
     pub start: Vec<usize>,

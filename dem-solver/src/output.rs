@@ -35,6 +35,30 @@ impl CsvFile {
     pub fn flush(&mut self) -> std::io::Result<()> {
         self.out.flush()
     }
+
+    /// Continues a file at its first `len` bytes (a checkpoint's mark).
+    pub fn reopen(path: &Path, len: u64) -> std::io::Result<Self> {
+        let out = coupling_protocol::checkpoint::reopen_at(path, len)
+            .map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", path.display())))?;
+        Ok(Self {
+            out: BufWriter::new(out),
+        })
+    }
+
+    /// Flushes to disk; the length, for a checkpoint.
+    pub fn mark(&mut self) -> std::io::Result<u64> {
+        coupling_protocol::checkpoint::sync_mark(&mut self.out)
+    }
+}
+
+/// Where the outputs of a run stood at a checkpoint.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct OutputMarks {
+    /// Bytes of `dem_timeseries.csv` and `particles.csv`.
+    pub timeseries_len: u64,
+    pub particles_len: u64,
+    /// The `particles.pvd` series so far (time s, file).
+    pub snapshots: Vec<(f64, String)>,
 }
 
 const TIMESERIES_HEADER: &str = "time_s,particles_in_domain,mass_in_model_kg,inserted,exited,deposited,agglomerates,largest_agglomerate,kinetic_energy_j,contacts,momentum_x_kg_m_s,momentum_y_kg_m_s,momentum_z_kg_m_s,momentum_from_fluid_x_n_s,momentum_from_fluid_y_n_s,momentum_from_fluid_z_n_s";
@@ -64,6 +88,26 @@ impl DemOutput {
                 "time_s,id,x_m,y_m,z_m,vx_m_s,vy_m_s,vz_m_s",
             )?,
             snapshots: Vec::new(),
+        })
+    }
+
+    /// Continues the outputs of a stopped run from a checkpoint's marks.
+    pub fn resume(dir: &Path, marks: &OutputMarks) -> std::io::Result<Self> {
+        std::fs::create_dir_all(dir.join("particles"))?;
+        Ok(Self {
+            dir: dir.to_owned(),
+            timeseries: CsvFile::reopen(&dir.join("dem_timeseries.csv"), marks.timeseries_len)?,
+            particles: CsvFile::reopen(&dir.join("particles.csv"), marks.particles_len)?,
+            snapshots: marks.snapshots.clone(),
+        })
+    }
+
+    /// Flushes both CSV files to disk and returns where the outputs stand, for a checkpoint.
+    pub fn marks(&mut self) -> std::io::Result<OutputMarks> {
+        Ok(OutputMarks {
+            timeseries_len: self.timeseries.mark()?,
+            particles_len: self.particles.mark()?,
+            snapshots: self.snapshots.clone(),
         })
     }
 

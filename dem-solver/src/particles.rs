@@ -2,7 +2,7 @@
 //! through memory.
 
 /// All particles of a run. Slot `i` of every vector belongs to the same particle.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
 pub struct ParticleSet {
     pub id: Vec<u64>,
     /// Centre position, m.

@@ -1,7 +1,9 @@
 //! The coupled run loop of the DEM engine.
 
+use crate::checkpoint::DemCheckpoint;
 use crate::output::DemOutput;
 use crate::simulation::{DemSimulation, NumericalError};
+use coupling_protocol::checkpoint::{self as ckpt, CheckpointError, CHECKPOINT_DIR};
 use coupling_protocol::cli::EngineArgs;
 use coupling_protocol::progress::{RunProgress, PROGRESS_INTERVAL_S};
 use coupling_protocol::scene::SceneError;
@@ -23,6 +25,10 @@ pub enum DemError {
     #[error(transparent)]
     Numerical(#[from] NumericalError),
     #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
+    #[error("{path}: the checkpoint does not fit this scene: {reason}")]
+    Restore { path: String, reason: String },
+    #[error(transparent)]
     Figure(#[from] crate::figures::FigureError),
     #[error("fluid message of step {step} has {found} samples for {expected} particles, or ids out of order")]
     FluidMismatch {
@@ -39,25 +45,75 @@ pub fn run(args: &EngineArgs) -> Result<(), DemError> {
         path: args.out.display().to_string(),
         source,
     };
-    let mut output = DemOutput::create(&args.out).map_err(out_err)?;
+    // --resume: the state of step `start`, and where the outputs stood then.
+    let (start, resumed) = match &args.resume {
+        Some(path) => {
+            let (step, state) = crate::checkpoint::read(path, &scene)?;
+            (step, Some(state))
+        }
+        None => (0, None),
+    };
+    let mut output = match &resumed {
+        Some(c) => DemOutput::resume(&args.out, &c.output),
+        None => DemOutput::create(&args.out),
+    }
+    .map_err(out_err)?;
     let mut sim = DemSimulation::from_scene(&scene)?;
+    // (t, fall velocity, fall distance) of the first particle, for the settling figure.
+    let mut settling: Vec<[f64; 3]> = Vec::new();
+    let mut z0 = sim.particles.position.first().map_or(0.0, |x| x[2]);
+    if let Some(c) = resumed {
+        sim.restore(c.simulation)
+            .map_err(|reason| DemError::Restore {
+                path: args.resume.as_ref().expect("resumed").display().to_string(),
+                reason,
+            })?;
+        settling = c.settling;
+        z0 = c.z0_m;
+    }
     let handshake = Handshake::new(Role::Dem, &scene, ENGINE_NAME, env!("CARGO_PKG_VERSION"));
     let mut endpoint = DemEndpoint::initialize(args.endpoint_config(&scene, handshake))?;
+    endpoint.resume_at(start);
+    let checkpoint_dir = args.out.join(CHECKPOINT_DIR);
+    if start > 0 {
+        // What the stopped run wrote after this step is replaced as the run gets there again.
+        ckpt::remove_others(&checkpoint_dir, Role::Dem, start, false);
+    }
+    let checkpoint_every = scene.checkpoint_every_steps();
     let steps = scene.coupling_steps();
     let every = scene.output_every_steps();
     tracing::info!(particles = sim.particles.len(), steps, "DEM run starts");
     let progress_every = (steps / 10).max(1);
     // The runner's progress display reads this file (coupling_protocol::progress).
     let mut progress = ProgressFile::new(&args.out, scene.run.end_time_s, steps);
-    // (t, fall velocity, fall distance) of the first particle, for the settling figure.
-    let mut settling: Vec<[f64; 3]> = Vec::new();
-    let z0 = sim.particles.position.first().map_or(0.0, |x| x[2]);
     let started = std::time::Instant::now();
 
     let result = (|| -> Result<(), DemError> {
-        output.write(&sim, true).map_err(out_err)?;
+        if start == 0 {
+            output.write(&sim, true).map_err(out_err)?;
+        }
         let snapshot_every = scene.snapshot_every_steps();
-        for n in 0..steps {
+        // The step whose checkpoint pair becomes complete with the next receive.
+        let mut completes = (start > 0).then_some(start);
+        for n in start..steps {
+            if n > start && checkpoint_every.is_some_and(|e| n % e == 0) {
+                let t0 = std::time::Instant::now();
+                let state = DemCheckpoint {
+                    simulation: sim.checkpoint(),
+                    output: output.marks().map_err(out_err)?,
+                    settling: settling.clone(),
+                    z0_m: z0,
+                };
+                let (path, bytes) = crate::checkpoint::write(&args.out, &scene, n, &state)?;
+                tracing::info!(
+                    step = n,
+                    bytes,
+                    seconds = t0.elapsed().as_secs_f64(),
+                    "checkpoint {}",
+                    path.display()
+                );
+                completes = Some(n);
+            }
             let sent = send_particles(&mut endpoint, &mut sim)?;
             endpoint.receive(|header, samples| {
                 let p = &sim.particles;
@@ -71,11 +127,16 @@ pub fn run(args: &EngineArgs) -> Result<(), DemError> {
                 sim.set_fluid(samples);
                 Ok(())
             })??;
+            // The fluid answers step n only after writing its checkpoint of step n: the pair
+            // is complete, the older ones can go.
+            if let Some(c) = completes.take() {
+                ckpt::remove_others(&checkpoint_dir, Role::Dem, c, true);
+            }
             sim.advance_interval(n)?;
             endpoint.advance();
             progress.update(n + 1, &sim);
             if (n + 1) % progress_every == 0 {
-                let rate = (n + 1) as f64 / started.elapsed().as_secs_f64();
+                let rate = (n + 1 - start) as f64 / started.elapsed().as_secs_f64();
                 let left_s = (steps - n - 1) as f64 / rate;
                 tracing::info!(
                     "t = {:.4e} s ({:.0} %), {rate:.0} coupling steps/s, about {left_s:.0} s left",

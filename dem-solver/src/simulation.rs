@@ -11,8 +11,11 @@ use coupling_protocol::scene::{DragUpdate, InsertionSection, Scene};
 use coupling_protocol::FluidSample;
 use rayon::prelude::*;
 
+/// Checkpoints: the state of a [`DemSimulation`] between two coupling steps.
+pub mod state;
+
 /// The fluid force on one particle for the current interval, as received.
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Copy, Default, serde::Serialize, serde::Deserialize)]
 pub struct FluidForce {
     /// Fluid velocity at the particle, m/s.
     pub velocity: [f64; 3],
@@ -26,7 +29,7 @@ pub struct FluidForce {
 
 /// A particle that left through the outlet during the last interval: still reported to the
 /// fluid once (radius 0, so without volume), with the momentum it took from the fluid.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Departed {
     pub id: u64,
     pub position: [f64; 3],
@@ -78,7 +81,7 @@ const OVERLAP_LIMIT: f64 = 0.1;
 const SKIN_FRACTION: f64 = 0.1;
 
 /// Running totals of the particle population.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Counters {
     pub inserted: u64,
     pub exited: u64,

@@ -50,7 +50,7 @@ pub struct PairGeometry {
 }
 
 /// What a contact remembers between steps.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct ContactState {
     /// Tangential spring displacement delta_t, m, kept in the tangent plane.
     pub tangential_overlap_m: [f64; 3],
