@@ -23,8 +23,8 @@ use std::time::{Duration, Instant};
 /// Run one coupled case: a fluid engine and a DEM engine on the same scene, coupled through
 /// iceoryx2 shared memory.
 ///
-/// Both engines get `--case CASE --run-id ID --out DIR` (and `--end-time S` with --duration);
-/// their logs are shown with a [fluid] / [dem] prefix. Exits 0 when both engines finish, 1
+/// Both engines get `--case CASE --run-id ID --out DIR` (and `--end-time S` with --duration,
+/// `--resume FILE` with --resume); their logs are shown with a [fluid] / [dem] prefix. Exits 0 when both engines finish, 1
 /// when either fails (naming which), 2 for bad input, 130 after Ctrl-C.
 #[derive(Parser, Debug)]
 #[command(version, about, long_about)]
@@ -56,6 +56,12 @@ struct Args {
     /// When stderr is not a terminal: seconds between two progress log lines (0: none).
     #[arg(long, value_name = "S", default_value_t = 10.0)]
     log_progress_every: f64,
+    /// Continue the stopped or killed run whose output folder is DIR from the newest step for
+    /// which both engines left a valid checkpoint (the scene's output.checkpoint_interval_s).
+    /// Give the same CASE and --duration as the stopped run. The outputs are cut back to the
+    /// checkpoint and continued; the exchange recording is not (it starts at step 0).
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["record", "out"])]
+    resume: Option<PathBuf>,
 }
 
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
@@ -202,9 +208,26 @@ fn run(args: &Args) -> Result<ExitCode, String> {
             .map_err(|e| e.to_string())?;
     }
     let out = args
-        .out
+        .resume
         .clone()
+        .or_else(|| args.out.clone())
         .unwrap_or_else(|| Path::new("results").join(&scene.run.name));
+    let resume = match &args.resume {
+        Some(dir) => {
+            let checkpoints = dir.join(coupling_protocol::checkpoint::CHECKPOINT_DIR);
+            match coupling_protocol::checkpoint::latest_pair(&checkpoints) {
+                Ok(Some(pair)) => Some(pair),
+                Ok(None) => {
+                    return Err(format!(
+                        "{}: no step with a valid checkpoint of both engines to resume from (does the scene set output.checkpoint_interval_s?)",
+                        checkpoints.display()
+                    ))
+                }
+                Err(e) => return Err(e.to_string()),
+            }
+        }
+        None => None,
+    };
     std::fs::create_dir_all(&out)
         .map_err(|e| format!("{}: cannot create the output folder: {e}", out.display()))?;
     let run_id = args
@@ -225,7 +248,14 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         common.extend(["--end-time".to_owned(), d.to_string()]);
     }
     let mut fluid_extra = common.clone();
-    if args.record || scene.output.record_exchange {
+    let mut dem_extra = common.clone();
+    if let Some(pair) = &resume {
+        fluid_extra.extend(["--resume".to_owned(), pair.fluid.display().to_string()]);
+        dem_extra.extend(["--resume".to_owned(), pair.dem.display().to_string()]);
+        if scene.output.record_exchange {
+            eprintln!("run-case: the exchange recording is not continued on --resume (a recording starts at step 0)");
+        }
+    } else if args.record || scene.output.record_exchange {
         fluid_extra.extend([
             "--record".to_owned(),
             out.join("exchange.rec").display().to_string(),
@@ -238,10 +268,15 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
     }
     eprintln!(
-        "run-case: {} ({}), run id {run_id}, output {}",
+        "run-case: {} ({}), run id {run_id}, output {}{}",
         scene.run.name,
         args.case.display(),
-        out.display()
+        out.display(),
+        resume.as_ref().map_or(String::new(), |p| format!(
+            ", resumed from coupling step {} (t = {:e} s)",
+            p.step,
+            p.step as f64 * scene.coupling.dt_fluid_s
+        ))
     );
     let display = Arc::new(Display::new(std::io::stderr().is_terminal()));
     // A progress file left by an earlier run in the same folder is not this run's.
@@ -249,7 +284,7 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     let mut progress = ProgressMonitor::new(&scene.run.name, &out, args.log_progress_every);
     let started = Instant::now();
     let mut engines = vec![Engine::start("fluid", &fluid, &fluid_extra, &display)?];
-    match Engine::start("dem", &dem, &common, &display) {
+    match Engine::start("dem", &dem, &dem_extra, &display) {
         Ok(e) => engines.push(e),
         Err(e) => {
             engines[0].stop();
@@ -311,6 +346,7 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         "fluid": fluid.join(" "),
         "dem": dem.join(" "),
         "progress": RunProgress::read(&out),
+        "resumed_from_step": resume.as_ref().map(|p| p.step),
     });
     if let Err(e) = std::fs::write(
         out.join("run.json"),

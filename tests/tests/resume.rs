@@ -1,0 +1,149 @@
+//! Checkpoints and `--resume`: a run killed mid-way and resumed ends with the same bits as an
+//! uninterrupted one.
+
+use cfddem_tests::*;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// The two-way golden scene (finite-volume fluid, contacts, a cylinder, insertion, an outlet)
+/// run longer, with room for the inserted particles and a checkpoint every 100 coupling steps.
+fn scene(dir: &Path) -> PathBuf {
+    let path = dir.join("resume.toml");
+    let base = root().join("tests/golden/two-way-short.toml");
+    std::fs::write(
+        &path,
+        format!(
+            "base = {:?}\n[particles]\ncapacity = 400\n[output]\ninterval_s = 5e-5\ncheckpoint_interval_s = 1e-3\n",
+            base.display().to_string()
+        ),
+    )
+    .unwrap();
+    path
+}
+
+const DURATION: &str = "5e-3";
+/// Files a resumed run must reproduce byte for byte.
+const OUTPUTS: [&str; 7] = [
+    "dem_timeseries.csv",
+    "particles.csv",
+    "particles_final.csv",
+    "particles.pvd",
+    "fluid_timeseries.csv",
+    "fluid_flux.csv",
+    "fluid/fluid.pvd",
+];
+
+fn runner(scene: &Path, args: &[&str]) -> Command {
+    let mut c = Command::new(bin("cfddem-run"));
+    c.arg(scene).args(["--duration", DURATION]).args(args);
+    c
+}
+
+/// Pids of the processes whose parent is `parent` (from /proc).
+fn children(parent: u32) -> Vec<i32> {
+    let mut pids = Vec::new();
+    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<i32>() else {
+            continue;
+        };
+        let Ok(stat) = std::fs::read_to_string(entry.path().join("stat")) else {
+            continue;
+        };
+        // pid (comm) state ppid ...: comm may hold spaces, so split after the last ')'.
+        let after = &stat[stat.rfind(')').unwrap() + 2..];
+        if after.split(' ').nth(1).and_then(|p| p.parse::<u32>().ok()) == Some(parent) {
+            pids.push(pid);
+        }
+    }
+    pids
+}
+
+#[test]
+fn a_run_killed_after_its_second_checkpoint_resumes_to_the_uninterrupted_bits() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = scene(dir.path());
+    let whole = dir.path().join("whole");
+    let o = runner(&scene, &["--out", whole.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+
+    // The same run, both engines killed with SIGKILL once the pair of step 200 is complete.
+    let cut = dir.path().join("cut");
+    let mut run = runner(&scene, &["--out", cut.to_str().unwrap()])
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let ckpt = cut.join("checkpoint");
+    let start = Instant::now();
+    while !(ckpt.join("fluid.0000000200.ckpt").exists()
+        && ckpt.join("dem.0000000200.ckpt").exists())
+    {
+        assert!(
+            start.elapsed() < Duration::from_secs(120),
+            "no second checkpoint"
+        );
+        assert!(run.try_wait().unwrap().is_none(), "the run ended early");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let engines = children(run.id());
+    assert_eq!(engines.len(), 2, "{engines:?}");
+    for pid in engines {
+        // SAFETY: SIGKILL to the runner's own children.
+        unsafe { libc::kill(pid, libc::SIGKILL) };
+    }
+    assert!(!run.wait().unwrap().success());
+    let partial = std::fs::read_to_string(cut.join("dem_timeseries.csv")).unwrap();
+    let whole_rows = std::fs::read_to_string(whole.join("dem_timeseries.csv")).unwrap();
+    assert!(partial.lines().count() < whole_rows.lines().count());
+
+    let o = runner(&scene, &["--resume", cut.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("resumed from coupling step"), "{err}");
+    for name in OUTPUTS {
+        let (a, b) = (whole.join(name), cut.join(name));
+        let (a, b) = (std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+        assert!(a == b, "{name} differs after the resume");
+    }
+    let run: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(cut.join("run.json")).unwrap()).unwrap();
+    assert!(run["resumed_from_step"].as_u64().unwrap() >= 200, "{run}");
+}
+
+#[test]
+fn resume_refuses_a_folder_without_checkpoints_and_another_duration() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = scene(dir.path());
+    let o = runner(&scene, &["--resume", dir.path().to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("no step with a valid checkpoint of both engines"),
+        "{}",
+        stderr(&o)
+    );
+    // A finished run keeps its last pair; resuming it with another end time is refused by
+    // the case hash, naming the file.
+    let out = dir.path().join("run");
+    let o = runner(&scene, &["--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = Command::new(bin("cfddem-run"))
+        .arg(&scene)
+        .args(["--duration", "6e-3", "--resume", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    let err = stderr(&o);
+    assert!(
+        err.contains(".ckpt: written for case hash")
+            && err.contains("--duration of the stopped run"),
+        "{err}"
+    );
+}
