@@ -47,10 +47,15 @@ pub enum EngineError {
     },
     #[error("LIGGGHTS: {0}")]
     Liggghts(String),
+    #[error("--resume {0}: liggghts-engine writes no checkpoints and cannot resume a run; start it again without --resume")]
+    CannotResume(String),
 }
 
 /// Runs the DEM side of a coupled run to the end time, with LIGGGHTS doing the particle physics.
 pub fn run(args: &EngineArgs) -> Result<(), EngineError> {
+    if let Some(from) = &args.resume {
+        return Err(EngineError::CannotResume(from.display().to_string()));
+    }
     let scene = args.load_scene()?;
     // Refuse what LIGGGHTS cannot do before anything starts, naming the key.
     let lig_input = input::build(&scene, &args.case)?;
