@@ -112,6 +112,51 @@ impl CheckpointError {
 }
 
 /// `<role>.<step, 10 digits>.ckpt`: names sort by step.
+/// Writes `state` as `role`'s checkpoint of coupling step `step` of `scene` into
+/// `OUT/checkpoint/`, and logs where, how large and how long it took.
+pub fn save<T: Serialize>(
+    out: &Path,
+    scene: &crate::Scene,
+    role: Role,
+    step: u64,
+    state: &T,
+) -> Result<(), CheckpointError> {
+    let t0 = std::time::Instant::now();
+    let header = CheckpointHeader {
+        role,
+        case_hash: scene.hash(),
+        step,
+        time_s: step as f64 * scene.coupling.dt_fluid_s,
+    };
+    let (path, bytes) = write(&out.join(CHECKPOINT_DIR), &header, state)?;
+    tracing::info!(
+        step,
+        bytes,
+        seconds = t0.elapsed().as_secs_f64(),
+        "checkpoint {}",
+        path.display()
+    );
+    Ok(())
+}
+
+/// Reads `role`'s checkpoint that `--resume PATH` names (a file, or an output folder's newest
+/// complete pair), checked against `scene`; returns its step and state.
+pub fn load<T: DeserializeOwned>(
+    path: &Path,
+    scene: &crate::Scene,
+    role: Role,
+) -> Result<(u64, T), CheckpointError> {
+    let file = resolve(path, role)?;
+    let (header, state) = read(&file, role, scene.hash())?;
+    tracing::info!(
+        step = header.step,
+        time_s = header.time_s,
+        "resuming from {}",
+        file.display()
+    );
+    Ok((header.step, state))
+}
+
 pub fn file_name(role: Role, step: u64) -> String {
     format!("{}.{step:010}.ckpt", role.as_str())
 }

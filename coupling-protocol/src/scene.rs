@@ -933,7 +933,10 @@ impl Scene {
         if let (Some(_), Some(dm)) = (periods[0], &self.domain) {
             let low = order.iter().take_while(|&&a| p[a][0] < dm.min_m[0] + d);
             for &a in low {
-                let high = order.iter().rev().take_while(|&&b| p[b][0] > dm.max_m[0] - d);
+                let high = order
+                    .iter()
+                    .rev()
+                    .take_while(|&&b| p[b][0] > dm.max_m[0] - d);
                 for &b in high.filter(|&&b| b != a) {
                     overlap(a, b)?;
                 }
@@ -1384,7 +1387,10 @@ positions_m = [[0.0, 0.0, 0.0]]
                 ),
             );
             let msg = parse(&text).unwrap_err().to_string();
-            assert!(msg.contains("overlaps particles.positions_m[0]"), "axis {axis}: {msg}");
+            assert!(
+                msg.contains("overlaps particles.positions_m[0]"),
+                "axis {axis}: {msg}"
+            );
         }
     }
 

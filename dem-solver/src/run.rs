@@ -48,7 +48,7 @@ pub fn run(args: &EngineArgs) -> Result<(), DemError> {
     // --resume: the state of step `start`, and where the outputs stood then.
     let (start, resumed) = match &args.resume {
         Some(path) => {
-            let (step, state) = crate::checkpoint::read(path, &scene)?;
+            let (step, state): (u64, DemCheckpoint) = ckpt::load(path, &scene, Role::Dem)?;
             (step, Some(state))
         }
         None => (0, None),
@@ -97,21 +97,13 @@ pub fn run(args: &EngineArgs) -> Result<(), DemError> {
         let mut completes = (start > 0).then_some(start);
         for n in start..steps {
             if n > start && checkpoint_every.is_some_and(|e| n % e == 0) {
-                let t0 = std::time::Instant::now();
                 let state = DemCheckpoint {
                     simulation: sim.checkpoint(),
                     output: output.marks().map_err(out_err)?,
                     settling: settling.clone(),
                     z0_m: z0,
                 };
-                let (path, bytes) = crate::checkpoint::write(&args.out, &scene, n, &state)?;
-                tracing::info!(
-                    step = n,
-                    bytes,
-                    seconds = t0.elapsed().as_secs_f64(),
-                    "checkpoint {}",
-                    path.display()
-                );
+                ckpt::save(&args.out, &scene, Role::Dem, n, &state)?;
                 completes = Some(n);
             }
             let sent = send_particles(&mut endpoint, &mut sim)?;

@@ -3,10 +3,7 @@
 //! `Particles(n)` is received).
 
 use crate::fv::FvCheckpoint;
-use coupling_protocol::checkpoint::{self, CheckpointError, CheckpointHeader, CHECKPOINT_DIR};
-use coupling_protocol::{Role, Scene};
 use serde::{Deserialize, Serialize};
-use std::path::{Path, PathBuf};
 
 /// The fluid's state at the top of a coupling step, and where its outputs stood.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -21,36 +18,6 @@ pub struct FluidCheckpoint {
     pub last_substeps: u32,
     /// The finite-volume flow; `None` for the prescribed flow, which has no state.
     pub flow: Option<FvCheckpoint>,
-}
-
-/// Writes the checkpoint of step `step` into `OUT/checkpoint/`; returns its path and size.
-pub fn write(
-    out: &Path,
-    scene: &Scene,
-    step: u64,
-    state: &FluidCheckpoint,
-) -> Result<(PathBuf, u64), CheckpointError> {
-    let header = CheckpointHeader {
-        role: Role::Fluid,
-        case_hash: scene.hash(),
-        step,
-        time_s: step as f64 * scene.coupling.dt_fluid_s,
-    };
-    checkpoint::write(&out.join(CHECKPOINT_DIR), &header, state)
-}
-
-/// Reads the fluid checkpoint `--resume PATH` names (a file, or an output folder's newest
-/// complete pair); returns its step and state.
-pub fn read(path: &Path, scene: &Scene) -> Result<(u64, FluidCheckpoint), CheckpointError> {
-    let file = checkpoint::resolve(path, Role::Fluid)?;
-    let (header, state) = checkpoint::read(&file, Role::Fluid, scene.hash())?;
-    tracing::info!(
-        step = header.step,
-        time_s = header.time_s,
-        "resuming from {}",
-        file.display()
-    );
-    Ok((header.step, state))
 }
 
 #[cfg(test)]

@@ -142,7 +142,7 @@ pub fn run(args: &EngineArgs) -> Result<(), FluidError> {
     // --resume: the state of step `start`, and where the outputs stood then.
     let (start, mut resumed) = match &args.resume {
         Some(path) => {
-            let (step, state) = crate::checkpoint::read(path, &scene)?;
+            let (step, state): (u64, FluidCheckpoint) = ckpt::load(path, &scene, Role::Fluid)?;
             (step, Some(state))
         }
         None => (0, None),
@@ -235,7 +235,6 @@ pub fn run(args: &EngineArgs) -> Result<(), FluidError> {
         let mut completes = resumed.is_some().then_some(start);
         for n in start..=steps {
             if n > start && n < steps && checkpoint_every.is_some_and(|e| n % e == 0) {
-                let t0 = std::time::Instant::now();
                 let flux = fv_out.as_mut();
                 let state = FluidCheckpoint {
                     timeseries_len: ckpt::sync_mark(&mut csv).map_err(out_err)?,
@@ -252,14 +251,7 @@ pub fn run(args: &EngineArgs) -> Result<(), FluidError> {
                         FlowModel::Prescribed(_) => None,
                     },
                 };
-                let (path, bytes) = crate::checkpoint::write(&args.out, &scene, n, &state)?;
-                tracing::info!(
-                    step = n,
-                    bytes,
-                    seconds = t0.elapsed().as_secs_f64(),
-                    "checkpoint {}",
-                    path.display()
-                );
+                ckpt::save(&args.out, &scene, Role::Fluid, n, &state)?;
                 completes = Some(n);
             }
             endpoint.receive(|_, records| {
