@@ -45,14 +45,16 @@ enum FlowModel {
     FiniteVolume(Box<FiniteVolumeFlow>),
 }
 
-/// Sends the samples of the current flow at `particles`, answering their message.
+/// Sends the samples of the current flow at `particles` as the message of coupling step `step`
+/// (stamped t = step dt_s), answering their message.
 fn send_samples(
     endpoint: &mut FluidEndpoint,
     model: &mut FlowModel,
     particles: &[ParticleState],
-    time_s: f64,
+    step: u64,
     dt_s: f64,
 ) -> Result<(), CouplingError> {
+    let time_s = step as f64 * dt_s;
     match model {
         FlowModel::Prescribed(f) => {
             endpoint.send(time_s, particles.len(), |i| f.sample(&particles[i]))
@@ -286,13 +288,7 @@ pub fn run(args: &EngineArgs) -> Result<(), FluidError> {
             // Parallel (Jacobi) scheme: answer from the current flow at once, so that the DEM
             // runs its interval while the fluid steps.
             if parallel {
-                send_samples(
-                    &mut endpoint,
-                    &mut model,
-                    &particles,
-                    (n + 1) as f64 * dt,
-                    dt,
-                )?;
+                send_samples(&mut endpoint, &mut model, &particles, n + 1, dt)?;
             }
             if let FlowModel::FiniteVolume(flow) = &mut model {
                 let report = flow.step(dt)?;
@@ -329,13 +325,7 @@ pub fn run(args: &EngineArgs) -> Result<(), FluidError> {
                 }
             }
             if !parallel {
-                send_samples(
-                    &mut endpoint,
-                    &mut model,
-                    &particles,
-                    (n + 1) as f64 * dt,
-                    dt,
-                )?;
+                send_samples(&mut endpoint, &mut model, &particles, n + 1, dt)?;
             }
             endpoint.advance();
         }

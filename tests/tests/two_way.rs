@@ -121,22 +121,6 @@ fn both_engines_replay_the_two_way_golden_recording_bit_for_bit() {
     }
 }
 
-/// Reads a CSV with a header into (header, rows of numbers).
-fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
-    let text = std::fs::read_to_string(path).unwrap();
-    let mut lines = text.lines();
-    let header = lines
-        .next()
-        .unwrap()
-        .split(',')
-        .map(str::to_owned)
-        .collect();
-    let rows = lines
-        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
-        .collect();
-    (header, rows)
-}
-
 fn column(header: &[String], name: &str) -> usize {
     header
         .iter()
