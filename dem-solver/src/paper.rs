@@ -455,7 +455,8 @@ pub fn summarize_case(
             .material
             .as_ref()
             .map_or(0.0, |m| m.surface_energy_j_m2),
-        simulated_duration_s: *time.last().expect("rows > 0"),
+        // The last time stamp, without the round-off of n * dt (0.30000000000000004 s).
+        simulated_duration_s: (time.last().expect("rows > 0") * 1e9).round() / 1e9,
         final_mass_in_model_kg: final_mass,
         final_particles_in_domain: in_domain,
         inserted,
