@@ -1188,26 +1188,6 @@ mod tests {
     use super::*;
 
     const MINIMAL: &str = crate::test_support::MINIMAL_SCENE;
-    const _UNUSED: &str = r#"
-[run]
-name = "t"
-end_time_s = 1e-4
-
-[coupling]
-dt_fluid_s = 1e-5
-dt_dem_s = 1e-7
-substeps = 100
-
-[fluid]
-density_kg_m3 = 998.2
-viscosity_pa_s = 0.001
-
-[particles]
-diameter_m = 20e-6
-density_kg_m3 = 2600
-capacity = 4
-positions_m = [[0.0, 0.0, 0.0]]
-"#;
 
     fn parse(text: &str) -> Result<Scene, SceneError> {
         Scene::parse(text, Path::new("case.toml"))
