@@ -140,6 +140,11 @@ pub struct DemSection {
     /// Particles whose centre passes x > outlet_x_m leave the model (counted as exited).
     #[serde(default)]
     pub outlet_x_m: Option<f64>,
+    /// Particles whose centre passes x < inlet_x_m leave the model upstream, through the inlet
+    /// face (counted as exited_inlet), as EDEM deletes particles leaving its domain. Absent: a
+    /// particle there is outside the domain and stops the run.
+    #[serde(default)]
+    pub inlet_x_m: Option<f64>,
     /// Allow coupling.dt_dem_s above the Rayleigh time step (unstable contacts: tests only).
     #[serde(default)]
     pub allow_dt_above_rayleigh: bool,
@@ -851,6 +856,27 @@ impl Scene {
                         ));
                     }
                 }
+            }
+        }
+        if let (Some(inlet), Some(outlet)) = (dem.inlet_x_m, dem.outlet_x_m) {
+            if !(inlet < outlet) {
+                return Err(check.invalid(
+                    "dem.inlet_x_m",
+                    inlet,
+                    &format!("must be upstream of dem.outlet_x_m = {outlet}"),
+                ));
+            }
+        }
+        if let (Some(inlet), Some(ins)) = (dem.inlet_x_m, &dem.insertion) {
+            if !(ins.plane_x_m > inlet) {
+                return Err(check.invalid(
+                    "dem.inlet_x_m",
+                    inlet,
+                    &format!(
+                        "must be upstream of the insertion plane dem.insertion.plane_x_m = {}",
+                        ins.plane_x_m
+                    ),
+                ));
             }
         }
         if let Some(c) = &dem.coulomb {

@@ -61,7 +61,7 @@ pub struct OutputMarks {
     pub snapshots: Vec<(f64, String)>,
 }
 
-const TIMESERIES_HEADER: &str = "time_s,particles_in_domain,mass_in_model_kg,inserted,exited,deposited,agglomerates,largest_agglomerate,kinetic_energy_j,contacts,momentum_x_kg_m_s,momentum_y_kg_m_s,momentum_z_kg_m_s,momentum_from_fluid_x_n_s,momentum_from_fluid_y_n_s,momentum_from_fluid_z_n_s";
+const TIMESERIES_HEADER: &str = "time_s,particles_in_domain,mass_in_model_kg,inserted,exited,deposited,agglomerates,largest_agglomerate,kinetic_energy_j,contacts,momentum_x_kg_m_s,momentum_y_kg_m_s,momentum_z_kg_m_s,momentum_from_fluid_x_n_s,momentum_from_fluid_y_n_s,momentum_from_fluid_z_n_s,exited_inlet";
 
 /// The final state of every particle, written once at the end of a run.
 pub const FINAL_PARTICLES_FILE: &str = "particles_final.csv";
@@ -144,6 +144,7 @@ impl DemOutput {
             from_fluid[0],
             from_fluid[1],
             from_fluid[2],
+            sim.counters.exited_inlet as f64,
         ])?;
         for i in 0..p.len() {
             let (x, v) = (p.position[i], p.velocity[i]);

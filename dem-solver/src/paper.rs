@@ -279,7 +279,11 @@ pub struct CaseSummary {
     pub final_mass_in_model_kg: f64,
     pub final_particles_in_domain: u64,
     pub inserted: u64,
+    /// Left through the outlet.
     pub exited: u64,
+    /// Pushed back upstream out through the inlet face (dem.inlet_x_m).
+    #[serde(default)]
+    pub exited_inlet: u64,
     /// Mass in model / mass inserted, at the end.
     pub retained_fraction: Option<f64>,
     pub equilibrium_criterion: String,
@@ -461,6 +465,8 @@ pub fn summarize_case(
         final_particles_in_domain: in_domain,
         inserted,
         exited: last("exited")? as u64,
+        // A column of later versions (and not written by every engine): 0 when absent.
+        exited_inlet: last("exited_inlet").map_or(0, |v| v as u64),
         retained_fraction: (inserted > 0).then(|| final_mass / (inserted as f64 * particle_mass)),
         equilibrium_criterion: EQUILIBRIUM_CRITERION.to_owned(),
         equilibrium_reached: eq.reached,
@@ -927,12 +933,12 @@ pub fn report_markdown(summaries: &[CaseSummary], mass_figures: &[(&str, &str)])
         summaries.len()
     );
     let _ = writeln!(r, "## Cases\n");
-    let _ = writeln!(r, "| case | charge (C) | inlet (m/s) | SED (J/m2) | simulated (s) | final mass in model | equilibrium (s) | equilibrium mass | agglomerates (largest) | clogged | on cylinders | wall time (paper: 30-168 h) |");
-    let _ = writeln!(r, "|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(r, "| case | charge (C) | inlet (m/s) | SED (J/m2) | simulated (s) | final mass in model | equilibrium (s) | equilibrium mass | agglomerates (largest) | clogged | on cylinders | exited: outlet, inlet | wall time (paper: 30-168 h) |");
+    let _ = writeln!(r, "|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for s in summaries {
         let _ = writeln!(
             r,
-            "| {} | {:.0e} | {} | {} | {} | {} | {} | {} | {} ({}) | {} | {} | {} |",
+            "| {} | {:.0e} | {} | {} | {} | {} | {} | {} | {} ({}) | {} | {} | {}, {} | {} |",
             s.case,
             s.charge_c,
             s.inlet_velocity_m_s,
@@ -945,6 +951,8 @@ pub fn report_markdown(summaries: &[CaseSummary], mass_figures: &[(&str, &str)])
             s.largest_agglomerate,
             if s.clogged { "yes" } else { "no" },
             s.deposited_on_cylinders,
+            s.exited,
+            s.exited_inlet,
             opt(s.wall_time_s, hours),
         );
     }
@@ -1118,6 +1126,7 @@ mod tests {
             final_particles_in_domain: 100,
             inserted: 1000,
             exited: 900,
+            exited_inlet: 0,
             retained_fraction: Some(0.1),
             equilibrium_criterion: String::new(),
             equilibrium_reached: true,

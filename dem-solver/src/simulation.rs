@@ -84,7 +84,10 @@ const SKIN_FRACTION: f64 = 0.1;
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Counters {
     pub inserted: u64,
+    /// Left through the outlet (x > dem.outlet_x_m).
     pub exited: u64,
+    /// Left upstream through the inlet face (x < dem.inlet_x_m).
+    pub exited_inlet: u64,
 }
 
 /// Particle placement on the insertion plane.
@@ -152,7 +155,8 @@ pub struct DemSimulation {
     domain: Option<([f64; 3], [f64; 3])>,
     periods: [Option<f64>; 3],
     outlet_x_m: Option<f64>,
-    /// Particles removed at the outlet since the last message to the fluid.
+    inlet_x_m: Option<f64>,
+    /// Particles removed at the outlet or the inlet since the last message to the fluid.
     pub departed: Vec<Departed>,
     pressure_gradient_force: bool,
     insertion: Option<Insertion>,
@@ -272,6 +276,7 @@ impl DemSimulation {
             domain: scene.domain.as_ref().map(|d| (d.min_m, d.max_m)),
             periods,
             outlet_x_m: dem.outlet_x_m,
+            inlet_x_m: dem.inlet_x_m,
             departed: Vec::new(),
             pressure_gradient_force: scene.coupling.pressure_gradient_force,
             insertion: dem.insertion.clone().map(|spec| Insertion {
@@ -285,6 +290,7 @@ impl DemSimulation {
             counters: Counters {
                 inserted: n as u64,
                 exited: 0,
+                exited_inlet: 0,
             },
             time_s: 0.0,
         })
@@ -345,7 +351,7 @@ impl DemSimulation {
         }
         self.time_s = (interval_index + 1) as f64 * self.interval_s;
         self.check_finite()?;
-        self.remove_at_outlet();
+        self.remove_leaving();
         self.check_inside()?;
         self.insert();
         Ok(())
@@ -650,13 +656,18 @@ impl DemSimulation {
         }
     }
 
-    fn remove_at_outlet(&mut self) {
-        let Some(outlet) = self.outlet_x_m else {
+    /// Removes the particles past the outlet (x > outlet_x_m) or back upstream of the inlet
+    /// (x < inlet_x_m), keeping each for one more report to the fluid.
+    fn remove_leaving(&mut self) {
+        if self.outlet_x_m.is_none() && self.inlet_x_m.is_none() {
             return;
-        };
+        }
+        let outlet = self.outlet_x_m.unwrap_or(f64::INFINITY);
+        let inlet = self.inlet_x_m.unwrap_or(f64::NEG_INFINITY);
         let mut i = 0;
         while i < self.particles.len() {
-            if self.particles.position[i][0] > outlet {
+            let x = self.particles.position[i][0];
+            if x > outlet || x < inlet {
                 let p = &self.particles;
                 self.departed.push(Departed {
                     id: p.id[i],
@@ -665,7 +676,11 @@ impl DemSimulation {
                     momentum_from_fluid: p.momentum_from_fluid[i],
                 });
                 self.remove_slot(i);
-                self.counters.exited += 1;
+                if x > outlet {
+                    self.counters.exited += 1;
+                } else {
+                    self.counters.exited_inlet += 1;
+                }
             } else {
                 i += 1;
             }
@@ -1213,6 +1228,67 @@ positions_m = [[0.0, 0.0, 0.0]]
             "{err}"
         );
         assert!(err.contains("coupling.dt_dem_s"), "{err}");
+    }
+
+    /// A particle past the outlet leaves as exited, one pushed back past the inlet face as
+    /// exited_inlet; both are kept for one more report to the fluid (their momentum). Without
+    /// dem.inlet_x_m the one upstream stops the run, naming the inlet side.
+    #[test]
+    fn particles_leave_through_the_outlet_and_back_through_an_open_inlet() {
+        let text = |inlet: &str| {
+            format!(
+                r#"
+[run]
+name = "unit"
+end_time_s = 1e-3
+gravity_m_s2 = [0.0, 0.0, 0.0]
+[coupling]
+dt_fluid_s = 1e-5
+dt_dem_s = 1e-7
+substeps = 100
+[fluid]
+density_kg_m3 = 998.2
+viscosity_pa_s = 0.001
+[domain]
+min_m = [0.0, 0.0, 0.0]
+max_m = [1e-3, 1e-3, 1e-3]
+periodic = [false, true, true]
+[dem]
+outlet_x_m = 1e-3
+{inlet}
+[particles]
+diameter_m = 20e-6
+density_kg_m3 = 2600
+capacity = 3
+positions_m = [[5e-6, 5e-4, 5e-4], [5e-4, 5e-4, 5e-4], [0.995e-3, 5e-4, 5e-4]]
+"#
+            )
+        };
+        let moving = |sim: &mut DemSimulation| {
+            sim.particles.velocity[0] = [-1.0, 0.0, 0.0]; // 10 um upstream per interval
+            sim.particles.velocity[2] = [1.0, 0.0, 0.0];
+        };
+        let s = Scene::parse(&text("inlet_x_m = 0.0"), Path::new("unit.toml")).unwrap();
+        let mut sim = DemSimulation::from_scene(&s).unwrap();
+        moving(&mut sim);
+        sim.advance_interval(0).unwrap();
+        assert_eq!(sim.particles.len(), 1);
+        assert_eq!(sim.particles.id[0], 1);
+        assert_eq!((sim.counters.exited, sim.counters.exited_inlet), (1, 1));
+        let mut gone: Vec<u64> = sim.departed.iter().map(|d| d.id).collect();
+        gone.sort();
+        assert_eq!(gone, [0, 2]);
+        let upstream = sim.departed.iter().find(|d| d.id == 0).unwrap();
+        assert!(upstream.position[0] < 0.0 && upstream.velocity[0] == -1.0);
+
+        let s = Scene::parse(&text(""), Path::new("unit.toml")).unwrap();
+        let mut sim = DemSimulation::from_scene(&s).unwrap();
+        moving(&mut sim);
+        let err = sim.advance_interval(0).unwrap_err().to_string();
+        assert!(
+            err.contains("particle 0 left the domain through the inlet side"),
+            "{err}"
+        );
     }
 
     const MATERIAL: &str = "[dem.material]\nshear_modulus_pa = 1e7\npoisson_ratio = 0.25\nrestitution = 0.55\nfriction = 0.8\n";

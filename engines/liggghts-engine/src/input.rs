@@ -401,6 +401,13 @@ fn check_supported(
             "the outlet (removing particles) is not mapped onto LIGGGHTS; remove it (or use dem-solver)",
         ));
     }
+    if let Some(x) = dem.inlet_x_m {
+        return Err(refuse(
+            "dem.inlet_x_m",
+            format!("{x:e}"),
+            "the open inlet (removing particles) is not mapped onto LIGGGHTS; remove it (or use dem-solver)",
+        ));
+    }
     Ok(())
 }
 
