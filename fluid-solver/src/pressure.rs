@@ -5,14 +5,13 @@
 //! factorisation is redone only when the coefficients change; solves reuse it.
 //!
 //! In two-way coupling the coefficients change whenever the fluid fraction in use is replaced.
-//! A numeric factorisation costs about 12 solves with the factor on the paper's grid (measured
-//! with perf: 55 % of a run's time for 223 factorisations against 6 % for 300 solves), so a
+//! A numeric factorisation costs about 17 solves with the factor on the paper's grid, so a
 //! small change keeps the factor and solves the *current* matrix by conjugate gradients
-//! preconditioned with it, to round-off. The factor is renewed when the coefficients moved by
-//! more than [`REFACTOR_CHANGE`] relative, or once the CG iterations since the last
-//! factorisation cost more than one ([`REFACTOR_ITERATIONS`]): never much worse than
+//! preconditioned with it, to [`CG_TOLERANCE`]. The factor is renewed when the coefficients
+//! moved by more than [`REFACTOR_CHANGE`] relative, or once the solves CG needed beyond a
+//! direct one cost more than a factorisation ([`REFACTOR_SOLVES`]): never much worse than
 //! refactorising every time, much cheaper when changes are rare or small. The choice depends on
-//! iteration counts only, so runs stay bitwise reproducible.
+//! solve counts only, so runs stay bitwise reproducible.
 
 use crate::grid::{FluidGrid, NodeKind};
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
@@ -59,9 +58,12 @@ pub fn face_weights(grid: &FluidGrid, face_fraction: &[Vec<f64>; 3]) -> [Vec<f64
 /// Largest relative change of a face weight since the factorisation that is still solved with
 /// the old factor as a CG preconditioner.
 pub const REFACTOR_CHANGE: f64 = 0.2;
-/// CG iterations since the last factorisation above which the next update refactorises (about
-/// the cost of one factorisation).
-pub const REFACTOR_ITERATIONS: u32 = 12;
+/// Solves with the factor beyond the one a direct solve needs, since the last factorisation,
+/// above which the next update refactorises: a numeric factorisation costs about 17 solves on
+/// the paper's grid (26 ms against 1.5 ms, `FLUID_BENCH_GRIDS=20 cargo bench -p fluid-solver
+/// --bench fluid`). Paying for CG until it has cost one factorisation, then refactorising, is
+/// never more than twice the cost of the best choice made in hindsight (the rent-or-buy rule).
+pub const REFACTOR_SOLVES: u32 = 16;
 /// CG stops at |r| <= CG_TOLERANCE |b| (round-off of the direct solve is ~1e-15).
 const CG_TOLERANCE: f64 = 1e-13;
 const CG_MAX_ITERATIONS: u32 = 500;
@@ -76,7 +78,7 @@ pub struct PressureCheckpoint {
     /// Whether the current matrix differs from the factorised one (CG).
     has_current: bool,
     last_cg_iterations: u32,
-    cg_iterations_since_factor: u32,
+    extra_solves_since_factor: u32,
     factorizations: u64,
 }
 
@@ -89,8 +91,8 @@ pub struct PressureSolver {
     current: Option<SparseColMat<u32, f64>>,
     /// CG iterations of the last solve (0: direct).
     pub last_cg_iterations: u32,
-    /// CG iterations since the last factorisation.
-    cg_iterations_since_factor: u32,
+    /// Solves with the factor beyond one per solve, since the last factorisation.
+    extra_solves_since_factor: u32,
     cg: [Vec<f64>; 4],
     symbolic: SymbolicCholesky<u32>,
     factor: Vec<f64>,
@@ -147,7 +149,7 @@ impl PressureSolver {
             rhs: Mat::zeros(n, 1),
             current: None,
             last_cg_iterations: 0,
-            cg_iterations_since_factor: 0,
+            extra_solves_since_factor: 0,
             cg: core::array::from_fn(|_| vec![0.0; n]),
             current_weights: flat.clone(),
             weights: flat,
@@ -204,7 +206,7 @@ impl PressureSolver {
             })
             .fold(0.0, f64::max);
         self.current_weights = flat;
-        if change <= REFACTOR_CHANGE && self.cg_iterations_since_factor <= REFACTOR_ITERATIONS {
+        if change <= REFACTOR_CHANGE && self.extra_solves_since_factor <= REFACTOR_SOLVES {
             self.current = (change > 0.0).then_some(matrix);
             return Ok(false);
         }
@@ -212,7 +214,7 @@ impl PressureSolver {
         self.current = None;
         self.weights = self.current_weights.clone();
         self.factorize()?;
-        self.cg_iterations_since_factor = 0;
+        self.extra_solves_since_factor = 0;
         Ok(true)
     }
 
@@ -222,7 +224,7 @@ impl PressureSolver {
             current_weights: self.current_weights.clone(),
             has_current: self.current.is_some(),
             last_cg_iterations: self.last_cg_iterations,
-            cg_iterations_since_factor: self.cg_iterations_since_factor,
+            extra_solves_since_factor: self.extra_solves_since_factor,
             factorizations: self.factorizations,
         }
     }
@@ -258,7 +260,7 @@ impl PressureSolver {
         self.current_weights = c.current_weights;
         self.factorize()?;
         self.last_cg_iterations = c.last_cg_iterations;
-        self.cg_iterations_since_factor = c.cg_iterations_since_factor;
+        self.extra_solves_since_factor = c.extra_solves_since_factor;
         self.factorizations = c.factorizations;
         Ok(())
     }
@@ -269,14 +271,14 @@ impl PressureSolver {
             self.pattern = current;
             self.weights = self.current_weights.clone();
         }
-        self.cg_iterations_since_factor = 0;
+        self.extra_solves_since_factor = 0;
         self.factorize()
     }
 
     /// Refactorises the current matrix once the CG iterations since the last factorisation
     /// cost more than a factorisation. Returns whether it did.
     pub fn renew_if_slow(&mut self) -> Result<bool, PressureError> {
-        if self.cg_iterations_since_factor <= REFACTOR_ITERATIONS {
+        if self.extra_solves_since_factor <= REFACTOR_SOLVES {
             return Ok(false);
         }
         let Some(current) = self.current.take() else {
@@ -285,7 +287,7 @@ impl PressureSolver {
         self.pattern = current;
         self.weights = self.current_weights.clone();
         self.factorize()?;
-        self.cg_iterations_since_factor = 0;
+        self.extra_solves_since_factor = 0;
         Ok(true)
     }
 
@@ -338,31 +340,41 @@ impl PressureSolver {
         let mut d = z.clone();
         let mut rz: f64 = r.iter().zip(&z).map(|(a, b)| a * b).sum();
         let mut iterations = 0;
-        while iterations < CG_MAX_ITERATIONS {
-            let r_norm = r.iter().map(|v| v * v).sum::<f64>().sqrt();
-            if r_norm <= CG_TOLERANCE * b_norm || rz == 0.0 {
-                break;
-            }
-            iterations += 1;
-            let m = self.current.as_ref().expect("current matrix");
-            sym_lower_mul(m, &d, &mut q);
-            let alpha = rz / d.iter().zip(&q).map(|(a, b)| a * b).sum::<f64>();
-            for i in 0..self.n {
-                x[i] += alpha * d[i];
-                r[i] -= alpha * q[i];
-            }
-            z.copy_from_slice(&r);
-            self.factor_solve(&mut z);
-            let rz_new: f64 = r.iter().zip(&z).map(|(a, b)| a * b).sum();
-            let beta = rz_new / rz;
-            rz = rz_new;
-            for i in 0..self.n {
-                d[i] = z[i] + beta * d[i];
+        // Two solves with the factor so far (x0 and z0); each iteration adds one, except the
+        // last: convergence is checked before its preconditioner solve.
+        let mut solves = 2;
+        let converged =
+            |r: &[f64]| r.iter().map(|v| v * v).sum::<f64>().sqrt() <= CG_TOLERANCE * b_norm;
+        if !converged(&r) && rz != 0.0 {
+            while iterations < CG_MAX_ITERATIONS {
+                iterations += 1;
+                let m = self.current.as_ref().expect("current matrix");
+                sym_lower_mul(m, &d, &mut q);
+                let alpha = rz / d.iter().zip(&q).map(|(a, b)| a * b).sum::<f64>();
+                for i in 0..self.n {
+                    x[i] += alpha * d[i];
+                    r[i] -= alpha * q[i];
+                }
+                if converged(&r) {
+                    break;
+                }
+                z.copy_from_slice(&r);
+                self.factor_solve(&mut z);
+                solves += 1;
+                let rz_new: f64 = r.iter().zip(&z).map(|(a, b)| a * b).sum();
+                if rz_new == 0.0 {
+                    break;
+                }
+                let beta = rz_new / rz;
+                rz = rz_new;
+                for i in 0..self.n {
+                    d[i] = z[i] + beta * d[i];
+                }
             }
         }
         rhs.copy_from_slice(&x);
         self.last_cg_iterations = iterations;
-        self.cg_iterations_since_factor += iterations;
+        self.extra_solves_since_factor += solves - 1;
         self.cg = [x, r, z, q];
     }
 }
