@@ -96,6 +96,11 @@ impl NeighborList {
         self.dirty || self.reference.len() != positions.len() || self.moved_too_far(positions)
     }
 
+    /// The skin, m: a particle moves less than half of it between rebuilds.
+    pub fn skin_m(&self) -> f64 {
+        self.skin_m
+    }
+
     /// Slots ordered by the cell of width range + skin they fall in (x-major, then y, z; ties
     /// by slot): storing particles in this order keeps neighbours close in memory.
     pub fn spatial_order(&self, positions: &[[f64; 3]]) -> Vec<u32> {

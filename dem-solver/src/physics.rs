@@ -56,6 +56,14 @@ impl ParticleLaw {
 }
 
 impl WallLaw {
+    /// Largest gap across which an attached particle still feels the wall, m.
+    pub fn reach_m(&self, r_m: f64) -> f64 {
+        match self {
+            WallLaw::Hertz(m) => m.reach_m(r_m),
+            WallLaw::Cohesive(m) => m.reach_m(r_m),
+        }
+    }
+
     pub fn from_material(m: &MaterialSection) -> Result<Self, ContactParamError> {
         let p = ElasticMaterial::from_shear_modulus(m.shear_modulus_pa, m.poisson_ratio)?;
         let hertz =

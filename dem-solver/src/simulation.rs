@@ -134,6 +134,12 @@ pub struct DemSimulation {
     walls: Vec<Wall>,
     /// Contact history of each particle with each wall, by slot.
     wall_states: Vec<Vec<(u16, ContactState)>>,
+    /// The walls each particle can touch before the neighbour list is rebuilt (those within
+    /// the wall law's reach plus the skin when it was built), CSR by slot: particle i's are
+    /// `wall_near[wall_near_start[i]..wall_near_start[i + 1]]`, in wall order. Built with the
+    /// neighbour list; empty (every wall is tested) without one.
+    wall_near_start: Vec<u32>,
+    wall_near: Vec<u16>,
     neighbors: Option<NeighborList>,
     /// Per-pair results of the parallel contact pass (reused).
     pair_out: Vec<PairOut>,
@@ -254,6 +260,8 @@ impl DemSimulation {
             torque: vec![[0.0; 3]; n],
             drag: vec![[0.0; 3]; n],
             wall_states: vec![Vec::new(); n],
+            wall_near_start: Vec::new(),
+            wall_near: Vec::new(),
             particles,
             reduced_gravity: [g[0] * buoyancy, g[1] * buoyancy, g[2] * buoyancy],
             dt_s: scene.coupling.dt_dem_s,
@@ -486,11 +494,14 @@ impl DemSimulation {
         // walls in the same loop, so each particle's position, force and torque are read once.
         let one_thread = rayon::current_num_threads() == 1;
         let fused = one_thread && nl.start.len() == self.particles.len() + 1;
+        let near = (self.wall_near_start.len() == self.particles.len() + 1)
+            .then_some((&self.wall_near_start[..], &self.wall_near[..]));
         let walls = wall_model.map(|model| WallPass {
             model,
             walls: &self.walls,
             periods: self.periods,
             dt: self.dt_s,
+            near,
         });
         let p = &self.particles;
         let (image, dt) = (self.image, self.dt_s);
@@ -580,11 +591,14 @@ impl DemSimulation {
     /// thread and particle contacts, `pair_pass` does this particle by particle instead.)
     fn wall_contacts<M: ContactModel + Sync>(&mut self, model: &M) {
         let p = &self.particles;
+        let near = (self.wall_near_start.len() == p.len() + 1)
+            .then_some((&self.wall_near_start[..], &self.wall_near[..]));
         let walls = WallPass {
             model,
             walls: &self.walls,
             periods: self.periods,
             dt: self.dt_s,
+            near,
         };
         type Slot<'a> = (
             usize,
@@ -638,8 +652,35 @@ impl DemSimulation {
         if let Some(nl) = self.neighbors.as_mut() {
             nl.rebuild(&self.particles.position, &self.particles.id);
         }
+        self.find_near_walls();
         // Insertion and removal invalidate the list, so a changed set passes here.
         self.monodisperse = Monodisperse::of(&self.particles);
+    }
+
+    /// The walls within reach of each particle until the next neighbour-list rebuild: a
+    /// particle moves less than half the skin before that, so every wall it can touch, or
+    /// still holds a contact with, is within the wall law's reach plus the whole skin now.
+    /// Testing only those gives the same sums in the same order as testing every wall (a wall
+    /// out of reach without a contact adds nothing).
+    fn find_near_walls(&mut self) {
+        self.wall_near_start.clear();
+        self.wall_near.clear();
+        let (Some(nl), Some(law)) = (&self.neighbors, self.wall_law) else {
+            return;
+        };
+        let skin = nl.skin_m();
+        let p = &self.particles;
+        self.wall_near_start.push(0);
+        for i in 0..p.len() {
+            let r = p.radius[i];
+            let margin = law.reach_m(r) + skin;
+            for (w, wall) in self.walls.iter().enumerate() {
+                if wall.contact(&p.position[i], r, &self.periods).overlap_m > -margin {
+                    self.wall_near.push(w as u16);
+                }
+            }
+            self.wall_near_start.push(self.wall_near.len() as u32);
+        }
     }
 
     fn remove_slot(&mut self, i: usize) {
@@ -1037,6 +1078,8 @@ struct WallPass<'a, M> {
     walls: &'a [Wall],
     periods: [Option<f64>; 3],
     dt: f64,
+    /// `wall_near_start` and `wall_near` of the simulation when they cover every particle.
+    near: Option<(&'a [u32], &'a [u16])>,
 }
 
 impl<M: ContactModel> WallPass<'_, M> {
@@ -1054,7 +1097,18 @@ impl<M: ContactModel> WallPass<'_, M> {
     ) {
         let r = p.radius[i];
         let reach = self.model.reach_m(r);
-        for (w, wall) in self.walls.iter().enumerate() {
+        let all = 0..self.walls.len() as u16;
+        let near = self
+            .near
+            .map(|(start, near)| &near[start[i] as usize..start[i + 1] as usize]);
+        let mut candidates = near.map(|n| n.iter().copied());
+        let mut every = all.clone();
+        let next = move || match candidates.as_mut() {
+            Some(it) => it.next(),
+            None => every.next(),
+        };
+        for w in std::iter::from_fn(next) {
+            let (w, wall) = (w as usize, &self.walls[w as usize]);
             let c = wall.contact(x, r, &self.periods);
             let slot = states.iter().position(|(k, _)| *k as usize == w);
             if c.overlap_m < -reach || (c.overlap_m < 0.0 && slot.is_none()) {
