@@ -1345,6 +1345,25 @@ mod tests {
             let msg = with(&extra).unwrap_err().to_string();
             assert!(msg.contains(expected), "{extra}: {msg}");
         }
+        // An open inlet must lie upstream of the outlet and of the insertion plane.
+        let open = |inlet: &str, plane: &str| {
+            format!("\n[domain]\nmin_m = [-1e-3, -1e-3, -1e-3]\nmax_m = [1e-3, 1e-3, 1e-3]\n[dem]\noutlet_x_m = 1e-3\ninlet_x_m = {inlet}\n[dem.insertion]\nplane_x_m = {plane}\nrate_per_s = 10\nvelocity_m_s = [0.0, 0.0, 0.0]\n")
+        };
+        assert!(
+            with(&open("0.0", "0.3e-3")).is_ok(),
+            "{:?}",
+            with(&open("0.0", "0.3e-3"))
+        );
+        let msg = with(&open("2e-3", "0.3e-3")).unwrap_err().to_string();
+        assert!(
+            msg.contains("dem.inlet_x_m` = 0.002: must be upstream of dem.outlet_x_m"),
+            "{msg}"
+        );
+        let msg = with(&open("0.5e-3", "0.3e-3")).unwrap_err().to_string();
+        assert!(
+            msg.contains("must be upstream of the insertion plane"),
+            "{msg}"
+        );
         // The explicit override lets a short cutoff through.
         let short_ok = format!("\n[dem]\nallow_short_coulomb_cutoff = true\n{MATERIAL}[dem.coulomb]\ncharge_c = 1e-14\ncutoff_m = 1e-5\n");
         assert!(with(&short_ok).is_ok(), "{:?}", with(&short_ok));
