@@ -37,6 +37,7 @@ fn reproduce_paper_writes_summaries_figures_and_the_report() {
             ("final_particles_in_domain", "particles_in_domain"),
             ("inserted", "inserted"),
             ("exited", "exited"),
+            ("exited_inlet", "exited_inlet"),
             ("agglomerates", "agglomerates"),
             ("largest_agglomerate", "largest_agglomerate"),
             ("deposited_on_cylinders", "deposited"),
@@ -99,6 +100,28 @@ fn reproduce_paper_writes_summaries_figures_and_the_report() {
     assert!(report.contains("shorter than the paper's 1 s"), "{report}");
     assert!(report.contains("30-168 h"), "{report}");
     assert!(report.contains("case 2, 3 not run"), "{report}");
+
+    // --resume keeps the cases that finished with the same duration, untouched, and runs the
+    // one that is missing.
+    let run_json = std::fs::read(out.join("case1/run.json")).unwrap();
+    let o = Command::new(root().join("scripts/reproduce-paper"))
+        .args(["--duration", "0.002", "--cases", "1,6", "--resume", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("case1 already finished"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(
+        !stderr(&o).contains("case6 already finished"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(std::fs::read(out.join("case1/run.json")).unwrap(), run_json);
+    assert_eq!(json(&out.join("case6/run.json"))["exit_status"], "finished");
 }
 
 /// Off a terminal the runner logs its progress as plain lines (CI logs), the last at the end

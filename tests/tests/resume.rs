@@ -94,6 +94,10 @@ fn a_run_killed_after_its_second_checkpoint_resumes_to_the_uninterrupted_bits() 
         unsafe { libc::kill(pid, libc::SIGKILL) };
     }
     assert!(!run.wait().unwrap().success());
+    let killed: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(cut.join("run.json")).unwrap()).unwrap();
+    assert_eq!(killed["exit_status"], "failed", "{killed}");
+    let first_wall = killed["wall_time_s"].as_f64().unwrap();
     let partial = std::fs::read_to_string(cut.join("dem_timeseries.csv")).unwrap();
     let whole_rows = std::fs::read_to_string(whole.join("dem_timeseries.csv")).unwrap();
     assert!(partial.lines().count() < whole_rows.lines().count());
@@ -112,6 +116,14 @@ fn a_run_killed_after_its_second_checkpoint_resumes_to_the_uninterrupted_bits() 
     let run: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(cut.join("run.json")).unwrap()).unwrap();
     assert!(run["resumed_from_step"].as_u64().unwrap() >= 200, "{run}");
+    // The case's wall time is both segments', the killed one included.
+    let segment = run["segment_wall_time_s"].as_f64().unwrap();
+    assert!(first_wall > 0.0 && segment > 0.0, "{run}");
+    assert_eq!(
+        run["wall_time_s"].as_f64(),
+        Some(first_wall + segment),
+        "{run}"
+    );
 }
 
 #[test]

@@ -228,6 +228,17 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         }
         None => None,
     };
+    // A resumed run's wall time adds to what the earlier segments spent (their run.json), the
+    // work redone since the checkpoint included: what the case cost on this machine.
+    let earlier_wall_s = if resume.is_some() {
+        std::fs::read_to_string(out.join("run.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+            .and_then(|v| v["wall_time_s"].as_f64())
+            .unwrap_or(0.0)
+    } else {
+        0.0
+    };
     std::fs::create_dir_all(&out)
         .map_err(|e| format!("{}: cannot create the output folder: {e}", out.display()))?;
     let run_id = args
@@ -339,7 +350,8 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         "name": scene.run.name,
         "run_id": run_id,
         "duration_s": scene.run.end_time_s,
-        "wall_time_s": wall,
+        "wall_time_s": earlier_wall_s + wall,
+        "segment_wall_time_s": wall,
         "exit_status": status,
         "exit_code": code,
         "failure": if forwarded { None } else { failure.clone() },
