@@ -160,3 +160,44 @@ fn the_runner_logs_progress_lines_off_a_terminal() {
     assert_eq!(run["duration_s"].as_f64(), Some(0.02));
     assert!(run["wall_time_s"].as_f64().unwrap() > 0.0);
 }
+
+/// A case stopped after its first checkpoint continues from it under `--resume`: case 6 for
+/// 0.051 s (the paper cases checkpoint every 0.05 s), its run.json taken away as if the run had
+/// been killed, then resumed; the time series ends the same as an uninterrupted run's.
+#[test]
+fn reproduce_paper_resume_continues_a_case_from_its_checkpoint() {
+    let dir = tempfile::tempdir().unwrap();
+    let (whole, cut) = (dir.path().join("whole"), dir.path().join("cut"));
+    let reproduce = |out: &Path, resume: bool| {
+        let mut c = Command::new(root().join("scripts/reproduce-paper"));
+        c.args(["--duration", "0.051", "--cases", "6", "--out"])
+            .arg(out);
+        if resume {
+            c.arg("--resume");
+        }
+        let o = c.output().unwrap();
+        assert!(o.status.success(), "{}", stderr(&o));
+        stderr(&o)
+    };
+    reproduce(&whole, false);
+    reproduce(&cut, false);
+    let case = cut.join("case6");
+    assert!(case.join("checkpoint/dem.0000005000.ckpt").exists());
+    std::fs::remove_file(case.join("run.json")).unwrap();
+    let err = reproduce(&cut, true);
+    assert!(err.contains("case6 continues from its checkpoint"), "{err}");
+    let run = json(&case.join("run.json"));
+    assert_eq!(run["exit_status"], "finished", "{run}");
+    assert_eq!(run["resumed_from_step"], 5000, "{run}");
+    for name in [
+        "dem_timeseries.csv",
+        "fluid_timeseries.csv",
+        "particles_final.csv",
+    ] {
+        assert!(
+            std::fs::read(whole.join("case6").join(name)).unwrap()
+                == std::fs::read(case.join(name)).unwrap(),
+            "{name} differs after the resume"
+        );
+    }
+}
