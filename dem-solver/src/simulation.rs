@@ -692,6 +692,8 @@ impl DemSimulation {
         self.wall_states.swap_remove(i);
         self.charges.swap_remove(i);
         self.coulomb_force.clear();
+        // Slots moved: the near walls are found again with the rebuilt list.
+        self.wall_near_start.clear();
         if let Some(nl) = self.neighbors.as_mut() {
             nl.invalidate();
         }
