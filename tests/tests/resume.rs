@@ -119,10 +119,12 @@ fn a_run_killed_after_its_second_checkpoint_resumes_to_the_uninterrupted_bits() 
     // The case's wall time is both segments', the killed one included.
     let segment = run["segment_wall_time_s"].as_f64().unwrap();
     assert!(first_wall > 0.0 && segment > 0.0, "{run}");
-    assert_eq!(
-        run["wall_time_s"].as_f64(),
-        Some(first_wall + segment),
-        "{run}"
+    // serde_json parses floats to within an ulp or so (without its float_roundtrip feature),
+    // so the sum is compared to 1e-12 relative, not bit for bit.
+    let wall = run["wall_time_s"].as_f64().unwrap();
+    assert!(
+        (wall - (first_wall + segment)).abs() <= 1e-12 * wall,
+        "{run}: {wall} vs {first_wall} + {segment}"
     );
 }
 
