@@ -209,6 +209,11 @@ pub struct CouplingSection {
     /// from the received fluid sample (default off: the paper's eqs. 19-21 have drag only).
     #[serde(default)]
     pub pressure_gradient_force: bool,
+    /// What carries the particles' weight along a periodic axis that gravity has a component
+    /// on (two-way coupling). Default: each column of cells along that axis carries its own
+    /// load (docs/COUPLING.md, "Gravity along a periodic axis").
+    #[serde(default)]
+    pub periodic_weight: PeriodicWeight,
     /// Half-width of the tent kernel that spreads each particle's volume and momentum over
     /// the grid, m. Default: twice the particle diameter (seed grid: 2 cells). One cell size
     /// is cloud-in-cell.
@@ -256,6 +261,34 @@ pub enum CouplingScheme {
     /// both advance at the same time from the same exchanged state (the DEM sees the flow
     /// one fluid step older).
     Parallel,
+}
+
+/// What balances the particles' weight along a periodic axis (`coupling.periodic_weight`).
+///
+/// NOTE: the drag reaction hands the particles' weight to the fluid. In a closed container the
+/// fluid's pressure rises towards the bottom and carries it (the hydrostatic load of the
+/// suspension); along a periodic axis the pressure is periodic, has no mean gradient, and
+/// nothing but the grains' no-slip walls holds the fluid back: it is driven along gravity
+/// without bound, as fast as the inlet flow within hundredths of a second in the paper's slab.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum PeriodicWeight {
+    /// Each column of cells along the axis (the line of faces at one transverse position)
+    /// gets back, every fluid step, exactly the momentum the particles took from it along that
+    /// axis, spread over the column: a hydrostatic pressure gradient per column, as the walls
+    /// of a thin slab would set up. The right reading for a slab a few particles thick, where
+    /// the suspension is not uniform across it (the paper's entry zone).
+    #[default]
+    Column,
+    /// One uniform mean pressure gradient over the whole domain, set every fluid step so that
+    /// it gives the fluid back what the particles took along the axis: the mean weight is
+    /// carried as by a container's floor, as periodic CFD-DEM codes do for a homogeneous
+    /// suspension. Where the suspension is not uniform, its heavier parts still sink and the
+    /// lighter rise (a convection that the grains' walls damp unevenly).
+    MeanPressureGradient,
+    /// Nothing: the particles' weight accelerates the fluid along the periodic axis (kept to
+    /// measure what the balance changes).
+    None,
 }
 
 /// Whether the particles act back on the fluid (`coupling.mode`).
@@ -638,6 +671,16 @@ impl Scene {
             } else {
                 CouplingMode::OneWay
             })
+    }
+
+    /// The axes along which the fluid's mean pressure gradient balances the particles' weight
+    /// (`coupling.periodic_weight`): the periodic axes of the domain with a gravity component,
+    /// in two-way coupling.
+    pub fn periodic_weight_axes(&self) -> [bool; 3] {
+        let on = self.coupling.periodic_weight != PeriodicWeight::None
+            && self.coupling_mode() == CouplingMode::TwoWay;
+        let periodic = self.domain.as_ref().map_or([false; 3], |d| d.periodic);
+        core::array::from_fn(|k| on && periodic[k] && self.run.gravity_m_s2[k] != 0.0)
     }
 
     /// `coupling.mapping_half_width_m`, or its default: twice the particle diameter.

@@ -21,6 +21,7 @@
 
 use crate::flow::FlowState;
 use crate::grid::{FluidGrid, Layout, NodeKind, NONE};
+use coupling_protocol::scene::PeriodicWeight;
 use coupling_protocol::ParticleState;
 
 /// What a mapping did, for the time series and the momentum balance.
@@ -42,6 +43,12 @@ pub struct MappingReport {
     pub fluid_fraction_drift: f64,
     /// Whether the fluid fraction in use was replaced (the pressure matrix is refactorised).
     pub fluid_fraction_updated: bool,
+    /// Momentum the mean pressure gradient of `coupling.periodic_weight` gives the fluid over
+    /// one step along each balanced axis, N s (summed from the field it added).
+    pub periodic_balance_n_s: [f64; 3],
+    /// What the particles and that gradient together give the fluid along each balanced axis
+    /// over one step, N s, summed from the final source field: zero to round-off.
+    pub periodic_net_n_s: [f64; 3],
 }
 
 impl MappingReport {
@@ -61,6 +68,15 @@ impl MappingReport {
         } else {
             0.0
         }
+    }
+
+    /// |net| / |balance| over the balanced axes: how far the mean pressure gradient is from
+    /// cancelling what the particles took along them (round-off; 0 when nothing moved).
+    pub fn periodic_imbalance(&self) -> f64 {
+        (0..3)
+            .filter(|&k| self.periodic_balance_n_s[k] != 0.0)
+            .map(|k| (self.periodic_net_n_s[k] / self.periodic_balance_n_s[k]).abs())
+            .fold(0.0, f64::max)
     }
 
     /// (mapped - particle volume) / particle volume; 0 without particles.
@@ -91,6 +107,11 @@ pub struct MappingParams {
     pub min_fluid_fraction: f64,
     /// Replace the fluid fraction in use only when it moved by more than this.
     pub fluid_fraction_tolerance: f64,
+    /// Axes along which a pressure gradient gives the fluid back, every step, what the
+    /// particles took from it (`Scene::periodic_weight_axes`).
+    pub periodic_weight_axes: [bool; 3],
+    /// Over what that gradient is uniform: each column along the axis, or the whole domain.
+    pub periodic_weight: PeriodicWeight,
 }
 
 /// One lattice the kernel spreads onto: node positions, and what each node can hold.
@@ -107,6 +128,9 @@ pub struct ParticleMapper {
     params: MappingParams,
     cells: Lattice,
     faces: [Lattice; 3],
+    /// Per balanced axis, the groups over which the balancing gradient is uniform (a column
+    /// along the axis, or the whole domain).
+    balance_groups: [Vec<BalanceGroup>; 3],
     /// Solid volume per padded cell, m^3, as mapped this step.
     solid: Vec<f64>,
     /// The cells holding solid volume this step (each once).
@@ -116,6 +140,40 @@ pub struct ParticleMapper {
     in_use: Vec<usize>,
     in_use_revision: Option<u64>,
     scratch: KernelScratch,
+}
+
+/// Faces of one velocity component that share one balancing pressure gradient, each with its
+/// share of it (open-area fraction over the group's sum: the shares add up to one).
+struct BalanceGroup {
+    faces: Vec<(usize, f64)>,
+}
+
+impl BalanceGroup {
+    /// The groups of component `c`: one per column along axis c (the faces with the same
+    /// transverse indices), or one for the whole lattice.
+    fn of(lattice: &Lattice, c: usize, weight: PeriodicWeight) -> Vec<BalanceGroup> {
+        let mut groups: std::collections::BTreeMap<[isize; 2], Vec<(usize, f64)>> =
+            Default::default();
+        let (a, b) = ((c + 1) % 3, (c + 2) % 3);
+        lattice.layout.for_each_real(|r| {
+            let p = lattice.layout.index(r);
+            if lattice.capacity[p] > 0.0 {
+                let key = match weight {
+                    PeriodicWeight::Column => [r[a], r[b]],
+                    _ => [0, 0],
+                };
+                groups.entry(key).or_default().push((p, lattice.capacity[p]));
+            }
+        });
+        groups
+            .into_values()
+            .map(|mut faces| {
+                let total: f64 = faces.iter().map(|f| f.1).sum();
+                faces.iter_mut().for_each(|f| f.1 /= total);
+                BalanceGroup { faces }
+            })
+            .collect()
+    }
 }
 
 /// Kernel nodes of the current particle: per axis, and their products (padded index, weight).
@@ -177,8 +235,16 @@ impl ParticleMapper {
                 capacity,
             }
         });
+        let balance_groups = core::array::from_fn(|c| {
+            if params.periodic_weight_axes[c] {
+                BalanceGroup::of(&faces[c], c, params.periodic_weight)
+            } else {
+                Vec::new()
+            }
+        });
         ParticleMapper {
             params,
+            balance_groups,
             cells: Lattice {
                 layout: cl.clone(),
                 shift: [0.5; 3],
@@ -265,6 +331,28 @@ impl ParticleMapper {
         for c in 0..3 {
             let taken: f64 = state.source[c].iter().sum::<f64>() * cell_volume * dt_s;
             report.momentum_from_fluid_n_s[c] -= taken;
+            // NOTE: along a balanced axis a pressure gradient, uniform over each group (a
+            // column along the axis, or the whole domain) and shared by open area, gives the
+            // fluid back what the particles took from that group this step, so that their
+            // weight is carried as the walls of a thin slab, or a container's floor, would
+            // carry it (docs/COUPLING.md, "Gravity along a periodic axis").
+            if !self.balance_groups[c].is_empty() && taken != 0.0 {
+                let source = &mut state.source[c];
+                let mut added = 0.0;
+                for group in &self.balance_groups[c] {
+                    let in_group: f64 = group.faces.iter().map(|&(node, _)| source[node]).sum();
+                    if in_group == 0.0 {
+                        continue;
+                    }
+                    for &(node, share) in &group.faces {
+                        let b = -in_group * share;
+                        source[node] += b;
+                        added += b;
+                    }
+                }
+                report.periodic_balance_n_s[c] = added * cell_volume * dt_s;
+                report.periodic_net_n_s[c] = source.iter().sum::<f64>() * cell_volume * dt_s;
+            }
             grid.faces[c].ghosts.apply_copy(&mut state.source[c]);
         }
         state.source_revision += 1;
@@ -441,6 +529,8 @@ mod tests {
             half_width_m,
             min_fluid_fraction: 1e-6,
             fluid_fraction_tolerance: 0.0,
+            periodic_weight_axes: [false; 3],
+            periodic_weight: PeriodicWeight::None,
         }
     }
 
@@ -581,6 +671,8 @@ mod tests {
             &g,
             MappingParams {
                 fluid_fraction_tolerance: 1e-3,
+                periodic_weight_axes: [false; 3],
+                periodic_weight: PeriodicWeight::None,
                 ..params(40e-6)
             },
         );

@@ -123,6 +123,28 @@ impl FlowBalance {
     }
 }
 
+/// The fluid's velocity along gravity, u . g / |g| (positive: moving the way gravity pulls),
+/// over the fluid volume (open volume times fluid fraction) of two zones: upstream of the grain pack (x below the first column's
+/// leading edge; the whole domain without grains) and within it (from there to the last
+/// column's trailing edge). The check of `coupling.periodic_weight`: with gravity along a
+/// periodic axis, an unbalanced suspension weight drives the open entry zone fastest.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct AlongGravity {
+    /// Mean over the fluid volume, m/s.
+    pub mean_upstream_m_s: f64,
+    /// Largest |u . g / |g||, m/s.
+    pub max_upstream_m_s: f64,
+    pub mean_pack_m_s: f64,
+    pub max_pack_m_s: f64,
+}
+
+/// Where [`AlongGravity`] looks: the unit vector of gravity and the pack's x range.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct GravityProbe {
+    unit: [f64; 3],
+    pack_x_m: Option<(f64, f64)>,
+}
+
 /// Everything of a [`FiniteVolumeFlow`] that the next steps depend on (the grid, parameters,
 /// sampler and mapper follow from the scene and the state).
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
@@ -153,6 +175,8 @@ pub struct FiniteVolumeFlow {
     pressure_impulse: HashMap<u64, [f64; 3]>,
     /// Scratch: that impulse in the order of the particles being mapped.
     reaction: Vec<[f64; 3]>,
+    /// The zones of [`AlongGravity`]; None without gravity.
+    gravity_probe: Option<GravityProbe>,
 }
 
 impl FiniteVolumeFlow {
@@ -172,10 +196,32 @@ impl FiniteVolumeFlow {
                     half_width_m: scene.mapping_half_width_m(),
                     min_fluid_fraction: scene.coupling.min_fluid_fraction,
                     fluid_fraction_tolerance: scene.coupling.fluid_fraction_tolerance,
+                    periodic_weight_axes: scene.periodic_weight_axes(),
+                    periodic_weight: scene.coupling.periodic_weight,
                 },
             ));
         }
         flow.pressure_gradient_force = scene.coupling.pressure_gradient_force;
+        let g = scene.run.gravity_m_s2;
+        let g_norm = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+        if g_norm > 0.0 {
+            let cylinders = &scene.dem.cylinders;
+            let pack_x_m = (!cylinders.is_empty()).then(|| {
+                let lo = cylinders
+                    .iter()
+                    .map(|c| c.center_m[0] - c.radius_m)
+                    .fold(f64::INFINITY, f64::min);
+                let hi = cylinders
+                    .iter()
+                    .map(|c| c.center_m[0] + c.radius_m)
+                    .fold(f64::NEG_INFINITY, f64::max);
+                (lo, hi)
+            });
+            flow.gravity_probe = Some(GravityProbe {
+                unit: g.map(|gk| gk / g_norm),
+                pack_x_m,
+            });
+        }
         if fv.mode == FluidMode::Steady || fv.initial == InitialFlow::Steady {
             flow.solve_steady(fv.steady_tolerance, fv.steady_max_iterations as u32)?;
         }
@@ -213,6 +259,7 @@ impl FiniteVolumeFlow {
             pressure_gradient_force: false,
             pressure_impulse: HashMap::new(),
             reaction: Vec::new(),
+            gravity_probe: None,
         })
     }
 
@@ -372,6 +419,47 @@ impl FiniteVolumeFlow {
             pressure_gradient_pa_m: s.pressure_gradient,
             drag_coefficient_n_s_m: k,
             drag_force_n: [k * slip[0], k * slip[1], k * slip[2]],
+        }
+    }
+
+    /// The fluid's velocity along gravity upstream of and within the grain pack (zeros
+    /// without gravity).
+    pub fn along_gravity(&self) -> AlongGravity {
+        let Some(probe) = self.gravity_probe else {
+            return AlongGravity::default();
+        };
+        let (grid, cl) = (&self.grid, &self.grid.cells.layout);
+        // (weighted sum, weight, largest |value|) of each zone.
+        let mut zones = [(0.0, 0.0, 0.0f64); 2];
+        cl.for_each_real(|r| {
+            let p = cl.index(r);
+            // The fluid's own volume: open volume times the fluid fraction the particles left
+            // (so that the mean is the fluid's momentum over its mass, the quantity the
+            // particles and the mean pressure gradient change).
+            let open = grid.cells.open_volume[p] * self.state.eps[p];
+            if grid.cells.unknown[p] == crate::grid::NONE || open <= 0.0 {
+                return;
+            }
+            let x = grid.cell_center(r)[0];
+            let zone = match probe.pack_x_m {
+                Some((lo, _)) if x < lo => 0,
+                Some((_, hi)) if x <= hi => 1,
+                Some(_) => return,
+                None => 0,
+            };
+            let u = crate::output::cell_velocity(grid, &self.state, r);
+            let along = u[0] * probe.unit[0] + u[1] * probe.unit[1] + u[2] * probe.unit[2];
+            let z = &mut zones[zone];
+            z.0 += along * open;
+            z.1 += open;
+            z.2 = z.2.max(along.abs());
+        });
+        let mean = |z: (f64, f64, f64)| if z.1 > 0.0 { z.0 / z.1 } else { 0.0 };
+        AlongGravity {
+            mean_upstream_m_s: mean(zones[0]),
+            max_upstream_m_s: zones[0].2,
+            mean_pack_m_s: mean(zones[1]),
+            max_pack_m_s: zones[1].2,
         }
     }
 

@@ -2,7 +2,7 @@
 //! per-step CSV of inlet/outlet flux and pressure drop.
 
 use crate::flow::{FlowParams, FlowState, StepReport};
-use crate::fv::FlowBalance;
+use crate::fv::{AlongGravity, FlowBalance};
 use crate::grid::FluidGrid;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -157,7 +157,7 @@ impl VtkSeries {
 }
 
 /// Header of the per-step flux CSV.
-pub const FLUX_CSV_HEADER: &str = "step,time_s,substeps,cfl,viscous_number,inlet_flux_m3_s,outlet_flux_m3_s,inlet_mean_velocity_m_s,outlet_mean_velocity_m_s,mass_error,inlet_pressure_pa,outlet_pressure_pa,pressure_drop_pa,divergence,refactorized,pressure_cg_iterations";
+pub const FLUX_CSV_HEADER: &str = "step,time_s,substeps,cfl,viscous_number,inlet_flux_m3_s,outlet_flux_m3_s,inlet_mean_velocity_m_s,outlet_mean_velocity_m_s,mass_error,inlet_pressure_pa,outlet_pressure_pa,pressure_drop_pa,divergence,refactorized,pressure_cg_iterations,fluid_along_g_mean_upstream_m_s,fluid_along_g_max_upstream_m_s,fluid_along_g_mean_pack_m_s,fluid_along_g_max_pack_m_s";
 
 /// One CSV row; `divergence` is max |D u| relative to the largest face flux.
 pub fn flux_csv_row(
@@ -165,10 +165,11 @@ pub fn flux_csv_row(
     time_s: f64,
     r: &StepReport,
     b: &FlowBalance,
+    g: &AlongGravity,
     divergence: f64,
 ) -> String {
     format!(
-        "{step},{time_s:e},{},{:.4e},{:.4e},{:.9e},{:.9e},{:.9e},{:.9e},{:.3e},{:.9e},{:.9e},{:.9e},{:.3e},{},{}",
+        "{step},{time_s:e},{},{:.4e},{:.4e},{:.9e},{:.9e},{:.9e},{:.9e},{:.3e},{:.9e},{:.9e},{:.9e},{:.3e},{},{},{:.6e},{:.6e},{:.6e},{:.6e}",
         r.substeps,
         r.cfl,
         r.viscous_number,
@@ -182,6 +183,10 @@ pub fn flux_csv_row(
         b.pressure_drop_pa(),
         divergence,
         u8::from(r.refactorized),
-        r.pressure_iterations
+        r.pressure_iterations,
+        g.mean_upstream_m_s,
+        g.max_upstream_m_s,
+        g.mean_pack_m_s,
+        g.max_pack_m_s
     )
 }

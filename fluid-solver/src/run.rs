@@ -32,6 +32,13 @@ pub enum FluidError {
         taken: [f64; 3],
         imbalance: f64,
     },
+    #[error("periodic weight balance broken at coupling step {step}: along the balanced axes the mean pressure gradient gave the fluid {balance:?} N s, and with the particles' momentum the fluid still received a net {net:?} N s (relative {imbalance:e} > 1e-10); check coupling.periodic_weight")]
+    PeriodicBalance {
+        step: u64,
+        balance: [f64; 3],
+        net: [f64; 3],
+        imbalance: f64,
+    },
     #[error("{path}: cannot write output: {source}")]
     Output {
         path: String,
@@ -85,13 +92,13 @@ pub struct MomentumBalance {
 }
 
 impl MomentumBalance {
-    pub const CSV_HEADER: &'static str = "time_s,particles,momentum_to_particles_x_n_s,momentum_to_particles_y_n_s,momentum_to_particles_z_n_s,momentum_from_fluid_x_n_s,momentum_from_fluid_y_n_s,momentum_from_fluid_z_n_s,momentum_imbalance,particle_volume_m3,mapped_volume_m3,clamped_cells,fluid_fraction_updated";
+    pub const CSV_HEADER: &'static str = "time_s,particles,momentum_to_particles_x_n_s,momentum_to_particles_y_n_s,momentum_to_particles_z_n_s,momentum_from_fluid_x_n_s,momentum_from_fluid_y_n_s,momentum_from_fluid_z_n_s,momentum_imbalance,particle_volume_m3,mapped_volume_m3,clamped_cells,fluid_fraction_updated,periodic_balance_x_n_s,periodic_balance_y_n_s,periodic_balance_z_n_s,periodic_imbalance";
 
     fn csv_row(&self, time_s: f64, particles: usize) -> String {
         let m = self.mapping.unwrap_or_default();
         let (j, f) = (self.to_particles, self.from_fluid);
         format!(
-            "{time_s:e},{particles},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{},{}",
+            "{time_s:e},{particles},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{},{},{:e},{:e},{:e},{:e}",
             j[0],
             j[1],
             j[2],
@@ -102,7 +109,11 @@ impl MomentumBalance {
             m.particle_volume_m3,
             m.mapped_volume_m3,
             m.clamped_cells,
-            u8::from(m.fluid_fraction_updated)
+            u8::from(m.fluid_fraction_updated),
+            m.periodic_balance_n_s[0],
+            m.periodic_balance_n_s[1],
+            m.periodic_balance_n_s[2],
+            m.periodic_imbalance()
         )
     }
 }
@@ -209,7 +220,14 @@ pub fn run(args: &EngineArgs) -> Result<(), FluidError> {
             writeln!(
                 flux,
                 "{}",
-                flux_csv_row(0, 0.0, &Default::default(), &flow.balance(), div)
+                flux_csv_row(
+                    0,
+                    0.0,
+                    &Default::default(),
+                    &flow.balance(),
+                    &flow.along_gravity(),
+                    div
+                )
             )
             .map_err(out_err)?;
             Some((series, flux))
@@ -282,6 +300,16 @@ pub fn run(args: &EngineArgs) -> Result<(), FluidError> {
                     imbalance: balance.imbalance,
                 });
             }
+            if let Some(m) = balance.mapping {
+                if m.periodic_imbalance() > MAX_MOMENTUM_IMBALANCE {
+                    return Err(FluidError::PeriodicBalance {
+                        step: n,
+                        balance: m.periodic_balance_n_s,
+                        net: m.periodic_net_n_s,
+                        imbalance: m.periodic_imbalance(),
+                    });
+                }
+            }
             if n == steps {
                 break;
             }
@@ -315,7 +343,14 @@ pub fn run(args: &EngineArgs) -> Result<(), FluidError> {
                 writeln!(
                     flux,
                     "{}",
-                    flux_csv_row(n + 1, t, &report, &flow.balance(), div)
+                    flux_csv_row(
+                        n + 1,
+                        t,
+                        &report,
+                        &flow.balance(),
+                        &flow.along_gravity(),
+                        div
+                    )
                 )
                 .map_err(out_err)?;
                 if fv_every > 0 && (n + 1) % fv_every == 0 {

@@ -2,7 +2,7 @@
 //! is what the fluid loses, checked against the fluid's own momentum integral.
 
 use coupling_protocol::drag::DragLaw;
-use coupling_protocol::scene::{FluidMode, WallTreatment};
+use coupling_protocol::scene::{FluidMode, PeriodicWeight, WallTreatment};
 use coupling_protocol::ParticleState;
 use fluid_solver::coupling::{MappingParams, ParticleMapper};
 use fluid_solver::flow::FlowParams;
@@ -58,6 +58,8 @@ fn the_fluid_loses_exactly_the_momentum_the_particles_report() {
             half_width_m: 40e-6,
             min_fluid_fraction: 0.05,
             fluid_fraction_tolerance: 0.0,
+            periodic_weight_axes: [false; 3],
+            periodic_weight: PeriodicWeight::None,
         },
     ));
     let dt = 1e-5;
@@ -96,4 +98,105 @@ fn the_fluid_loses_exactly_the_momentum_the_particles_report() {
     }
     println!("fluid momentum against the particles' reports: relative error {largest_error:e}");
     assert!(largest_error < 1e-10, "relative error {largest_error:e}");
+}
+
+/// The same periodic box with the balancing pressure gradient of `coupling.periodic_weight`
+/// along z, per column and over the whole domain: the fluid still loses exactly what the
+/// particles report along x and y, and along z the gradient gives it back every step, so its z
+/// momentum stays at round-off of what the particles took (it would be minus their sum without
+/// the balance, as above). Per column, the z sources of every column add up to zero.
+#[test]
+fn a_balanced_periodic_axis_gives_the_fluid_back_what_the_particles_take() {
+    for weight in [PeriodicWeight::Column, PeriodicWeight::MeanPressureGradient] {
+        balanced_box(weight);
+    }
+}
+
+fn balanced_box(weight: PeriodicWeight) {
+    let h = 20e-6;
+    let grid = FluidGrid::build(&GridSpec {
+        origin_m: [0.0; 3],
+        length_m: [8.0 * h, 6.0 * h, 4.0 * h],
+        cells: [8, 6, 4],
+        sides: [[Side::Periodic; 2]; 3],
+        solids: Vec::new(),
+        treatment: WallTreatment::CutCell,
+    })
+    .unwrap();
+    let params = FlowParams {
+        density: 998.2,
+        viscosity: 1e-3,
+        driving_gradient: [0.0; 3],
+        max_cfl: 0.5,
+        max_viscous_number: 0.4,
+    };
+    let mut flow =
+        FiniteVolumeFlow::new(grid, params, FluidMode::Transient, DragLaw::Stokes).unwrap();
+    flow.mapper = Some(ParticleMapper::new(
+        &flow.grid,
+        MappingParams {
+            half_width_m: 40e-6,
+            min_fluid_fraction: 0.05,
+            fluid_fraction_tolerance: 0.0,
+            periodic_weight_axes: [false, false, true],
+            periodic_weight: weight,
+        },
+    ));
+    let dt = 1e-5;
+    let mut reported = [0.0; 3];
+    for n in 0..50 {
+        // Settling particles: drag up (+z) on them, so the fluid is pushed down; some sideways.
+        let t = n as f64;
+        let particles = [
+            ([10e-6, 10e-6, 5e-6], [1e-21, -2e-21, 3e-21]),
+            ([155e-6, 118e-6, 79e-6], [-0.5e-21, 1e-21 * (t / 50.0), 2e-21]),
+            ([80e-6 + 0.3e-6 * t, 60e-6, 40e-6], [2e-21, 0.0, 4e-21]),
+        ]
+        .map(|(x, j)| ParticleState {
+            id: 0,
+            position_m: x,
+            velocity_m_s: [0.0; 3],
+            radius_m: 1e-9,
+            momentum_from_fluid_n_s: j,
+        });
+        let m = flow.map_particles(&particles, dt).unwrap().unwrap();
+        assert!(m.momentum_imbalance() < 1e-14, "{m:?}");
+        assert!(m.periodic_imbalance() < 1e-12, "{m:?}");
+        assert_eq!(m.periodic_balance_n_s[0..2], [0.0, 0.0]);
+        for p in &particles {
+            for k in 0..3 {
+                reported[k] += p.momentum_from_fluid_n_s[k];
+            }
+        }
+        // What the gradient gave back is what the particles took along z.
+        let jz: f64 = particles.iter().map(|p| p.momentum_from_fluid_n_s[2]).sum();
+        assert!((m.periodic_balance_n_s[2] - jz).abs() < 1e-12 * jz);
+        if weight == PeriodicWeight::Column {
+            let f = &flow.grid.faces[2];
+            let mut columns = std::collections::BTreeMap::<[isize; 2], (f64, f64)>::new();
+            f.layout.for_each_real(|r| {
+                let v = flow.state.source[2][f.layout.index(r)];
+                let c = columns.entry([r[0], r[1]]).or_default();
+                c.0 += v;
+                c.1 = c.1.max(v.abs());
+            });
+            for (key, (sum, largest)) in columns {
+                assert!(sum.abs() <= 1e-12 * largest, "column {key:?}: {sum:e} of {largest:e}");
+            }
+        }
+        flow.step(dt).unwrap();
+    }
+    let fluid = fluid_momentum(&flow);
+    for k in 0..2 {
+        assert!(
+            (fluid[k] + reported[k]).abs() < 1e-10 * reported[k].abs(),
+            "axis {k}: {fluid:?} vs {reported:?}"
+        );
+    }
+    assert!(
+        fluid[2].abs() < 1e-10 * reported[2],
+        "z momentum {:e} against {:e} taken",
+        fluid[2],
+        reported[2]
+    );
 }

@@ -257,3 +257,133 @@ fn one_way_and_frozen_flow_leave_the_fluid_untouched() {
         );
     }
 }
+
+/// A fully periodic box of still water (160 x 120 x 80 um, 20 um cells) with four of the
+/// paper's particles settling under gravity along -z, two-way coupled. `periodic_weight`
+/// chooses what carries their weight.
+fn settling_box(dir: &Path, periodic_weight: &str) -> std::path::PathBuf {
+    let text = format!(
+        r#"[run]
+name = "settling-box"
+end_time_s = 2e-3
+
+[coupling]
+dt_fluid_s = 1e-5
+dt_dem_s = 1e-7
+substeps = 100
+drag_law = "stokes"
+mode = "two-way"
+periodic_weight = "{periodic_weight}"
+fluid_fraction_tolerance = 0.0
+
+[fluid]
+density_kg_m3 = 998.2
+viscosity_pa_s = 0.001
+solver = "finite-volume"
+
+[fluid.finite_volume]
+cell_size_m = 20e-6
+mode = "transient"
+initial = "rest"
+
+[fluid.finite_volume.boundaries]
+x_min = {{ kind = "periodic" }}
+x_max = {{ kind = "periodic" }}
+y_min = {{ kind = "periodic" }}
+y_max = {{ kind = "periodic" }}
+z_min = {{ kind = "periodic" }}
+z_max = {{ kind = "periodic" }}
+
+[domain]
+min_m = [0.0, 0.0, 0.0]
+max_m = [160e-6, 120e-6, 80e-6]
+periodic = [true, true, true]
+
+[particles]
+diameter_m = 20e-6
+density_kg_m3 = 2600
+capacity = 4
+positions_m = [[40e-6, 30e-6, 40e-6], [120e-6, 30e-6, 20e-6], [40e-6, 90e-6, 60e-6], [120e-6, 90e-6, 40e-6]]
+
+[output]
+interval_s = 1e-5
+snapshot_interval_s = 1e-3
+"#
+    );
+    let path = dir.join(format!("settling-box-{periodic_weight}.toml"));
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// Gravity along a periodic axis: the drag reaction hands the particles' weight to the fluid,
+/// and with nothing to carry it (periodic_weight = "none") the fluid of a periodic box takes up
+/// the momentum the particles report: its mean velocity along g after 2 ms is sum J_z / (rho
+/// V_fluid) to 5 % (momentum conservation; the rest is the -eps grad p exchange of the
+/// volume-averaged equations, which the DEM does not feel with the pressure-gradient force
+/// off), as large as the Stokes settling velocity itself, and the particles keep speeding up
+/// with it. With a balancing gradient (the default, per column, or one over the whole domain)
+/// the bookkeeping balances to round-off every step, the fluid's mean velocity along g stays below 2 % of the unbalanced one (measured
+/// 0.8 %: the momentum the particles take sits where eps < 1), and the particles settle at a
+/// steady speed.
+#[test]
+fn gravity_along_a_periodic_axis_does_not_accelerate_the_fluid() {
+    let dir = tempfile::tempdir().unwrap();
+    let g = coupling_protocol::scene::STANDARD_GRAVITY_M_S2;
+    let vt = stokes_terminal_velocity(20e-6, 2600.0, 998.2, 1e-3, g);
+    for weight in ["none", "mean-pressure-gradient", "column"] {
+        let out = dir.path().join(weight);
+        let o = run_case(&[
+            settling_box(dir.path(), weight).to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{weight}: {}", stderr(&o));
+        let (fh, flux) = read_csv(&out.join("fluid_flux.csv"));
+        let last = flux.last().unwrap();
+        let along = last[column(&fh, "fluid_along_g_mean_upstream_m_s")];
+        // The momentum the particles took from the fluid over the run, N s.
+        let (bh, balance) = read_csv(&out.join("fluid_timeseries.csv"));
+        // (The last row's report reaches no fluid step: the run ends.)
+        let jz: f64 = balance[..balance.len() - 1]
+            .iter()
+            .map(|r| r[column(&bh, "momentum_to_particles_z_n_s")])
+            .sum();
+        let worst = balance
+            .iter()
+            .map(|r| r[column(&bh, "periodic_imbalance")])
+            .fold(0.0, f64::max);
+        let particle_volume = 4.0 * std::f64::consts::PI / 6.0 * 20e-6f64.powi(3);
+        let fluid_mass = 998.2 * (160e-6 * 120e-6 * 80e-6 - 4.0 * particle_volume);
+        println!("{weight}: fluid along g {along:e} m/s, J_z {jz:e} N s, J_z / (rho V) {:e} m/s, Stokes {vt:e} m/s, periodic imbalance {worst:e}", jz / fluid_mass);
+        assert!(jz > 0.0 && jz / fluid_mass > 0.5 * vt, "{weight}: J_z {jz:e}");
+        // The particles' mean settling speed at 1 ms (17 relaxation times) and at 2 ms.
+        let rows = read_particles(&out.join("particles.csv"));
+        let mean_vz = |t: f64| {
+            let at: Vec<_> = rows.iter().filter(|r| (r.time_s - t).abs() < 1e-9).collect();
+            assert_eq!(at.len(), 4, "{weight}: particles at t = {t}");
+            at.iter().map(|r| -r.velocity[2]).sum::<f64>() / 4.0
+        };
+        let (v1, v2) = (mean_vz(1e-3), mean_vz(2e-3));
+        println!("{weight}: particles settle at {v1:e} m/s at 1 ms, {v2:e} m/s at 2 ms");
+        if weight == "none" {
+            assert!(
+                (along - jz / fluid_mass).abs() < 0.05 * jz / fluid_mass,
+                "the unbalanced fluid moves at {along:e} m/s along g, not J_z / (rho V) = {:e}",
+                jz / fluid_mass
+            );
+            // Carried by the fluid, the particles keep speeding up.
+            assert!(v2 - v1 > 0.3 * vt, "{weight}: {v1:e} -> {v2:e}");
+        } else {
+            assert!(
+                along.abs() < 0.02 * jz / fluid_mass,
+                "balanced fluid moves at {along:e} m/s along g"
+            );
+            assert!(worst <= 1e-10, "periodic imbalance {worst:e}");
+            // A steady settling speed: within 1 % of v_t from 1 ms to 2 ms. (It is above v_t by
+            // the particles' own wake on the 20 um grid, the two-way coupling's self-induced
+            // velocity: the fluid each particle drags with it is sampled at its centre.)
+            assert!((v2 - v1).abs() < 0.01 * vt, "{weight}: {v1:e} -> {v2:e}");
+            assert!(v2 > vt && v2 < 1.2 * vt, "{weight}: {v2:e} vs Stokes {vt:e}");
+        }
+    }
+}
