@@ -136,7 +136,9 @@ fn busy_paper_scene(dir: &Path, scheme: &str) -> std::path::PathBuf {
     let text = text
         .replace(
             "drag_law = \"morsi-alexander\"",
-            &format!("drag_law = \"morsi-alexander\"\nscheme = \"{scheme}\"\npressure_gradient_force = true"),
+            // The paper grid's steady start takes 15-20 s on a loaded 2-core machine: a
+            // longer handshake wait, so that the test does not fail for the load.
+            &format!("drag_law = \"morsi-alexander\"\nscheme = \"{scheme}\"\npressure_gradient_force = true\nconnect_timeout_s = 120"),
         )
         .replace("rate_per_s = 1000", "rate_per_s = 1e5")
         .replace("interval_s = 1e-3", "interval_s = 1e-5");
