@@ -254,7 +254,7 @@ impl DemSimulation {
             .chain(dem.cylinders.iter().map(Wall::cylinder))
             .collect();
         let n = particles.len();
-        Ok(Self {
+        let mut sim = Self {
             fluid: vec![FluidForce::default(); n],
             force: vec![[0.0; 3]; n],
             torque: vec![[0.0; 3]; n],
@@ -301,7 +301,11 @@ impl DemSimulation {
                 exited_inlet: 0,
             },
             time_s: 0.0,
-        })
+        };
+        // The first half kick pushes with the forces of the initial state (contacts, walls,
+        // cohesion, Coulomb); the drag follows in `set_fluid`.
+        sim.add_forces_of_new(0);
+        Ok(sim)
     }
 
     /// Takes the fluid samples of the interval (same particle order as sent).
@@ -759,12 +763,14 @@ impl DemSimulation {
 
     /// Inserts the particles due this interval at random, non-overlapping places on the
     /// insertion plane; a particle that finds no free place in 100 tries waits for the next
-    /// interval.
+    /// interval. The new particles start the next interval with their forces, and their
+    /// partners with the reactions.
     fn insert(&mut self) {
         let Some(ins) = self.insertion.as_mut() else {
             return;
         };
         let Some((lo, hi)) = self.domain else { return };
+        let first_new = self.particles.len();
         ins.due += ins.spec.rate_per_s * self.interval_s;
         let r = self.radius;
         while ins.due >= 1.0 {
@@ -809,6 +815,84 @@ impl DemSimulation {
             if let Some(nl) = self.neighbors.as_mut() {
                 nl.invalidate();
             }
+        }
+        if self.particles.len() > first_new {
+            self.add_forces_of_new(first_new);
+        }
+    }
+
+    /// Adds to `force` and `torque` what the particles in slots `first..` feel at the current
+    /// state (wall contacts with their cohesion, Coulomb), and the reactions on every other
+    /// particle: the forces of the initial state at start-up (`first` = 0), those of the
+    /// particles just inserted at the end of an interval. Without them the opening half kick
+    /// of the next step would miss them, leaving each particle F dt / (2 m) short ever after.
+    /// Those of the other particles are already in: the last step computed them at this state.
+    ///
+    /// NOTE: no history is read or advanced here, so the first step advances each one once, as
+    /// any step does. A new particle has no contact history; its wall contacts are evaluated
+    /// with dt = 0 (the tangential spring at its zero displacement) on a fresh history that is
+    /// dropped, so `wall_states` stays as without this pass. The Coulomb forces are added
+    /// directly; the ones held between refreshes (`coulomb_force`) and the refresh schedule
+    /// (`coulomb_age`) are left alone. Particle pairs need nothing: none is in contact, since
+    /// the scene refuses overlapping initial particles (`Scene::validate_dem`), touching ones
+    /// form no contact (Hertz and JKR need an overlap, JKR acts across a gap only once
+    /// attached) and `insert` places a particle apart from every other. The neighbour list
+    /// (pairs, history, particle order, rebuild schedule) is not touched either.
+    fn add_forces_of_new(&mut self, first: usize) {
+        match self.wall_law {
+            Some(WallLaw::Hertz(w)) => self.add_new_wall_contacts(&w, first),
+            Some(WallLaw::Cohesive(w)) => self.add_new_wall_contacts(&w, first),
+            None => {}
+        }
+        if let Some((model, cells, _)) = self.coulomb.as_mut() {
+            let (x, q) = (&self.particles.position, &self.charges);
+            if first == 0 {
+                // Every pair: the cell-list pass, into a buffer of its own.
+                let mut f = vec![[0.0; 3]; x.len()];
+                model.add_forces(x, q, &mut f, cells);
+                for (total, c) in self.force.iter_mut().zip(&f) {
+                    for k in 0..3 {
+                        total[k] += c[k];
+                    }
+                }
+            } else {
+                // A few new particles: each with every other particle, directly.
+                for j in first..x.len() {
+                    for i in 0..j {
+                        let d = [x[i][0] - x[j][0], x[i][1] - x[j][1], x[i][2] - x[j][2]];
+                        let f = model.pair_force(d, q[i], q[j]);
+                        for (k, fk) in f.into_iter().enumerate() {
+                            self.force[i][k] += fk;
+                            self.force[j][k] -= fk;
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// The wall contacts of the particles in slots `first..`, for
+    /// [`Self::add_forces_of_new`]: every wall, each particle on a fresh, dropped history.
+    fn add_new_wall_contacts<M: ContactModel>(&mut self, model: &M, first: usize) {
+        let walls = WallPass {
+            model,
+            walls: &self.walls,
+            periods: self.periods,
+            dt: 0.0,
+            near: None,
+        };
+        let p = &self.particles;
+        let mut fresh = Vec::new();
+        for i in first..p.len() {
+            fresh.clear();
+            walls.add(
+                p,
+                i,
+                &p.position[i],
+                &mut fresh,
+                &mut self.force[i],
+                &mut self.torque[i],
+            );
         }
     }
 
@@ -1430,5 +1514,169 @@ positions_m = [[5e-6, 5e-4, 5e-4], [5e-4, 5e-4, 5e-4], [0.995e-3, 5e-4, 5e-4]]
                 p0[k]
             );
         }
+    }
+
+    /// A scene of one DEM step per coupling interval (`substeps = 1`), no gravity, so each
+    /// `advance_interval` is one velocity-Verlet step under the forces of `extra` alone.
+    fn one_step_scene(positions: &str, extra: &str) -> Scene {
+        let text = format!(
+            "[run]\nname = \"unit\"\nend_time_s = 1e-6\ngravity_m_s2 = [0.0, 0.0, 0.0]\n\
+             [coupling]\ndt_fluid_s = 1e-7\ndt_dem_s = 1e-7\nsubsteps = 1\n\
+             [fluid]\ndensity_kg_m3 = 998.2\nviscosity_pa_s = 0.001\n\
+             [particles]\ndiameter_m = 20e-6\ndensity_kg_m3 = 2600\ncapacity = 4\n\
+             positions_m = {positions}\n{extra}"
+        );
+        Scene::parse(&text, Path::new("unit.toml")).unwrap()
+    }
+
+    /// Paper charge (cases 3-8), C, and a cutoff far beyond the pairs of these tests, m.
+    const COULOMB: &str = "[dem.coulomb]\ncharge_c = 1e-14\ncutoff_m = 1e-3\n";
+
+    /// Shifted-force Coulomb of paper eq. 15 between two charges of 1e-14 C at centre distance
+    /// `d` m with the 1 mm cutoff of [`COULOMB`], N (module docs of `coulomb.rs`).
+    fn coulomb_force_n(d: f64) -> f64 {
+        let (q, rc) = (1e-14, 1e-3);
+        crate::coulomb::COULOMB_CONSTANT_N_M2_C2 * q * q * (1.0 / (d * d) - 1.0 / (rc * rc))
+    }
+
+    fn slot_of(sim: &DemSimulation, id: u64) -> usize {
+        sim.particles.id.iter().position(|&i| i == id).unwrap()
+    }
+
+    /// Regression: forces started at zero and the first step opened with a half kick on them,
+    /// so a charged pair released at rest gained half the velocity of the second step in the
+    /// first one (and kept that offset, F dt / (2 m), ever after). With the forces of the
+    /// initial state in place, the first step's increment is F dt / m of paper eq. 15, equal to
+    /// the second's. Tolerance 1e-6 relative: the force changes by 3e-8 over a step (the pair
+    /// moves 0.5 pm of its 30 um).
+    #[test]
+    fn a_charged_pair_at_rest_gets_the_whole_first_kick() {
+        let d0 = 30e-6;
+        let s = one_step_scene(&format!("[[0.0, 0.0, 0.0], [{d0:e}, 0.0, 0.0]]"), COULOMB);
+        let mut sim = DemSimulation::from_scene(&s).unwrap();
+        let m = sim.particles.mass[1];
+        let expect = coulomb_force_n(d0) * 1e-7 / m;
+        sim.advance_interval(0).unwrap();
+        let dv1 = sim.particles.velocity[1];
+        sim.advance_interval(1).unwrap();
+        let dv2 = sim.particles.velocity[1][0] - dv1[0];
+        assert!(
+            (dv1[0] - expect).abs() <= 1e-6 * expect,
+            "first step {:e} m/s, F dt / m {expect:e} m/s (ratio {})",
+            dv1[0],
+            dv1[0] / expect
+        );
+        assert!(
+            (dv2 - dv1[0]).abs() <= 1e-6 * expect,
+            "{dv2:e} vs {:e}",
+            dv1[0]
+        );
+        // Newton's third law from the first step on.
+        assert_eq!(sim.particles.velocity[0][0], -sim.particles.velocity[1][0]);
+        // The start-up forces leave the Coulomb refresh schedule alone (first refresh at the
+        // first step, as without them).
+        let mut fresh = DemSimulation::from_scene(&s).unwrap();
+        assert_eq!(fresh.coulomb_age, u64::MAX);
+        fresh.advance_interval(0).unwrap();
+        assert_eq!(fresh.coulomb_age, 0);
+    }
+
+    /// Regression: a particle inserted at the end of an interval started the next one with no
+    /// force, and its partners without its reaction. Here one particle is inserted (at the end
+    /// of interval 1) beside a charged particle at rest: in its first step it and its partner
+    /// gain F dt / m of paper eq. 15 at their distance at insertion, each, equal to the
+    /// increments of the step after. Tolerance 1e-6 relative (as above).
+    #[test]
+    fn an_inserted_particle_carries_its_forces_into_its_first_step() {
+        let insertion = "[domain]\nmin_m = [0.0, 0.0, 0.0]\nmax_m = [100e-6, 60e-6, 60e-6]\n\
+             [dem.insertion]\nplane_x_m = 20e-6\nrate_per_s = 6e6\nvelocity_m_s = [0.0, 0.0, 0.0]\nseed = 5\n";
+        let s = one_step_scene("[[50e-6, 30e-6, 30e-6]]", &format!("{COULOMB}{insertion}"));
+        let mut sim = DemSimulation::from_scene(&s).unwrap();
+        sim.advance_interval(0).unwrap();
+        assert_eq!(sim.particles.len(), 1);
+        sim.advance_interval(1).unwrap();
+        assert_eq!(
+            sim.particles.len(),
+            2,
+            "one particle inserted after interval 1"
+        );
+        let (a, b) = (slot_of(&sim, 0), slot_of(&sim, 1));
+        let p = &sim.particles;
+        assert_eq!((p.velocity[a], p.velocity[b]), ([0.0; 3], [0.0; 3]));
+        let d: [f64; 3] = core::array::from_fn(|k| p.position[b][k] - p.position[a][k]);
+        let dist = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        let scale = coulomb_force_n(dist) * 1e-7 / p.mass[b];
+        let expect: [f64; 3] = core::array::from_fn(|k| scale * d[k] / dist);
+        let mut steps = Vec::new();
+        for n in 2..4 {
+            let before = (
+                sim.particles.velocity[slot_of(&sim, 0)],
+                sim.particles.velocity[slot_of(&sim, 1)],
+            );
+            sim.advance_interval(n).unwrap();
+            let after = (
+                sim.particles.velocity[slot_of(&sim, 0)],
+                sim.particles.velocity[slot_of(&sim, 1)],
+            );
+            let dv =
+                |x: [f64; 3], y: [f64; 3]| -> [f64; 3] { core::array::from_fn(|k| y[k] - x[k]) };
+            steps.push((dv(before.0, after.0), dv(before.1, after.1)));
+        }
+        let err = |v: [f64; 3], sign: f64| {
+            (0..3)
+                .map(|k| (v[k] - sign * expect[k]).abs())
+                .fold(0.0, f64::max)
+                / scale
+        };
+        for (n, (anchor, inserted)) in steps.iter().enumerate() {
+            let (e_new, e_partner) = (err(*inserted, 1.0), err(*anchor, -1.0));
+            assert!(
+                e_new <= 1e-6 && e_partner <= 1e-6,
+                "step {} after insertion: inserted {inserted:?}, partner {anchor:?}, F dt / m \
+                 {expect:?} (rel err {e_new:e}, {e_partner:e})",
+                n + 1
+            );
+        }
+    }
+
+    /// Regression: a contact present at the start (a particle pressed 5 nm into a floor, no
+    /// normal velocity, moving along it at 0.1 mm/s, no damping) pushed with half its force in
+    /// the first step. The first step's
+    /// increment is now F dt / m with F the Hertz force 4/3 E* sqrt(r) delta^1.5, equal to the
+    /// second's; tolerance 1e-6 relative (the sphere is made heavy, so that over the two steps
+    /// the overlap changes by 1.5e-7 of itself, the force by 2.2e-7). The start-up force must not advance the tangential
+    /// spring: after one step it holds exactly dt v_t, not twice that.
+    #[test]
+    fn a_contact_present_at_the_start_acts_in_full_from_the_first_step() {
+        let material = "[dem.material]\nshear_modulus_pa = 1e7\npoisson_ratio = 0.25\nrestitution = 1.0\nfriction = 0.8\n\
+             [[dem.planes]]\npoint_m = [0.0, 0.0, 0.0]\nnormal = [0.0, 0.0, 1.0]\n";
+        let mut s = one_step_scene("[[0.0, 0.0, 9.995e-6]]", material);
+        s.particles.initial_velocity_m_s = [1e-4, 0.0, 0.0];
+        // A heavy sphere, so that the overlap barely changes over the two steps.
+        s.particles.density_kg_m3 = 2.6e8;
+        let mut sim = DemSimulation::from_scene(&s).unwrap();
+        let (r, m) = (sim.particles.radius[0], sim.particles.mass[0]);
+        let delta = r - sim.particles.position[0][2];
+        let Ok(WallLaw::Hertz(law)) = WallLaw::from_material(s.dem.material.as_ref().unwrap())
+        else {
+            panic!("a Hertz wall law");
+        };
+        let expect = law.elastic_normal_force_n(delta, r) * 1e-7 / m;
+        sim.advance_interval(0).unwrap();
+        let dv1 = sim.particles.velocity[0][2];
+        let (_, state) = sim.wall_states[0][0];
+        let h = state.tangential_overlap_m[0];
+        assert!(
+            (h - 1e-7 * 1e-4).abs() <= 1e-12 * 1e-11,
+            "tangential spring after one step {h:e} m, dt v_t = 1e-11 m"
+        );
+        sim.advance_interval(1).unwrap();
+        let dv2 = sim.particles.velocity[0][2] - dv1;
+        assert!(
+            (dv1 - expect).abs() <= 1e-6 * expect,
+            "first step {dv1:e} m/s, F dt / m {expect:e} m/s (ratio {})",
+            dv1 / expect
+        );
+        assert!((dv2 - dv1).abs() <= 1e-6 * expect, "{dv2:e} vs {dv1:e}");
     }
 }

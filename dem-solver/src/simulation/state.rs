@@ -157,7 +157,25 @@ mod tests {
             "/../tests/golden/two-way-short.toml"
         );
         let scene = Scene::load(std::path::Path::new(path)).unwrap();
-        let mut sim = DemSimulation::from_scene(&scene).unwrap();
+        continues_bit_for_bit(&scene);
+    }
+
+    /// The same with charged particles, the Coulomb force held between refreshes and the
+    /// inserted particles' forces carried across the checkpoint into their first step.
+    #[test]
+    fn a_restored_charged_simulation_continues_bit_for_bit() {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../tests/golden/two-way-short.toml"
+        );
+        let text = std::fs::read_to_string(path).unwrap()
+            + "\n[dem.coulomb]\ncharge_c = 1e-14\ncutoff_m = 5e-5\nrefresh_every_steps = 7\n";
+        let scene = Scene::parse(&text, std::path::Path::new("charged.toml")).unwrap();
+        continues_bit_for_bit(&scene);
+    }
+
+    fn continues_bit_for_bit(scene: &Scene) {
+        let mut sim = DemSimulation::from_scene(scene).unwrap();
         for n in 0..20 {
             interval(&mut sim, n);
         }
@@ -166,7 +184,7 @@ mod tests {
         let saved = bytes(&sim.checkpoint());
         let (state, _): (DemState, _) =
             bincode::serde::decode_from_slice(&saved, bincode::config::standard()).unwrap();
-        let mut restored = DemSimulation::from_scene(&scene).unwrap();
+        let mut restored = DemSimulation::from_scene(scene).unwrap();
         restored.restore(state).unwrap();
         assert_eq!(bytes(&restored.checkpoint()), saved);
         for n in 20..30 {
