@@ -102,10 +102,56 @@ pub struct CoulombSection {
     /// of their spacing, far longer than a contact). Default 1: every step.
     #[serde(default = "one")]
     pub refresh_every_steps: u64,
+    /// Which periodic copies of a partner act (the paper's eq. 15 gives no range). Default
+    /// `"sum"`: every image within the cutoff.
+    #[serde(default)]
+    pub images: CoulombImages,
+    /// Relative permittivity eps_r of the medium between the particles, -: the force and the
+    /// energy are divided by it. Default 1: vacuum, the paper's k_e = 8.988e9 N m^2 C^-2 as
+    /// printed; water is about 78.5 at 25 C.
+    #[serde(default = "unit_permittivity")]
+    pub relative_permittivity: f64,
+}
+
+/// The periodic images a Coulomb pair sums (`dem.coulomb.images`); docs/DEM.md has what each
+/// means physically and costs. Read through [`CoulombImages::try_from`], so that a misspelt
+/// value is refused naming the key.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case", try_from = "String")]
+pub enum CoulombImages {
+    /// `"sum"`: every periodic image of the partner within the cutoff (a periodic lattice of
+    /// copies of the domain).
+    #[default]
+    Sum,
+    /// `"nearest"`: the minimum image only, one per pair, if within the cutoff.
+    Nearest,
+    /// `"none"`: the direct separation of the two particles, no image at all (an isolated
+    /// domain; particles still wrap through the periodic sides).
+    #[serde(rename = "none")]
+    FreeSpace,
+}
+
+impl TryFrom<String> for CoulombImages {
+    type Error = String;
+
+    fn try_from(value: String) -> Result<Self, String> {
+        match value.as_str() {
+            "sum" => Ok(Self::Sum),
+            "nearest" => Ok(Self::Nearest),
+            "none" => Ok(Self::FreeSpace),
+            _ => Err(format!(
+                "`dem.coulomb.images` = {value:?}: must be \"sum\", \"nearest\" or \"none\""
+            )),
+        }
+    }
 }
 
 fn one() -> u64 {
     1
+}
+
+fn unit_permittivity() -> f64 {
+    1.0
 }
 
 /// Particles entering through a plane x = const.
@@ -892,6 +938,7 @@ impl Scene {
             if let Some(l) = c.debye_length_m {
                 check.positive("dem.coulomb.debye_length_m", l)?;
             }
+            check.positive("dem.coulomb.relative_permittivity", c.relative_permittivity)?;
             if c.cutoff_m <= 2.0 * radius && !dem.allow_short_coulomb_cutoff {
                 return Err(check.invalid(
                     "dem.coulomb.cutoff_m",
@@ -1364,6 +1411,45 @@ mod tests {
             msg.contains("must be upstream of the insertion plane"),
             "{msg}"
         );
+        // Coulomb's options: the images by name, the permittivity positive and finite.
+        let coulomb = |options: &str| {
+            with(&format!(
+                "{MATERIAL}[dem.coulomb]\ncharge_c = 1e-14\ncutoff_m = 2e-4\n{options}"
+            ))
+        };
+        let c = coulomb("").unwrap().dem.coulomb.unwrap();
+        assert_eq!(
+            (c.images, c.relative_permittivity),
+            (CoulombImages::Sum, 1.0)
+        );
+        for (text, images) in [
+            ("sum", CoulombImages::Sum),
+            ("nearest", CoulombImages::Nearest),
+            ("none", CoulombImages::FreeSpace),
+        ] {
+            let c = coulomb(&format!(
+                "images = \"{text}\"\nrelative_permittivity = 78.5\n"
+            ));
+            let c = c.unwrap().dem.coulomb.unwrap();
+            assert_eq!((c.images, c.relative_permittivity), (images, 78.5));
+        }
+        let msg = coulomb("images = \"all\"\n").unwrap_err().to_string();
+        assert!(
+            msg.contains(
+                "`dem.coulomb.images` = \"all\": must be \"sum\", \"nearest\" or \"none\""
+            ),
+            "{msg}"
+        );
+        for bad in ["0.0", "-78.5", "nan", "inf"] {
+            let msg = coulomb(&format!("relative_permittivity = {bad}\n"))
+                .unwrap_err()
+                .to_string();
+            assert!(
+                msg.contains("dem.coulomb.relative_permittivity")
+                    && msg.contains("must be a finite number > 0"),
+                "{bad}: {msg}"
+            );
+        }
         // The explicit override lets a short cutoff through.
         let short_ok = format!("\n[dem]\nallow_short_coulomb_cutoff = true\n{MATERIAL}[dem.coulomb]\ncharge_c = 1e-14\ncutoff_m = 1e-5\n");
         assert!(with(&short_ok).is_ok(), "{:?}", with(&short_ok));

@@ -40,9 +40,20 @@
 //!
 //! # Periodic images
 //!
-//! A periodic axis may be shorter than twice the cutoff (the slab is 0.05 mm thick in z), so a
-//! pair sums *every* image of j within r_c, not the nearest one only: for a 0.05 mm period and
-//! r_c = 0.2 mm that is up to 9 images along z. A particle's interaction with its own images is
+//! Paper eq. 15 gives no range and no rule for periodic copies; the scene picks one
+//! (`dem.coulomb.images`, [`CoulombImages`]; docs/DEM.md compares them):
+//!
+//! - `"sum"` (the default): a periodic axis may be shorter than twice the cutoff (the slab is
+//!   0.05 mm thick in z), so a pair sums *every* image of j within r_c, not the nearest one
+//!   only: for a 0.05 mm period and r_c = 0.2 mm that is up to 9 images along z;
+//! - `"nearest"`: the minimum image of j only, if within r_c: one image per pair. Where a
+//!   period is shorter than 2 r_c the force jumps when the nearest image changes (at half a
+//!   period), so it is only a consistent law with the cutoff below half the shortest period;
+//! - `"none"`: the direct separation x_i - x_j, no image at all, as if the domain were alone
+//!   in space. Particles still wrap through the periodic sides (so a pair's force jumps when
+//!   one of them does).
+//!
+//! The rest of this section is about `"sum"`. A particle's interaction with its own images is
 //! left out of the forces: it is zero by symmetry (the images at +n L and -n L cancel). Its
 //! energy is a constant that does not depend on positions, given by
 //! [`CoulombRepulsion::self_image_energy`] and left out of [`CoulombRepulsion::total_energy`].
@@ -56,6 +67,13 @@
 //! unscreened slab is therefore large away from contact; a Debye length makes it converge
 //! exponentially.
 //!
+//! # Medium
+//!
+//! Paper eq. 15's k_e = 1 / (4 pi eps_0) is that of vacuum. In a medium of relative
+//! permittivity eps_r (`dem.coulomb.relative_permittivity`; water about 78.5 at 25 C) the
+//! charges are screened by it: every force and energy here is divided by eps_r (default 1,
+//! the paper as printed).
+//!
 //! # Whole-set pass
 //!
 //! [`CoulombRepulsion::add_forces`] bins particles into a cell list whose cells are at least r_c
@@ -65,6 +83,7 @@
 //! goes to i as +f and to j as -f, so Newton's third law holds exactly pair by pair and the
 //! result is bit-for-bit reproducible. There is no parallel reduction.
 
+pub use coupling_protocol::scene::CoulombImages;
 use coupling_protocol::scene::CoulombSection;
 
 /// Coulomb constant k_e = 1 / (4 pi eps_0), N m^2 C^-2 (CODATA 2018; the paper rounds to
@@ -100,6 +119,11 @@ pub struct CoulombParams {
     pub debye_length_m: Option<f64>,
     /// Periodic axes of the domain.
     pub periodicity: Periodicity,
+    /// Which periodic images act (scene key `dem.coulomb.images`). The paper's scenes: `Sum`.
+    pub images: CoulombImages,
+    /// Relative permittivity eps_r of the medium, - (scene key
+    /// `dem.coulomb.relative_permittivity`). 1: vacuum, paper eq. 15 as printed.
+    pub relative_permittivity: f64,
 }
 
 /// Why a Coulomb pass cannot be built from the given parameters.
@@ -125,6 +149,11 @@ pub enum CoulombError {
     InvalidPeriod { axis: char, period_m: f64 },
     #[error("contact range {contact_range_m} m: must be finite and not negative")]
     InvalidContactRange { contact_range_m: f64 },
+    #[error(
+        "dem.coulomb.relative_permittivity = {relative_permittivity}: must be a positive, \
+         finite number (1: vacuum, as the paper; water about 78.5)"
+    )]
+    InvalidPermittivity { relative_permittivity: f64 },
 }
 
 /// What one whole-set pass did, for logging and timing.
@@ -135,17 +164,23 @@ pub struct CoulombPassStats {
     pub candidate_pairs: u64,
 }
 
-/// Coulomb repulsion (seed eq. 15), optionally screened, shifted-force cutoff, periodic images.
-/// See the module documentation for the formulas and the cutoff treatment.
+/// Coulomb repulsion (paper eq. 15), optionally screened, shifted-force cutoff, periodic images
+/// by the scene's rule, in a medium of relative permittivity eps_r. See the module
+/// documentation for the formulas and the cutoff treatment.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CoulombRepulsion {
     cutoff_m: f64,
     cutoff2_m2: f64,
     debye_length_m: Option<f64>,
     periodicity: Periodicity,
-    /// Period per axis, m; 0 on a non-periodic axis.
+    images: CoulombImages,
+    relative_permittivity: f64,
+    /// k_e / eps_r, N m^2 C^-2: k_e itself, bit for bit, in vacuum.
+    coulomb_constant: f64,
+    /// Period per axis that the pass takes into account, m; 0 on a non-periodic axis, and on
+    /// every axis with `CoulombImages::FreeSpace` (its cell list is then free on every axis).
     period_m: [f64; 3],
-    /// 1 / period per axis, 1/m; 0 on a non-periodic axis.
+    /// 1 / period per axis, 1/m; 0 where `period_m` is.
     inv_period_m: [f64; 3],
     /// How images are found along each axis.
     axis_mode: [AxisMode; 3],
@@ -154,7 +189,7 @@ pub struct CoulombRepulsion {
     energy_at_cutoff: f64,
 }
 
-/// How the images of a pair are found along one axis.
+/// How [`ImageSum`] finds the images of a pair along one axis.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum AxisMode {
     /// Not periodic: the raw component.
@@ -171,7 +206,7 @@ trait RadialLaw: Copy {
     fn eval(self, d: f64, inv_d: f64) -> (f64, f64);
 }
 
-/// Bare Coulomb, seed eq. 15.
+/// Bare Coulomb, paper eq. 15.
 #[derive(Clone, Copy)]
 struct Bare;
 
@@ -194,6 +229,100 @@ impl RadialLaw for Screened {
         let e = (-d * self.inv_lambda).exp() * inv_d;
         (e * (inv_d + self.inv_lambda), e)
     }
+}
+
+/// Which images of j a pair takes, one type per `dem.coulomb.images`: the pair loops are
+/// monomorphised over it and carry no branch for a rule the scene does not use.
+trait ImageRule: Copy {
+    /// (force on i, energy) of the shifted law for k_e |Q1 Q2| = 1 from the raw separation
+    /// x_i - x_j; zero for a separation (or image) at zero distance.
+    fn pair<L: RadialLaw>(self, rep: &CoulombRepulsion, law: L, delta: [f64; 3])
+        -> ([f64; 3], f64);
+}
+
+/// `"sum"`: every image within the cutoff.
+#[derive(Clone, Copy)]
+struct ImageSum;
+
+impl ImageRule for ImageSum {
+    #[inline(always)]
+    fn pair<L: RadialLaw>(
+        self,
+        rep: &CoulombRepulsion,
+        law: L,
+        delta: [f64; 3],
+    ) -> ([f64; 3], f64) {
+        rep.image_sum(law, delta)
+    }
+}
+
+/// `"nearest"`: the minimum image only.
+#[derive(Clone, Copy)]
+struct MinimumImage;
+
+impl ImageRule for MinimumImage {
+    #[inline(always)]
+    fn pair<L: RadialLaw>(
+        self,
+        rep: &CoulombRepulsion,
+        law: L,
+        delta: [f64; 3],
+    ) -> ([f64; 3], f64) {
+        // On a free axis the period and its inverse are 0, which leaves the component as is:
+        // no branch per axis.
+        let wrapped: [f64; 3] = core::array::from_fn(|k| {
+            delta[k] - rep.period_m[k] * round_to_int(delta[k] * rep.inv_period_m[k]) as f64
+        });
+        rep.one_image(law, wrapped)
+    }
+}
+
+/// `"none"`: the direct separation.
+#[derive(Clone, Copy)]
+struct NoImages;
+
+impl ImageRule for NoImages {
+    #[inline(always)]
+    fn pair<L: RadialLaw>(
+        self,
+        rep: &CoulombRepulsion,
+        law: L,
+        delta: [f64; 3],
+    ) -> ([f64; 3], f64) {
+        rep.one_image(law, delta)
+    }
+}
+
+/// Evaluates `$body` with `$law` bound to the radial law ([`Bare`] or [`Screened`]) and
+/// `$images` to the image rule of `$rep`, both picked here, once per call: `$body`'s pair loop
+/// is compiled once per combination, without a branch on either inside.
+macro_rules! with_kernel {
+    (@law $rep:expr, $rule:expr, |$law:ident, $images:ident| $body:expr) => {{
+        let $images = $rule;
+        match $rep.debye_length_m {
+            None => {
+                let $law = Bare;
+                $body
+            }
+            Some(l) => {
+                let $law = Screened {
+                    inv_lambda: 1.0 / l,
+                };
+                $body
+            }
+        }
+    }};
+    ($rep:expr, |$law:ident, $images:ident| $body:expr) => {
+        match $rep.images {
+            CoulombImages::Sum => with_kernel!(@law $rep, ImageSum, |$law, $images| $body),
+            CoulombImages::Nearest => {
+                with_kernel!(@law $rep, MinimumImage, |$law, $images| $body)
+            }
+            CoulombImages::FreeSpace => {
+                with_kernel!(@law $rep, NoImages, |$law, $images| $body)
+            }
+        }
+    };
 }
 
 impl CoulombRepulsion {
@@ -220,6 +349,12 @@ impl CoulombRepulsion {
                 return Err(CoulombError::InvalidDebyeLength { debye_length_m: l });
             }
         }
+        let eps_r = params.relative_permittivity;
+        if !(eps_r.is_finite() && eps_r > 0.0) {
+            return Err(CoulombError::InvalidPermittivity {
+                relative_permittivity: eps_r,
+            });
+        }
         let mut period_m = [0.0; 3];
         let mut inv_period_m = [0.0; 3];
         let mut axis_mode = [AxisMode::Free; 3];
@@ -228,6 +363,9 @@ impl CoulombRepulsion {
                 if !(l.is_finite() && l > 0.0) {
                     let axis = ['x', 'y', 'z'][k];
                     return Err(CoulombError::InvalidPeriod { axis, period_m: l });
+                }
+                if params.images == CoulombImages::FreeSpace {
+                    continue;
                 }
                 period_m[k] = l;
                 inv_period_m[k] = 1.0 / l;
@@ -250,6 +388,9 @@ impl CoulombRepulsion {
             cutoff2_m2: rc * rc,
             debye_length_m: params.debye_length_m,
             periodicity: params.periodicity,
+            images: params.images,
+            relative_permittivity: eps_r,
+            coulomb_constant: COULOMB_CONSTANT_N_M2_C2 / eps_r,
             period_m,
             inv_period_m,
             axis_mode,
@@ -270,6 +411,8 @@ impl CoulombRepulsion {
             cutoff_m: section.cutoff_m,
             debye_length_m: section.debye_length_m,
             periodicity,
+            images: section.images,
+            relative_permittivity: section.relative_permittivity,
         };
         Self::new(
             params,
@@ -295,6 +438,29 @@ impl CoulombRepulsion {
         self.periodicity
     }
 
+    /// Which periodic images act.
+    pub fn images(&self) -> CoulombImages {
+        self.images
+    }
+
+    /// Relative permittivity eps_r of the medium, -.
+    pub fn relative_permittivity(&self) -> f64 {
+        self.relative_permittivity
+    }
+
+    /// With `CoulombImages::Nearest`, the first periodic axis shorter than twice the cutoff
+    /// and its period, m: there two images of a partner can be within the cutoff, and the
+    /// force jumps where the nearest one changes (module docs). `None` otherwise.
+    pub fn ambiguous_nearest_image(&self) -> Option<(char, f64)> {
+        if self.images != CoulombImages::Nearest {
+            return None;
+        }
+        (0..3).find_map(|k| {
+            let l = self.periodicity.periods_m[k]?;
+            (l < 2.0 * self.cutoff_m).then_some((['x', 'y', 'z'][k], l))
+        })
+    }
+
     /// Relative bias of the shifted force against the uncut law for one image at centre
     /// distance `distance_m` < r_c: F(r_c) / F(d), (d / r_c)^2 for the bare law. It leaves out
     /// the images beyond r_c, which the trade study measures by varying r_c.
@@ -313,46 +479,32 @@ impl CoulombRepulsion {
         self.force_at_cutoff / f
     }
 
-    /// Force on i, N, from j and all of j's periodic images within the cutoff.
-    /// `delta_m` = x_i - x_j, raw (not wrapped into the box); charges in C. An image at zero
-    /// distance is skipped, so `delta_m` = 0 gives the force from one's own images: zero.
+    /// Force on i, N, from j and those of j's periodic images within the cutoff that the
+    /// image rule takes. `delta_m` = x_i - x_j, raw (not wrapped into the box); charges in C.
+    /// An image at zero distance is skipped, so `delta_m` = 0 gives the force from one's own
+    /// images: zero.
     #[inline]
     pub fn pair_force(&self, delta_m: [f64; 3], q_i_c: f64, q_j_c: f64) -> [f64; 3] {
-        let s = COULOMB_CONSTANT_N_M2_C2 * (q_i_c * q_j_c).abs();
-        let (f, _) = match self.debye_length_m {
-            None => self.image_sum(Bare, delta_m),
-            Some(l) => self.image_sum(
-                Screened {
-                    inv_lambda: 1.0 / l,
-                },
-                delta_m,
-            ),
-        };
+        let s = self.coulomb_constant * (q_i_c * q_j_c).abs();
+        let (f, _) = with_kernel!(self, |law, images| images.pair(self, law, delta_m));
         [s * f[0], s * f[1], s * f[2]]
     }
 
-    /// Shifted pair energy, J, of i with j and all of j's images within the cutoff (same
-    /// arguments as [`Self::pair_force`], whose potential it is).
+    /// Shifted pair energy, J, of i with j and the images of j that [`Self::pair_force`] takes
+    /// (same arguments; it is their potential).
     #[inline]
     pub fn pair_energy(&self, delta_m: [f64; 3], q_i_c: f64, q_j_c: f64) -> f64 {
-        let s = COULOMB_CONSTANT_N_M2_C2 * (q_i_c * q_j_c).abs();
-        let (_, e) = match self.debye_length_m {
-            None => self.image_sum(Bare, delta_m),
-            Some(l) => self.image_sum(
-                Screened {
-                    inv_lambda: 1.0 / l,
-                },
-                delta_m,
-            ),
-        };
+        let s = self.coulomb_constant * (q_i_c * q_j_c).abs();
+        let (_, e) = with_kernel!(self, |law, images| images.pair(self, law, delta_m));
         s * e
     }
 
     /// Energy, J, of one particle of charge `q_c` with its own periodic images within the
     /// cutoff: half the sum over its images (the periodic convention E = 1/2 sum_i sum_j sum_n,
     /// in which the bond to image +n and the bond to image -n are one bond seen from each end).
-    /// A constant of the run, independent of positions; zero without periodicity. Not included
-    /// in [`Self::total_energy`].
+    /// A constant of the run, independent of positions; zero without periodicity and for the
+    /// rules `"nearest"` and `"none"` (no image of oneself but the one at zero distance). Not
+    /// included in [`Self::total_energy`].
     pub fn self_image_energy(&self, q_c: f64) -> f64 {
         0.5 * self.pair_energy([0.0; 3], q_c, q_c)
     }
@@ -412,6 +564,25 @@ impl CoulombRepulsion {
         (f, e)
     }
 
+    /// The shifted law of one image at separation `d` (m) for k_e |Q1 Q2| = 1: (force on i,
+    /// energy), zero beyond the cutoff or at zero distance.
+    #[inline(always)]
+    fn one_image<L: RadialLaw>(&self, law: L, d: [f64; 3]) -> ([f64; 3], f64) {
+        let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+        if r2 >= self.cutoff2_m2 || r2 == 0.0 {
+            return ([0.0; 3], 0.0);
+        }
+        let (rc, fc) = (self.cutoff_m, self.force_at_cutoff);
+        let inv_r = 1.0 / r2.sqrt();
+        let r = r2 * inv_r;
+        let (fr, er) = law.eval(r, inv_r);
+        let s = (fr - fc) * inv_r;
+        (
+            [s * d[0], s * d[1], s * d[2]],
+            er - self.energy_at_cutoff + (r - rc) * fc,
+        )
+    }
+
     /// The component `d` along axis `k`, wrapped to the nearest image (|w| <= L/2) on a
     /// periodic axis.
     #[inline(always)]
@@ -453,15 +624,8 @@ impl CoulombRepulsion {
         assert_eq!(positions.len(), charges.len(), "one charge per particle");
         assert_eq!(positions.len(), forces.len(), "one force per particle");
         cells.build(self, positions, charges);
-        let candidate_pairs = match self.debye_length_m {
-            None => self.accumulate_forces(Bare, cells),
-            Some(l) => self.accumulate_forces(
-                Screened {
-                    inv_lambda: 1.0 / l,
-                },
-                cells,
-            ),
-        };
+        let candidate_pairs = with_kernel!(self, |law, images| self
+            .accumulate_forces(law, images, cells));
         for (s, &i) in cells.order.iter().enumerate() {
             let f = cells.force[s];
             let out = &mut forces[i];
@@ -472,7 +636,12 @@ impl CoulombRepulsion {
         CoulombPassStats { candidate_pairs }
     }
 
-    fn accumulate_forces<L: RadialLaw>(&self, law: L, cells: &mut CoulombCells) -> u64 {
+    fn accumulate_forces<L: RadialLaw, I: ImageRule>(
+        &self,
+        law: L,
+        images: I,
+        cells: &mut CoulombCells,
+    ) -> u64 {
         let CoulombCells {
             grid,
             pos,
@@ -489,8 +658,8 @@ impl CoulombRepulsion {
             }
             let pa = pos[a];
             let pb = pos[b];
-            let (f, _) = self.image_sum(law, [pa[0] - pb[0], pa[1] - pb[1], pa[2] - pb[2]]);
-            let s = COULOMB_CONSTANT_N_M2_C2 * qq;
+            let (f, _) = images.pair(self, law, [pa[0] - pb[0], pa[1] - pb[1], pa[2] - pb[2]]);
+            let s = self.coulomb_constant * qq;
             let f = [s * f[0], s * f[1], s * f[2]];
             let fa = &mut force[a];
             fa[0] += f[0];
@@ -504,7 +673,8 @@ impl CoulombRepulsion {
     }
 
     /// Total shifted Coulomb energy of the set, J: the sum over unordered pairs of
-    /// [`Self::pair_energy`] (all images). Excludes the constant self-image energies.
+    /// [`Self::pair_energy`] (the images of the rule). Excludes the constant self-image
+    /// energies.
     pub fn total_energy(
         &self,
         positions: &[[f64; 3]],
@@ -513,18 +683,16 @@ impl CoulombRepulsion {
     ) -> f64 {
         assert_eq!(positions.len(), charges.len(), "one charge per particle");
         cells.build(self, positions, charges);
-        match self.debye_length_m {
-            None => self.accumulate_energy(Bare, cells),
-            Some(l) => self.accumulate_energy(
-                Screened {
-                    inv_lambda: 1.0 / l,
-                },
-                cells,
-            ),
-        }
+        with_kernel!(self, |law, images| self
+            .accumulate_energy(law, images, cells))
     }
 
-    fn accumulate_energy<L: RadialLaw>(&self, law: L, cells: &CoulombCells) -> f64 {
+    fn accumulate_energy<L: RadialLaw, I: ImageRule>(
+        &self,
+        law: L,
+        images: I,
+        cells: &CoulombCells,
+    ) -> f64 {
         let CoulombCells {
             grid, pos, charge, ..
         } = cells;
@@ -536,8 +704,8 @@ impl CoulombRepulsion {
             }
             let pa = pos[a];
             let pb = pos[b];
-            let (_, e) = self.image_sum(law, [pa[0] - pb[0], pa[1] - pb[1], pa[2] - pb[2]]);
-            total += COULOMB_CONSTANT_N_M2_C2 * qq * e;
+            let (_, e) = images.pair(self, law, [pa[0] - pb[0], pa[1] - pb[1], pa[2] - pb[2]]);
+            total += self.coulomb_constant * qq * e;
         });
         total
     }
@@ -837,10 +1005,22 @@ mod tests {
         debye_length_m: Option<f64>,
         periods_m: [Option<f64>; 3],
     ) -> CoulombRepulsion {
+        rep_with(cutoff_m, debye_length_m, periods_m, CoulombImages::Sum, 1.0)
+    }
+
+    fn rep_with(
+        cutoff_m: f64,
+        debye_length_m: Option<f64>,
+        periods_m: [Option<f64>; 3],
+        images: CoulombImages,
+        relative_permittivity: f64,
+    ) -> CoulombRepulsion {
         let params = CoulombParams {
             cutoff_m,
             debye_length_m,
             periodicity: Periodicity::new(periods_m),
+            images,
+            relative_permittivity,
         };
         CoulombRepulsion::new(params, 0.0).unwrap()
     }
@@ -952,6 +1132,22 @@ mod tests {
             (
                 rep(0.13e-3, None, [Some(0.25e-3), Some(0.3e-3), Some(0.05e-3)]),
                 [0.1e-3, 0.02e-3, 0.01e-3],
+            ),
+            (
+                rep_with(0.2e-3, None, SLAB, CoulombImages::Nearest, 1.0),
+                [41e-6, 1.19e-3, 0.013e-3],
+            ),
+            (
+                rep_with(0.2e-3, Some(50e-6), SLAB, CoulombImages::Nearest, 78.5),
+                [-61e-6, 17e-6, 0.31e-3],
+            ),
+            (
+                rep_with(0.2e-3, None, SLAB, CoulombImages::FreeSpace, 1.0),
+                [41e-6, 50e-6, 13e-6],
+            ),
+            (
+                rep_with(0.2e-3, Some(30e-6), SLAB, CoulombImages::FreeSpace, 78.5),
+                [23e-6, -7e-6, 4e-6],
             ),
         ];
         for (c, d) in cases {
@@ -1155,8 +1351,18 @@ mod tests {
             // Free space.
             (0.15e-3, None, [None; 3], [0.6e-3, 0.5e-3, 0.4e-3]),
         ];
-        for (g, (rc, lambda, periods, size)) in geometries.into_iter().enumerate() {
-            let c = rep(rc, lambda, periods);
+        // Each geometry with each image rule.
+        let rules = [
+            CoulombImages::Sum,
+            CoulombImages::Nearest,
+            CoulombImages::FreeSpace,
+        ];
+        let cases = geometries
+            .into_iter()
+            .enumerate()
+            .flat_map(|(g, geometry)| rules.map(move |images| (g, geometry, images)));
+        for (g, (rc, lambda, periods, size), images) in cases {
+            let c = rep_with(rc, lambda, periods, images, 1.0);
             let (mut pos, q) = random_set(300, size, 7 + g as u64);
             // Unwrap some positions by whole periods: the pass must not care.
             for (i, p) in pos.iter_mut().enumerate() {
@@ -1177,7 +1383,7 @@ mod tests {
             for i in 0..pos.len() {
                 assert!(
                     norm(diff(f[i], fd[i])) <= 1e-12 * fmax,
-                    "geometry {g}, particle {i}: {:?} vs {:?}",
+                    "geometry {g} {images:?}, particle {i}: {:?} vs {:?}",
                     f[i],
                     fd[i]
                 );
@@ -1191,7 +1397,7 @@ mod tests {
             }
             assert!(
                 norm(total) <= 1e-14 * abs_sum,
-                "geometry {g}: total {total:?}, sum |f| {abs_sum:e}"
+                "geometry {g} {images:?}: total {total:?}, sum |f| {abs_sum:e}"
             );
             // Energy: cell list equals direct.
             let e = c.total_energy(&pos, &q, &mut cells);
@@ -1200,7 +1406,7 @@ mod tests {
                 .map(|i| norm(diff(f[i], fd[i])))
                 .fold(0.0, f64::max);
             println!(
-                "geometry {g}: cells {:?}, cells vs direct {:.2e} of max |f|, |sum f| {:.2e} of \
+                "geometry {g} {images:?}: cells {:?}, cells vs direct {:.2e} of max |f|, |sum f| {:.2e} of \
                  sum |f|, energy rel diff {:.2e}",
                 cells.dims(),
                 max_dev / fmax,
@@ -1209,7 +1415,7 @@ mod tests {
             );
             assert!(
                 (e - ed).abs() <= 1e-12 * ed.abs(),
-                "geometry {g}: {e} vs {ed}"
+                "geometry {g} {images:?}: {e} vs {ed}"
             );
             // Deterministic: a second pass with the reused cells is bit-for-bit the same.
             let mut f2 = vec![[0.0; 3]; pos.len()];
@@ -1235,6 +1441,8 @@ mod tests {
             cutoff_m: 15e-6,
             debye_length_m: None,
             periodicity: Periodicity::NONE,
+            images: CoulombImages::Sum,
+            relative_permittivity: 1.0,
         };
         let err = CoulombRepulsion::new(params, 20e-6).unwrap_err();
         assert_eq!(
@@ -1272,6 +1480,8 @@ mod tests {
             cutoff_m: 15e-6,
             debye_length_m: None,
             refresh_every_steps: 1,
+            images: CoulombImages::Sum,
+            relative_permittivity: 1.0,
         };
         assert!(CoulombRepulsion::from_section(&section, Periodicity::NONE, 20e-6, true).is_ok());
         assert!(CoulombRepulsion::from_section(&section, Periodicity::NONE, 20e-6, false).is_err());
@@ -1283,6 +1493,8 @@ mod tests {
             cutoff_m: 0.2e-3,
             debye_length_m: None,
             periodicity: Periodicity::new(SLAB),
+            images: CoulombImages::Sum,
+            relative_permittivity: 1.0,
         };
         let cases = [
             (
@@ -1313,10 +1525,229 @@ mod tests {
                 },
                 "along y",
             ),
+            (
+                CoulombParams {
+                    relative_permittivity: 0.0,
+                    ..ok
+                },
+                "dem.coulomb.relative_permittivity = 0",
+            ),
+            (
+                CoulombParams {
+                    relative_permittivity: -78.5,
+                    ..ok
+                },
+                "dem.coulomb.relative_permittivity = -78.5",
+            ),
+            (
+                CoulombParams {
+                    relative_permittivity: f64::NAN,
+                    ..ok
+                },
+                "dem.coulomb.relative_permittivity = NaN",
+            ),
+            (
+                CoulombParams {
+                    relative_permittivity: f64::INFINITY,
+                    ..ok
+                },
+                "dem.coulomb.relative_permittivity = inf",
+            ),
         ];
         for (p, key) in cases {
             let msg = CoulombRepulsion::new(p, 20e-6).unwrap_err().to_string();
             assert!(msg.contains(key), "{msg}");
+        }
+    }
+
+    /// `images = "sum"` in vacuum is the pass as it was before the option existed, bit for
+    /// bit: the bits of pair forces and energies, and a digest of a whole-set pass and its
+    /// energy, recorded from that pass (paper slab, bare and screened).
+    #[test]
+    fn the_default_image_sum_in_vacuum_keeps_its_bits() {
+        let pairs: [([f64; 3], [u64; 4]); 3] = [
+            (
+                [30e-6, 5e-6, 17e-6],
+                [
+                    0x3e08437dbdb877db,
+                    0x3de02cfe7e7afa93,
+                    0x3dd33ee180f2f65c,
+                    0x3d1f41b6a6741669,
+                ],
+            ),
+            (
+                [0.15e-3, 1.1e-3, -3.3e-3],
+                [
+                    0x3d9d20e040b9ad0a,
+                    0xbd936b402b267354,
+                    0x0,
+                    0x3c91de1af2a21b2b,
+                ],
+            ),
+            (
+                [20e-6, 0.0, 0.0],
+                [
+                    0x3e1dac5d06871a90,
+                    0x0,
+                    0x3a6735f3ada8ccb9,
+                    0x3d2750283c6ce134,
+                ],
+            ),
+        ];
+        let screened: [[u64; 4]; 3] = [
+            [
+                0x3e03eda71ac1e59b,
+                0x3dda923423ad3225,
+                0x3dd24c7bb65565b2,
+                0x3d1381112d1f9a62,
+            ],
+            [
+                0x3d7ec3703b73c9cb,
+                0xbd74824ad24d3129,
+                0x0,
+                0x3c7249a17d9fc1f2,
+            ],
+            [
+                0x3e1b713af53a4707,
+                0x0,
+                0xba7fea2f0ec8197e,
+                0x3d20a20aee03a62e,
+            ],
+        ];
+        let bits = |c: &CoulombRepulsion, d: [f64; 3]| {
+            let f = c.pair_force(d, Q, 0.7e-14);
+            let e = c.pair_energy(d, Q, 0.7e-14);
+            [f[0].to_bits(), f[1].to_bits(), f[2].to_bits(), e.to_bits()]
+        };
+        let bare = rep_with(0.2e-3, None, SLAB, CoulombImages::Sum, 1.0);
+        let yukawa = rep_with(0.2e-3, Some(50e-6), SLAB, CoulombImages::Sum, 1.0);
+        for (k, (d, expect)) in pairs.into_iter().enumerate() {
+            assert_eq!(bits(&bare, d), expect, "bare, {d:?}");
+            assert_eq!(bits(&yukawa, d), screened[k], "screened, {d:?}");
+        }
+        let passes = [(bare, 0xdd16dcd769947f2e_u64, 0x3da519a1f57ce891_u64)];
+        let passes = passes
+            .into_iter()
+            .chain([(yukawa, 0x45887baf4327555f, 0x3d966bb053d7ed89)]);
+        for (c, digest, energy) in passes {
+            let (pos, q) = random_set(300, [1.0e-3, 1.2e-3, 0.05e-3], 11);
+            let mut f = vec![[0.0; 3]; pos.len()];
+            c.add_forces(&pos, &q, &mut f, &mut CoulombCells::new());
+            let e = c.total_energy(&pos, &q, &mut CoulombCells::new());
+            let h = f
+                .iter()
+                .flatten()
+                .fold(0u64, |h, x| h.rotate_left(5) ^ x.to_bits());
+            assert_eq!((h, e.to_bits()), (digest, energy));
+        }
+    }
+
+    /// `images = "none"` across the slab's y seam: particles at y = 0.01 mm and y = 1.19 mm
+    /// are 20 um apart through the seam but 1.18 mm apart directly, and the direct separation
+    /// is the one that acts, with no image along z either. Reference: the shifted law of paper
+    /// eq. 15 at the direct distance, k q_i q_j / eps_r (1/d^2 - 1/r_c^2) along x_i - x_j, with
+    /// a cutoff beyond it; relative 1e-14.
+    #[test]
+    fn free_space_acts_at_the_direct_distance_across_a_seam() {
+        let rc = 2e-3;
+        let (qi, qj) = (Q, 0.7 * Q);
+        for eps_r in [1.0, 78.5] {
+            let c = rep_with(rc, None, SLAB, CoulombImages::FreeSpace, eps_r);
+            let delta = [25e-6, 0.01e-3 - 1.19e-3, 10e-6];
+            let d = norm(delta);
+            let mag =
+                COULOMB_CONSTANT_N_M2_C2 * qi * qj / eps_r * (1.0 / (d * d) - 1.0 / (rc * rc));
+            let f = c.pair_force(delta, qi, qj);
+            let expect = delta.map(|x| mag * x / d);
+            assert!(
+                norm(diff(f, expect)) <= 1e-14 * mag,
+                "eps_r {eps_r}: {f:?} vs {expect:?}"
+            );
+            let e = c.pair_energy(delta, qi, qj);
+            let e_expect = COULOMB_CONSTANT_N_M2_C2 * qi * qj / eps_r * (1.0 - d / rc).powi(2) / d;
+            assert!(
+                (e - e_expect).abs() <= 1e-13 * e_expect,
+                "{e} vs {e_expect}"
+            );
+            // The seam is ignored: within the default cutoff the pair does not interact at all,
+            // and a particle has no images of itself.
+            let short = rep_with(0.2e-3, None, SLAB, CoulombImages::FreeSpace, eps_r);
+            assert_eq!(short.pair_force(delta, qi, qj), [0.0; 3]);
+            assert_eq!(short.self_image_energy(Q), 0.0);
+        }
+    }
+
+    /// `images = "nearest"` in the slab: the pair above, 20 um apart through the y seam, and
+    /// 10 um apart in z (its z images at -40 um, +60 um, ... do not act). Reference: the
+    /// shifted law at the minimum-image separation (25, 20, 10) um; relative 1e-14. The image
+    /// sum of the same pair is larger (its z images push too), by more than 1 %.
+    #[test]
+    fn nearest_image_acts_at_the_minimum_image_distance() {
+        let rc = 0.2e-3;
+        for eps_r in [1.0, 78.5] {
+            let c = rep_with(rc, None, SLAB, CoulombImages::Nearest, eps_r);
+            let delta = [25e-6, 0.01e-3 - 1.19e-3, 10e-6 + 3.0 * 0.05e-3];
+            let nearest = [25e-6, 20e-6, 10e-6];
+            let d = norm(nearest);
+            let mag = COULOMB_CONSTANT_N_M2_C2 * Q * Q / eps_r * (1.0 / (d * d) - 1.0 / (rc * rc));
+            let f = c.pair_force(delta, Q, Q);
+            let expect = nearest.map(|x| mag * x / d);
+            assert!(
+                norm(diff(f, expect)) <= 1e-14 * mag,
+                "eps_r {eps_r}: {f:?} vs {expect:?}"
+            );
+            let sum = rep_with(rc, None, SLAB, CoulombImages::Sum, eps_r).pair_force(delta, Q, Q);
+            assert!(norm(diff(sum, f)) > 1e-2 * mag, "{sum:?} vs {f:?}");
+            assert_eq!(c.self_image_energy(Q), 0.0);
+        }
+        // With every period at least 2 r_c there is one image within reach: the nearest image
+        // and the image sum agree (relative 1e-15).
+        let wide = [Some(0.5e-3), Some(0.5e-3), None];
+        let (n, s) = (
+            rep_with(rc, None, wide, CoulombImages::Nearest, 1.0),
+            rep_with(rc, None, wide, CoulombImages::Sum, 1.0),
+        );
+        let delta = [0.47e-3, 30e-6, 5e-6];
+        let (fn_, fs) = (n.pair_force(delta, Q, Q), s.pair_force(delta, Q, Q));
+        assert!(norm(fs) > 0.0 && norm(diff(fn_, fs)) <= 1e-15 * norm(fs));
+        assert_eq!(n.ambiguous_nearest_image(), None);
+        assert_eq!(
+            rep_with(rc, None, SLAB, CoulombImages::Nearest, 1.0).ambiguous_nearest_image(),
+            Some(('z', 0.05e-3))
+        );
+    }
+
+    /// The medium divides every force and energy by eps_r, whatever the image rule and the
+    /// screening. Reference: the vacuum values / 78.5; relative 1e-15 (one extra rounding).
+    #[test]
+    fn permittivity_scales_force_and_energy_by_its_inverse() {
+        let eps_r = 78.5;
+        let d = [31e-6, 4e-6, 9e-6];
+        for images in [
+            CoulombImages::Sum,
+            CoulombImages::Nearest,
+            CoulombImages::FreeSpace,
+        ] {
+            for debye in [None, Some(50e-6)] {
+                let vacuum = rep_with(0.2e-3, debye, SLAB, images, 1.0);
+                let water = rep_with(0.2e-3, debye, SLAB, images, eps_r);
+                let (f0, f) = (vacuum.pair_force(d, Q, Q), water.pair_force(d, Q, Q));
+                let (e0, e) = (vacuum.pair_energy(d, Q, Q), water.pair_energy(d, Q, Q));
+                let scaled = f0.map(|x| x / eps_r);
+                assert!(
+                    norm(diff(f, scaled)) <= 1e-15 * norm(scaled),
+                    "{images:?} {debye:?}: {f:?} vs {scaled:?}"
+                );
+                assert!((e - e0 / eps_r).abs() <= 1e-15 * e0 / eps_r, "{e} vs {e0}");
+                // The whole-set pass too.
+                let (pos, q) = random_set(50, [0.3e-3, 1.2e-3, 0.05e-3], 5);
+                let (mut a, mut b) = (vec![[0.0; 3]; 50], vec![[0.0; 3]; 50]);
+                vacuum.add_forces(&pos, &q, &mut a, &mut CoulombCells::new());
+                water.add_forces(&pos, &q, &mut b, &mut CoulombCells::new());
+                for (x, y) in a.iter().zip(&b) {
+                    assert!(norm(diff(x.map(|v| v / eps_r), *y)) <= 1e-15 * norm(*x));
+                }
+            }
         }
     }
 

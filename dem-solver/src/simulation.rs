@@ -243,6 +243,15 @@ impl DemSimulation {
                     dem.allow_short_coulomb_cutoff,
                 )
                 .map_err(|e| NumericalError::Coulomb(e.to_string()))?;
+                if let Some((axis, period)) = model.ambiguous_nearest_image() {
+                    tracing::warn!(
+                        "dem.coulomb.images = \"nearest\" with dem.coulomb.cutoff_m = {:e} m, \
+                         more than half the period along {axis} ({period:e} m): a partner can \
+                         have two images within the cutoff, and its force jumps where the \
+                         nearest one changes (docs/DEM.md)",
+                        c.cutoff_m
+                    );
+                }
                 Some((model, CoulombCells::new(), c.charge_c))
             }
             _ => None,

@@ -1,13 +1,15 @@
-//! Validation of the Coulomb pass (seed eq. 15) against energy conservation and analytic
+//! Validation of the Coulomb pass (paper eq. 15) against energy conservation and analytic
 //! terminal speeds: two equal charges on the paper's particles released at rest, in free space
 //! and with the slab's thin z period, integrated with velocity-Verlet through the whole pass
-//! (`add_forces`, `total_energy`). Each test states its reference and tolerance.
+//! (`add_forces`, `total_energy`), for each image rule (`dem.coulomb.images`) and in water
+//! (`dem.coulomb.relative_permittivity`). Each test states its reference and tolerance.
 //!
 //! Run `cargo test --release -p dem-solver coulomb -- --nocapture` to see the
 //! measured drifts and errors; the timing test is `--ignored`.
 
 use dem_solver::coulomb::{
-    CoulombCells, CoulombParams, CoulombRepulsion, Periodicity, COULOMB_CONSTANT_N_M2_C2,
+    CoulombCells, CoulombImages, CoulombParams, CoulombRepulsion, Periodicity,
+    COULOMB_CONSTANT_N_M2_C2,
 };
 use std::time::Instant;
 
@@ -25,15 +27,37 @@ fn particle_mass_kg() -> f64 {
     DENSITY_KG_M3 * std::f64::consts::PI / 6.0 * DIAMETER_M * DIAMETER_M * DIAMETER_M
 }
 
+/// Every image rule of `dem.coulomb.images`.
+const RULES: [CoulombImages; 3] = [
+    CoulombImages::Sum,
+    CoulombImages::Nearest,
+    CoulombImages::FreeSpace,
+];
+
+/// Water at 25 C, the relative permittivity docs/DEM.md quotes.
+const WATER: f64 = 78.5;
+
 fn coulomb(
     cutoff_m: f64,
     debye_length_m: Option<f64>,
     periods_m: [Option<f64>; 3],
 ) -> CoulombRepulsion {
+    coulomb_with(cutoff_m, debye_length_m, periods_m, CoulombImages::Sum, 1.0)
+}
+
+fn coulomb_with(
+    cutoff_m: f64,
+    debye_length_m: Option<f64>,
+    periods_m: [Option<f64>; 3],
+    images: CoulombImages,
+    relative_permittivity: f64,
+) -> CoulombRepulsion {
     let params = CoulombParams {
         cutoff_m,
         debye_length_m,
         periodicity: Periodicity::new(periods_m),
+        images,
+        relative_permittivity,
     };
     CoulombRepulsion::new(params, DIAMETER_M).expect("valid Coulomb parameters")
 }
@@ -119,22 +143,30 @@ fn norm(a: [f64; 3]) -> f64 {
 }
 
 /// Free space, cutoff 3 mm = 100 d0, flown until the pair is beyond the cutoff, where the
-/// shifted force is zero and the speed final. References: energy conserved to 1e-6 relative;
-/// final speed = sqrt(E_sf(d0) / m) (energy conservation, each particle carries half) to 1e-6
-/// relative, and that is the bare-Coulomb v_inf = sqrt(k Q^2 / (m d0)) times (1 - d0/r_c)
-/// exactly (module docs), checked to 1e-6 relative.
+/// shifted force is zero and the speed final; with every image rule (without periods they are
+/// one law) and, free space, in water. References: energy conserved to 1e-6 relative; final
+/// speed = sqrt(E_sf(d0) / m) (energy conservation, each particle carries half) to 1e-6
+/// relative, and that is the bare-Coulomb v_inf = sqrt(k Q^2 / (eps_r m d0)) times
+/// (1 - d0/r_c) exactly (module docs), checked to 1e-6 relative.
 #[test]
 fn coulomb_free_pair_final_speed_matches_analytic_v_inf() {
+    let cases = RULES.map(|r| (r, 1.0)).into_iter();
+    for (images, eps_r) in cases.chain([(CoulombImages::FreeSpace, WATER)]) {
+        free_pair_final_speed(images, eps_r);
+    }
+}
+
+fn free_pair_final_speed(images: CoulombImages, eps_r: f64) {
     let rc = 3e-3;
-    let c = coulomb(rc, None, [None; 3]);
+    let c = coulomb_with(rc, None, [None; 3], images, eps_r);
     let m = particle_mass_kg();
     let flight = fly(&c, [D0_M, 0.0, 0.0], |s| norm(s) > rc * 1.001, 10_000_000);
     let v_shifted = (flight.initial_energy_j / m).sqrt();
-    let v_inf_bare = (COULOMB_CONSTANT_N_M2_C2 * Q_C * Q_C / (m * D0_M)).sqrt();
+    let v_inf_bare = (COULOMB_CONSTANT_N_M2_C2 * Q_C * Q_C / (eps_r * m * D0_M)).sqrt();
     let err = (flight.final_speed_m_s - v_shifted).abs() / v_shifted;
     let err_bare = (flight.final_speed_m_s - v_inf_bare * (1.0 - D0_M / rc)).abs() / v_inf_bare;
     println!(
-        "free pair, r_c = {rc:e} m: {} steps, energy drift {:.3e}, final speed {:.9e} m/s, \
+        "free pair, {images:?}, eps_r {eps_r}, r_c = {rc:e} m: {} steps, energy drift {:.3e}, final speed {:.9e} m/s, \
          shifted v_inf {v_shifted:.9e} (rel err {err:.3e}), bare v_inf {v_inf_bare:.9e} x (1 - d0/r_c) (rel err {err_bare:.3e})",
         flight.steps, flight.max_energy_drift, flight.final_speed_m_s
     );
@@ -181,11 +213,18 @@ fn coulomb_free_pair_with_far_cutoff_follows_bare_coulomb() {
 /// (30, 0, 10) um so the images also push along z. Flown until the in-plane separation is
 /// beyond r_c (no image left). References: energy (kinetic + image-summed shifted energy)
 /// conserved to 1e-6 relative; final speed sqrt(E(0) / m) to 1e-6 relative.
+///
+/// The same flight with `images = "none"`: the z period is ignored and the pair flies as in
+/// free space (this integrator never wraps positions), with the same references.
 #[test]
 fn coulomb_pair_in_thin_z_period_conserves_energy_through_image_crossings() {
-    for debye in [None, Some(50e-6)] {
+    let rules = [CoulombImages::Sum, CoulombImages::FreeSpace];
+    for (images, debye) in rules
+        .into_iter()
+        .flat_map(|r| [(r, None), (r, Some(50e-6))])
+    {
         let rc = 0.2e-3;
-        let c = coulomb(rc, debye, [None, None, Some(50e-6)]);
+        let c = coulomb_with(rc, debye, [None, None, Some(50e-6)], images, 1.0);
         let m = particle_mass_kg();
         let in_plane = |s: [f64; 3]| (s[0] * s[0] + s[1] * s[1]).sqrt();
         let flight = fly(
@@ -197,7 +236,7 @@ fn coulomb_pair_in_thin_z_period_conserves_energy_through_image_crossings() {
         let v_expect = (flight.initial_energy_j / m).sqrt();
         let err = (flight.final_speed_m_s - v_expect).abs() / v_expect;
         println!(
-            "z-periodic pair, r_c = {rc:e} m, debye {debye:?}: {} steps, energy drift {:.3e}, \
+            "z-periodic pair, {images:?}, r_c = {rc:e} m, debye {debye:?}: {} steps, energy drift {:.3e}, \
              final speed {:.9e} m/s, from energy {v_expect:.9e} (rel err {err:.3e})",
             flight.steps, flight.max_energy_drift, flight.final_speed_m_s
         );
@@ -210,8 +249,53 @@ fn coulomb_pair_in_thin_z_period_conserves_energy_through_image_crossings() {
     }
 }
 
+/// `images = "nearest"` where it is a consistent law (every period at least 2 r_c): a pair
+/// released 30 um apart across the seam of a 0.5 mm y period (raw separation 0.47 mm) flies
+/// apart through its minimum image until that is beyond r_c. References: energy conserved to
+/// 1e-6 relative, final speed sqrt(E(0) / m) to 1e-6 relative; and the image sum, which has
+/// the same single image within reach here, gives the same final speed to 1e-12.
+#[test]
+fn coulomb_nearest_image_pair_across_a_seam_conserves_energy() {
+    let (rc, period) = (0.2e-3, 0.5e-3);
+    let periods = [None, Some(period), None];
+    let m = particle_mass_kg();
+    let nearest = |s: [f64; 3]| {
+        let dy = s[1] - period * (s[1] / period).round();
+        (s[0] * s[0] + dy * dy + s[2] * s[2]).sqrt()
+    };
+    let mut speeds = Vec::new();
+    for images in [CoulombImages::Nearest, CoulombImages::Sum] {
+        let c = coulomb_with(rc, None, periods, images, 1.0);
+        let flight = fly(
+            &c,
+            [0.0, D0_M - period, 0.0],
+            |s| nearest(s) > rc * 1.001,
+            10_000_000,
+        );
+        let v_expect = (flight.initial_energy_j / m).sqrt();
+        let err = (flight.final_speed_m_s - v_expect).abs() / v_expect;
+        println!(
+            "pair across a 0.5 mm seam, {images:?}: {} steps, energy drift {:.3e}, final speed \
+             {:.9e} m/s, from energy {v_expect:.9e} (rel err {err:.3e})",
+            flight.steps, flight.max_energy_drift, flight.final_speed_m_s
+        );
+        assert!(
+            flight.max_energy_drift < 1e-6,
+            "energy drift {:e}",
+            flight.max_energy_drift
+        );
+        assert!(err < 1e-6, "final speed rel err {err:e}");
+        speeds.push(flight.final_speed_m_s);
+    }
+    assert!(
+        (speeds[0] - speeds[1]).abs() <= 1e-12 * speeds[1],
+        "{speeds:?}"
+    );
+}
+
 /// Cost of the whole-set pass on the paper's slab (3.74 x 1.2 x 0.05 mm, y and z periodic),
-/// r_c = 0.2 mm, random positions. Not a validation: prints ns per candidate pair.
+/// r_c = 0.2 mm, random positions, for each image rule. Not a validation: prints ms per pass
+/// and ns per candidate pair.
 #[test]
 #[ignore]
 fn coulomb_timing_whole_set_pass_in_the_paper_slab() {
@@ -223,8 +307,17 @@ fn coulomb_timing_whole_set_pass_in_the_paper_slab() {
             .wrapping_add(1442695040888963407);
         (state >> 11) as f64 / (1u64 << 53) as f64
     };
-    for debye in [None, Some(50e-6)] {
-        let c = coulomb(0.2e-3, debye, [None, Some(1.2e-3), Some(0.05e-3)]);
+    let cases = RULES
+        .into_iter()
+        .flat_map(|r| [(r, None), (r, Some(50e-6))]);
+    for (rule, debye) in cases {
+        let c = coulomb_with(
+            0.2e-3,
+            debye,
+            [None, Some(1.2e-3), Some(0.05e-3)],
+            rule,
+            1.0,
+        );
         for n in [1_000usize, 10_000] {
             let pos: Vec<[f64; 3]> = (0..n)
                 .map(|_| [next() * size[0], next() * size[1], next() * size[2]])
@@ -269,7 +362,7 @@ fn coulomb_timing_whole_set_pass_in_the_paper_slab() {
                 }
             }
             println!(
-                "debye {debye:?}, N = {n}: {:.3} ms per pass, {} candidate pairs, {:.1} ns per candidate pair, \
+                "{rule:?}, debye {debye:?}, N = {n}: {:.3} ms per pass, {} candidate pairs, {:.1} ns per candidate pair, \
                  {:.2} images per interacting pair, cells {:?}",
                 s * 1e3,
                 stats.candidate_pairs,
