@@ -293,6 +293,49 @@ fn coulomb_nearest_image_pair_across_a_seam_conserves_energy() {
     );
 }
 
+/// The force between two of the paper's particles side by side in the slab's plane at
+/// contact (centres 20 um apart, r_c = 0.2 mm, the paper's cases' cutoff), for the paper's
+/// charges, each image rule and vacuum or water: the table of docs/DEM.md (run with
+/// `--nocapture`). References: "none" and "nearest" (the nearest image is the direct one) the
+/// shifted law k q^2 / eps_r (1/d^2 - 1/r_c^2); "sum" that plus the partner's z images at
+/// n 50 um, r_n = sqrt(d^2 + (n L)^2) < r_c, each pushing along x with
+/// k q^2 / eps_r (1/r_n^2 - 1/r_c^2) d / r_n; relative 1e-13.
+#[test]
+fn coulomb_force_at_the_paper_contact_distance() {
+    let (d, rc, lz) = (DIAMETER_M, 0.2e-3, 0.05e-3);
+    let slab = [None, Some(1.2e-3), Some(lz)];
+    let shifted = |r: f64| 1.0 / (r * r) - 1.0 / (rc * rc);
+    let mut images = 0.0;
+    for n in 1..=(rc / lz) as i32 {
+        let r = (d * d + (n as f64 * lz).powi(2)).sqrt();
+        if r < rc {
+            images += 2.0 * shifted(r) * d / r;
+        }
+    }
+    for q in [1e-15, 5e-15, 1e-14] {
+        let bare = COULOMB_CONSTANT_N_M2_C2 * q * q / (d * d);
+        let mut row = format!("Q = {q:e} C: bare {bare:.3e} N");
+        for eps_r in [1.0, WATER] {
+            let k = COULOMB_CONSTANT_N_M2_C2 * q * q / eps_r;
+            for rule in RULES {
+                let f = coulomb_with(rc, None, slab, rule, eps_r).pair_force([d, 0.0, 0.0], q, q);
+                let expect = match rule {
+                    CoulombImages::Sum => k * (shifted(d) + images),
+                    CoulombImages::Nearest | CoulombImages::FreeSpace => k * shifted(d),
+                };
+                assert!(
+                    (f[0] - expect).abs() <= 1e-13 * expect
+                        && f[1] == 0.0
+                        && f[2].abs() <= 1e-13 * expect,
+                    "{q:e} C, {rule:?}, eps_r {eps_r}: {f:?} vs {expect:e}"
+                );
+                row += &format!(", {rule:?} eps_r {eps_r}: {:.3e} N", f[0]);
+            }
+        }
+        println!("{row}");
+    }
+}
+
 /// Cost of the whole-set pass on the paper's slab (3.74 x 1.2 x 0.05 mm, y and z periodic),
 /// r_c = 0.2 mm, random positions, for each image rule. Not a validation: prints ms per pass
 /// and ns per candidate pair.
