@@ -7,6 +7,7 @@ pub mod contact;
 pub mod coulomb;
 pub mod figures;
 pub mod neighbors;
+pub mod observables;
 pub mod output;
 pub mod paper;
 pub mod particles;

@@ -36,6 +36,22 @@ pub const CLOG_PRESSURE_RISE: f64 = 0.2;
 pub const UNIFORMITY_BIN_M: f64 = 1e-4;
 /// The paper's simulated duration of every case, s.
 pub const PAPER_DURATION_S: f64 = 1.0;
+/// Throats: two grains are neighbours when their centre distance is below this factor times
+/// the smallest centre distance of the lattice. In the paper's triangular lattice every
+/// neighbour is at 0.6 mm and the next ones at 1.04 mm (sqrt(3) x 0.6 mm); 1.5 x 0.6 = 0.9 mm
+/// lies between.
+pub const THROAT_NEIGHBOUR_FACTOR: f64 = 1.5;
+/// A throat is blocked when the particle volume in its region exceeds this fraction of the
+/// region's open volume. The region is one particle diameter wide, so one layer of particles
+/// that covers the throat's whole cross-section (square packing of spheres in the slab of the
+/// region) fills pi/6 = 0.52 of it: 0.3 means more than half of the throat's flow area is
+/// covered by particles (0.3 / 0.52 = 57 %). In the paper's 0.1 mm throats of the 0.05 mm slab
+/// that is 8 particles of 20 um or more (7 give 0.29).
+pub const THROAT_BLOCKED_OCCUPANCY: f64 = 0.3;
+/// Immobile: slower than this fraction of the fluid speed sampled at the particle.
+pub const IMMOBILE_SPEED_FRACTION: f64 = 0.01;
+/// Immobile: in contact and slow for more than this long without a break, s.
+pub const IMMOBILE_HOLD_S: f64 = 0.01;
 
 const EQUILIBRIUM_CRITERION: &str = "mass in model within 5 % of its mean over the final 20 % of the run, from this time to the end; reached only if that time lies before the final window";
 const CLOGGING_CRITERION: &str = "particles upstream of the first cylinder column at the end > 2 x the free-stream hold-up (insertion rate x distance from the insertion plane to the column / inlet velocity, at most the particles inserted), or pressure drop (fluid_flux.csv) risen by > 20 % from its first value";
