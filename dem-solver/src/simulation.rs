@@ -14,6 +14,9 @@ use rayon::prelude::*;
 /// Checkpoints: the state of a [`DemSimulation`] between two coupling steps.
 pub mod state;
 
+/// Immobile (attached) particles: how long each has been in contact and slow.
+pub mod attachment;
+
 /// The fluid force on one particle for the current interval, as received.
 #[derive(Debug, Clone, Copy, Default, serde::Serialize, serde::Deserialize)]
 pub struct FluidForce {
@@ -164,6 +167,8 @@ pub struct DemSimulation {
     inlet_x_m: Option<f64>,
     /// Particles removed at the outlet or the inlet since the last message to the fluid.
     pub departed: Vec<Departed>,
+    /// Coupling steps each particle has been in contact and slow (immobile particles).
+    attachment: attachment::AttachmentClock,
     pressure_gradient_force: bool,
     insertion: Option<Insertion>,
     density: f64,
@@ -286,6 +291,7 @@ impl DemSimulation {
             outlet_x_m: dem.outlet_x_m,
             inlet_x_m: dem.inlet_x_m,
             departed: Vec::new(),
+            attachment: Default::default(),
             pressure_gradient_force: scene.coupling.pressure_gradient_force,
             insertion: dem.insertion.clone().map(|spec| Insertion {
                 rng: SplitMix64(spec.seed),
@@ -359,6 +365,7 @@ impl DemSimulation {
         }
         self.time_s = (interval_index + 1) as f64 * self.interval_s;
         self.check_finite()?;
+        self.note_attachment();
         self.remove_leaving();
         self.check_inside()?;
         self.insert();

@@ -6,6 +6,7 @@
 //! The neighbour list is kept whole, not rebuilt: its pair order, its reference positions (the
 //! skin criterion) and the particle order it sorted decide the order of the force sums.
 
+use super::attachment::AttachmentClock;
 use super::{Counters, DemSimulation, Departed, FluidForce, Monodisperse, PairSizes, SplitMix64};
 use crate::contact::ContactState;
 use crate::neighbors::NeighborList;
@@ -28,6 +29,7 @@ pub struct DemState {
     coulomb_force: Vec<[f64; 3]>,
     coulomb_age: u64,
     departed: Vec<Departed>,
+    attachment: AttachmentClock,
     /// Insertion: particles due, generator state, next id.
     insertion: Option<(f64, u64, u64)>,
     counters: Counters,
@@ -52,6 +54,7 @@ impl DemSimulation {
             coulomb_force: self.coulomb_force.clone(),
             coulomb_age: self.coulomb_age,
             departed: self.departed.clone(),
+            attachment: self.attachment.clone(),
             insertion: self.insertion.as_ref().map(|i| (i.due, i.rng.0, i.next_id)),
             counters: self.counters,
             time_s: self.time_s,
@@ -104,6 +107,7 @@ impl DemSimulation {
         self.coulomb_force = s.coulomb_force;
         self.coulomb_age = s.coulomb_age;
         self.departed = s.departed;
+        self.attachment = s.attachment;
         if let (Some(ins), Some((due, rng, next_id))) = (self.insertion.as_mut(), s.insertion) {
             ins.due = due;
             ins.rng = SplitMix64(rng);
