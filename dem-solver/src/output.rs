@@ -3,6 +3,7 @@
 //! with a `.pvd` series) that ParaView opens.
 
 use crate::agglomerates::Agglomerates;
+use crate::observables::{mass_in_pack, SceneObservables};
 use crate::particles::ParticleSet;
 use crate::simulation::DemSimulation;
 use std::fs::File;
@@ -59,9 +60,33 @@ pub struct OutputMarks {
     pub particles_len: u64,
     /// The `particles.pvd` series so far (time s, file).
     pub snapshots: Vec<(f64, String)>,
+    /// The counters of the last row written, for the next row's rates.
+    pub last_row: Option<RowCounters>,
 }
 
-const TIMESERIES_HEADER: &str = "time_s,particles_in_domain,mass_in_model_kg,inserted,exited,deposited,agglomerates,largest_agglomerate,kinetic_energy_j,contacts,momentum_x_kg_m_s,momentum_y_kg_m_s,momentum_z_kg_m_s,momentum_from_fluid_x_n_s,momentum_from_fluid_y_n_s,momentum_from_fluid_z_n_s,exited_inlet";
+/// What a row's rates are taken against: the previous row's time and outflow counters.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct RowCounters {
+    pub time_s: f64,
+    pub exited: u64,
+    pub exited_inlet: u64,
+}
+
+/// The columns of `dem_timeseries.csv`. After `exited_inlet` (count), the paper report's
+/// observables (crate::observables, crate::paper for the criteria):
+/// - `mass_in_pack_kg`: mass of the particles whose centre lies between the first and the last
+///   grain column, from min(cx - r) to max(cx + r) over `dem.cylinders` (0 without them), kg;
+/// - `immobile`: particles in contact and slower than 1 % of the fluid speed sampled at them,
+///   without a break for more than 10 ms (count);
+/// - `throats_blocked`: pore throats whose occupancy exceeds 0.3 (count);
+/// - `throat_occupancy_max`: the largest throat occupancy, particle volume in the throat's
+///   region over its open volume (dimensionless; 0 without throats);
+/// - `effluent_c_over_c0`: particles out through the outlet since the previous row, per
+///   second, over the injection rate `dem.insertion.rate_per_s` (dimensionless; 0 in the first
+///   row and without insertion);
+/// - `exited_inlet_rate_per_s`: particles out back through the inlet face since the previous
+///   row, per second (1/s; 0 in the first row).
+const TIMESERIES_HEADER: &str = "time_s,particles_in_domain,mass_in_model_kg,inserted,exited,deposited,agglomerates,largest_agglomerate,kinetic_energy_j,contacts,momentum_x_kg_m_s,momentum_y_kg_m_s,momentum_z_kg_m_s,momentum_from_fluid_x_n_s,momentum_from_fluid_y_n_s,momentum_from_fluid_z_n_s,exited_inlet,mass_in_pack_kg,immobile,throats_blocked,throat_occupancy_max,effluent_c_over_c0,exited_inlet_rate_per_s";
 
 /// The final state of every particle, written once at the end of a run.
 pub const FINAL_PARTICLES_FILE: &str = "particles_final.csv";
@@ -75,10 +100,12 @@ pub struct DemOutput {
     timeseries: CsvFile,
     particles: CsvFile,
     snapshots: Vec<(f64, String)>,
+    observables: SceneObservables,
+    last_row: Option<RowCounters>,
 }
 
 impl DemOutput {
-    pub fn create(dir: &Path) -> std::io::Result<Self> {
+    pub fn create(dir: &Path, observables: SceneObservables) -> std::io::Result<Self> {
         std::fs::create_dir_all(dir.join("particles"))?;
         Ok(Self {
             dir: dir.to_owned(),
@@ -88,17 +115,25 @@ impl DemOutput {
                 "time_s,id,x_m,y_m,z_m,vx_m_s,vy_m_s,vz_m_s",
             )?,
             snapshots: Vec::new(),
+            observables,
+            last_row: None,
         })
     }
 
     /// Continues the outputs of a stopped run from a checkpoint's marks.
-    pub fn resume(dir: &Path, marks: &OutputMarks) -> std::io::Result<Self> {
+    pub fn resume(
+        dir: &Path,
+        marks: &OutputMarks,
+        observables: SceneObservables,
+    ) -> std::io::Result<Self> {
         std::fs::create_dir_all(dir.join("particles"))?;
         Ok(Self {
             dir: dir.to_owned(),
             timeseries: CsvFile::reopen(&dir.join("dem_timeseries.csv"), marks.timeseries_len)?,
             particles: CsvFile::reopen(&dir.join("particles.csv"), marks.particles_len)?,
             snapshots: marks.snapshots.clone(),
+            observables,
+            last_row: marks.last_row,
         })
     }
 
@@ -108,6 +143,7 @@ impl DemOutput {
             timeseries_len: self.timeseries.mark()?,
             particles_len: self.particles.mark()?,
             snapshots: self.snapshots.clone(),
+            last_row: self.last_row,
         })
     }
 
@@ -127,6 +163,25 @@ impl DemOutput {
                 from_fluid[k] += j[k];
             }
         }
+        let throats = self.observables.throat_measure(&p.position, &p.radius);
+        let now = RowCounters {
+            time_s,
+            exited: sim.counters.exited,
+            exited_inlet: sim.counters.exited_inlet,
+        };
+        // Outflow per second since the previous row.
+        let (outlet_rate, inlet_rate) = match self.last_row {
+            Some(last) if time_s > last.time_s => {
+                let dt = time_s - last.time_s;
+                (
+                    now.exited.saturating_sub(last.exited) as f64 / dt,
+                    now.exited_inlet.saturating_sub(last.exited_inlet) as f64 / dt,
+                )
+            }
+            _ => (0.0, 0.0),
+        };
+        let rate = self.observables.injection_rate_per_s;
+        let effluent_c_over_c0 = if rate > 0.0 { outlet_rate / rate } else { 0.0 };
         self.timeseries.row(&[
             time_s,
             p.len() as f64,
@@ -145,7 +200,18 @@ impl DemOutput {
             from_fluid[1],
             from_fluid[2],
             sim.counters.exited_inlet as f64,
+            mass_in_pack(
+                self.observables.pack_x_m,
+                p.position.iter().map(|x| x[0]),
+                &p.mass,
+            ),
+            sim.immobile() as f64,
+            throats.blocked as f64,
+            throats.largest_occupancy,
+            effluent_c_over_c0,
+            inlet_rate,
         ])?;
+        self.last_row = Some(now);
         for i in 0..p.len() {
             let (x, v) = (p.position[i], p.velocity[i]);
             self.particles

@@ -1,6 +1,7 @@
 //! The coupled run loop of the DEM engine.
 
 use crate::checkpoint::DemCheckpoint;
+use crate::observables::SceneObservables;
 use crate::output::DemOutput;
 use crate::simulation::{DemSimulation, NumericalError};
 use coupling_protocol::checkpoint::{self as ckpt, CheckpointError, CHECKPOINT_DIR};
@@ -53,9 +54,10 @@ pub fn run(args: &EngineArgs) -> Result<(), DemError> {
         }
         None => (0, None),
     };
+    let observables = SceneObservables::from_scene(&scene);
     let mut output = match &resumed {
-        Some(c) => DemOutput::resume(&args.out, &c.output),
-        None => DemOutput::create(&args.out),
+        Some(c) => DemOutput::resume(&args.out, &c.output, observables),
+        None => DemOutput::create(&args.out, observables),
     }
     .map_err(out_err)?;
     let mut sim = DemSimulation::from_scene(&scene)?;
