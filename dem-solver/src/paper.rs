@@ -4,38 +4,43 @@
 //! A case folder (`results/paper/caseN/`) holds what the runner and both engines wrote:
 //! `dem_timeseries.csv`, `particles_final.csv`, `fluid_flux.csv` (finite-volume fluid only) and
 //! `run.json`. From them [`summarize_case`] computes the numbers of `summary.json`, with the
-//! criteria stated here once:
+//! criteria stated here once (the DEM's measurements, [`crate::observables`] and the immobile
+//! count, take their thresholds from here):
 //!
-//! - equilibrium ([`equilibrium`]): mass in model within [`EQUILIBRIUM_TOLERANCE`] (5 %) of its
-//!   mean over the final [`FINAL_WINDOW_FRACTION`] (20 %) of the run, from some time on to the
-//!   end; that time is the time to equilibrium, and it must come before the final window;
-//! - clogging ([`clogging`]): more particles upstream of the first cylinder column at the end
-//!   than [`CLOG_HOLDUP_FACTOR`] (2) times what a stream at the inlet velocity holds there, or
-//!   the flow's pressure drop risen by more than [`CLOG_PRESSURE_RISE`] (20 %);
+//! - equilibrium ([`equilibrium`]): from the first time t after which the least-squares slope
+//!   of the mass in model over every [`EQUILIBRIUM_WINDOW_S`] (0.1 s) window starting at t or
+//!   later stays below [`EQUILIBRIUM_SLOPE_FRACTION`] (5 %) of the injection mass rate
+//!   (rate_per_s x particle mass) in magnitude; the equilibrium mass is the mean from t to the
+//!   end. A 90-particle count fluctuates by a few particles from sample to sample: a slope over
+//!   0.1 s averages that out, where a band around a mean is crossed by single samples;
+//! - clogging ([`clogging`]): at least one pore throat blocked at the end, a throat being
+//!   blocked when the particle volume in it exceeds [`THROAT_BLOCKED_OCCUPANCY`] (0.3) of its
+//!   open volume. The throats are the gaps between neighbouring grains, centre distance below
+//!   [`THROAT_NEIGHBOUR_FACTOR`] (1.5) x the smallest, periodic images counted; the region of
+//!   a throat is its gap segment widened to one particle diameter (crate::observables). The
+//!   earlier rule (hold-up upstream of the first column above [`CLOG_HOLDUP_FACTOR`] (2) x the
+//!   free stream's, or the pressure drop risen by more than [`CLOG_PRESSURE_RISE`] (20 %)) is
+//!   still computed and reported beside it, but does not decide;
+//! - immobile (attached) particles: in contact with another particle, a wall or a cylinder and
+//!   slower than [`IMMOBILE_SPEED_FRACTION`] (1 %) of the fluid speed sampled at the particle,
+//!   at the end of every coupling step for more than [`IMMOBILE_HOLD_S`] (10 ms) in a row;
 //! - uniformity ([`uniformity_cv`]): coefficient of variation of the particle count over
-//!   0.1 mm x 0.1 mm bins of the pore space between the insertion plane and the outlet.
+//!   0.1 mm x 0.1 mm bins of the pore space between the insertion plane and the outlet;
 //!
 //! [`write_report`] then draws the figures and writes `REPORT.md`, one verdict per finding.
 
 use crate::figures::{self, Circle2, FigureError, MassSeries};
+use crate::observables::{SceneObservables, ThroatMeasure};
 use coupling_protocol::scene::{Scene, SceneError};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-/// Mass in model within this fraction of its final-window mean counts as equilibrium.
-pub const EQUILIBRIUM_TOLERANCE: f64 = 0.05;
-/// The final window: this last fraction of the simulated duration.
-pub const FINAL_WINDOW_FRACTION: f64 = 0.2;
-/// Clogged when the hold-up upstream of the first column exceeds this many free-stream ones.
-pub const CLOG_HOLDUP_FACTOR: f64 = 2.0;
-/// Clogged when the pressure drop across the model rose by more than this fraction.
-pub const CLOG_PRESSURE_RISE: f64 = 0.2;
-/// Bin size of the uniformity measure, m.
-pub const UNIFORMITY_BIN_M: f64 = 1e-4;
-/// The paper's simulated duration of every case, s.
-pub const PAPER_DURATION_S: f64 = 1.0;
+/// Equilibrium: the window of the least-squares slope of the mass in model, s.
+pub const EQUILIBRIUM_WINDOW_S: f64 = 0.1;
+/// Equilibrium: |dM/dt| below this fraction of the injection mass rate.
+pub const EQUILIBRIUM_SLOPE_FRACTION: f64 = 0.05;
 /// Throats: two grains are neighbours when their centre distance is below this factor times
 /// the smallest centre distance of the lattice. In the paper's triangular lattice every
 /// neighbour is at 0.6 mm and the next ones at 1.04 mm (sqrt(3) x 0.6 mm); 1.5 x 0.6 = 0.9 mm
@@ -52,10 +57,21 @@ pub const THROAT_BLOCKED_OCCUPANCY: f64 = 0.3;
 pub const IMMOBILE_SPEED_FRACTION: f64 = 0.01;
 /// Immobile: in contact and slow for more than this long without a break, s.
 pub const IMMOBILE_HOLD_S: f64 = 0.01;
+/// Clogging, the earlier rule (reported, not deciding): the hold-up upstream of the first
+/// column exceeds this many free-stream ones.
+pub const CLOG_HOLDUP_FACTOR: f64 = 2.0;
+/// Clogging, the earlier rule (reported, not deciding): the pressure drop across the model
+/// rose by more than this fraction.
+pub const CLOG_PRESSURE_RISE: f64 = 0.2;
+/// Bin size of the uniformity measure, m.
+pub const UNIFORMITY_BIN_M: f64 = 1e-4;
+/// The paper's simulated duration of every case, s.
+pub const PAPER_DURATION_S: f64 = 1.0;
 
-const EQUILIBRIUM_CRITERION: &str = "mass in model within 5 % of its mean over the final 20 % of the run, from this time to the end; reached only if that time lies before the final window";
-const CLOGGING_CRITERION: &str = "particles upstream of the first cylinder column at the end > 2 x the free-stream hold-up (insertion rate x distance from the insertion plane to the column / inlet velocity, at most the particles inserted), or pressure drop (fluid_flux.csv) risen by > 20 % from its first value";
+const EQUILIBRIUM_CRITERION: &str = "from the first time t after which the least-squares slope of the mass in model over every 0.1 s window starting at t or later stays below 5 % of the injection mass rate (rate_per_s x particle mass) in magnitude; equilibrium mass: the mean from t to the end";
+const CLOGGING_CRITERION: &str = "at least one pore throat blocked at the end: particle volume (particles counted by their centre) in the throat's region above 0.3 of its open volume, the region being the gap segment between two neighbouring grains (centre distance below 1.5 x the smallest, periodic images counted) widened to one particle diameter, over the slab's thickness. The earlier rule, particles upstream of the first cylinder column at the end > 2 x the free-stream hold-up or pressure drop (fluid_flux.csv) risen by > 20 %, is reported beside it and does not decide";
 const UNIFORMITY_CRITERION: &str = "coefficient of variation of particle counts over 0.1 x 0.1 mm bins (x-y) between the insertion plane and the outlet whose centre lies in the pore space; lower = more uniform";
+const IMMOBILE_CRITERION: &str = "particles in contact (with another particle, a wall or a cylinder) and slower than 1 % of the fluid speed sampled at the particle, at the end of every coupling step for more than 10 ms in a row";
 
 #[derive(Debug, thiserror::Error)]
 pub enum PaperError {
@@ -140,48 +156,91 @@ pub struct Equilibrium {
     pub reached: bool,
     /// Time to equilibrium, s (when reached).
     pub time_s: Option<f64>,
-    /// The final-window mean, kg: the equilibrium mass when reached.
-    pub final_window_mean_kg: f64,
+    /// Mean mass in model from that time to the end, kg (when reached): the equilibrium mass.
+    pub mass_kg: Option<f64>,
+    /// Least-squares slope of the mass over the last full window, kg/s.
+    pub final_slope_kg_s: Option<f64>,
+    /// The bound on |dM/dt|, kg/s: EQUILIBRIUM_SLOPE_FRACTION x the injection mass rate.
+    pub slope_limit_kg_s: f64,
 }
 
-/// The equilibrium criterion on (t, mass) samples in time order: `reference` is the mean over
-/// t >= (1 - FINAL_WINDOW_FRACTION) T; the time is the first sample from which every later
-/// sample stays within EQUILIBRIUM_TOLERANCE x reference of it.
-pub fn equilibrium(time_s: &[f64], mass_kg: &[f64]) -> Equilibrium {
-    let (Some(&t0), Some(&t_end)) = (time_s.first(), time_s.last()) else {
-        return Equilibrium {
-            reached: false,
-            time_s: None,
-            final_window_mean_kg: 0.0,
-        };
+/// Least-squares slope of y(t); `None` with fewer than 3 samples or no spread in t.
+pub fn least_squares_slope(t: &[f64], y: &[f64]) -> Option<f64> {
+    let n = t.len().min(y.len());
+    if n < 3 {
+        return None;
+    }
+    let (t_mean, y_mean) = (
+        t[..n].iter().sum::<f64>() / n as f64,
+        y[..n].iter().sum::<f64>() / n as f64,
+    );
+    let (mut sty, mut stt) = (0.0, 0.0);
+    for (ti, yi) in t[..n].iter().zip(&y[..n]) {
+        sty += (ti - t_mean) * (yi - y_mean);
+        stt += (ti - t_mean) * (ti - t_mean);
+    }
+    (stt > 0.0).then(|| sty / stt)
+}
+
+/// The equilibrium criterion on (t, mass) samples in time order, with the injection mass rate
+/// in kg/s: the windows [t_k, t_k + EQUILIBRIUM_WINDOW_S] start at every sample k whose window
+/// ends within the run; the time is the earliest start from which every later window's slope
+/// stays below EQUILIBRIUM_SLOPE_FRACTION x the injection mass rate in magnitude. An empty
+/// model (mean mass 0) and a scene without injection never reach it.
+pub fn equilibrium(time_s: &[f64], mass_kg: &[f64], injection_mass_rate_kg_s: f64) -> Equilibrium {
+    let limit = EQUILIBRIUM_SLOPE_FRACTION * injection_mass_rate_kg_s.abs();
+    let n = time_s.len().min(mass_kg.len());
+    let mut out = Equilibrium {
+        reached: false,
+        time_s: None,
+        mass_kg: None,
+        final_slope_kg_s: None,
+        slope_limit_kg_s: limit,
     };
-    let window_start = t_end - FINAL_WINDOW_FRACTION * (t_end - t0);
-    let window: Vec<f64> = time_s
-        .iter()
-        .zip(mass_kg)
-        .filter(|(t, _)| **t >= window_start)
-        .map(|(_, m)| *m)
-        .collect();
-    let reference = window.iter().sum::<f64>() / window.len() as f64;
-    let band = EQUILIBRIUM_TOLERANCE * reference;
-    // Walk back from the end while the samples stay in the band.
-    let mut first_in = time_s.len();
-    while first_in > 0 && (mass_kg[first_in - 1] - reference).abs() <= band {
-        first_in -= 1;
+    let Some(&t_end) = time_s[..n].last() else {
+        return out;
+    };
+    // Output times are n x interval in floating point: a window of 0.1 s holds the samples
+    // within it to 1e-9 of its length.
+    let slack = 1e-9 * EQUILIBRIUM_WINDOW_S;
+    let window_end = |k: usize| {
+        let stop = time_s[k] + EQUILIBRIUM_WINDOW_S + slack;
+        k + time_s[k..n].partition_point(|&t| t <= stop)
+    };
+    // Walk back from the last window that ends within the run while the windows stay level.
+    let mut level_from = None;
+    let mut k = time_s[..n].partition_point(|&t| t + EQUILIBRIUM_WINDOW_S <= t_end + slack);
+    while k > 0 {
+        k -= 1;
+        let e = window_end(k);
+        let slope = least_squares_slope(&time_s[k..e], &mass_kg[k..e]);
+        if out.final_slope_kg_s.is_none() {
+            out.final_slope_kg_s = slope;
+        }
+        match slope {
+            Some(s) if s.abs() < limit => level_from = Some(k),
+            _ => break,
+        }
     }
-    let time = time_s.get(first_in).copied();
-    let reached = reference > 0.0 && time.is_some_and(|t| t < window_start);
-    Equilibrium {
-        reached,
-        time_s: time.filter(|_| reached),
-        final_window_mean_kg: reference,
+    let Some(k) = level_from else { return out };
+    let mean = mass_kg[k..n].iter().sum::<f64>() / (n - k) as f64;
+    if mean > 0.0 {
+        out.reached = true;
+        out.time_s = Some(time_s[k]);
+        out.mass_kg = Some(mean);
     }
+    out
 }
 
 /// The clogging criterion's numbers (see the module doc).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Clogging {
+    /// The verdict: at least one throat blocked at the end.
     pub clogged: bool,
+    /// The throat measure at the end (particles_final.csv).
+    pub throats: ThroatMeasure,
+    /// The earlier rule, hold-up or pressure-drop rise: reported, not deciding.
+    pub holdup_or_pressure_rule: bool,
     /// Particles with x below the leading edge of the first cylinder column at the end.
     pub upstream_particles: u64,
     /// What a stream at the inlet velocity holds between the insertion plane and that edge.
@@ -210,6 +269,7 @@ pub fn clogging(
     final_x_m: &[f64],
     inserted: u64,
     pressure_drop_pa: Option<&[f64]>,
+    throats: ThroatMeasure,
 ) -> Clogging {
     let upstream = final_x_m
         .iter()
@@ -228,7 +288,9 @@ pub fn clogging(
     };
     let held_up = upstream as f64 > CLOG_HOLDUP_FACTOR * free && upstream > 0;
     Clogging {
-        clogged: held_up || rise.is_some_and(|r| r > CLOG_PRESSURE_RISE),
+        clogged: throats.blocked > 0,
+        throats,
+        holdup_or_pressure_rule: held_up || rise.is_some_and(|r| r > CLOG_PRESSURE_RISE),
         upstream_particles: upstream,
         free_stream_upstream_particles: free,
         pressure_drop_initial_pa: dp0,
@@ -293,6 +355,9 @@ pub struct CaseSummary {
     /// Last time of dem_timeseries.csv, s.
     pub simulated_duration_s: f64,
     pub final_mass_in_model_kg: f64,
+    /// Mass of the particles between the first and the last grain column at the end, kg
+    /// (column mass_in_pack_kg; absent from older outputs).
+    pub final_mass_in_pack_kg: Option<f64>,
     pub final_particles_in_domain: u64,
     pub inserted: u64,
     /// Left through the outlet.
@@ -300,13 +365,23 @@ pub struct CaseSummary {
     /// Pushed back upstream out through the inlet face (dem.inlet_x_m).
     #[serde(default)]
     pub exited_inlet: u64,
+    /// Effluent concentration C/C0 over the final EQUILIBRIUM_WINDOW_S of the run: particles
+    /// out through the outlet per second over the injection rate.
+    pub effluent_c_over_c0: Option<f64>,
+    /// Inlet losses over the same window: particles out back through the inlet face per
+    /// second, 1/s.
+    pub inlet_loss_rate_per_s: Option<f64>,
     /// Mass in model / mass inserted, at the end.
     pub retained_fraction: Option<f64>,
     pub equilibrium_criterion: String,
     pub equilibrium_reached: bool,
     pub time_to_equilibrium_s: Option<f64>,
-    /// The final-window mean when equilibrium is reached.
+    /// The mean mass in model from the time to equilibrium to the end, when reached.
     pub equilibrium_mass_in_model_kg: Option<f64>,
+    /// Slope of the mass in model over the last 0.1 s window, and the equilibrium's bound on
+    /// its magnitude, kg/s.
+    pub final_mass_slope_kg_s: Option<f64>,
+    pub equilibrium_slope_limit_kg_s: f64,
     /// Agglomerates (2 or more particles in contact) at the end, and the largest's size.
     pub agglomerates: u64,
     pub largest_agglomerate: u64,
@@ -318,6 +393,9 @@ pub struct CaseSummary {
     /// Particles touching a cylinder at the end, and their fraction of those in the domain.
     pub deposited_on_cylinders: u64,
     pub deposited_fraction: Option<f64>,
+    pub immobile_criterion: String,
+    /// Immobile (attached) particles at the end (column immobile; absent from older outputs).
+    pub immobile: Option<u64>,
     pub uniformity_criterion: String,
     pub uniformity_cv: Option<f64>,
     pub wall_time_s: Option<f64>,
@@ -391,6 +469,17 @@ pub fn cylinders_in_view(scene: &Scene) -> Vec<Circle2> {
     out
 }
 
+/// Particles per second through a boundary over the final `window_s` of the run, from its
+/// cumulative count: (count(T) - count(t0)) / (T - t0), t0 the first sample at or after
+/// T - window_s (the whole run if shorter). `None` without two distinct times.
+pub fn final_rate_per_s(time_s: &[f64], cumulative: &[f64], window_s: f64) -> Option<f64> {
+    let n = time_s.len().min(cumulative.len());
+    let t_end = *time_s[..n].last()?;
+    let k = time_s[..n].partition_point(|&t| t < t_end - window_s - 1e-9 * window_s);
+    let dt = t_end - time_s[k];
+    (dt > 0.0).then(|| (cumulative[n - 1] - cumulative[k]) / dt)
+}
+
 /// The numbers of one case folder.
 pub fn summarize_case(
     dir: &Path,
@@ -411,12 +500,25 @@ pub fn summarize_case(
     let last = |name: &str| -> Result<f64, PaperError> {
         Ok(*ts.need(name, &ts_path)?.last().expect("rows > 0"))
     };
+    // Columns of later versions, and not written by every engine: `None` when absent.
+    let last_if = |name: &str| ts.column(name).and_then(|c| c.last().copied());
     let time = ts.need("time_s", &ts_path)?;
     let mass = ts.need("mass_in_model_kg", &ts_path)?;
-    let eq = equilibrium(time, mass);
-    let particles = read_final_particles(&dir.join(crate::output::FINAL_PARTICLES_FILE))?;
-
     let insertion = scene.dem.insertion.as_ref();
+    let rate_per_s = insertion.map_or(0.0, |i| i.rate_per_s);
+    let particle_mass =
+        scene.particles.density_kg_m3 * std::f64::consts::PI * scene.particles.diameter_m.powi(3)
+            / 6.0;
+    let eq = equilibrium(time, mass, rate_per_s * particle_mass);
+    let particles = read_final_particles(&dir.join(crate::output::FINAL_PARTICLES_FILE))?;
+    let outflow = |column: &str| {
+        ts.column(column)
+            .and_then(|c| final_rate_per_s(time, c, EQUILIBRIUM_WINDOW_S))
+    };
+    let effluent = outflow("exited")
+        .filter(|_| rate_per_s > 0.0)
+        .map(|r| r / rate_per_s);
+
     let cylinders = &scene.dem.cylinders;
     let first_column_x_m = cylinders
         .iter()
@@ -426,14 +528,17 @@ pub fn summarize_case(
     let entrance = Entrance {
         insertion_x_m: insertion.map_or(0.0, |i| i.plane_x_m),
         first_column_x_m,
-        rate_per_s: insertion.map_or(0.0, |i| i.rate_per_s),
+        rate_per_s,
         inlet_velocity_m_s,
     };
     let flux = Table::read(&dir.join("fluid_flux.csv")).ok();
     let dp = flux.as_ref().and_then(|f| f.column("pressure_drop_pa"));
     let inserted = last("inserted")? as u64;
     let xs: Vec<f64> = particles.iter().map(|p| p.position_m[0]).collect();
-    let clog = clogging(&entrance, &xs, inserted, dp);
+    let positions: Vec<[f64; 3]> = particles.iter().map(|p| p.position_m).collect();
+    let radii: Vec<f64> = particles.iter().map(|p| p.radius_m).collect();
+    let throats = SceneObservables::from_scene(&scene).throat_measure(&positions, &radii);
+    let clog = clogging(&entrance, &xs, inserted, dp, throats);
 
     let (outlet, domain_y) = match &scene.domain {
         Some(d) => (
@@ -461,9 +566,6 @@ pub fn summarize_case(
 
     let final_mass = last("mass_in_model_kg")?;
     let in_domain = last("particles_in_domain")? as u64;
-    let particle_mass =
-        scene.particles.density_kg_m3 * std::f64::consts::PI * scene.particles.diameter_m.powi(3)
-            / 6.0;
     let deposited = last("deposited")? as u64;
     Ok(CaseSummary {
         case,
@@ -478,16 +580,20 @@ pub fn summarize_case(
         // The last time stamp, without the round-off of n * dt (0.30000000000000004 s).
         simulated_duration_s: (time.last().expect("rows > 0") * 1e9).round() / 1e9,
         final_mass_in_model_kg: final_mass,
+        final_mass_in_pack_kg: last_if("mass_in_pack_kg"),
         final_particles_in_domain: in_domain,
         inserted,
         exited: last("exited")? as u64,
-        // A column of later versions (and not written by every engine): 0 when absent.
-        exited_inlet: last("exited_inlet").map_or(0, |v| v as u64),
+        exited_inlet: last_if("exited_inlet").map_or(0, |v| v as u64),
+        effluent_c_over_c0: effluent,
+        inlet_loss_rate_per_s: outflow("exited_inlet"),
         retained_fraction: (inserted > 0).then(|| final_mass / (inserted as f64 * particle_mass)),
         equilibrium_criterion: EQUILIBRIUM_CRITERION.to_owned(),
         equilibrium_reached: eq.reached,
         time_to_equilibrium_s: eq.time_s,
-        equilibrium_mass_in_model_kg: eq.reached.then_some(eq.final_window_mean_kg),
+        equilibrium_mass_in_model_kg: eq.mass_kg,
+        final_mass_slope_kg_s: eq.final_slope_kg_s,
+        equilibrium_slope_limit_kg_s: eq.slope_limit_kg_s,
         agglomerates: last("agglomerates")? as u64,
         largest_agglomerate: last("largest_agglomerate")? as u64,
         mean_agglomerate_size: mean_size,
@@ -496,6 +602,8 @@ pub fn summarize_case(
         clogging: clog,
         deposited_on_cylinders: deposited,
         deposited_fraction: (in_domain > 0).then(|| deposited as f64 / in_domain as f64),
+        immobile_criterion: IMMOBILE_CRITERION.to_owned(),
+        immobile: last_if("immobile").map(|v| v as u64),
         uniformity_criterion: UNIFORMITY_CRITERION.to_owned(),
         uniformity_cv: uniformity,
         wall_time_s: run.wall_time_s,
@@ -560,14 +668,69 @@ fn combine(claims: &[(String, Claim)]) -> (Verdict, Vec<String>) {
     (verdict, evidence)
 }
 
-/// The mass compared between cases: the equilibrium mass when both reached one, else the
-/// final mass (said in the evidence).
-fn compared_mass(s: &CaseSummary, all_reached: bool) -> f64 {
-    if all_reached {
-        s.equilibrium_mass_in_model_kg
-            .unwrap_or(s.final_mass_in_model_kg)
+/// A number the findings compare between cases.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Quantity {
+    FinalMass,
+    EquilibriumMass,
+    EquilibriumTime,
+    Agglomerates,
+    LargestAgglomerate,
+    UniformityCv,
+}
+
+impl Quantity {
+    pub const ALL: [Quantity; 6] = [
+        Quantity::FinalMass,
+        Quantity::EquilibriumMass,
+        Quantity::EquilibriumTime,
+        Quantity::Agglomerates,
+        Quantity::LargestAgglomerate,
+        Quantity::UniformityCv,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Quantity::FinalMass => "final mass in model",
+            Quantity::EquilibriumMass => "equilibrium mass",
+            Quantity::EquilibriumTime => "time to equilibrium",
+            Quantity::Agglomerates => "agglomerates",
+            Quantity::LargestAgglomerate => "largest agglomerate",
+            Quantity::UniformityCv => "uniformity CV",
+        }
+    }
+
+    /// The case's value; `None` where it has none (no equilibrium, too few particles).
+    pub fn of(self, s: &CaseSummary) -> Option<f64> {
+        match self {
+            Quantity::FinalMass => Some(s.final_mass_in_model_kg),
+            Quantity::EquilibriumMass => s.equilibrium_mass_in_model_kg,
+            Quantity::EquilibriumTime => s.time_to_equilibrium_s,
+            Quantity::Agglomerates => Some(s.agglomerates as f64),
+            Quantity::LargestAgglomerate => Some(s.largest_agglomerate as f64),
+            Quantity::UniformityCv => s.uniformity_cv,
+        }
+    }
+}
+
+/// `a < b` in `q`.
+fn less_than(_summaries: &[CaseSummary], q: Quantity, a: &CaseSummary, b: &CaseSummary) -> Claim {
+    match (q.of(a), q.of(b)) {
+        (Some(x), Some(y)) => Ok(x < y),
+        _ => Err(format!("no {} for case {} or {}", q.name(), a.case, b.case)),
+    }
+}
+
+/// Several claims as one: false if any is false, else unknown if any is, else true.
+fn all_of(claims: Vec<Claim>) -> Claim {
+    if claims.iter().any(|c| matches!(c, Ok(false))) {
+        return Ok(false);
+    }
+    let unknown: Vec<String> = claims.into_iter().filter_map(Result::err).collect();
+    if unknown.is_empty() {
+        Ok(true)
     } else {
-        s.final_mass_in_model_kg
+        Err(unknown.join("; "))
     }
 }
 
@@ -585,40 +748,50 @@ fn eq_text(s: &CaseSummary) -> String {
     }
 }
 
-/// `mass(a) < mass(b)` for every pair in `less`, as one claim with the numbers.
-fn mass_order(cases: &[&CaseSummary], less: &[(u32, u32)]) -> (String, Claim) {
+/// `mass(a) < mass(b)` for every pair in `less`, as one claim with the numbers: equilibrium
+/// masses when every case compared reached one, else final masses.
+fn mass_order(
+    summaries: &[CaseSummary],
+    cases: &[&CaseSummary],
+    less: &[(u32, u32)],
+) -> (String, Claim) {
     let all_reached = cases.iter().all(|s| s.equilibrium_reached);
-    let kind = if all_reached {
-        "equilibrium mass"
+    let (q, kind) = if all_reached {
+        (Quantity::EquilibriumMass, "equilibrium mass")
     } else {
-        "final mass (no equilibrium in every case)"
+        (
+            Quantity::FinalMass,
+            "final mass (no equilibrium in every case)",
+        )
     };
     let get = |n: u32| cases.iter().find(|s| s.case == n).expect("case present");
-    let ok = less
-        .iter()
-        .all(|&(a, b)| compared_mass(get(a), all_reached) < compared_mass(get(b), all_reached));
+    let claim = all_of(
+        less.iter()
+            .map(|&(a, b)| less_than(summaries, q, get(a), get(b)))
+            .collect(),
+    );
     let numbers: Vec<String> = cases
         .iter()
-        .map(|s| format!("case {} {}", s.case, ug(compared_mass(s, all_reached))))
+        .map(|s| format!("case {} {}", s.case, q.of(s).map_or("-".to_owned(), ug)))
         .collect();
     let order: Vec<String> = less.iter().map(|(a, b)| format!("{a} < {b}")).collect();
     (
         format!("{kind} {} ({})", order.join(", "), numbers.join(", ")),
-        Ok(ok),
+        claim,
     )
 }
 
 /// Equilibrium of `a` earlier than of `b`; a case without one counts as later than any that
 /// has one; neither having one leaves it open.
-fn earlier(a: &CaseSummary, b: &CaseSummary) -> Claim {
-    match (a.time_to_equilibrium_s, b.time_to_equilibrium_s) {
-        (Some(ta), Some(tb)) => Ok(ta < tb),
-        (Some(_), None) => Ok(true),
-        (None, Some(_)) => Ok(false),
+fn earlier(summaries: &[CaseSummary], a: &CaseSummary, b: &CaseSummary) -> Claim {
+    let (ta, tb) = (a.time_to_equilibrium_s, b.time_to_equilibrium_s);
+    match (ta, tb) {
+        (Some(_), Some(_)) => less_than(summaries, Quantity::EquilibriumTime, a, b),
         (None, None) => Err(format!(
             "neither case {} nor case {} reached equilibrium",
             a.case, b.case
         )),
+        _ => Ok(ta.is_some()),
     }
 }
 
@@ -664,16 +837,20 @@ pub fn findings(summaries: &[CaseSummary]) -> Vec<Finding> {
         });
     };
     let clog_text = |s: &CaseSummary| {
+        let c = &s.clogging;
         format!(
-            "case {}: {} particles upstream of the first column vs {:.1} free-stream; pressure drop rise {}",
+            "case {}: {} of {} throats blocked, largest occupancy {:.3}; beside it, {} particles upstream of the first column vs {:.1} free-stream, pressure drop rise {}",
             s.case,
-            s.clogging.upstream_particles,
-            s.clogging.free_stream_upstream_particles,
-            s.clogging
-                .pressure_drop_rise
+            c.throats.blocked,
+            c.throats.throats,
+            c.throats.largest_occupancy,
+            c.upstream_particles,
+            c.free_stream_upstream_particles,
+            c.pressure_drop_rise
                 .map_or("n/a".to_owned(), |r| format!("{:+.1} %", 100.0 * r))
         )
     };
+    let less = |q: Quantity, a: &CaseSummary, b: &CaseSummary| less_than(summaries, q, a, b);
     push(FINDING_TITLES[0], &[1, 2, 3], &|| {
         let (c1, c2, c3) = (get(1).unwrap(), get(2).unwrap(), get(3).unwrap());
         vec![
@@ -681,7 +858,7 @@ pub fn findings(summaries: &[CaseSummary]) -> Vec<Finding> {
                 format!("case 1 clogged ({})", clog_text(c1)),
                 Ok(c1.clogged),
             ),
-            mass_order(&[c1, c2, c3], &[(2, 1), (3, 1)]),
+            mass_order(summaries, &[c1, c2, c3], &[(2, 1), (3, 1)]),
         ]
     });
     push(FINDING_TITLES[1], &[2], &|| {
@@ -720,16 +897,16 @@ pub fn findings(summaries: &[CaseSummary]) -> Vec<Finding> {
                     "fewer agglomerates in case 3 than in case 2 ({} vs {})",
                     c3.agglomerates, c2.agglomerates
                 ),
-                Ok(c3.agglomerates < c2.agglomerates),
+                less(Quantity::Agglomerates, c3, c2),
             ),
             (
                 format!(
                     "smaller largest agglomerate in case 3 than in case 2 ({} vs {})",
                     c3.largest_agglomerate, c2.largest_agglomerate
                 ),
-                Ok(c3.largest_agglomerate < c2.largest_agglomerate),
+                less(Quantity::LargestAgglomerate, c3, c2),
             ),
-            mass_order(&[c1, c2, c3], &[(3, 1), (3, 2)]),
+            mass_order(summaries, &[c1, c2, c3], &[(3, 1), (3, 2)]),
         ]
     });
     push(FINDING_TITLES[3], &[4, 5], &|| {
@@ -737,16 +914,17 @@ pub fn findings(summaries: &[CaseSummary]) -> Vec<Finding> {
         vec![
             (
                 format!("earlier equilibrium ({}; {})", eq_text(c5), eq_text(c4)),
-                earlier(c5, c4),
+                earlier(summaries, c5, c4),
             ),
-            mass_order(&[c4, c5], &[(5, 4)]),
+            mass_order(summaries, &[c4, c5], &[(5, 4)]),
         ]
     });
     push(FINDING_TITLES[4], &[4, 5, 6], &|| {
         let (c4, c5, c6) = (get(4).unwrap(), get(5).unwrap(), get(6).unwrap());
-        let a: Claim = match (earlier(c6, c5), earlier(c6, c4)) {
-            (Ok(x), Ok(y)) => Ok(x && y),
-            (Err(e), _) | (_, Err(e)) => Err(e),
+        let few: Claim = if c6.agglomerates == 0 {
+            Ok(false)
+        } else {
+            less(Quantity::Agglomerates, c6, c4)
         };
         vec![
             (
@@ -756,40 +934,39 @@ pub fn findings(summaries: &[CaseSummary]) -> Vec<Finding> {
                     eq_text(c5),
                     eq_text(c4)
                 ),
-                a,
+                all_of(vec![earlier(summaries, c6, c5), earlier(summaries, c6, c4)]),
             ),
-            mass_order(&[c4, c5, c6], &[(6, 4), (6, 5)]),
+            mass_order(summaries, &[c4, c5, c6], &[(6, 4), (6, 5)]),
             (
                 format!(
-                    "a few agglomerates in case 6 (at least one, no more than case 4: {} vs {})",
+                    "a few agglomerates in case 6 (at least one, fewer than case 4: {} vs {})",
                     c6.agglomerates, c4.agglomerates
                 ),
-                Ok(c6.agglomerates >= 1 && c6.agglomerates <= c4.agglomerates),
+                few,
             ),
         ]
     });
     push(FINDING_TITLES[5], &[7, 8], &|| {
         let (c7, c8) = (get(7).unwrap(), get(8).unwrap());
-        let uniform: Claim = match (c8.uniformity_cv, c7.uniformity_cv) {
-            (Some(a), Some(b)) => Ok(a < b),
-            _ => Err("fewer than 10 particles in the pores".to_owned()),
-        };
         let cv = |s: &CaseSummary| {
             s.uniformity_cv
                 .map_or("n/a".to_owned(), |v| format!("{v:.3}"))
         };
         vec![
-            mass_order(&[c7, c8], &[(7, 8)]),
+            mass_order(summaries, &[c7, c8], &[(7, 8)]),
             (
                 format!("more uniform (bin-count CV {} vs {})", cv(c8), cv(c7)),
-                uniform,
+                match (c8.uniformity_cv, c7.uniformity_cv) {
+                    (Some(_), Some(_)) => less(Quantity::UniformityCv, c8, c7),
+                    _ => Err("fewer than 10 particles in the pores".to_owned()),
+                },
             ),
             (
                 format!(
                     "fewer agglomerates ({} vs {})",
                     c8.agglomerates, c7.agglomerates
                 ),
-                Ok(c8.agglomerates < c7.agglomerates),
+                less(Quantity::Agglomerates, c8, c7),
             ),
         ]
     });
@@ -840,10 +1017,11 @@ pub fn write_report(
         let s = summarize_case(&case_dir, n, &scenes.join(format!("case{n}.toml")))?;
         let json = serde_json::to_string_pretty(&s).expect("plain JSON") + "\n";
         write_text(&case_dir.join("summary.json"), &json)?;
-        let ts = Table::read(&case_dir.join("dem_timeseries.csv"))?;
+        let ts_path = case_dir.join("dem_timeseries.csv");
+        let ts = Table::read(&ts_path)?;
         let (t, m) = (
-            ts.column("time_s").unwrap(),
-            ts.column("mass_in_model_kg").unwrap(),
+            ts.need("time_s", &ts_path)?,
+            ts.need("mass_in_model_kg", &ts_path)?,
         );
         series.insert(n, t.iter().copied().zip(m.iter().copied()).collect());
         let scene = Scene::load(Path::new(&s.scene))?;
@@ -949,26 +1127,36 @@ pub fn report_markdown(summaries: &[CaseSummary], mass_figures: &[(&str, &str)])
         summaries.len()
     );
     let _ = writeln!(r, "## Cases\n");
-    let _ = writeln!(r, "| case | charge (C) | inlet (m/s) | SED (J/m2) | simulated (s) | final mass in model | equilibrium (s) | equilibrium mass | agglomerates (largest) | clogged | on cylinders | exited: outlet, inlet | wall time (paper: 30-168 h) |");
-    let _ = writeln!(r, "|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(r, "| case | charge (C) | inlet (m/s) | SED (J/m2) | simulated (s) | final mass in model | in the pack | equilibrium (s) | equilibrium mass | agglomerates (largest) | clogged: blocked throats (largest occupancy) | immobile | C/C0, last 0.1 s | exited: outlet, inlet | inlet losses, last 0.1 s (1/s) | wall time (paper: 30-168 h) |");
+    let _ = writeln!(
+        r,
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
     for s in summaries {
+        let t = &s.clogging.throats;
         let _ = writeln!(
             r,
-            "| {} | {:.0e} | {} | {} | {} | {} | {} | {} | {} ({}) | {} | {} | {}, {} | {} |",
+            "| {} | {:.0e} | {} | {} | {} | {} | {} | {} | {} | {} ({}) | {}: {} of {} ({:.3}) | {} | {} | {}, {} | {} | {} |",
             s.case,
             s.charge_c,
             s.inlet_velocity_m_s,
             s.surface_energy_j_m2,
             s.simulated_duration_s,
             ug(s.final_mass_in_model_kg),
+            opt(s.final_mass_in_pack_kg, ug),
             opt(s.time_to_equilibrium_s, |t| format!("{t:.3}")),
             opt(s.equilibrium_mass_in_model_kg, ug),
             s.agglomerates,
             s.largest_agglomerate,
             if s.clogged { "yes" } else { "no" },
-            s.deposited_on_cylinders,
+            t.blocked,
+            t.throats,
+            t.largest_occupancy,
+            s.immobile.map_or("-".to_owned(), |n| n.to_string()),
+            opt(s.effluent_c_over_c0, |c| format!("{c:.3}")),
             s.exited,
             s.exited_inlet,
+            opt(s.inlet_loss_rate_per_s, |r| format!("{r:.0}")),
             opt(s.wall_time_s, hours),
         );
     }
@@ -1005,8 +1193,11 @@ pub fn report_markdown(summaries: &[CaseSummary], mass_figures: &[(&str, &str)])
     let _ = writeln!(r, "## Criteria\n");
     let _ = writeln!(r, "- Equilibrium: {EQUILIBRIUM_CRITERION}.");
     let _ = writeln!(r, "- Clogging: {CLOGGING_CRITERION}.");
+    let _ = writeln!(r, "- Immobile (attached): {IMMOBILE_CRITERION}; the DEM counts them (column immobile of dem_timeseries.csv).");
+    let _ = writeln!(r, "- In the pack: particles whose centre lies between the first column's leading edge and the last column's trailing edge, min(cx - r) to max(cx + r) over the grains.");
+    let _ = writeln!(r, "- C/C0: particles out through the outlet per second over the injection rate; inlet losses: particles out back through the inlet face per second; both over the last 0.1 s.");
     let _ = writeln!(r, "- Uniformity: {UNIFORMITY_CRITERION}.");
-    let _ = writeln!(r, "- Agglomerates: connected components of 2 or more particles of the contact graph at the end; deposition: particles touching a cylinder at the end.");
+    let _ = writeln!(r, "- Agglomerates: connected components of 2 or more particles of the contact graph at the end.");
     let _ = writeln!(r, "- Masses compared between cases are equilibrium masses when every case compared reached one, else final masses.");
     r
 }
@@ -1022,54 +1213,179 @@ mod tests {
         (t, m)
     }
 
-    /// M = M0 (1 - exp(-t/tau)) enters the 5 % band at t = tau ln 20 (to one sample), and the
-    /// equilibrium mass is M0 (the final window mean, e^-8 off).
-    #[test]
-    fn exponential_approach_reaches_equilibrium_at_tau_ln_20() {
-        let tau = 0.1;
-        let (t, m) = samples(|t| 2.0 * (1.0 - (-t / tau).exp()), 1.0, 1e-3);
-        let eq = equilibrium(&t, &m);
-        assert!(eq.reached);
-        // The band is around the window mean (slightly below 2), so entry is a touch earlier.
-        let expected = tau * 20f64.ln();
-        assert!(
-            (eq.time_s.unwrap() - expected).abs() < 2e-3,
-            "{eq:?} vs {expected}"
-        );
-        assert!((eq.final_window_mean_kg - 2.0).abs() < 2.0 * 1e-3);
+    /// One paper particle, kg, and the injection mass rate at 1000/s, kg/s.
+    const PARTICLE_KG: f64 = 1.0891e-11;
+    const INJECTION_KG_S: f64 = 1000.0 * PARTICLE_KG;
+
+    /// A small linear congruential generator: reproducible noise without a dependency.
+    fn noise(seed: u64) -> impl FnMut() -> f64 {
+        let mut state = seed;
+        move || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        }
     }
 
-    /// A series still rising steadily (filling, no outflow yet) has no equilibrium.
     #[test]
-    fn a_linear_ramp_has_no_equilibrium() {
-        let (t, m) = samples(|t| t, 1.0, 1e-3);
-        let eq = equilibrium(&t, &m);
+    fn least_squares_slope_of_a_line_is_its_slope() {
+        let (t, y) = samples(|t| 3.0 - 2.5 * t, 1.0, 0.1);
+        assert!((least_squares_slope(&t, &y).unwrap() + 2.5).abs() < 1e-12);
+        assert_eq!(least_squares_slope(&t[..2], &y[..2]), None);
+        assert_eq!(least_squares_slope(&[1.0; 4], &[0.0, 1.0, 2.0, 3.0]), None);
+    }
+
+    /// A model filling at the injection rate R with first-order losses, M = R tau (1 -
+    /// e^(-t/tau)). The least-squares slope over [t, t + W] is R tau e^(-t/tau) 12 I / W^3 with
+    /// I = integral over s in [0, W] of (W/2 - s) e^(-s/tau) ds, so it falls below 0.05 R at
+    /// t* = tau ln(tau 12 I / (0.05 W^3)) (0.2521 s for tau = W = 0.1 s); sampled every
+    /// 1 ms, the criterion's time is the first sample from there, and the equilibrium mass
+    /// the mean from then on.
+    #[test]
+    fn exponential_filling_levels_off_where_its_window_slope_falls_below_5_percent() {
+        let (tau, w) = (0.1, EQUILIBRIUM_WINDOW_S);
+        let r = INJECTION_KG_S;
+        let (t, m) = samples(|t| r * tau * (1.0 - (-t / tau).exp()), 1.0, 1e-3);
+        let eq = equilibrium(&t, &m, r);
+        assert!(eq.reached, "{eq:?}");
+        let a = 1.0 / tau;
+        let e = (-a * w).exp();
+        let i = 0.5 * w * (1.0 - e) / a - (1.0 - e * (1.0 + a * w)) / (a * a);
+        let expected = tau * (tau * 12.0 * i / (EQUILIBRIUM_SLOPE_FRACTION * w.powi(3))).ln();
+        assert!((expected - 0.2521).abs() < 1e-3, "{expected}");
+        let got = eq.time_s.unwrap();
+        assert!(
+            got >= expected - 1e-3 && got <= expected + 2e-3,
+            "{got} vs {expected}"
+        );
+        let k = t.iter().position(|&x| x == got).unwrap();
+        let mean = m[k..].iter().sum::<f64>() / (m.len() - k) as f64;
+        assert_eq!(eq.mass_kg, Some(mean));
+        assert!((eq.slope_limit_kg_s - 0.05 * r).abs() < 1e-20);
+    }
+
+    /// A model still filling at the injection rate (no outflow yet) has no equilibrium; nor
+    /// has an empty model, or a scene without injection.
+    #[test]
+    fn a_filling_model_has_no_equilibrium_and_an_empty_one_none() {
+        let (t, m) = samples(|t| INJECTION_KG_S * t, 1.0, 1e-3);
+        let eq = equilibrium(&t, &m, INJECTION_KG_S);
         assert!(!eq.reached);
         assert_eq!(eq.time_s, None);
+        let slope = eq.final_slope_kg_s.unwrap();
+        assert!((slope - INJECTION_KG_S).abs() < 1e-9 * INJECTION_KG_S);
+        let (t, m) = samples(|_| 0.0, 1.0, 1e-3);
+        assert!(!equilibrium(&t, &m, INJECTION_KG_S).reached);
+        let (t, m) = samples(|_| 90.0 * PARTICLE_KG, 1.0, 1e-3);
+        assert!(!equilibrium(&t, &m, 0.0).reached);
+        // A run shorter than one window cannot show a level.
+        let (t, m) = samples(|_| 90.0 * PARTICLE_KG, 0.05, 1e-3);
+        assert!(!equilibrium(&t, &m, INJECTION_KG_S).reached);
     }
 
-    /// An overshoot that leaves the band late counts: equilibrium starts after the last exit.
+    /// Case 6's kind of series: 90 particles, each sample off by up to 2 (uniform integers),
+    /// and single samples dipping to 84. The slope's noise over a 0.1 s window of 101 samples
+    /// is sd / sqrt(sum (t - t_mean)^2) = 1.4 / 0.29 = 5 particles/s, a tenth of the 50/s
+    /// bound. The count fills at 1000/s up to 0.09 s: a window holding the last u of the fill
+    /// has the slope 12/W^3 x 1000 u^2 (W/4 - u/6), below 50/s for u < 13 ms, so the level
+    /// starts at about 0.077 s. The same series drifting by 10 % of the injection rate (100
+    /// particles/s) is never level.
     #[test]
-    fn a_late_excursion_delays_equilibrium() {
-        let (t, m) = samples(
-            |t| {
-                if t < 0.2 {
-                    t * 5.0
-                } else if (0.5..0.55).contains(&t) {
-                    1.2
+    fn a_noisy_flat_count_is_level_and_a_slow_drift_is_not() {
+        let mut rnd = noise(42);
+        let (t, _) = samples(|_| 0.0, 1.0, 1e-3);
+        let jitter: Vec<f64> = t
+            .iter()
+            .enumerate()
+            .map(|(k, _)| {
+                if k % 97 == 50 {
+                    -6.0
                 } else {
-                    1.0
+                    (rnd() * 5.0).floor() - 2.0
                 }
-            },
-            1.0,
-            1e-2,
-        );
-        let eq = equilibrium(&t, &m);
+            })
+            .collect();
+        // Filling at the injection rate for 0.09 s, then flat.
+        let count = |t: f64, k: usize, drift: f64| {
+            let base = if t < 0.09 {
+                1000.0 * t
+            } else {
+                90.0 + drift * (t - 0.09)
+            };
+            (base + if t < 0.09 { 0.0 } else { jitter[k] }).max(0.0)
+        };
+        let flat: Vec<f64> = t
+            .iter()
+            .enumerate()
+            .map(|(k, &t)| count(t, k, 0.0) * PARTICLE_KG)
+            .collect();
+        let eq = equilibrium(&t, &flat, INJECTION_KG_S);
+        assert!(eq.reached, "{eq:?}");
+        let start = eq.time_s.unwrap();
+        assert!((0.07..=0.085).contains(&start), "{start}");
+        assert!((eq.mass_kg.unwrap() / PARTICLE_KG - 90.0).abs() < 0.5);
+        // The earlier rule (every sample within 5 % of a mean) fails on the dips alone.
+        assert!(flat
+            .iter()
+            .any(|m| (m / PARTICLE_KG - 90.0).abs() > 0.05 * 90.0));
+        let drifting: Vec<f64> = t
+            .iter()
+            .enumerate()
+            .map(|(k, &t)| count(t, k, 100.0) * PARTICLE_KG)
+            .collect();
+        let eq = equilibrium(&t, &drifting, INJECTION_KG_S);
+        assert!(!eq.reached, "{eq:?}");
+        let slope = eq.final_slope_kg_s.unwrap() / PARTICLE_KG;
+        assert!((slope - 100.0).abs() < 15.0, "{slope}");
+    }
+
+    /// A level count broken by a rise of 200 particles/s over 0.5-0.6 s, flat again after.
+    /// A window [s, s + W] that still holds the last u = 0.6 - s of the rise has the slope
+    /// 12/W^3 x 200 u^2 (W/4 - u/6), rising with u: the windows are level from where that
+    /// slope is 50/s (u = 0.0327 s), so the equilibrium starts at 0.567 s, after the rise's
+    /// start and before its end.
+    #[test]
+    fn a_late_rise_delays_equilibrium() {
+        let level = |t: f64| {
+            90.0 + if t < 0.5 {
+                0.0
+            } else if t < 0.6 {
+                200.0 * (t - 0.5)
+            } else {
+                20.0
+            }
+        };
+        let (t, m) = samples(|t| level(t) * PARTICLE_KG, 1.0, 1e-3);
+        let eq = equilibrium(&t, &m, INJECTION_KG_S);
         assert!(eq.reached);
-        assert!((eq.time_s.unwrap() - 0.55).abs() < 1e-9, "{eq:?}");
-        // An empty model is never "in equilibrium".
-        let (t, m) = samples(|_| 0.0, 1.0, 1e-2);
-        assert!(!equilibrium(&t, &m).reached);
+        let w = EQUILIBRIUM_WINDOW_S;
+        let slope = |u: f64| 12.0 / w.powi(3) * 200.0 * u * u * (w / 4.0 - u / 6.0);
+        let (mut lo, mut hi) = (0.0, w);
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if slope(mid) < 50.0 {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        let expected = 0.6 - lo;
+        assert!((expected - 0.5673).abs() < 1e-3, "{expected}");
+        let start = eq.time_s.unwrap();
+        assert!((start - expected).abs() < 2e-3, "{start} vs {expected}");
+    }
+
+    #[test]
+    fn the_final_rate_counts_over_the_last_window() {
+        let (t, exited) = samples(|t| (700.0 * t).floor(), 1.0, 1e-3);
+        let r = final_rate_per_s(&t, &exited, 0.1).unwrap();
+        // 700 - 630 = 70 particles in 0.1 s.
+        assert!((r - 700.0).abs() < 1e-6, "{r}");
+        // A run shorter than the window: the whole run.
+        let r = final_rate_per_s(&t[..51], &exited[..51], 0.1).unwrap();
+        assert!((r - 35.0 / 0.05).abs() < 1e-6, "{r}");
+        assert_eq!(final_rate_per_s(&t[..1], &exited[..1], 0.1), None);
     }
 
     const ENTRANCE: Entrance = Entrance {
@@ -1079,30 +1395,50 @@ mod tests {
         inlet_velocity_m_s: 0.002,
     };
 
+    const OPEN: ThroatMeasure = ThroatMeasure {
+        throats: 26,
+        blocked: 0,
+        largest_occupancy: 0.1,
+    };
+
     /// Free-stream hold-up between 0.3 and 0.58 mm at 0.002 m/s and 1000/s: 140 particles.
     #[test]
-    fn clogging_compares_the_upstream_holdup_with_the_free_stream() {
+    fn the_earlier_rule_compares_the_upstream_holdup_with_the_free_stream() {
         let mut xs = vec![0.4e-3; 200];
         xs.extend(vec![1.0e-3; 300]);
-        let c = clogging(&ENTRANCE, &xs, 1000, None);
+        let c = clogging(&ENTRANCE, &xs, 1000, None, OPEN);
         assert!((c.free_stream_upstream_particles - 140.0).abs() < 1e-9);
         assert_eq!(c.upstream_particles, 200);
-        assert!(!c.clogged, "200 < 2 x 140");
+        assert!(!c.holdup_or_pressure_rule, "200 < 2 x 140");
         let xs = vec![0.5e-3; 300];
-        assert!(clogging(&ENTRANCE, &xs, 1000, None).clogged);
+        let c = clogging(&ENTRANCE, &xs, 1000, None, OPEN);
+        assert!(c.holdup_or_pressure_rule);
+        // The rule is reported; the throats decide.
+        assert!(!c.clogged);
         // Early in a run the hold-up cannot exceed what was inserted: never clogged then.
         let xs = vec![0.35e-3; 5];
-        let c = clogging(&ENTRANCE, &xs, 5, None);
+        let c = clogging(&ENTRANCE, &xs, 5, None, OPEN);
         assert_eq!(c.free_stream_upstream_particles, 5.0);
-        assert!(!c.clogged);
+        assert!(!c.holdup_or_pressure_rule);
     }
 
     #[test]
-    fn a_pressure_drop_rise_above_20_percent_is_clogging() {
-        let c = clogging(&ENTRANCE, &[], 0, Some(&[100.0, 110.0, 119.0]));
-        assert!(!c.clogged);
+    fn a_pressure_drop_rise_above_20_percent_meets_the_earlier_rule() {
+        let c = clogging(&ENTRANCE, &[], 0, Some(&[100.0, 110.0, 119.0]), OPEN);
+        assert!(!c.holdup_or_pressure_rule);
         assert!((c.pressure_drop_rise.unwrap() - 0.19).abs() < 1e-12);
-        assert!(clogging(&ENTRANCE, &[], 0, Some(&[100.0, 125.0])).clogged);
+        assert!(clogging(&ENTRANCE, &[], 0, Some(&[100.0, 125.0]), OPEN).holdup_or_pressure_rule);
+    }
+
+    #[test]
+    fn one_blocked_throat_is_clogging() {
+        let blocked = ThroatMeasure {
+            blocked: 1,
+            largest_occupancy: 0.35,
+            ..OPEN
+        };
+        assert!(clogging(&ENTRANCE, &[], 0, None, blocked).clogged);
+        assert!(!clogging(&ENTRANCE, &[], 0, None, OPEN).clogged);
     }
 
     /// Evenly spread particles have CV 0; all in one bin have CV sqrt(bins - 1).
@@ -1135,27 +1471,38 @@ mod tests {
             case,
             scene: String::new(),
             charge_c: 1e-14,
-            inlet_velocity_m_s: 0.002,
+            inlet_velocity_m_s: match case {
+                5 => 0.008,
+                6..=8 => 0.02,
+                _ => 0.002,
+            },
             surface_energy_j_m2: 0.1,
             simulated_duration_s: 1.0,
             final_mass_in_model_kg: 1e-9,
+            final_mass_in_pack_kg: Some(0.8e-9),
             final_particles_in_domain: 100,
             inserted: 1000,
             exited: 900,
             exited_inlet: 0,
+            effluent_c_over_c0: Some(0.9),
+            inlet_loss_rate_per_s: Some(0.0),
             retained_fraction: Some(0.1),
             equilibrium_criterion: String::new(),
             equilibrium_reached: true,
             time_to_equilibrium_s: Some(0.6),
             equilibrium_mass_in_model_kg: Some(1e-9),
+            final_mass_slope_kg_s: Some(0.0),
+            equilibrium_slope_limit_kg_s: 0.05 * INJECTION_KG_S,
             agglomerates: 3,
             largest_agglomerate: 4,
             mean_agglomerate_size: Some(3.0),
             clogging_criterion: String::new(),
             clogged: false,
-            clogging: clogging(&ENTRANCE, &[], 0, None),
+            clogging: clogging(&ENTRANCE, &[], 0, None, OPEN),
             deposited_on_cylinders: 0,
             deposited_fraction: Some(0.0),
+            immobile_criterion: String::new(),
+            immobile: Some(0),
             uniformity_criterion: String::new(),
             uniformity_cv: Some(1.0),
             wall_time_s: Some(60.0),
@@ -1163,30 +1510,44 @@ mod tests {
         }
     }
 
+    fn set_mass(s: &mut CaseSummary, m: f64) {
+        s.final_mass_in_model_kg = m;
+        s.equilibrium_mass_in_model_kg = Some(m);
+    }
+
+    /// Summaries as the paper describes the cases.
+    fn paper_like() -> Vec<CaseSummary> {
+        let mut s: Vec<CaseSummary> = (1..=8).map(summary).collect();
+        s[0].clogged = true;
+        set_mass(&mut s[0], 5e-9);
+        s[1].agglomerates = 10;
+        s[1].largest_agglomerate = 4;
+        set_mass(&mut s[1], 3e-9);
+        // Cases 3 and 4: the same scene, other seeds.
+        for (k, m) in [(2, 2e-9), (3, 2.02e-9)] {
+            s[k].agglomerates = 2;
+            s[k].largest_agglomerate = 2;
+            set_mass(&mut s[k], m);
+        }
+        s[3].time_to_equilibrium_s = Some(0.62);
+        s[4].time_to_equilibrium_s = Some(0.4);
+        set_mass(&mut s[4], 1e-9);
+        // Cases 6 and 7.
+        for (k, m, t) in [(5, 0.5e-9, 0.2), (6, 0.51e-9, 0.205)] {
+            s[k].time_to_equilibrium_s = Some(t);
+            s[k].agglomerates = 1;
+            set_mass(&mut s[k], m);
+        }
+        s[7].agglomerates = 0;
+        s[7].uniformity_cv = Some(0.5);
+        set_mass(&mut s[7], 0.8e-9);
+        s
+    }
+
     /// Summaries built to match the paper reproduce every finding; the report names them all.
     #[test]
     fn summaries_that_match_the_paper_reproduce_every_finding() {
-        let mut s: Vec<CaseSummary> = (1..=8).map(summary).collect();
-        let set_mass = |s: &mut CaseSummary, m: f64| {
-            s.final_mass_in_model_kg = m;
-            s.equilibrium_mass_in_model_kg = Some(m);
-        };
-        s[0].clogged = true;
-        set_mass(&mut s[0], 5e-9);
-        set_mass(&mut s[1], 3e-9);
-        s[2].agglomerates = 1;
-        s[2].largest_agglomerate = 2;
-        set_mass(&mut s[2], 2e-9);
-        set_mass(&mut s[3], 2e-9);
-        s[4].time_to_equilibrium_s = Some(0.4);
-        set_mass(&mut s[4], 1e-9);
-        s[5].time_to_equilibrium_s = Some(0.2);
-        s[5].agglomerates = 2;
-        set_mass(&mut s[5], 0.5e-9);
-        set_mass(&mut s[6], 0.5e-9);
-        s[7].agglomerates = 1;
-        s[7].uniformity_cv = Some(0.5);
-        set_mass(&mut s[7], 0.8e-9);
+        let mut s = paper_like();
         for f in findings(&s) {
             assert_eq!(
                 f.verdict,
@@ -1196,7 +1557,7 @@ mod tests {
                 f.evidence
             );
         }
-        // Flip one: case 8 with less mass than case 7.
+        // Flip one: case 8 with clearly less mass than case 7.
         set_mass(&mut s[7], 0.1e-9);
         let f = findings(&s);
         assert_eq!(f[5].verdict, Verdict::NotReproduced);

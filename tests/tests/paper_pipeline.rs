@@ -42,6 +42,8 @@ fn reproduce_paper_writes_summaries_figures_and_the_report() {
             ("largest_agglomerate", "largest_agglomerate"),
             ("deposited_on_cylinders", "deposited"),
             ("simulated_duration_s", "time_s"),
+            ("final_mass_in_pack_kg", "mass_in_pack_kg"),
+            ("immobile", "immobile"),
         ] {
             assert_eq!(
                 s[key].as_f64(),
@@ -49,6 +51,20 @@ fn reproduce_paper_writes_summaries_figures_and_the_report() {
                 "case {n}: summary {key} vs the last row's {column}"
             );
         }
+        // The throat measure of particles_final.csv is the last row's.
+        let throats = &s["clogging"]["throats"];
+        assert_eq!(throats["throats"], 26, "case {n}");
+        assert_eq!(
+            throats["blocked"].as_f64(),
+            Some(last_csv_value(&ts, "throats_blocked"))
+        );
+        assert_eq!(
+            throats["largest_occupancy"].as_f64(),
+            Some(last_csv_value(&ts, "throat_occupancy_max"))
+        );
+        // Nothing reaches the outlet within 2 ms: C/C0 0 in every row and in the summary.
+        assert_eq!(last_csv_value(&ts, "effluent_c_over_c0"), 0.0);
+        assert_eq!(s["effluent_c_over_c0"].as_f64(), Some(0.0));
         assert_eq!(s["simulated_duration_s"].as_f64(), Some(0.002));
         assert!(
             s["final_mass_in_model_kg"].as_f64().unwrap() > 0.0,
