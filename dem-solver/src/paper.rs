@@ -26,6 +26,11 @@
 //!   at the end of every coupling step for more than [`IMMOBILE_HOLD_S`] (10 ms) in a row;
 //! - uniformity ([`uniformity_cv`]): coefficient of variation of the particle count over
 //!   0.1 mm x 0.1 mm bins of the pore space between the insertion plane and the outlet;
+//! - run-to-run spread ([`replicate_spread`]): cases 4 and 7 are cases 3 and 6 with other
+//!   insertion seeds ([`REPLICATE_PAIRS`]). A comparison of two cases' numbers says "cannot
+//!   tell" unless their relative difference exceeds the relative difference of the replicate
+//!   pair at the same inlet velocity (of the larger of the two pairs when the cases are at
+//!   different velocities, or at one without a pair).
 //!
 //! [`write_report`] then draws the figures and writes `REPORT.md`, one verdict per finding.
 
@@ -67,11 +72,15 @@ pub const CLOG_PRESSURE_RISE: f64 = 0.2;
 pub const UNIFORMITY_BIN_M: f64 = 1e-4;
 /// The paper's simulated duration of every case, s.
 pub const PAPER_DURATION_S: f64 = 1.0;
+/// Cases with the same scene and other insertion seeds: their differences are the run-to-run
+/// spread.
+pub const REPLICATE_PAIRS: [(u32, u32); 2] = [(3, 4), (6, 7)];
 
 const EQUILIBRIUM_CRITERION: &str = "from the first time t after which the least-squares slope of the mass in model over every 0.1 s window starting at t or later stays below 5 % of the injection mass rate (rate_per_s x particle mass) in magnitude; equilibrium mass: the mean from t to the end";
 const CLOGGING_CRITERION: &str = "at least one pore throat blocked at the end: particle volume (particles counted by their centre) in the throat's region above 0.3 of its open volume, the region being the gap segment between two neighbouring grains (centre distance below 1.5 x the smallest, periodic images counted) widened to one particle diameter, over the slab's thickness. The earlier rule, particles upstream of the first cylinder column at the end > 2 x the free-stream hold-up or pressure drop (fluid_flux.csv) risen by > 20 %, is reported beside it and does not decide";
 const UNIFORMITY_CRITERION: &str = "coefficient of variation of particle counts over 0.1 x 0.1 mm bins (x-y) between the insertion plane and the outlet whose centre lies in the pore space; lower = more uniform";
 const IMMOBILE_CRITERION: &str = "particles in contact (with another particle, a wall or a cylinder) and slower than 1 % of the fluid speed sampled at the particle, at the end of every coupling step for more than 10 ms in a row";
+const SPREAD_CRITERION: &str = "cases 4 and 7 are cases 3 and 6 with other insertion seeds; a comparison of two cases says 'cannot tell' unless their relative difference |a - b| / mean(|a|, |b|) exceeds the replicate pair's at the same inlet velocity (cases 3/4 at 0.002 m/s, 6/7 at 0.02 m/s), or the larger of the two pairs' for cases at different velocities or at one without a pair. Equal numbers are always inside the spread; a pair of which only one case has the number (an equilibrium reached in one replicate only) has an unbounded spread";
 
 #[derive(Debug, thiserror::Error)]
 pub enum PaperError {
@@ -713,11 +722,124 @@ impl Quantity {
     }
 }
 
-/// `a < b` in `q`.
-fn less_than(_summaries: &[CaseSummary], q: Quantity, a: &CaseSummary, b: &CaseSummary) -> Claim {
+/// |a - b| / mean(|a|, |b|); 0 when both are 0.
+pub fn relative_difference(a: f64, b: f64) -> f64 {
+    let scale = 0.5 * (a.abs() + b.abs());
+    if scale > 0.0 {
+        (a - b).abs() / scale
+    } else {
+        0.0
+    }
+}
+
+/// One replicate pair's spread of a quantity: their relative difference when both have the
+/// value, unbounded when only one has it, `None` (nothing to learn) when neither has it.
+pub fn pair_spread(q: Quantity, a: &CaseSummary, b: &CaseSummary) -> Option<f64> {
     match (q.of(a), q.of(b)) {
-        (Some(x), Some(y)) => Ok(x < y),
-        _ => Err(format!("no {} for case {} or {}", q.name(), a.case, b.case)),
+        (Some(x), Some(y)) => Some(relative_difference(x, y)),
+        (Some(_), None) | (None, Some(_)) => Some(f64::INFINITY),
+        (None, None) => None,
+    }
+}
+
+/// The run-to-run spread that applies to a comparison (module doc).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Spread {
+    /// Relative difference of the replicate pair, or the largest of those that apply.
+    pub relative: f64,
+    /// The pair it comes from, e.g. "cases 3/4".
+    pub from: String,
+}
+
+/// The spread of `q` for a comparison among `cases`: for each case, the spread of the
+/// replicate pair at its inlet velocity, or the largest of the pairs' where it has none; the
+/// largest of those. An error names why there is none (no pair run, or no pair with the
+/// value).
+pub fn replicate_spread(
+    summaries: &[CaseSummary],
+    q: Quantity,
+    cases: &[&CaseSummary],
+) -> Result<Spread, String> {
+    let get = |n: u32| summaries.iter().find(|s| s.case == n);
+    let pairs: Vec<(f64, f64, String)> = REPLICATE_PAIRS
+        .iter()
+        .filter_map(|&(a, b)| {
+            let (sa, sb) = (get(a)?, get(b)?);
+            let spread = pair_spread(q, sa, sb)?;
+            Some((sa.inlet_velocity_m_s, spread, format!("cases {a}/{b}")))
+        })
+        .collect();
+    if pairs.is_empty() {
+        let run = REPLICATE_PAIRS
+            .iter()
+            .any(|&(a, b)| get(a).is_some() && get(b).is_some());
+        return Err(if run {
+            format!(
+                "no replicate spread: neither replicate pair has a {}",
+                q.name()
+            )
+        } else {
+            "no replicate spread: neither replicate pair (cases 3/4, 6/7) was run".to_owned()
+        });
+    }
+    let largest = |ps: &[&(f64, f64, String)]| -> Spread {
+        let (_, relative, from) = ps
+            .iter()
+            .copied()
+            .fold(None::<&(f64, f64, String)>, |m, p| match m {
+                Some(m) if m.1 >= p.1 => Some(m),
+                _ => Some(p),
+            })
+            .expect("not empty");
+        Spread {
+            relative: *relative,
+            from: from.clone(),
+        }
+    };
+    let all: Vec<&(f64, f64, String)> = pairs.iter().collect();
+    let mut out: Option<Spread> = None;
+    for c in cases {
+        let v = c.inlet_velocity_m_s;
+        let at: Vec<&(f64, f64, String)> = pairs
+            .iter()
+            .filter(|p| (p.0 - v).abs() <= 1e-9 * v.abs().max(p.0.abs()))
+            .collect();
+        let s = largest(if at.is_empty() { &all } else { &at });
+        if out.as_ref().is_none_or(|o| s.relative > o.relative) {
+            out = Some(s);
+        }
+    }
+    out.ok_or_else(|| "no case to compare".to_owned())
+}
+
+fn percent(relative: f64) -> String {
+    if relative.is_finite() {
+        format!("{:.1} %", 100.0 * relative)
+    } else {
+        "unbounded".to_owned()
+    }
+}
+
+/// `a < b` in `q`, judged against the replicate spread: a relative difference not above the
+/// spread cannot tell.
+fn less_than(summaries: &[CaseSummary], q: Quantity, a: &CaseSummary, b: &CaseSummary) -> Claim {
+    let (Some(x), Some(y)) = (q.of(a), q.of(b)) else {
+        return Err(format!("no {} for case {} or {}", q.name(), a.case, b.case));
+    };
+    let spread = replicate_spread(summaries, q, &[a, b])?;
+    let d = relative_difference(x, y);
+    if d > spread.relative {
+        Ok(x < y)
+    } else {
+        Err(format!(
+            "{} of cases {} and {} differ by {}, inside the run-to-run spread of {} ({})",
+            q.name(),
+            a.case,
+            b.case,
+            percent(d),
+            percent(spread.relative),
+            spread.from
+        ))
     }
 }
 
@@ -781,8 +903,9 @@ fn mass_order(
     )
 }
 
-/// Equilibrium of `a` earlier than of `b`; a case without one counts as later than any that
-/// has one; neither having one leaves it open.
+/// Equilibrium of `a` earlier than of `b`. Both reached: the times compared against the
+/// spread. Only one reached: that one is earlier, unless a replicate pair at their velocities
+/// reached it in one run only (unbounded spread). Neither: open.
 fn earlier(summaries: &[CaseSummary], a: &CaseSummary, b: &CaseSummary) -> Claim {
     let (ta, tb) = (a.time_to_equilibrium_s, b.time_to_equilibrium_s);
     match (ta, tb) {
@@ -791,7 +914,13 @@ fn earlier(summaries: &[CaseSummary], a: &CaseSummary, b: &CaseSummary) -> Claim
             "neither case {} nor case {} reached equilibrium",
             a.case, b.case
         )),
-        _ => Ok(ta.is_some()),
+        _ => match replicate_spread(summaries, Quantity::EquilibriumTime, &[a, b]) {
+            Ok(s) if s.relative.is_infinite() => Err(format!(
+                "one case reached equilibrium and the other not, as did one replicate of {} and not the other",
+                s.from
+            )),
+            _ => Ok(ta.is_some()),
+        },
     }
 }
 
@@ -1164,7 +1293,27 @@ pub fn report_markdown(summaries: &[CaseSummary], mass_figures: &[(&str, &str)])
         let m = 2600.0 * std::f64::consts::PI * (20e-6f64).powi(3) / 6.0;
         format!("{:.4e}", m * 1e9)
     });
-    let _ = writeln!(r, "Cases 4 and 7 are the same scenes as 3 and 6 (the paper's series bases); the runs are deterministic, so they repeat them.\n");
+    let _ = writeln!(r, "Cases 4 and 7 are the scenes of cases 3 and 6 (the paper's series bases) with other insertion seeds: replicates, whose differences are the run-to-run spread below.\n");
+    let _ = writeln!(r, "## Run-to-run spread\n");
+    let _ = writeln!(r, "Relative difference |a - b| / mean(|a|, |b|) of each replicate pair; a comparison in the findings that does not exceed it says \"cannot tell\".\n");
+    let pair_heads: Vec<String> = REPLICATE_PAIRS
+        .iter()
+        .map(|(a, b)| format!("cases {a}/{b}"))
+        .collect();
+    let _ = writeln!(r, "| quantity | {} |", pair_heads.join(" | "));
+    let _ = writeln!(r, "|---|{}", "---|".repeat(REPLICATE_PAIRS.len()));
+    let get = |n: u32| summaries.iter().find(|s| s.case == n);
+    for q in Quantity::ALL {
+        let cells: Vec<String> = REPLICATE_PAIRS
+            .iter()
+            .map(|&(a, b)| match (get(a), get(b)) {
+                (Some(sa), Some(sb)) => pair_spread(q, sa, sb).map_or("-".to_owned(), percent),
+                _ => "not run".to_owned(),
+            })
+            .collect();
+        let _ = writeln!(r, "| {} | {} |", q.name(), cells.join(" | "));
+    }
+    let _ = writeln!(r);
     let _ = writeln!(r, "## The paper's findings\n");
     for f in findings(summaries) {
         let verdict = match &f.verdict {
@@ -1199,6 +1348,7 @@ pub fn report_markdown(summaries: &[CaseSummary], mass_figures: &[(&str, &str)])
     let _ = writeln!(r, "- Uniformity: {UNIFORMITY_CRITERION}.");
     let _ = writeln!(r, "- Agglomerates: connected components of 2 or more particles of the contact graph at the end.");
     let _ = writeln!(r, "- Masses compared between cases are equilibrium masses when every case compared reached one, else final masses.");
+    let _ = writeln!(r, "- Run-to-run spread: {SPREAD_CRITERION}.");
     r
 }
 
@@ -1515,7 +1665,8 @@ mod tests {
         s.equilibrium_mass_in_model_kg = Some(m);
     }
 
-    /// Summaries as the paper describes the cases.
+    /// Summaries as the paper describes the cases, with replicates (4 of 3, 7 of 6) that
+    /// differ by 1-5 %, well inside every difference the findings compare.
     fn paper_like() -> Vec<CaseSummary> {
         let mut s: Vec<CaseSummary> = (1..=8).map(summary).collect();
         s[0].clogged = true;
@@ -1565,6 +1716,12 @@ mod tests {
         for title in FINDING_TITLES {
             assert!(text.contains(title), "{title}");
         }
+        assert!(text.contains("## Run-to-run spread"), "{text}");
+        // Cases 6/7's masses, 0.50 and 0.51 ug: 2/101 = 2.0 %.
+        assert!(
+            text.contains("| final mass in model | 1.0 % | 2.0 % |"),
+            "{text}"
+        );
         // On runs shorter than the paper's 1 s a "no" cannot refute the finding.
         let mut short = s.clone();
         short.iter_mut().for_each(|c| c.simulated_duration_s = 0.01);
@@ -1575,5 +1732,104 @@ mod tests {
         // Without case 1 the findings that need it cannot be told.
         let f = findings(&s[1..]);
         assert!(matches!(f[0].verdict, Verdict::CannotTell(_)));
+    }
+
+    /// Case 8 with 1.5 % more mass than case 7, where cases 6 and 7 (same scene, other seeds)
+    /// differ by 2 %: the mass cannot tell, and neither can the finding; with 10 % more it can.
+    /// At 0.002 m/s the pair 3/4 decides: case 3 at 1.5 % below case 2, inside a 3/4 spread of
+    /// 4 %, cannot tell either.
+    #[test]
+    fn a_difference_inside_the_replicate_spread_cannot_tell() {
+        let mut s = paper_like();
+        set_mass(&mut s[7], 0.51e-9 * 1.015);
+        let f = findings(&s);
+        let Verdict::CannotTell(why) = &f[5].verdict else {
+            panic!("{:?}", f[5].evidence)
+        };
+        assert!(
+            why.contains("inside the run-to-run spread of 2.0 % (cases 6/7)"),
+            "{why}"
+        );
+        set_mass(&mut s[7], 0.51e-9 * 1.1);
+        assert_eq!(findings(&s)[5].verdict, Verdict::Reproduced);
+
+        let mut s = paper_like();
+        set_mass(&mut s[3], 2e-9 * 1.0408); // 4.0 % above case 3
+        set_mass(&mut s[1], 2e-9 * 1.015);
+        let f = findings(&s);
+        let Verdict::CannotTell(why) = &f[2].verdict else {
+            panic!("{:?}", f[2].evidence)
+        };
+        assert!(why.contains("(cases 3/4)"), "{why}");
+        // Equal counts are inside any spread: 0 agglomerates in cases 7 and 8.
+        let mut s = paper_like();
+        s[6].agglomerates = 0;
+        let f = findings(&s);
+        assert!(
+            matches!(f[5].verdict, Verdict::CannotTell(_)),
+            "{:?}",
+            f[5].evidence
+        );
+    }
+
+    /// A comparison across velocities takes the larger spread of the pairs that apply; a
+    /// velocity without a pair (0.008 m/s) takes the larger of all. Without any replicate
+    /// pair there is no spread, and the comparison cannot tell.
+    #[test]
+    fn the_spread_follows_the_inlet_velocity() {
+        let s = paper_like();
+        let spread = |a: usize, b: usize| {
+            replicate_spread(&s, Quantity::FinalMass, &[&s[a], &s[b]]).unwrap()
+        };
+        let (pair34, pair67) = (
+            relative_difference(2e-9, 2.02e-9),
+            relative_difference(0.5e-9, 0.51e-9),
+        );
+        assert!(pair67 > pair34);
+        assert_eq!(spread(0, 1).relative, pair34);
+        assert_eq!(spread(0, 1).from, "cases 3/4");
+        assert_eq!(spread(7, 6).relative, pair67);
+        assert_eq!(spread(0, 7).relative, pair67);
+        assert_eq!(
+            spread(3, 4).relative,
+            pair67,
+            "case 5's 0.008 m/s has no pair"
+        );
+        let without: Vec<CaseSummary> = s
+            .iter()
+            .filter(|c| c.case != 4 && c.case != 7)
+            .cloned()
+            .collect();
+        assert!(replicate_spread(&without, Quantity::FinalMass, &[&without[0]]).is_err());
+        assert!(less_than(&without, Quantity::FinalMass, &without[2], &without[0]).is_err());
+        // Replicates of which one reached equilibrium and the other not: unbounded.
+        let mut s = paper_like();
+        s[6].time_to_equilibrium_s = None;
+        assert_eq!(
+            pair_spread(Quantity::EquilibriumTime, &s[5], &s[6]),
+            Some(f64::INFINITY)
+        );
+        assert!(earlier(&s, &s[5], &s[4]).is_err());
+    }
+
+    /// Cases 4 and 7 are cases 3 and 6 with another insertion seed, and nothing else.
+    #[test]
+    fn the_replicate_cases_differ_from_their_bases_only_by_the_seed() {
+        let dir = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../cases/paper"));
+        for (a, b) in REPLICATE_PAIRS {
+            let load = |n: u32| Scene::load(&dir.join(format!("case{n}.toml"))).unwrap();
+            let (sa, mut sb) = (load(a), load(b));
+            let seed = |s: &Scene| s.dem.insertion.as_ref().unwrap().seed;
+            assert_ne!(seed(&sa), seed(&sb), "cases {a}/{b}");
+            sb.dem.insertion.as_mut().unwrap().seed = seed(&sa);
+            sb.run.name = sa.run.name.clone();
+            assert_eq!(sa.run, sb.run);
+            assert_eq!(sa.coupling, sb.coupling);
+            assert_eq!(sa.fluid, sb.fluid);
+            assert_eq!(sa.particles, sb.particles);
+            assert_eq!(sa.output, sb.output);
+            assert_eq!(sa.domain, sb.domain);
+            assert_eq!(sa.dem, sb.dem);
+        }
     }
 }
