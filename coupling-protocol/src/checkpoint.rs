@@ -43,7 +43,7 @@ use std::path::{Path, PathBuf};
 pub const CHECKPOINT_DIR: &str = "checkpoint";
 pub const CHECKPOINT_MAGIC: &[u8; 8] = b"CFDDEMCK";
 /// Bumped whenever the header or an engine's payload changes shape.
-pub const CHECKPOINT_FORMAT_VERSION: u32 = 1;
+pub const CHECKPOINT_FORMAT_VERSION: u32 = 2;
 const HEADER_LEN: usize = 52;
 
 /// What a checkpoint says about itself.
