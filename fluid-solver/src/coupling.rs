@@ -162,7 +162,10 @@ impl BalanceGroup {
                     PeriodicWeight::Column => [r[a], r[b]],
                     _ => [0, 0],
                 };
-                groups.entry(key).or_default().push((p, lattice.capacity[p]));
+                groups
+                    .entry(key)
+                    .or_default()
+                    .push((p, lattice.capacity[p]));
             }
         });
         groups

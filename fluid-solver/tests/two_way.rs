@@ -149,7 +149,10 @@ fn balanced_box(weight: PeriodicWeight) {
         let t = n as f64;
         let particles = [
             ([10e-6, 10e-6, 5e-6], [1e-21, -2e-21, 3e-21]),
-            ([155e-6, 118e-6, 79e-6], [-0.5e-21, 1e-21 * (t / 50.0), 2e-21]),
+            (
+                [155e-6, 118e-6, 79e-6],
+                [-0.5e-21, 1e-21 * (t / 50.0), 2e-21],
+            ),
             ([80e-6 + 0.3e-6 * t, 60e-6, 40e-6], [2e-21, 0.0, 4e-21]),
         ]
         .map(|(x, j)| ParticleState {
@@ -181,7 +184,10 @@ fn balanced_box(weight: PeriodicWeight) {
                 c.1 = c.1.max(v.abs());
             });
             for (key, (sum, largest)) in columns {
-                assert!(sum.abs() <= 1e-12 * largest, "column {key:?}: {sum:e} of {largest:e}");
+                assert!(
+                    sum.abs() <= 1e-12 * largest,
+                    "column {key:?}: {sum:e} of {largest:e}"
+                );
             }
         }
         flow.step(dt).unwrap();

@@ -357,11 +357,17 @@ fn gravity_along_a_periodic_axis_does_not_accelerate_the_fluid() {
         let particle_volume = 4.0 * std::f64::consts::PI / 6.0 * 20e-6f64.powi(3);
         let fluid_mass = 998.2 * (160e-6 * 120e-6 * 80e-6 - 4.0 * particle_volume);
         println!("{weight}: fluid along g {along:e} m/s, J_z {jz:e} N s, J_z / (rho V) {:e} m/s, Stokes {vt:e} m/s, periodic imbalance {worst:e}", jz / fluid_mass);
-        assert!(jz > 0.0 && jz / fluid_mass > 0.5 * vt, "{weight}: J_z {jz:e}");
+        assert!(
+            jz > 0.0 && jz / fluid_mass > 0.5 * vt,
+            "{weight}: J_z {jz:e}"
+        );
         // The particles' mean settling speed at 1 ms (17 relaxation times) and at 2 ms.
         let rows = read_particles(&out.join("particles.csv"));
         let mean_vz = |t: f64| {
-            let at: Vec<_> = rows.iter().filter(|r| (r.time_s - t).abs() < 1e-9).collect();
+            let at: Vec<_> = rows
+                .iter()
+                .filter(|r| (r.time_s - t).abs() < 1e-9)
+                .collect();
             assert_eq!(at.len(), 4, "{weight}: particles at t = {t}");
             at.iter().map(|r| -r.velocity[2]).sum::<f64>() / 4.0
         };
@@ -385,7 +391,10 @@ fn gravity_along_a_periodic_axis_does_not_accelerate_the_fluid() {
             // the particles' own wake on the 20 um grid, the two-way coupling's self-induced
             // velocity: the fluid each particle drags with it is sampled at its centre.)
             assert!((v2 - v1).abs() < 0.01 * vt, "{weight}: {v1:e} -> {v2:e}");
-            assert!(v2 > vt && v2 < 1.2 * vt, "{weight}: {v2:e} vs Stokes {vt:e}");
+            assert!(
+                v2 > vt && v2 < 1.2 * vt,
+                "{weight}: {v2:e} vs Stokes {vt:e}"
+            );
         }
     }
 }
