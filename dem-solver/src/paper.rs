@@ -409,6 +409,15 @@ pub struct CaseSummary {
     pub uniformity_cv: Option<f64>,
     pub wall_time_s: Option<f64>,
     pub exit_status: Option<String>,
+    /// The fluid's velocity along gravity (fluid_flux.csv, positive downwards), m/s: the
+    /// largest over the run of its mean over the entry zone (upstream of the first grain
+    /// column), and its largest magnitude anywhere in the entry zone and the pack. With the
+    /// particles' weight carried per column these stay at each particle's own wake
+    /// (docs/COUPLING.md, "Gravity along a periodic axis").
+    pub fluid_along_g_entry_mean_m_s: Option<f64>,
+    pub fluid_along_g_largest_m_s: Option<f64>,
+    /// The particles' mean velocity along z at the end (z momentum over their mass), m/s.
+    pub particles_mean_vz_final_m_s: Option<f64>,
 }
 
 /// One particle of `particles_final.csv`.
@@ -573,7 +582,23 @@ pub fn summarize_case(
     let mean_size =
         (!sizes.is_empty()).then(|| sizes.values().sum::<u64>() as f64 / sizes.len() as f64);
 
+    let largest = |name: &str| {
+        flux.as_ref()
+            .and_then(|f| f.column(name))
+            .map(|c| c.iter().fold(0.0f64, |a, v| a.max(v.abs())))
+    };
+    let fluid_along_g_entry_mean_m_s = largest("fluid_along_g_mean_upstream_m_s");
+    let fluid_along_g_largest_m_s = match (
+        largest("fluid_along_g_max_upstream_m_s"),
+        largest("fluid_along_g_max_pack_m_s"),
+    ) {
+        (Some(a), Some(b)) => Some(a.max(b)),
+        (a, b) => a.or(b),
+    };
     let final_mass = last("mass_in_model_kg")?;
+    let particles_mean_vz_final_m_s = last_if("momentum_z_kg_m_s")
+        .filter(|_| final_mass > 0.0)
+        .map(|pz| pz / final_mass);
     let in_domain = last("particles_in_domain")? as u64;
     let deposited = last("deposited")? as u64;
     Ok(CaseSummary {
@@ -617,6 +642,9 @@ pub fn summarize_case(
         uniformity_cv: uniformity,
         wall_time_s: run.wall_time_s,
         exit_status: run.exit_status,
+        fluid_along_g_entry_mean_m_s,
+        fluid_along_g_largest_m_s,
+        particles_mean_vz_final_m_s,
     })
 }
 
@@ -1294,6 +1322,22 @@ pub fn report_markdown(summaries: &[CaseSummary], mass_figures: &[(&str, &str)])
         format!("{:.4e}", m * 1e9)
     });
     let _ = writeln!(r, "Cases 4 and 7 are the scenes of cases 3 and 6 (the paper's series bases) with other insertion seeds: replicates, whose differences are the run-to-run spread below.\n");
+    let _ = writeln!(r, "## Gravity along the periodic axis\n");
+    let _ = writeln!(r, "The fluid's velocity along gravity (positive downwards) over the run: the largest mean over the entry zone, and the largest magnitude anywhere; the particles' mean v_z at the end. With the weight carried per column (coupling.periodic_weight) the fluid moves only in each particle's wake and the particles settle at the Stokes velocity; without it the entry zone is driven along gravity (docs/COUPLING.md).\n");
+    let _ = writeln!(r, "| case | fluid along g, entry-zone mean (mm/s) | fluid along g, largest (mm/s) | particles' mean v_z (mm/s) |");
+    let _ = writeln!(r, "|---|---|---|---|");
+    let mm = |v: f64| format!("{:.4}", v * 1e3);
+    for s in summaries {
+        let _ = writeln!(
+            r,
+            "| {} | {} | {} | {} |",
+            s.case,
+            opt(s.fluid_along_g_entry_mean_m_s, mm),
+            opt(s.fluid_along_g_largest_m_s, mm),
+            opt(s.particles_mean_vz_final_m_s, mm),
+        );
+    }
+    let _ = writeln!(r);
     let _ = writeln!(r, "## Run-to-run spread\n");
     let _ = writeln!(r, "Relative difference |a - b| / mean(|a|, |b|) of each replicate pair; a comparison in the findings that does not exceed it says \"cannot tell\".\n");
     let pair_heads: Vec<String> = REPLICATE_PAIRS
@@ -1657,6 +1701,9 @@ mod tests {
             uniformity_cv: Some(1.0),
             wall_time_s: Some(60.0),
             exit_status: Some("finished".to_owned()),
+            fluid_along_g_entry_mean_m_s: Some(0.0),
+            fluid_along_g_largest_m_s: Some(1e-8),
+            particles_mean_vz_final_m_s: Some(-3.49e-4),
         }
     }
 
