@@ -26,13 +26,10 @@ fn fluid_momentum(flow: &FiniteVolumeFlow) -> [f64; 3] {
     })
 }
 
-/// A fully periodic box of water at rest (no wall, no inlet: no external force on the fluid),
-/// with point-like particles (radius 1 nm, so the fluid fraction stays 1 - 1e-14) that report
-/// a momentum from the fluid every step. Conservation law: the fluid's momentum after each step
-/// is minus the sum of everything the particles reported, to round-off (the velocities stay
-/// ~1e-10 m/s: advection, quadratic in u and not conservative in this form, is ~1e-12 of it).
-#[test]
-fn the_fluid_loses_exactly_the_momentum_the_particles_report() {
+/// A fully periodic box of water at rest, 8 x 6 x 4 cells of 20 um, no wall and no inlet (no
+/// external force on the fluid), two-way coupled with a 40 um kernel and the weight balance
+/// `weight` along `axes`.
+fn periodic_box(axes: [bool; 3], weight: PeriodicWeight) -> FiniteVolumeFlow {
     let h = 20e-6;
     let grid = FluidGrid::build(&GridSpec {
         origin_m: [0.0; 3],
@@ -58,10 +55,21 @@ fn the_fluid_loses_exactly_the_momentum_the_particles_report() {
             half_width_m: 40e-6,
             min_fluid_fraction: 0.05,
             fluid_fraction_tolerance: 0.0,
-            periodic_weight_axes: [false; 3],
-            periodic_weight: PeriodicWeight::None,
+            periodic_weight_axes: axes,
+            periodic_weight: weight,
         },
     ));
+    flow
+}
+
+/// A fully periodic box of water at rest (no wall, no inlet: no external force on the fluid),
+/// with point-like particles (radius 1 nm, so the fluid fraction stays 1 - 1e-14) that report
+/// a momentum from the fluid every step. Conservation law: the fluid's momentum after each step
+/// is minus the sum of everything the particles reported, to round-off (the velocities stay
+/// ~1e-10 m/s: advection, quadratic in u and not conservative in this form, is ~1e-12 of it).
+#[test]
+fn the_fluid_loses_exactly_the_momentum_the_particles_report() {
+    let mut flow = periodic_box([false; 3], PeriodicWeight::None);
     let dt = 1e-5;
     let mut reported = [0.0; 3];
     let mut largest_error: f64 = 0.0;
@@ -113,35 +121,7 @@ fn a_balanced_periodic_axis_gives_the_fluid_back_what_the_particles_take() {
 }
 
 fn balanced_box(weight: PeriodicWeight) {
-    let h = 20e-6;
-    let grid = FluidGrid::build(&GridSpec {
-        origin_m: [0.0; 3],
-        length_m: [8.0 * h, 6.0 * h, 4.0 * h],
-        cells: [8, 6, 4],
-        sides: [[Side::Periodic; 2]; 3],
-        solids: Vec::new(),
-        treatment: WallTreatment::CutCell,
-    })
-    .unwrap();
-    let params = FlowParams {
-        density: 998.2,
-        viscosity: 1e-3,
-        driving_gradient: [0.0; 3],
-        max_cfl: 0.5,
-        max_viscous_number: 0.4,
-    };
-    let mut flow =
-        FiniteVolumeFlow::new(grid, params, FluidMode::Transient, DragLaw::Stokes).unwrap();
-    flow.mapper = Some(ParticleMapper::new(
-        &flow.grid,
-        MappingParams {
-            half_width_m: 40e-6,
-            min_fluid_fraction: 0.05,
-            fluid_fraction_tolerance: 0.0,
-            periodic_weight_axes: [false, false, true],
-            periodic_weight: weight,
-        },
-    ));
+    let mut flow = periodic_box([false, false, true], weight);
     let dt = 1e-5;
     let mut reported = [0.0; 3];
     for n in 0..50 {
