@@ -25,13 +25,13 @@
 use bincode::config::standard;
 use coupling_protocol::drag::DragLaw;
 use coupling_protocol::{
-    CouplingError, DemEndpoint, EndpointConfig, FluidEndpoint, FluidSample, Handshake,
-    ParticleState, Role, Scene,
+    CaseTerms, CouplingError, DemEndpoint, EndpointConfig, FluidEndpoint, FluidSample, Handshake,
+    ParticleState, Role,
 };
 use std::hint::black_box;
 use std::io::{Read, Write};
 use std::os::unix::net::{UnixListener, UnixStream};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 
@@ -148,40 +148,26 @@ fn check_echo(n: usize, c: Checksum) -> Result<(), BoxError> {
 // ---------------------------------------------------------------------------------------------
 // iceoryx2 through the coupling endpoint.
 
-fn bench_scene(n: usize, steps: usize) -> Result<Scene, BoxError> {
-    let text = format!(
-        r#"
-[run]
-name = "transport-bench"
-end_time_s = {end:.1}
-
-[coupling]
-dt_fluid_s = {DT_FLUID_S:.1}
-dt_dem_s = 0.01
-substeps = 100
-timeout_s = 60.0
-
-[fluid]
-density_kg_m3 = {FLUID_DENSITY_KG_M3}
-viscosity_pa_s = {FLUID_VISCOSITY_PA_S}
-
-[particles]
-diameter_m = 20e-6
-density_kg_m3 = 2600
-capacity = {n}
-"#,
-        end = DT_FLUID_S * steps as f64,
-    );
-    let scene = Scene::parse(&text, Path::new("transport-bench.toml"))?;
-    assert_eq!(scene.coupling_steps(), steps as u64);
-    Ok(scene)
+/// The case both peers of the benchmark announce: `steps` coupling steps of `n` particles.
+fn bench_terms(n: usize, steps: usize) -> CaseTerms {
+    CaseTerms {
+        case_hash: 0x7472_616e_7370_6f72,
+        dt_fluid_s: DT_FLUID_S,
+        dt_dem_s: DT_FLUID_S / 100.0,
+        substeps: 100,
+        end_time_s: DT_FLUID_S * steps as f64,
+        particle_capacity: n as u64,
+    }
 }
 
-fn endpoint_config(role: Role, scene: &Scene, run_id: &str) -> EndpointConfig {
+/// Longest wait for a peer's step message.
+const STEP_TIMEOUT: Duration = Duration::from_secs(60);
+
+fn endpoint_config(role: Role, terms: &CaseTerms, run_id: &str) -> EndpointConfig {
     EndpointConfig {
         run_id: run_id.to_owned(),
-        handshake: Handshake::new(role, scene, "transport-bench", "0"),
-        timeout: Duration::from_secs_f64(scene.coupling.timeout_s),
+        handshake: Handshake::new(role, terms, "transport-bench", "0"),
+        timeout: STEP_TIMEOUT,
         connect_timeout: CONNECT_TIMEOUT,
         record: None,
         replay: None,
@@ -223,7 +209,7 @@ impl<E: Into<BoxError>> From<E> for Failure {
 /// both processes exit cleanly either way, so nothing is left in /dev/shm.
 fn iceoryx2_dem(n: usize, warmup: usize, reps: usize) -> Result<(Vec<Duration>, usize), BoxError> {
     let steps = warmup + reps;
-    let scene = bench_scene(n, steps)?;
+    let scene = bench_terms(n, steps);
     for attempt in 1..=MAX_ATTEMPTS {
         let run_id = format!("tbench{}n{n}a{attempt}", std::process::id());
         let mut peer = spawn_peer(ROLE_ICEORYX2_FLUID, n, steps, &run_id)?;
@@ -277,7 +263,7 @@ fn iceoryx2_dem(n: usize, warmup: usize, reps: usize) -> Result<(Vec<Duration>, 
 
 /// Fluid side, in the peer process.
 fn iceoryx2_fluid(n: usize, steps: usize, run_id: &str) -> Result<(), BoxError> {
-    let scene = bench_scene(n, steps)?;
+    let scene = bench_terms(n, steps);
     let mut endpoint = match FluidEndpoint::initialize(endpoint_config(Role::Fluid, &scene, run_id))
     {
         Ok(endpoint) => endpoint,

@@ -1,7 +1,6 @@
 //! The handshake both engines exchange before step 0, and the refusal when they disagree.
 
 use crate::messages::PROTOCOL_VERSION;
-use crate::scene::Scene;
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
@@ -53,7 +52,7 @@ pub struct Handshake {
     pub protocol_version: u32,
     /// [`Role`] as its `u32` value.
     pub role: u32,
-    /// [`Scene::hash`] of the scene this engine parsed.
+    /// Hash of the scene this engine parsed (the scene crate's `Scene::hash`).
     pub case_hash: u64,
     /// Coupling (fluid) step, seconds.
     pub dt_fluid_s: f64,
@@ -73,7 +72,7 @@ pub struct Handshake {
 
 /// A float in at most 10 significant digits, trailing zeros dropped: `5e-6`, not
 /// `0.0000049999999999999996`.
-pub(crate) fn short(x: f64) -> String {
+pub fn short(x: f64) -> String {
     let s = format!("{x:.9e}");
     match s.split_once('e') {
         Some((mantissa, exp)) if mantissa.contains('.') => {
@@ -101,18 +100,29 @@ fn unpadded(bytes: &[u8]) -> String {
     String::from_utf8_lossy(&bytes[..end]).into_owned()
 }
 
+/// What both peers must agree on about the case, as the scene file gives it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CaseTerms {
+    pub case_hash: u64,
+    pub dt_fluid_s: f64,
+    pub dt_dem_s: f64,
+    pub substeps: u64,
+    pub end_time_s: f64,
+    pub particle_capacity: u64,
+}
+
 impl Handshake {
-    /// The handshake of an engine playing `role` on `scene`.
-    pub fn new(role: Role, scene: &Scene, engine_name: &str, engine_version: &str) -> Self {
+    /// The handshake of an engine playing `role` on the case `terms`.
+    pub fn new(role: Role, terms: &CaseTerms, engine_name: &str, engine_version: &str) -> Self {
         Handshake {
             protocol_version: PROTOCOL_VERSION,
             role: role as u32,
-            case_hash: scene.hash(),
-            dt_fluid_s: scene.coupling.dt_fluid_s,
-            dt_dem_s: scene.coupling.dt_dem_s,
-            substeps: scene.coupling.substeps,
-            end_time_s: scene.run.end_time_s,
-            particle_capacity: scene.particles.capacity,
+            case_hash: terms.case_hash,
+            dt_fluid_s: terms.dt_fluid_s,
+            dt_dem_s: terms.dt_dem_s,
+            substeps: terms.substeps,
+            end_time_s: terms.end_time_s,
+            particle_capacity: terms.particle_capacity,
             engine_name: padded(engine_name),
             engine_version: padded(engine_version),
         }
@@ -222,14 +232,21 @@ pub struct HandshakeRefusal {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::path::Path;
 
-    fn scene() -> Scene {
-        Scene::parse(crate::test_support::MINIMAL_SCENE, Path::new("case.toml")).unwrap()
+    /// A case of 1e-4 s at dt_fluid 1e-5 s = 100 x dt_dem 1e-7 s.
+    fn terms() -> CaseTerms {
+        CaseTerms {
+            case_hash: 0x1234_5678_9abc_def0,
+            dt_fluid_s: 1e-5,
+            dt_dem_s: 1e-7,
+            substeps: 100,
+            end_time_s: 1e-4,
+            particle_capacity: 4,
+        }
     }
 
     fn pair() -> (Handshake, Handshake) {
-        let s = scene();
+        let s = terms();
         (
             Handshake::new(Role::Fluid, &s, "fluid-solver", "0.1.0"),
             Handshake::new(Role::Dem, &s, "dem-solver", "0.1.0"),

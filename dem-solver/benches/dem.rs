@@ -56,7 +56,7 @@
 //! Every timed chunk prints a line `RESULT scene=.. n=.. chunk=.. steps=.. seconds=.. psps=..`
 //! for `scripts/bench-dem`.
 
-use coupling_protocol::scene::{Scene, STANDARD_GRAVITY_M_S2};
+use cfddem_scene::{Scene, STANDARD_GRAVITY_M_S2};
 use dem_solver::DemSimulation;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};

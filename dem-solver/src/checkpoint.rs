@@ -1,5 +1,5 @@
 //! The DEM engine's checkpoint: what `--resume` needs to continue a run bit for bit, in the
-//! container of [`coupling_protocol::checkpoint`] (written at the top of coupling step n,
+//! container of [`engine_kit::checkpoint`] (written at the top of coupling step n,
 //! before `Particles(n)` is sent).
 
 use crate::output::OutputMarks;
@@ -11,8 +11,4 @@ use serde::{Deserialize, Serialize};
 pub struct DemCheckpoint {
     pub simulation: DemState,
     pub output: OutputMarks,
-    /// The settling figure's points so far (t, fall velocity, fall distance) and the first
-    /// particle's starting height, m.
-    pub settling: Vec<[f64; 3]>,
-    pub z0_m: f64,
 }

@@ -83,8 +83,8 @@
 //! goes to i as +f and to j as -f, so Newton's third law holds exactly pair by pair and the
 //! result is bit-for-bit reproducible. There is no parallel reduction.
 
-pub use coupling_protocol::scene::CoulombImages;
-use coupling_protocol::scene::CoulombSection;
+pub use cfddem_scene::CoulombImages;
+use cfddem_scene::CoulombSection;
 
 /// Coulomb constant k_e = 1 / (4 pi eps_0), N m^2 C^-2 (CODATA 2018; the paper rounds to
 /// 8.988e9).

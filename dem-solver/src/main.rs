@@ -1,5 +1,5 @@
 use clap::Parser;
-use coupling_protocol::cli::{init_logging, EngineArgs};
+use engine_kit::cli::{init_logging, EngineArgs};
 use std::process::ExitCode;
 
 /// DEM engine of the nZVI CFD-DEM co-simulation.

@@ -1,19 +1,35 @@
 //! What the paper's words about the soil pack need measured, from the scene's geometry and the
 //! particles: the mass in the pack, the occupancy of the pore throats, and the effluent and
-//! inlet-loss rates. The criteria and thresholds are stated in [`crate::paper`]; this module
+//! inlet-loss rates. The thresholds are below; the criteria built on them are in the paper report (`tools/src/paper.rs`); this module
 //! only measures. (Immobile particles need a per-particle history: `simulation::attachment`.)
 //!
 //! The pack is the stretch of x covered by the grain columns, from min(cx - r) to max(cx + r)
 //! over `dem.cylinders`. A throat is the gap between two neighbouring grains of the lattice:
 //! two cylinders (or a cylinder and a periodic image of another, or of itself) whose centre
-//! distance is below [`crate::paper::THROAT_NEIGHBOUR_FACTOR`] times the smallest centre
+//! distance is below [`THROAT_NEIGHBOUR_FACTOR`] times the smallest centre
 //! distance. Its region is the gap segment on the line between the two centres, from one
 //! surface to the other, widened to one particle diameter across (half a diameter on each
 //! side of the line), over the slab's whole thickness in z.
 
-use crate::paper::{THROAT_BLOCKED_OCCUPANCY, THROAT_NEIGHBOUR_FACTOR};
 use crate::particles::sphere_volume;
-use coupling_protocol::scene::{CylinderWall, Scene};
+use cfddem_scene::{CylinderWall, Scene};
+
+/// Throats: two grains are neighbours when their centre distance is below this factor times
+/// the smallest centre distance of the lattice. In the paper's triangular lattice every
+/// neighbour is at 0.6 mm and the next ones at 1.04 mm (sqrt(3) x 0.6 mm); 1.5 x 0.6 = 0.9 mm
+/// lies between.
+pub const THROAT_NEIGHBOUR_FACTOR: f64 = 1.5;
+/// A throat is blocked when the particle volume in its region exceeds this fraction of the
+/// region's open volume. The region is one particle diameter wide, so one layer of particles
+/// that covers the throat's whole cross-section (square packing of spheres in the slab of the
+/// region) fills pi/6 = 0.52 of it: 0.3 means more than half of the throat's flow area is
+/// covered by particles (0.3 / 0.52 = 57 %). In the paper's 0.1 mm throats of the 0.05 mm slab
+/// that is 8 particles of 20 um or more (7 give 0.29).
+pub const THROAT_BLOCKED_OCCUPANCY: f64 = 0.3;
+/// Immobile: slower than this fraction of the fluid speed sampled at the particle.
+pub const IMMOBILE_SPEED_FRACTION: f64 = 0.01;
+/// Immobile: in contact and slow for more than this long without a break, s.
+pub const IMMOBILE_HOLD_S: f64 = 0.01;
 
 /// The stretch of x the grain columns cover, m: (min(cx - r), max(cx + r)); `None` without
 /// cylinders.

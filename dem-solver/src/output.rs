@@ -39,7 +39,7 @@ impl CsvFile {
 
     /// Continues a file at its first `len` bytes (a checkpoint's mark).
     pub fn reopen(path: &Path, len: u64) -> std::io::Result<Self> {
-        let out = coupling_protocol::checkpoint::reopen_at(path, len)
+        let out = engine_kit::checkpoint::reopen_at(path, len)
             .map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", path.display())))?;
         Ok(Self {
             out: BufWriter::new(out),
@@ -48,7 +48,7 @@ impl CsvFile {
 
     /// Flushes to disk; the length, for a checkpoint.
     pub fn mark(&mut self) -> std::io::Result<u64> {
-        coupling_protocol::checkpoint::sync_mark(&mut self.out)
+        engine_kit::checkpoint::sync_mark(&mut self.out)
     }
 }
 
@@ -73,7 +73,7 @@ pub struct RowCounters {
 }
 
 /// The columns of `dem_timeseries.csv`. After `exited_inlet` (count), the paper report's
-/// observables (crate::observables, crate::paper for the criteria):
+/// observables (crate::observables; the criteria: tools/src/paper.rs):
 /// - `mass_in_pack_kg`: mass of the particles whose centre lies between the first and the last
 ///   grain column, from min(cx - r) to max(cx + r) over `dem.cylinders` (0 without them), kg;
 /// - `immobile`: particles in contact and slower than 1 % of the fluid speed sampled at them,

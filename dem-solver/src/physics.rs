@@ -6,7 +6,7 @@ use crate::contact::{
     ContactModel, ContactParamError, ElasticMaterial, HertzMindlin, HertzMindlinJkr,
     LinearWallCohesion, WallElasticity, WithWallCohesion,
 };
-use coupling_protocol::scene::MaterialSection;
+use cfddem_scene::MaterialSection;
 
 /// Particle-particle contact law.
 #[derive(Debug, Clone, Copy)]

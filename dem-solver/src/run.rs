@@ -4,11 +4,11 @@ use crate::checkpoint::DemCheckpoint;
 use crate::observables::SceneObservables;
 use crate::output::DemOutput;
 use crate::simulation::{DemSimulation, NumericalError};
-use coupling_protocol::checkpoint::{self as ckpt, CheckpointError, CHECKPOINT_DIR};
-use coupling_protocol::cli::EngineArgs;
-use coupling_protocol::progress::{RunProgress, PROGRESS_INTERVAL_S};
-use coupling_protocol::scene::SceneError;
+use cfddem_scene::SceneError;
 use coupling_protocol::{CouplingError, DemEndpoint, Handshake, ParticleState, Role};
+use engine_kit::checkpoint::{self as ckpt, CheckpointError, CHECKPOINT_DIR};
+use engine_kit::cli::EngineArgs;
+use engine_kit::progress::{RunProgress, PROGRESS_INTERVAL_S};
 
 pub const ENGINE_NAME: &str = "dem-solver";
 
@@ -29,8 +29,6 @@ pub enum DemError {
     Checkpoint(#[from] CheckpointError),
     #[error("{path}: the checkpoint does not fit this scene: {reason}")]
     Restore { path: String, reason: String },
-    #[error(transparent)]
-    Figure(#[from] crate::figures::FigureError),
     #[error("fluid message of step {step} has {found} samples for {expected} particles, or ids out of order")]
     FluidMismatch {
         step: u64,
@@ -61,19 +59,19 @@ pub fn run(args: &EngineArgs) -> Result<(), DemError> {
     }
     .map_err(out_err)?;
     let mut sim = DemSimulation::from_scene(&scene)?;
-    // (t, fall velocity, fall distance) of the first particle, for the settling figure.
-    let mut settling: Vec<[f64; 3]> = Vec::new();
-    let mut z0 = sim.particles.position.first().map_or(0.0, |x| x[2]);
     if let Some(c) = resumed {
         sim.restore(c.simulation)
             .map_err(|reason| DemError::Restore {
                 path: args.resume.as_ref().expect("resumed").display().to_string(),
                 reason,
             })?;
-        settling = c.settling;
-        z0 = c.z0_m;
     }
-    let handshake = Handshake::new(Role::Dem, &scene, ENGINE_NAME, env!("CARGO_PKG_VERSION"));
+    let handshake = Handshake::new(
+        Role::Dem,
+        &scene.case_terms(),
+        ENGINE_NAME,
+        env!("CARGO_PKG_VERSION"),
+    );
     let mut endpoint = DemEndpoint::initialize(args.endpoint_config(&scene, handshake))?;
     endpoint.resume_at(start);
     let checkpoint_dir = args.out.join(CHECKPOINT_DIR);
@@ -86,7 +84,7 @@ pub fn run(args: &EngineArgs) -> Result<(), DemError> {
     let every = scene.output_every_steps();
     tracing::info!(particles = sim.particles.len(), steps, "DEM run starts");
     let progress_every = (steps / 10).max(1);
-    // The runner's progress display reads this file (coupling_protocol::progress).
+    // The runner's progress display reads this file (engine_kit::progress).
     let mut progress = ProgressFile::new(&args.out, scene.run.end_time_s, steps);
     let started = std::time::Instant::now();
 
@@ -102,8 +100,6 @@ pub fn run(args: &EngineArgs) -> Result<(), DemError> {
                 let state = DemCheckpoint {
                     simulation: sim.checkpoint(),
                     output: output.marks().map_err(out_err)?,
-                    settling: settling.clone(),
-                    z0_m: z0,
                 };
                 ckpt::save(&args.out, &scene, Role::Dem, n, &state)?;
                 completes = Some(n);
@@ -142,31 +138,12 @@ pub fn run(args: &EngineArgs) -> Result<(), DemError> {
                 output
                     .write(&sim, (n + 1) % snapshot_every == 0 || n + 1 == steps)
                     .map_err(out_err)?;
-                if scene.output.settling_figure && !sim.particles.is_empty() {
-                    settling.push([
-                        sim.time_s,
-                        -sim.particles.velocity[0][2],
-                        z0 - sim.particles.position[0][2],
-                    ]);
-                }
             }
         }
         send_particles(&mut endpoint, &mut sim)?;
         output.write_final(&sim).map_err(out_err)?;
         output.flush().map_err(out_err)?;
         progress.write(steps, &sim);
-        if scene.output.settling_figure {
-            let every = (scene.output.interval_s.max(scene.coupling.dt_fluid_s) / 1e-5)
-                .round()
-                .max(1.0) as usize;
-            let theory = crate::figures::settling_theory(&scene, scene.run.end_time_s, 1e-5, every);
-            settling.insert(0, [0.0; 3]);
-            crate::figures::write_settling_figure(
-                &args.out.join("settling.png"),
-                &settling,
-                &theory,
-            )?;
-        }
         Ok(())
     })();
     match result {

@@ -7,7 +7,7 @@ use crate::neighbors::{NeighborError, NeighborList};
 use crate::particles::ParticleSet;
 use crate::physics::{rayleigh_time_step_s, ParticleLaw, WallLaw};
 use crate::walls::Wall;
-use coupling_protocol::scene::{DragUpdate, InsertionSection, Scene};
+use cfddem_scene::{DragUpdate, InsertionSection, Scene};
 use coupling_protocol::FluidSample;
 use rayon::prelude::*;
 

@@ -2,7 +2,7 @@
 //! be cut by a periodic boundary (a cylinder centred on y = 0 of a y-periodic box is also the
 //! one at y = L_y: the nearest image of its axis is used).
 
-use coupling_protocol::scene::{CylinderWall, PlaneWall};
+use cfddem_scene::{CylinderWall, PlaneWall};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Wall {

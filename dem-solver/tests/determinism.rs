@@ -1,7 +1,7 @@
 //! The same scene gives bitwise identical results with 1 and 2 threads: every parallel pass
 //! computes per-pair or per-particle values and sums them in a fixed order.
 
-use coupling_protocol::scene::Scene;
+use cfddem_scene::Scene;
 use dem_solver::DemSimulation;
 use std::path::Path;
 

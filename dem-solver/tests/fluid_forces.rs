@@ -2,7 +2,7 @@
 //! buoyancy -V rho_f g (on by default) and the pressure-gradient force -V grad p (off by
 //! default), each applied exactly, with drag held or re-evaluated per substep.
 
-use coupling_protocol::scene::Scene;
+use cfddem_scene::Scene;
 use coupling_protocol::FluidSample;
 use dem_solver::DemSimulation;
 use std::path::Path;

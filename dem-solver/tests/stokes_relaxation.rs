@@ -1,7 +1,7 @@
 //! A single particle under Stokes drag against the analytic exponential approach
 //! v(t) = u (1 - exp(-t / tau)), tau = m / (3 pi mu d) (Stokes 1851), without gravity.
 
-use coupling_protocol::scene::Scene;
+use cfddem_scene::Scene;
 use coupling_protocol::FluidSample;
 use dem_solver::DemSimulation;
 use std::path::Path;

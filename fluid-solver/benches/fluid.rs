@@ -8,7 +8,7 @@
 //!
 //! The 5 um grid needs about 8 GB of memory and two minutes.
 
-use coupling_protocol::scene::{FluidBoundary, InitialFlow, Scene};
+use cfddem_scene::{FluidBoundary, InitialFlow, Scene};
 use fluid_solver::flow::FlowState;
 use fluid_solver::fv::FiniteVolumeFlow;
 use std::time::Instant;

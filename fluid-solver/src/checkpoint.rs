@@ -1,5 +1,5 @@
 //! The fluid engine's checkpoint: what `--resume` needs to continue a run bit for bit, in the
-//! container of [`coupling_protocol::checkpoint`] (written at the top of coupling step n, before
+//! container of [`engine_kit::checkpoint`] (written at the top of coupling step n, before
 //! `Particles(n)` is received).
 
 use crate::fv::FvCheckpoint;
@@ -23,7 +23,8 @@ pub struct FluidCheckpoint {
 #[cfg(test)]
 mod tests {
     use crate::fv::{FiniteVolumeFlow, FvCheckpoint};
-    use coupling_protocol::{ParticleState, Scene};
+    use cfddem_scene::Scene;
+    use coupling_protocol::ParticleState;
 
     fn particles(n: u64) -> Vec<ParticleState> {
         (0..6)

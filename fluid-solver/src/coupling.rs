@@ -21,7 +21,7 @@
 
 use crate::flow::FlowState;
 use crate::grid::{FluidGrid, Layout, NodeKind, NONE};
-use coupling_protocol::scene::PeriodicWeight;
+use cfddem_scene::PeriodicWeight;
 use coupling_protocol::ParticleState;
 
 /// What a mapping did, for the time series and the momentum balance.
@@ -486,7 +486,7 @@ mod tests {
     use super::*;
     use crate::geometry::Solid;
     use crate::grid::{GridSpec, Side};
-    use coupling_protocol::scene::WallTreatment;
+    use cfddem_scene::WallTreatment;
 
     /// A periodic box 6 x 5 x 3 cells of 20 um, with a cylinder along z in the middle.
     fn grid(with_cylinder: bool, treatment: WallTreatment) -> FluidGrid {

@@ -10,10 +10,10 @@ use crate::grid::{FluidGrid, GridError, GridSpec, Side};
 use crate::pressure::PressureError;
 use crate::sample::{PointSample, Sampler};
 use crate::steady::{solve_steady, SteadyError, SteadyReport};
-use coupling_protocol::drag::DragLaw;
-use coupling_protocol::scene::{
+use cfddem_scene::{
     CouplingMode, FiniteVolumeSection, FluidBoundary, FluidMode, FluidObstacle, InitialFlow, Scene,
 };
+use coupling_protocol::drag::DragLaw;
 use coupling_protocol::{FluidSample, ParticleState};
 use std::collections::HashMap;
 

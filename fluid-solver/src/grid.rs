@@ -16,7 +16,7 @@
 //!   cells; walls sit on cell faces (theta = 1/2 tangentially). Kept for comparison.
 
 use crate::geometry::{Solid, SolidSet};
-use coupling_protocol::scene::WallTreatment;
+use cfddem_scene::WallTreatment;
 
 /// "No unknown here".
 pub const NONE: u32 = u32::MAX;

@@ -1,8 +1,8 @@
 //! Prescribed flow: the fluid velocity is an analytic field given in the scene, unaffected by
 //! the particles (one-way coupling). Drag is evaluated with the scene's drag law.
 
+use cfddem_scene::{PrescribedFlow, Scene};
 use coupling_protocol::drag::DragLaw;
-use coupling_protocol::scene::{PrescribedFlow, Scene};
 use coupling_protocol::{FluidSample, ParticleState};
 
 pub struct PrescribedFlowField {

@@ -6,11 +6,10 @@ use crate::coupling::MappingReport;
 use crate::fv::{FiniteVolumeFlow, FvError};
 use crate::output::{flux_csv_row, VtkSeries, FLUX_CSV_HEADER};
 use crate::prescribed::PrescribedFlowField;
-use coupling_protocol::checkpoint::{self as ckpt, CheckpointError, CHECKPOINT_DIR};
-use coupling_protocol::scene::{CouplingScheme, FluidSolverKind, SceneError};
-use coupling_protocol::{
-    cli::EngineArgs, CouplingError, FluidEndpoint, Handshake, ParticleState, Role,
-};
+use cfddem_scene::{CouplingScheme, FluidSolverKind, SceneError};
+use coupling_protocol::{CouplingError, FluidEndpoint, Handshake, ParticleState, Role};
+use engine_kit::checkpoint::{self as ckpt, CheckpointError, CHECKPOINT_DIR};
+use engine_kit::cli::EngineArgs;
 use std::io::Write;
 
 pub const ENGINE_NAME: &str = "fluid-solver";
@@ -235,7 +234,12 @@ pub fn run(args: &EngineArgs) -> Result<(), FluidError> {
         FlowModel::Prescribed(_) => None,
     };
 
-    let handshake = Handshake::new(Role::Fluid, &scene, ENGINE_NAME, env!("CARGO_PKG_VERSION"));
+    let handshake = Handshake::new(
+        Role::Fluid,
+        &scene.case_terms(),
+        ENGINE_NAME,
+        env!("CARGO_PKG_VERSION"),
+    );
     let mut endpoint = FluidEndpoint::initialize(args.endpoint_config(&scene, handshake))?;
     endpoint.resume_at(start);
     let checkpoint_dir = args.out.join(CHECKPOINT_DIR);

@@ -3,8 +3,8 @@
 
 mod common;
 
+use cfddem_scene::{FluidSolverKind, Scene};
 use common::*;
-use coupling_protocol::scene::{FluidSolverKind, Scene};
 use fluid_solver::fv::FiniteVolumeFlow;
 use std::path::Path;
 
@@ -95,11 +95,7 @@ fn finite_volume_without_its_section_or_domain_is_refused() {
 #[test]
 fn a_throat_resolved_by_fewer_than_two_cells_is_warned_about() {
     // The throats of the pack are 0.1 mm wide: 1.7 cells of 60 um.
-    let scene = paper_scene(
-        60e-6,
-        0.002,
-        coupling_protocol::scene::WallTreatment::CutCell,
-    );
+    let scene = paper_scene(60e-6, 0.002, cfddem_scene::WallTreatment::CutCell);
     let grid = fluid_solver::grid::FluidGrid::build(&fluid_solver::fv::grid_spec(&scene).unwrap())
         .unwrap();
     assert!(!grid.warnings.is_empty());
@@ -108,11 +104,7 @@ fn a_throat_resolved_by_fewer_than_two_cells_is_warned_about() {
         "{}",
         grid.warnings[0]
     );
-    let fine = paper_scene(
-        40e-6,
-        0.002,
-        coupling_protocol::scene::WallTreatment::CutCell,
-    );
+    let fine = paper_scene(40e-6, 0.002, cfddem_scene::WallTreatment::CutCell);
     let grid =
         fluid_solver::grid::FluidGrid::build(&fluid_solver::fv::grid_spec(&fine).unwrap()).unwrap();
     assert!(grid.warnings.is_empty(), "{:?}", grid.warnings);

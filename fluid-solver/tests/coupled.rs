@@ -3,12 +3,12 @@
 
 mod common;
 
+use cfddem_scene::Scene;
 use common::*;
-use coupling_protocol::cli::EngineArgs;
 use coupling_protocol::drag::DragLaw;
 use coupling_protocol::handshake::{Handshake, Role};
-use coupling_protocol::scene::Scene;
 use coupling_protocol::{DemEndpoint, EndpointConfig, ParticleState};
+use engine_kit::cli::EngineArgs;
 use std::time::Duration;
 
 #[test]
@@ -40,7 +40,7 @@ fn finite_volume_engine_answers_the_dem_each_coupling_step() {
 
     let config = EndpointConfig {
         run_id,
-        handshake: Handshake::new(Role::Dem, &scene, "test-dem", "0"),
+        handshake: Handshake::new(Role::Dem, &scene.case_terms(), "test-dem", "0"),
         timeout: Duration::from_secs(60),
         connect_timeout: Duration::from_secs(60),
         record: None,

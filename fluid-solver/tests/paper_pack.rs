@@ -9,8 +9,8 @@
 
 mod common;
 
+use cfddem_scene::WallTreatment;
 use common::*;
-use coupling_protocol::scene::WallTreatment;
 use fluid_solver::fv::FiniteVolumeFlow;
 
 struct PackResult {

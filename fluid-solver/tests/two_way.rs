@@ -1,8 +1,8 @@
 //! Two-way coupling inside the fluid engine: what the particles report taking from the fluid
 //! is what the fluid loses, checked against the fluid's own momentum integral.
 
+use cfddem_scene::{FluidMode, PeriodicWeight, WallTreatment};
 use coupling_protocol::drag::DragLaw;
-use coupling_protocol::scene::{FluidMode, PeriodicWeight, WallTreatment};
 use coupling_protocol::ParticleState;
 use fluid_solver::coupling::{MappingParams, ParticleMapper};
 use fluid_solver::flow::FlowParams;

@@ -4,8 +4,8 @@
 
 mod common;
 
+use cfddem_scene::WallTreatment;
 use common::*;
-use coupling_protocol::scene::WallTreatment;
 use fluid_solver::flow::{FlowState, TransientSolver};
 use fluid_solver::geometry::Solid;
 use fluid_solver::grid::{FluidGrid, GridSpec, NodeKind, Side};

@@ -24,7 +24,7 @@ pub fn bin(name: &str) -> PathBuf {
                 "--release",
                 "--quiet",
                 "-p",
-                "coupling-protocol",
+                "cfddem-tools",
                 "-p",
                 "fluid-solver",
                 "-p",
@@ -172,7 +172,7 @@ pub fn crossing_time(series: &[(f64, f64)], level: f64) -> Option<f64> {
 /// The settling-particles validation: all eight particles at the Stokes terminal velocity
 /// within 0.5 % at the last output time of `out/particles.csv`.
 pub fn assert_settled_at_stokes_velocity(out: &Path) {
-    let g = coupling_protocol::scene::STANDARD_GRAVITY_M_S2;
+    let g = cfddem_scene::STANDARD_GRAVITY_M_S2;
     let vt = stokes_terminal_velocity(20e-6, 2600.0, 998.2, 1e-3, g);
     let last = last_rows(&read_particles(&out.join("particles.csv")));
     assert_eq!(last.len(), 8);

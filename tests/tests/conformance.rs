@@ -1,4 +1,4 @@
-//! The protocol conformance kit (`coupling_protocol::conformance`, bin `conformance`) against
+//! The protocol conformance kit (`cfddem_tools::conformance`, bin `conformance`) against
 //! every engine we ship, and the second-language engine on the settling validation: a fluid
 //! engine written in Python from PROTOCOL.md alone, coupled to dem-solver.
 
@@ -10,7 +10,7 @@ use std::process::Command;
 fn passes_the_kit(role_flag: &str, engine: &str) {
     let o = conformance_kit(&[role_flag, engine]);
     let out = String::from_utf8_lossy(&o.stdout);
-    let checks = coupling_protocol::conformance::CHECKS.len();
+    let checks = cfddem_tools::conformance::CHECKS.len();
     let passed = out.lines().filter(|l| l.starts_with("PASS ")).count();
     assert!(
         o.status.success() && passed == checks,
@@ -47,7 +47,7 @@ fn the_kit_fails_an_engine_that_is_not_one() {
     // The kit's scene with a 2 s connect timeout, so that the kit gives up quickly.
     let dir = tempfile::tempdir().unwrap();
     let scene = dir.path().join("quick.toml");
-    let text = coupling_protocol::conformance::KIT_SCENE
+    let text = cfddem_tools::conformance::KIT_SCENE
         .replace("connect_timeout_s = 10", "connect_timeout_s = 2");
     std::fs::write(&scene, text).unwrap();
     let o = conformance_kit(&["--fluid", "/bin/true", "--case", scene.to_str().unwrap()]);

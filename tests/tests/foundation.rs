@@ -7,7 +7,7 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-const G: f64 = coupling_protocol::scene::STANDARD_GRAVITY_M_S2;
+const G: f64 = cfddem_scene::STANDARD_GRAVITY_M_S2;
 
 /// The settling scene with sparse output, for runs that go on until they are killed.
 fn long_run_scene(dir: &Path) -> std::path::PathBuf {

@@ -330,7 +330,7 @@ snapshot_interval_s = 1e-3
 #[test]
 fn gravity_along_a_periodic_axis_does_not_accelerate_the_fluid() {
     let dir = tempfile::tempdir().unwrap();
-    let g = coupling_protocol::scene::STANDARD_GRAVITY_M_S2;
+    let g = cfddem_scene::STANDARD_GRAVITY_M_S2;
     let vt = stokes_terminal_velocity(20e-6, 2600.0, 998.2, 1e-3, g);
     for weight in ["none", "mean-pressure-gradient", "column"] {
         let out = dir.path().join(weight);

@@ -15,7 +15,7 @@ fn eq23(u: f64) -> f64 {
         2650.0,
         998.2,
         1e-3,
-        coupling_protocol::scene::STANDARD_GRAVITY_M_S2,
+        cfddem_scene::STANDARD_GRAVITY_M_S2,
     );
     if u <= 0.0 {
         return (1.0 - rho / rho_p) * g;
@@ -122,7 +122,7 @@ fn particle_in_a_stream_relaxes_with_the_stokes_time_and_settles_at_the_stokes_v
         2600.0,
         998.2,
         1e-3,
-        coupling_protocol::scene::STANDARD_GRAVITY_M_S2,
+        cfddem_scene::STANDARD_GRAVITY_M_S2,
     );
     assert!(
         (-last.velocity[2] - vt).abs() < 0.01 * vt,
@@ -151,7 +151,7 @@ fn settling_particles_relax_with_the_stokes_time() {
         2600.0,
         998.2,
         1e-3,
-        coupling_protocol::scene::STANDARD_GRAVITY_M_S2,
+        cfddem_scene::STANDARD_GRAVITY_M_S2,
     );
     let rows = read_particles(&dir.path().join("particles.csv"));
     for id in 0..8 {

@@ -1,4 +1,4 @@
-//! Immobile (attached) particles (criterion in `crate::paper`): in contact with another
+//! Immobile (attached) particles (thresholds in `crate::observables`): in contact with another
 //! particle, a wall or a cylinder, and slower than IMMOBILE_SPEED_FRACTION of the fluid speed
 //! sampled at the particle, at the end of every coupling step for more than IMMOBILE_HOLD_S
 //! in a row.
@@ -10,7 +10,7 @@
 
 use super::DemSimulation;
 use crate::contact::ContactState;
-use crate::paper::{IMMOBILE_HOLD_S, IMMOBILE_SPEED_FRACTION};
+use crate::observables::{IMMOBILE_HOLD_S, IMMOBILE_SPEED_FRACTION};
 use serde::{Deserialize, Serialize};
 
 /// Consecutive coupling steps at whose end each held particle was in contact and slow.
@@ -97,7 +97,8 @@ impl DemSimulation {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use coupling_protocol::{FluidSample, Scene};
+    use cfddem_scene::Scene;
+    use coupling_protocol::FluidSample;
     use std::path::Path;
 
     #[test]

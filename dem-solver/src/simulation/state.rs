@@ -122,7 +122,8 @@ impl DemSimulation {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use coupling_protocol::{FluidSample, Scene};
+    use cfddem_scene::Scene;
+    use coupling_protocol::FluidSample;
 
     /// A Stokes drag towards 0.01 m/s along x, so the particles move, collide and leave.
     fn fluid(sim: &DemSimulation) -> Vec<FluidSample> {

@@ -18,7 +18,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let [case, a, b, png] = args.as_slice() else {
         return Err("usage: compare-engines CASE.toml DIR_A DIR_B OUT.png".into());
     };
-    let scene = coupling_protocol::Scene::load(Path::new(case))?;
+    let scene = cfddem_scene::Scene::load(Path::new(case))?;
     let periods = scene.domain.as_ref().map_or([None; 3], |d| d.periods());
     let rows = compare(Path::new(a), Path::new(b), periods)?;
 

@@ -5,7 +5,7 @@
 //! scene asks for is never dropped silently. The commands follow
 //! `scripts/liggghts/dense-bed.in` (the side-by-side benchmark with `dem-solver`).
 
-use coupling_protocol::scene::{DragUpdate, MaterialSection, PlaneWall, Scene};
+use cfddem_scene::{DragUpdate, MaterialSection, PlaneWall, Scene};
 use std::path::{Path, PathBuf};
 
 /// Id of the `fix property/atom` holding the fluid's part of each particle (see
@@ -242,7 +242,7 @@ pub fn build(scene: &Scene, path: &Path) -> Result<LiggghtsInput, SceneRefusal> 
 pub fn cylinder_images(
     center: [f64; 2],
     reach_m: f64,
-    domain: &Option<coupling_protocol::scene::DomainSection>,
+    domain: &Option<cfddem_scene::DomainSection>,
 ) -> Vec<[f64; 2]> {
     let Some(dom) = domain else {
         return vec![center];

@@ -2,7 +2,7 @@
 //! engines' outputs compare column by column (no VTK snapshots: LIGGGHTS' own dump does that).
 
 use crate::state::ParticleArrays;
-use coupling_protocol::scene::CylinderWall;
+use cfddem_scene::CylinderWall;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::Path;

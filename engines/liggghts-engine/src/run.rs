@@ -6,9 +6,9 @@ use crate::ffi::{self, Liggghts};
 use crate::input::{self, SceneRefusal, FLUID_COLUMNS, FLUID_FORCE_FIX};
 use crate::output::DemOutput;
 use crate::state::ParticleArrays;
-use coupling_protocol::cli::EngineArgs;
-use coupling_protocol::scene::{DragUpdate, SceneError};
+use cfddem_scene::{DragUpdate, SceneError};
 use coupling_protocol::{CouplingError, DemEndpoint, FluidSample, Handshake, ParticleState, Role};
+use engine_kit::cli::EngineArgs;
 
 pub const ENGINE_NAME: &str = "liggghts-engine";
 
@@ -89,7 +89,12 @@ pub fn run(args: &EngineArgs) -> Result<(), EngineError> {
         log.display()
     );
 
-    let handshake = Handshake::new(Role::Dem, &scene, ENGINE_NAME, env!("CARGO_PKG_VERSION"));
+    let handshake = Handshake::new(
+        Role::Dem,
+        &scene.case_terms(),
+        ENGINE_NAME,
+        env!("CARGO_PKG_VERSION"),
+    );
     let mut endpoint = DemEndpoint::initialize(args.endpoint_config(&scene, handshake))?;
     let steps = scene.coupling_steps();
     let every = scene.output_every_steps();

@@ -1,7 +1,7 @@
 //! The particle state read back from LIGGGHTS after each interval, in protocol-id order.
 
 use crate::ffi::Liggghts;
-use coupling_protocol::scene::CylinderWall;
+use cfddem_scene::CylinderWall;
 
 /// All particles, slot `i` = protocol id `i` = LIGGGHTS atom id `i + 1`.
 #[derive(Debug, Clone, Default)]

@@ -114,7 +114,7 @@ fn liggghts_engine_agrees_with_dem_solver_on_the_settling_bed() {
     let dir = scratch("settling-bed");
     let wall_dem = run_case(&bin, &case, &dir.join("dem-solver"), None);
     let wall_lig = run_case(&bin, &case, &dir.join("liggghts"), Some(&engine()));
-    let scene = coupling_protocol::Scene::load(&case).unwrap();
+    let scene = cfddem_scene::Scene::load(&case).unwrap();
     let periods = scene.domain.as_ref().unwrap().periods();
     let rows = compare(&dir.join("dem-solver"), &dir.join("liggghts"), periods).unwrap();
     assert_eq!(rows.len(), 41, "one row per 1e-4 s over 4 ms, and t = 0");
@@ -183,7 +183,7 @@ fn cylinders_and_their_periodic_images_match_dem_solver() {
     let dir = scratch("cylinder-graze");
     run_case(&bin, &case, &dir.join("dem-solver"), None);
     run_case(&bin, &case, &dir.join("liggghts"), Some(&engine()));
-    let scene = coupling_protocol::Scene::load(&case).unwrap();
+    let scene = cfddem_scene::Scene::load(&case).unwrap();
     let periods = scene.domain.as_ref().unwrap().periods();
     let rows = compare(&dir.join("dem-solver"), &dir.join("liggghts"), periods).unwrap();
     // Seen: 9.1e-9 m after 2.9 ms of sliding (the friction caps differ, docs/ENGINES.md).

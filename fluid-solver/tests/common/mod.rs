@@ -1,7 +1,7 @@
 //! Helpers shared by the fluid validation tests.
 #![allow(dead_code)]
 
-use coupling_protocol::scene::{FluidBoundary, InitialFlow, Scene, WallTreatment};
+use cfddem_scene::{FluidBoundary, InitialFlow, Scene, WallTreatment};
 use fluid_solver::flow::{FlowParams, FlowState};
 use fluid_solver::grid::{FluidGrid, GridSpec};
 use fluid_solver::steady::solve_steady;

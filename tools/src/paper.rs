@@ -35,8 +35,11 @@
 //! [`write_report`] then draws the figures and writes `REPORT.md`, one verdict per finding.
 
 use crate::figures::{self, Circle2, FigureError, MassSeries};
-use crate::observables::{SceneObservables, ThroatMeasure};
-use coupling_protocol::scene::{Scene, SceneError};
+use cfddem_scene::{Scene, SceneError};
+use dem_solver::observables::{SceneObservables, ThroatMeasure};
+pub use dem_solver::observables::{
+    IMMOBILE_HOLD_S, IMMOBILE_SPEED_FRACTION, THROAT_BLOCKED_OCCUPANCY, THROAT_NEIGHBOUR_FACTOR,
+};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -46,22 +49,6 @@ use std::path::{Path, PathBuf};
 pub const EQUILIBRIUM_WINDOW_S: f64 = 0.1;
 /// Equilibrium: |dM/dt| below this fraction of the injection mass rate.
 pub const EQUILIBRIUM_SLOPE_FRACTION: f64 = 0.05;
-/// Throats: two grains are neighbours when their centre distance is below this factor times
-/// the smallest centre distance of the lattice. In the paper's triangular lattice every
-/// neighbour is at 0.6 mm and the next ones at 1.04 mm (sqrt(3) x 0.6 mm); 1.5 x 0.6 = 0.9 mm
-/// lies between.
-pub const THROAT_NEIGHBOUR_FACTOR: f64 = 1.5;
-/// A throat is blocked when the particle volume in its region exceeds this fraction of the
-/// region's open volume. The region is one particle diameter wide, so one layer of particles
-/// that covers the throat's whole cross-section (square packing of spheres in the slab of the
-/// region) fills pi/6 = 0.52 of it: 0.3 means more than half of the throat's flow area is
-/// covered by particles (0.3 / 0.52 = 57 %). In the paper's 0.1 mm throats of the 0.05 mm slab
-/// that is 8 particles of 20 um or more (7 give 0.29).
-pub const THROAT_BLOCKED_OCCUPANCY: f64 = 0.3;
-/// Immobile: slower than this fraction of the fluid speed sampled at the particle.
-pub const IMMOBILE_SPEED_FRACTION: f64 = 0.01;
-/// Immobile: in contact and slow for more than this long without a break, s.
-pub const IMMOBILE_HOLD_S: f64 = 0.01;
 /// Clogging, the earlier rule (reported, not deciding): the hold-up upstream of the first
 /// column exceeds this many free-stream ones.
 pub const CLOG_HOLDUP_FACTOR: f64 = 2.0;
@@ -528,7 +515,7 @@ pub fn summarize_case(
         scene.particles.density_kg_m3 * std::f64::consts::PI * scene.particles.diameter_m.powi(3)
             / 6.0;
     let eq = equilibrium(time, mass, rate_per_s * particle_mass);
-    let particles = read_final_particles(&dir.join(crate::output::FINAL_PARTICLES_FILE))?;
+    let particles = read_final_particles(&dir.join(dem_solver::output::FINAL_PARTICLES_FILE))?;
     let outflow = |column: &str| {
         ts.column(column)
             .and_then(|c| final_rate_per_s(time, c, EQUILIBRIUM_WINDOW_S))
@@ -1182,7 +1169,8 @@ pub fn write_report(
         );
         series.insert(n, t.iter().copied().zip(m.iter().copied()).collect());
         let scene = Scene::load(Path::new(&s.scene))?;
-        let particles = read_final_particles(&case_dir.join(crate::output::FINAL_PARTICLES_FILE))?;
+        let particles =
+            read_final_particles(&case_dir.join(dem_solver::output::FINAL_PARTICLES_FILE))?;
         let title = format!(
             "Case {n}: charge {:.0e} C, inlet {} m/s, SED {} J/m2; t = {:.4} s, {} particles, {} agglomerates",
             s.charge_c, s.inlet_velocity_m_s, s.surface_energy_j_m2, s.simulated_duration_s,

@@ -1,6 +1,6 @@
 //! Figures a person would rather look at than read, drawn as PNG with plotters.
 
-use coupling_protocol::scene::Scene;
+use cfddem_scene::Scene;
 use plotters::prelude::*;
 use std::path::Path;
 
@@ -27,6 +27,48 @@ fn register_font() -> Result<(), FigureError> {
         })
         .clone()
         .map_err(|e| FigureError::Font(std::io::Error::other(e)))
+}
+
+/// Figure 2b of the paper for a finished run in `dir`: the first particle of `particles.csv`
+/// (fall velocity and distance at every output row) against eq. 23 integrated with RK4,
+/// written as `dir/settling.png`. The runner calls it when `output.settling_figure` is set.
+pub fn write_settling_figure_of_run(scene: &Scene, dir: &Path) -> Result<(), FigureError> {
+    let path = dir.join("particles.csv");
+    let fail = |message: String| FigureError::Draw {
+        path: path.display().to_string(),
+        message,
+    };
+    let text = std::fs::read_to_string(&path).map_err(|e| fail(e.to_string()))?;
+    let mut first: Option<(String, f64)> = None;
+    let mut simulation = Vec::new();
+    for line in text.lines().skip(1) {
+        // time_s,id,x_m,y_m,z_m,vx_m_s,vy_m_s,vz_m_s
+        let f: Vec<&str> = line.split(',').collect();
+        let num = |k: usize| -> Result<f64, FigureError> {
+            f.get(k)
+                .and_then(|v| v.parse().ok())
+                .ok_or_else(|| fail(format!("unreadable row {line:?}")))
+        };
+        let (t, z, vz) = (num(0)?, num(4)?, num(7)?);
+        let id = f[1].to_owned();
+        let z0 = match &first {
+            None => {
+                first = Some((id.clone(), z));
+                z
+            }
+            Some((first_id, _)) if *first_id != id => continue,
+            Some((_, z0)) => *z0,
+        };
+        simulation.push([t, -vz, z0 - z]);
+    }
+    if simulation.is_empty() {
+        return Err(fail("no particle rows to draw".to_owned()));
+    }
+    let every = (scene.output.interval_s.max(scene.coupling.dt_fluid_s) / 1e-5)
+        .round()
+        .max(1.0) as usize;
+    let theory = settling_theory(scene, scene.run.end_time_s, 1e-5, every);
+    write_settling_figure(&dir.join("settling.png"), &simulation, &theory)
 }
 
 /// Seed eq. 23 for a single sphere released at rest, integrated with classical RK4 at

@@ -1,5 +1,5 @@
 //! `conformance`: the protocol conformance kit. Plays the peer of the engine under test and
-//! runs every check of `coupling_protocol::conformance`, each with a fresh run id, printing
+//! runs every check of `cfddem_tools::conformance`, each with a fresh run id, printing
 //! one PASS/FAIL line per check. Exits 0 when every check passed, 1 when any failed, 2 for bad
 //! input.
 //!
@@ -8,8 +8,8 @@
 //! conformance --dem target/release/dem-solver [--case CASE.toml] [--only step-]
 //! ```
 
+use cfddem_tools::conformance::{self, KitConfig};
 use clap::Parser;
-use coupling_protocol::conformance::{self, KitConfig};
 use coupling_protocol::Role;
 use std::path::PathBuf;
 use std::process::ExitCode;

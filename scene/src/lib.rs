@@ -240,7 +240,7 @@ pub struct CouplingSection {
     pub drag_update: DragUpdate,
     /// Drag law used by the fluid engine (see `drag::DragLaw`).
     #[serde(default)]
-    pub drag_law: crate::drag::DragLaw,
+    pub drag_law: coupling_protocol::drag::DragLaw,
     /// Order of the two solvers within a coupling step. Default: sequential.
     #[serde(default)]
     pub scheme: CouplingScheme,
@@ -771,6 +771,18 @@ impl Scene {
         )
     }
 
+    /// What the handshake compares: this scene's hash, steps, end time and capacity.
+    pub fn case_terms(&self) -> coupling_protocol::CaseTerms {
+        coupling_protocol::CaseTerms {
+            case_hash: self.hash(),
+            dt_fluid_s: self.coupling.dt_fluid_s,
+            dt_dem_s: self.coupling.dt_dem_s,
+            substeps: self.coupling.substeps,
+            end_time_s: self.run.end_time_s,
+            particle_capacity: self.particles.capacity,
+        }
+    }
+
     fn validate(&self, path: &Path) -> Result<(), SceneError> {
         let check = Check { path };
         let c = &self.coupling;
@@ -790,7 +802,7 @@ impl Scene {
                     "must equal coupling.substeps * coupling.dt_dem_s = {} * {} = {}",
                     c.substeps,
                     c.dt_dem_s,
-                    crate::handshake::short(implied)
+                    coupling_protocol::handshake::short(implied)
                 ),
             ));
         }
@@ -1303,7 +1315,26 @@ fn line_column(text: &str, offset: usize) -> (usize, usize) {
 mod tests {
     use super::*;
 
-    const MINIMAL: &str = crate::test_support::MINIMAL_SCENE;
+    const MINIMAL: &str = r#"
+[run]
+name = "t"
+end_time_s = 1e-4
+
+[coupling]
+dt_fluid_s = 1e-5
+dt_dem_s = 1e-7
+substeps = 100
+
+[fluid]
+density_kg_m3 = 998.2
+viscosity_pa_s = 0.001
+
+[particles]
+diameter_m = 20e-6
+density_kg_m3 = 2600
+capacity = 4
+positions_m = [[0.0, 0.0, 0.0]]
+"#;
 
     fn parse(text: &str) -> Result<Scene, SceneError> {
         Scene::parse(text, Path::new("case.toml"))

@@ -4,14 +4,14 @@
 //!
 //! While the engines run it shows their progress (simulated time, coupling steps per second,
 //! time left, particles in the domain) from the `OUT/progress` file an engine writes
-//! (`coupling_protocol::progress`): one line redrawn in place when stderr is a terminal, a
+//! (`engine_kit::progress`): one line redrawn in place when stderr is a terminal, a
 //! plain log line every `--log-progress-every` seconds otherwise (CI logs, files). At the end
 //! it writes `OUT/run.json`: scene, simulated duration, wall time and exit status.
 
+use cfddem_scene::Scene;
 use clap::Parser;
 use coupling_protocol::endpoint::resource_prefix;
-use coupling_protocol::progress::RunProgress;
-use coupling_protocol::Scene;
+use engine_kit::progress::RunProgress;
 use std::collections::VecDeque;
 use std::io::{BufRead, BufReader, IsTerminal, Write};
 use std::path::{Path, PathBuf};
@@ -214,8 +214,8 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         .unwrap_or_else(|| Path::new("results").join(&scene.run.name));
     let resume = match &args.resume {
         Some(dir) => {
-            let checkpoints = dir.join(coupling_protocol::checkpoint::CHECKPOINT_DIR);
-            match coupling_protocol::checkpoint::latest_pair(&checkpoints) {
+            let checkpoints = dir.join(engine_kit::checkpoint::CHECKPOINT_DIR);
+            match engine_kit::checkpoint::latest_pair(&checkpoints) {
                 Ok(Some(pair)) => Some(pair),
                 Ok(None) => {
                     return Err(format!(
@@ -291,7 +291,7 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     );
     let display = Arc::new(Display::new(std::io::stderr().is_terminal()));
     // A progress file left by an earlier run in the same folder is not this run's.
-    let _ = std::fs::remove_file(out.join(coupling_protocol::progress::PROGRESS_FILE));
+    let _ = std::fs::remove_file(out.join(engine_kit::progress::PROGRESS_FILE));
     let mut progress = ProgressMonitor::new(&scene.run.name, &out, args.log_progress_every);
     let started = Instant::now();
     let mut engines = vec![Engine::start("fluid", &fluid, &fluid_extra, &display)?];
@@ -379,6 +379,10 @@ fn run(args: &Args) -> Result<ExitCode, String> {
             Ok(ExitCode::FAILURE)
         }
         None => {
+            if scene.output.settling_figure {
+                cfddem_tools::figures::write_settling_figure_of_run(&scene, &out)
+                    .map_err(|e| e.to_string())?;
+            }
             eprintln!(
                 "run-case: finished in {wall:.2} s; output in {}",
                 out.display()

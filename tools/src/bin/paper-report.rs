@@ -31,7 +31,7 @@ struct Args {
 
 fn main() -> ExitCode {
     let args = Args::parse();
-    match dem_solver::paper::write_report(&args.dir, &args.cases, &args.scenes) {
+    match cfddem_tools::paper::write_report(&args.dir, &args.cases, &args.scenes) {
         Ok(summaries) if summaries.is_empty() => {
             eprintln!(
                 "paper-report: error: no case output (caseN/dem_timeseries.csv) in {}",

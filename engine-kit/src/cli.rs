@@ -1,10 +1,10 @@
 //! Command-line arguments and logging shared by every engine binary, so that all engines take
 //! the same flags (the runner relies on it).
 
-use crate::endpoint::EndpointConfig;
-use crate::handshake::Handshake;
-use crate::record::Tolerance;
-use crate::scene::{Scene, SceneError};
+use cfddem_scene::{Scene, SceneError};
+use coupling_protocol::EndpointConfig;
+use coupling_protocol::Handshake;
+use coupling_protocol::Tolerance;
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -43,7 +43,7 @@ pub struct EngineArgs {
 
     /// Continue a stopped run from a checkpoint: this engine's checkpoint file, or an output
     /// folder (the newest step for which both engines' checkpoints are valid, see
-    /// `coupling_protocol::checkpoint`). The peer must resume from the same step. A recording
+    /// `engine_kit::checkpoint`). The peer must resume from the same step. A recording
     /// starts at step 0, so neither --record nor --replay goes with it.
     #[arg(long, value_name = "DIR-or-FILE", conflicts_with_all = ["record", "replay"])]
     pub resume: Option<PathBuf>,

@@ -22,7 +22,7 @@
 //! | 0 | 8 | magic, ASCII `CFDDEMCK` |
 //! | 8 | 4 | format version, u32, [`CHECKPOINT_FORMAT_VERSION`] |
 //! | 12 | 4 | role, u32 (1 fluid, 2 dem, as in the handshake) |
-//! | 16 | 8 | case hash, u64 ([`crate::Scene::hash`]) |
+//! | 16 | 8 | case hash, u64 ([`cfddem_scene::Scene::hash`]) |
 //! | 24 | 8 | step n, u64 |
 //! | 32 | 8 | time t_n, f64, s |
 //! | 40 | 8 | payload length L, u64 |
@@ -32,7 +32,7 @@
 //! The payload is private to each engine (its own state types); only the engine that wrote a
 //! file reads its payload.
 
-use crate::handshake::Role;
+use coupling_protocol::Role;
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 use std::fs::File;
@@ -50,7 +50,7 @@ const HEADER_LEN: usize = 52;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CheckpointHeader {
     pub role: Role,
-    /// [`crate::Scene::hash`] of the run that wrote it.
+    /// [`cfddem_scene::Scene::hash`] of the run that wrote it.
     pub case_hash: u64,
     /// The coupling step n the state belongs to (the top of step n).
     pub step: u64,
@@ -116,7 +116,7 @@ impl CheckpointError {
 /// `OUT/checkpoint/`, and logs where, how large and how long it took.
 pub fn save<T: Serialize>(
     out: &Path,
-    scene: &crate::Scene,
+    scene: &cfddem_scene::Scene,
     role: Role,
     step: u64,
     state: &T,
@@ -143,7 +143,7 @@ pub fn save<T: Serialize>(
 /// complete pair), checked against `scene`; returns its step and state.
 pub fn load<T: DeserializeOwned>(
     path: &Path,
-    scene: &crate::Scene,
+    scene: &cfddem_scene::Scene,
     role: Role,
 ) -> Result<(u64, T), CheckpointError> {
     let file = resolve(path, role)?;

@@ -17,11 +17,13 @@
 //! Every check also requires that no file of the run is left in `/dev/shm` or `/tmp/iceoryx2`
 //! once both sides are gone (PROTOCOL.md section 7.6).
 
-use crate::drag::DragLaw;
-use crate::endpoint::{resource_prefix, run_config, DemEndpoint, EndpointConfig, FluidEndpoint};
-use crate::messages::{ControlKind, ControlMessage, Record, PROTOCOL_VERSION};
-use crate::scene::{PrescribedFlow, Scene};
-use crate::{CouplingError, FluidSample, Handshake, ParticleState, Role, StepHeader};
+use cfddem_scene::{PrescribedFlow, Scene};
+use coupling_protocol::drag::DragLaw;
+use coupling_protocol::endpoint::{
+    resource_prefix, run_config, DemEndpoint, EndpointConfig, FluidEndpoint,
+};
+use coupling_protocol::messages::{ControlKind, ControlMessage, Record, PROTOCOL_VERSION};
+use coupling_protocol::{CouplingError, FluidSample, Handshake, ParticleState, Role, StepHeader};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -263,7 +265,7 @@ impl Ctx<'_> {
     fn kit_handshake(&self, scene: &Scene) -> Handshake {
         Handshake::new(
             self.kit_role(),
-            scene,
+            &scene.case_terms(),
             KIT_ENGINE_NAME,
             env!("CARGO_PKG_VERSION"),
         )
@@ -1138,7 +1140,12 @@ pub fn run_peer_helper(
     if let Some(t) = end_time_s {
         scene = scene.with_end_time(t, case).map_err(|e| e.to_string())?;
     }
-    let handshake = Handshake::new(role, &scene, KIT_ENGINE_NAME, env!("CARGO_PKG_VERSION"));
+    let handshake = Handshake::new(
+        role,
+        &scene.case_terms(),
+        KIT_ENGINE_NAME,
+        env!("CARGO_PKG_VERSION"),
+    );
     let config = EndpointConfig {
         run_id: run_id.to_owned(),
         handshake,

@@ -1,0 +1,8 @@
+//! What every engine of the co-simulation shares beyond the wire: the command line and logging
+//! ([`cli`]), checkpoints ([`checkpoint`]) and the progress file the runner reads
+//! ([`progress`]). An engine is a scene, an endpoint and its own physics; this crate is the rest
+//! (`docs/ARCHITECTURE.md`).
+
+pub mod checkpoint;
+pub mod cli;
+pub mod progress;
