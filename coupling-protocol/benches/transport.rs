@@ -25,8 +25,8 @@
 use bincode::config::standard;
 use coupling_protocol::drag::DragLaw;
 use coupling_protocol::{
-    CaseTerms, CouplingError, DemEndpoint, EndpointConfig, FluidEndpoint, FluidSample, Handshake,
-    ParticleState, Role,
+    CaseTerms, CouplingError, DemEndpoint, EndpointConfig, FluidAtParticle, FluidEndpoint,
+    FluidSample, Handshake, Medium, ParticleState, Role,
 };
 use std::hint::black_box;
 use std::io::{Read, Write};
@@ -97,27 +97,17 @@ fn particle(i: usize, k: usize) -> ParticleState {
 /// The fluid's answer for one particle: uniform flow, Stokes drag (like `prescribed-flow`).
 #[inline]
 fn sample(p: &ParticleState) -> FluidSample {
-    let u = FLUID_VELOCITY_M_S;
-    let slip = [
-        u[0] - p.velocity_m_s[0],
-        u[1] - p.velocity_m_s[1],
-        u[2] - p.velocity_m_s[2],
-    ];
-    let speed = (slip[0] * slip[0] + slip[1] * slip[1] + slip[2] * slip[2]).sqrt();
-    let k = DragLaw::Stokes.coefficient(
-        2.0 * p.radius_m,
-        speed,
-        FLUID_DENSITY_KG_M3,
-        FLUID_VISCOSITY_PA_S,
-    );
-    FluidSample {
-        id: p.id,
-        fluid_velocity_m_s: u,
+    let at = FluidAtParticle {
+        velocity_m_s: FLUID_VELOCITY_M_S,
         fluid_fraction: 1.0,
         pressure_gradient_pa_m: [0.0; 3],
-        drag_coefficient_n_s_m: k,
-        drag_force_n: [k * slip[0], k * slip[1], k * slip[2]],
-    }
+    };
+    let medium = Medium {
+        density_kg_m3: FLUID_DENSITY_KG_M3,
+        viscosity_pa_s: FLUID_VISCOSITY_PA_S,
+        drag_law: DragLaw::Stokes,
+    };
+    FluidSample::for_particle(p, at, &medium)
 }
 
 /// What the DEM reads from every sample it receives, so that nothing is optimised away.

@@ -1,7 +1,7 @@
 //! Drag laws, in the shared crate so that every engine computes drag the same way.
 //!
 //! All laws are expressed as a linear coefficient K_D (N s/m) with F = K_D (u - v), which is
-//! seed eq. 19 with the particle volume folded in:
+//! paper eq. 19 with the particle volume folded in:
 //! K_D = 3 pi mu d * (C_D Re / 24) [* voidage factor]. Every law is finite as Re -> 0 (the
 //! factor C_D Re / 24 tends to 1: Stokes drag).
 
@@ -19,7 +19,7 @@ pub enum DragLaw {
     /// Morsi & Alexander (1972), J. Fluid Mech. 55, 193: C_D = a1 + a2/Re + a3/Re^2 over eight
     /// Reynolds ranges, the paper's Table 1 being two of them. Below Re = 0.1 it is Stokes.
     MorsiAlexander,
-    /// Seed eq. 24 (Zhao et al. 2014), the correlation of the paper's validation:
+    /// Paper eq. 24 (Zhao et al. 2014), the correlation of the paper's validation:
     /// C_D = 24/Re (1 + 0.15 Re^0.681) + 0.407 / (1 + 8710/Re).
     PaperEq24,
     /// Di Felice (1994), Int. J. Multiphase Flow 20, 153: C_D = (0.63 + 4.8/sqrt(Re))^2 with

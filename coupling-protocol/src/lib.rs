@@ -14,6 +14,7 @@ pub mod record;
 pub use endpoint::{CouplingEndpoint, CouplingError, DemEndpoint, EndpointConfig, FluidEndpoint};
 pub use handshake::{CaseTerms, Handshake, HandshakeRefusal, Role};
 pub use messages::{
-    ControlKind, ControlMessage, FluidSample, ParticleState, StepHeader, PROTOCOL_VERSION,
+    ControlKind, ControlMessage, FluidAtParticle, FluidSample, Medium, ParticleState, StepHeader,
+    PROTOCOL_VERSION,
 };
 pub use record::{ExchangeRecorder, Frame, Recording, Tolerance};

@@ -58,11 +58,61 @@ pub struct FluidSample {
     /// Gradient of the fluid pressure at the particle centre, Pa/m (hydrostatic part excluded:
     /// buoyancy is applied by the DEM from the scene's fluid density).
     pub pressure_gradient_pa_m: [f64; 3],
-    /// Linearised drag coefficient K_D, N s/m, so that F_drag = K_D (u - v) (seed eq. 19 with
+    /// Linearised drag coefficient K_D, N s/m, so that F_drag = K_D (u - v) (paper eq. 19 with
     /// the particle volume folded in). Lets the DEM re-evaluate drag every substep.
     pub drag_coefficient_n_s_m: f64,
     /// Drag force evaluated by the fluid for the particle velocity it received, N.
     pub drag_force_n: [f64; 3],
+}
+
+/// The fluid at a particle's centre, as a fluid engine samples it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FluidAtParticle {
+    /// Fluid velocity u, m/s.
+    pub velocity_m_s: [f64; 3],
+    /// Fluid volume fraction, in (0, 1]; 1 in free fluid.
+    pub fluid_fraction: f64,
+    /// Pressure gradient without the hydrostatic part, Pa/m.
+    pub pressure_gradient_pa_m: [f64; 3],
+}
+
+/// The fluid's properties the drag law needs, and the law.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Medium {
+    pub density_kg_m3: f64,
+    pub viscosity_pa_s: f64,
+    pub drag_law: crate::drag::DragLaw,
+}
+
+impl FluidSample {
+    /// The sample a fluid engine sends for particle `p` with the fluid `at` its centre: the
+    /// drag coefficient K_D of `medium`'s law at the slip speed |u - v| and the local fluid
+    /// fraction, and the drag K_D (u - v) (paper eqs. 19-22). Every fluid engine builds its
+    /// samples here, so that all of them evaluate drag the same way, bit for bit.
+    pub fn for_particle(p: &ParticleState, at: FluidAtParticle, medium: &Medium) -> FluidSample {
+        let u = at.velocity_m_s;
+        let slip = [
+            u[0] - p.velocity_m_s[0],
+            u[1] - p.velocity_m_s[1],
+            u[2] - p.velocity_m_s[2],
+        ];
+        let speed = (slip[0] * slip[0] + slip[1] * slip[1] + slip[2] * slip[2]).sqrt();
+        let k = medium.drag_law.coefficient_in(
+            2.0 * p.radius_m,
+            speed,
+            medium.density_kg_m3,
+            medium.viscosity_pa_s,
+            at.fluid_fraction,
+        );
+        FluidSample {
+            id: p.id,
+            fluid_velocity_m_s: u,
+            fluid_fraction: at.fluid_fraction,
+            pressure_gradient_pa_m: at.pressure_gradient_pa_m,
+            drag_coefficient_n_s_m: k,
+            drag_force_n: [k * slip[0], k * slip[1], k * slip[2]],
+        }
+    }
 }
 
 /// Kind of a [`ControlMessage`].

@@ -1,7 +1,7 @@
 //! Flow state and the transient step: incremental pressure-correction projection (Chorin's
 //! scheme with the pressure increment, van Kan 1986) on the MAC grid.
 //!
-//! Equations (seed eqs. 16-18 for an incompressible Newtonian fluid, volume-averaged with the
+//! Equations (paper eqs. 16-18 for an incompressible Newtonian fluid, volume-averaged with the
 //! fluid fraction eps from the particles; rho g is absorbed into the hydrostatic pressure):
 //!   d(eps)/dt + div(eps u) = 0
 //!   du/dt + u . grad u = -grad p / rho + nu lap u - G / rho + f_p / (eps rho)

@@ -14,7 +14,7 @@ use cfddem_scene::{
     CouplingMode, FiniteVolumeSection, FluidBoundary, FluidMode, FluidObstacle, InitialFlow, Scene,
 };
 use coupling_protocol::drag::DragLaw;
-use coupling_protocol::{FluidSample, ParticleState};
+use coupling_protocol::{FluidAtParticle, FluidSample, Medium, ParticleState};
 use std::collections::HashMap;
 
 #[derive(Debug, thiserror::Error)]
@@ -394,32 +394,21 @@ impl FiniteVolumeFlow {
         s
     }
 
-    /// The fluid sample and drag for one particle (seed eqs. 19-21), as `prescribed.rs` does.
-    /// The drag law sees the local fluid fraction (only voidage-corrected laws use it).
+    /// The fluid sample and drag for one particle (paper eqs. 19-22). The drag law sees the
+    /// local fluid fraction (only voidage-corrected laws use it).
     pub fn sample(&self, p: &ParticleState) -> FluidSample {
         let s = self.sample_at(&p.position_m);
-        let u = s.velocity;
-        let slip = [
-            u[0] - p.velocity_m_s[0],
-            u[1] - p.velocity_m_s[1],
-            u[2] - p.velocity_m_s[2],
-        ];
-        let speed = (slip[0] * slip[0] + slip[1] * slip[1] + slip[2] * slip[2]).sqrt();
-        let k = self.drag_law.coefficient_in(
-            2.0 * p.radius_m,
-            speed,
-            self.params.density,
-            self.params.viscosity,
-            s.fluid_fraction,
-        );
-        FluidSample {
-            id: p.id,
-            fluid_velocity_m_s: u,
+        let at = FluidAtParticle {
+            velocity_m_s: s.velocity,
             fluid_fraction: s.fluid_fraction,
             pressure_gradient_pa_m: s.pressure_gradient,
-            drag_coefficient_n_s_m: k,
-            drag_force_n: [k * slip[0], k * slip[1], k * slip[2]],
-        }
+        };
+        let medium = Medium {
+            density_kg_m3: self.params.density,
+            viscosity_pa_s: self.params.viscosity,
+            drag_law: self.drag_law,
+        };
+        FluidSample::for_particle(p, at, &medium)
     }
 
     /// The fluid's velocity along gravity upstream of and within the grain pack (zeros

@@ -61,10 +61,10 @@ pub struct MaterialSection {
     /// Coulomb friction coefficient. The paper: 0.8.
     pub friction: f64,
     /// Surface energy density gamma (the paper's SED), J/m^2, for JKR between particles
-    /// (seed eqs. 3-4). 0 = plain Hertz-Mindlin. The paper: 0.001-0.1.
+    /// (paper eqs. 3-4). 0 = plain Hertz-Mindlin. The paper: 0.001-0.1.
     #[serde(default)]
     pub surface_energy_j_m2: f64,
-    /// Linear cohesion energy density K between particles and walls (seed eq. 14), J/m^3.
+    /// Linear cohesion energy density K between particles and walls (paper eq. 14), J/m^3.
     /// 0 = none. The paper gives no value; our assumption must be stated by the scene.
     #[serde(default)]
     pub wall_cohesion_j_m3: f64,
@@ -86,7 +86,7 @@ pub struct CylinderWall {
     pub radius_m: f64,
 }
 
-/// Coulomb repulsion between charged particles (seed eq. 15).
+/// Coulomb repulsion between charged particles (paper eq. 15).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CoulombSection {
@@ -300,7 +300,7 @@ fn default_fluid_fraction_tolerance() -> f64 {
 #[serde(rename_all = "kebab-case")]
 pub enum CouplingScheme {
     /// The fluid advances with Particles(n), then samples the new flow for the DEM: the DEM
-    /// waits for the fluid and the fluid for the DEM (DESIGN.md, "One coupling step").
+    /// waits for the fluid and the fluid for the DEM (docs/ARCHITECTURE.md, "One coupling step through the code").
     #[default]
     Sequential,
     /// Jacobi: the fluid samples its current flow for Particles(n) and answers at once, then
@@ -539,6 +539,16 @@ pub enum PrescribedFlow {
     Shear { rate_1_s: f64, z0_m: f64 },
 }
 
+impl PrescribedFlow {
+    /// The flow's velocity at `x`, m/s.
+    pub fn velocity_at(&self, x: &[f64; 3]) -> [f64; 3] {
+        match *self {
+            PrescribedFlow::Uniform { velocity_m_s } => velocity_m_s,
+            PrescribedFlow::Shear { rate_1_s, z0_m } => [rate_1_s * (x[2] - z0_m), 0.0, 0.0],
+        }
+    }
+}
+
 impl Default for PrescribedFlow {
     fn default() -> Self {
         PrescribedFlow::Uniform {
@@ -769,6 +779,16 @@ impl Scene {
             &self.source_hash.to_le_bytes(),
             self.run.end_time_s.to_bits(),
         )
+    }
+
+    /// The fluid's density and viscosity and the drag law, as every fluid engine needs them
+    /// to build its samples.
+    pub fn medium(&self) -> coupling_protocol::Medium {
+        coupling_protocol::Medium {
+            density_kg_m3: self.fluid.density_kg_m3,
+            viscosity_pa_s: self.fluid.viscosity_pa_s,
+            drag_law: self.coupling.drag_law,
+        }
     }
 
     /// What the handshake compares: this scene's hash, steps, end time and capacity.

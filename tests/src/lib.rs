@@ -144,10 +144,23 @@ pub fn python_engine_unavailable() -> Option<String> {
     }
 }
 
+/// Set (to anything but "0") by `.ci/run`: a test that would skip for a missing engine
+/// dependency fails instead, so that CI always exercises every engine.
+pub const REQUIRE_ENGINES_ENV: &str = "CFDDEM_REQUIRE_ENGINES";
+
+/// Whether [`REQUIRE_ENGINES_ENV`] asks for every engine test to run.
+pub fn engines_required() -> bool {
+    std::env::var_os(REQUIRE_ENGINES_ENV).is_some_and(|v| v != "0")
+}
+
 /// Prints a test's skip reason where `cargo test` shows it: straight to the process's stderr,
-/// past the test harness's output capture.
+/// past the test harness's output capture. Panics instead when [`engines_required`].
 pub fn print_skip(test: &str, reason: &str) {
     use std::io::Write;
+    assert!(
+        !engines_required(),
+        "{test}: cannot run ({reason}) and {REQUIRE_ENGINES_ENV} forbids skipping it"
+    );
     let _ = writeln!(std::io::stderr(), "{test}: skipped: {reason}");
 }
 

@@ -1,14 +1,14 @@
-//! The paper's own validation (seed section 3.1) through the runner, against eq. 23 with the
+//! The paper's own validation (paper section 3.1) through the runner, against eq. 23 with the
 //! eq. 24 drag correlation integrated here, independently of the engines' code.
 
 use cfddem_tests::*;
 
-/// Seed eq. 24: C_d = 24/Re (1 + 0.15 Re^0.681) + 0.407 / (1 + 8710/Re).
+/// Paper eq. 24: C_d = 24/Re (1 + 0.15 Re^0.681) + 0.407 / (1 + 8710/Re).
 fn cd_eq24(re: f64) -> f64 {
     24.0 / re * (1.0 + 0.15 * re.powf(0.681)) + 0.407 / (1.0 + 8710.0 / re)
 }
 
-/// du/dt of seed eq. 23 divided by the particle mass (u > 0 downwards).
+/// du/dt of paper eq. 23 divided by the particle mass (u > 0 downwards).
 fn eq23(u: f64) -> f64 {
     let (d, rho_p, rho, mu, g) = (
         0.1,

@@ -17,13 +17,14 @@
 //! Every check also requires that no file of the run is left in `/dev/shm` or `/tmp/iceoryx2`
 //! once both sides are gone (PROTOCOL.md section 7.6).
 
-use cfddem_scene::{PrescribedFlow, Scene};
-use coupling_protocol::drag::DragLaw;
+use cfddem_scene::Scene;
 use coupling_protocol::endpoint::{
     resource_prefix, run_config, DemEndpoint, EndpointConfig, FluidEndpoint,
 };
 use coupling_protocol::messages::{ControlKind, ControlMessage, Record, PROTOCOL_VERSION};
-use coupling_protocol::{CouplingError, FluidSample, Handshake, ParticleState, Role, StepHeader};
+use coupling_protocol::{
+    CouplingError, FluidAtParticle, FluidSample, Handshake, ParticleState, Role, StepHeader,
+};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -45,7 +46,7 @@ pub const KIT_ENGINE_NAME: &str = "conformance-kit";
 
 /// The scene of the checks when none is given: three free particles in a uniform stream,
 /// 20 coupling steps of the paper's 1e-5 s, short timeouts so that a hung engine fails fast.
-pub const KIT_SCENE: &str = r#"# Conformance-kit scene (coupling-protocol/src/conformance.rs): three free 20 um particles
+pub const KIT_SCENE: &str = r#"# Conformance-kit scene (tools/src/conformance.rs): three free 20 um particles
 # in a uniform stream, 20 coupling steps. Timeouts are short so that a hung engine fails fast.
 [run]
 name = "conformance"
@@ -70,7 +71,7 @@ capacity = 4
 positions_m = [[0.0, 0.0, 1e-3], [1e-4, 0.0, 1e-3], [0.0, 1e-4, 1e-3]]
 "#;
 
-/// How fast an engine must notice a lost or aborting peer (DESIGN.md: a dead peer ends the run
+/// How fast an engine must notice a lost or aborting peer (coupling-protocol/PROTOCOL.md: a dead peer ends the run
 /// with a clear error; the issue: within 5 s).
 const NOTICE_LIMIT: Duration = Duration::from_secs(5);
 /// Longest a whole check may take before the engine is killed and the check fails.
@@ -622,31 +623,12 @@ impl KitPeer {
 
 /// The fluid the kit's fluid side sends: the scene's prescribed flow and drag law.
 fn prescribed_sample(scene: &Scene, p: &ParticleState) -> FluidSample {
-    let u = match scene.fluid.flow {
-        PrescribedFlow::Uniform { velocity_m_s } => velocity_m_s,
-        PrescribedFlow::Shear { rate_1_s, z0_m } => [rate_1_s * (p.position_m[2] - z0_m), 0.0, 0.0],
-    };
-    let slip = [
-        u[0] - p.velocity_m_s[0],
-        u[1] - p.velocity_m_s[1],
-        u[2] - p.velocity_m_s[2],
-    ];
-    let speed = (slip[0] * slip[0] + slip[1] * slip[1] + slip[2] * slip[2]).sqrt();
-    let law: DragLaw = scene.coupling.drag_law;
-    let k = law.coefficient(
-        2.0 * p.radius_m,
-        speed,
-        scene.fluid.density_kg_m3,
-        scene.fluid.viscosity_pa_s,
-    );
-    FluidSample {
-        id: p.id,
-        fluid_velocity_m_s: u,
+    let at = FluidAtParticle {
+        velocity_m_s: scene.fluid.flow.velocity_at(&p.position_m),
         fluid_fraction: 1.0,
         pressure_gradient_pa_m: [0.0; 3],
-        drag_coefficient_n_s_m: k,
-        drag_force_n: slip.map(|s| k * s),
-    }
+    };
+    FluidSample::for_particle(p, at, &scene.medium())
 }
 
 /// A node in the run's domain that keeps the domain alive while an engine finishes on its

@@ -71,7 +71,7 @@ pub fn write_settling_figure_of_run(scene: &Scene, dir: &Path) -> Result<(), Fig
     write_settling_figure(&dir.join("settling.png"), &simulation, &theory)
 }
 
-/// Seed eq. 23 for a single sphere released at rest, integrated with classical RK4 at
+/// Paper eq. 23 for a single sphere released at rest, integrated with classical RK4 at
 /// `dt_s`: returns (t, fall velocity, fall distance) every `every` steps. Positive down.
 pub fn settling_theory(scene: &Scene, end_s: f64, dt_s: f64, every: usize) -> Vec<[f64; 3]> {
     let d = scene.particles.diameter_m;
@@ -150,7 +150,7 @@ pub fn write_settling_figure(
                 BLUE.stroke_width(2),
             ))
             .map_err(|e| fail(&e))?
-            .label("theory (seed eq. 23-24)")
+            .label("theory (paper eq. 23-24)")
             .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLUE.stroke_width(2)));
         let stride = (simulation.len() / 40).max(1);
         chart

@@ -1,4 +1,4 @@
-//! The paper's eight cases (DESIGN.md case table, seed section 3, Figures 3-5): what a case's
+//! The paper's eight cases (docs/PAPER.md case table, paper section 3, Figures 3-5): what a case's
 //! run folder says once the run is over, against the paper's findings.
 //!
 //! A case folder (`results/paper/caseN/`) holds what the runner and both engines wrote:
@@ -643,7 +643,7 @@ pub enum Verdict {
     CannotTell(String),
 }
 
-/// One of the paper's findings (DESIGN.md case table), checked on our runs.
+/// One of the paper's findings (docs/PAPER.md case table), checked on our runs.
 pub struct Finding {
     /// The finding in the paper's words, as REPORT.md names it.
     pub title: &'static str,
@@ -652,7 +652,7 @@ pub struct Finding {
     pub evidence: Vec<String>,
 }
 
-/// The paper's findings, in the order of the DESIGN.md case table.
+/// The paper's findings, in the order of the docs/PAPER.md case table.
 pub const FINDING_TITLES: [&str; 6] = [
     "Case 1: clogging at the entrance; most mass retained (of cases 1-3)",
     "Case 2: no clog, agglomerates; equilibrium after ~0.6 s",

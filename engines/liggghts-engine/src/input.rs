@@ -321,7 +321,7 @@ fn check_supported(
             return Err(refuse(
                 "dem.material.wall_cohesion_j_m3",
                 format!("{:e}", m.wall_cohesion_j_m3),
-                "the linear wall cohesion of seed eq. 14 is not mapped onto LIGGGHTS; set 0 (or use dem-solver)",
+                "the linear wall cohesion of paper eq. 14 is not mapped onto LIGGGHTS; set 0 (or use dem-solver)",
             ));
         }
         let checks = [
@@ -383,7 +383,7 @@ fn check_supported(
             return Err(refuse(
                 "dem.coulomb.charge_c",
                 format!("{:e}", c.charge_c),
-                "Coulomb repulsion (seed eq. 15) is not in this LIGGGHTS build; remove [dem.coulomb] (or use dem-solver)",
+                "Coulomb repulsion (paper eq. 15) is not in this LIGGGHTS build; remove [dem.coulomb] (or use dem-solver)",
             ));
         }
     }

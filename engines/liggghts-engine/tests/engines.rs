@@ -26,8 +26,14 @@ fn skip() -> bool {
     if liggghts_engine::ffi::LINKED {
         return false;
     }
+    // CI sets CFDDEM_REQUIRE_ENGINES (tests/src/lib.rs): there a skip is a failure.
+    assert!(
+        std::env::var_os("CFDDEM_REQUIRE_ENGINES").is_none_or(|v| v == "0"),
+        "liggghts-engine tests: this build has no libliggghts.so and CFDDEM_REQUIRE_ENGINES \
+         forbids skipping; {}",
+        liggghts_engine::ffi::INSTALL_HINT
+    );
     // Straight to stderr, past the harness's capture, so that the reason is seen.
-
     let _ = writeln!(
         std::io::stderr(),
         "liggghts-engine tests: skipped: this build has no libliggghts.so; {}",
