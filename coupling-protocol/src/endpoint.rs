@@ -9,21 +9,17 @@
 
 use crate::handshake::{Handshake, HandshakeRefusal, Role};
 use crate::messages::{ControlKind, ControlMessage, FluidSample, ParticleState, StepHeader};
+use crate::ports::{transport, Ipc, Ports};
 use crate::record::{
     compare_records, Divergence, ExchangeRecorder, Frame, FramedRecord, Recording, RecordingError,
     Tolerance,
 };
 use iceoryx2::node::NodeView;
-use iceoryx2::port::listener::{Listener, ListenerWaitError};
-use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::listener::ListenerWaitError;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
-
-type Ipc = ipc::Service;
 
 /// How long one blocking wait lasts before the endpoint checks peer liveness and signals.
 const LIVENESS_INTERVAL: Duration = Duration::from_millis(100);
@@ -104,13 +100,6 @@ pub enum CouplingError {
     Replay(String),
 }
 
-fn transport<E: core::fmt::Debug>(what: &str) -> impl FnOnce(E) -> CouplingError + '_ {
-    move |e| CouplingError::Transport {
-        what: what.to_owned(),
-        detail: format!("{e:?}"),
-    }
-}
-
 /// Steps of the messages this role sends and receives, relative to the current step n.
 fn step_offsets(role: Role) -> (u64, u64) {
     match role {
@@ -119,25 +108,7 @@ fn step_offsets(role: Role) -> (u64, u64) {
     }
 }
 
-/// The iceoryx2 configuration of one run: every file it creates carries the run id.
-pub fn run_config(run_id: &str) -> Result<Config, CouplingError> {
-    let ok = !run_id.is_empty()
-        && run_id.len() <= 40
-        // No '_': it ends the prefix, so no run's prefix can be the start of another's.
-        && run_id.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'-');
-    if !ok {
-        return Err(CouplingError::BadRunId(run_id.to_owned()));
-    }
-    let mut config = Config::default();
-    config.global.prefix =
-        FileName::new(resource_prefix(run_id).as_bytes()).map_err(transport("file prefix"))?;
-    Ok(config)
-}
-
-/// Prefix of every shared-memory and bookkeeping file of a run (`/dev/shm`, `/tmp/iceoryx2`).
-pub fn resource_prefix(run_id: &str) -> String {
-    format!("cfddem_{run_id}_")
-}
+pub use crate::ports::{resource_prefix, run_config};
 
 pub struct CouplingEndpoint<Tx: FramedRecord, Rx: FramedRecord> {
     role: Role,
@@ -315,7 +286,7 @@ impl<Tx: FramedRecord, Rx: FramedRecord> CouplingEndpoint<Tx, Rx> {
             Link::Live(live) => {
                 let waiting_for = format!("{} step {expected}", Rx::MESSAGE);
                 let sample = match live.wait_for(&peer, &waiting_for, |l| {
-                    l.data_sub.receive().map_err(transport("receive"))
+                    l.ports.data_sub.receive().map_err(transport("receive"))
                 })? {
                     Waited::Got(sample) => sample,
                     Waited::Stopped => {
@@ -407,168 +378,20 @@ fn rec_control(mut rec: ExchangeRecorder, from: Role, step: u64) -> Result<(), C
     Ok(())
 }
 
-/// The live link over iceoryx2 shared memory. Field order is drop order: ports first, the node
-/// last, so the node's resources are released after every port.
+/// The live link over iceoryx2 shared memory.
 struct LiveLink<Tx: FramedRecord, Rx: FramedRecord> {
-    data_pub: Publisher<Ipc, [Tx], StepHeader>,
-    data_sub: Subscriber<Ipc, [Rx], StepHeader>,
-    ctrl_pub: Publisher<Ipc, ControlMessage, ()>,
-    ctrl_sub: Subscriber<Ipc, ControlMessage, ()>,
-    hs_pub: Publisher<Ipc, Handshake, ()>,
-    hs_sub: Subscriber<Ipc, Handshake, ()>,
-    notifier: Notifier<Ipc>,
-    listener: Listener<Ipc>,
+    ports: Ports<Tx, Rx>,
     role: Role,
     timeout: Duration,
-    config: Config,
-    node: Node<Ipc>,
-    /// Declared after `node`, so it is dropped after it.
-    _domain: RunDomain,
-}
-
-/// The run's iceoryx2 domain (its file prefix). iceoryx2 keeps one small persistent segment per
-/// domain (a node counter, `<prefix>...node...global_mgmt` in /dev/shm); services and nodes are
-/// removed with their last user, this segment is not. The last engine of the run to leave
-/// removes it, so a finished or failed run leaves no file behind.
-struct RunDomain {
-    config: Config,
-}
-
-impl Drop for RunDomain {
-    fn drop(&mut self) {
-        let mut nodes = 0;
-        let listed = Node::<Ipc>::list(&self.config, |_| {
-            nodes += 1;
-            CallbackProgression::Continue
-        });
-        if listed.is_ok() && nodes == 0 {
-            // NOTE: iceoryx2 exposes this removal only in its (hidden) testing module. It is
-            // safe here: no node of this run's domain exists any more, and run ids are unique.
-            let _ = unsafe { iceoryx2::testing::remove_global_mgmt_segment::<Ipc>(&self.config) };
-        }
-    }
-}
-
-fn service_name(run_id: &str, suffix: &str) -> Result<ServiceName, CouplingError> {
-    ServiceName::new(&format!("cfddem/{run_id}/{suffix}")).map_err(transport("service name"))
 }
 
 impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
     fn open(config: &EndpointConfig, role: Role) -> Result<Self, CouplingError> {
-        let ice = run_config(&config.run_id)?;
-        let run = &config.run_id;
-        let node = NodeBuilder::new()
-            .name(&NodeName::new(role.as_str()).map_err(transport("node name"))?)
-            .config(&ice)
-            .create::<Ipc>()
-            .map_err(transport("create node"))?;
-        // A crashed earlier run with the same id may have left resources behind.
-        node.try_cleanup_dead_nodes();
         let capacity = config.handshake.particle_capacity as usize;
-
-        let bulk = |suffix: &str| service_name(run, suffix);
-        let tx_service = node
-            .service_builder(&bulk(Tx::SERVICE)?)
-            .publish_subscribe::<[Tx]>()
-            .user_header::<StepHeader>()
-            .max_publishers(1)
-            .max_subscribers(1)
-            .history_size(0)
-            .open_or_create()
-            .map_err(transport("open the outgoing data service"))?;
-        let rx_service = node
-            .service_builder(&bulk(Rx::SERVICE)?)
-            .publish_subscribe::<[Rx]>()
-            .user_header::<StepHeader>()
-            .max_publishers(1)
-            .max_subscribers(1)
-            .history_size(0)
-            .open_or_create()
-            .map_err(transport("open the incoming data service"))?;
-        let data_pub = tx_service
-            .publisher_builder()
-            .initial_max_slice_len(capacity)
-            .allocation_strategy(AllocationStrategy::Static)
-            .create()
-            .map_err(transport("create the data publisher"))?;
-        let data_sub = rx_service
-            .subscriber_builder()
-            .create()
-            .map_err(transport("create the data subscriber"))?;
-
-        let small = |suffix: String| -> Result<_, CouplingError> {
-            node.service_builder(&service_name(run, &suffix)?)
-                .publish_subscribe::<ControlMessage>()
-                .max_publishers(1)
-                .max_subscribers(1)
-                .history_size(1)
-                .open_or_create()
-                .map_err(transport("open a control service"))
-        };
-        let ctrl_out = small(format!("control/{role}"))?;
-        let ctrl_in = small(format!("control/{}", role.peer()))?;
-        let ctrl_pub = ctrl_out
-            .publisher_builder()
-            .create()
-            .map_err(transport("create the control publisher"))?;
-        let ctrl_sub = ctrl_in
-            .subscriber_builder()
-            .create()
-            .map_err(transport("create the control subscriber"))?;
-
-        let hs = |suffix: String| -> Result<_, CouplingError> {
-            node.service_builder(&service_name(run, &suffix)?)
-                .publish_subscribe::<Handshake>()
-                .max_publishers(1)
-                .max_subscribers(1)
-                .history_size(1)
-                .open_or_create()
-                .map_err(transport("open a handshake service"))
-        };
-        let hs_out = hs(format!("handshake/{role}"))?;
-        let hs_in = hs(format!("handshake/{}", role.peer()))?;
-        let hs_pub = hs_out
-            .publisher_builder()
-            .create()
-            .map_err(transport("create the handshake publisher"))?;
-        let hs_sub = hs_in
-            .subscriber_builder()
-            .create()
-            .map_err(transport("create the handshake subscriber"))?;
-
-        let wake = |r: Role| -> Result<_, CouplingError> {
-            node.service_builder(&service_name(run, &format!("wake/{r}"))?)
-                .event()
-                .max_notifiers(1)
-                .max_listeners(1)
-                .open_or_create()
-                .map_err(transport("open a wake-up event service"))
-        };
-        let listener = wake(role)?
-            .listener_builder()
-            .create()
-            .map_err(transport("create the listener"))?;
-        let notifier = wake(role.peer())?
-            .notifier_builder()
-            .create()
-            .map_err(transport("create the notifier"))?;
-
         Ok(Self {
-            data_pub,
-            data_sub,
-            ctrl_pub,
-            ctrl_sub,
-            hs_pub,
-            hs_sub,
-            notifier,
-            listener,
+            ports: Ports::open(&config.run_id, role, capacity)?,
             role,
             timeout: config.timeout,
-            _domain: RunDomain {
-                config: ice.clone(),
-            },
-            config: ice,
-            node,
         })
     }
 
@@ -580,17 +403,20 @@ impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
         own: &Handshake,
         timeout: Duration,
     ) -> Result<Handshake, CouplingError> {
-        self.hs_pub
+        self.ports
+            .hs_pub
             .send_copy(*own)
             .map_err(transport("send the handshake"))?;
         let start = Instant::now();
         loop {
             // Our handshake (kept as history) reaches a subscriber that arrived after the send
             // only when our publisher looks for new connections.
-            self.hs_pub
+            self.ports
+                .hs_pub
                 .update_connections()
                 .map_err(transport("connect the handshake"))?;
             if let Some(sample) = self
+                .ports
                 .hs_sub
                 .receive()
                 .map_err(transport("receive the handshake"))?
@@ -598,7 +424,8 @@ impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
                 let peer = *sample.payload();
                 // The peer created all its ports before it sent this: one more look for new
                 // connections is sure to find its handshake subscriber.
-                self.hs_pub
+                self.ports
+                    .hs_pub
                     .update_connections()
                     .map_err(transport("connect the handshake"))?;
                 return Ok(peer);
@@ -623,6 +450,7 @@ impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
         keep: Option<&mut Vec<Tx>>,
     ) -> Result<(), CouplingError> {
         let mut sample = self
+            .ports
             .data_pub
             .loan_slice_uninit(len)
             .map_err(transport("loan a sample"))?;
@@ -633,7 +461,8 @@ impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
             keep.extend_from_slice(sample.payload());
         }
         sample.send().map_err(transport("send"))?;
-        self.notifier
+        self.ports
+            .notifier
             .notify()
             .map_err(transport("notify the peer"))?;
         Ok(())
@@ -641,17 +470,19 @@ impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
 
     fn send_control(&self, kind: ControlKind, step: u64, reason: &str) {
         if self
+            .ports
             .ctrl_pub
             .send_copy(ControlMessage::new(kind, step, reason))
             .is_ok()
         {
-            let _ = self.notifier.notify();
+            let _ = self.ports.notifier.notify();
         }
     }
 
     /// An abort from the peer ends the wait with its reason; a stop ends it cleanly.
     fn check_control(&self, peer: &str) -> Result<bool, CouplingError> {
         match self
+            .ports
             .ctrl_sub
             .receive()
             .map_err(transport("receive control"))?
@@ -673,7 +504,8 @@ impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
     }
 
     fn check_interrupt(&self) -> Result<(), CouplingError> {
-        self.node
+        self.ports
+            .node
             .wait(Duration::ZERO)
             .map_err(|_| CouplingError::Interrupted)
     }
@@ -681,7 +513,7 @@ impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
     /// Dead peer: its node is cleaned up and the run ends. Vanished peer: it dropped out
     /// without the stop message.
     fn check_peer_alive(&self, peer: &str) -> Result<(), CouplingError> {
-        let cleaned = self.node.try_cleanup_dead_nodes();
+        let cleaned = self.ports.node.try_cleanup_dead_nodes();
         if cleaned.cleanups > 0 || cleaned.failed_cleanups > 0 {
             return Err(CouplingError::PeerDied {
                 peer: peer.to_owned(),
@@ -689,7 +521,7 @@ impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
         }
         let mut peer_alive = false;
         let peer_name = self.role.peer().as_str();
-        Node::<Ipc>::list(&self.config, |state| {
+        Node::<Ipc>::list(&self.ports.config, |state| {
             if let NodeState::Alive(view) = &state {
                 if view
                     .details()
@@ -740,7 +572,7 @@ impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
                     waiting_for: waiting_for.to_owned(),
                 });
             }
-            match self.listener.timed_wait(|_| {}, LIVENESS_INTERVAL) {
+            match self.ports.listener.timed_wait(|_| {}, LIVENESS_INTERVAL) {
                 // A signal cut the wait short: the next round reports the interruption.
                 Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
                 Err(e) => return Err(transport("wait for the peer")(e)),

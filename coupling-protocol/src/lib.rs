@@ -9,6 +9,7 @@ pub mod drag;
 pub mod endpoint;
 pub mod handshake;
 pub mod messages;
+pub mod ports;
 pub mod record;
 
 pub use endpoint::{CouplingEndpoint, CouplingError, DemEndpoint, EndpointConfig, FluidEndpoint};

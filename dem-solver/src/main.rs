@@ -1,5 +1,5 @@
 use clap::Parser;
-use engine_kit::cli::{init_logging, EngineArgs};
+use engine_kit::cli::{exit_code, init_logging, EngineArgs};
 use std::process::ExitCode;
 
 /// DEM engine of the nZVI CFD-DEM co-simulation.
@@ -33,11 +33,5 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         }
     }
-    match dem_solver::run(&args.engine) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("dem-solver: error: {e}");
-            ExitCode::FAILURE
-        }
-    }
+    exit_code(dem_solver::run::ENGINE_NAME, dem_solver::run(&args.engine))
 }

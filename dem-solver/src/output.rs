@@ -6,51 +6,10 @@ use crate::agglomerates::Agglomerates;
 use crate::observables::{mass_in_pack, SceneObservables};
 use crate::particles::ParticleSet;
 use crate::simulation::DemSimulation;
+use engine_kit::csv::{CsvFile, DEM_TIMESERIES_COMMON, PARTICLES_HEADER};
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
-
-pub struct CsvFile {
-    out: BufWriter<File>,
-}
-
-impl CsvFile {
-    pub fn create(path: &Path, header: &str) -> std::io::Result<Self> {
-        let mut out = BufWriter::new(File::create(path)?);
-        writeln!(out, "{header}")?;
-        Ok(Self { out })
-    }
-
-    pub fn row(&mut self, values: &[f64]) -> std::io::Result<()> {
-        let mut first = true;
-        for v in values {
-            if !first {
-                self.out.write_all(b",")?;
-            }
-            first = false;
-            write!(self.out, "{v:e}")?;
-        }
-        self.out.write_all(b"\n")
-    }
-
-    pub fn flush(&mut self) -> std::io::Result<()> {
-        self.out.flush()
-    }
-
-    /// Continues a file at its first `len` bytes (a checkpoint's mark).
-    pub fn reopen(path: &Path, len: u64) -> std::io::Result<Self> {
-        let out = engine_kit::checkpoint::reopen_at(path, len)
-            .map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", path.display())))?;
-        Ok(Self {
-            out: BufWriter::new(out),
-        })
-    }
-
-    /// Flushes to disk; the length, for a checkpoint.
-    pub fn mark(&mut self) -> std::io::Result<u64> {
-        engine_kit::checkpoint::sync_mark(&mut self.out)
-    }
-}
 
 /// Where the outputs of a run stood at a checkpoint.
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
@@ -72,7 +31,8 @@ pub struct RowCounters {
     pub exited_inlet: u64,
 }
 
-/// The columns of `dem_timeseries.csv`. After `exited_inlet` (count), the paper report's
+/// The columns of `dem_timeseries.csv` after the ones every DEM engine writes
+/// ([`DEM_TIMESERIES_COMMON`]). After `exited_inlet` (count), the paper report's
 /// observables (crate::observables; the criteria: tools/src/paper.rs):
 /// - `mass_in_pack_kg`: mass of the particles whose centre lies between the first and the last
 ///   grain column, from min(cx - r) to max(cx + r) over `dem.cylinders` (0 without them), kg;
@@ -86,7 +46,21 @@ pub struct RowCounters {
 ///   row and without insertion);
 /// - `exited_inlet_rate_per_s`: particles out back through the inlet face since the previous
 ///   row, per second (1/s; 0 in the first row).
-const TIMESERIES_HEADER: &str = "time_s,particles_in_domain,mass_in_model_kg,inserted,exited,deposited,agglomerates,largest_agglomerate,kinetic_energy_j,contacts,momentum_x_kg_m_s,momentum_y_kg_m_s,momentum_z_kg_m_s,momentum_from_fluid_x_n_s,momentum_from_fluid_y_n_s,momentum_from_fluid_z_n_s,exited_inlet,mass_in_pack_kg,immobile,throats_blocked,throat_occupancy_max,effluent_c_over_c0,exited_inlet_rate_per_s";
+const TIMESERIES_OWN: [&str; 7] = [
+    "exited_inlet",
+    "mass_in_pack_kg",
+    "immobile",
+    "throats_blocked",
+    "throat_occupancy_max",
+    "effluent_c_over_c0",
+    "exited_inlet_rate_per_s",
+];
+
+fn timeseries_header() -> String {
+    let mut columns = DEM_TIMESERIES_COMMON.to_vec();
+    columns.extend(TIMESERIES_OWN);
+    columns.join(",")
+}
 
 /// The final state of every particle, written once at the end of a run.
 pub const FINAL_PARTICLES_FILE: &str = "particles_final.csv";
@@ -109,11 +83,8 @@ impl DemOutput {
         std::fs::create_dir_all(dir.join("particles"))?;
         Ok(Self {
             dir: dir.to_owned(),
-            timeseries: CsvFile::create(&dir.join("dem_timeseries.csv"), TIMESERIES_HEADER)?,
-            particles: CsvFile::create(
-                &dir.join("particles.csv"),
-                "time_s,id,x_m,y_m,z_m,vx_m_s,vy_m_s,vz_m_s",
-            )?,
+            timeseries: CsvFile::create(&dir.join("dem_timeseries.csv"), &timeseries_header())?,
+            particles: CsvFile::create(&dir.join("particles.csv"), PARTICLES_HEADER)?,
             snapshots: Vec::new(),
             observables,
             last_row: None,

@@ -6,6 +6,7 @@ use coupling_protocol::EndpointConfig;
 use coupling_protocol::Handshake;
 use coupling_protocol::Tolerance;
 use std::path::PathBuf;
+use std::process::ExitCode;
 use std::time::Duration;
 
 /// Flags every engine accepts.
@@ -70,6 +71,18 @@ impl EngineArgs {
             connect_timeout: Duration::from_secs_f64(scene.coupling.connect_timeout_s),
             record: self.record.clone(),
             replay: self.replay.clone().map(|p| (p, tolerance)),
+        }
+    }
+}
+
+/// An engine's exit status: success, or its error as one line on stderr
+/// (`ENGINE: error: ...`) and a non-zero code.
+pub fn exit_code<E: std::fmt::Display>(engine: &str, result: Result<(), E>) -> ExitCode {
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{engine}: error: {e}");
+            ExitCode::FAILURE
         }
     }
 }

@@ -1,5 +1,5 @@
 use clap::Parser;
-use engine_kit::cli::{init_logging, EngineArgs};
+use engine_kit::cli::{exit_code, init_logging, EngineArgs};
 use std::process::ExitCode;
 
 /// Fluid engine of the nZVI CFD-DEM co-simulation (time master of the coupling).
@@ -21,11 +21,8 @@ struct Args {
 fn main() -> ExitCode {
     init_logging();
     let args = Args::parse();
-    match fluid_solver::run(&args.engine) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("fluid-solver: error: {e}");
-            ExitCode::FAILURE
-        }
-    }
+    exit_code(
+        fluid_solver::run::ENGINE_NAME,
+        fluid_solver::run(&args.engine),
+    )
 }

@@ -59,26 +59,7 @@ pub fn stderr(o: &Output) -> String {
 
 /// Files of a run that iceoryx2 or the engines left in shared memory or its bookkeeping dir.
 pub fn shm_leftovers(run_id: &str) -> Vec<PathBuf> {
-    let prefix = coupling_protocol::endpoint::resource_prefix(run_id);
-    let mut found = Vec::new();
-    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
-        collect_with_prefix(Path::new(dir), &prefix, &mut found);
-    }
-    found
-}
-
-fn collect_with_prefix(dir: &Path, prefix: &str, found: &mut Vec<PathBuf>) {
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return;
-    };
-    for entry in entries.flatten() {
-        let path = entry.path();
-        if entry.file_name().to_string_lossy().starts_with(prefix) {
-            found.push(path);
-        } else if path.is_dir() {
-            collect_with_prefix(&path, prefix, found);
-        }
-    }
+    coupling_protocol::ports::resource_files(run_id)
 }
 
 /// One row of `particles.csv`.

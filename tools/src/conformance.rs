@@ -18,17 +18,14 @@
 //! once both sides are gone (PROTOCOL.md section 7.6).
 
 use cfddem_scene::Scene;
-use coupling_protocol::endpoint::{
-    resource_prefix, run_config, DemEndpoint, EndpointConfig, FluidEndpoint,
+use coupling_protocol::endpoint::{run_config, DemEndpoint, EndpointConfig, FluidEndpoint};
+use coupling_protocol::messages::{ControlKind, Record, PROTOCOL_VERSION};
+use coupling_protocol::ports::{
+    remove_domain_if_empty, remove_resource_files, resource_files, Ports,
 };
-use coupling_protocol::messages::{ControlKind, ControlMessage, Record, PROTOCOL_VERSION};
 use coupling_protocol::{
     CouplingError, FluidAtParticle, FluidSample, Handshake, ParticleState, Role, StepHeader,
 };
-use iceoryx2::port::listener::Listener;
-use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use std::io::{BufRead, BufReader, Read};
@@ -415,25 +412,7 @@ fn describe_status(s: &ExitStatus) -> String {
 
 /// Files of the run left in shared memory or iceoryx2's bookkeeping folder.
 pub fn leftovers(run_id: &str) -> Vec<PathBuf> {
-    fn walk(dir: &Path, prefix: &str, found: &mut Vec<PathBuf>) {
-        let Ok(entries) = std::fs::read_dir(dir) else {
-            return;
-        };
-        for entry in entries.flatten() {
-            let path = entry.path();
-            if entry.file_name().to_string_lossy().starts_with(prefix) {
-                found.push(path);
-            } else if path.is_dir() {
-                walk(&path, prefix, found);
-            }
-        }
-    }
-    let prefix = resource_prefix(run_id);
-    let mut found = Vec::new();
-    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
-        walk(Path::new(dir), &prefix, &mut found);
-    }
-    found
+    resource_files(run_id)
 }
 
 fn no_leftovers(run_id: &str) -> Result<(), String> {
@@ -442,13 +421,7 @@ fn no_leftovers(run_id: &str) -> Result<(), String> {
         return Ok(());
     }
     // Whatever is left, remove it so that later runs start clean, then report it.
-    for p in &left {
-        let _ = if p.is_dir() {
-            std::fs::remove_dir_all(p)
-        } else {
-            std::fs::remove_file(p)
-        };
-    }
+    remove_resource_files(run_id);
     let names: Vec<String> = left.iter().map(|p| p.display().to_string()).collect();
     Err(format!(
         "{} file(s) of the run were left behind: {}",
@@ -659,19 +632,6 @@ impl Drop for DomainAnchor {
     fn drop(&mut self) {
         self.node.take();
         remove_domain_if_empty(&self.config);
-    }
-}
-
-/// As the reference endpoint does when it leaves last (PROTOCOL.md section 7.6).
-fn remove_domain_if_empty(config: &Config) {
-    let mut nodes = 0;
-    let listed = Node::<Ipc>::list(config, |_| {
-        nodes += 1;
-        CallbackProgression::Continue
-    });
-    if listed.is_ok() && nodes == 0 {
-        // SAFETY: no node of this run's domain exists any more, and run ids are unique.
-        let _ = unsafe { iceoryx2::testing::remove_global_mgmt_segment::<Ipc>(config) };
     }
 }
 
@@ -1159,33 +1119,12 @@ pub fn run_peer_helper(
 
 // --- a raw peer: iceoryx2 directly, for messages the endpoint API will not send ----------
 
-/// The kit's side built from PROTOCOL.md section 2 with iceoryx2 directly, so that it can
-/// send a data message with any step. Field order is drop order: ports, then the node.
+/// The kit's side on the protocol's own ports ([`Ports`], PROTOCOL.md section 2), driven
+/// directly, so that it can send a data message with any step.
 struct RawPeer<Tx: Record, Rx: Record> {
-    data_pub: Publisher<Ipc, [Tx], StepHeader>,
-    data_sub: Subscriber<Ipc, [Rx], StepHeader>,
-    _ctrl_pub: Publisher<Ipc, ControlMessage, ()>,
-    ctrl_sub: Subscriber<Ipc, ControlMessage, ()>,
-    hs_pub: Publisher<Ipc, Handshake, ()>,
-    hs_sub: Subscriber<Ipc, Handshake, ()>,
-    notifier: Notifier<Ipc>,
-    listener: Listener<Ipc>,
+    ports: Ports<Tx, Rx>,
     peer: Option<Handshake>,
     timeout: Duration,
-    _node: Node<Ipc>,
-    /// Declared after the node, so it is dropped after it.
-    _domain: DomainGuard,
-}
-
-/// Removes the run's global management segment when the last node of the domain is gone.
-struct DomainGuard {
-    config: Config,
-}
-
-impl Drop for DomainGuard {
-    fn drop(&mut self) {
-        remove_domain_if_empty(&self.config);
-    }
 }
 
 /// A raw peer whose record types no longer matter (only its abort watch and its drop).
@@ -1201,111 +1140,12 @@ impl<Tx: Record, Rx: Record> AbortWatch for RawPeer<Tx, Rx> {
 
 impl<Tx: Record, Rx: Record> RawPeer<Tx, Rx> {
     fn open(run_id: &str, role: Role, scene: &Scene) -> Result<Self, String> {
-        let t =
-            |what: &'static str| move |e: &dyn core::fmt::Debug| format!("raw peer: {what}: {e:?}");
-        let config = run_config(run_id).map_err(|e| e.to_string())?;
-        let node = NodeBuilder::new()
-            .name(&NodeName::new(role.as_str()).map_err(|e| t("node name")(&e))?)
-            .config(&config)
-            .create::<Ipc>()
-            .map_err(|e| t("create node")(&e))?;
-        let name = |suffix: &str| {
-            ServiceName::new(&format!("cfddem/{run_id}/{suffix}"))
-                .map_err(|e| t("service name")(&e))
-        };
-        let capacity = scene.particles.capacity as usize;
-        let tx = node
-            .service_builder(&name(Tx::SERVICE)?)
-            .publish_subscribe::<[Tx]>()
-            .user_header::<StepHeader>()
-            .max_publishers(1)
-            .max_subscribers(1)
-            .history_size(0)
-            .open_or_create()
-            .map_err(|e| t("outgoing data service")(&e))?;
-        let rx = node
-            .service_builder(&name(Rx::SERVICE)?)
-            .publish_subscribe::<[Rx]>()
-            .user_header::<StepHeader>()
-            .max_publishers(1)
-            .max_subscribers(1)
-            .history_size(0)
-            .open_or_create()
-            .map_err(|e| t("incoming data service")(&e))?;
-        let data_pub = tx
-            .publisher_builder()
-            .initial_max_slice_len(capacity)
-            .allocation_strategy(AllocationStrategy::Static)
-            .create()
-            .map_err(|e| t("data publisher")(&e))?;
-        let data_sub = rx
-            .subscriber_builder()
-            .create()
-            .map_err(|e| t("data subscriber")(&e))?;
-        let control = |r: Role| {
-            node.service_builder(&name(&format!("control/{r}"))?)
-                .publish_subscribe::<ControlMessage>()
-                .max_publishers(1)
-                .max_subscribers(1)
-                .history_size(1)
-                .open_or_create()
-                .map_err(|e| t("control service")(&e))
-        };
-        let ctrl_pub = control(role)?
-            .publisher_builder()
-            .create()
-            .map_err(|e| t("control publisher")(&e))?;
-        let ctrl_sub = control(role.peer())?
-            .subscriber_builder()
-            .create()
-            .map_err(|e| t("control subscriber")(&e))?;
-        let handshake = |r: Role| {
-            node.service_builder(&name(&format!("handshake/{r}"))?)
-                .publish_subscribe::<Handshake>()
-                .max_publishers(1)
-                .max_subscribers(1)
-                .history_size(1)
-                .open_or_create()
-                .map_err(|e| t("handshake service")(&e))
-        };
-        let hs_pub = handshake(role)?
-            .publisher_builder()
-            .create()
-            .map_err(|e| t("handshake publisher")(&e))?;
-        let hs_sub = handshake(role.peer())?
-            .subscriber_builder()
-            .create()
-            .map_err(|e| t("handshake subscriber")(&e))?;
-        let wake = |r: Role| {
-            node.service_builder(&name(&format!("wake/{r}"))?)
-                .event()
-                .max_notifiers(1)
-                .max_listeners(1)
-                .open_or_create()
-                .map_err(|e| t("wake service")(&e))
-        };
-        let listener = wake(role)?
-            .listener_builder()
-            .create()
-            .map_err(|e| t("listener")(&e))?;
-        let notifier = wake(role.peer())?
-            .notifier_builder()
-            .create()
-            .map_err(|e| t("notifier")(&e))?;
-        let timeout = Duration::from_secs_f64(scene.coupling.timeout_s.min(10.0));
+        let ports = Ports::open(run_id, role, scene.particles.capacity as usize)
+            .map_err(|e| format!("raw peer: {e}"))?;
         Ok(Self {
-            data_pub,
-            data_sub,
-            _ctrl_pub: ctrl_pub,
-            ctrl_sub,
-            hs_pub,
-            hs_sub,
-            notifier,
-            listener,
+            ports,
             peer: None,
-            timeout,
-            _node: node,
-            _domain: DomainGuard { config },
+            timeout: Duration::from_secs_f64(scene.coupling.timeout_s.min(10.0)),
         })
     }
 
@@ -1316,21 +1156,23 @@ impl<Tx: Record, Rx: Record> RawPeer<Tx, Rx> {
 
     /// Section 4.2, and the check of 4.3 (the engine must agree with the kit's honest handshake).
     fn shake_hands(&mut self, own: &Handshake, scene: &Scene) -> Result<(), String> {
-        self.hs_pub
+        self.ports
+            .hs_pub
             .send_copy(*own)
             .map_err(|e| format!("raw peer: send the handshake: {e:?}"))?;
         let start = Instant::now();
         let limit = Duration::from_secs_f64(scene.coupling.connect_timeout_s);
         loop {
-            let _ = self.hs_pub.update_connections();
+            let _ = self.ports.hs_pub.update_connections();
             if let Some(sample) = self
+                .ports
                 .hs_sub
                 .receive()
                 .map_err(|e| format!("raw peer: receive the handshake: {e:?}"))?
             {
                 let peer = *sample.payload();
-                let _ = self.hs_pub.update_connections();
-                let _ = self.notifier.notify();
+                let _ = self.ports.hs_pub.update_connections();
+                let _ = self.ports.notifier.notify();
                 self.peer = Some(peer);
                 return own.check_peer(&peer).map_err(|r| format!("raw peer: {r}"));
             }
@@ -1349,6 +1191,7 @@ impl<Tx: Record, Rx: Record> RawPeer<Tx, Rx> {
             time_s: step as f64 * scene.coupling.dt_fluid_s,
         };
         let mut sample = self
+            .ports
             .data_pub
             .loan_slice_uninit(records.len())
             .map_err(|e| format!("raw peer: loan: {e:?}"))?;
@@ -1357,7 +1200,7 @@ impl<Tx: Record, Rx: Record> RawPeer<Tx, Rx> {
         sample
             .send()
             .map_err(|e| format!("raw peer: send: {e:?}"))?;
-        let _ = self.notifier.notify();
+        let _ = self.ports.notifier.notify();
         Ok(())
     }
 
@@ -1366,6 +1209,7 @@ impl<Tx: Record, Rx: Record> RawPeer<Tx, Rx> {
         let start = Instant::now();
         loop {
             if let Some(sample) = self
+                .ports
                 .data_sub
                 .receive()
                 .map_err(|e| format!("raw peer: receive: {e:?}"))?
@@ -1380,6 +1224,7 @@ impl<Tx: Record, Rx: Record> RawPeer<Tx, Rx> {
                 return Ok(sample.payload().to_vec());
             }
             if let Some(msg) = self
+                .ports
                 .ctrl_sub
                 .receive()
                 .map_err(|e| format!("raw peer: control: {e:?}"))?
@@ -1398,14 +1243,17 @@ impl<Tx: Record, Rx: Record> RawPeer<Tx, Rx> {
                     self.timeout
                 ));
             }
-            let _ = self.listener.timed_wait(|_| {}, Duration::from_millis(50));
+            let _ = self
+                .ports
+                .listener
+                .timed_wait(|_| {}, Duration::from_millis(50));
         }
     }
 
     /// Whether the engine has sent `Abort` (PROTOCOL.md 7.2).
     fn poll_abort(&mut self) -> bool {
         let mut seen = false;
-        while let Ok(Some(msg)) = self.ctrl_sub.receive() {
+        while let Ok(Some(msg)) = self.ports.ctrl_sub.receive() {
             seen |= msg.payload().kind() == Some(ControlKind::Abort);
         }
         seen

@@ -1,5 +1,5 @@
 use clap::Parser;
-use engine_kit::cli::{init_logging, EngineArgs};
+use engine_kit::cli::{exit_code, init_logging, EngineArgs};
 use std::process::ExitCode;
 
 /// DEM engine of the nZVI CFD-DEM co-simulation, backed by LIGGGHTS 3.8.
@@ -23,11 +23,5 @@ fn main() -> ExitCode {
     let args = Args::parse();
     let result = liggghts_engine::run(&args.engine);
     liggghts_engine::ffi::mark_finished();
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("{}: error: {e}", liggghts_engine::ENGINE_NAME);
-            ExitCode::FAILURE
-        }
-    }
+    exit_code(liggghts_engine::ENGINE_NAME, result)
 }

@@ -3,26 +3,22 @@
 
 use crate::state::ParticleArrays;
 use cfddem_scene::CylinderWall;
-use std::fs::File;
-use std::io::{BufWriter, Write};
+use engine_kit::csv::{CsvFile, DEM_TIMESERIES_COMMON, PARTICLES_HEADER};
 use std::path::Path;
 
-/// `dem-solver`'s header (dem-solver/src/output.rs), column for column.
-pub const TIMESERIES_HEADER: &str = "time_s,particles_in_domain,mass_in_model_kg,inserted,exited,deposited,agglomerates,largest_agglomerate,kinetic_energy_j,contacts,momentum_x_kg_m_s,momentum_y_kg_m_s,momentum_z_kg_m_s,momentum_from_fluid_x_n_s,momentum_from_fluid_y_n_s,momentum_from_fluid_z_n_s";
-pub const PARTICLES_HEADER: &str = "time_s,id,x_m,y_m,z_m,vx_m_s,vy_m_s,vz_m_s";
-
 pub struct DemOutput {
-    timeseries: BufWriter<File>,
-    particles: BufWriter<File>,
+    timeseries: CsvFile,
+    particles: CsvFile,
 }
 
 impl DemOutput {
     pub fn create(dir: &Path) -> std::io::Result<Self> {
         std::fs::create_dir_all(dir)?;
-        let mut timeseries = BufWriter::new(File::create(dir.join("dem_timeseries.csv"))?);
-        writeln!(timeseries, "{TIMESERIES_HEADER}")?;
-        let mut particles = BufWriter::new(File::create(dir.join("particles.csv"))?);
-        writeln!(particles, "{PARTICLES_HEADER}")?;
+        let timeseries = CsvFile::create(
+            &dir.join("dem_timeseries.csv"),
+            &DEM_TIMESERIES_COMMON.join(","),
+        )?;
+        let particles = CsvFile::create(&dir.join("particles.csv"), PARTICLES_HEADER)?;
         Ok(Self {
             timeseries,
             particles,
@@ -65,13 +61,11 @@ impl DemOutput {
             from_fluid[1],
             from_fluid[2],
         ];
-        write_row(&mut self.timeseries, &row)?;
+        self.timeseries.row(&row)?;
         for i in 0..p.len() {
             let (x, v) = (p.position[i], p.velocity[i]);
-            write_row(
-                &mut self.particles,
-                &[time_s, p.id[i] as f64, x[0], x[1], x[2], v[0], v[1], v[2]],
-            )?;
+            self.particles
+                .row(&[time_s, p.id[i] as f64, x[0], x[1], x[2], v[0], v[1], v[2]])?;
         }
         Ok(())
     }
@@ -80,17 +74,6 @@ impl DemOutput {
         self.timeseries.flush()?;
         self.particles.flush()
     }
-}
-
-/// Rust's `{:e}` (shortest round-trip digits), as dem-solver writes its CSV.
-fn write_row(w: &mut impl Write, values: &[f64]) -> std::io::Result<()> {
-    for (i, v) in values.iter().enumerate() {
-        if i > 0 {
-            w.write_all(b",")?;
-        }
-        write!(w, "{v:e}")?;
-    }
-    w.write_all(b"\n")
 }
 
 /// (agglomerates of two or more particles, size of the largest) of the contact graph, by

@@ -10,7 +10,6 @@
 
 use cfddem_scene::Scene;
 use clap::Parser;
-use coupling_protocol::endpoint::resource_prefix;
 use engine_kit::progress::RunProgress;
 use std::collections::VecDeque;
 use std::io::{BufRead, BufReader, IsTerminal, Write};
@@ -604,36 +603,10 @@ fn fresh_run_id(name: &str) -> String {
 /// Both engines have exited: whatever still carries the run's prefix is stale (an engine was
 /// killed before it could clean up). Remove it so a run never leaves shared memory behind.
 fn remove_leftovers(run_id: &str) {
-    let prefix = resource_prefix(run_id);
-    let mut removed = 0;
-    for dir in [PathBuf::from("/dev/shm"), PathBuf::from("/tmp/iceoryx2")] {
-        removed += remove_with_prefix(&dir, &prefix);
-    }
+    let removed = coupling_protocol::ports::remove_resource_files(run_id);
     if removed > 0 {
         eprintln!("run-case: removed {removed} stale shared-memory files of run {run_id}");
     }
-}
-
-fn remove_with_prefix(dir: &Path, prefix: &str) -> usize {
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return 0;
-    };
-    let mut removed = 0;
-    for entry in entries.flatten() {
-        let path = entry.path();
-        let name = entry.file_name();
-        if name.to_string_lossy().starts_with(prefix) {
-            let ok = if path.is_dir() {
-                std::fs::remove_dir_all(&path)
-            } else {
-                std::fs::remove_file(&path)
-            };
-            removed += ok.is_ok() as usize;
-        } else if path.is_dir() {
-            removed += remove_with_prefix(&path, prefix);
-        }
-    }
-    removed
 }
 
 #[cfg(test)]
