@@ -130,20 +130,14 @@ pub struct StepReport {
 /// bit for bit.
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct TransientCheckpoint {
-    revision: u64,
-    source_revision: u64,
-    face_fraction: [Vec<f64>; 3],
-    flux_weight: [Vec<f64>; 3],
-    body: [Vec<f64>; 3],
-    ustar: [Vec<f64>; 3],
-    phi: Vec<f64>,
+    carried: Carried,
     pressure: crate::pressure::PressureCheckpoint,
 }
 
-/// The transient solver: scratch fields and the pressure factorisation.
-pub struct TransientSolver {
-    pub params: FlowParams,
-    pub pressure: PressureSolver,
+/// The fields of a [`TransientSolver`] that carry over from step to step: a checkpoint is
+/// these, serialised, and the pressure solver's state.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+struct Carried {
     /// `FlowState::coupling_revision` the coefficients below were built for.
     revision: u64,
     /// `FlowState::source_revision` the body acceleration was built for.
@@ -155,6 +149,13 @@ pub struct TransientSolver {
     body: [Vec<f64>; 3],
     ustar: [Vec<f64>; 3],
     phi: Vec<f64>,
+}
+
+/// The transient solver: scratch fields and the pressure factorisation.
+pub struct TransientSolver {
+    pub params: FlowParams,
+    pub pressure: PressureSolver,
+    carried: Carried,
     rhs: Vec<f64>,
 }
 
@@ -172,28 +173,24 @@ impl TransientSolver {
         Ok(TransientSolver {
             params,
             pressure,
-            revision: state.coupling_revision,
-            source_revision: state.source_revision,
-            face_fraction,
-            flux_weight,
-            body,
-            // Fixed nodes never change: u* keeps them from here on, only active nodes and
-            // ghosts are rewritten.
-            ustar: state.u.clone(),
-            phi: vec![0.0; grid.cells.layout.len],
+            carried: Carried {
+                revision: state.coupling_revision,
+                source_revision: state.source_revision,
+                face_fraction,
+                flux_weight,
+                body,
+                // Fixed nodes never change: u* keeps them from here on, only active nodes and
+                // ghosts are rewritten.
+                ustar: state.u.clone(),
+                phi: vec![0.0; grid.cells.layout.len],
+            },
             rhs: vec![0.0; grid.fluid_cell_count()],
         })
     }
 
     pub fn checkpoint(&self) -> TransientCheckpoint {
         TransientCheckpoint {
-            revision: self.revision,
-            source_revision: self.source_revision,
-            face_fraction: self.face_fraction.clone(),
-            flux_weight: self.flux_weight.clone(),
-            body: self.body.clone(),
-            ustar: self.ustar.clone(),
-            phi: self.phi.clone(),
+            carried: self.carried.clone(),
             pressure: self.pressure.checkpoint(),
         }
     }
@@ -205,13 +202,7 @@ impl TransientSolver {
         c: TransientCheckpoint,
     ) -> Result<(), PressureError> {
         self.pressure.restore(grid, c.pressure)?;
-        self.revision = c.revision;
-        self.source_revision = c.source_revision;
-        self.face_fraction = c.face_fraction;
-        self.flux_weight = c.flux_weight;
-        self.body = c.body;
-        self.ustar = c.ustar;
-        self.phi = c.phi;
+        self.carried = c.carried;
         Ok(())
     }
 
@@ -224,21 +215,21 @@ impl TransientSolver {
         state: &FlowState,
     ) -> Result<bool, PressureError> {
         let renewed = self.pressure.renew_if_slow()?;
-        let eps_changed = state.coupling_revision != self.revision;
-        if !eps_changed && state.source_revision == self.source_revision {
+        let eps_changed = state.coupling_revision != self.carried.revision;
+        if !eps_changed && state.source_revision == self.carried.source_revision {
             return Ok(renewed);
         }
-        self.revision = state.coupling_revision;
-        self.source_revision = state.source_revision;
+        self.carried.revision = state.coupling_revision;
+        self.carried.source_revision = state.source_revision;
         if eps_changed {
-            self.face_fraction = state.face_fraction(grid);
-            self.flux_weight = flux_weights(grid, &self.face_fraction);
+            self.carried.face_fraction = state.face_fraction(grid);
+            self.carried.flux_weight = flux_weights(grid, &self.carried.face_fraction);
         }
-        self.body = body_acceleration(grid, state, &self.params, &self.face_fraction);
+        self.carried.body = body_acceleration(grid, state, &self.params, &self.carried.face_fraction);
         if eps_changed {
             let refactorized = self
                 .pressure
-                .update(grid, &face_weights(grid, &self.face_fraction))?;
+                .update(grid, &face_weights(grid, &self.carried.face_fraction))?;
             Ok(renewed || refactorized)
         } else {
             Ok(renewed)
@@ -313,28 +304,28 @@ impl TransientSolver {
     pub fn substep(&mut self, grid: &FluidGrid, state: &mut FlowState, dt: f64) {
         let rho = self.params.density;
         let nu = self.params.nu();
-        momentum_predictor::<0>(grid, state, dt, nu, rho, &self.body[0], &mut self.ustar[0]);
-        momentum_predictor::<1>(grid, state, dt, nu, rho, &self.body[1], &mut self.ustar[1]);
-        momentum_predictor::<2>(grid, state, dt, nu, rho, &self.body[2], &mut self.ustar[2]);
+        momentum_predictor::<0>(grid, state, dt, nu, rho, &self.carried.body[0], &mut self.carried.ustar[0]);
+        momentum_predictor::<1>(grid, state, dt, nu, rho, &self.carried.body[1], &mut self.carried.ustar[1]);
+        momentum_predictor::<2>(grid, state, dt, nu, rho, &self.carried.body[2], &mut self.carried.ustar[2]);
         // The divergence reads u* on the real faces and, across a periodic seam, on the ghost
         // face beyond the last cell along the normal: only those ghosts are needed.
         for c in 0..3 {
             grid.faces[c]
                 .ghosts
-                .copy_periodic_axis(&mut self.ustar[c], c);
+                .copy_periodic_axis(&mut self.carried.ustar[c], c);
         }
         // Pressure increment: M phi = -(rho / dt) D u*.
-        divergence(grid, &self.ustar, &self.flux_weight, &mut self.rhs);
+        divergence(grid, &self.carried.ustar, &self.carried.flux_weight, &mut self.rhs);
         let scale = -rho / dt;
         for v in self.rhs.iter_mut() {
             *v *= scale;
         }
         self.pressure.solve(&mut self.rhs);
         for (&cell, &x) in grid.cells.cell_of.iter().zip(&self.rhs) {
-            self.phi[cell as usize] = x;
+            self.carried.phi[cell as usize] = x;
             state.p[cell as usize] += x;
         }
-        grid.cells.pressure_ghosts.apply(&mut self.phi, 0.0);
+        grid.cells.pressure_ghosts.apply(&mut self.carried.phi, 0.0);
         // Correction u = u* - dt/rho G phi on the active faces.
         for c in 0..3 {
             let f = &grid.faces[c];
@@ -344,9 +335,9 @@ impl TransientSolver {
                 let (a, b) = (a as usize, b as usize);
                 let (l0, _) = grid.face_cells(c, a);
                 let len = b - a;
-                let us = &self.ustar[c][a..b];
-                let pl = &self.phi[l0..l0 + len];
-                let pr = &self.phi[l0 + cs..l0 + cs + len];
+                let us = &self.carried.ustar[c][a..b];
+                let pl = &self.carried.phi[l0..l0 + len];
+                let pr = &self.carried.phi[l0 + cs..l0 + cs + len];
                 for (((u, us), pl), pr) in state.u[c][a..b].iter_mut().zip(us).zip(pl).zip(pr) {
                     *u = us - k * (pr - pl);
                 }
@@ -359,11 +350,11 @@ impl TransientSolver {
     /// max |D u| over cells divided by the largest face flux magnitude (round-off after a
     /// projection).
     pub fn relative_divergence(&mut self, grid: &FluidGrid, state: &FlowState) -> f64 {
-        divergence(grid, &state.u, &self.flux_weight, &mut self.rhs);
+        divergence(grid, &state.u, &self.carried.flux_weight, &mut self.rhs);
         let dmax = self.rhs.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         let mut fmax: f64 = 0.0;
         for c in 0..3 {
-            for (w, u) in self.flux_weight[c].iter().zip(&state.u[c]) {
+            for (w, u) in self.carried.flux_weight[c].iter().zip(&state.u[c]) {
                 fmax = fmax.max((w * u).abs());
             }
         }
@@ -375,7 +366,7 @@ impl TransientSolver {
     }
 
     pub fn flux_weight(&self) -> &[Vec<f64>; 3] {
-        &self.flux_weight
+        &self.carried.flux_weight
     }
 
     /// (u* - u^n) / dt of the momentum predictor as dt -> 0, per face (0 where not active): the
@@ -386,15 +377,15 @@ impl TransientSolver {
         // ~1e-9, large enough that the increment is far above the round-off of u.
         let dt = 1e-13;
         let (rho, nu) = (self.params.density, self.params.nu());
-        momentum_predictor::<0>(grid, state, dt, nu, rho, &self.body[0], &mut self.ustar[0]);
-        momentum_predictor::<1>(grid, state, dt, nu, rho, &self.body[1], &mut self.ustar[1]);
-        momentum_predictor::<2>(grid, state, dt, nu, rho, &self.body[2], &mut self.ustar[2]);
+        momentum_predictor::<0>(grid, state, dt, nu, rho, &self.carried.body[0], &mut self.carried.ustar[0]);
+        momentum_predictor::<1>(grid, state, dt, nu, rho, &self.carried.body[1], &mut self.carried.ustar[1]);
+        momentum_predictor::<2>(grid, state, dt, nu, rho, &self.carried.body[2], &mut self.carried.ustar[2]);
         core::array::from_fn(|c| {
             let f = &grid.faces[c];
             let mut out = vec![0.0; f.layout.len];
             for &(a, b) in &f.spans {
                 for i in a as usize..b as usize {
-                    out[i] = (self.ustar[c][i] - state.u[c][i]) / dt;
+                    out[i] = (self.carried.ustar[c][i] - state.u[c][i]) / dt;
                 }
             }
             out
