@@ -95,7 +95,7 @@ pub enum CouplingError {
     #[error(transparent)]
     Recording(#[from] RecordingError),
     #[error("replay diverged from the recording at {0}")]
-    ReplayDiverged(Divergence),
+    ReplayDiverged(Box<Divergence>),
     #[error("replay: {0}")]
     Replay(String),
 }
@@ -638,7 +638,7 @@ impl ReplayLink {
             )));
         };
         let diverged = |field: &str, e: String, f: String| {
-            CouplingError::ReplayDiverged(Divergence {
+            CouplingError::ReplayDiverged(Box::new(Divergence {
                 frame: index,
                 message: Tx::MESSAGE.to_string(),
                 step: Some(step),
@@ -646,7 +646,7 @@ impl ReplayLink {
                 field: field.to_owned(),
                 expected: e,
                 found: f,
-            })
+            }))
         };
         if step != header.step {
             return Err(diverged("step", step.to_string(), header.step.to_string()));
@@ -659,7 +659,7 @@ impl ReplayLink {
             ));
         }
         match compare_records(index, step, recorded, sent, tolerance) {
-            Some(d) => Err(CouplingError::ReplayDiverged(d)),
+            Some(d) => Err(CouplingError::ReplayDiverged(Box::new(d))),
             None => Ok(()),
         }
     }

@@ -266,10 +266,8 @@ impl Recording {
             needed,
             available: bytes.len().saturating_sub(offset),
         };
-        if bytes.len() < FILE_HEADER_BYTES {
-            if bytes.len() < 8 || &bytes[..8] == RECORDING_MAGIC {
-                return Err(truncated(0, "the file header", FILE_HEADER_BYTES));
-            }
+        if bytes.len() < FILE_HEADER_BYTES && (bytes.len() < 8 || &bytes[..8] == RECORDING_MAGIC) {
+            return Err(truncated(0, "the file header", FILE_HEADER_BYTES));
         }
         if &bytes[..8] != RECORDING_MAGIC {
             return Err(RecordingError::BadMagic {

@@ -225,7 +225,8 @@ impl TransientSolver {
             self.carried.face_fraction = state.face_fraction(grid);
             self.carried.flux_weight = flux_weights(grid, &self.carried.face_fraction);
         }
-        self.carried.body = body_acceleration(grid, state, &self.params, &self.carried.face_fraction);
+        self.carried.body =
+            body_acceleration(grid, state, &self.params, &self.carried.face_fraction);
         if eps_changed {
             let refactorized = self
                 .pressure
@@ -304,9 +305,10 @@ impl TransientSolver {
     pub fn substep(&mut self, grid: &FluidGrid, state: &mut FlowState, dt: f64) {
         let rho = self.params.density;
         let nu = self.params.nu();
-        momentum_predictor::<0>(grid, state, dt, nu, rho, &self.carried.body[0], &mut self.carried.ustar[0]);
-        momentum_predictor::<1>(grid, state, dt, nu, rho, &self.carried.body[1], &mut self.carried.ustar[1]);
-        momentum_predictor::<2>(grid, state, dt, nu, rho, &self.carried.body[2], &mut self.carried.ustar[2]);
+        let c = &mut self.carried;
+        momentum_predictor::<0>(grid, state, dt, nu, rho, &c.body[0], &mut c.ustar[0]);
+        momentum_predictor::<1>(grid, state, dt, nu, rho, &c.body[1], &mut c.ustar[1]);
+        momentum_predictor::<2>(grid, state, dt, nu, rho, &c.body[2], &mut c.ustar[2]);
         // The divergence reads u* on the real faces and, across a periodic seam, on the ghost
         // face beyond the last cell along the normal: only those ghosts are needed.
         for c in 0..3 {
@@ -315,7 +317,12 @@ impl TransientSolver {
                 .copy_periodic_axis(&mut self.carried.ustar[c], c);
         }
         // Pressure increment: M phi = -(rho / dt) D u*.
-        divergence(grid, &self.carried.ustar, &self.carried.flux_weight, &mut self.rhs);
+        divergence(
+            grid,
+            &self.carried.ustar,
+            &self.carried.flux_weight,
+            &mut self.rhs,
+        );
         let scale = -rho / dt;
         for v in self.rhs.iter_mut() {
             *v *= scale;
@@ -377,9 +384,33 @@ impl TransientSolver {
         // ~1e-9, large enough that the increment is far above the round-off of u.
         let dt = 1e-13;
         let (rho, nu) = (self.params.density, self.params.nu());
-        momentum_predictor::<0>(grid, state, dt, nu, rho, &self.carried.body[0], &mut self.carried.ustar[0]);
-        momentum_predictor::<1>(grid, state, dt, nu, rho, &self.carried.body[1], &mut self.carried.ustar[1]);
-        momentum_predictor::<2>(grid, state, dt, nu, rho, &self.carried.body[2], &mut self.carried.ustar[2]);
+        momentum_predictor::<0>(
+            grid,
+            state,
+            dt,
+            nu,
+            rho,
+            &self.carried.body[0],
+            &mut self.carried.ustar[0],
+        );
+        momentum_predictor::<1>(
+            grid,
+            state,
+            dt,
+            nu,
+            rho,
+            &self.carried.body[1],
+            &mut self.carried.ustar[1],
+        );
+        momentum_predictor::<2>(
+            grid,
+            state,
+            dt,
+            nu,
+            rho,
+            &self.carried.body[2],
+            &mut self.carried.ustar[2],
+        );
         core::array::from_fn(|c| {
             let f = &grid.faces[c];
             let mut out = vec![0.0; f.layout.len];
