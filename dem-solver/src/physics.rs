@@ -6,14 +6,14 @@ use crate::contact::{
     ContactModel, ContactParamError, ElasticMaterial, HertzMindlin, HertzMindlinJkr,
     LinearWallCohesion, WallElasticity, WithWallCohesion,
 };
-use cfddem_scene::MaterialSection;
+use cfddem_scene::{MaterialSection, NormalModel, WallCohesionModel};
 
 /// Particle-particle contact law.
 #[derive(Debug, Clone, Copy)]
 pub enum ParticleLaw {
-    /// Hertz-Mindlin (no slip), seed eqs. 5-13.
+    /// Hertz-Mindlin (no slip), paper eqs. 5-13.
     Hertz(HertzMindlin),
-    /// Hertz-Mindlin with JKR cohesion, seed eqs. 3-4 (surface energy > 0).
+    /// Hertz-Mindlin with JKR cohesion, paper eqs. 3-4 (`normal_model = "jkr"`).
     Jkr(HertzMindlinJkr),
 }
 
@@ -21,28 +21,27 @@ pub enum ParticleLaw {
 #[derive(Debug, Clone, Copy)]
 pub enum WallLaw {
     Hertz(HertzMindlin),
-    /// Hertz-Mindlin plus the linear cohesion of seed eq. 14.
+    /// Hertz-Mindlin plus the linear cohesion of paper eq. 14 (`wall_cohesion_model = "linear"`).
     Cohesive(WithWallCohesion<HertzMindlin>),
 }
 
 impl ParticleLaw {
     pub fn from_material(m: &MaterialSection) -> Result<Self, ContactParamError> {
         let p = ElasticMaterial::from_shear_modulus(m.shear_modulus_pa, m.poisson_ratio)?;
-        Ok(if m.surface_energy_j_m2 > 0.0 {
-            ParticleLaw::Jkr(HertzMindlinJkr::between_particles(
+        Ok(match m.normal_model() {
+            NormalModel::Jkr => ParticleLaw::Jkr(HertzMindlinJkr::between_particles(
                 &p,
                 &p,
                 m.restitution,
                 m.friction,
                 m.surface_energy_j_m2,
-            )?)
-        } else {
-            ParticleLaw::Hertz(HertzMindlin::between_particles(
+            )?),
+            NormalModel::Hertz => ParticleLaw::Hertz(HertzMindlin::between_particles(
                 &p,
                 &p,
                 m.restitution,
                 m.friction,
-            )?)
+            )?),
         })
     }
 
@@ -68,13 +67,12 @@ impl WallLaw {
         let p = ElasticMaterial::from_shear_modulus(m.shear_modulus_pa, m.poisson_ratio)?;
         let hertz =
             HertzMindlin::against_wall(&p, &WallElasticity::Rigid, m.restitution, m.friction)?;
-        Ok(if m.wall_cohesion_j_m3 > 0.0 {
-            WallLaw::Cohesive(WithWallCohesion::new(
+        Ok(match m.wall_cohesion_model() {
+            WallCohesionModel::Linear => WallLaw::Cohesive(WithWallCohesion::new(
                 hertz,
                 LinearWallCohesion::new(m.wall_cohesion_j_m3)?,
-            ))
-        } else {
-            WallLaw::Hertz(hertz)
+            )),
+            WallCohesionModel::None => WallLaw::Hertz(hertz),
         })
     }
 }

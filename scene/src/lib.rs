@@ -61,13 +61,96 @@ pub struct MaterialSection {
     /// Coulomb friction coefficient. The paper: 0.8.
     pub friction: f64,
     /// Surface energy density gamma (the paper's SED), J/m^2, for JKR between particles
-    /// (seed eqs. 3-4). 0 = plain Hertz-Mindlin. The paper: 0.001-0.1.
+    /// (paper eqs. 3-4). 0 = plain Hertz-Mindlin. The paper: 0.001-0.1.
     #[serde(default)]
     pub surface_energy_j_m2: f64,
-    /// Linear cohesion energy density K between particles and walls (seed eq. 14), J/m^3.
+    /// Linear cohesion energy density K between particles and walls (paper eq. 14), J/m^3.
     /// 0 = none. The paper gives no value; our assumption must be stated by the scene.
     #[serde(default)]
     pub wall_cohesion_j_m3: f64,
+    /// The normal law between particles by name (`"hertz"` or `"jkr"`). Absent: `"jkr"` when
+    /// `surface_energy_j_m2` > 0, else `"hertz"`; read it through [`Self::normal_model`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub normal_model: Option<NormalModel>,
+    /// The cohesion of the particle-wall contact by name (`"none"` or `"linear"`). Absent:
+    /// `"linear"` when `wall_cohesion_j_m3` > 0, else `"none"`; read it through
+    /// [`Self::wall_cohesion_model`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wall_cohesion_model: Option<WallCohesionModel>,
+}
+
+impl MaterialSection {
+    /// The particle-particle normal law: the named one, or the one the values imply.
+    pub fn normal_model(&self) -> NormalModel {
+        self.normal_model
+            .unwrap_or(if self.surface_energy_j_m2 > 0.0 {
+                NormalModel::Jkr
+            } else {
+                NormalModel::Hertz
+            })
+    }
+
+    /// The particle-wall cohesion: the named one, or the one the values imply.
+    pub fn wall_cohesion_model(&self) -> WallCohesionModel {
+        self.wall_cohesion_model
+            .unwrap_or(if self.wall_cohesion_j_m3 > 0.0 {
+                WallCohesionModel::Linear
+            } else {
+                WallCohesionModel::None
+            })
+    }
+}
+
+/// `dem.material.normal_model`: the normal law between two particles (docs/DEM.md, "Force
+/// models"). Read through [`NormalModel::try_from`], so that a misspelt name is refused naming
+/// the key.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", try_from = "String")]
+pub enum NormalModel {
+    /// `"hertz"`: Hertz-Mindlin without adhesion (paper eqs. 6-13).
+    Hertz,
+    /// `"jkr"`: Hertz-Mindlin with the JKR normal law of paper eqs. 3-4; needs
+    /// `surface_energy_j_m2` > 0.
+    Jkr,
+}
+
+impl TryFrom<String> for NormalModel {
+    type Error = String;
+
+    fn try_from(value: String) -> Result<Self, String> {
+        match value.as_str() {
+            "hertz" => Ok(Self::Hertz),
+            "jkr" => Ok(Self::Jkr),
+            _ => Err(format!(
+                "`dem.material.normal_model` = {value:?}: must be \"hertz\" or \"jkr\""
+            )),
+        }
+    }
+}
+
+/// `dem.material.wall_cohesion_model`: the cohesion added to the Hertz-Mindlin particle-wall
+/// contact (docs/DEM.md, "Force models").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", try_from = "String")]
+pub enum WallCohesionModel {
+    /// `"none"`: plain Hertz-Mindlin against the walls.
+    None,
+    /// `"linear"`: F = K A of paper eq. 14 on top; needs `wall_cohesion_j_m3` > 0.
+    Linear,
+}
+
+impl TryFrom<String> for WallCohesionModel {
+    type Error = String;
+
+    fn try_from(value: String) -> Result<Self, String> {
+        match value.as_str() {
+            "none" => Ok(Self::None),
+            "linear" => Ok(Self::Linear),
+            _ => Err(format!(
+                "`dem.material.wall_cohesion_model` = {value:?}: must be \"none\" or \"linear\""
+            )),
+        }
+    }
 }
 
 /// A plane wall: particles stay on the side the normal points to.
@@ -932,6 +1015,42 @@ impl Scene {
             check.non_negative("dem.material.friction", m.friction)?;
             check.non_negative("dem.material.surface_energy_j_m2", m.surface_energy_j_m2)?;
             check.non_negative("dem.material.wall_cohesion_j_m3", m.wall_cohesion_j_m3)?;
+            // A named model must agree with the values it reads: a law named but switched off
+            // by its value (or a value the named law would ignore) is a scene mistake.
+            match (m.normal_model, m.surface_energy_j_m2 > 0.0) {
+                (Some(NormalModel::Jkr), false) => {
+                    return Err(check.invalid(
+                        "dem.material.surface_energy_j_m2",
+                        m.surface_energy_j_m2,
+                        "must be > 0 with dem.material.normal_model = \"jkr\" (or name \"hertz\")",
+                    ))
+                }
+                (Some(NormalModel::Hertz), true) => {
+                    return Err(check.invalid(
+                        "dem.material.surface_energy_j_m2",
+                        m.surface_energy_j_m2,
+                        "is ignored by dem.material.normal_model = \"hertz\": set it to 0, or name \"jkr\"",
+                    ))
+                }
+                _ => {}
+            }
+            match (m.wall_cohesion_model, m.wall_cohesion_j_m3 > 0.0) {
+                (Some(WallCohesionModel::Linear), false) => {
+                    return Err(check.invalid(
+                        "dem.material.wall_cohesion_j_m3",
+                        m.wall_cohesion_j_m3,
+                        "must be > 0 with dem.material.wall_cohesion_model = \"linear\" (or name \"none\")",
+                    ))
+                }
+                (Some(WallCohesionModel::None), true) => {
+                    return Err(check.invalid(
+                        "dem.material.wall_cohesion_j_m3",
+                        m.wall_cohesion_j_m3,
+                        "is ignored by dem.material.wall_cohesion_model = \"none\": set it to 0, or name \"linear\"",
+                    ))
+                }
+                _ => {}
+            }
         }
         for (i, w) in dem.planes.iter().enumerate() {
             check.finite3(&format!("dem.planes[{i}].point_m"), &w.point_m)?;
@@ -1436,6 +1555,32 @@ positions_m = [[0.0, 0.0, 0.0]]
 
     const MATERIAL: &str = "\n[dem.material]\nshear_modulus_pa = 1e7\npoisson_ratio = 0.25\nrestitution = 0.55\nfriction = 0.8\n";
 
+    /// Scenes without the model keys keep their meaning: the law follows from the values, as
+    /// before the keys existed; a named law that agrees with its values is taken as named.
+    #[test]
+    fn material_models_default_to_what_the_values_imply() {
+        let material = |extra: &str| {
+            let s = parse(&format!("{MINIMAL}{MATERIAL}{extra}")).unwrap();
+            let m = s.dem.material.unwrap();
+            (m.normal_model(), m.wall_cohesion_model())
+        };
+        use NormalModel::*;
+        use WallCohesionModel::Linear;
+        assert_eq!(material(""), (Hertz, WallCohesionModel::None));
+        assert_eq!(
+            material("surface_energy_j_m2 = 0.1\nwall_cohesion_j_m3 = 1e3\n"),
+            (Jkr, Linear)
+        );
+        assert_eq!(
+            material("normal_model = \"jkr\"\nsurface_energy_j_m2 = 0.1\nwall_cohesion_model = \"linear\"\nwall_cohesion_j_m3 = 1e3\n"),
+            (Jkr, Linear)
+        );
+        assert_eq!(
+            material("normal_model = \"hertz\"\nwall_cohesion_model = \"none\"\n"),
+            (Hertz, WallCohesionModel::None)
+        );
+    }
+
     #[test]
     fn bad_dem_scenes_are_refused_naming_the_key() {
         let with = |extra: &str| parse(&format!("{MINIMAL}{extra}"));
@@ -1460,6 +1605,30 @@ positions_m = [[0.0, 0.0, 0.0]]
             (
                 format!("{MATERIAL}[dem.coulomb]\ncharge_c = 1e-14\ncutoff_m = 1e-5\n"),
                 "dem.coulomb.cutoff_m` = 0.00001: is not beyond the contact range",
+            ),
+            (
+                format!("{MATERIAL}normal_model = \"jkr\"\n"),
+                "dem.material.surface_energy_j_m2` = 0: must be > 0 with dem.material.normal_model = \"jkr\"",
+            ),
+            (
+                format!("{MATERIAL}normal_model = \"hertz\"\nsurface_energy_j_m2 = 0.1\n"),
+                "dem.material.surface_energy_j_m2` = 0.1: is ignored by dem.material.normal_model = \"hertz\"",
+            ),
+            (
+                format!("{MATERIAL}wall_cohesion_model = \"linear\"\n"),
+                "dem.material.wall_cohesion_j_m3` = 0: must be > 0 with dem.material.wall_cohesion_model = \"linear\"",
+            ),
+            (
+                format!("{MATERIAL}wall_cohesion_model = \"none\"\nwall_cohesion_j_m3 = 1e3\n"),
+                "dem.material.wall_cohesion_j_m3` = 1000: is ignored by dem.material.wall_cohesion_model = \"none\"",
+            ),
+            (
+                format!("{MATERIAL}normal_model = \"dmt\"\n"),
+                "`dem.material.normal_model` = \"dmt\": must be \"hertz\" or \"jkr\"",
+            ),
+            (
+                format!("{MATERIAL}wall_cohesion_model = \"sjkr\"\n"),
+                "`dem.material.wall_cohesion_model` = \"sjkr\": must be \"none\" or \"linear\"",
             ),
         ];
         for (extra, expected) in cases {
