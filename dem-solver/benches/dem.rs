@@ -28,7 +28,7 @@
 //!   history.
 //!
 //! Each (scene, N) builds the scene as TOML text through `Scene::parse` (for the bed, the
-//! lattice; the settled state is then set on `sim.particles`, since settled particles overlap
+//! lattice; the settled state is then set on `sim.state.particles`, since settled particles overlap
 //! by nanometres, which a scene file refuses), runs untimed warm-up intervals, then times
 //! `chunks` chunks of K `advance_interval` calls each and reports N * steps / seconds per chunk
 //! and the median over the chunks (one thread, so per core).
@@ -363,11 +363,19 @@ struct BedState {
     omega: Vec<[f64; 3]>,
 }
 
+/// Sets the particle set's vectors from the benchmark's plain arrays, slot by slot.
+fn set_vectors(dst: &mut [nalgebra::Vector3<f64>], src: &[[f64; 3]]) {
+    assert_eq!(dst.len(), src.len(), "one value per particle");
+    for (d, s) in dst.iter_mut().zip(src) {
+        *d = (*s).into();
+    }
+}
+
 fn new_sim(b: &Built, name: &str) -> DemSimulation {
     let scene = Scene::parse(&b.toml, Path::new(name)).unwrap_or_else(|e| panic!("{e}"));
     let mut sim = DemSimulation::from_scene(&scene).unwrap_or_else(|e| panic!("{e}"));
     if let Some(v) = &b.velocities {
-        sim.particles.velocity.copy_from_slice(v);
+        set_vectors(&mut sim.state.particles.velocity, v);
     }
     sim
 }
@@ -389,7 +397,7 @@ fn settle_bed(n: usize) -> BedState {
             );
         }
     }
-    let p = &sim.particles;
+    let p = &sim.state.particles;
     let ke: f64 = p.kinetic_energy();
     let top = p.position.iter().map(|x| x[2]).fold(0.0, f64::max);
     println!(
@@ -399,9 +407,9 @@ fn settle_bed(n: usize) -> BedState {
         sim.contacts().len() as f64 / n as f64
     );
     BedState {
-        position: p.position.clone(),
-        velocity: p.velocity.clone(),
-        omega: p.omega.clone(),
+        position: p.position.iter().map(|&x| x.into()).collect(),
+        velocity: p.velocity.iter().map(|&x| x.into()).collect(),
+        omega: p.omega.iter().map(|&x| x.into()).collect(),
     }
 }
 
@@ -582,10 +590,10 @@ fn run(kind: Kind, n: usize, state_dir: Option<&Path>) -> Outcome {
             Some(dir) => read_state(&dir.join(format!("bed-{n}.state")), n),
             None => settle_bed(n),
         };
-        let p = &mut sim.particles;
-        p.position.copy_from_slice(&state.position);
-        p.velocity.copy_from_slice(&state.velocity);
-        p.omega.copy_from_slice(&state.omega);
+        let p = &mut sim.state.particles;
+        set_vectors(&mut p.position, &state.position);
+        set_vectors(&mut p.velocity, &state.velocity);
+        set_vectors(&mut p.omega, &state.omega);
     }
     let mut interval = 0u64;
     for _ in 0..s.warmup_intervals {
@@ -620,7 +628,7 @@ fn run(kind: Kind, n: usize, state_dir: Option<&Path>) -> Outcome {
         );
         psps.push(rate);
     }
-    assert_eq!(sim.particles.len(), n, "particles were lost");
+    assert_eq!(sim.state.particles.len(), n, "particles were lost");
     let contacts_end = sim.contacts().len() as f64 / n as f64;
     println!(
         "CONTACTS scene={} n={n} per_particle_start={contacts_start:.4} per_particle_end={contacts_end:.4} warmup_steps={}",

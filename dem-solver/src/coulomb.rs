@@ -85,6 +85,14 @@
 
 pub use cfddem_scene::CoulombImages;
 use cfddem_scene::CoulombSection;
+use core::ops::{Index, IndexMut};
+
+/// A position the passes read by component, m: the particle set's `Vector3<f64>`, or a plain
+/// `[f64; 3]` (the cell list keeps its own sorted copy as arrays either way).
+pub trait Point: Index<usize, Output = f64> + Copy {}
+
+impl Point for [f64; 3] {}
+impl Point for nalgebra::Vector3<f64> {}
 
 /// Coulomb constant k_e = 1 / (4 pi eps_0), N m^2 C^-2 (CODATA 2018; the paper rounds to
 /// 8.988e9).
@@ -614,11 +622,11 @@ impl CoulombRepulsion {
     /// Adds the Coulomb force on every particle, N, to `forces` (it does not zero them).
     /// `positions` (m, raw: periodic axes need not be wrapped) and `charges` (C) are per slot.
     /// Uses and updates the caller's reusable `cells`. Deterministic; Newton's third law exact.
-    pub fn add_forces(
+    pub fn add_forces<X: Point, F: IndexMut<usize, Output = f64>>(
         &self,
-        positions: &[[f64; 3]],
+        positions: &[X],
         charges: &[f64],
-        forces: &mut [[f64; 3]],
+        forces: &mut [F],
         cells: &mut CoulombCells,
     ) -> CoulombPassStats {
         assert_eq!(positions.len(), charges.len(), "one charge per particle");
@@ -675,9 +683,9 @@ impl CoulombRepulsion {
     /// Total shifted Coulomb energy of the set, J: the sum over unordered pairs of
     /// [`Self::pair_energy`] (the images of the rule). Excludes the constant self-image
     /// energies.
-    pub fn total_energy(
+    pub fn total_energy<X: Point>(
         &self,
-        positions: &[[f64; 3]],
+        positions: &[X],
         charges: &[f64],
         cells: &mut CoulombCells,
     ) -> f64 {
@@ -712,11 +720,11 @@ impl CoulombRepulsion {
 
     /// Reference O(N^2) version of [`Self::add_forces`]: every pair i < j in slot order. For
     /// tests and small sets.
-    pub fn add_forces_direct(
+    pub fn add_forces_direct<X: Point, F: IndexMut<usize, Output = f64>>(
         &self,
-        positions: &[[f64; 3]],
+        positions: &[X],
         charges: &[f64],
-        forces: &mut [[f64; 3]],
+        forces: &mut [F],
     ) {
         assert_eq!(positions.len(), charges.len(), "one charge per particle");
         assert_eq!(positions.len(), forces.len(), "one force per particle");
@@ -738,7 +746,7 @@ impl CoulombRepulsion {
     }
 
     /// Reference O(N^2) version of [`Self::total_energy`].
-    pub fn total_energy_direct(&self, positions: &[[f64; 3]], charges: &[f64]) -> f64 {
+    pub fn total_energy_direct<X: Point>(&self, positions: &[X], charges: &[f64]) -> f64 {
         assert_eq!(positions.len(), charges.len(), "one charge per particle");
         let n = positions.len();
         let mut total = 0.0;
@@ -826,7 +834,7 @@ impl CoulombCells {
     /// and positions are taken modulo L; a free axis spans the particles' extent with cells no
     /// narrower than r_c. The total is capped near 2 N cells so a sparse set costs no more than
     /// a dense one.
-    fn build(&mut self, rep: &CoulombRepulsion, positions: &[[f64; 3]], charges: &[f64]) {
+    fn build<X: Point>(&mut self, rep: &CoulombRepulsion, positions: &[X], charges: &[f64]) {
         let n = positions.len();
         let rc = rep.cutoff_m;
         let max_cells = 2 * n + 27;
@@ -905,7 +913,8 @@ impl CoulombCells {
         self.pos.clear();
         self.charge.clear();
         for &i in &self.order {
-            self.pos.push(positions[i]);
+            let x = &positions[i];
+            self.pos.push([x[0], x[1], x[2]]);
             self.charge.push(charges[i].abs());
         }
     }

@@ -8,6 +8,7 @@
 //! periodic boundary between rebuilds.
 
 use crate::contact::ContactState;
+use nalgebra::Vector3;
 use std::collections::HashMap;
 
 #[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
@@ -30,7 +31,7 @@ pub struct NeighborList {
     skin_m: f64,
     periods: [Option<f64>; 3],
     origin: [f64; 3],
-    reference: Vec<[f64; 3]>,
+    reference: Vec<Vector3<f64>>,
     /// Particle ids by slot at the last build.
     old_ids: Vec<u64>,
     dirty: bool,
@@ -85,14 +86,14 @@ impl NeighborList {
 
     /// Rebuilds if needed; `ids` identify particles across rebuilds, so contact history follows
     /// the pair even when slots change.
-    pub fn update(&mut self, positions: &[[f64; 3]], ids: &[u64]) {
+    pub fn update(&mut self, positions: &[Vector3<f64>], ids: &[u64]) {
         if self.needs_rebuild(positions) {
             self.rebuild(positions, ids);
         }
     }
 
     /// Will the next `update` rebuild the list?
-    pub fn needs_rebuild(&self, positions: &[[f64; 3]]) -> bool {
+    pub fn needs_rebuild(&self, positions: &[Vector3<f64>]) -> bool {
         self.dirty || self.reference.len() != positions.len() || self.moved_too_far(positions)
     }
 
@@ -103,7 +104,7 @@ impl NeighborList {
 
     /// Slots ordered by the cell of width range + skin they fall in (x-major, then y, z; ties
     /// by slot): storing particles in this order keeps neighbours close in memory.
-    pub fn spatial_order(&self, positions: &[[f64; 3]]) -> Vec<u32> {
+    pub fn spatial_order(&self, positions: &[Vector3<f64>]) -> Vec<u32> {
         let cut = self.range_m + self.skin_m;
         let mut lo = [f64::INFINITY; 3];
         for x in positions {
@@ -111,7 +112,7 @@ impl NeighborList {
                 lo[k] = lo[k].min(x[k]);
             }
         }
-        let key = |x: &[f64; 3]| -> [i64; 3] {
+        let key = |x: &Vector3<f64>| -> [i64; 3] {
             core::array::from_fn(|k| ((x[k] - lo[k]) / cut).floor() as i64)
         };
         let mut order: Vec<u32> = (0..positions.len() as u32).collect();
@@ -128,21 +129,21 @@ impl NeighborList {
     /// The positions at the last build, and the square of half the skin, m^2: a particle
     /// farther than that from its reference may have a neighbour the list misses. For a caller
     /// that checks each particle as it moves it, in the same pass.
-    pub fn displacement_check(&self) -> (&[[f64; 3]], f64) {
+    pub fn displacement_check(&self) -> (&[Vector3<f64>], f64) {
         (&self.reference, 0.25 * self.skin_m * self.skin_m)
     }
 
-    fn moved_too_far(&self, positions: &[[f64; 3]]) -> bool {
+    fn moved_too_far(&self, positions: &[Vector3<f64>]) -> bool {
         let (_, limit2) = self.displacement_check();
-        positions.iter().zip(&self.reference).any(|(x, r)| {
-            let d = [x[0] - r[0], x[1] - r[1], x[2] - r[2]];
-            d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > limit2
-        })
+        positions
+            .iter()
+            .zip(&self.reference)
+            .any(|(x, r)| (x - r).norm_squared() > limit2)
     }
 
     /// Minimum-image shift to add to x_j so that it is the image nearest to x_i.
     #[inline]
-    pub fn image_shift(&self, xi: &[f64; 3], xj: &[f64; 3]) -> [f64; 3] {
+    pub fn image_shift(&self, xi: &Vector3<f64>, xj: &Vector3<f64>) -> [f64; 3] {
         let mut s = [0.0; 3];
         for k in 0..3 {
             if let Some(p) = self.periods[k] {
@@ -153,7 +154,7 @@ impl NeighborList {
     }
 
     /// Rebuilds the list now; `ids` carry the contact history across the rebuild.
-    pub fn rebuild(&mut self, positions: &[[f64; 3]], ids: &[u64]) {
+    pub fn rebuild(&mut self, positions: &[Vector3<f64>], ids: &[u64]) {
         // Keep the history of every pair that has one, keyed by particle ids.
         let mut history: HashMap<(u64, u64), crate::contact::ContactState> = HashMap::new();
         let old_ids: Vec<u64> = self.old_ids.drain(..).collect();
@@ -187,7 +188,7 @@ impl NeighborList {
                 size[k] = ((hi[k] - lo[k]) / dims[k] as f64).max(cut);
             }
         }
-        let cell_of = |x: &[f64; 3]| -> [usize; 3] {
+        let cell_of = |x: &Vector3<f64>| -> [usize; 3] {
             core::array::from_fn(|k| {
                 let c = ((x[k] - lo[k]) / size[k]).floor() as isize;
                 if self.periods[k].is_some() {
@@ -300,8 +301,8 @@ mod tests {
             (state >> 11) as f64 / (1u64 << 53) as f64
         };
         let n = 400;
-        let pos: Vec<[f64; 3]> = (0..n)
-            .map(|_| [rnd() * 3.7e-4, rnd() * 1.2e-3, rnd() * 0.05e-3])
+        let pos: Vec<Vector3<f64>> = (0..n)
+            .map(|_| Vector3::new(rnd() * 3.7e-4, rnd() * 1.2e-3, rnd() * 0.05e-3))
             .collect();
         let ids: Vec<u64> = (0..n as u64).collect();
         nl.update(&pos, &ids);
@@ -328,7 +329,11 @@ mod tests {
     #[test]
     fn history_follows_the_pair_across_a_rebuild_with_new_slots() {
         let mut nl = NeighborList::new(21e-6, 2e-6, [None; 3], [0.0; 3]).unwrap();
-        let pos = vec![[0.0, 0.0, 0.0], [19e-6, 0.0, 0.0], [1e-3, 0.0, 0.0]];
+        let pos = vec![
+            Vector3::zeros(),
+            Vector3::new(19e-6, 0.0, 0.0),
+            Vector3::new(1e-3, 0.0, 0.0),
+        ];
         nl.update(&pos, &[10, 11, 12]);
         nl.states[0].attached = true;
         // Reorder slots (as removal and insertion do) and force a rebuild.

@@ -149,25 +149,26 @@ impl DemOutput {
 
     /// A row of the time series and of `particles.csv`; with `snapshot`, also a VTK snapshot.
     pub fn write(&mut self, sim: &DemSimulation, snapshot: bool) -> std::io::Result<()> {
-        let p = &sim.particles;
-        let time_s = sim.time_s;
+        let p = &sim.state.particles;
+        let time_s = sim.state.time_s;
         let contacts = sim.contacts();
         let agg = Agglomerates::from_contacts(p.len(), &contacts);
         let m = p.momentum();
         let mut from_fluid = [0.0; 3];
         // With the particles that left through the outlet during the interval: the fluid gave
         // them momentum too.
-        let departed = sim.departed.iter().map(|d| &d.momentum_from_fluid);
+        let departed = sim.state.departed.iter().map(|d| &d.momentum_from_fluid);
         for j in p.momentum_from_fluid.iter().chain(departed) {
             for k in 0..3 {
                 from_fluid[k] += j[k];
             }
         }
-        let throats = self.observables.throat_measure(&p.position, &p.radius);
+        let xs: Vec<[f64; 3]> = p.position.iter().map(|&x| x.into()).collect();
+        let throats = self.observables.throat_measure(&xs, &p.radius);
         let now = RowCounters {
             time_s,
-            exited: sim.counters.exited,
-            exited_inlet: sim.counters.exited_inlet,
+            exited: sim.state.counters.exited,
+            exited_inlet: sim.state.counters.exited_inlet,
         };
         // Outflow per second since the previous row.
         let (outlet_rate, inlet_rate) = match self.last_row {
@@ -186,8 +187,8 @@ impl DemOutput {
             time_s,
             p.len() as f64,
             p.mass.iter().sum(),
-            sim.counters.inserted as f64,
-            sim.counters.exited as f64,
+            sim.state.counters.inserted as f64,
+            sim.state.counters.exited as f64,
             sim.deposited() as f64,
             agg.count() as f64,
             agg.largest() as f64,
@@ -199,7 +200,7 @@ impl DemOutput {
             from_fluid[0],
             from_fluid[1],
             from_fluid[2],
-            sim.counters.exited_inlet as f64,
+            sim.state.counters.exited_inlet as f64,
             mass_in_pack(
                 self.observables.pack_x_m,
                 p.position.iter().map(|x| x[0]),
@@ -235,7 +236,7 @@ impl DemOutput {
     /// component label of the contact graph) and that agglomerate's size (1 = a singleton),
     /// for the particle-distribution pictures of the paper report.
     pub fn write_final(&mut self, sim: &DemSimulation) -> std::io::Result<()> {
-        let p = &sim.particles;
+        let p = &sim.state.particles;
         let agg = Agglomerates::from_contacts(p.len(), &sim.contacts());
         let mut csv =
             CsvFile::create(&self.dir.join(FINAL_PARTICLES_FILE), FINAL_PARTICLES_HEADER)?;
@@ -243,7 +244,7 @@ impl DemOutput {
             let (x, v) = (p.position[i], p.velocity[i]);
             let label = agg.label[i];
             csv.row(&[
-                sim.time_s,
+                sim.state.time_s,
                 p.id[i] as f64,
                 x[0],
                 x[1],

@@ -1,16 +1,18 @@
 //! Particle storage: one contiguous array per quantity, indexed by slot, so the hot loops stream
 //! through memory.
 
+use nalgebra::Vector3;
+
 /// All particles of a run. Slot `i` of every vector belongs to the same particle.
 #[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
 pub struct ParticleSet {
     pub id: Vec<u64>,
     /// Centre position, m.
-    pub position: Vec<[f64; 3]>,
+    pub position: Vec<Vector3<f64>>,
     /// Velocity, m/s.
-    pub velocity: Vec<[f64; 3]>,
+    pub velocity: Vec<Vector3<f64>>,
     /// Angular velocity, rad/s.
-    pub omega: Vec<[f64; 3]>,
+    pub omega: Vec<Vector3<f64>>,
     /// Radius, m.
     pub radius: Vec<f64>,
     /// Mass, kg.
@@ -20,7 +22,7 @@ pub struct ParticleSet {
     /// 1 / (2/5 m r^2), the inverse moment of inertia of a solid sphere, 1/(kg m^2).
     pub inv_inertia: Vec<f64>,
     /// Momentum received from the fluid since the last coupling exchange, N s.
-    pub momentum_from_fluid: Vec<[f64; 3]>,
+    pub momentum_from_fluid: Vec<Vector3<f64>>,
 }
 
 impl ParticleSet {
@@ -35,21 +37,21 @@ impl ParticleSet {
     pub fn push(
         &mut self,
         id: u64,
-        position: [f64; 3],
-        velocity: [f64; 3],
+        position: Vector3<f64>,
+        velocity: Vector3<f64>,
         radius: f64,
         density: f64,
     ) {
         self.id.push(id);
         self.position.push(position);
         self.velocity.push(velocity);
-        self.omega.push([0.0; 3]);
+        self.omega.push(Vector3::zeros());
         self.radius.push(radius);
         let mass = density * sphere_volume(radius);
         self.mass.push(mass);
         self.inv_mass.push(1.0 / mass);
         self.inv_inertia.push(1.0 / (0.4 * mass * radius * radius));
-        self.momentum_from_fluid.push([0.0; 3]);
+        self.momentum_from_fluid.push(Vector3::zeros());
     }
 
     /// Removes slot `i`; the last particle takes its slot.
@@ -83,17 +85,15 @@ impl ParticleSet {
         self.mass
             .iter()
             .zip(&self.velocity)
-            .map(|(m, v)| 0.5 * m * dot(v, v))
+            .map(|(m, v)| 0.5 * m * v.norm_squared())
             .sum()
     }
 
     /// Total linear momentum, kg m/s.
-    pub fn momentum(&self) -> [f64; 3] {
-        let mut p = [0.0; 3];
+    pub fn momentum(&self) -> Vector3<f64> {
+        let mut p = Vector3::zeros();
         for (m, v) in self.mass.iter().zip(&self.velocity) {
-            for k in 0..3 {
-                p[k] += m * v[k];
-            }
+            p += v * *m;
         }
         p
     }
@@ -101,10 +101,6 @@ impl ParticleSet {
 
 pub fn sphere_volume(radius: f64) -> f64 {
     4.0 / 3.0 * core::f64::consts::PI * radius * radius * radius
-}
-
-pub fn dot(a: &[f64; 3], b: &[f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
 /// `v[k] = old v[order[k]]`.

@@ -16,8 +16,9 @@ pub const ENGINE_NAME: &str = "dem-solver";
 pub enum DemError {
     #[error(transparent)]
     Scene(#[from] SceneError),
+    /// Boxed: the coupling's error is large, and every `Result` of the run loop carries it.
     #[error(transparent)]
-    Coupling(#[from] CouplingError),
+    Coupling(Box<CouplingError>),
     #[error("{path}: cannot write output: {source}")]
     Output {
         path: String,
@@ -35,6 +36,12 @@ pub enum DemError {
         expected: usize,
         found: usize,
     },
+}
+
+impl From<CouplingError> for DemError {
+    fn from(e: CouplingError) -> Self {
+        DemError::Coupling(Box::new(e))
+    }
 }
 
 /// Runs the DEM side of a coupled run to the end time.
@@ -60,11 +67,10 @@ pub fn run(args: &EngineArgs) -> Result<(), DemError> {
     .map_err(out_err)?;
     let mut sim = DemSimulation::from_scene(&scene)?;
     if let Some(c) = resumed {
-        sim.restore(c.simulation)
-            .map_err(|reason| DemError::Restore {
-                path: args.resume.as_ref().expect("resumed").display().to_string(),
-                reason,
-            })?;
+        sim.restore(c.state).map_err(|reason| DemError::Restore {
+            path: args.resume.as_ref().expect("resumed").display().to_string(),
+            reason,
+        })?;
     }
     let handshake = Handshake::new(
         Role::Dem,
@@ -82,7 +88,11 @@ pub fn run(args: &EngineArgs) -> Result<(), DemError> {
     let checkpoint_every = scene.checkpoint_every_steps();
     let steps = scene.coupling_steps();
     let every = scene.output_every_steps();
-    tracing::info!(particles = sim.particles.len(), steps, "DEM run starts");
+    tracing::info!(
+        particles = sim.state.particles.len(),
+        steps,
+        "DEM run starts"
+    );
     let progress_every = (steps / 10).max(1);
     // The runner's progress display reads this file (engine_kit::progress).
     let mut progress = ProgressFile::new(&args.out, scene.run.end_time_s, steps);
@@ -97,16 +107,14 @@ pub fn run(args: &EngineArgs) -> Result<(), DemError> {
         let mut completes = (start > 0).then_some(start);
         for n in start..steps {
             if n > start && checkpoint_every.is_some_and(|e| n % e == 0) {
-                let state = DemCheckpoint {
-                    simulation: sim.checkpoint(),
-                    output: output.marks().map_err(out_err)?,
-                };
+                let state =
+                    DemCheckpoint::new(sim.checkpoint().clone(), output.marks().map_err(out_err)?);
                 ckpt::save(&args.out, &scene, Role::Dem, n, &state)?;
                 completes = Some(n);
             }
             let sent = send_particles(&mut endpoint, &mut sim)?;
             endpoint.receive(|header, samples| {
-                let p = &sim.particles;
+                let p = &sim.state.particles;
                 if samples.len() != sent || samples.iter().zip(&p.id).any(|(s, id)| s.id != *id) {
                     return Err(DemError::FluidMismatch {
                         step: header.step,
@@ -130,7 +138,7 @@ pub fn run(args: &EngineArgs) -> Result<(), DemError> {
                 let left_s = (steps - n - 1) as f64 / rate;
                 tracing::info!(
                     "t = {:.4e} s ({:.0} %), {rate:.0} coupling steps/s, about {left_s:.0} s left",
-                    sim.time_s,
+                    sim.state.time_s,
                     100.0 * (n + 1) as f64 / steps as f64
                 );
             }
@@ -149,7 +157,7 @@ pub fn run(args: &EngineArgs) -> Result<(), DemError> {
     match result {
         Ok(()) => {
             endpoint.finalize()?;
-            tracing::info!(time_s = sim.time_s, "DEM run finished");
+            tracing::info!(time_s = sim.state.time_s, "DEM run finished");
             Ok(())
         }
         Err(e) => {
@@ -193,11 +201,11 @@ impl ProgressFile {
         let wall_s = self.started.elapsed().as_secs_f64();
         self.last_write_s = wall_s;
         let progress = RunProgress {
-            time_s: sim.time_s,
+            time_s: sim.state.time_s,
             end_time_s: self.end_time_s,
             step,
             steps: self.steps,
-            particles: sim.particles.len() as u64,
+            particles: sim.state.particles.len() as u64,
             wall_s,
         };
         if let Err(e) = progress.write(&self.dir) {
@@ -215,33 +223,30 @@ impl ProgressFile {
 /// they carry only the momentum they took from the fluid, for the fluid's balance). Returns
 /// the number of records sent; the fluid answers each, and the answers beyond the particles
 /// are dropped.
-fn send_particles(
-    endpoint: &mut DemEndpoint,
-    sim: &mut DemSimulation,
-) -> Result<usize, CouplingError> {
-    let p = &sim.particles;
-    let (live, departed) = (p.len(), &sim.departed);
+fn send_particles(endpoint: &mut DemEndpoint, sim: &mut DemSimulation) -> Result<usize, DemError> {
+    let p = &sim.state.particles;
+    let (live, departed) = (p.len(), &sim.state.departed);
     let sent = live + departed.len();
-    endpoint.send(sim.time_s, sent, |i| match i.checked_sub(live) {
+    endpoint.send(sim.state.time_s, sent, |i| match i.checked_sub(live) {
         Some(d) => ParticleState {
             id: departed[d].id,
-            position_m: departed[d].position,
-            velocity_m_s: departed[d].velocity,
+            position_m: departed[d].position.into(),
+            velocity_m_s: departed[d].velocity.into(),
             radius_m: 0.0,
-            momentum_from_fluid_n_s: departed[d].momentum_from_fluid,
+            momentum_from_fluid_n_s: departed[d].momentum_from_fluid.into(),
         },
         None => live_record(p, i),
     })?;
-    sim.departed.clear();
+    sim.state.departed.clear();
     Ok(sent)
 }
 
 fn live_record(p: &crate::particles::ParticleSet, i: usize) -> ParticleState {
     ParticleState {
         id: p.id[i],
-        position_m: p.position[i],
-        velocity_m_s: p.velocity[i],
+        position_m: p.position[i].into(),
+        velocity_m_s: p.velocity[i].into(),
         radius_m: p.radius[i],
-        momentum_from_fluid_n_s: p.momentum_from_fluid[i],
+        momentum_from_fluid_n_s: p.momentum_from_fluid[i].into(),
     }
 }

@@ -3,11 +3,12 @@
 //! one at y = L_y: the nearest image of its axis is used).
 
 use cfddem_scene::{CylinderWall, PlaneWall};
+use nalgebra::Vector3;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Wall {
     /// Unit normal pointing into the region particles occupy; `offset` = n . point.
-    Plane { normal: [f64; 3], offset: f64 },
+    Plane { normal: Vector3<f64>, offset: f64 },
     /// Axis along z through (x, y).
     CylinderZ { center: [f64; 2], radius: f64 },
 }
@@ -18,17 +19,16 @@ pub struct WallContact {
     /// Overlap delta = r - distance to the surface, m (negative: gap).
     pub overlap_m: f64,
     /// Unit normal from the wall to the particle centre.
-    pub normal: [f64; 3],
+    pub normal: Vector3<f64>,
 }
 
 impl Wall {
     pub fn plane(w: &PlaneWall) -> Self {
-        let n = w.normal;
-        let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
-        let normal = [n[0] / len, n[1] / len, n[2] / len];
+        let n = Vector3::from(w.normal);
+        let normal = n / n.norm();
         Wall::Plane {
             normal,
-            offset: normal[0] * w.point_m[0] + normal[1] * w.point_m[1] + normal[2] * w.point_m[2],
+            offset: normal.dot(&Vector3::from(w.point_m)),
         }
     }
 
@@ -42,10 +42,10 @@ impl Wall {
     /// Contact geometry of a sphere (centre `x`, radius `r`), using the nearest periodic image
     /// of a cylinder's axis along x and y (`periods`).
     #[inline]
-    pub fn contact(&self, x: &[f64; 3], r: f64, periods: &[Option<f64>; 3]) -> WallContact {
+    pub fn contact(&self, x: &Vector3<f64>, r: f64, periods: &[Option<f64>; 3]) -> WallContact {
         match *self {
             Wall::Plane { normal, offset } => {
-                let dist = normal[0] * x[0] + normal[1] * x[1] + normal[2] * x[2] - offset;
+                let dist = normal.dot(x) - offset;
                 WallContact {
                     overlap_m: r - dist,
                     normal,
@@ -60,9 +60,9 @@ impl Wall {
                 }
                 let rho = (d[0] * d[0] + d[1] * d[1]).sqrt();
                 let normal = if rho > 0.0 {
-                    [d[0] / rho, d[1] / rho, 0.0]
+                    Vector3::new(d[0] / rho, d[1] / rho, 0.0)
                 } else {
-                    [1.0, 0.0, 0.0]
+                    Vector3::x()
                 };
                 WallContact {
                     overlap_m: r + radius - rho,
@@ -90,7 +90,7 @@ mod tests {
         });
         let periods = [None, Some(1.2e-3), None];
         // Just inside y = L_y, 0.26 mm from the axis image at y = 1.2 mm.
-        let c = w.contact(&[1e-3, 1.2e-3 - 0.26e-3, 0.0], 10e-6, &periods);
+        let c = w.contact(&Vector3::new(1e-3, 1.2e-3 - 0.26e-3, 0.0), 10e-6, &periods);
         assert!((c.overlap_m - (10e-6 + 0.25e-3 - 0.26e-3)).abs() < 1e-15);
         assert!(
             (c.normal[1] + 1.0).abs() < 1e-12,
@@ -99,8 +99,12 @@ mod tests {
         );
         // Without periodicity the same point is far from the axis at y = 0.
         assert!(
-            w.contact(&[1e-3, 1.2e-3 - 0.26e-3, 0.0], 10e-6, &[None; 3])
-                .overlap_m
+            w.contact(
+                &Vector3::new(1e-3, 1.2e-3 - 0.26e-3, 0.0),
+                10e-6,
+                &[None; 3]
+            )
+            .overlap_m
                 < -0.5e-3
         );
     }
@@ -111,8 +115,8 @@ mod tests {
             point_m: [0.0, 0.0, 1.0],
             normal: [0.0, 0.0, 2.0],
         });
-        let c = w.contact(&[0.3, 0.1, 1.0 + 8e-6], 10e-6, &[None; 3]);
+        let c = w.contact(&Vector3::new(0.3, 0.1, 1.0 + 8e-6), 10e-6, &[None; 3]);
         assert!((c.overlap_m - 2e-6).abs() < 1e-15);
-        assert_eq!(c.normal, [0.0, 0.0, 1.0]);
+        assert_eq!(c.normal, Vector3::z());
     }
 }

@@ -132,8 +132,8 @@ impl<M: ContactModel> Run<M> {
                 ];
                 PairGeometry {
                     overlap_m: i.r + j.r - dist,
-                    normal: n,
-                    rel_velocity_m_s: v,
+                    normal: n.into(),
+                    rel_velocity_m_s: v.into(),
                     r_star_m: 1.0 / (1.0 / i.r + 1.0 / j.r),
                     m_star_kg: 1.0 / (1.0 / i.m + 1.0 / j.m),
                 }
@@ -143,8 +143,8 @@ impl<M: ContactModel> Run<M> {
                 let wi = cross(&i.w, &[0.0, 0.0, -i.r]);
                 PairGeometry {
                     overlap_m: i.r - i.x[2],
-                    normal: n,
-                    rel_velocity_m_s: [i.v[0] + wi[0], i.v[1] + wi[1], i.v[2] + wi[2]],
+                    normal: n.into(),
+                    rel_velocity_m_s: [i.v[0] + wi[0], i.v[1] + wi[1], i.v[2] + wi[2]].into(),
                     r_star_m: i.r,
                     m_star_kg: i.m,
                 }
@@ -160,17 +160,18 @@ impl<M: ContactModel> Run<M> {
         self.f = [[0.0; 3]; 2];
         self.tq = [[0.0; 3]; 2];
         if let Some(c) = out {
-            let n = g.normal;
-            self.f[0] = c.force_n;
+            let n: [f64; 3] = g.normal.into();
+            let force_n: [f64; 3] = c.force_n.into();
+            self.f[0] = force_n;
             self.tq[0] = cross(
                 &[
                     -self.b[0].r * n[0],
                     -self.b[0].r * n[1],
                     -self.b[0].r * n[2],
                 ],
-                &c.force_n,
+                &force_n,
             );
-            let fj = [-c.force_n[0], -c.force_n[1], -c.force_n[2]];
+            let fj = [-force_n[0], -force_n[1], -force_n[2]];
             self.f[1] = fj;
             self.tq[1] = cross(
                 &[self.b[1].r * n[0], self.b[1].r * n[1], self.b[1].r * n[2]],
@@ -703,8 +704,8 @@ fn jkr_pair(restitution: f64, gamma: f64) -> HertzMindlinJkr {
 fn at_rest(overlap_m: f64) -> PairGeometry {
     PairGeometry {
         overlap_m,
-        normal: [1.0, 0.0, 0.0],
-        rel_velocity_m_s: [0.0; 3],
+        normal: [1.0, 0.0, 0.0].into(),
+        rel_velocity_m_s: [0.0; 3].into(),
         r_star_m: 0.5 * RADIUS_M,
         m_star_kg: 0.5 * particle_mass_kg(),
     }
@@ -952,8 +953,8 @@ fn contact_force_call_cost() {
                 let (c, s) = ((0.37 * t).cos(), (0.37 * t).sin());
                 PairGeometry {
                     overlap_m: 1e-8 * (1.0 + 0.5 * (0.11 * t).sin()),
-                    normal: [c * 0.6, s * 0.6, 0.8],
-                    rel_velocity_m_s: [1e-3 * s, -2e-3 * c, 3e-3 * (0.7 * t).sin()],
+                    normal: [c * 0.6, s * 0.6, 0.8].into(),
+                    rel_velocity_m_s: [1e-3 * s, -2e-3 * c, 3e-3 * (0.7 * t).sin()].into(),
                     r_star_m: 5e-6,
                     m_star_kg: 5.4e-12,
                 }

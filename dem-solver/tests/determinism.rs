@@ -72,7 +72,13 @@ fn block() -> String {
     s + "]\n"
 }
 
-fn run(threads: usize) -> (Vec<[f64; 3]>, Vec<[f64; 3]>, usize) {
+fn run(
+    threads: usize,
+) -> (
+    Vec<nalgebra::Vector3<f64>>,
+    Vec<nalgebra::Vector3<f64>>,
+    usize,
+) {
     let text = SCENE.replace(
         "capacity = 5000\n",
         &format!("capacity = 5000\n{}", block()),
@@ -90,8 +96,8 @@ fn run(threads: usize) -> (Vec<[f64; 3]>, Vec<[f64; 3]>, usize) {
             contacts = contacts.max(sim.contacts().len());
         }
         (
-            sim.particles.position.clone(),
-            sim.particles.velocity.clone(),
+            sim.state.particles.position.clone(),
+            sim.state.particles.velocity.clone(),
             contacts,
         )
     })
@@ -107,9 +113,9 @@ fn one_and_two_threads_give_identical_bits() {
         x1.len()
     );
     assert_eq!(c1, c2);
-    let bits = |v: &[[f64; 3]]| {
+    let bits = |v: &[nalgebra::Vector3<f64>]| {
         v.iter()
-            .flat_map(|a| a.map(f64::to_bits))
+            .flat_map(|a| a.iter().map(|x| x.to_bits()))
             .collect::<Vec<_>>()
     };
     assert!(bits(&x1) == bits(&x2), "positions differ");

@@ -49,7 +49,7 @@ fn velocity_after(options: &str, grad_p: [f64; 3], intervals: u64) -> [f64; 3] {
         }]);
         sim.advance_interval(n).unwrap();
     }
-    sim.particles.velocity[0]
+    sim.state.particles.velocity[0].into()
 }
 
 fn assert_close(got: f64, expected: f64, what: &str) {

@@ -42,7 +42,7 @@ fn worst_error(drag_update: &str) -> f64 {
     let mut worst: f64 = 0.0;
     for n in 0..((5.0 * tau / 1e-5) as u64) {
         // What a fluid engine sends: the sample at the particle and the drag for its velocity.
-        let v = sim.particles.velocity[0];
+        let v = sim.state.particles.velocity[0];
         sim.set_fluid(&[FluidSample {
             id: 0,
             fluid_velocity_m_s: [u, 0.0, 0.0],
@@ -52,8 +52,8 @@ fn worst_error(drag_update: &str) -> f64 {
             ..Default::default()
         }]);
         sim.advance_interval(n).unwrap();
-        let exact = u * (1.0 - (-sim.time_s / tau).exp());
-        worst = worst.max((sim.particles.velocity[0][0] - exact).abs() / u);
+        let exact = u * (1.0 - (-sim.state.time_s / tau).exp());
+        worst = worst.max((sim.state.particles.velocity[0][0] - exact).abs() / u);
     }
     worst
 }

@@ -1,18 +1,18 @@
-//! Hertz-Mindlin (no slip), EDEM's default contact model (seed eqs. 7-13).
+//! Hertz-Mindlin (no slip), EDEM's default contact model (paper eqs. 7-13).
 
 use super::material::{check_friction, check_modulus, wall_moduli};
 use super::{
-    axpy, damping_ratio_factor, dot, effective_shear_modulus_pa, effective_youngs_modulus_pa,
-    ContactForce, ContactModel, ContactParamError, ContactState, ElasticMaterial,
-    MindlinTangential, PairGeometry, WallElasticity,
+    damping_ratio_factor, effective_shear_modulus_pa, effective_youngs_modulus_pa, ContactForce,
+    ContactModel, ContactParamError, ContactState, ElasticMaterial, MindlinTangential,
+    PairGeometry, WallElasticity,
 };
 
 /// Hertz normal spring with the Tsuji-type dashpot, Mindlin no-slip tangential spring and
 /// Coulomb friction:
 ///
 /// - F_n = 4/3 E* sqrt(R*) delta^{3/2} (Hertz), with contact radius a = sqrt(R* delta);
-/// - F_n^d = -2 sqrt(5/6) beta sqrt(S_n m*) v_n, S_n = 2 E* a (seed eqs. 7, 8, 12);
-/// - tangential part: [`MindlinTangential`] with S_t = 8 G* a (seed eqs. 9-11), capped at
+/// - F_n^d = -2 sqrt(5/6) beta sqrt(S_n m*) v_n, S_n = 2 E* a (paper eqs. 7, 8, 12);
+/// - tangential part: [`MindlinTangential`] with S_t = 8 G* a (paper eqs. 9-11), capped at
 ///   mu F_n (elastic normal force, see the NOTE there).
 ///
 /// NOTE (no clipping of the normal force): the net normal force F_n + F_n^d is *not* clipped at
@@ -118,14 +118,14 @@ impl ContactModel for HertzMindlin {
         let n = &pair.normal;
         let v = &pair.rel_velocity_m_s;
         let a = (pair.r_star_m * delta).sqrt();
-        let s_n = 2.0 * self.e_star_pa * a; // seed eq. 8
+        let s_n = 2.0 * self.e_star_pa * a; // paper eq. 8
         let f_elastic = (2.0 / 3.0) * s_n * delta; // = 4/3 E* sqrt(R*) delta^{3/2}
-        let v_n = dot(v, n); // > 0: separating
-        let c_n = self.damping * (s_n * pair.m_star_kg).sqrt(); // seed eq. 7
+        let v_n = v.dot(n); // > 0: separating
+        let c_n = self.damping * (s_n * pair.m_star_kg).sqrt(); // paper eq. 7
         let f_normal = f_elastic - c_n * v_n;
 
-        let v_t = axpy(v, -v_n, n);
-        // seed eqs. 10-11, with sqrt(S_t m*) = sqrt(S_n m*) sqrt(S_t / S_n).
+        let v_t = v - n * v_n;
+        // paper eqs. 10-11, with sqrt(S_t m*) = sqrt(S_n m*) sqrt(S_t / S_n).
         let s_t = self.tangential.stiffness_n_m(a);
         let c_t = c_n * self.sqrt_st_over_sn;
         let f_t = self
@@ -133,7 +133,7 @@ impl ContactModel for HertzMindlin {
             .force(n, &v_t, s_t, c_t, f_elastic, state, dt_s);
 
         Some(ContactForce {
-            force_n: axpy(&f_t, f_normal, n),
+            force_n: f_t + n * f_normal,
             normal_n: f_normal,
         })
     }
@@ -147,6 +147,7 @@ impl ContactModel for HertzMindlin {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::Vector3;
 
     fn paper_pair(restitution: f64) -> HertzMindlin {
         let p = ElasticMaterial::from_shear_modulus(1e7, 0.25).unwrap();
@@ -156,8 +157,8 @@ mod tests {
     fn pair(overlap_m: f64, normal: [f64; 3], v: [f64; 3]) -> PairGeometry {
         PairGeometry {
             overlap_m,
-            normal,
-            rel_velocity_m_s: v,
+            normal: normal.into(),
+            rel_velocity_m_s: v.into(),
             r_star_m: 5e-6,
             m_star_kg: 5.445e-12,
         }
@@ -205,7 +206,7 @@ mod tests {
             f.normal_n,
             expected
         );
-        assert_eq!(f.force_n, [f.normal_n, 0.0, 0.0]);
+        assert_eq!(f.force_n, Vector3::new(f.normal_n, 0.0, 0.0));
     }
 
     #[test]
@@ -253,15 +254,16 @@ mod tests {
         let mut slid = 0;
         for _ in 0..10_000 {
             let mut n = [rnd(), rnd(), rnd()];
-            let l = dot(&n, &n).sqrt();
+            let l = Vector3::from(n).norm();
             n = [n[0] / l, n[1] / l, n[2] / l];
             let v = [0.1 * rnd(), 0.1 * rnd(), 0.1 * rnd()];
             let overlap = 2e-8 * (rnd() + 0.5001);
             let p = pair(overlap, n, v);
             let f = m.force(&p, &mut s, 1e-7).unwrap();
-            let ft = axpy(&f.force_n, -f.normal_n, &n);
+            let n = Vector3::from(n);
+            let ft = f.force_n - n * f.normal_n;
             let cap = 0.8 * m.elastic_normal_force_n(overlap, p.r_star_m);
-            let ft_mag = dot(&ft, &ft).sqrt();
+            let ft_mag = ft.norm();
             assert!(
                 ft_mag <= cap * (1.0 + 1e-12),
                 "|F_t| = {ft_mag:e} > mu F_n = {cap:e}"
@@ -271,7 +273,7 @@ mod tests {
             }
             // The history is kept in the tangent plane.
             let h = s.tangential_overlap_m;
-            assert!(dot(&h, &n).abs() <= 1e-12 * dot(&h, &h).sqrt() + 1e-30);
+            assert!(h.dot(&n).abs() <= 1e-12 * h.norm() + 1e-30);
         }
         assert!(
             slid > 100,

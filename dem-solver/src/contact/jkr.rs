@@ -1,14 +1,14 @@
-//! Hertz-Mindlin with JKR cohesion (seed eqs. 3-4 for the normal elastic force, eqs. 7-12 for
+//! Hertz-Mindlin with JKR cohesion (paper eqs. 3-4 for the normal elastic force, eqs. 7-12 for
 //! damping and the tangential part), as EDEM's "Hertz-Mindlin with JKR".
 
 use super::material::{check_friction, check_modulus, wall_moduli};
 use super::{
-    axpy, cbrt_positive, damping_ratio_factor, dot, effective_shear_modulus_pa,
-    effective_youngs_modulus_pa, ContactForce, ContactModel, ContactParamError, ContactState,
-    ElasticMaterial, MindlinTangential, PairGeometry, WallElasticity,
+    cbrt_positive, damping_ratio_factor, effective_shear_modulus_pa, effective_youngs_modulus_pa,
+    ContactForce, ContactModel, ContactParamError, ContactState, ElasticMaterial,
+    MindlinTangential, PairGeometry, WallElasticity,
 };
 
-/// JKR normal law implemented exactly as printed in seed eqs. 3-4, with gamma the surface
+/// JKR normal law implemented exactly as printed in paper eqs. 3-4, with gamma the surface
 /// energy density of the scene (the paper's SED, J/m^2):
 ///
 /// ```text
@@ -247,11 +247,11 @@ impl ContactModel for HertzMindlinJkr {
         let n = &pair.normal;
         let v = &pair.rel_velocity_m_s;
         let s_n = 2.0 * self.e_star_pa * a; // eq. 8 with the JKR contact radius
-        let v_n = dot(v, n);
+        let v_n = v.dot(n);
         let c_n = self.damping * (s_n * pair.m_star_kg).sqrt(); // eq. 7
         let f_normal = f_elastic - c_n * v_n;
 
-        let v_t = axpy(v, -v_n, n);
+        let v_t = v - n * v_n;
         let s_t = self.tangential.stiffness_n_m(a);
         let c_t = c_n * self.sqrt_st_over_sn;
         let f_t = self
@@ -259,7 +259,7 @@ impl ContactModel for HertzMindlinJkr {
             .force(n, &v_t, s_t, c_t, f_repulsive, state, dt_s);
 
         Some(ContactForce {
-            force_n: axpy(&f_t, f_normal, n),
+            force_n: f_t + n * f_normal,
             normal_n: f_normal,
         })
     }
@@ -386,8 +386,8 @@ mod tests {
             let overlap = 2e-8 * (0.03 * t).cos(); // goes into tension, stays attached
             let g = |n: [f64; 3], v: [f64; 3]| PairGeometry {
                 overlap_m: overlap,
-                normal: n,
-                rel_velocity_m_s: v,
+                normal: n.into(),
+                rel_velocity_m_s: v.into(),
                 r_star_m: R_STAR,
                 m_star_kg: 5.445e-12,
             };

@@ -98,13 +98,13 @@ impl WallElasticity {
     }
 }
 
-/// Equivalent Young's modulus E*, Pa: 1/E* = (1 - nu1^2)/E1 + (1 - nu2^2)/E2 (seed eq. 5 as
+/// Equivalent Young's modulus E*, Pa: 1/E* = (1 - nu1^2)/E1 + (1 - nu2^2)/E2 (paper eq. 5 as
 /// corrected in DESIGN.md: the paper prints it without Poisson's ratio). `None` is a rigid body.
 pub fn effective_youngs_modulus_pa(a: &ElasticMaterial, b: Option<&ElasticMaterial>) -> f64 {
     1.0 / (a.normal_compliance() + b.map_or(0.0, ElasticMaterial::normal_compliance))
 }
 
-/// Equivalent shear modulus G*, Pa: 1/G* = (2 - nu1)/G1 + (2 - nu2)/G2 (seed eq. 13 as
+/// Equivalent shear modulus G*, Pa: 1/G* = (2 - nu1)/G1 + (2 - nu2)/G2 (paper eq. 13 as
 /// corrected in DESIGN.md). `None` is a rigid body.
 pub fn effective_shear_modulus_pa(a: &ElasticMaterial, b: Option<&ElasticMaterial>) -> f64 {
     1.0 / (a.shear_compliance() + b.map_or(0.0, ElasticMaterial::shear_compliance))
@@ -119,7 +119,7 @@ pub(crate) fn wall_moduli(particle: &ElasticMaterial, wall: &WallElasticity) -> 
     )
 }
 
-/// The factor -2 sqrt(5/6) beta >= 0 of seed eqs. 7 and 11, with beta = ln e / sqrt(ln^2 e +
+/// The factor -2 sqrt(5/6) beta >= 0 of paper eqs. 7 and 11, with beta = ln e / sqrt(ln^2 e +
 /// pi^2) from eq. 12. beta is negative for e < 1, so the factor is positive and the dashpot
 /// force -factor sqrt(S m*) v opposes the relative velocity. e = 1 gives 0 (no damping).
 pub fn damping_ratio_factor(restitution: f64) -> Result<f64, ContactParamError> {

@@ -13,11 +13,11 @@
 //!
 //! Models (one file each; LIGGGHTS-style composition, EDEM's names):
 //! - [`HertzMindlin`] (`hertz_mindlin.rs`): Hertz normal spring, Tsuji-type dashpot, Mindlin
-//!   no-slip tangential spring with Coulomb cap (seed eqs. 7-13). Particle-particle without
+//!   no-slip tangential spring with Coulomb cap (paper eqs. 7-13). Particle-particle without
 //!   adhesion, and the base of the wall contact.
-//! - [`HertzMindlinJkr`] (`jkr.rs`): the same with the JKR normal law of seed eqs. 3-4 as
+//! - [`HertzMindlinJkr`] (`jkr.rs`): the same with the JKR normal law of paper eqs. 3-4 as
 //!   printed (work of adhesion 2 gamma; pull-off 3 pi gamma R*), with hysteresis.
-//! - [`WithWallCohesion`] / [`LinearWallCohesion`] (`wall_cohesion.rs`): seed eq. 14, F = K A,
+//! - [`WithWallCohesion`] / [`LinearWallCohesion`] (`wall_cohesion.rs`): paper eq. 14, F = K A,
 //!   on top of any model; [`HertzMindlinWallCohesion`] is the paper's particle-wall contact.
 //! - [`MindlinTangential`] (`tangential.rs`): the tangential part all of them share.
 //!
@@ -29,10 +29,14 @@
 //! - the JKR contact radius is solved in closed form, one cube root per call - `jkr.rs`;
 //! - the cohesion area is the Hertz contact patch pi R* delta - `wall_cohesion.rs`.
 //!
-//! Hot loop: no allocation, no dynamic dispatch, `#[inline]` force functions, plain `[f64; 3]`.
+//! Hot loop: no allocation, no dynamic dispatch, `#[inline]` force functions, nalgebra's
+//! `Vector3<f64>` (a plain `[f64; 3]` in memory; `dot`, `cross` and the component-wise
+//! operations sum in the order the hand-written formulas did, so the bits are those).
 //! Measured (release, a 2-core Xeon VM, 4096 independent contacts): 13-22 ns per
 //! Hertz-Mindlin call and 45-60 ns per JKR call, depending on load (`contact_force_call_cost`,
 //! an ignored test: `cargo test --release -p dem-solver contact -- --ignored --nocapture`).
+
+use nalgebra::Vector3;
 
 /// Geometry and kinematics of one pair at the current step.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -40,10 +44,10 @@ pub struct PairGeometry {
     /// Normal overlap delta_n, m (negative: gap).
     pub overlap_m: f64,
     /// Unit normal from j to i.
-    pub normal: [f64; 3],
+    pub normal: Vector3<f64>,
     /// Velocity of i relative to j at the contact point, m/s.
-    pub rel_velocity_m_s: [f64; 3],
-    /// Effective radius R* = (1/R_i + 1/R_j)^-1, m (seed eq. 6).
+    pub rel_velocity_m_s: Vector3<f64>,
+    /// Effective radius R* = (1/R_i + 1/R_j)^-1, m (paper eq. 6).
     pub r_star_m: f64,
     /// Effective mass m* = (1/m_i + 1/m_j)^-1, kg.
     pub m_star_kg: f64,
@@ -53,8 +57,8 @@ pub struct PairGeometry {
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct ContactState {
     /// Tangential spring displacement delta_t, m, kept in the tangent plane.
-    pub tangential_overlap_m: [f64; 3],
-    /// JKR: the contact formed and has not yet broken off (the hysteresis of seed eqs. 3-4).
+    pub tangential_overlap_m: Vector3<f64>,
+    /// JKR: the contact formed and has not yet broken off (the hysteresis of paper eqs. 3-4).
     pub attached: bool,
 }
 
@@ -62,7 +66,7 @@ pub struct ContactState {
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ContactForce {
     /// Total force on i, N.
-    pub force_n: [f64; 3],
+    pub force_n: Vector3<f64>,
     /// Normal component along `normal` (positive: repulsive), N.
     pub normal_n: f64,
 }
@@ -97,19 +101,6 @@ pub use material::{
 pub use tangential::MindlinTangential;
 pub use wall_cohesion::{HertzMindlinWallCohesion, LinearWallCohesion, WithWallCohesion};
 
-// Small 3-vector helpers for the contact kernels (plain arrays, everything inlined).
-
-#[inline(always)]
-pub(crate) fn dot(a: &[f64; 3], b: &[f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-/// a + s b
-#[inline(always)]
-pub(crate) fn axpy(a: &[f64; 3], s: f64, b: &[f64; 3]) -> [f64; 3] {
-    [a[0] + s * b[0], a[1] + s * b[1], a[2] + s * b[2]]
-}
-
 /// Cube root of a positive, normal, finite `x`, to 1 ulp (measured max relative error 2.2e-16
 /// over 1e-300..1e300), about 2.5x faster than `f64::cbrt`: exponent/3 bit trick (~3 %), two
 /// Halley steps (cubic convergence), one Newton polish.
@@ -122,9 +113,4 @@ pub(crate) fn cbrt_positive(x: f64) -> f64 {
     let y3 = y * y * y;
     y *= (y3 + 2.0 * x) / (2.0 * y3 + x);
     y - (y - x / (y * y)) * (1.0 / 3.0)
-}
-
-#[inline(always)]
-pub(crate) fn scale(s: f64, a: &[f64; 3]) -> [f64; 3] {
-    [s * a[0], s * a[1], s * a[2]]
 }

@@ -1,14 +1,15 @@
-//! The Mindlin no-slip tangential part shared by every normal law (seed eqs. 9-11): a spring on
+//! The Mindlin no-slip tangential part shared by every normal law (paper eqs. 9-11): a spring on
 //! the accumulated tangential displacement, a dashpot, and a Coulomb cap with history reset.
 
-use super::{axpy, dot, scale, ContactState};
+use super::ContactState;
+use nalgebra::Vector3;
 
 /// Tangential spring-dashpot with Coulomb friction, EDEM's "Hertz-Mindlin (no slip)" tangential
 /// force:
 ///
-/// - F_t = -S_t delta_t with S_t = 8 G* a (seed eqs. 9-10; a = sqrt(R* delta_n) for Hertz, the
+/// - F_t = -S_t delta_t with S_t = 8 G* a (paper eqs. 9-10; a = sqrt(R* delta_n) for Hertz, the
 ///   JKR contact radius for JKR),
-/// - F_t^d = -2 sqrt(5/6) beta sqrt(S_t m*) v_t (seed eq. 11, corrected as in DESIGN.md),
+/// - F_t^d = -2 sqrt(5/6) beta sqrt(S_t m*) v_t (paper eq. 11, corrected as in DESIGN.md),
 /// - |F_t + F_t^d| <= mu F_load; when the cap binds, the sum is scaled down to the cap and the
 ///   spring history is reset to it, delta_t = -F_t / S_t (the usual "history reset on sliding",
 ///   as in LIGGGHTS' `tangential history`).
@@ -62,46 +63,42 @@ impl MindlinTangential {
     #[allow(clippy::too_many_arguments)] // all scalars of the hot loop, no struct to build per call
     pub fn force(
         &self,
-        normal: &[f64; 3],
-        v_t: &[f64; 3],
+        normal: &Vector3<f64>,
+        v_t: &Vector3<f64>,
         s_t: f64,
         c_t: f64,
         friction_load_n: f64,
         state: &mut ContactState,
         dt_s: f64,
-    ) -> [f64; 3] {
+    ) -> Vector3<f64> {
         let mut h = state.tangential_overlap_m;
         // Rotate the stored displacement into the current tangent plane (the pair turned since
         // the last step), keeping its length: project out the normal part, rescale.
         // (Below round-off, hn^2 <= 1e-16 |h|^2, the length changes by < 1e-16: project only.)
-        let hn = dot(&h, normal);
-        let before = dot(&h, &h);
-        h = axpy(&h, -hn, normal);
+        let hn = h.dot(normal);
+        let before = h.norm_squared();
+        h -= normal * hn;
         if hn * hn > 1e-16 * before {
-            let after = dot(&h, &h);
+            let after = h.norm_squared();
             if after > 0.0 {
-                h = scale((before / after).sqrt(), &h);
+                h *= (before / after).sqrt();
             }
         }
         // Incremental tangential displacement of this step.
-        h = axpy(&h, dt_s, v_t);
+        h += v_t * dt_s;
 
-        // seed eqs. 9 and 11.
-        let mut f = [
-            -s_t * h[0] - c_t * v_t[0],
-            -s_t * h[1] - c_t * v_t[1],
-            -s_t * h[2] - c_t * v_t[2],
-        ];
+        // paper eqs. 9 and 11.
+        let mut f = h * -s_t - v_t * c_t;
         let cap = self.friction * friction_load_n;
-        let f2 = dot(&f, &f);
+        let f2 = f.norm_squared();
         if f2 > cap * cap {
             // Sliding: scale to the Coulomb cap and reset the spring to carry exactly that force.
             let ratio = cap / f2.sqrt();
-            f = scale(ratio, &f);
+            f *= ratio;
             h = if s_t > 0.0 {
-                scale(-1.0 / s_t, &f)
+                f * (-1.0 / s_t)
             } else {
-                [0.0; 3]
+                Vector3::zeros()
             };
         }
         state.tangential_overlap_m = h;

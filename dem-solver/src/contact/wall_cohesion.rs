@@ -1,11 +1,11 @@
-//! Linear cohesion between a particle and a wall or soil cylinder (seed eq. 14), added on top of
+//! Linear cohesion between a particle and a wall or soil cylinder (paper eq. 14), added on top of
 //! a repulsive contact model.
 
 use super::{
-    axpy, ContactForce, ContactModel, ContactParamError, ContactState, HertzMindlin, PairGeometry,
+    ContactForce, ContactModel, ContactParamError, ContactState, HertzMindlin, PairGeometry,
 };
 
-/// Seed eq. 14, F = K A: an attractive normal force proportional to the contact area, EDEM's
+/// Paper eq. 14, F = K A: an attractive normal force proportional to the contact area, EDEM's
 /// "Linear Cohesion".
 ///
 /// NOTE (reading of eq. 14): K is the cohesion energy density, J/m^3 (= N/m^2: a stress), and A
@@ -23,7 +23,7 @@ pub struct LinearWallCohesion {
 }
 
 impl LinearWallCohesion {
-    /// `energy_density_j_m3`: K of seed eq. 14, J/m^3, >= 0.
+    /// `energy_density_j_m3`: K of paper eq. 14, J/m^3, >= 0.
     pub fn new(energy_density_j_m3: f64) -> Result<Self, ContactParamError> {
         if !(energy_density_j_m3.is_finite() && energy_density_j_m3 >= 0.0) {
             return Err(ContactParamError::CohesionEnergy(energy_density_j_m3));
@@ -74,9 +74,9 @@ impl<M: ContactModel> ContactModel for WithWallCohesion<M> {
         dt_s: f64,
     ) -> Option<ContactForce> {
         let mut f = self.contact.force(pair, state, dt_s)?;
-        let attraction = self.cohesion.attraction_n(pair.overlap_m, pair.r_star_m); // seed eq. 14
+        let attraction = self.cohesion.attraction_n(pair.overlap_m, pair.r_star_m); // paper eq. 14
         f.normal_n -= attraction;
-        f.force_n = axpy(&f.force_n, -attraction, &pair.normal);
+        f.force_n -= pair.normal * attraction;
         Some(f)
     }
 
@@ -101,8 +101,8 @@ mod tests {
     fn at(overlap_m: f64) -> PairGeometry {
         PairGeometry {
             overlap_m,
-            normal: [0.0, 1.0, 0.0],
-            rel_velocity_m_s: [0.0; 3],
+            normal: nalgebra::Vector3::y(),
+            rel_velocity_m_s: nalgebra::Vector3::zeros(),
             r_star_m: 1e-5,
             m_star_kg: 1.089e-11,
         }
@@ -123,7 +123,7 @@ mod tests {
             "{:e} vs {expected:e}",
             f.normal_n
         );
-        assert_eq!(f.force_n, [0.0, f.normal_n, 0.0]);
+        assert_eq!(f.force_n, nalgebra::Vector3::new(0.0, f.normal_n, 0.0));
         // Out of contact: nothing (cohesion acts only in contact), reach is Hertz's.
         assert!(m.force(&at(0.0), &mut s, 1e-7).is_none());
         assert_eq!(m.reach_m(1e-5), 0.0);

@@ -52,11 +52,16 @@ impl DemSimulation {
     /// the substeps, before any particle leaves or enters, so the neighbour list's slots are
     /// the particles' own.
     fn held_now(&self) -> Vec<bool> {
-        let p = &self.particles;
+        let p = &self.state.particles;
         let n = p.len();
-        let mut touching: Vec<bool> = self.wall_states.iter().map(|w| !w.is_empty()).collect();
+        let mut touching: Vec<bool> = self
+            .state
+            .wall_states
+            .iter()
+            .map(|w| !w.is_empty())
+            .collect();
         touching.resize(n, false);
-        if let Some(nl) = &self.neighbors {
+        if let Some(nl) = &self.state.neighbors {
             for (pair, state) in nl.pairs.iter().zip(&nl.states) {
                 let (i, j) = (pair.i as usize, pair.j as usize);
                 if i < n && j < n && (*state != ContactState::default() || self.overlapping(i, j)) {
@@ -69,7 +74,11 @@ impl DemSimulation {
         (0..n)
             .map(|i| {
                 let v = p.velocity[i];
-                let u = self.fluid.get(i).map_or([0.0; 3], |f| f.velocity);
+                let u = self
+                    .state
+                    .fluid
+                    .get(i)
+                    .map_or(nalgebra::Vector3::zeros(), |f| f.velocity);
                 let (v2, u2) = (
                     v[0] * v[0] + v[1] * v[1] + v[2] * v[2],
                     u[0] * u[0] + u[1] * u[1] + u[2] * u[2],
@@ -82,15 +91,19 @@ impl DemSimulation {
     /// Counts this coupling step into the attachment clock.
     pub(super) fn note_attachment(&mut self) {
         let held = self.held_now();
-        self.attachment.update(&self.particles.id, &held);
+        self.state
+            .attachment
+            .update(&self.state.particles.id, &held);
     }
 
     /// Immobile (attached) particles now: held for more than IMMOBILE_HOLD_S.
     pub fn immobile(&self) -> usize {
         // Steps of IMMOBILE_HOLD_S: "more than 10 ms" is more than this many whole steps
         // (the ratio taken to the integer it is within round-off of).
-        let steps = (IMMOBILE_HOLD_S / self.interval_s * (1.0 + 1e-9)).floor() as u64;
-        self.attachment.count_beyond(&self.particles.id, steps)
+        let steps = (IMMOBILE_HOLD_S / self.params.interval_s * (1.0 + 1e-9)).floor() as u64;
+        self.state
+            .attachment
+            .count_beyond(&self.state.particles.id, steps)
     }
 }
 
@@ -159,13 +172,17 @@ positions_m = [[2e-4, 5e-4, 1e-5], [5e-4, 5e-4, 1e-5], [8e-4, 5e-4, 9e-4]]
     fn step(sim: &mut DemSimulation, n: u64) {
         let u = [1e-3, 0.0, 0.0];
         let k = 3.0 * core::f64::consts::PI * 1e-3 * 20e-6;
-        let samples: Vec<FluidSample> = (0..sim.particles.len())
+        let samples: Vec<FluidSample> = (0..sim.state.particles.len())
             .map(|i| {
                 // Drag on particle 1 only; the others see the flow but feel none.
-                let kd = if sim.particles.id[i] == 1 { k } else { 0.0 };
-                let v = sim.particles.velocity[i];
+                let kd = if sim.state.particles.id[i] == 1 {
+                    k
+                } else {
+                    0.0
+                };
+                let v = sim.state.particles.velocity[i];
                 FluidSample {
-                    id: sim.particles.id[i],
+                    id: sim.state.particles.id[i],
                     fluid_velocity_m_s: u,
                     fluid_fraction: 1.0,
                     pressure_gradient_pa_m: [0.0; 3],
@@ -181,11 +198,12 @@ positions_m = [[2e-4, 5e-4, 1e-5], [5e-4, 5e-4, 1e-5], [8e-4, 5e-4, 9e-4]]
     fn immobile_ids(sim: &DemSimulation) -> Vec<u64> {
         let steps = 1000; // 10 ms of 1e-5 s steps
         let mut ids: Vec<u64> = sim
+            .state
             .particles
             .id
             .iter()
             .copied()
-            .filter(|&id| sim.attachment.steps(id) > steps)
+            .filter(|&id| sim.state.attachment.steps(id) > steps)
             .collect();
         ids.sort();
         ids
@@ -205,12 +223,12 @@ positions_m = [[2e-4, 5e-4, 1e-5], [5e-4, 5e-4, 1e-5], [8e-4, 5e-4, 9e-4]]
         }
         assert_eq!(sim.immobile(), 1);
         assert_eq!(immobile_ids(&sim), [0]);
-        let p = &sim.particles;
+        let p = &sim.state.particles;
         let slot = |id: u64| p.id.iter().position(|&i| i == id).unwrap();
         // Particle 1 rolls along the floor with the flow, in contact all along.
         let v1 = p.velocity[slot(1)][0];
         assert!(v1 > 0.1 * 1e-3, "rolling at {v1} m/s");
-        assert!(!sim.wall_states[slot(1)].is_empty());
+        assert!(!sim.state.wall_states[slot(1)].is_empty());
         // Particle 2 is still falling, far from the floor.
         assert!(p.position[slot(2)][2] > 1e-4);
     }
@@ -225,16 +243,16 @@ positions_m = [[2e-4, 5e-4, 1e-5], [5e-4, 5e-4, 1e-5], [8e-4, 5e-4, 9e-4]]
         for n in 0..800 {
             step(&mut sim, n);
         }
-        let held = sim.attachment.steps(0);
+        let held = sim.state.attachment.steps(0);
         assert!(held > 700, "{held}");
         let mut restored = DemSimulation::from_scene(&scene).unwrap();
-        restored.restore(sim.checkpoint()).unwrap();
-        assert_eq!(restored.attachment, sim.attachment);
+        restored.restore(sim.checkpoint().clone()).unwrap();
+        assert_eq!(restored.state.attachment, sim.state.attachment);
         for n in 800..1200 {
             step(&mut sim, n);
             step(&mut restored, n);
         }
         assert_eq!(restored.immobile(), 1);
-        assert_eq!(restored.attachment, sim.attachment);
+        assert_eq!(restored.state.attachment, sim.state.attachment);
     }
 }

@@ -1,64 +1,62 @@
-//! The state of a [`DemSimulation`] between two coupling steps: everything the next steps
-//! read, so that a run restored from it continues bit for bit (`--resume`). What follows from
-//! the scene (laws, walls, time steps, the Coulomb model) is rebuilt from it instead; scratch
-//! buffers that every pass overwrites (the pair results, the Coulomb cell list) are not kept.
+//! The state of a [`DemSimulation`] between two coupling steps: everything a step changes and
+//! the next steps read, so that a run restored from it continues bit for bit (`--resume`). A
+//! checkpoint is this state serialised ([`crate::checkpoint::DemCheckpoint`]). What follows
+//! from the scene (the parameters, laws, walls, the Coulomb model) is rebuilt from it instead;
+//! scratch buffers that every pass overwrites (the pair results, the Coulomb cell list, the
+//! walls near each particle) are not kept.
 //!
 //! The neighbour list is kept whole, not rebuilt: its pair order, its reference positions (the
 //! skin criterion) and the particle order it sorted decide the order of the force sums.
 
 use super::attachment::AttachmentClock;
-use super::{Counters, DemSimulation, Departed, FluidForce, Monodisperse, PairSizes, SplitMix64};
+use super::insertion::InsertionState;
+use super::{Counters, DemSimulation, Departed, FluidForce};
 use crate::contact::ContactState;
 use crate::neighbors::NeighborList;
 use crate::particles::ParticleSet;
+use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
+/// Everything of a DEM run that changes, by particle slot where per particle.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct DemState {
-    particles: ParticleSet,
-    fluid: Vec<FluidForce>,
-    force: Vec<[f64; 3]>,
-    torque: Vec<[f64; 3]>,
-    drag: Vec<[f64; 3]>,
-    wall_states: Vec<Vec<(u16, ContactState)>>,
-    neighbors: Option<NeighborList>,
-    /// r_i, r_j, R*, m*, 1 / min r of the monodisperse pair sizes.
-    monodisperse: Option<[f64; 5]>,
-    moved_too_far: bool,
-    charges: Vec<f64>,
-    coulomb_force: Vec<[f64; 3]>,
-    coulomb_age: u64,
-    departed: Vec<Departed>,
-    attachment: AttachmentClock,
-    /// Insertion: particles due, generator state, next id.
-    insertion: Option<(f64, u64, u64)>,
-    counters: Counters,
-    time_s: f64,
+    pub particles: ParticleSet,
+    /// Forces received for the current interval, by slot.
+    pub fluid: Vec<FluidForce>,
+    /// Non-gravity force on each particle at the current state, N.
+    pub force: Vec<Vector3<f64>>,
+    /// Torque on each particle at the current state, N m.
+    pub torque: Vec<Vector3<f64>>,
+    /// The drag part of `force`, N.
+    pub drag: Vec<Vector3<f64>>,
+    /// Contact history of each particle with each wall (wall index, history), by slot.
+    pub wall_states: Vec<Vec<(u16, ContactState)>>,
+    /// Verlet list and the particle pairs' contact history; `None` without a contact law.
+    pub neighbors: Option<NeighborList>,
+    /// The last drift took a particle more than half the skin from where the neighbour list
+    /// was built.
+    pub moved_too_far: bool,
+    /// Charge of each particle, C.
+    pub charges: Vec<f64>,
+    /// Coulomb force on each particle as last computed, N (held between refreshes).
+    pub coulomb_force: Vec<Vector3<f64>>,
+    /// DEM steps since the last Coulomb refresh (`u64::MAX`: none yet).
+    pub coulomb_age: u64,
+    /// Particles removed at the outlet or the inlet since the last message to the fluid.
+    pub departed: Vec<Departed>,
+    /// Coupling steps each particle has been in contact and slow (immobile particles).
+    pub attachment: AttachmentClock,
+    /// Insertion: particles due, generator, next id; `None` without `[dem.insertion]`.
+    pub insertion: Option<InsertionState>,
+    pub counters: Counters,
+    /// Simulated time, s.
+    pub time_s: f64,
 }
 
 impl DemSimulation {
-    pub fn checkpoint(&self) -> DemState {
-        DemState {
-            particles: self.particles.clone(),
-            fluid: self.fluid.clone(),
-            force: self.force.clone(),
-            torque: self.torque.clone(),
-            drag: self.drag.clone(),
-            wall_states: self.wall_states.clone(),
-            neighbors: self.neighbors.clone(),
-            monodisperse: self
-                .monodisperse
-                .map(|Monodisperse(s)| [s.r_i, s.r_j, s.r_star, s.m_star, s.inv_min_r]),
-            moved_too_far: self.moved_too_far,
-            charges: self.charges.clone(),
-            coulomb_force: self.coulomb_force.clone(),
-            coulomb_age: self.coulomb_age,
-            departed: self.departed.clone(),
-            attachment: self.attachment.clone(),
-            insertion: self.insertion.as_ref().map(|i| (i.due, i.rng.0, i.next_id)),
-            counters: self.counters,
-            time_s: self.time_s,
-        }
+    /// The state to checkpoint: everything that changes ([`DemState`]).
+    pub fn checkpoint(&self) -> &DemState {
+        &self.state
     }
 
     /// Takes a state of a simulation built from the same scene. Refuses one whose shape does
@@ -78,43 +76,18 @@ impl DemSimulation {
                 "per-particle arrays of {slots:?} slots for {n} particles"
             ));
         }
-        if s.neighbors.is_some() != self.neighbors.is_some() {
+        if s.neighbors.is_some() != self.state.neighbors.is_some() {
             return Err(
                 "a neighbour list where this scene has none, or none where it has one".into(),
             );
         }
-        if s.insertion.is_some() != self.insertion.is_some() {
+        if s.insertion.is_some() != self.state.insertion.is_some() {
             return Err("insertion state that does not match this scene's dem.insertion".into());
         }
-        self.particles = s.particles;
-        self.fluid = s.fluid;
-        self.force = s.force;
-        self.torque = s.torque;
-        self.drag = s.drag;
-        self.wall_states = s.wall_states;
-        self.neighbors = s.neighbors;
-        self.monodisperse = s.monodisperse.map(|[r_i, r_j, r_star, m_star, inv_min_r]| {
-            Monodisperse(PairSizes {
-                r_i,
-                r_j,
-                r_star,
-                m_star,
-                inv_min_r,
-            })
-        });
-        self.moved_too_far = s.moved_too_far;
-        self.charges = s.charges;
-        self.coulomb_force = s.coulomb_force;
-        self.coulomb_age = s.coulomb_age;
-        self.departed = s.departed;
-        self.attachment = s.attachment;
-        if let (Some(ins), Some((due, rng, next_id))) = (self.insertion.as_mut(), s.insertion) {
-            ins.due = due;
-            ins.rng = SplitMix64(rng);
-            ins.next_id = next_id;
-        }
-        self.counters = s.counters;
-        self.time_s = s.time_s;
+        self.state = s;
+        // The walls near each particle are found again with the next rebuild; until then every
+        // wall is tested, which gives the same sums.
+        self.scratch.forget_near_walls();
         Ok(())
     }
 }
@@ -127,7 +100,7 @@ mod tests {
 
     /// A Stokes drag towards 0.01 m/s along x, so the particles move, collide and leave.
     fn fluid(sim: &DemSimulation) -> Vec<FluidSample> {
-        let p = &sim.particles;
+        let p = &sim.state.particles;
         let k = 3.0 * core::f64::consts::PI * 1e-3 * 20e-6;
         (0..p.len())
             .map(|i| {
@@ -147,7 +120,7 @@ mod tests {
 
     fn interval(sim: &mut DemSimulation, n: u64) {
         let samples = fluid(sim);
-        sim.departed.clear();
+        sim.state.departed.clear();
         sim.set_fluid(&samples);
         sim.advance_interval(n).unwrap();
     }
@@ -186,17 +159,17 @@ mod tests {
         }
         let bytes =
             |s: &DemState| bincode::serde::encode_to_vec(s, bincode::config::standard()).unwrap();
-        let saved = bytes(&sim.checkpoint());
+        let saved = bytes(&sim.state);
         let (state, _): (DemState, _) =
             bincode::serde::decode_from_slice(&saved, bincode::config::standard()).unwrap();
         let mut restored = DemSimulation::from_scene(scene).unwrap();
         restored.restore(state).unwrap();
-        assert_eq!(bytes(&restored.checkpoint()), saved);
+        assert_eq!(bytes(&restored.state), saved);
         for n in 20..30 {
             interval(&mut sim, n);
             interval(&mut restored, n);
         }
-        assert!(sim.counters.inserted > 8 && sim.counters.exited > 0);
-        assert_eq!(bytes(&restored.checkpoint()), bytes(&sim.checkpoint()));
+        assert!(sim.state.counters.inserted > 8 && sim.state.counters.exited > 0);
+        assert_eq!(bytes(&restored.state), bytes(&sim.state));
     }
 }
