@@ -25,6 +25,8 @@ const FILE_HEADER_BYTES: usize = 16;
 const FRAME_HEADER_BYTES: usize = 8;
 /// Largest frame accepted when reading, bytes: guards against a corrupted length field.
 const MAX_FRAME_BYTES: usize = 1 << 31;
+/// Most memory one frame may decode into, bytes (about 24 million particle records).
+const MAX_DECODED_BYTES: usize = 1 << 31;
 
 /// One recorded message.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -316,14 +318,16 @@ impl Recording {
                     computed,
                 });
             }
-            let (frame, used) =
-                bincode::serde::decode_from_slice::<Frame, _>(payload, bincode::config::standard())
-                    .map_err(|e| RecordingError::Decode {
-                        path: path.to_owned(),
-                        index,
-                        offset,
-                        message: e.to_string(),
-                    })?;
+            // The limit bounds what a length inside the payload may claim before anything is
+            // allocated: a damaged length (2^62 bytes of abort reason) is an error, not an abort.
+            let config = bincode::config::standard().with_limit::<MAX_DECODED_BYTES>();
+            let (frame, used) = bincode::serde::decode_from_slice::<Frame, _>(payload, config)
+                .map_err(|e| RecordingError::Decode {
+                    path: path.to_owned(),
+                    index,
+                    offset,
+                    message: e.to_string(),
+                })?;
             if used != len {
                 return Err(RecordingError::Decode {
                     path: path.to_owned(),
@@ -613,6 +617,42 @@ mod tests {
 
     fn temp(name: &str) -> PathBuf {
         std::env::temp_dir().join(format!("cfddem-record-test-{}-{name}", std::process::id()))
+    }
+
+    /// A frame with a valid checksum whose abort reason claims 2^62 (or 2^40) bytes: every
+    /// reader refuses it with a one-line error instead of aborting on the allocation.
+    #[test]
+    fn a_length_inside_a_frame_is_bounded_before_anything_is_allocated() {
+        for claimed in [1u64 << 62, 1u64 << 40] {
+            let path = temp(&format!("claim-{claimed}"));
+            let mut rec = ExchangeRecorder::create(&path).unwrap();
+            rec.write(&Frame::Control {
+                from: Role::Fluid,
+                kind: ControlKind::Abort,
+                step: 0,
+                reason: String::new(),
+            })
+            .unwrap();
+            rec.finish().unwrap();
+            let mut bytes = std::fs::read(&path).unwrap();
+            // The empty reason's length is the payload's last byte, 0; bincode's varint for a
+            // u64 is 253 followed by its 8 bytes.
+            assert_eq!(bytes.pop(), Some(0));
+            bytes.push(253);
+            bytes.extend_from_slice(&claimed.to_le_bytes());
+            let payload = bytes[FILE_HEADER_BYTES + FRAME_HEADER_BYTES..].to_vec();
+            let header = FILE_HEADER_BYTES;
+            bytes[header..header + 4].copy_from_slice(&(payload.len() as u32).to_le_bytes());
+            bytes[header + 4..header + 8].copy_from_slice(&crc32fast::hash(&payload).to_le_bytes());
+            std::fs::write(&path, &bytes).unwrap();
+            let e = Recording::read(&path).unwrap_err();
+            assert!(
+                matches!(e, RecordingError::Decode { index: 0, .. }),
+                "{claimed}: {e}"
+            );
+            assert!(!e.to_string().contains('\n'), "{e}");
+            std::fs::remove_file(&path).unwrap();
+        }
     }
 
     #[test]

@@ -6,6 +6,18 @@
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+/// Longest wait for a peer a scene may set (`coupling.timeout_s`, `connect_timeout_s`), s.
+pub const MAX_WAIT_S: f64 = 86_400.0;
+/// Most coupling steps in one run (`run.end_time_s / coupling.dt_fluid_s`): about 3 years of
+/// wall time at 0.1 ms a step.
+pub const MAX_COUPLING_STEPS: f64 = 1e12;
+/// Most DEM steps per coupling step.
+pub const MAX_SUBSTEPS: u64 = 1_000_000;
+/// Largest |gravity| a scene may set, m/s^2 (1000 g).
+pub const MAX_GRAVITY_M_S2: f64 = 9_806.65;
+/// Densest fluid a scene may set, kg/m^3 (mercury is 13 534).
+pub const MAX_FLUID_DENSITY_KG_M3: f64 = 1e5;
+
 /// Standard gravity, m/s^2 (CGPM 1901 conventional value).
 pub const STANDARD_GRAVITY_M_S2: f64 = 9.80665;
 
@@ -889,12 +901,42 @@ impl Scene {
     fn validate(&self, path: &Path) -> Result<(), SceneError> {
         let check = Check { path };
         let c = &self.coupling;
+        let name = &self.run.name;
+        let name_ok = name.len() <= 64
+            && name
+                .bytes()
+                .next()
+                .is_some_and(|b| b.is_ascii_alphanumeric())
+            && name
+                .bytes()
+                .all(|b| b.is_ascii_alphanumeric() || b"-_.".contains(&b));
+        if !name_ok {
+            return Err(check.invalid(
+                "run.name",
+                format!("{name:?}"),
+                "must be 1-64 characters from A-Z a-z 0-9 - _ . starting with a letter or digit (it names the output folder results/<run.name> and the run id)",
+            ));
+        }
         check.positive("run.end_time_s", self.run.end_time_s)?;
         check.finite3("run.gravity_m_s2", &self.run.gravity_m_s2)?;
+        let g = self.run.gravity_m_s2;
+        check.at_most(
+            "run.gravity_m_s2",
+            (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt(),
+            MAX_GRAVITY_M_S2,
+            "1000 g, beyond any centrifuge test",
+        )?;
         check.positive("coupling.dt_fluid_s", c.dt_fluid_s)?;
         check.positive("coupling.dt_dem_s", c.dt_dem_s)?;
         if c.substeps == 0 {
             return Err(check.invalid("coupling.substeps", 0, "must be at least 1"));
+        }
+        if c.substeps > MAX_SUBSTEPS {
+            return Err(check.invalid(
+                "coupling.substeps",
+                c.substeps,
+                &format!("must be at most {MAX_SUBSTEPS:e} DEM steps per coupling step"),
+            ));
         }
         let implied = c.substeps as f64 * c.dt_dem_s;
         if (implied - c.dt_fluid_s).abs() > 1e-9 * c.dt_fluid_s {
@@ -910,6 +952,16 @@ impl Scene {
             ));
         }
         let steps = self.run.end_time_s / c.dt_fluid_s;
+        if steps > MAX_COUPLING_STEPS {
+            return Err(check.invalid(
+                "run.end_time_s",
+                self.run.end_time_s,
+                &format!(
+                    "is {steps:.3e} coupling steps of coupling.dt_fluid_s = {}; a run may have at most {MAX_COUPLING_STEPS:e} (shorten the run or raise the step)",
+                    coupling_protocol::handshake::short(c.dt_fluid_s)
+                ),
+            ));
+        }
         if (steps - steps.round()).abs() > 1e-6 || steps.round() < 1.0 {
             return Err(check.invalid(
                 "run.end_time_s",
@@ -942,8 +994,21 @@ impl Scene {
             c.fluid_fraction_tolerance,
         )?;
         check.positive("coupling.timeout_s", c.timeout_s)?;
+        check.at_most("coupling.timeout_s", c.timeout_s, MAX_WAIT_S, "one day")?;
         check.positive("coupling.connect_timeout_s", c.connect_timeout_s)?;
+        check.at_most(
+            "coupling.connect_timeout_s",
+            c.connect_timeout_s,
+            MAX_WAIT_S,
+            "one day",
+        )?;
         check.positive("fluid.density_kg_m3", self.fluid.density_kg_m3)?;
+        check.at_most(
+            "fluid.density_kg_m3",
+            self.fluid.density_kg_m3,
+            MAX_FLUID_DENSITY_KG_M3,
+            "denser than any liquid",
+        )?;
         check.positive("fluid.viscosity_pa_s", self.fluid.viscosity_pa_s)?;
         match &self.fluid.flow {
             PrescribedFlow::Uniform { velocity_m_s } => {
@@ -1394,6 +1459,14 @@ impl Check<'_> {
         }
     }
 
+    fn at_most(&self, key: &str, value: f64, limit: f64, what: &str) -> Result<(), SceneError> {
+        if value <= limit {
+            Ok(())
+        } else {
+            Err(self.invalid(key, value, &format!("must be at most {limit:e} ({what})")))
+        }
+    }
+
     fn finite(&self, key: &str, value: f64) -> Result<(), SceneError> {
         if value.is_finite() {
             Ok(())
@@ -1526,6 +1599,55 @@ positions_m = [[0.0, 0.0, 0.0]]
         for bad in ["1.5e-5", "-1e-5"] {
             let msg = parse(&with(bad)).unwrap_err().to_string();
             assert!(msg.contains("output.checkpoint_interval_s"), "{msg}");
+        }
+    }
+
+    /// Values that once passed validation and then panicked (a wait too long for a Duration)
+    /// or ran "forever" (2^64 - 1 steps), or finished with infinite energies.
+    #[test]
+    fn values_beyond_what_a_run_can_hold_are_refused_naming_the_key() {
+        for (from, to, key) in [
+            (
+                "substeps = 100",
+                "substeps = 100\ntimeout_s = 1e20",
+                "coupling.timeout_s",
+            ),
+            (
+                "substeps = 100",
+                "substeps = 100\nconnect_timeout_s = 1e308",
+                "coupling.connect_timeout_s",
+            ),
+            ("end_time_s = 1e-4", "end_time_s = 1e308", "run.end_time_s"),
+            (
+                "end_time_s = 1e-4",
+                "end_time_s = 1e-4\ngravity_m_s2 = [0.0, 0.0, -1e308]",
+                "run.gravity_m_s2",
+            ),
+            (
+                "density_kg_m3 = 998.2",
+                "density_kg_m3 = 1e308",
+                "fluid.density_kg_m3",
+            ),
+        ] {
+            let text = MINIMAL.replacen(from, to, 1);
+            assert_ne!(text, MINIMAL);
+            let e = parse(&text).unwrap_err().to_string();
+            assert!(e.contains(key) && e.contains("at most"), "{key}: {e}");
+        }
+    }
+
+    /// `run.name` names the default output folder and the run id: it may not escape
+    /// `results/`, be absolute, or start the run id with "-".
+    #[test]
+    fn a_run_name_that_is_not_a_plain_folder_name_is_refused() {
+        for bad in ["../../x", "/tmp/x", "", "-x", ".hidden", "caf\u{e9}", "a b"] {
+            let text = MINIMAL.replacen("name = \"t\"", &format!("name = {bad:?}"), 1);
+            let e = parse(&text).unwrap_err().to_string();
+            assert!(e.contains("run.name"), "{bad:?}: {e}");
+        }
+        for good in ["case1", "two-way_short.v2"] {
+            let text = MINIMAL.replacen("name = \"t\"", &format!("name = {good:?}"), 1);
+            parse(&text).unwrap();
         }
     }
 
