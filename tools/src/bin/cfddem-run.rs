@@ -9,14 +9,15 @@
 //! it writes `OUT/run.json`: scene, simulated duration, wall time and exit status.
 
 use cfddem_scene::Scene;
+use cfddem_tools::display::{format_duration, Display};
+use cfddem_tools::interrupt;
 use clap::Parser;
 use coupling_protocol::endpoint::resource_prefix;
 use engine_kit::progress::RunProgress;
 use std::collections::VecDeque;
-use std::io::{BufRead, BufReader, IsTerminal, Write};
+use std::io::{BufRead, BufReader, IsTerminal};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitCode, ExitStatus, Stdio};
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -62,12 +63,6 @@ struct Args {
     /// checkpoint and continued; the exchange recording is not (it starts at step 0).
     #[arg(long, value_name = "DIR", conflicts_with_all = ["record", "out"])]
     resume: Option<PathBuf>,
-}
-
-static INTERRUPTED: AtomicBool = AtomicBool::new(false);
-
-extern "C" fn on_signal(_: libc::c_int) {
-    INTERRUPTED.store(true, Ordering::SeqCst);
 }
 
 fn main() -> ExitCode {
@@ -273,11 +268,7 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         ]);
     }
 
-    // SAFETY: installs a handler that only stores to an atomic.
-    unsafe {
-        libc::signal(libc::SIGINT, on_signal as *const () as libc::sighandler_t);
-        libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
-    }
+    interrupt::install();
     eprintln!(
         "run-case: {} ({}), run id {run_id}, output {}{}",
         scene.run.name,
@@ -307,7 +298,7 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     let mut first_failure: Option<String> = None;
     let mut forwarded = false;
     loop {
-        if INTERRUPTED.load(Ordering::SeqCst) && !forwarded {
+        if interrupt::requested() && !forwarded {
             forwarded = true;
             display.log("run-case: interrupted, stopping both engines");
             engines.iter().for_each(|e| e.signal(libc::SIGINT));
@@ -392,68 +383,6 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     }
 }
 
-/// The runner's stderr: engine log lines, and on a terminal one status line kept below them
-/// (cleared before each log line and drawn again after it). Written by hand rather than with
-/// a progress-bar crate: it is one line of text, and the log lines of two threads must
-/// interleave with it, which a mutex around stderr does directly.
-struct Display {
-    tty: bool,
-    status: Mutex<String>,
-}
-
-impl Display {
-    fn new(tty: bool) -> Self {
-        Self {
-            tty,
-            status: Mutex::new(String::new()),
-        }
-    }
-
-    fn log(&self, line: &str) {
-        let status = self.status.lock().unwrap();
-        let mut err = std::io::stderr().lock();
-        if self.tty && !status.is_empty() {
-            let _ = write!(err, "\r\x1b[2K{line}\n{status}");
-        } else {
-            let _ = writeln!(err, "{line}");
-        }
-        let _ = err.flush();
-    }
-
-    /// Replaces the status line (terminal only).
-    fn set_status(&self, text: String) {
-        let mut status = self.status.lock().unwrap();
-        let mut err = std::io::stderr().lock();
-        let text: String = text
-            .chars()
-            .take(terminal_width().saturating_sub(1))
-            .collect();
-        let _ = write!(err, "\r\x1b[2K{text}");
-        let _ = err.flush();
-        *status = text;
-    }
-
-    fn clear(&self) {
-        let mut status = self.status.lock().unwrap();
-        if self.tty && !status.is_empty() {
-            let _ = write!(std::io::stderr(), "\r\x1b[2K");
-            status.clear();
-        }
-    }
-}
-
-/// Columns of the terminal on stderr (80 when it cannot be asked).
-fn terminal_width() -> usize {
-    // SAFETY: TIOCGWINSZ fills a winsize struct we own.
-    let mut size: libc::winsize = unsafe { std::mem::zeroed() };
-    let ok = unsafe { libc::ioctl(libc::STDERR_FILENO, libc::TIOCGWINSZ, &mut size) } == 0;
-    if ok && size.ws_col > 0 {
-        size.ws_col as usize
-    } else {
-        80
-    }
-}
-
 /// Polls `OUT/progress` and turns it into the status line or a log line.
 struct ProgressMonitor {
     name: String,
@@ -485,7 +414,7 @@ impl ProgressMonitor {
     /// Off a terminal, the last reading as a log line once the engines are done, so that
     /// every log ends with how far the run got.
     fn finish(&mut self, display: &Display) {
-        if !display.tty && self.log_every.is_some() {
+        if !display.is_terminal() && self.log_every.is_some() {
             self.read(display, true);
         }
     }
@@ -527,7 +456,7 @@ impl ProgressMonitor {
             100.0 * p.fraction(),
             p.particles
         );
-        if display.tty {
+        if display.is_terminal() {
             display.set_status(text);
         } else if log_now
             || self
@@ -537,16 +466,6 @@ impl ProgressMonitor {
             self.last_log = Instant::now();
             display.log(&format!("run-case: {text}"));
         }
-    }
-}
-
-/// 75 -> "1m15s", 4000 -> "1h06m".
-fn format_duration(seconds: f64) -> String {
-    let s = seconds.max(0.0).round() as u64;
-    match s {
-        0..60 => format!("{s}s"),
-        60..3600 => format!("{}m{:02}s", s / 60, s % 60),
-        _ => format!("{}h{:02}m", s / 3600, (s % 3600) / 60),
     }
 }
 
@@ -634,17 +553,4 @@ fn remove_with_prefix(dir: &Path, prefix: &str) -> usize {
         }
     }
     removed
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn time_left_reads_in_seconds_minutes_or_hours() {
-        assert_eq!(format_duration(7.4), "7s");
-        assert_eq!(format_duration(75.0), "1m15s");
-        assert_eq!(format_duration(4000.0), "1h06m");
-        assert_eq!(format_duration(-3.0), "0s");
-    }
 }
