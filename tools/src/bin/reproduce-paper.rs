@@ -1,0 +1,232 @@
+//! `reproduce-paper` (called by `scripts/reproduce-paper`): runs the paper's cases through the
+//! runner, a few at a time (`cfddem_tools::schedule`), then writes the report
+//! (`cfddem_tools::paper::write_report`).
+
+use cfddem_tools::display::Display;
+use cfddem_tools::interrupt;
+use cfddem_tools::schedule::{Job, Outcome, Scheduler};
+use clap::Parser;
+use std::io::IsTerminal;
+use std::num::NonZeroUsize;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Duration;
+
+/// Reproduce the paper's eight cases end to end, then write the report.
+///
+/// Each case of cases/paper/ (the table in docs/PAPER.md) runs through the runner
+/// (cfddem-run, as scripts/run-case) into OUT/caseN/, its log in OUT/caseN/run.log; then the
+/// report writes OUT/caseN/summary.json, OUT/caseN/distribution.png, the mass-in-model
+/// figures and OUT/REPORT.md (as target/release/paper-report).
+///
+/// Why 2 at a time: one coupled run keeps about one core busy, because the fluid and the DEM
+/// engine take turns (each waits, blocked, while the other steps): case 6 for 0.01 s alone
+/// took 5.3 s wall for 5.2 s user+sys. So on 2 cores two runs side by side should take little
+/// more than one. Measured on the shared 2-core machine (load average 3-4 from other builds),
+/// cases 1 and 8 for 0.01 s, the two runs' wall times from their run.log: one after the other
+/// 46.6 s and 43.7 s, two at a time 43.8 s and 36.7 s in the two trials. Two at a time was
+/// faster in both, and should approach 2x on an idle machine; more than 2 on 2 cores only
+/// contends. Give --jobs 1 when the machine is busy with other work.
+///
+/// Each DEM engine then gets cores / jobs force-pass threads (RAYON_NUM_THREADS, unless set):
+/// with two runs on two cores a second DEM thread only takes the core from the other run's
+/// fluid (rayon's workers wake and spin every DEM step). The results are bitwise the same for
+/// any thread count (dem-solver/tests/determinism.rs).
+///
+/// Progress: one line redrawn every second on a terminal (cases done, share of the work done,
+/// time left, and each running case's share, simulated time and particles in the domain), a
+/// plain line every 30 s otherwise. Ctrl-C stops every running case (each runner stops its
+/// engines) and exits 130. Exits 1 when a case failed (the report still covers the cases that
+/// finished), 2 for bad arguments.
+#[derive(Parser, Debug)]
+#[command(version, about, long_about, args_override_self = true)]
+struct Args {
+    /// Simulated duration of each case, seconds (the paper's is 1 s).
+    #[arg(
+        long,
+        value_name = "S",
+        default_value_t = 1.0,
+        value_parser = positive_seconds,
+        allow_negative_numbers = true
+    )]
+    duration: f64,
+    /// Cases to run, e.g. 1,2,3 (the paper has 1-8).
+    #[arg(
+        long,
+        value_name = "LIST",
+        value_delimiter = ',',
+        default_value = "1,2,3,4,5,6,7,8"
+    )]
+    cases: Vec<u32>,
+    /// Cases running at the same time (see above for why 2).
+    #[arg(long, value_name = "N", default_value = "2")]
+    jobs: NonZeroUsize,
+    /// Output folder: OUT/caseN/ per case, the figures and REPORT.md.
+    #[arg(long, value_name = "DIR", default_value = "results/paper")]
+    out: PathBuf,
+    /// Continue in OUT: a case whose run.json says it finished (with the same --duration) is
+    /// kept; one with a checkpoint continues from it (the runner's --resume, bitwise the same
+    /// result as an uninterrupted run); the others start afresh. Give the same --duration as
+    /// the first time.
+    #[arg(long)]
+    resume: bool,
+    /// Folder holding case1.toml ... case8.toml.
+    #[arg(long, value_name = "DIR", default_value = "cases/paper")]
+    scenes: PathBuf,
+    /// The runner command (program and arguments). Default: this build's cfddem-run.
+    #[arg(long, value_name = "CMD", hide = true)]
+    runner: Option<String>,
+}
+
+fn positive_seconds(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(s) if s.is_finite() && s > 0.0 => Ok(s),
+        _ => Err(format!("want a positive number of seconds, got '{text}'")),
+    }
+}
+
+/// Off a terminal: wall time between two progress log lines.
+const LOG_PROGRESS_EVERY: Duration = Duration::from_secs(30);
+
+fn main() -> ExitCode {
+    engine_kit::cli::init_logging();
+    let args = Args::parse();
+    match run(&args) {
+        Ok(code) => code,
+        Err(message) => {
+            eprintln!("reproduce-paper: error: {message}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn run(args: &Args) -> Result<ExitCode, String> {
+    for &n in &args.cases {
+        let scene = scene_of(&args.scenes, n);
+        if !scene.is_file() {
+            return Err(format!(
+                "--cases: no case '{n}' ({}; the paper has 1-8)",
+                scene.display()
+            ));
+        }
+    }
+    let runner = match &args.runner {
+        Some(cmd) => cmd.split_whitespace().map(str::to_owned).collect(),
+        None => vec![sibling("cfddem-run")?],
+    };
+    if runner.is_empty() {
+        return Err("--runner is empty".to_owned());
+    }
+    std::fs::create_dir_all(&args.out).map_err(|e| {
+        format!(
+            "{}: cannot create the output folder: {e}",
+            args.out.display()
+        )
+    })?;
+
+    let mut env = Vec::new();
+    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
+        let cores = std::thread::available_parallelism().map_or(1, NonZeroUsize::get);
+        let threads = (cores / args.jobs.get()).max(1);
+        env.push(("RAYON_NUM_THREADS".to_owned(), threads.to_string()));
+    }
+    let scheduler = Scheduler {
+        runner,
+        concurrency: args.jobs,
+        resume: args.resume,
+        env,
+        log_every: LOG_PROGRESS_EVERY,
+        label: "reproduce-paper".to_owned(),
+    };
+    let jobs: Vec<Job> = args
+        .cases
+        .iter()
+        .map(|&n| Job {
+            name: format!("case{n}"),
+            scene: scene_of(&args.scenes, n),
+            duration_s: Some(args.duration),
+            runner_args: Vec::new(),
+            out: args.out.join(format!("case{n}")),
+        })
+        .collect();
+
+    let list: Vec<String> = args.cases.iter().map(u32::to_string).collect();
+    eprintln!(
+        "reproduce-paper: cases {}, {} s each, {} at a time, into {}",
+        list.join(" "),
+        args.duration,
+        args.jobs,
+        args.out.display()
+    );
+    interrupt::install();
+    let display = Display::new(std::io::stderr().is_terminal());
+    let report = scheduler.run(&jobs, &display, interrupt::flag());
+    interrupt::restore_default();
+    if report.stopped {
+        eprintln!(
+            "reproduce-paper: interrupted; partial output in {}",
+            args.out.display()
+        );
+        return Ok(ExitCode::from(130));
+    }
+
+    let (done, failed): (Vec<(u32, &Outcome)>, Vec<(u32, &Outcome)>) = args
+        .cases
+        .iter()
+        .copied()
+        .zip(&report.outcomes)
+        .partition(|(_, o)| o.is_done());
+    eprintln!(
+        "reproduce-paper: all cases ended in {:.0} s; writing the report",
+        report.wall.as_secs_f64()
+    );
+    if !done.is_empty() {
+        let cases: Vec<u32> = done.iter().map(|(n, _)| *n).collect();
+        match cfddem_tools::paper::write_report(&args.out, &cases, &args.scenes) {
+            Ok(summaries) if summaries.is_empty() => {
+                eprintln!(
+                    "reproduce-paper: error: no case output (caseN/dem_timeseries.csv) in {}",
+                    args.out.display()
+                );
+                return Ok(ExitCode::FAILURE);
+            }
+            Ok(_) => {}
+            Err(e) => {
+                eprintln!("reproduce-paper: error: the report: {e}");
+                return Ok(ExitCode::FAILURE);
+            }
+        }
+    }
+    if !failed.is_empty() {
+        let names: Vec<String> = failed.iter().map(|(n, _)| n.to_string()).collect();
+        eprintln!(
+            "reproduce-paper: error: case {} failed (see {}/caseN/run.log)",
+            names.join(" "),
+            args.out.display()
+        );
+        return Ok(ExitCode::FAILURE);
+    }
+    eprintln!(
+        "reproduce-paper: report in {}",
+        args.out.join("REPORT.md").display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+fn scene_of(scenes: &Path, case: u32) -> PathBuf {
+    scenes.join(format!("case{case}.toml"))
+}
+
+/// A binary of this build, next to this one.
+fn sibling(name: &str) -> Result<String, String> {
+    let exe = std::env::current_exe()
+        .map_err(|e| format!("cannot locate this program to find {name} beside it: {e}"))?;
+    let path = exe.with_file_name(name);
+    if !path.is_file() {
+        return Err(format!(
+            "{}: the runner is missing (cargo build --release -p cfddem-tools)",
+            path.display()
+        ));
+    }
+    Ok(path.display().to_string())
+}
