@@ -1,8 +1,10 @@
 //! The tools around the engines: the runner `cfddem-run`, the scheduler that runs many cases
-//! through it, the conformance kit (a scripted fake peer for either role), `exchange` (show
-//! and diff recordings) and the paper report with its figures. Tools drive engines as
-//! processes and read what they write; no engine depends on them (`docs/ARCHITECTURE.md`).
+//! through it (`reproduce-paper`), the conformance kit (a scripted fake peer for either role),
+//! `exchange` (show and diff recordings), the paper report with its figures and the DEM
+//! benchmark's summary. Tools drive engines as processes and read what they write; no engine
+//! depends on them (`docs/ARCHITECTURE.md`).
 
+pub mod bench;
 pub mod conformance;
 pub mod display;
 pub mod figures;
