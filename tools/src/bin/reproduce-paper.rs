@@ -4,7 +4,7 @@
 
 use cfddem_tools::display::Display;
 use cfddem_tools::interrupt;
-use cfddem_tools::schedule::{Job, Outcome, Scheduler};
+use cfddem_tools::schedule::{Job, Scheduler};
 use clap::Parser;
 use std::io::IsTerminal;
 use std::num::NonZeroUsize;
@@ -170,19 +170,21 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         return Ok(ExitCode::from(130));
     }
 
-    let (done, failed): (Vec<(u32, &Outcome)>, Vec<(u32, &Outcome)>) = args
-        .cases
-        .iter()
-        .copied()
-        .zip(&report.outcomes)
-        .partition(|(_, o)| o.is_done());
+    let cases_where = |done: bool| -> Vec<u32> {
+        args.cases
+            .iter()
+            .zip(&report.outcomes)
+            .filter(|(_, o)| o.is_done() == done)
+            .map(|(&n, _)| n)
+            .collect()
+    };
+    let (done, failed) = (cases_where(true), cases_where(false));
     eprintln!(
         "reproduce-paper: all cases ended in {:.0} s; writing the report",
         report.wall.as_secs_f64()
     );
     if !done.is_empty() {
-        let cases: Vec<u32> = done.iter().map(|(n, _)| *n).collect();
-        match cfddem_tools::paper::write_report(&args.out, &cases, &args.scenes) {
+        match cfddem_tools::paper::write_report(&args.out, &done, &args.scenes) {
             Ok(summaries) if summaries.is_empty() => {
                 eprintln!(
                     "reproduce-paper: error: no case output (caseN/dem_timeseries.csv) in {}",
@@ -198,7 +200,7 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         }
     }
     if !failed.is_empty() {
-        let names: Vec<String> = failed.iter().map(|(n, _)| n.to_string()).collect();
+        let names: Vec<String> = failed.iter().map(u32::to_string).collect();
         eprintln!(
             "reproduce-paper: error: case {} failed (see {}/caseN/run.log)",
             names.join(" "),
