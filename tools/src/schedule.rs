@@ -461,7 +461,7 @@ mod tests {
     use super::*;
 
     /// A stand-in for the runner: logs "start NAME" and "end NAME" to $FAKE_LOG around a
-    /// short sleep, fails with exit code 3 for a scene named fail.toml, hangs for one named
+    /// sleep of $FAKE_SLEEP (default 0.3 s), fails with exit code 3 for a scene named fail.toml, hangs for one named
     /// hang.toml, and otherwise writes the run.json the real runner writes on success.
     const FAKE_RUNNER: &str = r#"
 scene=$1; shift
@@ -476,7 +476,7 @@ done
 name=$(basename "$dir")
 echo "start $name $how" >> "$FAKE_LOG"
 case "$scene" in *hang.toml) exec sleep 30 ;; esac
-sleep 0.3
+sleep "${FAKE_SLEEP:-0.3}"
 echo "end $name" >> "$FAKE_LOG"
 case "$scene" in *fail.toml) echo "error: it failed" >&2; exit 3 ;; esac
 echo "threads $RAYON_NUM_THREADS"
@@ -558,7 +558,13 @@ printf '{"exit_status": "finished", "duration_s": %s, "wall_time_s": 0.3}\n' "$d
         let jobs: Vec<Job> = (1..=5)
             .map(|n| f.job(&format!("case{n}"), "ok.toml"))
             .collect();
-        let report = f.run(&f.scheduler(2, false), &jobs);
+        // Each run long enough that a slow start of the second on a busy machine still
+        // overlaps the first.
+        let mut scheduler = f.scheduler(2, false);
+        scheduler
+            .env
+            .push(("FAKE_SLEEP".to_owned(), "1".to_owned()));
+        let report = f.run(&scheduler, &jobs);
         assert!(
             report
                 .outcomes
@@ -569,13 +575,15 @@ printf '{"exit_status": "finished", "duration_s": %s, "wall_time_s": 0.3}\n' "$d
         let log = f.log();
         assert_eq!(log.iter().filter(|l| l.starts_with("start ")).count(), 5);
         assert_eq!(most_at_once(&log), 2, "{log:?}");
-        // Jobs start in the order given.
-        let starts: Vec<&str> = log
+        // The first two jobs given start first (their runners race to log, so in either
+        // order).
+        let mut first: Vec<&str> = log
             .iter()
             .filter_map(|l| l.strip_prefix("start "))
+            .take(2)
             .collect();
-        assert_eq!(starts[0], "case1 --out");
-        assert_eq!(starts[1], "case2 --out");
+        first.sort();
+        assert_eq!(first, ["case1 --out", "case2 --out"], "{log:?}");
         // The runner's output is in run.log, with the environment the scheduler sets.
         let run_log = std::fs::read_to_string(jobs[0].out.join(RUN_LOG)).unwrap();
         assert_eq!(run_log.trim(), "threads 1");
@@ -710,10 +718,8 @@ printf '{"exit_status": "finished", "duration_s": %s, "wall_time_s": 0.3}\n' "$d
             "{report:?}"
         );
         assert!(report.wall < Duration::from_secs(10), "{:?}", report.wall);
-        assert_eq!(
-            f.log().iter().filter(|l| l.starts_with("start ")).count(),
-            2
-        );
+        // The third job never started (the first two may not have logged their start yet).
+        assert!(!jobs[2].out.exists(), "{:?}", f.log());
     }
 
     #[test]
