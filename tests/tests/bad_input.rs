@@ -18,6 +18,25 @@ fn bad_case(dir: &std::path::Path, from: &str, to: &str) -> std::path::PathBuf {
     path
 }
 
+/// Durations that panicked the runner after both engines had started (`Duration` cannot hold
+/// them), and a run id the engines refuse: refused by the runner before it starts anything.
+#[test]
+fn runner_options_out_of_range_are_refused_before_any_engine_starts() {
+    let case = case("validation/settling-particles.toml");
+    for (flag, value) in [
+        ("--grace", "nan"),
+        ("--grace", "1e308"),
+        ("--log-progress-every", "-1"),
+        ("--run-id", "a_b"),
+    ] {
+        let o = run_case(&[case.to_str().unwrap(), flag, value]);
+        assert_eq!(o.status.code(), Some(2), "{flag} {value}: {}", stderr(&o));
+        let err = stderr(&o);
+        assert!(err.contains(flag), "{flag} {value}: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+    }
+}
+
 #[test]
 fn missing_case_file() {
     let o = run_case(&["/nonexistent/case.toml"]);
