@@ -51,8 +51,8 @@ const FLUID_DENSITY_KG_M3: f64 = 998.2;
 const FLUID_VISCOSITY_PA_S: f64 = 1e-3;
 
 /// Raw `repr(C)` sizes of one record of each message (pinned by `layout_matches_protocol_md`).
-const PARTICLE_BYTES: usize = core::mem::size_of::<ParticleState>();
-const SAMPLE_BYTES: usize = core::mem::size_of::<FluidSample>();
+const PARTICLE_BYTES: usize = size_of::<ParticleState>();
+const SAMPLE_BYTES: usize = size_of::<FluidSample>();
 
 /// (N, warm-up round trips, timed round trips): a few seconds per size at most.
 const PLAN: [(usize, usize, usize); 4] = [

@@ -156,7 +156,7 @@ impl NeighborList {
     /// Rebuilds the list now; `ids` carry the contact history across the rebuild.
     pub fn rebuild(&mut self, positions: &[Vector3<f64>], ids: &[u64]) {
         // Keep the history of every pair that has one, keyed by particle ids.
-        let mut history: HashMap<(u64, u64), crate::contact::ContactState> = HashMap::new();
+        let mut history: HashMap<(u64, u64), ContactState> = HashMap::new();
         let old_ids: Vec<u64> = self.old_ids.drain(..).collect();
         for (p, state) in self.pairs.iter().zip(&self.states) {
             if *state != ContactState::default() {

@@ -399,10 +399,9 @@ fn sym_lower_mul(m: &SparseColMat<u32, f64>, x: &[f64], y: &mut [f64]) {
 }
 
 /// Lower triangle of M, the flattened weights, and the pinned cell if M alone is singular.
-fn assemble(
-    grid: &FluidGrid,
-    weights: &[Vec<f64>; 3],
-) -> Result<(SparseColMat<u32, f64>, Vec<f64>, Option<usize>), PressureError> {
+type Assembled = (SparseColMat<u32, f64>, Vec<f64>, Option<usize>);
+
+fn assemble(grid: &FluidGrid, weights: &[Vec<f64>; 3]) -> Result<Assembled, PressureError> {
     let cells = &grid.cells;
     let n = cells.cell_of.len();
     let mut diag = vec![0.0; n];

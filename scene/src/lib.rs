@@ -1303,7 +1303,7 @@ impl Scene {
         check.positive(&key("cell_size_m"), fv.cell_size_m)?;
         let cells: [f64; 3] = match fv.cells {
             Some(n) => {
-                if n.iter().any(|&c| c == 0) {
+                if n.contains(&0) {
                     return Err(check.invalid(
                         &key("cells"),
                         format!("{n:?}"),
@@ -1327,11 +1327,11 @@ impl Scene {
             ));
         }
         const AXES: [char; 3] = ['x', 'y', 'z'];
-        for k in 0..3 {
+        for (k, axis) in AXES.iter().enumerate() {
             let (lo, hi) = fv.boundaries.axis(k);
             let (lo_key, hi_key) = (
-                key(&format!("boundaries.{}_min", AXES[k])),
-                key(&format!("boundaries.{}_max", AXES[k])),
+                key(&format!("boundaries.{axis}_min")),
+                key(&format!("boundaries.{axis}_max")),
             );
             let (lo_p, hi_p) = (
                 *lo == FluidBoundary::Periodic,

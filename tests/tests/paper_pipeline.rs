@@ -169,8 +169,7 @@ fn the_runner_logs_progress_lines_off_a_terminal() {
     let err = stderr(&o);
     let line = err
         .lines()
-        .filter(|l| l.starts_with("run-case: settling-particles: t = "))
-        .last()
+        .rfind(|l| l.starts_with("run-case: settling-particles: t = "))
         .unwrap_or_else(|| panic!("no progress line in:\n{err}"));
     // The last one is the run's end, logged whatever the interval.
     assert!(
