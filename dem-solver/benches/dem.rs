@@ -16,7 +16,7 @@
 //!   in +-0.01 m/s (the paper's inlet speeds are 0.002-0.02 m/s), so that pairs collide and the
 //!   neighbour list is rebuilt as in a flowing suspension.
 //! - `charged-multirate`: the same with `dem.coulomb.refresh_every_steps = 100` (the Coulomb
-//!   sum once per coupling interval, held in between: DESIGN.md's multi-rate lever).
+//!   sum once per coupling interval, held in between: the multi-rate lever of dem.coulomb.refresh_every_steps).
 //! - `uncharged`: the same without charge (Hertz-Mindlin + JKR).
 //! - `bed`: dense settled bed, Hertz-Mindlin only (no JKR, no charge), the scene measured side
 //!   by side with LIGGGHTS: an FCC lattice ([001] vertical, nearest-neighbour distance

@@ -1,9 +1,9 @@
-//! Coulomb repulsion between charged particles (seed eq. 15), with a cutoff, an optional Debye
+//! Coulomb repulsion between charged particles (paper eq. 15), with a cutoff, an optional Debye
 //! screening length and periodic images.
 //!
 //! # The law
 //!
-//! Seed eq. 15: F = k_e |Q1| |Q2| / d^2 along the centre line, d the centre distance. As printed
+//! Paper eq. 15: F = k_e |Q1| |Q2| / d^2 along the centre line, d the centre distance. As printed
 //! it uses the charge magnitudes, so every pair repels whatever the signs; the paper's particles
 //! all carry the same charge, and we keep the law as printed. Its energy is
 //! E(d) = k_e |Q1 Q2| / d.
@@ -1116,7 +1116,7 @@ mod tests {
 
     #[test]
     fn free_pair_is_seed_eq_15_minus_shift() {
-        // Reference: seed eq. 15 with the shift F(r_c); relative 1e-14.
+        // Reference: paper eq. 15 with the shift F(r_c); relative 1e-14.
         let rc = 0.2e-3;
         let c = rep(rc, None, [None; 3]);
         let d = 20e-6;

@@ -424,7 +424,7 @@ impl ContactModel for Clipped {
 
 #[test]
 fn contact_clipping_the_net_normal_force_would_raise_restitution() {
-    // DESIGN.md: clipping at zero turns e = 0.55 into about 0.59. This pins why we do not clip:
+    // docs/ARCHITECTURE.md, notes on the paper's equations: clipping at zero turns e = 0.55 into about 0.59. This pins why we do not clip:
     // the clipped variant must overshoot the input by more than 5 %, the unclipped one must not.
     let (e_clip, _) = measured_restitution(Clipped(hm_pair(0.55)), 0.01, 200.0);
     let (e_free, _) = measured_restitution(hm_pair(0.55), 0.01, 200.0);
@@ -776,7 +776,7 @@ fn contact_jkr_quasistatic_pull_off_force_and_break_off_distance() {
         if gamma == 0.1 {
             assert!(
                 (pull_off - 4.712e-6).abs() < 1e-9,
-                "DESIGN.md: 4.7e-6 N for gamma = 0.1"
+                "docs/ARCHITECTURE.md, notes on the paper's equations: 4.7e-6 N for gamma = 0.1"
             );
         }
     }

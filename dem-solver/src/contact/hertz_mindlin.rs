@@ -20,7 +20,7 @@ use super::{
 /// and the net force turns slightly attractive until delta = 0. This is what EDEM and LIGGGHTS
 /// (default `limitForce off`) do, and it is the only way eq. 12 maps the input restitution onto
 /// the simulated one: with the net force clipped at zero the dashpot cannot brake the last part
-/// of the rebound and e = 0.55 comes out near 0.59 (DESIGN.md). The restitution measured with
+/// of the rebound and e = 0.55 comes out near 0.59 (docs/ARCHITECTURE.md, notes on the paper's equations). The restitution measured with
 /// this choice is pinned in `tests/contact_validation.rs`
 /// (`normal_restitution_matches_eq_12_for_0_1_0_55_0_9`).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -55,7 +55,7 @@ impl HertzMindlin {
         })
     }
 
-    /// Between two particles (equivalent moduli of DESIGN.md's corrected eqs. 5 and 13).
+    /// Between two particles (equivalent moduli of paper eqs. 5 and 13 as corrected in docs/ARCHITECTURE.md, notes on the paper's equations).
     pub fn between_particles(
         a: &ElasticMaterial,
         b: &ElasticMaterial,

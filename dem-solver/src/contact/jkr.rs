@@ -26,7 +26,7 @@ use super::{
 ///   -5/3 pi gamma R*; beyond delta_c eq. 4 has no solution and the contact breaks;
 /// - largest tension (dF/da = 0): s^3 = 3, F = -3 pi gamma R* = -1.5 pi w R* (the classic JKR
 ///   pull-off force). EDEM's manual quotes 1.5 pi gamma R*, i.e. it reads gamma as w; we keep
-///   the equations as printed (DESIGN.md). For the paper's particles (R* = 5 um) and
+///   the equations as printed (docs/ARCHITECTURE.md, notes on the paper's equations). For the paper's particles (R* = 5 um) and
 ///   gamma = 0.1 J/m^2: 4.71e-6 N, at delta = -1.44 a_c^2 / R*;
 /// - first touch (delta = 0): s^3 = 4, F = -8/3 pi gamma R*; zero force at s^3 = 6.
 ///
@@ -104,7 +104,7 @@ fn sqrt_contact_radius(delta: f64, r_star: f64, inv_r: f64, k: f64, inv_27k2: f6
 impl HertzMindlinJkr {
     /// From the equivalent moduli. `e_star_pa`, `g_star_pa` in Pa; `restitution` in (0, 1];
     /// `friction` >= 0; `surface_energy_j_m2` = gamma > 0 (a scene with gamma = 0 uses
-    /// [`super::HertzMindlin`], DESIGN.md).
+    /// [`super::HertzMindlin`], docs/ARCHITECTURE.md, notes on the paper's equations).
     pub fn from_effective(
         e_star_pa: f64,
         g_star_pa: f64,
@@ -132,7 +132,7 @@ impl HertzMindlinJkr {
         })
     }
 
-    /// Between two particles (equivalent moduli of DESIGN.md's corrected eqs. 5 and 13).
+    /// Between two particles (equivalent moduli of paper eqs. 5 and 13 as corrected in docs/ARCHITECTURE.md, notes on the paper's equations).
     pub fn between_particles(
         a: &ElasticMaterial,
         b: &ElasticMaterial,
@@ -352,7 +352,7 @@ mod tests {
             (f_0 / (-8.0 / 3.0 * PI * gamma * R_STAR) - 1.0).abs() < 1e-13,
             "F(0) = {f_0:e}"
         );
-        // Pull-off 3 pi gamma R* = 4.712e-6 N for the paper's particles (DESIGN.md: 4.7e-6 N).
+        // Pull-off 3 pi gamma R* = 4.712e-6 N for the paper's particles (docs/ARCHITECTURE.md, notes on the paper's equations: 4.7e-6 N).
         assert!((m.pull_off_force_n(R_STAR) - 4.712_389e-6).abs() < 1e-12);
         assert!((m.reach_m(R_STAR) + dc).abs() == 0.0);
     }

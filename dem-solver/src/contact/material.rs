@@ -99,13 +99,13 @@ impl WallElasticity {
 }
 
 /// Equivalent Young's modulus E*, Pa: 1/E* = (1 - nu1^2)/E1 + (1 - nu2^2)/E2 (paper eq. 5 as
-/// corrected in DESIGN.md: the paper prints it without Poisson's ratio). `None` is a rigid body.
+/// corrected in docs/ARCHITECTURE.md, notes on the paper's equations: the paper prints it without Poisson's ratio). `None` is a rigid body.
 pub fn effective_youngs_modulus_pa(a: &ElasticMaterial, b: Option<&ElasticMaterial>) -> f64 {
     1.0 / (a.normal_compliance() + b.map_or(0.0, ElasticMaterial::normal_compliance))
 }
 
 /// Equivalent shear modulus G*, Pa: 1/G* = (2 - nu1)/G1 + (2 - nu2)/G2 (paper eq. 13 as
-/// corrected in DESIGN.md). `None` is a rigid body.
+/// corrected in docs/ARCHITECTURE.md, notes on the paper's equations). `None` is a rigid body.
 pub fn effective_shear_modulus_pa(a: &ElasticMaterial, b: Option<&ElasticMaterial>) -> f64 {
     1.0 / (a.shear_compliance() + b.map_or(0.0, ElasticMaterial::shear_compliance))
 }

@@ -9,7 +9,7 @@ use nalgebra::Vector3;
 ///
 /// - F_t = -S_t delta_t with S_t = 8 G* a (paper eqs. 9-10; a = sqrt(R* delta_n) for Hertz, the
 ///   JKR contact radius for JKR),
-/// - F_t^d = -2 sqrt(5/6) beta sqrt(S_t m*) v_t (paper eq. 11, corrected as in DESIGN.md),
+/// - F_t^d = -2 sqrt(5/6) beta sqrt(S_t m*) v_t (paper eq. 11, corrected as in docs/ARCHITECTURE.md, notes on the paper's equations),
 /// - |F_t + F_t^d| <= mu F_load; when the cap binds, the sum is scaled down to the cap and the
 ///   spring history is reset to it, delta_t = -F_t / S_t (the usual "history reset on sliding",
 ///   as in LIGGGHTS' `tangential history`).
