@@ -5,11 +5,18 @@
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
-/// A CSV file being written.
+/// A CSV file being written. A row with a value that is not finite is refused: an overflowed
+/// state must stop the run, not end up in the results as `inf`.
 pub struct CsvFile {
     out: BufWriter<File>,
+    path: PathBuf,
+    columns: Vec<String>,
+}
+
+fn columns_of(header: &str) -> Vec<String> {
+    header.split(',').map(str::to_owned).collect()
 }
 
 impl CsvFile {
@@ -19,20 +26,41 @@ impl CsvFile {
             .map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", path.display())))?;
         let mut out = BufWriter::new(file);
         writeln!(out, "{header}")?;
-        Ok(Self { out })
+        Ok(Self {
+            out,
+            path: path.to_owned(),
+            columns: columns_of(header),
+        })
     }
 
     /// Continues a file at its first `len` bytes (a checkpoint's mark).
     pub fn reopen(path: &Path, len: u64) -> std::io::Result<Self> {
         let out = crate::checkpoint::reopen_at(path, len)
             .map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", path.display())))?;
+        let header = std::io::BufRead::lines(std::io::BufReader::new(File::open(path)?))
+            .next()
+            .transpose()?
+            .unwrap_or_default();
         Ok(Self {
             out: BufWriter::new(out),
+            path: path.to_owned(),
+            columns: columns_of(&header),
         })
     }
 
-    /// One row of numbers.
+    /// One row of numbers; an error naming the column if one of them is not finite.
     pub fn row(&mut self, values: &[f64]) -> std::io::Result<()> {
+        if let Some(k) = values.iter().position(|v| !v.is_finite()) {
+            let column = self.columns.get(k).map_or("?", String::as_str);
+            return Err(std::io::Error::other(format!(
+                "{}: {column} = {} in the row of {} = {:e}: the state overflowed; check the \
+                 forces (run.gravity_m_s2, the fluid) or reduce coupling.dt_dem_s",
+                self.path.display(),
+                values[k],
+                self.columns.first().map_or("?", String::as_str),
+                values[0],
+            )));
+        }
         for (i, v) in values.iter().enumerate() {
             if i > 0 {
                 self.out.write_all(b",")?;
@@ -103,6 +131,28 @@ mod tests {
             std::fs::read_to_string(&path).unwrap(),
             "a,b\n1e0,-2.5e-1\n7e0,8e0\n"
         );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// A gravity of 1e308 m/s^2 once ended "finished" with kinetic_energy_j = inf in the
+    /// outputs; a non-finite value is now an error naming the file and the column.
+    #[test]
+    fn a_row_with_a_value_that_is_not_finite_is_refused_naming_the_column() {
+        let dir = std::env::temp_dir().join(format!("engine-kit-csv-inf-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("t.csv");
+        let mut f = CsvFile::create(&path, "time_s,kinetic_energy_j").unwrap();
+        let e = f.row(&[1e-3, f64::INFINITY]).unwrap_err().to_string();
+        assert!(
+            e.contains("t.csv: kinetic_energy_j = inf in the row of time_s = 1e-3"),
+            "{e}"
+        );
+        f.row(&[2e-3, 1.0]).unwrap();
+        let mark = f.mark().unwrap();
+        drop(f);
+        let mut f = CsvFile::reopen(&path, mark).unwrap();
+        let e = f.row(&[3e-3, f64::NAN]).unwrap_err().to_string();
+        assert!(e.contains("kinetic_energy_j = NaN"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

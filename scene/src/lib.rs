@@ -740,7 +740,7 @@ impl Scene {
     /// files.
     pub fn load(path: &Path) -> Result<Scene, SceneError> {
         let read = |p: &Path| {
-            std::fs::read_to_string(p).map_err(|source| SceneError::Io {
+            read_scene_text(p).map_err(|source| SceneError::Io {
                 path: p.to_owned(),
                 source,
             })
@@ -1503,6 +1503,31 @@ fn parse_error(text: &str, path: &Path, e: &toml::de::Error) -> SceneError {
     }
 }
 
+/// Largest scene file read, bytes: far above any scene (a thousand listed particles take
+/// about 50 kB), far below what a mistaken path (`base = "/dev/urandom"`) would stream.
+pub const MAX_SCENE_BYTES: u64 = 16 << 20;
+
+/// A scene file's text: a regular file of at most [`MAX_SCENE_BYTES`], read no further.
+fn read_scene_text(path: &Path) -> std::io::Result<String> {
+    use std::io::Read;
+    let file = std::fs::File::open(path)?;
+    let meta = file.metadata()?;
+    if !meta.is_file() {
+        return Err(std::io::Error::other(
+            "not a regular file (a scene is a TOML text file)",
+        ));
+    }
+    let mut text = String::new();
+    file.take(MAX_SCENE_BYTES + 1).read_to_string(&mut text)?;
+    if text.len() as u64 > MAX_SCENE_BYTES {
+        return Err(std::io::Error::other(format!(
+            "larger than {} MiB, the most a scene file may hold",
+            MAX_SCENE_BYTES >> 20
+        )));
+    }
+    Ok(text)
+}
+
 /// Lays `top` over `base`: tables merge key by key, anything else (values, arrays) replaces.
 fn merge_tables(base: &mut toml::Table, top: toml::Table) {
     for (key, value) in top {
@@ -1649,6 +1674,27 @@ positions_m = [[0.0, 0.0, 0.0]]
             let text = MINIMAL.replacen("name = \"t\"", &format!("name = {good:?}"), 1);
             parse(&text).unwrap();
         }
+    }
+
+    /// `base = "/dev/urandom"` was read without limit (3.7 GB after 20 s); a device or a
+    /// file beyond the size limit is refused at once, naming it.
+    #[test]
+    fn a_base_that_is_not_a_scene_sized_file_is_refused_without_reading_it() {
+        let dir = std::env::temp_dir().join(format!("cfddem-scene-big-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let case = dir.join("case.toml");
+        std::fs::write(&case, "base = \"/dev/urandom\"\n").unwrap();
+        let started = std::time::Instant::now();
+        let e = Scene::load(&case).unwrap_err().to_string();
+        assert!(e.contains("/dev/urandom") && e.contains("not a regular file"), "{e}");
+        let big = dir.join("big.toml");
+        let f = std::fs::File::create(&big).unwrap();
+        f.set_len(MAX_SCENE_BYTES + 1).unwrap();
+        std::fs::write(&case, "base = \"big.toml\"\n").unwrap();
+        let e = Scene::load(&case).unwrap_err().to_string();
+        assert!(e.contains("big.toml") && e.contains("larger than 16 MiB"), "{e}");
+        assert!(started.elapsed().as_secs_f64() < 5.0);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
