@@ -1686,13 +1686,19 @@ positions_m = [[0.0, 0.0, 0.0]]
         std::fs::write(&case, "base = \"/dev/urandom\"\n").unwrap();
         let started = std::time::Instant::now();
         let e = Scene::load(&case).unwrap_err().to_string();
-        assert!(e.contains("/dev/urandom") && e.contains("not a regular file"), "{e}");
+        assert!(
+            e.contains("/dev/urandom") && e.contains("not a regular file"),
+            "{e}"
+        );
         let big = dir.join("big.toml");
         let f = std::fs::File::create(&big).unwrap();
         f.set_len(MAX_SCENE_BYTES + 1).unwrap();
         std::fs::write(&case, "base = \"big.toml\"\n").unwrap();
         let e = Scene::load(&case).unwrap_err().to_string();
-        assert!(e.contains("big.toml") && e.contains("larger than 16 MiB"), "{e}");
+        assert!(
+            e.contains("big.toml") && e.contains("larger than 16 MiB"),
+            "{e}"
+        );
         assert!(started.elapsed().as_secs_f64() < 5.0);
         std::fs::remove_dir_all(&dir).unwrap();
     }

@@ -29,7 +29,8 @@ fn runner_options_out_of_range_are_refused_before_any_engine_starts() {
         ("--log-progress-every", "-1"),
         ("--run-id", "a_b"),
     ] {
-        let o = run_case(&[case.to_str().unwrap(), flag, value]);
+        let option = format!("{flag}={value}");
+        let o = run_case(&[case.to_str().unwrap(), &option]);
         assert_eq!(o.status.code(), Some(2), "{flag} {value}: {}", stderr(&o));
         let err = stderr(&o);
         assert!(err.contains(flag), "{flag} {value}: {err}");
