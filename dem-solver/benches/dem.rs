@@ -57,6 +57,7 @@
 //! for `scripts/bench-dem`.
 
 use cfddem_scene::{Scene, STANDARD_GRAVITY_M_S2};
+use dem_solver::simulation::SplitMix64;
 use dem_solver::DemSimulation;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -129,17 +130,12 @@ struct Built {
     hi: [f64; 3],
 }
 
-/// SplitMix64: reproducible placement and velocities.
-struct Rng(u64);
+/// Reproducible placement and velocities: the DEM's own generator.
+struct Rng(SplitMix64);
 
 impl Rng {
     fn unit(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 53) as f64
+        self.0.unit()
     }
 
     /// Uniform in [-1, 1).
@@ -167,7 +163,7 @@ fn dilute(n: usize, coulomb_refresh: Option<u64>, seed: u64) -> Built {
     let spacing = side / cells as f64;
     let jitter = 0.95 * (spacing - DIAMETER_M) / (2.0 * 3f64.sqrt());
     assert!(jitter > 0.0, "the lattice is too dense for 5 % solids");
-    let mut rng = Rng(seed);
+    let mut rng = Rng(SplitMix64(seed));
     let mut sites: Vec<usize> = (0..cells.pow(3)).collect();
     // Fisher-Yates, then keep the first n sites in lattice order (memory follows space).
     for i in (1..sites.len()).rev() {
@@ -224,7 +220,7 @@ fn bed(n: usize) -> Built {
     let per_layer = 2 * m * m;
     let layers = n.div_ceil(per_layer);
     let mut positions = Vec::with_capacity(n);
-    let mut rng = Rng(0xBED + n as u64);
+    let mut rng = Rng(SplitMix64(0xBED + n as u64));
     'fill: for layer in 0..layers {
         // Even layers: (0, 0), (1/2, 1/2) of each cell; odd: (1/2, 0), (0, 1/2).
         let basis: [[f64; 2]; 2] = if layer % 2 == 0 {

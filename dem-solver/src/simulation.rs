@@ -30,6 +30,7 @@ use insertion::InsertionState;
 use nalgebra::Vector3;
 use pair_pass::PairOut;
 
+pub use insertion::SplitMix64;
 pub use params::{DemParameters, InsertionParams, OVERLAP_LIMIT, SKIN_FRACTION};
 pub use state::DemState;
 

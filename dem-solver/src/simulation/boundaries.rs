@@ -39,14 +39,7 @@ pub(super) fn remove_leaving(params: &DemParameters, state: &mut DemState, scrat
 
 /// Removes slot `i`; the last particle takes its slot.
 fn remove_slot(state: &mut DemState, scratch: &mut Scratch, i: usize) {
-    state.particles.swap_remove(i);
-    state.fluid.swap_remove(i);
-    state.force.swap_remove(i);
-    state.torque.swap_remove(i);
-    state.drag.swap_remove(i);
-    state.wall_states.swap_remove(i);
-    state.charges.swap_remove(i);
-    state.coulomb_force.clear();
+    state.swap_remove_particle(i);
     // Slots moved: the near walls are found again with the rebuilt list.
     scratch.forget_near_walls();
     if let Some(nl) = state.neighbors.as_mut() {

@@ -229,15 +229,7 @@ impl<N: ContactModel + Sync, W: WallModel> ContactPass<N, W> {
         }
         let order = nl.spatial_order(&state.particles.position);
         if !order.iter().enumerate().all(|(k, &i)| k as u32 == i) {
-            use crate::particles::permute;
-            state.particles.permute(&order);
-            permute(&mut state.fluid, &order);
-            permute(&mut state.force, &order);
-            permute(&mut state.torque, &order);
-            permute(&mut state.drag, &order);
-            permute(&mut state.wall_states, &order);
-            permute(&mut state.charges, &order);
-            permute(&mut state.coulomb_force, &order);
+            state.permute_particles(&order);
         }
         if let Some(nl) = state.neighbors.as_mut() {
             nl.rebuild(&state.particles.position, &state.particles.id);

@@ -2,7 +2,7 @@
 
 use super::params::{DemParameters, InsertionParams};
 use super::state::DemState;
-use super::{FluidForce, World};
+use super::World;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
@@ -34,7 +34,8 @@ impl InsertionState {
 pub struct SplitMix64(pub u64);
 
 impl SplitMix64 {
-    fn unit(&mut self) -> f64 {
+    /// The next number, uniform in [0, 1).
+    pub fn unit(&mut self) -> f64 {
         self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
         let mut z = self.0;
         z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
@@ -50,10 +51,11 @@ impl SplitMix64 {
 /// particles start the next interval with their forces, and their partners with the reactions
 /// (the caller adds them).
 pub(super) fn insert(params: &DemParameters, world: &World, state: &mut DemState) -> Option<usize> {
-    let (Some(spec), Some(ins)) = (&params.insertion, state.insertion.as_mut()) else {
+    let (Some(spec), Some((lo, hi))) = (&params.insertion, params.domain_m) else {
         return None;
     };
-    let (lo, hi) = params.domain_m?;
+    // Out of the state while particles are added to it; put back below (no early return).
+    let mut ins = state.insertion.take()?;
     let InsertionParams {
         plane_x_m,
         rate_per_s,
@@ -90,21 +92,20 @@ pub(super) fn insert(params: &DemParameters, world: &World, state: &mut DemState
         }
         let Some(x) = placed else { break };
         ins.due -= 1.0;
-        state
-            .particles
-            .push(ins.next_id, x, velocity_m_s, r, params.density_kg_m3);
+        state.push_particle(
+            ins.next_id,
+            x,
+            velocity_m_s,
+            r,
+            params.density_kg_m3,
+            params.charge_c,
+        );
         ins.next_id += 1;
         state.counters.inserted += 1;
-        state.fluid.push(FluidForce::default());
-        state.force.push(Vector3::zeros());
-        state.torque.push(Vector3::zeros());
-        state.drag.push(Vector3::zeros());
-        state.wall_states.push(Vec::new());
-        state.charges.push(params.charge_c);
-        state.coulomb_force.clear();
         if let Some(nl) = state.neighbors.as_mut() {
             nl.invalidate();
         }
     }
+    state.insertion = Some(ins);
     (state.particles.len() > first_new).then_some(first_new)
 }

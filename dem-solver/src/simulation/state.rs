@@ -53,6 +53,57 @@ pub struct DemState {
     pub time_s: f64,
 }
 
+/// The per-particle arrays change together, here only, so that a new one cannot be forgotten
+/// by one of the three operations.
+impl DemState {
+    /// Appends a particle (see [`ParticleSet::push`]) with no force yet and no wall history.
+    pub(super) fn push_particle(
+        &mut self,
+        id: u64,
+        position: Vector3<f64>,
+        velocity: Vector3<f64>,
+        radius_m: f64,
+        density_kg_m3: f64,
+        charge_c: f64,
+    ) {
+        self.particles
+            .push(id, position, velocity, radius_m, density_kg_m3);
+        self.fluid.push(FluidForce::default());
+        self.force.push(Vector3::zeros());
+        self.torque.push(Vector3::zeros());
+        self.drag.push(Vector3::zeros());
+        self.wall_states.push(Vec::new());
+        self.charges.push(charge_c);
+        // The held Coulomb forces no longer cover every particle: recomputed next step.
+        self.coulomb_force.clear();
+    }
+
+    /// Removes slot `i`; the last particle takes its slot.
+    pub(super) fn swap_remove_particle(&mut self, i: usize) {
+        self.particles.swap_remove(i);
+        self.fluid.swap_remove(i);
+        self.force.swap_remove(i);
+        self.torque.swap_remove(i);
+        self.drag.swap_remove(i);
+        self.wall_states.swap_remove(i);
+        self.charges.swap_remove(i);
+        self.coulomb_force.clear();
+    }
+
+    /// Reorders the particles: slot k takes the particle of slot `order[k]`.
+    pub(super) fn permute_particles(&mut self, order: &[u32]) {
+        use crate::particles::permute;
+        self.particles.permute(order);
+        permute(&mut self.fluid, order);
+        permute(&mut self.force, order);
+        permute(&mut self.torque, order);
+        permute(&mut self.drag, order);
+        permute(&mut self.wall_states, order);
+        permute(&mut self.charges, order);
+        permute(&mut self.coulomb_force, order);
+    }
+}
+
 impl DemSimulation {
     /// The state to checkpoint: everything that changes ([`DemState`]).
     pub fn checkpoint(&self) -> &DemState {
