@@ -717,33 +717,48 @@ fn check_refusal(ctx: &Ctx, what: Mismatch) -> Result<String, String> {
     let kit = ctx.connect(&run_id, &scene, wrong);
     let (status, err) = engine.finish(RUN_LIMIT)?;
     drop(anchor);
-    match kit {
+    // What is under test is the engine's refusal. The kit's own handshake may not complete: an
+    // engine that reads the kit's hello first may refuse and exit before the kit has connected
+    // to its hello, and a sample of a publisher that is gone is lost. That is not a fault of the
+    // engine as long as its exit and its stderr show the refusal.
+    let kit_note = match kit {
         Ok(_) => {
             return Err(format!(
                 "the kit accepted an engine that should differ in {label} (the kit's own check)"
             ))
         }
-        Err(CouplingError::Refused(_)) => {}
-        Err(e) => {
-            return Err(format!(
-                "the handshake did not complete: {e}; the engine said: {}",
-                last_lines(&err)
-            ))
-        }
-    }
+        Err(CouplingError::Refused(_)) => None,
+        Err(e) => Some(e),
+    };
     if status.success() {
         return Err(format!(
-            "accepted a peer with {label} {ours} (its own: {theirs}) and exited 0"
+            "accepted a peer with {label} {ours} (its own: {theirs}) and exited 0{}",
+            kit_note
+                .map(|e| format!("; the kit's handshake did not complete: {e}"))
+                .unwrap_or_default()
         ));
     }
     let line = err.lines().find(|l| l.contains(label)).unwrap_or("");
     if !(line.contains(&format!("has {theirs}")) && line.contains(&format!("has {ours}"))) {
-        return Err(format!("refused ({}) but no stderr line names {label} with both values {theirs} and {ours}: {}", describe_status(&status), last_lines(&err)));
+        return Err(format!(
+            "{} ({}) but no stderr line names {label} with both values {theirs} and {ours}: {}",
+            match &kit_note {
+                Some(e) => format!("the handshake did not complete: {e}; the engine exited"),
+                None => "refused".to_owned(),
+            },
+            describe_status(&status),
+            last_lines(&err)
+        ));
     }
     no_leftovers(&run_id)?;
     Ok(format!(
-        "refused {label} {ours} vs its {theirs} with {}, naming both",
-        describe_status(&status)
+        "refused {label} {ours} vs its {theirs} with {}, naming both{}",
+        describe_status(&status),
+        if kit_note.is_some() {
+            " (it left before the kit read its hello)"
+        } else {
+            ""
+        }
     ))
 }
 
