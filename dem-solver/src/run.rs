@@ -5,10 +5,10 @@ use crate::observables::SceneObservables;
 use crate::output::DemOutput;
 use crate::simulation::{DemSimulation, NumericalError};
 use cfddem_scene::SceneError;
-use coupling_protocol::{CouplingError, DemEndpoint, Handshake, ParticleState, Role};
-use engine_kit::checkpoint::{self as ckpt, CheckpointError, CHECKPOINT_DIR};
+use coupling_protocol::{CouplingError, DemEndpoint, FluidSample, Handshake, ParticleState, Role};
+use engine_kit::checkpoint::{self as ckpt, CheckpointError};
 use engine_kit::cli::EngineArgs;
-use engine_kit::progress::{RunProgress, PROGRESS_INTERVAL_S};
+use engine_kit::drive::{drive, CoupledEngine, Plan};
 
 pub const ENGINE_NAME: &str = "dem-solver";
 
@@ -60,7 +60,7 @@ pub fn run(args: &EngineArgs) -> Result<(), DemError> {
         None => (0, None),
     };
     let observables = SceneObservables::from_scene(&scene);
-    let mut output = match &resumed {
+    let output = match &resumed {
         Some(c) => DemOutput::resume(&args.out, &c.output, observables),
         None => DemOutput::create(&args.out, observables),
     }
@@ -78,144 +78,107 @@ pub fn run(args: &EngineArgs) -> Result<(), DemError> {
         ENGINE_NAME,
         env!("CARGO_PKG_VERSION"),
     );
-    let mut endpoint = DemEndpoint::initialize(args.endpoint_config(&scene, handshake))?;
-    endpoint.resume_at(start);
-    let checkpoint_dir = args.out.join(CHECKPOINT_DIR);
-    if start > 0 {
-        // What the stopped run wrote after this step is replaced as the run gets there again.
-        ckpt::remove_others(&checkpoint_dir, Role::Dem, start, false);
-    }
-    let checkpoint_every = scene.checkpoint_every_steps();
-    let steps = scene.coupling_steps();
-    let every = scene.output_every_steps();
-    tracing::info!(
-        particles = sim.state.particles.len(),
-        steps,
-        "DEM run starts"
-    );
-    let progress_every = (steps / 10).max(1);
-    // The runner's progress display reads this file (engine_kit::progress).
-    let mut progress = ProgressFile::new(&args.out, scene.run.end_time_s, steps);
-    let started = std::time::Instant::now();
-
-    let result = (|| -> Result<(), DemError> {
-        if start == 0 {
-            output.write(&sim, true).map_err(out_err)?;
-        }
-        let snapshot_every = scene.snapshot_every_steps();
-        // The step whose checkpoint pair becomes complete with the next receive.
-        let mut completes = (start > 0).then_some(start);
-        for n in start..steps {
-            if n > start && checkpoint_every.is_some_and(|e| n % e == 0) {
-                let state =
-                    DemCheckpoint::new(sim.checkpoint().clone(), output.marks().map_err(out_err)?);
-                ckpt::save(&args.out, &scene, Role::Dem, n, &state)?;
-                completes = Some(n);
-            }
-            let sent = send_particles(&mut endpoint, &mut sim)?;
-            endpoint.receive(|header, samples| {
-                let p = &sim.state.particles;
-                if samples.len() != sent || samples.iter().zip(&p.id).any(|(s, id)| s.id != *id) {
-                    return Err(DemError::FluidMismatch {
-                        step: header.step,
-                        expected: p.len(),
-                        found: samples.len(),
-                    });
-                }
-                sim.set_fluid(samples);
-                Ok(())
-            })??;
-            // The fluid answers step n only after writing its checkpoint of step n: the pair
-            // is complete, the older ones can go.
-            if let Some(c) = completes.take() {
-                ckpt::remove_others(&checkpoint_dir, Role::Dem, c, true);
-            }
-            sim.advance_interval(n)?;
-            endpoint.advance();
-            progress.update(n + 1, &sim);
-            if (n + 1) % progress_every == 0 {
-                let rate = (n + 1 - start) as f64 / started.elapsed().as_secs_f64();
-                let left_s = (steps - n - 1) as f64 / rate;
-                tracing::info!(
-                    "t = {:.4e} s ({:.0} %), {rate:.0} coupling steps/s, about {left_s:.0} s left",
-                    sim.state.time_s,
-                    100.0 * (n + 1) as f64 / steps as f64
-                );
-            }
-            if (n + 1) % every == 0 || n + 1 == steps {
-                output
-                    .write(&sim, (n + 1) % snapshot_every == 0 || n + 1 == steps)
-                    .map_err(out_err)?;
-            }
-        }
-        send_particles(&mut endpoint, &mut sim)?;
-        output.write_final(&sim).map_err(out_err)?;
-        output.flush().map_err(out_err)?;
-        progress.write(steps, &sim);
-        Ok(())
-    })();
-    match result {
-        Ok(()) => {
-            endpoint.finalize()?;
-            tracing::info!(time_s = sim.state.time_s, "DEM run finished");
-            Ok(())
-        }
-        Err(e) => {
-            let _ = output.flush();
-            endpoint.abort(&format!("{ENGINE_NAME}: {e}"));
-            Err(e)
-        }
-    }
+    let endpoint = DemEndpoint::initialize(args.endpoint_config(&scene, handshake))?;
+    let mut engine = DemEngine {
+        sim,
+        output,
+        out: args.out.display().to_string(),
+        start,
+        steps: scene.coupling_steps(),
+        output_every: scene.output_every_steps(),
+        snapshot_every: scene.snapshot_every_steps(),
+    };
+    let plan = Plan {
+        scene: &scene,
+        out: &args.out,
+        start,
+        checkpoints: true,
+    };
+    drive(&mut engine, endpoint, &plan)
 }
 
-/// Writes `OUT/progress` at most every `PROGRESS_INTERVAL_S` of wall time. A failed write is
-/// logged once and otherwise ignored: the display is a convenience, never a reason to stop.
-struct ProgressFile {
-    dir: std::path::PathBuf,
-    end_time_s: f64,
+/// The DEM solver's side of the coupled step loop ([`engine_kit::drive`]).
+struct DemEngine {
+    sim: DemSimulation,
+    output: DemOutput,
+    /// The output folder, for error messages.
+    out: String,
+    start: u64,
     steps: u64,
-    started: std::time::Instant,
-    last_write_s: f64,
-    warned: bool,
+    output_every: u64,
+    snapshot_every: u64,
 }
 
-impl ProgressFile {
-    fn new(dir: &std::path::Path, end_time_s: f64, steps: u64) -> Self {
-        Self {
-            dir: dir.to_owned(),
-            end_time_s,
-            steps,
-            started: std::time::Instant::now(),
-            last_write_s: f64::NEG_INFINITY,
-            warned: false,
+impl DemEngine {
+    fn out_err(&self) -> impl Fn(std::io::Error) -> DemError + '_ {
+        |source| DemError::Output {
+            path: self.out.clone(),
+            source,
         }
     }
+}
 
-    fn update(&mut self, step: u64, sim: &DemSimulation) {
-        if self.started.elapsed().as_secs_f64() - self.last_write_s >= PROGRESS_INTERVAL_S {
-            self.write(step, sim);
+impl CoupledEngine for DemEngine {
+    type Tx = ParticleState;
+    type Rx = FluidSample;
+    type Error = DemError;
+    type Checkpoint = DemCheckpoint;
+    const NAME: &'static str = ENGINE_NAME;
+    const ROLE: Role = Role::Dem;
+
+    fn begin(&mut self) -> Result<(), DemError> {
+        if self.start == 0 {
+            self.output.write(&self.sim, true).map_err(self.out_err())?;
         }
+        Ok(())
     }
 
-    fn write(&mut self, step: u64, sim: &DemSimulation) {
-        let wall_s = self.started.elapsed().as_secs_f64();
-        self.last_write_s = wall_s;
-        let progress = RunProgress {
-            time_s: sim.state.time_s,
-            end_time_s: self.end_time_s,
-            step,
-            steps: self.steps,
-            particles: sim.state.particles.len() as u64,
-            wall_s,
-        };
-        if let Err(e) = progress.write(&self.dir) {
-            if !std::mem::replace(&mut self.warned, true) {
-                tracing::warn!(
-                    "{}: cannot write the progress file: {e}",
-                    self.dir.display()
-                );
+    fn checkpoint(&mut self) -> Result<DemCheckpoint, DemError> {
+        let marks = self.output.marks().map_err(self.out_err())?;
+        Ok(DemCheckpoint::new(self.sim.checkpoint().clone(), marks))
+    }
+
+    fn exchange(&mut self, _: u64, link: &mut DemEndpoint) -> Result<(), DemError> {
+        let sim = &mut self.sim;
+        let sent = send_particles(link, sim)?;
+        link.receive(|header, samples| {
+            let p = &sim.state.particles;
+            if samples.len() != sent || samples.iter().zip(&p.id).any(|(s, id)| s.id != *id) {
+                return Err(DemError::FluidMismatch {
+                    step: header.step,
+                    expected: p.len(),
+                    found: samples.len(),
+                });
             }
+            sim.set_fluid(samples);
+            Ok(())
+        })?
+    }
+
+    fn advance(&mut self, n: u64, _: &mut DemEndpoint) -> Result<(), DemError> {
+        self.sim.advance_interval(n)?;
+        let done = n + 1;
+        if done.is_multiple_of(self.output_every) || done == self.steps {
+            let snapshot = done.is_multiple_of(self.snapshot_every) || done == self.steps;
+            self.output
+                .write(&self.sim, snapshot)
+                .map_err(self.out_err())?;
         }
+        Ok(())
+    }
+
+    fn finish(&mut self, link: &mut DemEndpoint) -> Result<(), DemError> {
+        send_particles(link, &mut self.sim)?;
+        self.output.write_final(&self.sim).map_err(self.out_err())?;
+        self.output.flush().map_err(self.out_err())
+    }
+
+    fn salvage(&mut self) {
+        let _ = self.output.flush();
+    }
+
+    fn status(&self) -> (f64, u64) {
+        (self.sim.state.time_s, self.sim.state.particles.len() as u64)
     }
 }
 

@@ -1,9 +1,10 @@
 //! The progress file: an engine tells the runner how far its run has got.
 //!
 //! `OUT/progress` is one small JSON object, replaced whole (written to `progress.tmp`, then
-//! renamed) so that a reader never sees half a file. The DEM engine writes it at most every
-//! [`PROGRESS_INTERVAL_S`] of wall time and once at the end; the runner polls it for its
-//! progress display. An engine that writes none simply gets no display.
+//! renamed) so that a reader never sees half a file. The DEM side's step loop
+//! ([`crate::drive`]) writes it at most every [`PROGRESS_INTERVAL_S`] of wall time and once at
+//! the end; the runner polls it for its progress display. An engine that writes none simply gets
+//! no display.
 
 use serde::{Deserialize, Serialize};
 use std::path::Path;

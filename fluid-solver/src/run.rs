@@ -7,9 +7,12 @@ use crate::fv::{FiniteVolumeFlow, FvError};
 use crate::output::{flux_csv_row, VtkSeries, FLUX_CSV_HEADER};
 use crate::prescribed::PrescribedFlowField;
 use cfddem_scene::{CouplingScheme, FluidSolverKind, SceneError};
-use coupling_protocol::{CouplingError, FluidEndpoint, Handshake, ParticleState, Role};
-use engine_kit::checkpoint::{self as ckpt, CheckpointError, CHECKPOINT_DIR};
+use coupling_protocol::{
+    CouplingError, FluidEndpoint, FluidSample, Handshake, ParticleState, Role,
+};
+use engine_kit::checkpoint::{self as ckpt, CheckpointError};
 use engine_kit::cli::EngineArgs;
+use engine_kit::drive::{drive, CoupledEngine, Plan};
 use std::io::Write;
 
 pub const ENGINE_NAME: &str = "fluid-solver";
@@ -167,7 +170,7 @@ pub fn run(args: &EngineArgs) -> Result<(), FluidError> {
         })
     };
     let path = args.out.join("fluid_timeseries.csv");
-    let mut csv = match &resumed {
+    let csv = match &resumed {
         Some(r) => std::io::BufWriter::new(reopen("fluid_timeseries.csv", r.timeseries_len)?),
         None => {
             let mut csv = std::io::BufWriter::new(std::fs::File::create(&path).map_err(out_err)?);
@@ -198,7 +201,7 @@ pub fn run(args: &EngineArgs) -> Result<(), FluidError> {
             flow.restore(state)?;
         }
     }
-    let mut fv_out = match &mut model {
+    let fv_out = match &mut model {
         FlowModel::FiniteVolume(_) if resumed.is_some() => {
             let r = resumed.as_ref().expect("resumed");
             let mut series = VtkSeries::new(&args.out.join("fluid"), "fluid").map_err(out_err)?;
@@ -240,148 +243,231 @@ pub fn run(args: &EngineArgs) -> Result<(), FluidError> {
         ENGINE_NAME,
         env!("CARGO_PKG_VERSION"),
     );
-    let mut endpoint = FluidEndpoint::initialize(args.endpoint_config(&scene, handshake))?;
-    endpoint.resume_at(start);
-    let checkpoint_dir = args.out.join(CHECKPOINT_DIR);
-    if resumed.is_some() {
-        // What the stopped run wrote after this step is replaced as the run gets there again.
-        ckpt::remove_others(&checkpoint_dir, Role::Fluid, start, false);
-    }
-    let checkpoint_every = scene.checkpoint_every_steps();
-    let steps = scene.coupling_steps();
-    let dt = scene.coupling.dt_fluid_s;
-    tracing::info!(steps, dt_fluid_s = dt, solver = ?scene.fluid.solver, "fluid run starts");
+    let endpoint = FluidEndpoint::initialize(args.endpoint_config(&scene, handshake))?;
+    tracing::info!(dt_fluid_s = scene.coupling.dt_fluid_s, solver = ?scene.fluid.solver, "fluid model");
+    let mut engine = FluidEngine {
+        model,
+        csv,
+        fv_out,
+        fv_every,
+        last_substeps,
+        particles: Vec::with_capacity(scene.particles.capacity as usize),
+        parallel: scene.coupling.scheme == CouplingScheme::Parallel,
+        dt: scene.coupling.dt_fluid_s,
+        time_s: start as f64 * scene.coupling.dt_fluid_s,
+        out: args.out.display().to_string(),
+    };
+    let plan = Plan {
+        scene: &scene,
+        out: &args.out,
+        start,
+        checkpoints: true,
+    };
+    drive(&mut engine, endpoint, &plan)
+}
 
-    let mut particles: Vec<ParticleState> = Vec::with_capacity(scene.particles.capacity as usize);
-    let parallel = scene.coupling.scheme == CouplingScheme::Parallel;
-    let mut step_loop = || -> Result<(), FluidError> {
-        // The step whose checkpoint pair becomes complete with the next receive.
-        let mut completes = resumed.is_some().then_some(start);
-        for n in start..=steps {
-            if n > start && n < steps && checkpoint_every.is_some_and(|e| n % e == 0) {
-                let flux = fv_out.as_mut();
-                let state = FluidCheckpoint {
-                    timeseries_len: ckpt::sync_mark(&mut csv).map_err(out_err)?,
-                    flux_len: match flux {
-                        Some((_, f)) => Some(ckpt::sync_mark(f).map_err(out_err)?),
-                        None => None,
-                    },
-                    vtk_entries: fv_out
-                        .as_ref()
-                        .map_or(Vec::new(), |(s, _)| s.entries().to_vec()),
-                    last_substeps,
-                    flow: match &model {
-                        FlowModel::FiniteVolume(flow) => Some(flow.checkpoint()),
-                        FlowModel::Prescribed(_) => None,
-                    },
-                };
-                ckpt::save(&args.out, &scene, Role::Fluid, n, &state)?;
-                completes = Some(n);
-            }
-            endpoint.receive(|_, records| {
-                particles.clear();
-                particles.extend_from_slice(records);
-            })?;
-            // The DEM sends Particles(n) only after writing its checkpoint of step n: the pair
-            // is complete, the older ones can go.
-            if let Some(c) = completes.take() {
-                ckpt::remove_others(&checkpoint_dir, Role::Fluid, c, true);
-            }
-            // Two-way coupling: the particles' volume, and the momentum they took from the
-            // fluid during the interval that just ended, go onto the grid for the next step.
-            let mapping = match &mut model {
-                FlowModel::FiniteVolume(flow) if n < steps => flow.map_particles(&particles, dt)?,
-                _ => None,
-            };
-            let balance = momentum_balance(&particles, mapping.as_ref());
-            writeln!(csv, "{}", balance.csv_row(n as f64 * dt, particles.len()))
-                .map_err(out_err)?;
-            if balance.imbalance > MAX_MOMENTUM_IMBALANCE {
-                return Err(FluidError::MomentumBalance {
+/// The fluid solver's side of the coupled step loop ([`engine_kit::drive`]).
+struct FluidEngine {
+    model: FlowModel,
+    /// `fluid_timeseries.csv`.
+    csv: std::io::BufWriter<std::fs::File>,
+    /// The finite-volume outputs: the VTK series and `fluid_flux.csv`.
+    fv_out: Option<(VtkSeries, std::io::BufWriter<std::fs::File>)>,
+    /// Steps between VTK files (`fluid.finite_volume.vtk_every_steps`), 0 = none.
+    fv_every: u64,
+    /// Substeps of the last fluid step, to log when sub-cycling changes.
+    last_substeps: u32,
+    /// The particles of the current step, as received.
+    particles: Vec<ParticleState>,
+    /// The parallel (Jacobi) scheme: answer before stepping the flow.
+    parallel: bool,
+    dt: f64,
+    /// Simulated time the flow has reached, s.
+    time_s: f64,
+    /// The output folder, for error messages.
+    out: String,
+}
+
+impl FluidEngine {
+    fn out_err(&self) -> impl Fn(std::io::Error) -> FluidError + '_ {
+        |source| FluidError::Output {
+            path: self.out.clone(),
+            source,
+        }
+    }
+
+    /// Writes the momentum balance of step `n` and stops the run if it is broken.
+    fn check_balance(&mut self, n: u64, mapping: Option<&MappingReport>) -> Result<(), FluidError> {
+        let balance = momentum_balance(&self.particles, mapping);
+        writeln!(
+            self.csv,
+            "{}",
+            balance.csv_row(n as f64 * self.dt, self.particles.len())
+        )
+        .map_err(self.out_err())?;
+        if balance.imbalance > MAX_MOMENTUM_IMBALANCE {
+            return Err(FluidError::MomentumBalance {
+                step: n,
+                given: balance.to_particles,
+                taken: balance.from_fluid,
+                imbalance: balance.imbalance,
+            });
+        }
+        if let Some(m) = balance.mapping {
+            if m.periodic_imbalance() > MAX_MOMENTUM_IMBALANCE {
+                return Err(FluidError::PeriodicBalance {
                     step: n,
-                    given: balance.to_particles,
-                    taken: balance.from_fluid,
-                    imbalance: balance.imbalance,
+                    balance: m.periodic_balance_n_s,
+                    net: m.periodic_net_n_s,
+                    imbalance: m.periodic_imbalance(),
                 });
             }
-            if let Some(m) = balance.mapping {
-                if m.periodic_imbalance() > MAX_MOMENTUM_IMBALANCE {
-                    return Err(FluidError::PeriodicBalance {
-                        step: n,
-                        balance: m.periodic_balance_n_s,
-                        net: m.periodic_net_n_s,
-                        imbalance: m.periodic_imbalance(),
-                    });
-                }
-            }
-            if n == steps {
-                break;
-            }
-            // Parallel (Jacobi) scheme: answer from the current flow at once, so that the DEM
-            // runs its interval while the fluid steps.
-            if parallel {
-                send_samples(&mut endpoint, &mut model, &particles, n + 1, dt)?;
-            }
-            if let FlowModel::FiniteVolume(flow) = &mut model {
-                let report = flow.step(dt)?;
-                if report.substeps != last_substeps && report.substeps > 0 {
-                    tracing::info!(
-                        step = n,
-                        substeps = report.substeps,
-                        cfl = report.cfl,
-                        viscous_number = report.viscous_number,
-                        "fluid step sub-cycled for stability"
-                    );
-                    last_substeps = report.substeps;
-                }
-                let div = flow.transient.relative_divergence(&flow.grid, &flow.state);
-                tracing::debug!(
-                    step = n,
-                    cfl = report.cfl,
-                    viscous_number = report.viscous_number,
-                    divergence = div,
-                    "fluid step"
-                );
-                let (series, flux) = fv_out.as_mut().expect("finite-volume output");
-                let t = (n + 1) as f64 * dt;
-                writeln!(
-                    flux,
-                    "{}",
-                    flux_csv_row(
-                        n + 1,
-                        t,
-                        &report,
-                        &flow.balance(),
-                        &flow.along_gravity(),
-                        div
-                    )
-                )
+        }
+        Ok(())
+    }
+
+    fn receive(&mut self, link: &mut FluidEndpoint) -> Result<(), FluidError> {
+        let particles = &mut self.particles;
+        link.receive(|_, records| {
+            particles.clear();
+            particles.extend_from_slice(records);
+        })?;
+        Ok(())
+    }
+
+    fn answer(&mut self, n: u64, link: &mut FluidEndpoint) -> Result<(), FluidError> {
+        Ok(send_samples(
+            link,
+            &mut self.model,
+            &self.particles,
+            n + 1,
+            self.dt,
+        )?)
+    }
+
+    /// Steps the finite-volume flow over the interval of step `n` and writes its outputs.
+    fn step_flow(&mut self, n: u64) -> Result<(), FluidError> {
+        let FlowModel::FiniteVolume(flow) = &mut self.model else {
+            return Ok(());
+        };
+        let report = flow.step(self.dt)?;
+        if report.substeps != self.last_substeps && report.substeps > 0 {
+            tracing::info!(
+                step = n,
+                substeps = report.substeps,
+                cfl = report.cfl,
+                viscous_number = report.viscous_number,
+                "fluid step sub-cycled for stability"
+            );
+            self.last_substeps = report.substeps;
+        }
+        let div = flow.transient.relative_divergence(&flow.grid, &flow.state);
+        tracing::debug!(
+            step = n,
+            cfl = report.cfl,
+            viscous_number = report.viscous_number,
+            divergence = div,
+            "fluid step"
+        );
+        let out_err = |source| FluidError::Output {
+            path: self.out.clone(),
+            source,
+        };
+        let (series, flux) = self.fv_out.as_mut().expect("finite-volume output");
+        let t = (n + 1) as f64 * self.dt;
+        writeln!(
+            flux,
+            "{}",
+            flux_csv_row(
+                n + 1,
+                t,
+                &report,
+                &flow.balance(),
+                &flow.along_gravity(),
+                div
+            )
+        )
+        .map_err(out_err)?;
+        if self.fv_every > 0 && (n + 1).is_multiple_of(self.fv_every) {
+            series
+                .write(n + 1, t, &flow.grid, &flow.state, &flow.params)
                 .map_err(out_err)?;
-                if fv_every > 0 && (n + 1) % fv_every == 0 {
-                    series
-                        .write(n + 1, t, &flow.grid, &flow.state, &flow.params)
-                        .map_err(out_err)?;
-                }
-            }
-            if !parallel {
-                send_samples(&mut endpoint, &mut model, &particles, n + 1, dt)?;
-            }
-            endpoint.advance();
         }
-        if let Some((_, flux)) = fv_out.as_mut() {
-            flux.flush().map_err(out_err)?;
+        Ok(())
+    }
+}
+
+impl CoupledEngine for FluidEngine {
+    type Tx = FluidSample;
+    type Rx = ParticleState;
+    type Error = FluidError;
+    type Checkpoint = FluidCheckpoint;
+    const NAME: &'static str = ENGINE_NAME;
+    const ROLE: Role = Role::Fluid;
+
+    fn checkpoint(&mut self) -> Result<FluidCheckpoint, FluidError> {
+        let out_err = |source| FluidError::Output {
+            path: self.out.clone(),
+            source,
+        };
+        Ok(FluidCheckpoint {
+            timeseries_len: ckpt::sync_mark(&mut self.csv).map_err(out_err)?,
+            flux_len: match self.fv_out.as_mut() {
+                Some((_, f)) => Some(ckpt::sync_mark(f).map_err(out_err)?),
+                None => None,
+            },
+            vtk_entries: self
+                .fv_out
+                .as_ref()
+                .map_or(Vec::new(), |(s, _)| s.entries().to_vec()),
+            last_substeps: self.last_substeps,
+            flow: match &self.model {
+                FlowModel::FiniteVolume(flow) => Some(flow.checkpoint()),
+                FlowModel::Prescribed(_) => None,
+            },
+        })
+    }
+
+    fn exchange(&mut self, _: u64, link: &mut FluidEndpoint) -> Result<(), FluidError> {
+        self.receive(link)
+    }
+
+    fn advance(&mut self, n: u64, link: &mut FluidEndpoint) -> Result<(), FluidError> {
+        // Two-way coupling: the particles' volume, and the momentum they took from the
+        // fluid during the interval that just ended, go onto the grid for the next step.
+        let mapping = match &mut self.model {
+            FlowModel::FiniteVolume(flow) => flow.map_particles(&self.particles, self.dt)?,
+            FlowModel::Prescribed(_) => None,
+        };
+        self.check_balance(n, mapping.as_ref())?;
+        // Parallel (Jacobi) scheme: answer from the current flow at once, so that the DEM
+        // runs its interval while the fluid steps.
+        if self.parallel {
+            self.answer(n, link)?;
         }
-        csv.flush().map_err(out_err)
-    };
-    match step_loop() {
-        Ok(()) => {
-            endpoint.finalize()?;
-            tracing::info!("fluid run finished");
-            Ok(())
+        self.step_flow(n)?;
+        if !self.parallel {
+            self.answer(n, link)?;
         }
-        Err(e) => {
-            endpoint.abort(&format!("{ENGINE_NAME}: {e}"));
-            Err(e)
+        self.time_s = (n + 1) as f64 * self.dt;
+        Ok(())
+    }
+
+    fn finish(&mut self, link: &mut FluidEndpoint) -> Result<(), FluidError> {
+        // The particles of the end time: their balance, and no more flow.
+        let steps = link.step();
+        self.receive(link)?;
+        self.check_balance(steps, None)?;
+        if let Some((_, flux)) = self.fv_out.as_mut() {
+            flux.flush().map_err(|source| FluidError::Output {
+                path: self.out.clone(),
+                source,
+            })?;
         }
+        self.csv.flush().map_err(self.out_err())
+    }
+
+    fn status(&self) -> (f64, u64) {
+        (self.time_s, self.particles.len() as u64)
     }
 }

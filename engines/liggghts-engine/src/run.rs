@@ -9,6 +9,7 @@ use crate::state::ParticleArrays;
 use cfddem_scene::{DragUpdate, SceneError};
 use coupling_protocol::{CouplingError, DemEndpoint, FluidSample, Handshake, ParticleState, Role};
 use engine_kit::cli::EngineArgs;
+use engine_kit::drive::{drive, CoupledEngine, Plan};
 
 pub const ENGINE_NAME: &str = "liggghts-engine";
 
@@ -47,6 +48,9 @@ pub enum EngineError {
     },
     #[error("LIGGGHTS: {0}")]
     Liggghts(String),
+    /// Never made: liggghts-engine writes no checkpoints (the step loop's error type must hold one).
+    #[error(transparent)]
+    Checkpoint(#[from] engine_kit::checkpoint::CheckpointError),
     #[error("--resume {0}: liggghts-engine writes no checkpoints and cannot resume a run; start it again without --resume")]
     CannotResume(String),
 }
@@ -63,7 +67,7 @@ pub fn run(args: &EngineArgs) -> Result<(), EngineError> {
         path: args.out.display().to_string(),
         source,
     };
-    let mut output = DemOutput::create(&args.out).map_err(out_err)?;
+    let output = DemOutput::create(&args.out).map_err(out_err)?;
     let log = args.out.join("log.liggghts");
     ffi::install_exit_report(&log);
     let mut lmp = Liggghts::open(&log).map_err(EngineError::Liggghts)?;
@@ -95,118 +99,183 @@ pub fn run(args: &EngineArgs) -> Result<(), EngineError> {
         ENGINE_NAME,
         env!("CARGO_PKG_VERSION"),
     );
-    let mut endpoint = DemEndpoint::initialize(args.endpoint_config(&scene, handshake))?;
-    let steps = scene.coupling_steps();
-    let every = scene.output_every_steps();
-    let dt_fluid = scene.coupling.dt_fluid_s;
+    let endpoint = DemEndpoint::initialize(args.endpoint_config(&scene, handshake))?;
     let periods = scene.domain.as_ref().map_or([None; 3], |d| d.periods());
-    let run_interval = format!("run {} pre no post no", scene.coupling.substeps);
-    let drag_update = scene.coupling.drag_update;
-    let with_pressure = scene.coupling.pressure_gradient_force;
-    let stepping = Stepping {
-        dt_s: scene.coupling.dt_dem_s,
-        steps: scene.coupling.substeps,
+    let mut engine = LiggghtsEngine {
+        lmp,
+        p,
+        output,
+        n_particles,
         periods,
+        cylinders: scene.dem.cylinders.clone(),
+        run_interval: format!("run {} pre no post no", scene.coupling.substeps),
+        drag_update: scene.coupling.drag_update,
+        with_pressure: scene.coupling.pressure_gradient_force,
+        stepping: Stepping {
+            dt_s: scene.coupling.dt_dem_s,
+            steps: scene.coupling.substeps,
+            periods,
+        },
+        dt_fluid: scene.coupling.dt_fluid_s,
+        steps: scene.coupling_steps(),
+        output_every: scene.output_every_steps(),
+        time_s: 0.0,
+        fluid: Vec::new(),
+        out: args.out.display().to_string(),
     };
-    tracing::info!(steps, "DEM run starts (LIGGGHTS)");
-    let progress_every = (steps / 10).max(1);
-    let started = std::time::Instant::now();
-    let mut time_s = 0.0;
+    let plan = Plan {
+        scene: &scene,
+        out: &args.out,
+        start: 0,
+        checkpoints: false,
+    };
+    drive(&mut engine, endpoint, &plan)
+}
 
-    let result = (|| -> Result<(), EngineError> {
-        output
-            .write(0.0, &p, n_particles as u64, &periods, &scene.dem.cylinders)
-            .map_err(out_err)?;
-        for n in 0..steps {
-            send_particles(&mut endpoint, time_s, &p)?;
-            let fluid: Vec<FluidPart> = endpoint.receive(|header, samples| {
-                if samples.len() != p.len() || samples.iter().zip(&p.id).any(|(s, id)| s.id != *id)
-                {
-                    return Err(EngineError::FluidMismatch {
-                        step: header.step,
-                        expected: p.len(),
-                        found: samples.len(),
-                    });
+/// The LIGGGHTS engine's side of the coupled step loop ([`engine_kit::drive`]).
+struct LiggghtsEngine {
+    lmp: Liggghts,
+    /// The particles as last read from LIGGGHTS.
+    p: ParticleArrays,
+    output: DemOutput,
+    /// Particles of the scene, all of which must stay in the domain.
+    n_particles: usize,
+    periods: [Option<f64>; 3],
+    cylinders: Vec<cfddem_scene::CylinderWall>,
+    /// The LIGGGHTS command of one interval.
+    run_interval: String,
+    drag_update: DragUpdate,
+    with_pressure: bool,
+    stepping: Stepping,
+    dt_fluid: f64,
+    steps: u64,
+    output_every: u64,
+    time_s: f64,
+    /// The fluid's answer of the current step.
+    fluid: Vec<FluidPart>,
+    /// The output folder, for error messages.
+    out: String,
+}
+
+impl LiggghtsEngine {
+    fn write_output(&mut self) -> Result<(), EngineError> {
+        self.output
+            .write(
+                self.time_s,
+                &self.p,
+                self.n_particles as u64,
+                &self.periods,
+                &self.cylinders,
+            )
+            .map_err(|source| EngineError::Output {
+                path: self.out.clone(),
+                source,
+            })
+    }
+
+    /// Hands the fluid's answer to LIGGGHTS as the per-atom fluid force of the interval.
+    fn set_fluid_force(&mut self) -> Result<(), EngineError> {
+        let fluid = &self.fluid;
+        match self.drag_update {
+            DragUpdate::Interval => {
+                // Held for the interval: the momentum received is exactly F dt_fluid.
+                for (j, f) in self.p.momentum_from_fluid.iter_mut().zip(fluid) {
+                    *j = core::array::from_fn(|k| (f.drag[k] + f.pressure[k]) * self.dt_fluid);
                 }
-                Ok(samples
-                    .iter()
-                    .zip(&p.radius)
-                    .map(|(s, &r)| FluidPart::new(s, r, with_pressure))
-                    .collect())
-            })??;
-            match drag_update {
-                DragUpdate::Interval => {
-                    // Held for the interval: the momentum received is exactly F dt_fluid.
-                    for (j, f) in p.momentum_from_fluid.iter_mut().zip(&fluid) {
-                        *j = core::array::from_fn(|k| (f.drag[k] + f.pressure[k]) * dt_fluid);
-                    }
-                    lmp.set_fix_per_atom(FLUID_FORCE_FIX, |id| {
-                        let f = &fluid[(id - 1) as usize];
-                        let mut row = [0.0; FLUID_COLUMNS];
-                        for (k, r) in row.iter_mut().take(3).enumerate() {
-                            *r = f.drag[k] + f.pressure[k];
-                        }
-                        row
-                    })
-                }
-                DragUpdate::Substep => lmp.set_fix_per_atom(FLUID_FORCE_FIX, |id| {
+                self.lmp.set_fix_per_atom(FLUID_FORCE_FIX, |id| {
                     let f = &fluid[(id - 1) as usize];
-                    let (u, fp) = (f.velocity, f.pressure);
-                    [u[0], u[1], u[2], f.drag_coefficient, fp[0], fp[1], fp[2]]
-                }),
+                    let mut row = [0.0; FLUID_COLUMNS];
+                    for (k, r) in row.iter_mut().take(3).enumerate() {
+                        *r = f.drag[k] + f.pressure[k];
+                    }
+                    row
+                })
             }
-            .map_err(EngineError::Liggghts)?;
-            let start = (p.position.clone(), p.velocity.clone());
-            lmp.command(&run_interval);
-            time_s = (n + 1) as f64 * dt_fluid;
-            check_all_present(&lmp, n_particles, time_s)?;
-            p.read(&lmp);
-            if let Some((id, what)) = p.first_non_finite() {
-                return Err(EngineError::NonFinite { id, what, time_s });
-            }
-            if drag_update == DragUpdate::Substep {
-                substep_momentum(&mut p, &fluid, &start, &lmp.gather("f", 3), &stepping);
-            }
-            endpoint.advance();
-            if (n + 1) % progress_every == 0 {
-                let rate = (n + 1) as f64 / started.elapsed().as_secs_f64();
-                let left_s = (steps - n - 1) as f64 / rate;
-                tracing::info!(
-                    "t = {time_s:.4e} s ({:.0} %), {rate:.0} coupling steps/s, about {left_s:.0} s left",
-                    100.0 * (n + 1) as f64 / steps as f64
-                );
-            }
-            if (n + 1) % every == 0 || n + 1 == steps {
-                output
-                    .write(
-                        time_s,
-                        &p,
-                        n_particles as u64,
-                        &periods,
-                        &scene.dem.cylinders,
-                    )
-                    .map_err(out_err)?;
-            }
+            DragUpdate::Substep => self.lmp.set_fix_per_atom(FLUID_FORCE_FIX, |id| {
+                let f = &fluid[(id - 1) as usize];
+                let (u, fp) = (f.velocity, f.pressure);
+                [u[0], u[1], u[2], f.drag_coefficient, fp[0], fp[1], fp[2]]
+            }),
         }
-        send_particles(&mut endpoint, time_s, &p)?;
-        output.flush().map_err(out_err)?;
+        .map_err(EngineError::Liggghts)
+    }
+}
+
+impl CoupledEngine for LiggghtsEngine {
+    type Tx = ParticleState;
+    type Rx = FluidSample;
+    type Error = EngineError;
+    /// liggghts-engine writes no checkpoints.
+    type Checkpoint = ();
+    const NAME: &'static str = ENGINE_NAME;
+    const ROLE: Role = Role::Dem;
+
+    fn begin(&mut self) -> Result<(), EngineError> {
+        self.write_output()
+    }
+
+    fn checkpoint(&mut self) -> Result<(), EngineError> {
         Ok(())
-    })();
-    match result {
-        Ok(()) => {
-            endpoint.finalize()?;
-            tracing::info!(
-                time_s,
-                wall_s = started.elapsed().as_secs_f64(),
-                "DEM run finished (LIGGGHTS)"
-            );
-            Ok(())
+    }
+
+    fn exchange(&mut self, _: u64, link: &mut DemEndpoint) -> Result<(), EngineError> {
+        send_particles(link, self.time_s, &self.p)?;
+        let (p, with_pressure) = (&self.p, self.with_pressure);
+        self.fluid = link.receive(|header, samples| {
+            if samples.len() != p.len() || samples.iter().zip(&p.id).any(|(s, id)| s.id != *id) {
+                return Err(EngineError::FluidMismatch {
+                    step: header.step,
+                    expected: p.len(),
+                    found: samples.len(),
+                });
+            }
+            Ok(samples
+                .iter()
+                .zip(&p.radius)
+                .map(|(s, &r)| FluidPart::new(s, r, with_pressure))
+                .collect())
+        })??;
+        Ok(())
+    }
+
+    fn advance(&mut self, n: u64, _: &mut DemEndpoint) -> Result<(), EngineError> {
+        self.set_fluid_force()?;
+        let start = (self.p.position.clone(), self.p.velocity.clone());
+        self.lmp.command(&self.run_interval);
+        self.time_s = (n + 1) as f64 * self.dt_fluid;
+        check_all_present(&self.lmp, self.n_particles, self.time_s)?;
+        self.p.read(&self.lmp);
+        if let Some((id, what)) = self.p.first_non_finite() {
+            return Err(EngineError::NonFinite {
+                id,
+                what,
+                time_s: self.time_s,
+            });
         }
-        Err(e) => {
-            let _ = output.flush();
-            endpoint.abort(&format!("{ENGINE_NAME}: {e}"));
-            Err(e)
+        if self.drag_update == DragUpdate::Substep {
+            let force = self.lmp.gather("f", 3);
+            substep_momentum(&mut self.p, &self.fluid, &start, &force, &self.stepping);
         }
+        if (n + 1).is_multiple_of(self.output_every) || n + 1 == self.steps {
+            self.write_output()?;
+        }
+        Ok(())
+    }
+
+    fn finish(&mut self, link: &mut DemEndpoint) -> Result<(), EngineError> {
+        send_particles(link, self.time_s, &self.p)?;
+        self.output.flush().map_err(|source| EngineError::Output {
+            path: self.out.clone(),
+            source,
+        })
+    }
+
+    fn salvage(&mut self) {
+        let _ = self.output.flush();
+    }
+
+    fn status(&self) -> (f64, u64) {
+        (self.time_s, self.p.len() as u64)
     }
 }
 

@@ -1,0 +1,224 @@
+//! The coupled step loop every engine runs, behind the [`CoupledEngine`] trait.
+//!
+//! One loop for the fluid solver, the DEM solver and the LIGGGHTS engine: the step count, the
+//! checkpoint cadence and the order of a checkpoint against the messages (module
+//! [`crate::checkpoint`]), the progress file and log, and ending the run, in order (`Stop`) or
+//! not (`Abort` with the reason). An engine says only what its side does in a step:
+//!
+//! ```text
+//! begin                       outputs of the start (after the handshake)
+//! for n in start..steps:
+//!     checkpoint              when one is due at the top of step n (not at the start step)
+//!     exchange(n)             DEM: send Particles(n), receive Fluid(n+1); fluid: receive Particles(n)
+//!     -- the previous checkpoint pair is complete: older files go --
+//!     advance(n)              the rest of step n (PROTOCOL.md 6.2)
+//! finish                      the last message and the outputs' end
+//! ```
+//!
+//! The message order of PROTOCOL.md 6.2 lies in what `exchange` and `advance` do; the loop
+//! never sends or receives itself.
+
+use crate::checkpoint::{self as ckpt, CheckpointError, CHECKPOINT_DIR};
+use crate::progress::{RunProgress, PROGRESS_INTERVAL_S};
+use cfddem_scene::Scene;
+use coupling_protocol::record::FramedRecord;
+use coupling_protocol::{CouplingEndpoint, CouplingError, Role};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// One engine's side of a coupled run, as [`drive`] runs it.
+pub trait CoupledEngine {
+    /// Records this engine sends.
+    type Tx: FramedRecord;
+    /// Records this engine receives.
+    type Rx: FramedRecord;
+    type Error: From<CouplingError> + From<CheckpointError> + std::fmt::Display;
+    /// The state a checkpoint holds; `()` for an engine that writes none.
+    type Checkpoint: Serialize;
+    /// The engine's name, as its handshake and its abort reason give it.
+    const NAME: &'static str;
+    const ROLE: Role;
+
+    /// Writes the outputs of the start step, once the peer is connected.
+    fn begin(&mut self) -> Result<(), Self::Error> {
+        Ok(())
+    }
+
+    /// The state at the top of the current step, for a checkpoint.
+    fn checkpoint(&mut self) -> Result<Self::Checkpoint, Self::Error>;
+
+    /// The messages of step `n` that come before this side's own work of the step.
+    fn exchange(
+        &mut self,
+        n: u64,
+        link: &mut CouplingEndpoint<Self::Tx, Self::Rx>,
+    ) -> Result<(), Self::Error>;
+
+    /// The rest of step `n`, after [`CoupledEngine::exchange`].
+    fn advance(
+        &mut self,
+        n: u64,
+        link: &mut CouplingEndpoint<Self::Tx, Self::Rx>,
+    ) -> Result<(), Self::Error>;
+
+    /// After the last step: the last message, and the outputs' end.
+    fn finish(
+        &mut self,
+        link: &mut CouplingEndpoint<Self::Tx, Self::Rx>,
+    ) -> Result<(), Self::Error>;
+
+    /// The run failed: keep what was written (flush the outputs) before the peer is told.
+    fn salvage(&mut self) {}
+
+    /// Simulated time, s, and particles in the domain.
+    fn status(&self) -> (f64, u64);
+}
+
+/// Where and how far a run goes.
+pub struct Plan<'a> {
+    pub scene: &'a Scene,
+    /// The output folder (`--out`).
+    pub out: &'a Path,
+    /// The step a resumed run starts at (`--resume`), else 0.
+    pub start: u64,
+    /// Whether this engine writes checkpoints (every `output.checkpoint_every_s`).
+    pub checkpoints: bool,
+}
+
+/// Runs `engine` from `plan.start` to the scene's end over `link`, then ends the link in order;
+/// on an error, salvages the outputs, sends `Abort` with the reason and returns the error.
+pub fn drive<E: CoupledEngine>(
+    engine: &mut E,
+    mut link: CouplingEndpoint<E::Tx, E::Rx>,
+    plan: &Plan,
+) -> Result<(), E::Error> {
+    match steps(engine, &mut link, plan) {
+        Ok(()) => {
+            link.finalize()?;
+            let (time_s, _) = engine.status();
+            tracing::info!(time_s, "{} run finished", E::NAME);
+            Ok(())
+        }
+        Err(e) => {
+            engine.salvage();
+            link.abort(&format!("{}: {e}", E::NAME));
+            Err(e)
+        }
+    }
+}
+
+fn steps<E: CoupledEngine>(
+    engine: &mut E,
+    link: &mut CouplingEndpoint<E::Tx, E::Rx>,
+    plan: &Plan,
+) -> Result<(), E::Error> {
+    let (start, scene) = (plan.start, plan.scene);
+    let steps = scene.coupling_steps();
+    let checkpoint_every = plan
+        .checkpoints
+        .then(|| scene.checkpoint_every_steps())
+        .flatten();
+    let checkpoint_dir = plan.out.join(CHECKPOINT_DIR);
+    link.resume_at(start);
+    if start > 0 {
+        // What the stopped run wrote after this step is replaced as the run gets there again.
+        ckpt::remove_others(&checkpoint_dir, E::ROLE, start, false);
+    }
+    tracing::info!(
+        start,
+        steps,
+        particles = engine.status().1,
+        "{} run starts",
+        E::NAME
+    );
+    let mut progress = Progress::new(plan.out, scene.run.end_time_s, start, steps, E::ROLE);
+    engine.begin()?;
+    // The step whose checkpoint pair becomes complete with the next exchange: each side sends
+    // its first message of step n only after its own checkpoint of step n is on disk.
+    let mut completes = (start > 0).then_some(start);
+    for n in start..steps {
+        if n > start && checkpoint_every.is_some_and(|e| n % e == 0) {
+            let state = engine.checkpoint()?;
+            ckpt::save(plan.out, scene, E::ROLE, n, &state)?;
+            completes = Some(n);
+        }
+        engine.exchange(n, link)?;
+        if let Some(c) = completes.take() {
+            ckpt::remove_others(&checkpoint_dir, E::ROLE, c, true);
+        }
+        engine.advance(n, link)?;
+        link.advance();
+        progress.update(n + 1, engine.status());
+    }
+    engine.finish(link)?;
+    progress.write(steps, engine.status());
+    Ok(())
+}
+
+/// The progress log (a line every tenth of the run) and, on the DEM side, the progress file
+/// the runner's display reads ([`RunProgress`]). Both engines of a run share its output folder;
+/// the DEM side writes the file as the side that knows the particles.
+struct Progress {
+    /// Where the progress file goes, if this side writes it.
+    dir: Option<PathBuf>,
+    end_time_s: f64,
+    start: u64,
+    steps: u64,
+    log_every: u64,
+    started: Instant,
+    last_write_s: f64,
+    warned: bool,
+}
+
+impl Progress {
+    fn new(out: &Path, end_time_s: f64, start: u64, steps: u64, role: Role) -> Self {
+        Self {
+            dir: (role == Role::Dem).then(|| out.to_owned()),
+            end_time_s,
+            start,
+            steps,
+            log_every: (steps / 10).max(1),
+            started: Instant::now(),
+            last_write_s: f64::NEG_INFINITY,
+            warned: false,
+        }
+    }
+
+    fn update(&mut self, step: u64, status: (f64, u64)) {
+        let wall_s = self.started.elapsed().as_secs_f64();
+        if step.is_multiple_of(self.log_every) {
+            let rate = (step - self.start) as f64 / wall_s;
+            let left_s = (self.steps - step) as f64 / rate;
+            tracing::info!(
+                "t = {:.4e} s ({:.0} %), {rate:.0} coupling steps/s, about {left_s:.0} s left",
+                status.0,
+                100.0 * step as f64 / self.steps as f64
+            );
+        }
+        if wall_s - self.last_write_s >= PROGRESS_INTERVAL_S {
+            self.write(step, status);
+        }
+    }
+
+    /// Writes the progress file. A failed write is logged once and otherwise ignored: the
+    /// display is a convenience, never a reason to stop.
+    fn write(&mut self, step: u64, (time_s, particles): (f64, u64)) {
+        let Some(dir) = &self.dir else { return };
+        let wall_s = self.started.elapsed().as_secs_f64();
+        self.last_write_s = wall_s;
+        let progress = RunProgress {
+            time_s,
+            end_time_s: self.end_time_s,
+            step,
+            steps: self.steps,
+            particles,
+            wall_s,
+        };
+        if let Err(e) = progress.write(dir) {
+            if !std::mem::replace(&mut self.warned, true) {
+                tracing::warn!("{}: cannot write the progress file: {e}", dir.display());
+            }
+        }
+    }
+}
