@@ -1,0 +1,270 @@
+//! `[dem]`: the contact material and its named models, the walls, Coulomb repulsion,
+//! insertion, and the inlet and outlet planes.
+
+use serde::{Deserialize, Serialize};
+
+/// Contact material of the particles (the paper's Table 3) and of the walls.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MaterialSection {
+    /// Particle shear modulus G, Pa. The paper: 1e7.
+    pub shear_modulus_pa: f64,
+    /// Particle Poisson ratio. The paper: 0.25.
+    pub poisson_ratio: f64,
+    /// Coefficient of restitution, in (0, 1]. The paper: 0.55.
+    pub restitution: f64,
+    /// Coulomb friction coefficient. The paper: 0.8.
+    pub friction: f64,
+    /// Surface energy density gamma (the paper's SED), J/m^2, for JKR between particles
+    /// (paper eqs. 3-4). 0 = plain Hertz-Mindlin. The paper: 0.001-0.1.
+    #[serde(default)]
+    pub surface_energy_j_m2: f64,
+    /// Linear cohesion energy density K between particles and walls (paper eq. 14), J/m^3.
+    /// 0 = none. The paper gives no value; our assumption must be stated by the scene.
+    #[serde(default)]
+    pub wall_cohesion_j_m3: f64,
+    /// The normal law between particles by name (`"hertz"` or `"jkr"`). Absent: `"jkr"` when
+    /// `surface_energy_j_m2` > 0, else `"hertz"`; read it through [`Self::normal_model`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub normal_model: Option<NormalModel>,
+    /// The cohesion of the particle-wall contact by name (`"none"` or `"linear"`). Absent:
+    /// `"linear"` when `wall_cohesion_j_m3` > 0, else `"none"`; read it through
+    /// [`Self::wall_cohesion_model`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wall_cohesion_model: Option<WallCohesionModel>,
+}
+
+impl MaterialSection {
+    /// The particle-particle normal law: the named one, or the one the values imply.
+    pub fn normal_model(&self) -> NormalModel {
+        self.normal_model
+            .unwrap_or(if self.surface_energy_j_m2 > 0.0 {
+                NormalModel::Jkr
+            } else {
+                NormalModel::Hertz
+            })
+    }
+
+    /// The particle-wall cohesion: the named one, or the one the values imply.
+    pub fn wall_cohesion_model(&self) -> WallCohesionModel {
+        self.wall_cohesion_model
+            .unwrap_or(if self.wall_cohesion_j_m3 > 0.0 {
+                WallCohesionModel::Linear
+            } else {
+                WallCohesionModel::None
+            })
+    }
+}
+
+/// `dem.material.normal_model`: the normal law between two particles (docs/DEM.md, "Force
+/// models"). Read through [`NormalModel::try_from`], so that a misspelt name is refused naming
+/// the key.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", try_from = "String")]
+pub enum NormalModel {
+    /// `"hertz"`: Hertz-Mindlin without adhesion (paper eqs. 6-13).
+    Hertz,
+    /// `"jkr"`: Hertz-Mindlin with the JKR normal law of paper eqs. 3-4; needs
+    /// `surface_energy_j_m2` > 0.
+    Jkr,
+}
+
+impl TryFrom<String> for NormalModel {
+    type Error = String;
+
+    fn try_from(value: String) -> Result<Self, String> {
+        match value.as_str() {
+            "hertz" => Ok(Self::Hertz),
+            "jkr" => Ok(Self::Jkr),
+            _ => Err(format!(
+                "`dem.material.normal_model` = {value:?}: must be \"hertz\" or \"jkr\""
+            )),
+        }
+    }
+}
+
+/// `dem.material.wall_cohesion_model`: the cohesion added to the Hertz-Mindlin particle-wall
+/// contact (docs/DEM.md, "Force models").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", try_from = "String")]
+pub enum WallCohesionModel {
+    /// `"none"`: plain Hertz-Mindlin against the walls.
+    None,
+    /// `"linear"`: F = K A of paper eq. 14 on top; needs `wall_cohesion_j_m3` > 0.
+    Linear,
+}
+
+impl TryFrom<String> for WallCohesionModel {
+    type Error = String;
+
+    fn try_from(value: String) -> Result<Self, String> {
+        match value.as_str() {
+            "none" => Ok(Self::None),
+            "linear" => Ok(Self::Linear),
+            _ => Err(format!(
+                "`dem.material.wall_cohesion_model` = {value:?}: must be \"none\" or \"linear\""
+            )),
+        }
+    }
+}
+
+/// A plane wall: particles stay on the side the normal points to.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlaneWall {
+    pub point_m: [f64; 3],
+    pub normal: [f64; 3],
+}
+
+/// A solid cylinder along z (a soil grain of the paper's slab), centre (x, y).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CylinderWall {
+    pub center_m: [f64; 2],
+    pub radius_m: f64,
+}
+
+/// Coulomb repulsion between charged particles (paper eq. 15).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CoulombSection {
+    /// Charge of every particle, C. The paper: 1e-15 to 1e-14.
+    pub charge_c: f64,
+    /// Interaction cutoff, m. Must exceed the contact range (a particle diameter).
+    pub cutoff_m: f64,
+    /// Debye screening length, m (groundwater electrolyte). Absent: unscreened, as the paper.
+    #[serde(default)]
+    pub debye_length_m: Option<f64>,
+    /// Recompute the Coulomb forces every this many DEM steps and hold them in between
+    /// (multi-rate: the long-range force changes on the time particles take to move a fraction
+    /// of their spacing, far longer than a contact). Default 1: every step.
+    #[serde(default = "one")]
+    pub refresh_every_steps: u64,
+    /// Which periodic copies of a partner act (the paper's eq. 15 gives no range). Default
+    /// `"sum"`: every image within the cutoff.
+    #[serde(default)]
+    pub images: CoulombImages,
+    /// Relative permittivity eps_r of the medium between the particles, -: the force and the
+    /// energy are divided by it. Default 1: vacuum, the paper's k_e = 8.988e9 N m^2 C^-2 as
+    /// printed; water is about 78.5 at 25 C.
+    #[serde(default = "unit_permittivity")]
+    pub relative_permittivity: f64,
+}
+
+/// The periodic images a Coulomb pair sums (`dem.coulomb.images`); docs/DEM.md has what each
+/// means physically and costs. Read through [`CoulombImages::try_from`], so that a misspelt
+/// value is refused naming the key.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case", try_from = "String")]
+pub enum CoulombImages {
+    /// `"sum"`: every periodic image of the partner within the cutoff (a periodic lattice of
+    /// copies of the domain).
+    #[default]
+    Sum,
+    /// `"nearest"`: the minimum image only, one per pair, if within the cutoff.
+    Nearest,
+    /// `"none"`: the direct separation of the two particles, no image at all (an isolated
+    /// domain; particles still wrap through the periodic sides).
+    #[serde(rename = "none")]
+    FreeSpace,
+}
+
+impl TryFrom<String> for CoulombImages {
+    type Error = String;
+
+    fn try_from(value: String) -> Result<Self, String> {
+        match value.as_str() {
+            "sum" => Ok(Self::Sum),
+            "nearest" => Ok(Self::Nearest),
+            "none" => Ok(Self::FreeSpace),
+            _ => Err(format!(
+                "`dem.coulomb.images` = {value:?}: must be \"sum\", \"nearest\" or \"none\""
+            )),
+        }
+    }
+}
+
+fn one() -> u64 {
+    1
+}
+
+fn unit_permittivity() -> f64 {
+    1.0
+}
+
+/// Particles entering through a plane x = const.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InsertionSection {
+    /// x of the insertion plane, m. The paper: 0.3e-3 (0.3 mm from the inlet).
+    pub plane_x_m: f64,
+    /// Particles per second. The paper gives none; our assumption: 1000.
+    pub rate_per_s: f64,
+    /// Initial velocity of inserted particles, m/s. The paper: the inlet velocity.
+    pub velocity_m_s: [f64; 3],
+    /// Seed of the placement's random numbers (runs are reproducible).
+    #[serde(default)]
+    pub seed: u64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct DemSection {
+    /// Contact material. Absent: particles do not touch (free particles).
+    #[serde(default)]
+    pub material: Option<MaterialSection>,
+    #[serde(default)]
+    pub planes: Vec<PlaneWall>,
+    #[serde(default)]
+    pub cylinders: Vec<CylinderWall>,
+    #[serde(default)]
+    pub coulomb: Option<CoulombSection>,
+    #[serde(default)]
+    pub insertion: Option<InsertionSection>,
+    /// Particles whose centre passes x > outlet_x_m leave the model (counted as exited).
+    #[serde(default)]
+    pub outlet_x_m: Option<f64>,
+    /// Particles whose centre passes x < inlet_x_m leave the model upstream, through the inlet
+    /// face (counted as exited_inlet), as EDEM deletes particles leaving its domain. Absent: a
+    /// particle there is outside the domain and stops the run.
+    #[serde(default)]
+    pub inlet_x_m: Option<f64>,
+    /// Allow coupling.dt_dem_s above the Rayleigh time step (unstable contacts: tests only).
+    #[serde(default)]
+    pub allow_dt_above_rayleigh: bool,
+    /// Allow a Coulomb cutoff shorter than the contact range (cuts the force inside contacts).
+    #[serde(default)]
+    pub allow_short_coulomb_cutoff: bool,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testing::{parse, MATERIAL, MINIMAL};
+
+    /// Scenes without the model keys keep their meaning: the law follows from the values, as
+    /// before the keys existed; a named law that agrees with its values is taken as named.
+    #[test]
+    fn material_models_default_to_what_the_values_imply() {
+        let material = |extra: &str| {
+            let s = parse(&format!("{MINIMAL}{MATERIAL}{extra}")).unwrap();
+            let m = s.dem.material.unwrap();
+            (m.normal_model(), m.wall_cohesion_model())
+        };
+        use NormalModel::*;
+        use WallCohesionModel::Linear;
+        assert_eq!(material(""), (Hertz, WallCohesionModel::None));
+        assert_eq!(
+            material("surface_energy_j_m2 = 0.1\nwall_cohesion_j_m3 = 1e3\n"),
+            (Jkr, Linear)
+        );
+        assert_eq!(
+            material("normal_model = \"jkr\"\nsurface_energy_j_m2 = 0.1\nwall_cohesion_model = \"linear\"\nwall_cohesion_j_m3 = 1e3\n"),
+            (Jkr, Linear)
+        );
+        assert_eq!(
+            material("normal_model = \"hertz\"\nwall_cohesion_model = \"none\"\n"),
+            (Hertz, WallCohesionModel::None)
+        );
+    }
+}

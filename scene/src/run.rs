@@ -1,0 +1,20 @@
+//! `[run]`: the scene's name, end time and gravity.
+
+use crate::STANDARD_GRAVITY_M_S2;
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunSection {
+    /// Short name of the scene, used for output folders.
+    pub name: String,
+    /// Simulated end time, seconds. Must be a whole number of fluid steps.
+    pub end_time_s: f64,
+    /// Gravitational acceleration, m/s^2. Default: standard gravity along -z.
+    #[serde(default = "default_gravity")]
+    pub gravity_m_s2: [f64; 3],
+}
+
+fn default_gravity() -> [f64; 3] {
+    [0.0, 0.0, -STANDARD_GRAVITY_M_S2]
+}

@@ -1,0 +1,840 @@
+//! Validation of a parsed scene: every value checked, every refusal naming the file, key and
+//! value.
+
+use crate::{
+    CouplingMode, FluidBoundary, FluidObstacle, FluidSolverKind, NormalModel, PrescribedFlow,
+    Scene, SceneError, WallCohesionModel, MAX_COUPLING_STEPS, MAX_FLUID_DENSITY_KG_M3,
+    MAX_GRAVITY_M_S2, MAX_SUBSTEPS, MAX_WAIT_S,
+};
+use std::path::Path;
+
+impl Scene {
+    pub(crate) fn validate(&self, path: &Path) -> Result<(), SceneError> {
+        let check = Check { path };
+        let c = &self.coupling;
+        let name = &self.run.name;
+        let name_ok = name.len() <= 64
+            && name
+                .bytes()
+                .next()
+                .is_some_and(|b| b.is_ascii_alphanumeric())
+            && name
+                .bytes()
+                .all(|b| b.is_ascii_alphanumeric() || b"-_.".contains(&b));
+        if !name_ok {
+            return Err(check.invalid(
+                "run.name",
+                format!("{name:?}"),
+                "must be 1-64 characters from A-Z a-z 0-9 - _ . starting with a letter or digit (it names the output folder results/<run.name> and the run id)",
+            ));
+        }
+        check.positive("run.end_time_s", self.run.end_time_s)?;
+        check.finite3("run.gravity_m_s2", &self.run.gravity_m_s2)?;
+        let g = self.run.gravity_m_s2;
+        check.at_most(
+            "run.gravity_m_s2",
+            (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt(),
+            MAX_GRAVITY_M_S2,
+            "1000 g, beyond any centrifuge test",
+        )?;
+        check.positive("coupling.dt_fluid_s", c.dt_fluid_s)?;
+        check.positive("coupling.dt_dem_s", c.dt_dem_s)?;
+        if c.substeps == 0 {
+            return Err(check.invalid("coupling.substeps", 0, "must be at least 1"));
+        }
+        if c.substeps > MAX_SUBSTEPS {
+            return Err(check.invalid(
+                "coupling.substeps",
+                c.substeps,
+                &format!("must be at most {MAX_SUBSTEPS:e} DEM steps per coupling step"),
+            ));
+        }
+        let implied = c.substeps as f64 * c.dt_dem_s;
+        if (implied - c.dt_fluid_s).abs() > 1e-9 * c.dt_fluid_s {
+            return Err(check.invalid(
+                "coupling.dt_fluid_s",
+                c.dt_fluid_s,
+                &format!(
+                    "must equal coupling.substeps * coupling.dt_dem_s = {} * {} = {}",
+                    c.substeps,
+                    c.dt_dem_s,
+                    coupling_protocol::handshake::short(implied)
+                ),
+            ));
+        }
+        let steps = self.run.end_time_s / c.dt_fluid_s;
+        if steps > MAX_COUPLING_STEPS {
+            return Err(check.invalid(
+                "run.end_time_s",
+                self.run.end_time_s,
+                &format!(
+                    "is {steps:.3e} coupling steps of coupling.dt_fluid_s = {}; a run may have at most {MAX_COUPLING_STEPS:e} (shorten the run or raise the step)",
+                    coupling_protocol::handshake::short(c.dt_fluid_s)
+                ),
+            ));
+        }
+        if (steps - steps.round()).abs() > 1e-6 || steps.round() < 1.0 {
+            return Err(check.invalid(
+                "run.end_time_s",
+                self.run.end_time_s,
+                &format!(
+                    "must be a whole number (>= 1) of fluid steps of {} s",
+                    c.dt_fluid_s
+                ),
+            ));
+        }
+        if c.mode == Some(CouplingMode::TwoWay) && !self.fluid_can_take_feedback() {
+            return Err(check.invalid(
+                "coupling.mode",
+                "\"two-way\"",
+                "needs fluid.solver = \"finite-volume\" with fluid.finite_volume.mode = \"transient\" (a prescribed or frozen flow cannot feel the particles); set coupling.mode = \"one-way\"",
+            ));
+        }
+        if let Some(w) = c.mapping_half_width_m {
+            check.positive("coupling.mapping_half_width_m", w)?;
+        }
+        if !(c.min_fluid_fraction > 0.0 && c.min_fluid_fraction < 1.0) {
+            return Err(check.invalid(
+                "coupling.min_fluid_fraction",
+                c.min_fluid_fraction,
+                "must lie in (0, 1)",
+            ));
+        }
+        check.non_negative(
+            "coupling.fluid_fraction_tolerance",
+            c.fluid_fraction_tolerance,
+        )?;
+        check.positive("coupling.timeout_s", c.timeout_s)?;
+        check.at_most("coupling.timeout_s", c.timeout_s, MAX_WAIT_S, "one day")?;
+        check.positive("coupling.connect_timeout_s", c.connect_timeout_s)?;
+        check.at_most(
+            "coupling.connect_timeout_s",
+            c.connect_timeout_s,
+            MAX_WAIT_S,
+            "one day",
+        )?;
+        check.positive("fluid.density_kg_m3", self.fluid.density_kg_m3)?;
+        check.at_most(
+            "fluid.density_kg_m3",
+            self.fluid.density_kg_m3,
+            MAX_FLUID_DENSITY_KG_M3,
+            "denser than any liquid",
+        )?;
+        check.positive("fluid.viscosity_pa_s", self.fluid.viscosity_pa_s)?;
+        match &self.fluid.flow {
+            PrescribedFlow::Uniform { velocity_m_s } => {
+                check.finite3("fluid.flow.velocity_m_s", velocity_m_s)?
+            }
+            PrescribedFlow::Shear { rate_1_s, z0_m } => {
+                check.finite("fluid.flow.rate_1_s", *rate_1_s)?;
+                check.finite("fluid.flow.z0_m", *z0_m)?;
+            }
+        }
+        let p = &self.particles;
+        check.positive("particles.diameter_m", p.diameter_m)?;
+        check.positive("particles.density_kg_m3", p.density_kg_m3)?;
+        if p.capacity == 0 {
+            return Err(check.invalid("particles.capacity", 0, "must be at least 1"));
+        }
+        if p.positions_m.len() as u64 > p.capacity {
+            return Err(check.invalid(
+                "particles.capacity",
+                p.capacity,
+                &format!(
+                    "is smaller than the {} initial positions",
+                    p.positions_m.len()
+                ),
+            ));
+        }
+        for (i, x) in p.positions_m.iter().enumerate() {
+            check.finite3(&format!("particles.positions_m[{i}]"), x)?;
+        }
+        check.finite3("particles.initial_velocity_m_s", &p.initial_velocity_m_s)?;
+        self.validate_dem(&check)?;
+        self.validate_fluid(&check)?;
+        if let Some(v) = self.output.snapshot_interval_s {
+            check.positive("output.snapshot_interval_s", v)?;
+        }
+        if !(self.output.interval_s >= 0.0 && self.output.interval_s.is_finite()) {
+            return Err(check.invalid("output.interval_s", self.output.interval_s, "must be >= 0"));
+        }
+        let every = self.output.checkpoint_interval_s;
+        check.non_negative("output.checkpoint_interval_s", every)?;
+        let steps = every / c.dt_fluid_s;
+        if every > 0.0 && ((steps - steps.round()).abs() > 1e-6 || steps.round() < 1.0) {
+            return Err(check.invalid(
+                "output.checkpoint_interval_s",
+                every,
+                &format!(
+                    "must be a whole number (>= 1) of coupling steps of {} s (0: no checkpoints)",
+                    c.dt_fluid_s
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl Scene {
+    fn validate_dem(&self, check: &Check) -> Result<(), SceneError> {
+        let radius = 0.5 * self.particles.diameter_m;
+        if let Some(d) = &self.domain {
+            check.finite3("domain.min_m", &d.min_m)?;
+            check.finite3("domain.max_m", &d.max_m)?;
+            for k in 0..3 {
+                if d.max_m[k] <= d.min_m[k] {
+                    return Err(check.invalid(
+                        "domain.max_m",
+                        format!("{:?}", d.max_m),
+                        "must exceed domain.min_m on every axis",
+                    ));
+                }
+            }
+        }
+        let dem = &self.dem;
+        if let Some(m) = &dem.material {
+            check.positive("dem.material.shear_modulus_pa", m.shear_modulus_pa)?;
+            if !(m.poisson_ratio > -1.0 && m.poisson_ratio < 0.5) {
+                return Err(check.invalid(
+                    "dem.material.poisson_ratio",
+                    m.poisson_ratio,
+                    "must lie in (-1, 0.5)",
+                ));
+            }
+            if !(m.restitution > 0.0 && m.restitution <= 1.0) {
+                return Err(check.invalid(
+                    "dem.material.restitution",
+                    m.restitution,
+                    "must lie in (0, 1]",
+                ));
+            }
+            check.non_negative("dem.material.friction", m.friction)?;
+            check.non_negative("dem.material.surface_energy_j_m2", m.surface_energy_j_m2)?;
+            check.non_negative("dem.material.wall_cohesion_j_m3", m.wall_cohesion_j_m3)?;
+            // A named model must agree with the values it reads: a law named but switched off
+            // by its value (or a value the named law would ignore) is a scene mistake.
+            match (m.normal_model, m.surface_energy_j_m2 > 0.0) {
+                (Some(NormalModel::Jkr), false) => {
+                    return Err(check.invalid(
+                        "dem.material.surface_energy_j_m2",
+                        m.surface_energy_j_m2,
+                        "must be > 0 with dem.material.normal_model = \"jkr\" (or name \"hertz\")",
+                    ))
+                }
+                (Some(NormalModel::Hertz), true) => {
+                    return Err(check.invalid(
+                        "dem.material.surface_energy_j_m2",
+                        m.surface_energy_j_m2,
+                        "is ignored by dem.material.normal_model = \"hertz\": set it to 0, or name \"jkr\"",
+                    ))
+                }
+                _ => {}
+            }
+            match (m.wall_cohesion_model, m.wall_cohesion_j_m3 > 0.0) {
+                (Some(WallCohesionModel::Linear), false) => {
+                    return Err(check.invalid(
+                        "dem.material.wall_cohesion_j_m3",
+                        m.wall_cohesion_j_m3,
+                        "must be > 0 with dem.material.wall_cohesion_model = \"linear\" (or name \"none\")",
+                    ))
+                }
+                (Some(WallCohesionModel::None), true) => {
+                    return Err(check.invalid(
+                        "dem.material.wall_cohesion_j_m3",
+                        m.wall_cohesion_j_m3,
+                        "is ignored by dem.material.wall_cohesion_model = \"none\": set it to 0, or name \"linear\"",
+                    ))
+                }
+                _ => {}
+            }
+        }
+        for (i, w) in dem.planes.iter().enumerate() {
+            check.finite3(&format!("dem.planes[{i}].point_m"), &w.point_m)?;
+            let n = w.normal;
+            if !((n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt() > 0.0) {
+                return Err(check.invalid(
+                    &format!("dem.planes[{i}].normal"),
+                    format!("{n:?}"),
+                    "must be a non-zero vector",
+                ));
+            }
+        }
+        for (i, c) in dem.cylinders.iter().enumerate() {
+            check.positive(&format!("dem.cylinders[{i}].radius_m"), c.radius_m)?;
+            if let Some(d) = &self.domain {
+                for k in 0..2 {
+                    let inside = c.center_m[k] >= d.min_m[k] && c.center_m[k] <= d.max_m[k];
+                    if !inside {
+                        return Err(check.invalid(
+                            &format!("dem.cylinders[{i}].center_m"),
+                            format!("{:?}", c.center_m),
+                            "lies outside the domain",
+                        ));
+                    }
+                }
+            }
+        }
+        if let (Some(inlet), Some(outlet)) = (dem.inlet_x_m, dem.outlet_x_m) {
+            if !(inlet < outlet) {
+                return Err(check.invalid(
+                    "dem.inlet_x_m",
+                    inlet,
+                    &format!("must be upstream of dem.outlet_x_m = {outlet}"),
+                ));
+            }
+        }
+        if let (Some(inlet), Some(ins)) = (dem.inlet_x_m, &dem.insertion) {
+            if !(ins.plane_x_m > inlet) {
+                return Err(check.invalid(
+                    "dem.inlet_x_m",
+                    inlet,
+                    &format!(
+                        "must be upstream of the insertion plane dem.insertion.plane_x_m = {}",
+                        ins.plane_x_m
+                    ),
+                ));
+            }
+        }
+        if let Some(c) = &dem.coulomb {
+            check.non_negative("dem.coulomb.charge_c", c.charge_c)?;
+            check.positive("dem.coulomb.cutoff_m", c.cutoff_m)?;
+            if c.refresh_every_steps == 0 {
+                return Err(check.invalid(
+                    "dem.coulomb.refresh_every_steps",
+                    0,
+                    "must be at least 1",
+                ));
+            }
+            if let Some(l) = c.debye_length_m {
+                check.positive("dem.coulomb.debye_length_m", l)?;
+            }
+            check.positive("dem.coulomb.relative_permittivity", c.relative_permittivity)?;
+            if c.cutoff_m <= 2.0 * radius && !dem.allow_short_coulomb_cutoff {
+                return Err(check.invalid(
+                    "dem.coulomb.cutoff_m",
+                    c.cutoff_m,
+                    &format!("is not beyond the contact range (a particle diameter, {} m): raise it, or set dem.allow_short_coulomb_cutoff = true", 2.0 * radius),
+                ));
+            }
+        }
+        if let Some(ins) = &dem.insertion {
+            check.finite("dem.insertion.plane_x_m", ins.plane_x_m)?;
+            check.positive("dem.insertion.rate_per_s", ins.rate_per_s)?;
+            check.finite3("dem.insertion.velocity_m_s", &ins.velocity_m_s)?;
+            if self.domain.is_none() {
+                return Err(check.invalid(
+                    "dem.insertion.plane_x_m",
+                    ins.plane_x_m,
+                    "needs a [domain] to place particles in",
+                ));
+            }
+        }
+        // Initial particles must not overlap, also across a periodic side (sorted sweep along
+        // x with the nearest image along the periodic axes: O(N log N); along a periodic x,
+        // the particles within a diameter of the two ends are compared across the seam).
+        let p = &self.particles.positions_m;
+        let periods: [Option<f64>; 3] = core::array::from_fn(|k| {
+            self.domain
+                .as_ref()
+                .filter(|dm| dm.periodic[k])
+                .map(|dm| dm.max_m[k] - dm.min_m[k])
+        });
+        let distance = |a: usize, b: usize| -> f64 {
+            (0..3)
+                .map(|c| {
+                    let mut dx = p[a][c] - p[b][c];
+                    if let Some(l) = periods[c] {
+                        dx -= l * (dx / l).round();
+                    }
+                    dx * dx
+                })
+                .sum::<f64>()
+                .sqrt()
+        };
+        let mut order: Vec<usize> = (0..p.len()).collect();
+        order.sort_by(|&a, &b| p[a][0].total_cmp(&p[b][0]));
+        let d = 2.0 * radius;
+        let overlap = |a: usize, b: usize| -> Result<(), SceneError> {
+            let dist = distance(a, b);
+            if dist < d {
+                return Err(check.invalid(
+                    &format!("particles.positions_m[{}]", a.max(b)),
+                    format!("{:?}", p[a.max(b)]),
+                    &format!("overlaps particles.positions_m[{}] (centres {dist:e} m apart, diameter {d:e} m)", a.min(b)),
+                ));
+            }
+            Ok(())
+        };
+        for (k, &a) in order.iter().enumerate() {
+            for &b in &order[k + 1..] {
+                if p[b][0] - p[a][0] >= d {
+                    break;
+                }
+                overlap(a, b)?;
+            }
+        }
+        if let (Some(_), Some(dm)) = (periods[0], &self.domain) {
+            let low = order.iter().take_while(|&&a| p[a][0] < dm.min_m[0] + d);
+            for &a in low {
+                let high = order
+                    .iter()
+                    .rev()
+                    .take_while(|&&b| p[b][0] > dm.max_m[0] - d);
+                for &b in high.filter(|&&b| b != a) {
+                    overlap(a, b)?;
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Scene {
+    /// The `finite-volume` fluid: grid, boundaries (periodic pairs consistent with each other
+    /// and with `domain.periodic`), obstacles inside the domain, solver limits.
+    fn validate_fluid(&self, check: &Check) -> Result<(), SceneError> {
+        let Some(fv) = &self.fluid.finite_volume else {
+            if self.fluid.solver == FluidSolverKind::FiniteVolume {
+                return Err(check.invalid(
+                    "fluid.solver",
+                    "\"finite-volume\"",
+                    "needs a [fluid.finite_volume] section",
+                ));
+            }
+            return Ok(());
+        };
+        let key = |k: &str| format!("fluid.finite_volume.{k}");
+        let Some(domain) = &self.domain else {
+            return Err(check.invalid(
+                &key("cell_size_m"),
+                fv.cell_size_m,
+                "needs a [domain] box to put the grid in",
+            ));
+        };
+        check.positive(&key("cell_size_m"), fv.cell_size_m)?;
+        let cells: [f64; 3] = match fv.cells {
+            Some(n) => {
+                if n.contains(&0) {
+                    return Err(check.invalid(
+                        &key("cells"),
+                        format!("{n:?}"),
+                        "every axis needs at least 1 cell",
+                    ));
+                }
+                n.map(|c| c as f64)
+            }
+            None => core::array::from_fn(|k| {
+                ((domain.max_m[k] - domain.min_m[k]) / fv.cell_size_m)
+                    .round()
+                    .max(1.0)
+            }),
+        };
+        let total = cells[0] * cells[1] * cells[2];
+        if total > 2e8 {
+            return Err(check.invalid(
+                &key("cell_size_m"),
+                fv.cell_size_m,
+                &format!("gives {total:e} cells, more than the 2e8 this solver allows"),
+            ));
+        }
+        const AXES: [char; 3] = ['x', 'y', 'z'];
+        for (k, axis) in AXES.iter().enumerate() {
+            let (lo, hi) = fv.boundaries.axis(k);
+            let (lo_key, hi_key) = (
+                key(&format!("boundaries.{axis}_min")),
+                key(&format!("boundaries.{axis}_max")),
+            );
+            let (lo_p, hi_p) = (
+                *lo == FluidBoundary::Periodic,
+                *hi == FluidBoundary::Periodic,
+            );
+            if lo_p != hi_p {
+                let (bad, other) = if lo_p {
+                    (&hi_key, &lo_key)
+                } else {
+                    (&lo_key, &hi_key)
+                };
+                return Err(check.invalid(
+                    bad,
+                    "not periodic",
+                    &format!(
+                        "must be periodic too, because {other} is: periodic sides come in pairs"
+                    ),
+                ));
+            }
+            if lo_p != domain.periodic[k] {
+                return Err(check.invalid(
+                    &format!("domain.periodic[{k}]"),
+                    domain.periodic[k],
+                    &format!("disagrees with {lo_key} / {hi_key} (periodic: {lo_p}): the fluid and the DEM must see the same periodic pairs"),
+                ));
+            }
+            for (side, b) in [(&lo_key, lo), (&hi_key, hi)] {
+                match b {
+                    FluidBoundary::VelocityInlet { velocity_m_s } => {
+                        check.finite3(&format!("{side}.velocity_m_s"), velocity_m_s)?
+                    }
+                    FluidBoundary::PressureOutlet { pressure_pa } => {
+                        check.finite(&format!("{side}.pressure_pa"), *pressure_pa)?
+                    }
+                    FluidBoundary::Periodic | FluidBoundary::Wall => {}
+                }
+            }
+        }
+        let inside = |k: usize, x: f64| x >= domain.min_m[k] && x <= domain.max_m[k];
+        for (i, o) in fv.obstacles.iter().enumerate() {
+            let at = key(&format!("obstacles[{i}]"));
+            match o {
+                FluidObstacle::Cylinder { center_m, radius_m } => {
+                    check.positive(&format!("{at}.radius_m"), *radius_m)?;
+                    if !(center_m.iter().all(|x| x.is_finite())
+                        && inside(0, center_m[0])
+                        && inside(1, center_m[1]))
+                    {
+                        return Err(check.invalid(
+                            &format!("{at}.center_m"),
+                            format!("{center_m:?}"),
+                            "lies outside the domain",
+                        ));
+                    }
+                }
+                FluidObstacle::Box { min_m, max_m } => {
+                    check.finite3(&format!("{at}.min_m"), min_m)?;
+                    check.finite3(&format!("{at}.max_m"), max_m)?;
+                    if (0..3).any(|k| max_m[k] <= min_m[k]) {
+                        return Err(check.invalid(
+                            &format!("{at}.max_m"),
+                            format!("{max_m:?}"),
+                            "must exceed min_m on every axis",
+                        ));
+                    }
+                    if (0..3).any(|k| max_m[k] <= domain.min_m[k] || min_m[k] >= domain.max_m[k]) {
+                        return Err(check.invalid(
+                            &format!("{at}.min_m"),
+                            format!("{min_m:?}"),
+                            "the box lies outside the domain",
+                        ));
+                    }
+                }
+            }
+        }
+        check.finite3(
+            &key("driving_pressure_gradient_pa_m"),
+            &fv.driving_pressure_gradient_pa_m,
+        )?;
+        if !(fv.max_cfl > 0.0 && fv.max_cfl <= 1.0) {
+            return Err(check.invalid(&key("max_cfl"), fv.max_cfl, "must lie in (0, 1]"));
+        }
+        if !(fv.max_viscous_number > 0.0 && fv.max_viscous_number <= 0.5) {
+            return Err(check.invalid(
+                &key("max_viscous_number"),
+                fv.max_viscous_number,
+                "must lie in (0, 0.5] (explicit diffusion)",
+            ));
+        }
+        check.positive(&key("steady_tolerance"), fv.steady_tolerance)?;
+        if fv.steady_max_iterations == 0 {
+            return Err(check.invalid(&key("steady_max_iterations"), 0, "must be at least 1"));
+        }
+        Ok(())
+    }
+}
+
+struct Check<'a> {
+    path: &'a Path,
+}
+
+impl Check<'_> {
+    fn invalid(&self, key: &str, value: impl std::fmt::Display, reason: &str) -> SceneError {
+        SceneError::Invalid {
+            path: self.path.to_owned(),
+            key: key.to_owned(),
+            value: value.to_string(),
+            reason: reason.to_owned(),
+        }
+    }
+
+    fn positive(&self, key: &str, value: f64) -> Result<(), SceneError> {
+        if value > 0.0 && value.is_finite() {
+            Ok(())
+        } else {
+            Err(self.invalid(key, value, "must be a finite number > 0"))
+        }
+    }
+
+    fn non_negative(&self, key: &str, value: f64) -> Result<(), SceneError> {
+        if value >= 0.0 && value.is_finite() {
+            Ok(())
+        } else {
+            Err(self.invalid(key, value, "must be a finite number >= 0"))
+        }
+    }
+
+    fn at_most(&self, key: &str, value: f64, limit: f64, what: &str) -> Result<(), SceneError> {
+        if value <= limit {
+            Ok(())
+        } else {
+            Err(self.invalid(key, value, &format!("must be at most {limit:e} ({what})")))
+        }
+    }
+
+    fn finite(&self, key: &str, value: f64) -> Result<(), SceneError> {
+        if value.is_finite() {
+            Ok(())
+        } else {
+            Err(self.invalid(key, value, "must be finite"))
+        }
+    }
+
+    fn finite3(&self, key: &str, v: &[f64; 3]) -> Result<(), SceneError> {
+        if v.iter().all(|x| x.is_finite()) {
+            Ok(())
+        } else {
+            Err(self.invalid(key, format!("{v:?}"), "every component must be finite"))
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::testing::{parse, MATERIAL, MINIMAL};
+    use crate::CoulombImages;
+
+    /// Values that once passed validation and then panicked (a wait too long for a Duration)
+    /// or ran "forever" (2^64 - 1 steps), or finished with infinite energies.
+    #[test]
+    fn values_beyond_what_a_run_can_hold_are_refused_naming_the_key() {
+        for (from, to, key) in [
+            (
+                "substeps = 100",
+                "substeps = 100\ntimeout_s = 1e20",
+                "coupling.timeout_s",
+            ),
+            (
+                "substeps = 100",
+                "substeps = 100\nconnect_timeout_s = 1e308",
+                "coupling.connect_timeout_s",
+            ),
+            ("end_time_s = 1e-4", "end_time_s = 1e308", "run.end_time_s"),
+            (
+                "end_time_s = 1e-4",
+                "end_time_s = 1e-4\ngravity_m_s2 = [0.0, 0.0, -1e308]",
+                "run.gravity_m_s2",
+            ),
+            (
+                "density_kg_m3 = 998.2",
+                "density_kg_m3 = 1e308",
+                "fluid.density_kg_m3",
+            ),
+        ] {
+            let text = MINIMAL.replacen(from, to, 1);
+            assert_ne!(text, MINIMAL);
+            let e = parse(&text).unwrap_err().to_string();
+            assert!(e.contains(key) && e.contains("at most"), "{key}: {e}");
+        }
+    }
+
+    /// `run.name` names the default output folder and the run id: it may not escape
+    /// `results/`, be absolute, or start the run id with "-".
+    #[test]
+    fn a_run_name_that_is_not_a_plain_folder_name_is_refused() {
+        for bad in ["../../x", "/tmp/x", "", "-x", ".hidden", "caf\u{e9}", "a b"] {
+            let text = MINIMAL.replacen("name = \"t\"", &format!("name = {bad:?}"), 1);
+            let e = parse(&text).unwrap_err().to_string();
+            assert!(e.contains("run.name"), "{bad:?}: {e}");
+        }
+        for good in ["case1", "two-way_short.v2"] {
+            let text = MINIMAL.replacen("name = \"t\"", &format!("name = {good:?}"), 1);
+            parse(&text).unwrap();
+        }
+    }
+
+    #[test]
+    fn out_of_range_values_name_key_and_value() {
+        let cases = [
+            (
+                "diameter_m = 20e-6",
+                "diameter_m = -1.0",
+                "particles.diameter_m` = -1",
+            ),
+            (
+                "dt_dem_s = 1e-7",
+                "dt_dem_s = 2e-7",
+                "coupling.dt_fluid_s` = 0.00001",
+            ),
+            ("end_time_s = 1e-4", "end_time_s = 1.5e-5", "run.end_time_s"),
+            ("capacity = 4", "capacity = 0", "particles.capacity` = 0"),
+        ];
+        for (from, to, expected) in cases {
+            let msg = parse(&MINIMAL.replace(from, to)).unwrap_err().to_string();
+            assert!(msg.contains(expected), "{to}: {msg}");
+        }
+    }
+
+    #[test]
+    fn bad_dem_scenes_are_refused_naming_the_key() {
+        let with = |extra: &str| parse(&format!("{MINIMAL}{extra}"));
+        assert!(with(MATERIAL).is_ok());
+        let cases = [
+            (
+                MATERIAL.replace("0.55", "0.0"),
+                "dem.material.restitution` = 0: must lie in (0, 1]",
+            ),
+            (
+                MATERIAL.replace("0.55", "1.2"),
+                "dem.material.restitution` = 1.2",
+            ),
+            (
+                MATERIAL.replace("1e7", "-5"),
+                "dem.material.shear_modulus_pa` = -5",
+            ),
+            (
+                MATERIAL.replace("1e7", "0"),
+                "dem.material.shear_modulus_pa` = 0",
+            ),
+            (
+                format!("{MATERIAL}[dem.coulomb]\ncharge_c = 1e-14\ncutoff_m = 1e-5\n"),
+                "dem.coulomb.cutoff_m` = 0.00001: is not beyond the contact range",
+            ),
+            (
+                format!("{MATERIAL}normal_model = \"jkr\"\n"),
+                "dem.material.surface_energy_j_m2` = 0: must be > 0 with dem.material.normal_model = \"jkr\"",
+            ),
+            (
+                format!("{MATERIAL}normal_model = \"hertz\"\nsurface_energy_j_m2 = 0.1\n"),
+                "dem.material.surface_energy_j_m2` = 0.1: is ignored by dem.material.normal_model = \"hertz\"",
+            ),
+            (
+                format!("{MATERIAL}wall_cohesion_model = \"linear\"\n"),
+                "dem.material.wall_cohesion_j_m3` = 0: must be > 0 with dem.material.wall_cohesion_model = \"linear\"",
+            ),
+            (
+                format!("{MATERIAL}wall_cohesion_model = \"none\"\nwall_cohesion_j_m3 = 1e3\n"),
+                "dem.material.wall_cohesion_j_m3` = 1000: is ignored by dem.material.wall_cohesion_model = \"none\"",
+            ),
+            (
+                format!("{MATERIAL}normal_model = \"dmt\"\n"),
+                "`dem.material.normal_model` = \"dmt\": must be \"hertz\" or \"jkr\"",
+            ),
+            (
+                format!("{MATERIAL}wall_cohesion_model = \"sjkr\"\n"),
+                "`dem.material.wall_cohesion_model` = \"sjkr\": must be \"none\" or \"linear\"",
+            ),
+        ];
+        for (extra, expected) in cases {
+            let msg = with(&extra).unwrap_err().to_string();
+            assert!(msg.contains(expected), "{extra}: {msg}");
+        }
+        // An open inlet must lie upstream of the outlet and of the insertion plane.
+        let open = |inlet: &str, plane: &str| {
+            format!("\n[domain]\nmin_m = [-1e-3, -1e-3, -1e-3]\nmax_m = [1e-3, 1e-3, 1e-3]\n[dem]\noutlet_x_m = 1e-3\ninlet_x_m = {inlet}\n[dem.insertion]\nplane_x_m = {plane}\nrate_per_s = 10\nvelocity_m_s = [0.0, 0.0, 0.0]\n")
+        };
+        assert!(
+            with(&open("0.0", "0.3e-3")).is_ok(),
+            "{:?}",
+            with(&open("0.0", "0.3e-3"))
+        );
+        let msg = with(&open("2e-3", "0.3e-3")).unwrap_err().to_string();
+        assert!(
+            msg.contains("dem.inlet_x_m` = 0.002: must be upstream of dem.outlet_x_m"),
+            "{msg}"
+        );
+        let msg = with(&open("0.5e-3", "0.3e-3")).unwrap_err().to_string();
+        assert!(
+            msg.contains("must be upstream of the insertion plane"),
+            "{msg}"
+        );
+        // Coulomb's options: the images by name, the permittivity positive and finite.
+        let coulomb = |options: &str| {
+            with(&format!(
+                "{MATERIAL}[dem.coulomb]\ncharge_c = 1e-14\ncutoff_m = 2e-4\n{options}"
+            ))
+        };
+        let c = coulomb("").unwrap().dem.coulomb.unwrap();
+        assert_eq!(
+            (c.images, c.relative_permittivity),
+            (CoulombImages::Sum, 1.0)
+        );
+        for (text, images) in [
+            ("sum", CoulombImages::Sum),
+            ("nearest", CoulombImages::Nearest),
+            ("none", CoulombImages::FreeSpace),
+        ] {
+            let c = coulomb(&format!(
+                "images = \"{text}\"\nrelative_permittivity = 78.5\n"
+            ));
+            let c = c.unwrap().dem.coulomb.unwrap();
+            assert_eq!((c.images, c.relative_permittivity), (images, 78.5));
+        }
+        let msg = coulomb("images = \"all\"\n").unwrap_err().to_string();
+        assert!(
+            msg.contains(
+                "`dem.coulomb.images` = \"all\": must be \"sum\", \"nearest\" or \"none\""
+            ),
+            "{msg}"
+        );
+        for bad in ["0.0", "-78.5", "nan", "inf"] {
+            let msg = coulomb(&format!("relative_permittivity = {bad}\n"))
+                .unwrap_err()
+                .to_string();
+            assert!(
+                msg.contains("dem.coulomb.relative_permittivity")
+                    && msg.contains("must be a finite number > 0"),
+                "{bad}: {msg}"
+            );
+        }
+        // The explicit override lets a short cutoff through.
+        let short_ok = format!("\n[dem]\nallow_short_coulomb_cutoff = true\n{MATERIAL}[dem.coulomb]\ncharge_c = 1e-14\ncutoff_m = 1e-5\n");
+        assert!(with(&short_ok).is_ok(), "{:?}", with(&short_ok));
+        for (key, text) in [
+            (
+                "particles.density_kg_m3",
+                MINIMAL.replace("density_kg_m3 = 2600", "density_kg_m3 = -1"),
+            ),
+            (
+                "particles.diameter_m",
+                MINIMAL.replace("diameter_m = 20e-6", "diameter_m = 0"),
+            ),
+        ] {
+            let msg = parse(&text).unwrap_err().to_string();
+            assert!(msg.contains(key), "{msg}");
+        }
+    }
+
+    #[test]
+    fn overlapping_initial_particles_are_refused() {
+        let text = MINIMAL.replace(
+            "positions_m = [[0.0, 0.0, 0.0]]",
+            "positions_m = [[0.0, 0.0, 0.0], [5e-5, 0, 0], [1.5e-5, 0.0, 0.0]]",
+        );
+        let msg = parse(&text).unwrap_err().to_string();
+        assert!(
+            msg.contains("particles.positions_m[2]")
+                && msg.contains("overlaps particles.positions_m[0]"),
+            "{msg}"
+        );
+        let apart = MINIMAL.replace(
+            "positions_m = [[0.0, 0.0, 0.0]]",
+            "positions_m = [[0.0, 0.0, 0.0], [2e-5, 0.0, 0.0]]",
+        );
+        assert!(parse(&apart).is_ok(), "touching is not overlapping");
+        // Across a periodic side: 1 um and 999 um in a 1 mm periodic box are 2 um apart.
+        for axis in 0..3 {
+            let mut a = [5e-4; 3];
+            let mut b = [5e-4; 3];
+            a[axis] = 1e-6;
+            b[axis] = 999e-6;
+            let text = MINIMAL.replace(
+                "positions_m = [[0.0, 0.0, 0.0]]",
+                &format!(
+                    "positions_m = [{a:?}, {b:?}]\n[domain]\nmin_m = [0.0, 0.0, 0.0]\nmax_m = [1e-3, 1e-3, 1e-3]\nperiodic = [true, true, true]"
+                ),
+            );
+            let msg = parse(&text).unwrap_err().to_string();
+            assert!(
+                msg.contains("overlaps particles.positions_m[0]"),
+                "axis {axis}: {msg}"
+            );
+        }
+    }
+}
