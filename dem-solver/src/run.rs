@@ -5,10 +5,12 @@ use crate::observables::SceneObservables;
 use crate::output::DemOutput;
 use crate::simulation::{DemSimulation, NumericalError};
 use cfddem_scene::SceneError;
-use coupling_protocol::{CouplingError, DemEndpoint, FluidSample, Handshake, ParticleState, Role};
+use coupling_protocol::{CouplingError, DemEndpoint, FluidSample, ParticleState, Role};
 use engine_kit::checkpoint::{self as ckpt, CheckpointError};
 use engine_kit::cli::EngineArgs;
-use engine_kit::drive::{drive, CoupledEngine, Plan};
+use engine_kit::drive::{drive, CoupledEngine};
+use engine_kit::output::OutputError;
+use std::path::PathBuf;
 
 pub const ENGINE_NAME: &str = "dem-solver";
 
@@ -19,11 +21,8 @@ pub enum DemError {
     /// Boxed: the coupling's error is large, and every `Result` of the run loop carries it.
     #[error(transparent)]
     Coupling(Box<CouplingError>),
-    #[error("{path}: cannot write output: {source}")]
-    Output {
-        path: String,
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Output(#[from] OutputError),
     #[error(transparent)]
     Numerical(#[from] NumericalError),
     #[error(transparent)]
@@ -47,10 +46,7 @@ impl From<CouplingError> for DemError {
 /// Runs the DEM side of a coupled run to the end time.
 pub fn run(args: &EngineArgs) -> Result<(), DemError> {
     let scene = args.load_scene()?;
-    let out_err = |source| DemError::Output {
-        path: args.out.display().to_string(),
-        source,
-    };
+    let out_err = OutputError::at(&args.out);
     // --resume: the state of step `start`, and where the outputs stood then.
     let (start, resumed) = match &args.resume {
         Some(path) => {
@@ -72,29 +68,16 @@ pub fn run(args: &EngineArgs) -> Result<(), DemError> {
             reason,
         })?;
     }
-    let handshake = Handshake::new(
-        Role::Dem,
-        &scene.case_terms(),
-        ENGINE_NAME,
-        env!("CARGO_PKG_VERSION"),
-    );
-    let endpoint = DemEndpoint::initialize(args.endpoint_config(&scene, handshake))?;
     let mut engine = DemEngine {
         sim,
         output,
-        out: args.out.display().to_string(),
+        out: args.out.clone(),
         start,
         steps: scene.coupling_steps(),
         output_every: scene.output_every_steps(),
         snapshot_every: scene.snapshot_every_steps(),
     };
-    let plan = Plan {
-        scene: &scene,
-        out: &args.out,
-        start,
-        checkpoints: true,
-    };
-    drive(&mut engine, endpoint, &plan)
+    drive(&mut engine, args, &scene, start)
 }
 
 /// The DEM solver's side of the coupled step loop ([`engine_kit::drive`]).
@@ -102,21 +85,14 @@ struct DemEngine {
     sim: DemSimulation,
     output: DemOutput,
     /// The output folder, for error messages.
-    out: String,
+    out: PathBuf,
     start: u64,
     steps: u64,
     output_every: u64,
     snapshot_every: u64,
 }
 
-impl DemEngine {
-    fn out_err(&self) -> impl Fn(std::io::Error) -> DemError + '_ {
-        |source| DemError::Output {
-            path: self.out.clone(),
-            source,
-        }
-    }
-}
+impl DemEngine {}
 
 impl CoupledEngine for DemEngine {
     type Tx = ParticleState;
@@ -124,17 +100,21 @@ impl CoupledEngine for DemEngine {
     type Error = DemError;
     type Checkpoint = DemCheckpoint;
     const NAME: &'static str = ENGINE_NAME;
+    const VERSION: &'static str = env!("CARGO_PKG_VERSION");
     const ROLE: Role = Role::Dem;
+    const CHECKPOINTS: bool = true;
 
     fn begin(&mut self) -> Result<(), DemError> {
         if self.start == 0 {
-            self.output.write(&self.sim, true).map_err(self.out_err())?;
+            self.output
+                .write(&self.sim, true)
+                .map_err(OutputError::at(&self.out))?;
         }
         Ok(())
     }
 
     fn checkpoint(&mut self) -> Result<DemCheckpoint, DemError> {
-        let marks = self.output.marks().map_err(self.out_err())?;
+        let marks = self.output.marks().map_err(OutputError::at(&self.out))?;
         Ok(DemCheckpoint::new(self.sim.checkpoint().clone(), marks))
     }
 
@@ -162,15 +142,17 @@ impl CoupledEngine for DemEngine {
             let snapshot = done.is_multiple_of(self.snapshot_every) || done == self.steps;
             self.output
                 .write(&self.sim, snapshot)
-                .map_err(self.out_err())?;
+                .map_err(OutputError::at(&self.out))?;
         }
         Ok(())
     }
 
     fn finish(&mut self, link: &mut DemEndpoint) -> Result<(), DemError> {
         send_particles(link, &mut self.sim)?;
-        self.output.write_final(&self.sim).map_err(self.out_err())?;
-        self.output.flush().map_err(self.out_err())
+        self.output
+            .write_final(&self.sim)
+            .map_err(OutputError::at(&self.out))?;
+        Ok(self.output.flush().map_err(OutputError::at(&self.out))?)
     }
 
     fn salvage(&mut self) {

@@ -1,9 +1,9 @@
 //! The coupled step loop every engine runs, behind the [`CoupledEngine`] trait.
 //!
-//! One loop for the fluid solver, the DEM solver and the LIGGGHTS engine: the step count, the
-//! checkpoint cadence and the order of a checkpoint against the messages (module
-//! [`crate::checkpoint`]), the progress file and log, and ending the run, in order (`Stop`) or
-//! not (`Abort` with the reason). An engine says only what its side does in a step:
+//! One loop for the fluid solver, the DEM solver and the LIGGGHTS engine: the handshake, the
+//! step count, the checkpoint cadence and the order of a checkpoint against the messages
+//! (module [`crate::checkpoint`]), the progress file and log, and ending the run, in order
+//! (`Stop`) or not (`Abort` with the reason). An engine says only what its side does in a step:
 //!
 //! ```text
 //! begin                       outputs of the start (after the handshake)
@@ -11,18 +11,19 @@
 //!     checkpoint              when one is due at the top of step n (not at the start step)
 //!     exchange(n)             DEM: send Particles(n), receive Fluid(n+1); fluid: receive Particles(n)
 //!     -- the previous checkpoint pair is complete: older files go --
-//!     advance(n)              the rest of step n (PROTOCOL.md 6.2)
+//!     advance(n)              the rest of step n
 //! finish                      the last message and the outputs' end
 //! ```
 //!
-//! The message order of PROTOCOL.md 6.2 lies in what `exchange` and `advance` do; the loop
-//! never sends or receives itself.
+//! The message order (coupling-protocol/PROTOCOL.md, section 6.2) lies in what `exchange` and
+//! `advance` do; the loop never sends or receives itself.
 
 use crate::checkpoint::{self as ckpt, CheckpointError, CHECKPOINT_DIR};
+use crate::cli::EngineArgs;
 use crate::progress::{RunProgress, PROGRESS_INTERVAL_S};
 use cfddem_scene::Scene;
 use coupling_protocol::record::FramedRecord;
-use coupling_protocol::{CouplingEndpoint, CouplingError, Role};
+use coupling_protocol::{CouplingEndpoint, CouplingError, Handshake, Role};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -36,9 +37,12 @@ pub trait CoupledEngine {
     type Error: From<CouplingError> + From<CheckpointError> + std::fmt::Display;
     /// The state a checkpoint holds; `()` for an engine that writes none.
     type Checkpoint: Serialize;
-    /// The engine's name, as its handshake and its abort reason give it.
+    /// The engine's name and version, as its handshake and its abort reason give them.
     const NAME: &'static str;
+    const VERSION: &'static str;
     const ROLE: Role;
+    /// Whether the engine writes checkpoints (every `output.checkpoint_every_s`) and can resume.
+    const CHECKPOINTS: bool;
 
     /// Writes the outputs of the start step, once the peer is connected.
     fn begin(&mut self) -> Result<(), Self::Error> {
@@ -75,25 +79,19 @@ pub trait CoupledEngine {
     fn status(&self) -> (f64, u64);
 }
 
-/// Where and how far a run goes.
-pub struct Plan<'a> {
-    pub scene: &'a Scene,
-    /// The output folder (`--out`).
-    pub out: &'a Path,
-    /// The step a resumed run starts at (`--resume`), else 0.
-    pub start: u64,
-    /// Whether this engine writes checkpoints (every `output.checkpoint_every_s`).
-    pub checkpoints: bool,
-}
-
-/// Runs `engine` from `plan.start` to the scene's end over `link`, then ends the link in order;
-/// on an error, salvages the outputs, sends `Abort` with the reason and returns the error.
+/// Shakes hands with the peer as `E` and runs `engine` from coupling step `start` (a resumed
+/// run's, else 0) to the scene's end, then ends the link in order; on an error, salvages the
+/// outputs, sends `Abort` with the reason and returns the error.
 pub fn drive<E: CoupledEngine>(
     engine: &mut E,
-    mut link: CouplingEndpoint<E::Tx, E::Rx>,
-    plan: &Plan,
+    args: &EngineArgs,
+    scene: &Scene,
+    start: u64,
 ) -> Result<(), E::Error> {
-    match steps(engine, &mut link, plan) {
+    let handshake = Handshake::new(E::ROLE, &scene.case_terms(), E::NAME, E::VERSION);
+    let mut link =
+        CouplingEndpoint::<E::Tx, E::Rx>::initialize(args.endpoint_config(scene, handshake))?;
+    match steps(engine, &mut link, scene, &args.out, start) {
         Ok(()) => {
             link.finalize()?;
             let (time_s, _) = engine.status();
@@ -111,15 +109,15 @@ pub fn drive<E: CoupledEngine>(
 fn steps<E: CoupledEngine>(
     engine: &mut E,
     link: &mut CouplingEndpoint<E::Tx, E::Rx>,
-    plan: &Plan,
+    scene: &Scene,
+    out: &Path,
+    start: u64,
 ) -> Result<(), E::Error> {
-    let (start, scene) = (plan.start, plan.scene);
     let steps = scene.coupling_steps();
-    let checkpoint_every = plan
-        .checkpoints
+    let checkpoint_every = E::CHECKPOINTS
         .then(|| scene.checkpoint_every_steps())
         .flatten();
-    let checkpoint_dir = plan.out.join(CHECKPOINT_DIR);
+    let checkpoint_dir = out.join(CHECKPOINT_DIR);
     link.resume_at(start);
     if start > 0 {
         // What the stopped run wrote after this step is replaced as the run gets there again.
@@ -132,7 +130,7 @@ fn steps<E: CoupledEngine>(
         "{} run starts",
         E::NAME
     );
-    let mut progress = Progress::new(plan.out, scene.run.end_time_s, start, steps, E::ROLE);
+    let mut progress = Progress::new(out, scene.run.end_time_s, start, steps, E::ROLE);
     engine.begin()?;
     // The step whose checkpoint pair becomes complete with the next exchange: each side sends
     // its first message of step n only after its own checkpoint of step n is on disk.
@@ -140,7 +138,7 @@ fn steps<E: CoupledEngine>(
     for n in start..steps {
         if n > start && checkpoint_every.is_some_and(|e| n % e == 0) {
             let state = engine.checkpoint()?;
-            ckpt::save(plan.out, scene, E::ROLE, n, &state)?;
+            ckpt::save(out, scene, E::ROLE, n, &state)?;
             completes = Some(n);
         }
         engine.exchange(n, link)?;

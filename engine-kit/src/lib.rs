@@ -1,10 +1,11 @@
 //! What every engine of the co-simulation shares beyond the wire: the command line and logging
 //! ([`cli`]), the coupled step loop ([`drive`]), checkpoints ([`checkpoint`]), CSV outputs
-//! ([`csv`]) and the progress file the runner reads ([`progress`]). An engine is a scene, an
+//! ([`csv`]) and their error ([`output`]), and the progress file the runner reads ([`progress`]). An engine is a scene, an
 //! endpoint and its own physics; this crate is the rest (`docs/ARCHITECTURE.md`).
 
 pub mod checkpoint;
 pub mod cli;
 pub mod csv;
 pub mod drive;
+pub mod output;
 pub mod progress;

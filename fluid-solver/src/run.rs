@@ -7,13 +7,13 @@ use crate::fv::{FiniteVolumeFlow, FvError};
 use crate::output::{flux_csv_row, VtkSeries, FLUX_CSV_HEADER};
 use crate::prescribed::PrescribedFlowField;
 use cfddem_scene::{CouplingScheme, FluidSolverKind, SceneError};
-use coupling_protocol::{
-    CouplingError, FluidEndpoint, FluidSample, Handshake, ParticleState, Role,
-};
+use coupling_protocol::{CouplingError, FluidEndpoint, FluidSample, ParticleState, Role};
 use engine_kit::checkpoint::{self as ckpt, CheckpointError};
 use engine_kit::cli::EngineArgs;
-use engine_kit::drive::{drive, CoupledEngine, Plan};
+use engine_kit::drive::{drive, CoupledEngine};
+use engine_kit::output::OutputError;
 use std::io::Write;
+use std::path::PathBuf;
 
 pub const ENGINE_NAME: &str = "fluid-solver";
 
@@ -41,11 +41,8 @@ pub enum FluidError {
         net: [f64; 3],
         imbalance: f64,
     },
-    #[error("{path}: cannot write output: {source}")]
-    Output {
-        path: String,
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Output(#[from] OutputError),
 }
 
 /// The flow model of a run, chosen once from the scene.
@@ -149,10 +146,7 @@ fn momentum_balance(
 /// Runs the fluid side of a coupled run to the end time.
 pub fn run(args: &EngineArgs) -> Result<(), FluidError> {
     let scene = args.load_scene()?;
-    let out_err = |source| FluidError::Output {
-        path: args.out.display().to_string(),
-        source,
-    };
+    let out_err = OutputError::at(&args.out);
     std::fs::create_dir_all(&args.out).map_err(out_err)?;
     // --resume: the state of step `start`, and where the outputs stood then.
     let (start, mut resumed) = match &args.resume {
@@ -164,10 +158,7 @@ pub fn run(args: &EngineArgs) -> Result<(), FluidError> {
     };
     let reopen = |name: &str, len: u64| {
         let path = args.out.join(name);
-        ckpt::reopen_at(&path, len).map_err(|source| FluidError::Output {
-            path: path.display().to_string(),
-            source,
-        })
+        ckpt::reopen_at(&path, len).map_err(OutputError::at(&path))
     };
     let path = args.out.join("fluid_timeseries.csv");
     let csv = match &resumed {
@@ -237,13 +228,6 @@ pub fn run(args: &EngineArgs) -> Result<(), FluidError> {
         FlowModel::Prescribed(_) => None,
     };
 
-    let handshake = Handshake::new(
-        Role::Fluid,
-        &scene.case_terms(),
-        ENGINE_NAME,
-        env!("CARGO_PKG_VERSION"),
-    );
-    let endpoint = FluidEndpoint::initialize(args.endpoint_config(&scene, handshake))?;
     tracing::info!(dt_fluid_s = scene.coupling.dt_fluid_s, solver = ?scene.fluid.solver, "fluid model");
     let mut engine = FluidEngine {
         model,
@@ -255,15 +239,9 @@ pub fn run(args: &EngineArgs) -> Result<(), FluidError> {
         parallel: scene.coupling.scheme == CouplingScheme::Parallel,
         dt: scene.coupling.dt_fluid_s,
         time_s: start as f64 * scene.coupling.dt_fluid_s,
-        out: args.out.display().to_string(),
+        out: args.out.clone(),
     };
-    let plan = Plan {
-        scene: &scene,
-        out: &args.out,
-        start,
-        checkpoints: true,
-    };
-    drive(&mut engine, endpoint, &plan)
+    drive(&mut engine, args, &scene, start)
 }
 
 /// The fluid solver's side of the coupled step loop ([`engine_kit::drive`]).
@@ -285,17 +263,10 @@ struct FluidEngine {
     /// Simulated time the flow has reached, s.
     time_s: f64,
     /// The output folder, for error messages.
-    out: String,
+    out: PathBuf,
 }
 
 impl FluidEngine {
-    fn out_err(&self) -> impl Fn(std::io::Error) -> FluidError + '_ {
-        |source| FluidError::Output {
-            path: self.out.clone(),
-            source,
-        }
-    }
-
     /// Writes the momentum balance of step `n` and stops the run if it is broken.
     fn check_balance(&mut self, n: u64, mapping: Option<&MappingReport>) -> Result<(), FluidError> {
         let balance = momentum_balance(&self.particles, mapping);
@@ -304,7 +275,7 @@ impl FluidEngine {
             "{}",
             balance.csv_row(n as f64 * self.dt, self.particles.len())
         )
-        .map_err(self.out_err())?;
+        .map_err(OutputError::at(&self.out))?;
         if balance.imbalance > MAX_MOMENTUM_IMBALANCE {
             return Err(FluidError::MomentumBalance {
                 step: n,
@@ -369,10 +340,7 @@ impl FluidEngine {
             divergence = div,
             "fluid step"
         );
-        let out_err = |source| FluidError::Output {
-            path: self.out.clone(),
-            source,
-        };
+        let out_err = OutputError::at(&self.out);
         let (series, flux) = self.fv_out.as_mut().expect("finite-volume output");
         let t = (n + 1) as f64 * self.dt;
         writeln!(
@@ -403,13 +371,12 @@ impl CoupledEngine for FluidEngine {
     type Error = FluidError;
     type Checkpoint = FluidCheckpoint;
     const NAME: &'static str = ENGINE_NAME;
+    const VERSION: &'static str = env!("CARGO_PKG_VERSION");
     const ROLE: Role = Role::Fluid;
+    const CHECKPOINTS: bool = true;
 
     fn checkpoint(&mut self) -> Result<FluidCheckpoint, FluidError> {
-        let out_err = |source| FluidError::Output {
-            path: self.out.clone(),
-            source,
-        };
+        let out_err = OutputError::at(&self.out);
         Ok(FluidCheckpoint {
             timeseries_len: ckpt::sync_mark(&mut self.csv).map_err(out_err)?,
             flux_len: match self.fv_out.as_mut() {
@@ -459,12 +426,9 @@ impl CoupledEngine for FluidEngine {
         self.receive(link)?;
         self.check_balance(steps, None)?;
         if let Some((_, flux)) = self.fv_out.as_mut() {
-            flux.flush().map_err(|source| FluidError::Output {
-                path: self.out.clone(),
-                source,
-            })?;
+            flux.flush().map_err(OutputError::at(&self.out))?;
         }
-        self.csv.flush().map_err(self.out_err())
+        Ok(self.csv.flush().map_err(OutputError::at(&self.out))?)
     }
 
     fn status(&self) -> (f64, u64) {

@@ -7,9 +7,11 @@ use crate::input::{self, SceneRefusal, FLUID_COLUMNS, FLUID_FORCE_FIX};
 use crate::output::DemOutput;
 use crate::state::ParticleArrays;
 use cfddem_scene::{DragUpdate, SceneError};
-use coupling_protocol::{CouplingError, DemEndpoint, FluidSample, Handshake, ParticleState, Role};
+use coupling_protocol::{CouplingError, DemEndpoint, FluidSample, ParticleState, Role};
 use engine_kit::cli::EngineArgs;
-use engine_kit::drive::{drive, CoupledEngine, Plan};
+use engine_kit::drive::{drive, CoupledEngine};
+use engine_kit::output::OutputError;
+use std::path::PathBuf;
 
 pub const ENGINE_NAME: &str = "liggghts-engine";
 
@@ -21,11 +23,8 @@ pub enum EngineError {
     Refused(#[from] SceneRefusal),
     #[error(transparent)]
     Coupling(#[from] CouplingError),
-    #[error("{path}: cannot write output: {source}")]
-    Output {
-        path: String,
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Output(#[from] OutputError),
     #[error("fluid message of step {step} has {found} samples for {expected} particles, or ids out of order")]
     FluidMismatch {
         step: u64,
@@ -63,10 +62,7 @@ pub fn run(args: &EngineArgs) -> Result<(), EngineError> {
     let scene = args.load_scene()?;
     // Refuse what LIGGGHTS cannot do before anything starts, naming the key.
     let lig_input = input::build(&scene, &args.case)?;
-    let out_err = |source| EngineError::Output {
-        path: args.out.display().to_string(),
-        source,
-    };
+    let out_err = OutputError::at(&args.out);
     let output = DemOutput::create(&args.out).map_err(out_err)?;
     let log = args.out.join("log.liggghts");
     ffi::install_exit_report(&log);
@@ -93,13 +89,6 @@ pub fn run(args: &EngineArgs) -> Result<(), EngineError> {
         log.display()
     );
 
-    let handshake = Handshake::new(
-        Role::Dem,
-        &scene.case_terms(),
-        ENGINE_NAME,
-        env!("CARGO_PKG_VERSION"),
-    );
-    let endpoint = DemEndpoint::initialize(args.endpoint_config(&scene, handshake))?;
     let periods = scene.domain.as_ref().map_or([None; 3], |d| d.periods());
     let mut engine = LiggghtsEngine {
         lmp,
@@ -121,15 +110,9 @@ pub fn run(args: &EngineArgs) -> Result<(), EngineError> {
         output_every: scene.output_every_steps(),
         time_s: 0.0,
         fluid: Vec::new(),
-        out: args.out.display().to_string(),
+        out: args.out.clone(),
     };
-    let plan = Plan {
-        scene: &scene,
-        out: &args.out,
-        start: 0,
-        checkpoints: false,
-    };
-    drive(&mut engine, endpoint, &plan)
+    drive(&mut engine, args, &scene, 0)
 }
 
 /// The LIGGGHTS engine's side of the coupled step loop ([`engine_kit::drive`]).
@@ -154,23 +137,16 @@ struct LiggghtsEngine {
     /// The fluid's answer of the current step.
     fluid: Vec<FluidPart>,
     /// The output folder, for error messages.
-    out: String,
+    out: PathBuf,
 }
 
 impl LiggghtsEngine {
     fn write_output(&mut self) -> Result<(), EngineError> {
+        let n = self.n_particles as u64;
         self.output
-            .write(
-                self.time_s,
-                &self.p,
-                self.n_particles as u64,
-                &self.periods,
-                &self.cylinders,
-            )
-            .map_err(|source| EngineError::Output {
-                path: self.out.clone(),
-                source,
-            })
+            .write(self.time_s, &self.p, n, &self.periods, &self.cylinders)
+            .map_err(OutputError::at(&self.out))?;
+        Ok(())
     }
 
     /// Hands the fluid's answer to LIGGGHTS as the per-atom fluid force of the interval.
@@ -208,7 +184,9 @@ impl CoupledEngine for LiggghtsEngine {
     /// liggghts-engine writes no checkpoints.
     type Checkpoint = ();
     const NAME: &'static str = ENGINE_NAME;
+    const VERSION: &'static str = env!("CARGO_PKG_VERSION");
     const ROLE: Role = Role::Dem;
+    const CHECKPOINTS: bool = false;
 
     fn begin(&mut self) -> Result<(), EngineError> {
         self.write_output()
@@ -264,10 +242,7 @@ impl CoupledEngine for LiggghtsEngine {
 
     fn finish(&mut self, link: &mut DemEndpoint) -> Result<(), EngineError> {
         send_particles(link, self.time_s, &self.p)?;
-        self.output.flush().map_err(|source| EngineError::Output {
-            path: self.out.clone(),
-            source,
-        })
+        Ok(self.output.flush().map_err(OutputError::at(&self.out))?)
     }
 
     fn salvage(&mut self) {
