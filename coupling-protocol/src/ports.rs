@@ -6,6 +6,7 @@
 use crate::endpoint::CouplingError;
 use crate::handshake::{Handshake, Role};
 use crate::messages::{ControlMessage, Record, StepHeader};
+use iceoryx2::node::{NodeListFailure, NodeView};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -81,6 +82,117 @@ pub fn remove_resource_files(run_id: &str) -> usize {
             }
         })
         .count()
+}
+
+/// The nodes (engine processes) of a run's domain, by what iceoryx2 can tell of them.
+#[derive(Debug, Default, Clone, PartialEq, Eq)]
+pub struct RunNodes {
+    /// Process ids of the nodes whose process is alive.
+    pub alive: Vec<i64>,
+    /// Nodes whose process died without cleaning up.
+    pub dead: usize,
+    /// Nodes this user may not inspect (another user's), or in an undefined state.
+    pub unknown: usize,
+}
+
+impl RunNodes {
+    /// Whether a node of the run may still be alive: its files must then stay.
+    pub fn maybe_alive(&self) -> bool {
+        !self.alive.is_empty() || self.unknown > 0
+    }
+}
+
+/// The nodes of run `run_id`, alive or dead.
+pub fn run_nodes(run_id: &str) -> Result<RunNodes, CouplingError> {
+    list_nodes(&run_config(run_id)?, false).map_err(transport("list the run's nodes"))
+}
+
+/// The nodes of a run's domain; with `remove_dead`, each dead node's stale resources are
+/// removed as it is found (iceoryx2's own clean-up).
+fn list_nodes(config: &Config, remove_dead: bool) -> Result<RunNodes, NodeListFailure> {
+    let mut nodes = RunNodes::default();
+    Node::<Ipc>::list(config, |state| {
+        match state {
+            NodeState::Alive(view) => nodes
+                .alive
+                .push(view.id().pid::<Ipc>().map_or(-1, |p| i64::from(p.value()))),
+            NodeState::Dead(view) => {
+                nodes.dead += 1;
+                if remove_dead {
+                    let _ = view.try_remove_stale_resources();
+                }
+            }
+            NodeState::Inaccessible(_) | NodeState::Undefined(_) => nodes.unknown += 1,
+        }
+        CallbackProgression::Continue
+    })?;
+    Ok(nodes)
+}
+
+/// How long the files of a run without any node must be left alone before they count as a
+/// dead run's: a run that is starting creates its domain segment an instant before its node.
+pub const NODELESS_GRACE: std::time::Duration = std::time::Duration::from_secs(60);
+
+/// Removes what run `run_id` left behind if, and only if, no process of it can be alive: the
+/// stale resources of its dead nodes (iceoryx2's own clean-up), then every file of the run.
+/// A run with no node at all counts as dead once its newest file is older than `nodeless_grace`
+/// ([`NODELESS_GRACE`] for another's run; zero for one whose engines are known to have exited).
+/// Returns how many files went, or the nodes that keep them.
+pub fn remove_dead_run(
+    run_id: &str,
+    nodeless_grace: std::time::Duration,
+) -> Result<usize, RunNodes> {
+    let Ok(config) = run_config(run_id) else {
+        return Ok(0);
+    };
+    let nodes = match list_nodes(&config, true) {
+        Ok(nodes) if !nodes.maybe_alive() => nodes,
+        Ok(nodes) => return Err(nodes),
+        Err(_) => {
+            return Err(RunNodes {
+                unknown: 1,
+                ..RunNodes::default()
+            })
+        }
+    };
+    let files = resource_files(run_id);
+    if nodes.dead == 0 && files.iter().any(|f| modified_within(f, nodeless_grace)) {
+        return Err(nodes);
+    }
+    Ok(remove_resource_files(run_id))
+}
+
+fn modified_within(path: &Path, span: std::time::Duration) -> bool {
+    std::fs::symlink_metadata(path)
+        .and_then(|m| m.modified())
+        .is_ok_and(|t| t.elapsed().map_or(true, |age| age < span))
+}
+
+/// The ids of every run that has files under [`RESOURCE_DIRS`].
+pub fn runs_with_files() -> Vec<String> {
+    fn walk(dir: &Path, ids: &mut std::collections::BTreeSet<String>) {
+        let Ok(entries) = std::fs::read_dir(dir) else {
+            return;
+        };
+        for entry in entries.flatten() {
+            let name = entry.file_name();
+            let name = name.to_string_lossy();
+            if let Some(id) = name
+                .strip_prefix("cfddem_")
+                .and_then(|rest| rest.split_once('_'))
+                .map(|(id, _)| id)
+            {
+                ids.insert(id.to_owned());
+            } else if entry.file_type().is_ok_and(|t| t.is_dir()) {
+                walk(&entry.path(), ids);
+            }
+        }
+    }
+    let mut ids = std::collections::BTreeSet::new();
+    for dir in RESOURCE_DIRS {
+        walk(Path::new(dir), &mut ids);
+    }
+    ids.into_iter().collect()
 }
 
 /// iceoryx2 keeps one small persistent segment per domain (a node counter,

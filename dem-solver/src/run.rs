@@ -9,7 +9,7 @@ use coupling_protocol::{CouplingError, DemEndpoint, FluidSample, ParticleState, 
 use engine_kit::checkpoint::{self as ckpt, CheckpointError};
 use engine_kit::cli::EngineArgs;
 use engine_kit::drive::{drive, CoupledEngine};
-use engine_kit::output::OutputError;
+use engine_kit::output::{lock_folder, OutputError};
 use std::path::PathBuf;
 
 pub const ENGINE_NAME: &str = "dem-solver";
@@ -46,6 +46,8 @@ impl From<CouplingError> for DemError {
 /// Runs the DEM side of a coupled run to the end time.
 pub fn run(args: &EngineArgs) -> Result<(), DemError> {
     let scene = args.load_scene()?;
+    // Held to the end of the run: a second DEM engine on this folder is refused.
+    let _lock = lock_folder(&args.out, "dem")?;
     let out_err = OutputError::at(&args.out);
     // --resume: the state of step `start`, and where the outputs stood then.
     let (start, resumed) = match &args.resume {

@@ -11,7 +11,7 @@ use coupling_protocol::{CouplingError, FluidEndpoint, FluidSample, ParticleState
 use engine_kit::checkpoint::{self as ckpt, CheckpointError};
 use engine_kit::cli::EngineArgs;
 use engine_kit::drive::{drive, CoupledEngine};
-use engine_kit::output::OutputError;
+use engine_kit::output::{lock_folder, OutputError};
 use std::io::Write;
 use std::path::PathBuf;
 
@@ -147,7 +147,8 @@ fn momentum_balance(
 pub fn run(args: &EngineArgs) -> Result<(), FluidError> {
     let scene = args.load_scene()?;
     let out_err = OutputError::at(&args.out);
-    std::fs::create_dir_all(&args.out).map_err(out_err)?;
+    // Held to the end of the run: a second fluid engine on this folder is refused.
+    let _lock = lock_folder(&args.out, "fluid")?;
     // --resume: the state of step `start`, and where the outputs stood then.
     let (start, mut resumed) = match &args.resume {
         Some(path) => {

@@ -44,6 +44,19 @@ pub fn case(relative: &str) -> PathBuf {
     root().join("cases").join(relative)
 }
 
+/// The settling scene with sparse output, written into `dir`: a run of 50 s simulated lasts as
+/// long as a test needs it to (a test stops it).
+pub fn long_run_scene(dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(case("validation/settling-particles.toml")).unwrap();
+    let text = text
+        .replace("interval_s = 1e-5\n", "interval_s = 1e-4\n")
+        .replace("snapshot_interval_s = 1e-4", "snapshot_interval_s = 1e-2");
+    assert!(text.contains("snapshot_interval_s = 1e-2"));
+    let path = dir.join("long.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
 /// Runs `scripts/run-case` with `args`.
 pub fn run_case(args: &[&str]) -> Output {
     bin("cfddem-run");

@@ -9,18 +9,6 @@ use std::time::{Duration, Instant};
 
 const G: f64 = cfddem_scene::STANDARD_GRAVITY_M_S2;
 
-/// The settling scene with sparse output, for runs that go on until they are killed.
-fn long_run_scene(dir: &Path) -> std::path::PathBuf {
-    let text = std::fs::read_to_string(case("validation/settling-particles.toml")).unwrap();
-    let text = text
-        .replace("interval_s = 1e-5\n", "interval_s = 1e-4\n")
-        .replace("snapshot_interval_s = 1e-4", "snapshot_interval_s = 1e-2");
-    assert!(text.contains("snapshot_interval_s = 1e-2"));
-    let path = dir.join("long.toml");
-    std::fs::write(&path, text).unwrap();
-    path
-}
-
 /// The validation scene through the runner: two processes, a recording, and every particle at
 /// the Stokes terminal velocity within 0.5 % (issue requirement; the scheme holds drag per
 /// interval, so the fixed point is exact and 17 relaxation times leave e^-17 of the start).

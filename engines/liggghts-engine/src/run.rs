@@ -10,7 +10,7 @@ use cfddem_scene::{DragUpdate, SceneError};
 use coupling_protocol::{CouplingError, DemEndpoint, FluidSample, ParticleState, Role};
 use engine_kit::cli::EngineArgs;
 use engine_kit::drive::{drive, CoupledEngine};
-use engine_kit::output::OutputError;
+use engine_kit::output::{lock_folder, OutputError};
 use std::path::PathBuf;
 
 pub const ENGINE_NAME: &str = "liggghts-engine";
@@ -60,6 +60,8 @@ pub fn run(args: &EngineArgs) -> Result<(), EngineError> {
         return Err(EngineError::CannotResume(from.display().to_string()));
     }
     let scene = args.load_scene()?;
+    // Held to the end of the run: a second DEM engine on this folder is refused.
+    let _lock = lock_folder(&args.out, "dem")?;
     // Refuse what LIGGGHTS cannot do before anything starts, naming the key.
     let lig_input = input::build(&scene, &args.case)?;
     let out_err = OutputError::at(&args.out);

@@ -249,12 +249,15 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     } else {
         0.0
     };
-    std::fs::create_dir_all(&out)
-        .map_err(|e| format!("{}: cannot create the output folder: {e}", out.display()))?;
+    // Held to the end of the run: a second runner on this folder is refused before it starts
+    // anything (the engines lock it too, against a stray engine).
+    let _lock = engine_kit::output::lock_folder(&out, "runner").map_err(|e| e.to_string())?;
     let run_id = args
         .run_id
         .clone()
         .unwrap_or_else(|| fresh_run_id(&scene.run.name));
+    refuse_live_run_id(&run_id)?;
+    remove_dead_runs();
     let fluid = engine_command("fluid", args.fluid.as_deref(), "fluid-solver")?;
     let dem = engine_command("dem", args.dem.as_deref(), "dem-solver")?;
 
@@ -536,10 +539,47 @@ fn fresh_run_id(name: &str) -> String {
 }
 
 /// Both engines have exited: whatever still carries the run's prefix is stale (an engine was
-/// killed before it could clean up). Remove it so a run never leaves shared memory behind.
+/// killed before it could clean up). Remove it so a run never leaves shared memory behind, unless
+/// a process of the run id is still alive (then the files are not this run's to remove).
 fn remove_leftovers(run_id: &str) {
-    let removed = coupling_protocol::ports::remove_resource_files(run_id);
-    if removed > 0 {
-        eprintln!("run-case: removed {removed} stale shared-memory files of run {run_id}");
+    match coupling_protocol::ports::remove_dead_run(run_id, Duration::ZERO) {
+        Ok(0) => {}
+        Ok(removed) => {
+            eprintln!("run-case: removed {removed} stale shared-memory files of run {run_id}")
+        }
+        Err(nodes) => eprintln!(
+            "run-case: left the shared-memory files of run {run_id}: a process of it may still be alive ({nodes:?})"
+        ),
+    }
+}
+
+/// A run id that a live run holds is refused before anything starts: the second run's engines
+/// would be refused anyway, and nothing of the live run may be touched.
+fn refuse_live_run_id(run_id: &str) -> Result<(), String> {
+    match coupling_protocol::ports::run_nodes(run_id) {
+        Ok(nodes) if nodes.maybe_alive() => {
+            let who = if nodes.alive.is_empty() {
+                "a process this user cannot inspect".to_owned()
+            } else {
+                let pids: Vec<String> = nodes.alive.iter().map(|p| p.to_string()).collect();
+                format!("process {}", pids.join(", "))
+            };
+            Err(format!(
+                "run id {run_id} belongs to a run that is still alive ({who}); give another --run-id, or leave it out for a fresh one"
+            ))
+        }
+        _ => Ok(()),
+    }
+}
+
+/// Removes the files of runs whose processes are all dead (killed together with their runner,
+/// say), and only those: a run with a live process, or one that may be starting, keeps its files.
+fn remove_dead_runs() {
+    for id in coupling_protocol::ports::runs_with_files() {
+        if let Ok(removed @ 1..) =
+            coupling_protocol::ports::remove_dead_run(&id, coupling_protocol::ports::NODELESS_GRACE)
+        {
+            eprintln!("run-case: removed {removed} shared-memory files left by dead run {id}");
+        }
     }
 }

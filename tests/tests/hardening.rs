@@ -1,0 +1,178 @@
+//! A run is not harmed by another, and leaves nothing behind: a second run with the same run id
+//! or the same output folder is refused before it touches anything of the first, a stray engine
+//! on a folder in use is refused, and the files of a run killed with its runner go with the next
+//! run.
+
+use cfddem_tests::{bin, case, long_run_scene, root, run_case, shm_leftovers, stderr};
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// Starts a long run through the runner in its own process group and waits until its DEM has
+/// written a few rows.
+fn start_long_run(scene: &Path, out: &Path, run_id: &str) -> Child {
+    bin("cfddem-run");
+    let runner = Command::new(root().join("scripts/run-case"))
+        .args([
+            scene.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--duration",
+            "50",
+            "--run-id",
+            run_id,
+        ])
+        .stderr(Stdio::null())
+        .process_group(0)
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    while rows(out) < 3 {
+        assert!(
+            start.elapsed() < Duration::from_secs(300),
+            "the run did not start"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    runner
+}
+
+fn rows(out: &Path) -> usize {
+    std::fs::read_to_string(out.join("dem_timeseries.csv")).map_or(0, |t| t.lines().count())
+}
+
+/// The first run is still alive and still writing a second later.
+fn assert_still_running(runner: &mut Child, out: &Path) {
+    let before = rows(out);
+    std::thread::sleep(Duration::from_secs(1));
+    assert!(
+        runner.try_wait().unwrap().is_none(),
+        "the first run died beside the second"
+    );
+    assert!(rows(out) > before, "the first run stopped writing");
+}
+
+/// Stops the first run with Ctrl-C, as a user would, and checks it ends as a stopped run does.
+fn interrupt(mut runner: Child, run_id: &str) {
+    // SAFETY: signalling our own child.
+    unsafe { libc::kill(runner.id() as libc::pid_t, libc::SIGINT) };
+    assert_eq!(runner.wait().unwrap().code(), Some(130));
+    assert!(shm_leftovers(run_id).is_empty());
+}
+
+/// Issue item 3: a second runner given the id of a live run used to remove the live run's
+/// shared memory as "stale", and the live run died. It is now refused up front (exit 2).
+#[test]
+fn a_live_run_id_is_refused_and_the_live_run_goes_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = long_run_scene(dir.path());
+    let first = dir.path().join("first");
+    let mut runner = start_long_run(&scene, &first, "live-id");
+    let second = run_case(&[
+        scene.to_str().unwrap(),
+        "--out",
+        dir.path().join("second").to_str().unwrap(),
+        "--duration",
+        "2e-3",
+        "--run-id",
+        "live-id",
+    ]);
+    assert_eq!(second.status.code(), Some(2), "{}", stderr(&second));
+    assert!(
+        stderr(&second).contains("run id live-id belongs to a run that is still alive"),
+        "{}",
+        stderr(&second)
+    );
+    assert_still_running(&mut runner, &first);
+    interrupt(runner, "live-id");
+}
+
+/// Issue item 4: two runs, or a stray engine, on one output folder used to tear each other's
+/// files and both report success. The folder is locked by the run that owns it; a second runner
+/// and a stray engine are refused before they write anything, and the first run's CSV stays
+/// whole.
+#[test]
+fn a_second_writer_of_an_output_folder_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = long_run_scene(dir.path());
+    let out = dir.path().join("shared");
+    let mut runner = start_long_run(&scene, &out, "folder-owner");
+    let second = run_case(&[
+        scene.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--duration",
+        "2e-3",
+    ]);
+    assert_eq!(second.status.code(), Some(2), "{}", stderr(&second));
+    assert!(
+        stderr(&second).contains("the folder is in use"),
+        "{}",
+        stderr(&second)
+    );
+    let stray = Command::new(bin("dem-solver"))
+        .args([
+            "--case",
+            scene.to_str().unwrap(),
+            "--run-id",
+            "stray-engine",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(!stray.status.success());
+    assert!(
+        stderr(&stray).contains("the folder is in use: another dem is writing it"),
+        "{}",
+        stderr(&stray)
+    );
+    assert_still_running(&mut runner, &out);
+    interrupt(runner, "folder-owner");
+    let text = std::fs::read_to_string(out.join("dem_timeseries.csv")).unwrap();
+    assert!(!text.contains('\0'), "NUL bytes in the first run's CSV");
+    let columns = text.lines().next().unwrap().split(',').count();
+    for (i, line) in text.lines().enumerate() {
+        assert_eq!(line.split(',').count(), columns, "line {}: {line}", i + 1);
+    }
+}
+
+/// Issue item 10: a runner killed (SIGKILL) together with its engines leaves its shared-memory
+/// files; the next run finds that every process of that run is dead and removes them.
+#[test]
+fn the_next_run_removes_the_files_of_a_run_killed_with_its_runner() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = long_run_scene(dir.path());
+    let mut runner = start_long_run(&scene, &dir.path().join("killed"), "killed-group");
+    // SAFETY: the runner leads its own process group; the engines are in it.
+    unsafe { libc::kill(-(runner.id() as libc::pid_t), libc::SIGKILL) };
+    runner.wait().unwrap();
+    // The engines are gone with the group; give the kernel a moment to reap them.
+    let start = Instant::now();
+    while coupling_protocol::ports::run_nodes("killed-group").is_ok_and(|n| !n.alive.is_empty()) {
+        assert!(
+            start.elapsed() < Duration::from_secs(10),
+            "engines still alive"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(
+        !shm_leftovers("killed-group").is_empty(),
+        "a killed run left nothing, so this test shows nothing"
+    );
+    let next = run_case(&[
+        case("validation/settling-particles.toml").to_str().unwrap(),
+        "--out",
+        dir.path().join("next").to_str().unwrap(),
+        "--duration",
+        "2e-3",
+    ]);
+    assert!(next.status.success(), "{}", stderr(&next));
+    assert!(
+        stderr(&next).contains("left by dead run killed-group"),
+        "{}",
+        stderr(&next)
+    );
+    assert_eq!(shm_leftovers("killed-group"), Vec::<PathBuf>::new());
+}
