@@ -487,6 +487,7 @@ mod tests {
     use crate::geometry::Solid;
     use crate::grid::{GridSpec, Side};
     use cfddem_scene::WallTreatment;
+    use nalgebra::{Point2, Point3};
 
     /// A periodic box 6 x 5 x 3 cells of 20 um, with a cylinder along z in the middle.
     fn grid(with_cylinder: bool, treatment: WallTreatment) -> FluidGrid {
@@ -496,7 +497,7 @@ mod tests {
     fn grid_with(cylinder_radius_cells: f64, treatment: WallTreatment) -> FluidGrid {
         let h = 20e-6;
         FluidGrid::build(&GridSpec {
-            origin_m: [0.0; 3],
+            origin_m: Point3::origin(),
             length_m: [6.0 * h, 5.0 * h, 3.0 * h],
             cells: [6, 5, 3],
             sides: [
@@ -506,7 +507,7 @@ mod tests {
             ],
             solids: if cylinder_radius_cells > 0.0 {
                 vec![Solid::Cylinder {
-                    center_m: [3.0 * h, 2.5 * h],
+                    center_m: Point2::new(3.0 * h, 2.5 * h),
                     radius_m: cylinder_radius_cells * h,
                 }]
             } else {
@@ -554,7 +555,7 @@ mod tests {
                 next() * g.length[1],
                 next() * g.length[2],
             ];
-            if g.solids.is_solid(&x) {
+            if g.solids.is_solid(&Point3::from(x)) {
                 continue;
             }
             let j = [next() - 0.5, next() - 0.5, next() - 0.5].map(|v| v * 1e-15);

@@ -15,6 +15,7 @@ use cfddem_scene::{
 };
 use coupling_protocol::drag::DragLaw;
 use coupling_protocol::{FluidAtParticle, FluidSample, Medium, ParticleState};
+use nalgebra::{Point2, Point3};
 use std::collections::HashMap;
 
 #[derive(Debug, thiserror::Error)]
@@ -37,7 +38,8 @@ pub fn grid_spec(scene: &Scene) -> Result<GridSpec, FvError> {
     let (Some(fv), Some(domain)) = (&scene.fluid.finite_volume, &scene.domain) else {
         return Err(FvError::NotConfigured);
     };
-    let length: [f64; 3] = core::array::from_fn(|k| domain.max_m[k] - domain.min_m[k]);
+    let origin = Point3::from(domain.min_m);
+    let length: [f64; 3] = (Point3::from(domain.max_m) - origin).into();
     let cells: [usize; 3] = match fv.cells {
         Some(n) => n.map(|c| c as usize),
         None => core::array::from_fn(|k| ((length[k] / fv.cell_size_m).round() as usize).max(1)),
@@ -57,24 +59,24 @@ pub fn grid_spec(scene: &Scene) -> Result<GridSpec, FvError> {
         .cylinders
         .iter()
         .map(|c| Solid::Cylinder {
-            center_m: c.center_m,
+            center_m: Point2::from(c.center_m),
             radius_m: c.radius_m,
         })
         .collect();
     for o in &fv.obstacles {
         solids.push(match o {
             FluidObstacle::Cylinder { center_m, radius_m } => Solid::Cylinder {
-                center_m: *center_m,
+                center_m: Point2::from(*center_m),
                 radius_m: *radius_m,
             },
             FluidObstacle::Box { min_m, max_m } => Solid::Box {
-                min_m: *min_m,
-                max_m: *max_m,
+                min_m: Point3::from(*min_m),
+                max_m: Point3::from(*max_m),
             },
         });
     }
     Ok(GridSpec {
-        origin_m: domain.min_m,
+        origin_m: origin,
         length_m: length,
         cells,
         sides,

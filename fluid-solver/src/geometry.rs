@@ -4,13 +4,21 @@
 //! position along a grid line ([`SolidSet::wall_fraction`]) and open-area fractions of faces
 //! ([`SolidSet::open_fraction`]).
 
+use nalgebra::{Point2, Point3, Vector2, Vector3};
+
 /// One solid.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Solid {
     /// Infinite cylinder along z: centre (x, y), m; radius, m.
-    Cylinder { center_m: [f64; 2], radius_m: f64 },
+    Cylinder {
+        center_m: Point2<f64>,
+        radius_m: f64,
+    },
     /// Axis-aligned box, corners in m.
-    Box { min_m: [f64; 3], max_m: [f64; 3] },
+    Box {
+        min_m: Point3<f64>,
+        max_m: Point3<f64>,
+    },
 }
 
 /// The solids of a run, with the domain's periods (periodic images are solid too).
@@ -29,15 +37,21 @@ fn nearest_image(d: f64, period: Option<f64>) -> f64 {
     }
 }
 
+/// Shortest periodic image of a displacement in the (x, y) plane.
+fn nearest_image_xy(d: Vector2<f64>, periods: &[Option<f64>; 3]) -> Vector2<f64> {
+    Vector2::new(
+        nearest_image(d.x, periods[0]),
+        nearest_image(d.y, periods[1]),
+    )
+}
+
 impl Solid {
     /// Signed distance from `x` to this solid's surface (negative inside), nearest periodic
     /// image. For a box the images one period away on each periodic axis are searched.
-    fn distance(&self, x: &[f64; 3], periods: &[Option<f64>; 3]) -> f64 {
+    fn distance(&self, x: &Point3<f64>, periods: &[Option<f64>; 3]) -> f64 {
         match self {
             Solid::Cylinder { center_m, radius_m } => {
-                let dx = nearest_image(x[0] - center_m[0], periods[0]);
-                let dy = nearest_image(x[1] - center_m[1], periods[1]);
-                (dx * dx + dy * dy).sqrt() - radius_m
+                nearest_image_xy(x.xy() - center_m, periods).norm() - radius_m
             }
             Solid::Box { min_m, max_m } => {
                 let shifts = |k: usize| -> Vec<f64> {
@@ -50,7 +64,7 @@ impl Solid {
                 for sx in shifts(0) {
                     for sy in shifts(1) {
                         for sz in shifts(2) {
-                            let p = [x[0] - sx, x[1] - sy, x[2] - sz];
+                            let p = x - Vector3::new(sx, sy, sz);
                             best = best.min(box_distance(&p, min_m, max_m));
                         }
                     }
@@ -62,18 +76,14 @@ impl Solid {
 }
 
 /// Signed distance to an axis-aligned box (exact, negative inside).
-fn box_distance(p: &[f64; 3], lo: &[f64; 3], hi: &[f64; 3]) -> f64 {
-    let mut outside = 0.0;
-    let mut inside = f64::NEG_INFINITY;
-    for k in 0..3 {
-        let c = 0.5 * (lo[k] + hi[k]);
-        let half = 0.5 * (hi[k] - lo[k]);
-        let q = (p[k] - c).abs() - half;
-        outside += q.max(0.0).powi(2);
-        inside = inside.max(q);
-    }
+fn box_distance(p: &Point3<f64>, lo: &Point3<f64>, hi: &Point3<f64>) -> f64 {
+    let half = 0.5 * (hi - lo);
+    // Per axis, how far `p` lies beyond the box's faces (negative between them).
+    let q = (p - nalgebra::center(lo, hi)).abs() - half;
+    // A fold with f64::max, which skips a NaN (nalgebra's `max` does not).
+    let inside = q.fold(f64::NEG_INFINITY, f64::max);
     if inside > 0.0 {
-        outside.sqrt()
+        q.sup(&Vector3::zeros()).norm()
     } else {
         inside
     }
@@ -81,14 +91,14 @@ fn box_distance(p: &[f64; 3], lo: &[f64; 3], hi: &[f64; 3]) -> f64 {
 
 impl SolidSet {
     /// Signed distance to the nearest solid surface, m (negative inside a solid).
-    pub fn distance(&self, x: &[f64; 3]) -> f64 {
+    pub fn distance(&self, x: &Point3<f64>) -> f64 {
         self.solids
             .iter()
             .map(|s| s.distance(x, &self.periods))
             .fold(f64::INFINITY, f64::min)
     }
 
-    pub fn is_solid(&self, x: &[f64; 3]) -> bool {
+    pub fn is_solid(&self, x: &Point3<f64>) -> bool {
         self.distance(x) < 0.0
     }
 
@@ -100,7 +110,7 @@ impl SolidSet {
     }
 
     /// The solids within `reach` of `x` (a shortlist for the many evaluations of one face).
-    pub fn near(&self, x: &[f64; 3], reach: f64) -> SolidSet {
+    pub fn near(&self, x: &Point3<f64>, reach: f64) -> SolidSet {
         let solids = self
             .solids
             .iter()
@@ -116,8 +126,11 @@ impl SolidSet {
     /// Where the wall crosses the segment from the fluid point `from` to the solid point `to`,
     /// as a fraction of the segment length in (0, 1] (bisection on the signed distance, to
     /// 1e-9 of the segment).
-    pub fn wall_fraction(&self, from: &[f64; 3], to: &[f64; 3]) -> f64 {
-        let at = |t: f64| -> [f64; 3] { core::array::from_fn(|k| from[k] + t * (to[k] - from[k])) };
+    pub fn wall_fraction(&self, from: &Point3<f64>, to: &Point3<f64>) -> f64 {
+        // from + t (to - from), not `Point::lerp`: that is (1 - t) from + t to, which rounds
+        // differently.
+        let along = to - from;
+        let at = |t: f64| from + along * t;
         let (mut lo, mut hi) = (0.0, 1.0);
         if !self.is_solid(&at(hi)) {
             return 1.0;
@@ -137,8 +150,8 @@ impl SolidSet {
     /// lengths `size` (0 along the normal of a face): midpoint rule on `m` samples per
     /// non-zero edge (one along z where only z-cylinders are near). Exact 0 or 1 when no wall
     /// passes within the half diagonal.
-    pub fn open_fraction(&self, center: &[f64; 3], size: &[f64; 3], m: usize) -> f64 {
-        let half_diag = 0.5 * (size[0] * size[0] + size[1] * size[1] + size[2] * size[2]).sqrt();
+    pub fn open_fraction(&self, center: &Point3<f64>, size: &Vector3<f64>, m: usize) -> f64 {
+        let half_diag = 0.5 * size.norm();
         let d = self.distance(center);
         if d >= half_diag {
             return 1.0;
@@ -164,9 +177,10 @@ impl SolidSet {
             for b in 0..counts[1] {
                 for c in 0..counts[2] {
                     let idx = [a, b, c];
-                    let p: [f64; 3] = core::array::from_fn(|k| {
-                        center[k] + size[k] * ((idx[k] as f64 + 0.5) / counts[k] as f64 - 0.5)
-                    });
+                    // The sample's offset from the centre in units of the edge lengths.
+                    let offset =
+                        Vector3::from_fn(|k, _| (idx[k] as f64 + 0.5) / counts[k] as f64 - 0.5);
+                    let p = center + size.component_mul(&offset);
                     if !near.is_solid(&p) {
                         open += 1;
                     }
@@ -193,9 +207,7 @@ impl SolidSet {
                     },
                 ) = (a, b)
                 {
-                    let dx = nearest_image(ca[0] - cb[0], self.periods[0]);
-                    let dy = nearest_image(ca[1] - cb[1], self.periods[1]);
-                    let gap = (dx * dx + dy * dy).sqrt() - ra - rb;
+                    let gap = nearest_image_xy(ca - cb, &self.periods).norm() - ra - rb;
                     if gap > 0.0 && gap < min_cells * h_m {
                         out.push((i, j, gap));
                     }
@@ -214,27 +226,30 @@ mod tests {
     fn cylinder_cut_by_the_periodic_boundary_is_solid_on_both_sides() {
         let s = SolidSet {
             solids: vec![Solid::Cylinder {
-                center_m: [1.0, 0.0],
+                center_m: Point2::new(1.0, 0.0),
                 radius_m: 0.2,
             }],
             periods: [None, Some(1.2), None],
         };
-        assert!(s.is_solid(&[1.0, 0.1, 0.0]));
-        assert!(s.is_solid(&[1.0, 1.1, 0.0]), "the image at y = 1.2");
-        assert!(!s.is_solid(&[1.0, 0.6, 0.0]));
-        assert!((s.distance(&[1.0, 1.0, 0.0]) - 0.0).abs() < 1e-12);
+        assert!(s.is_solid(&Point3::new(1.0, 0.1, 0.0)));
+        assert!(
+            s.is_solid(&Point3::new(1.0, 1.1, 0.0)),
+            "the image at y = 1.2"
+        );
+        assert!(!s.is_solid(&Point3::new(1.0, 0.6, 0.0)));
+        assert!((s.distance(&Point3::new(1.0, 1.0, 0.0)) - 0.0).abs() < 1e-12);
     }
 
     #[test]
     fn wall_fraction_finds_the_circle() {
         let s = SolidSet {
             solids: vec![Solid::Cylinder {
-                center_m: [0.0, 0.0],
+                center_m: Point2::origin(),
                 radius_m: 1.0,
             }],
             periods: [None; 3],
         };
-        let t = s.wall_fraction(&[1.5, 0.0, 0.0], &[0.5, 0.0, 0.0]);
+        let t = s.wall_fraction(&Point3::new(1.5, 0.0, 0.0), &Point3::new(0.5, 0.0, 0.0));
         assert!((t - 0.5).abs() < 1e-8, "{t}");
     }
 
@@ -242,13 +257,17 @@ mod tests {
     fn open_fraction_of_a_face_cut_by_a_box() {
         let s = SolidSet {
             solids: vec![Solid::Box {
-                min_m: [-1.0, -1.0, -1.0],
-                max_m: [1.0, 0.3, 1.0],
+                min_m: Point3::new(-1.0, -1.0, -1.0),
+                max_m: Point3::new(1.0, 0.3, 1.0),
             }],
             periods: [None; 3],
         };
         // A face normal to x, spanning y in [0, 1]: open above y = 0.3.
-        let f = s.open_fraction(&[0.0, 0.5, 0.0], &[0.0, 1.0, 1.0], 100);
+        let f = s.open_fraction(
+            &Point3::new(0.0, 0.5, 0.0),
+            &Vector3::new(0.0, 1.0, 1.0),
+            100,
+        );
         assert!((f - 0.7).abs() < 1e-9, "{f}");
     }
 }

@@ -17,6 +17,7 @@
 
 use crate::geometry::{Solid, SolidSet};
 use cfddem_scene::WallTreatment;
+use nalgebra::{Point3, Vector3};
 
 /// "No unknown here".
 pub const NONE: u32 = u32::MAX;
@@ -45,7 +46,7 @@ pub enum Side {
 #[derive(Debug, Clone)]
 pub struct GridSpec {
     /// Lower corner of the domain, m.
-    pub origin_m: [f64; 3],
+    pub origin_m: Point3<f64>,
     /// Edge lengths of the domain, m.
     pub length_m: [f64; 3],
     pub cells: [usize; 3],
@@ -301,7 +302,7 @@ pub enum GridError {
 pub struct FluidGrid {
     pub n: [usize; 3],
     pub h: [f64; 3],
-    pub origin: [f64; 3],
+    pub origin: Point3<f64>,
     pub length: [f64; 3],
     pub periodic: [bool; 3],
     pub sides: [[Side; 2]; 3],
@@ -380,15 +381,21 @@ impl FluidGrid {
     }
 
     /// Position of a real (or ghost) cell centre, m.
-    pub fn cell_center(&self, r: [isize; 3]) -> [f64; 3] {
-        core::array::from_fn(|a| self.origin[a] + (r[a] as f64 + 0.5) * self.h[a])
+    pub fn cell_center(&self, r: [isize; 3]) -> Point3<f64> {
+        self.node_position(r, Vector3::repeat(0.5))
     }
 
     /// Position of a face node of component `c`, m.
-    pub fn face_position(&self, c: usize, r: [isize; 3]) -> [f64; 3] {
-        core::array::from_fn(|a| {
-            self.origin[a] + (r[a] as f64 + if a == c { 0.0 } else { 0.5 }) * self.h[a]
-        })
+    pub fn face_position(&self, c: usize, r: [isize; 3]) -> Point3<f64> {
+        let mut shift = Vector3::repeat(0.5);
+        shift[c] = 0.0;
+        self.node_position(r, shift)
+    }
+
+    /// origin + (r + shift) h, axis by axis: node `r` of a lattice offset by `shift` cells.
+    fn node_position(&self, r: [isize; 3], shift: Vector3<f64>) -> Point3<f64> {
+        let index = Vector3::from(r.map(|i| i as f64));
+        self.origin + (index + shift).component_mul(&Vector3::from(self.h))
     }
 
     /// Number of real cells.
@@ -421,13 +428,14 @@ impl FluidGrid {
         let layout = Layout::new(self.n);
         let mut open_volume = vec![0.0; layout.len];
         let mut solid_mask = vec![0u8; layout.len];
+        let cell_size = Vector3::from(self.h);
         layout.for_each_real(|r| {
             let p = layout.index(r);
             let x = self.cell_center(r);
             let solid = self.solids.is_solid(&x);
             solid_mask[p] = solid as u8;
             open_volume[p] = match self.treatment {
-                WallTreatment::CutCell => self.solids.open_fraction(&x, &self.h, CELL_SAMPLES),
+                WallTreatment::CutCell => self.solids.open_fraction(&x, &cell_size, CELL_SAMPLES),
                 WallTreatment::Staircase => (!solid) as u8 as f64,
             };
         });
@@ -507,7 +515,8 @@ impl FluidGrid {
         let mut open_area = vec![0.0; len];
         let mut in_solid = vec![false; len];
         let area: f64 = (0..3).filter(|&a| a != c).map(|a| self.h[a]).product();
-        let face_size: [f64; 3] = core::array::from_fn(|a| if a == c { 0.0 } else { self.h[a] });
+        let mut face_size = Vector3::from(self.h);
+        face_size[c] = 0.0;
         layout.for_each_real(|r| {
             let p = layout.index(r);
             let x = self.face_position(c, r);

@@ -8,6 +8,7 @@ use fluid_solver::coupling::{MappingParams, ParticleMapper};
 use fluid_solver::flow::FlowParams;
 use fluid_solver::fv::FiniteVolumeFlow;
 use fluid_solver::grid::{FluidGrid, GridSpec, NodeKind, Side};
+use nalgebra::Point3;
 
 /// rho sum over the active faces of u h^3, N s, per component.
 fn fluid_momentum(flow: &FiniteVolumeFlow) -> [f64; 3] {
@@ -32,7 +33,7 @@ fn fluid_momentum(flow: &FiniteVolumeFlow) -> [f64; 3] {
 fn periodic_box(axes: [bool; 3], weight: PeriodicWeight) -> FiniteVolumeFlow {
     let h = 20e-6;
     let grid = FluidGrid::build(&GridSpec {
-        origin_m: [0.0; 3],
+        origin_m: Point3::origin(),
         length_m: [8.0 * h, 6.0 * h, 4.0 * h],
         cells: [8, 6, 4],
         sides: [[Side::Periodic; 2]; 3],

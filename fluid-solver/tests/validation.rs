@@ -10,6 +10,7 @@ use fluid_solver::flow::{FlowState, TransientSolver};
 use fluid_solver::geometry::Solid;
 use fluid_solver::grid::{FluidGrid, GridSpec, NodeKind, Side};
 use fluid_solver::steady::momentum_residual;
+use nalgebra::{Point2, Point3};
 
 /// Driving pressure gradient of the Poiseuille tests, Pa/m (flow along +x).
 const G: f64 = 1000.0;
@@ -49,12 +50,12 @@ fn poiseuille(n: usize, treatment: WallTreatment, theta: Option<f64>) -> (f64, f
             let ly = (n + 2) as f64 * h;
             let solids = vec![
                 Solid::Box {
-                    min_m: [-1.0, -1.0, -1.0],
-                    max_m: [1.0, a, 1.0],
+                    min_m: Point3::new(-1.0, -1.0, -1.0),
+                    max_m: Point3::new(1.0, a, 1.0),
                 },
                 Solid::Box {
-                    min_m: [-1.0, a + H, -1.0],
-                    max_m: [1.0, 1.0, 1.0],
+                    min_m: Point3::new(-1.0, a + H, -1.0),
+                    max_m: Point3::new(1.0, 1.0, 1.0),
                 },
             ];
             (h, a, ly, [Side::Wall; 2], solids)
@@ -62,7 +63,7 @@ fn poiseuille(n: usize, treatment: WallTreatment, theta: Option<f64>) -> (f64, f
     };
     let ny = (ly / h).round() as usize;
     let spec = GridSpec {
-        origin_m: [0.0; 3],
+        origin_m: Point3::origin(),
         length_m: [4.0 * h, ly, h],
         cells: [4, ny, 1],
         sides: [[Side::Periodic; 2], sides_y, [Side::Periodic; 2]],
@@ -147,12 +148,12 @@ fn channel(n: usize, theta: Option<f64>) -> (f64, f64, f64) {
             let a = (1.5 - t) * h;
             let solids = vec![
                 Solid::Box {
-                    min_m: [-1.0, -1.0, -1.0],
-                    max_m: [1.0, a, 1.0],
+                    min_m: Point3::new(-1.0, -1.0, -1.0),
+                    max_m: Point3::new(1.0, a, 1.0),
                 },
                 Solid::Box {
-                    min_m: [-1.0, a + H, -1.0],
-                    max_m: [1.0, 1.0, 1.0],
+                    min_m: Point3::new(-1.0, a + H, -1.0),
+                    max_m: Point3::new(1.0, 1.0, 1.0),
                 },
             ];
             (h, a, (n + 2) as f64 * h, solids)
@@ -162,7 +163,7 @@ fn channel(n: usize, theta: Option<f64>) -> (f64, f64, f64) {
     let nx = (6.0 * H / h).round() as usize;
     let lx = nx as f64 * h;
     let spec = GridSpec {
-        origin_m: [0.0; 3],
+        origin_m: Point3::origin(),
         length_m: [lx, ly, h],
         cells: [nx, ny, 1],
         sides: [
@@ -237,7 +238,7 @@ fn channel_with_inlet_and_outlet_recovers_the_developed_profile_at_second_order(
 #[test]
 fn transient_rate_and_steady_residual_are_the_same_operator() {
     let spec = GridSpec {
-        origin_m: [0.0; 3],
+        origin_m: Point3::origin(),
         length_m: [1e-3, 0.4e-3, 0.1e-3],
         cells: [20, 8, 4],
         sides: [
@@ -247,12 +248,12 @@ fn transient_rate_and_steady_residual_are_the_same_operator() {
         ],
         solids: vec![
             Solid::Cylinder {
-                center_m: [0.5e-3, 0.21e-3],
+                center_m: Point2::new(0.5e-3, 0.21e-3),
                 radius_m: 0.11e-3,
             },
             Solid::Box {
-                min_m: [0.8e-3, -1.0, 0.03e-3],
-                max_m: [0.9e-3, 0.1e-3, 0.07e-3],
+                min_m: Point3::new(0.8e-3, -1.0, 0.03e-3),
+                max_m: Point3::new(0.9e-3, 0.1e-3, 0.07e-3),
             },
         ],
         treatment: WallTreatment::CutCell,
@@ -297,7 +298,7 @@ fn transient_from_rest_relaxes_to_the_steady_flow() {
     let n = 8;
     let h = H / n as f64;
     let spec = GridSpec {
-        origin_m: [0.0; 3],
+        origin_m: Point3::origin(),
         length_m: [4.0 * h, H, h],
         cells: [4, n, 1],
         sides: [[Side::Periodic; 2], [Side::Wall; 2], [Side::Periodic; 2]],
