@@ -23,6 +23,7 @@ use crate::flow::FlowState;
 use crate::grid::{FluidGrid, Layout, NodeKind, NONE};
 use cfddem_scene::PeriodicWeight;
 use coupling_protocol::ParticleState;
+use nalgebra::Point3;
 
 /// What a mapping did, for the time series and the momentum balance.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -196,14 +197,13 @@ fn spread<'a>(
     scratch: &'a mut KernelScratch,
 ) -> Result<&'a [(usize, f64)], MappingError> {
     let KernelScratch { axis_nodes, nodes } = scratch;
-    kernel(grid, lattice, half_width, &p.position_m, axis_nodes, nodes).ok_or(
-        MappingError::NoFluidNode {
-            id: p.id,
-            position: p.position_m,
-            what,
-            half_width_m: half_width,
-        },
-    )?;
+    let x = Point3::from(p.position_m);
+    kernel(grid, lattice, half_width, &x, axis_nodes, nodes).ok_or(MappingError::NoFluidNode {
+        id: p.id,
+        position: p.position_m,
+        what,
+        half_width_m: half_width,
+    })?;
     Ok(nodes)
 }
 
@@ -426,10 +426,11 @@ fn kernel(
     grid: &FluidGrid,
     lattice: &Lattice,
     half_width: f64,
-    x: &[f64; 3],
+    x: &Point3<f64>,
     axis_nodes: &mut [Vec<(isize, f64)>; 3],
     nodes: &mut Vec<(usize, f64)>,
 ) -> Option<()> {
+    let from_origin = x - grid.origin;
     for widen in [1.0, 2.0, 4.0] {
         let half_width = widen * half_width;
         let dims = lattice.layout.dims;
@@ -437,7 +438,7 @@ fn kernel(
             let out = &mut axis_nodes[a];
             out.clear();
             let h = grid.h[a];
-            let s = (x[a] - grid.origin[a]) / h - lattice.shift[a];
+            let s = from_origin[a] / h - lattice.shift[a];
             let w = half_width / h;
             let (lo, hi) = ((s - w).ceil() as isize, (s + w).floor() as isize);
             let n = dims[a] as isize;
@@ -487,7 +488,7 @@ mod tests {
     use crate::geometry::Solid;
     use crate::grid::{GridSpec, Side};
     use cfddem_scene::WallTreatment;
-    use nalgebra::{Point2, Point3};
+    use nalgebra::Point2;
 
     /// A periodic box 6 x 5 x 3 cells of 20 um, with a cylinder along z in the middle.
     fn grid(with_cylinder: bool, treatment: WallTreatment) -> FluidGrid {

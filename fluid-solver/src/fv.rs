@@ -373,7 +373,7 @@ impl FiniteVolumeFlow {
         Ok(report)
     }
 
-    pub fn sample_at(&self, x: &[f64; 3]) -> PointSample {
+    pub fn sample_at(&self, x: &Point3<f64>) -> PointSample {
         self.sampler
             .sample(&self.grid, &self.state, &self.params, x)
     }
@@ -399,11 +399,11 @@ impl FiniteVolumeFlow {
     /// The fluid sample and drag for one particle (paper eqs. 19-22). The drag law sees the
     /// local fluid fraction (only voidage-corrected laws use it).
     pub fn sample(&self, p: &ParticleState) -> FluidSample {
-        let s = self.sample_at(&p.position_m);
+        let s = self.sample_at(&Point3::from(p.position_m));
         let at = FluidAtParticle {
-            velocity_m_s: s.velocity,
+            velocity_m_s: s.velocity.into(),
             fluid_fraction: s.fluid_fraction,
-            pressure_gradient_pa_m: s.pressure_gradient,
+            pressure_gradient_pa_m: s.pressure_gradient.into(),
         };
         let medium = Medium {
             density_kg_m3: self.params.density,

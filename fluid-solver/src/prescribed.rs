@@ -3,6 +3,7 @@
 
 use cfddem_scene::{PrescribedFlow, Scene};
 use coupling_protocol::{FluidAtParticle, FluidSample, Medium, ParticleState};
+use nalgebra::{Point3, Vector3};
 
 pub struct PrescribedFlowField {
     flow: PrescribedFlow,
@@ -18,14 +19,14 @@ impl PrescribedFlowField {
     }
 
     /// Fluid velocity at `x`, m/s.
-    pub fn velocity(&self, x: &[f64; 3]) -> [f64; 3] {
-        self.flow.velocity_at(x)
+    pub fn velocity(&self, x: &Point3<f64>) -> Vector3<f64> {
+        Vector3::from(self.flow.velocity_at(&(*x).into()))
     }
 
     /// The fluid sample and drag for one particle (paper eqs. 19-22).
     pub fn sample(&self, p: &ParticleState) -> FluidSample {
         let at = FluidAtParticle {
-            velocity_m_s: self.velocity(&p.position_m),
+            velocity_m_s: self.velocity(&Point3::from(p.position_m)).into(),
             fluid_fraction: 1.0,
             pressure_gradient_pa_m: [0.0; 3],
         };

@@ -4,14 +4,15 @@
 
 use crate::flow::{FlowParams, FlowState};
 use crate::grid::{FluidGrid, Layout, NodeKind};
+use nalgebra::{Point3, Vector3};
 
 /// The fluid at one point.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PointSample {
     /// m/s.
-    pub velocity: [f64; 3],
+    pub velocity: Vector3<f64>,
     /// Pa/m, including the driving gradient (hydrostatic part excluded).
-    pub pressure_gradient: [f64; 3],
+    pub pressure_gradient: Vector3<f64>,
     /// Fluid fraction left by the particles.
     pub fluid_fraction: f64,
 }
@@ -30,12 +31,13 @@ fn locate(
     grid: &FluidGrid,
     layout: &Layout,
     staggered_axis: Option<usize>,
-    x: &[f64; 3],
+    x: &Point3<f64>,
 ) -> ([isize; 3], [f64; 3]) {
     let mut base = [0isize; 3];
     let mut frac = [0.0; 3];
+    let from_origin = x - grid.origin;
     for a in 0..3 {
-        let mut xa = x[a] - grid.origin[a];
+        let mut xa = from_origin[a];
         if grid.periodic[a] {
             xa = xa.rem_euclid(grid.length[a]);
         }
@@ -112,10 +114,10 @@ impl Sampler {
         grid: &FluidGrid,
         state: &FlowState,
         params: &FlowParams,
-        x: &[f64; 3],
+        x: &Point3<f64>,
     ) -> PointSample {
-        let mut velocity = [0.0; 3];
-        let mut pressure_gradient = [0.0; 3];
+        let mut velocity = Vector3::zeros();
+        let mut pressure_gradient = Vector3::zeros();
         for c in 0..3 {
             let l = &grid.faces[c].layout;
             let (base, frac) = locate(grid, l, Some(c), x);

@@ -6,6 +6,7 @@ mod common;
 use cfddem_scene::{FluidSolverKind, Scene};
 use common::*;
 use fluid_solver::fv::FiniteVolumeFlow;
+use nalgebra::Point3;
 use std::path::Path;
 
 fn pack_text() -> String {
@@ -151,8 +152,8 @@ fn validation_scenes_reproduce_their_analytic_profiles() {
         let flow = FiniteVolumeFlow::from_scene(&scene).unwrap();
         let p = &scene.particles.positions_m;
         let (u0, u1) = (
-            flow.sample_at(&p[0]).velocity[0],
-            flow.sample_at(&p[1]).velocity[0],
+            flow.sample_at(&Point3::from(p[0])).velocity.x,
+            flow.sample_at(&Point3::from(p[1])).velocity.x,
         );
         assert!(
             (u0 - centre).abs() < 0.01 * centre,
