@@ -19,6 +19,7 @@
 
 use crate::grid::{FluidGrid, Side};
 use crate::pressure::{face_weights, PressureError, PressureSolver};
+use nalgebra::Vector3;
 
 /// Physical and numerical parameters of the fluid.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -28,7 +29,7 @@ pub struct FlowParams {
     /// Dynamic viscosity, Pa s.
     pub viscosity: f64,
     /// Driving pressure gradient G, Pa/m (p = p_periodic + G . x).
-    pub driving_gradient: [f64; 3],
+    pub driving_gradient: Vector3<f64>,
     /// Largest CFL number sum_k |u_k|max dt / h_k of a substep.
     pub max_cfl: f64,
     /// Largest viscous number nu dt sum_k 1/h_k^2 of a substep.
@@ -619,9 +620,7 @@ pub fn side_pressure(
             state.p[p0]
         };
         let x = grid.face_position(axis, fr);
-        let drive: f64 = (0..3)
-            .map(|k| params.driving_gradient[k] * (x[k] - grid.origin[k]))
-            .sum();
+        let drive = params.driving_gradient.dot(&(x - grid.origin));
         sum += a * (pp + drive);
         area += a;
     });

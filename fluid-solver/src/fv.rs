@@ -15,7 +15,7 @@ use cfddem_scene::{
 };
 use coupling_protocol::drag::DragLaw;
 use coupling_protocol::{FluidAtParticle, FluidSample, Medium, ParticleState};
-use nalgebra::{Point2, Point3};
+use nalgebra::{Point2, Point3, Vector3};
 use std::collections::HashMap;
 
 #[derive(Debug, thiserror::Error)]
@@ -89,7 +89,7 @@ pub fn flow_params(scene: &Scene, fv: &FiniteVolumeSection) -> FlowParams {
     FlowParams {
         density: scene.fluid.density_kg_m3,
         viscosity: scene.fluid.viscosity_pa_s,
-        driving_gradient: fv.driving_pressure_gradient_pa_m,
+        driving_gradient: Vector3::from(fv.driving_pressure_gradient_pa_m),
         max_cfl: fv.max_cfl,
         max_viscous_number: fv.max_viscous_number,
     }
@@ -143,7 +143,7 @@ pub struct AlongGravity {
 /// Where [`AlongGravity`] looks: the unit vector of gravity and the pack's x range.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct GravityProbe {
-    unit: [f64; 3],
+    unit: Vector3<f64>,
     pack_x_m: Option<(f64, f64)>,
 }
 
@@ -204,8 +204,8 @@ impl FiniteVolumeFlow {
             ));
         }
         flow.pressure_gradient_force = scene.coupling.pressure_gradient_force;
-        let g = scene.run.gravity_m_s2;
-        let g_norm = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+        let g = Vector3::from(scene.run.gravity_m_s2);
+        let g_norm = g.norm();
         if g_norm > 0.0 {
             let cylinders = &scene.dem.cylinders;
             let pack_x_m = (!cylinders.is_empty()).then(|| {
@@ -220,7 +220,7 @@ impl FiniteVolumeFlow {
                 (lo, hi)
             });
             flow.gravity_probe = Some(GravityProbe {
-                unit: g.map(|gk| gk / g_norm),
+                unit: g / g_norm,
                 pack_x_m,
             });
         }
@@ -431,7 +431,7 @@ impl FiniteVolumeFlow {
             if grid.cells.unknown[p] == crate::grid::NONE || open <= 0.0 {
                 return;
             }
-            let x = grid.cell_center(r)[0];
+            let x = grid.cell_center(r).x;
             let zone = match probe.pack_x_m {
                 Some((lo, _)) if x < lo => 0,
                 Some((_, hi)) if x <= hi => 1,
@@ -439,7 +439,7 @@ impl FiniteVolumeFlow {
                 None => 0,
             };
             let u = crate::output::cell_velocity(grid, &self.state, r);
-            let along = u[0] * probe.unit[0] + u[1] * probe.unit[1] + u[2] * probe.unit[2];
+            let along = u.dot(&probe.unit);
             let z = &mut zones[zone];
             z.0 += along * open;
             z.1 += open;

@@ -4,12 +4,13 @@
 use crate::flow::{FlowParams, FlowState, StepReport};
 use crate::fv::{AlongGravity, FlowBalance};
 use crate::grid::FluidGrid;
+use nalgebra::Vector3;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// Cell-centred velocity: mean of the two faces of each component.
-pub fn cell_velocity(grid: &FluidGrid, state: &FlowState, r: [isize; 3]) -> [f64; 3] {
-    core::array::from_fn(|c| {
+pub fn cell_velocity(grid: &FluidGrid, state: &FlowState, r: [isize; 3]) -> Vector3<f64> {
+    Vector3::from_fn(|c, _| {
         let l = &grid.faces[c].layout;
         let lo = l.index(r);
         0.5 * (state.u[c][lo] + state.u[c][lo + l.stride[c]])
@@ -58,9 +59,7 @@ pub fn write_vti(
     )?;
     for &r in &cells {
         let x = grid.cell_center(r);
-        let drive: f64 = (0..3)
-            .map(|k| params.driving_gradient[k] * (x[k] - o[k]))
-            .sum();
+        let drive = params.driving_gradient.dot(&(x - o));
         let p = cl.index(r);
         let v = if grid.cells.unknown[p] == crate::grid::NONE {
             0.0

@@ -8,7 +8,7 @@ use fluid_solver::coupling::{MappingParams, ParticleMapper};
 use fluid_solver::flow::FlowParams;
 use fluid_solver::fv::FiniteVolumeFlow;
 use fluid_solver::grid::{FluidGrid, GridSpec, NodeKind, Side};
-use nalgebra::Point3;
+use nalgebra::{Point3, Vector3};
 
 /// rho sum over the active faces of u h^3, N s, per component.
 fn fluid_momentum(flow: &FiniteVolumeFlow) -> [f64; 3] {
@@ -44,7 +44,7 @@ fn periodic_box(axes: [bool; 3], weight: PeriodicWeight) -> FiniteVolumeFlow {
     let params = FlowParams {
         density: 998.2,
         viscosity: 1e-3,
-        driving_gradient: [0.0; 3],
+        driving_gradient: Vector3::zeros(),
         max_cfl: 0.5,
         max_viscous_number: 0.4,
     };

@@ -5,6 +5,7 @@ use cfddem_scene::{FluidBoundary, InitialFlow, Scene, WallTreatment};
 use fluid_solver::flow::{FlowParams, FlowState};
 use fluid_solver::grid::{FluidGrid, GridSpec};
 use fluid_solver::steady::solve_steady;
+use nalgebra::Vector3;
 use std::path::{Path, PathBuf};
 
 pub const RHO: f64 = 998.2;
@@ -14,7 +15,7 @@ pub fn params(drive_x: f64) -> FlowParams {
     FlowParams {
         density: RHO,
         viscosity: MU,
-        driving_gradient: [drive_x, 0.0, 0.0],
+        driving_gradient: Vector3::new(drive_x, 0.0, 0.0),
         max_cfl: 0.5,
         max_viscous_number: 0.4,
     }
