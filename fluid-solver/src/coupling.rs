@@ -23,7 +23,7 @@ use crate::flow::FlowState;
 use crate::grid::{FluidGrid, Layout, NodeKind, NONE};
 use cfddem_scene::PeriodicWeight;
 use coupling_protocol::ParticleState;
-use nalgebra::Point3;
+use nalgebra::{Point3, Vector3};
 
 /// What a mapping did, for the time series and the momentum balance.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -55,15 +55,12 @@ pub struct MappingReport {
 impl MappingReport {
     /// |given - taken| / max(|given|, |taken|), over the components; 0 when nothing moved.
     pub fn momentum_imbalance(&self) -> f64 {
-        let (mut diff, mut scale) = (0.0f64, 0.0f64);
-        for k in 0..3 {
-            let (a, b) = (
-                self.momentum_to_particles_n_s[k],
-                self.momentum_from_fluid_n_s[k],
-            );
-            diff = diff.max((a - b).abs());
-            scale = scale.max(a.abs()).max(b.abs());
-        }
+        let a = Vector3::from(self.momentum_to_particles_n_s);
+        let b = Vector3::from(self.momentum_from_fluid_n_s);
+        // The largest |component|, with f64::max from 0 (nalgebra's `amax` would not skip a NaN).
+        let largest = |v: Vector3<f64>| v.abs().fold(0.0, f64::max);
+        let diff = largest(a - b);
+        let scale = largest(a).max(largest(b));
         if scale > 0.0 {
             diff / scale
         } else {
@@ -275,7 +272,7 @@ impl ParticleMapper {
         &mut self,
         grid: &FluidGrid,
         particles: &[ParticleState],
-        reaction_n_s: &[[f64; 3]],
+        reaction_n_s: &[Vector3<f64>],
         dt_s: f64,
         state: &mut FlowState,
     ) -> Result<MappingReport, MappingError> {
@@ -289,18 +286,17 @@ impl ParticleMapper {
             state.source[c].fill(0.0);
         }
         let l = self.params.half_width_m;
+        // The report's two momentum sums, N s.
+        let mut to_particles = Vector3::zeros();
+        let mut from_fluid = Vector3::zeros();
         for (i, p) in particles.iter().enumerate() {
             let volume = 4.0 / 3.0 * core::f64::consts::PI * p.radius_m.powi(3);
             report.particle_volume_m3 += volume;
-            let mut j = p.momentum_from_fluid_n_s;
-            for k in 0..3 {
-                report.momentum_to_particles_n_s[k] += j[k];
-            }
+            let mut j = Vector3::from(p.momentum_from_fluid_n_s);
+            to_particles += j;
             if let Some(r) = reaction_n_s.get(i) {
-                for k in 0..3 {
-                    j[k] -= r[k];
-                    report.momentum_from_fluid_n_s[k] += r[k];
-                }
+                j -= r;
+                from_fluid += r;
             }
             if volume > 0.0 {
                 let nodes = spread(grid, &self.cells, l, p, "cell", &mut self.scratch)?;
@@ -333,7 +329,7 @@ impl ParticleMapper {
         // The totals, from the fields.
         for c in 0..3 {
             let taken: f64 = state.source[c].iter().sum::<f64>() * cell_volume * dt_s;
-            report.momentum_from_fluid_n_s[c] -= taken;
+            from_fluid[c] -= taken;
             // NOTE: along a balanced axis a pressure gradient, uniform over each group (a
             // column along the axis, or the whole domain) and shared by open area, gives the
             // fluid back what the particles took from that group this step, so that their
@@ -359,6 +355,8 @@ impl ParticleMapper {
             grid.faces[c].ghosts.apply_copy(&mut state.source[c]);
         }
         state.source_revision += 1;
+        report.momentum_to_particles_n_s = to_particles.into();
+        report.momentum_from_fluid_n_s = from_fluid.into();
         report.mapped_volume_m3 = self.touched.iter().map(|&c| self.solid[c]).sum();
 
         // eps = 1 - solid / open volume; replaced in use only past the tolerance. Only the

@@ -174,9 +174,9 @@ pub struct FiniteVolumeFlow {
     pressure_gradient_force: bool,
     /// Per particle id, the impulse -V grad p dt the DEM applies over the interval of the last
     /// sample sent, N s.
-    pressure_impulse: HashMap<u64, [f64; 3]>,
+    pressure_impulse: HashMap<u64, Vector3<f64>>,
     /// Scratch: that impulse in the order of the particles being mapped.
-    reaction: Vec<[f64; 3]>,
+    reaction: Vec<Vector3<f64>>,
     /// The zones of [`AlongGravity`]; None without gravity.
     gravity_probe: Option<GravityProbe>,
 }
@@ -269,7 +269,7 @@ impl FiniteVolumeFlow {
         let mut pressure_impulse: Vec<_> = self
             .pressure_impulse
             .iter()
-            .map(|(k, v)| (*k, *v))
+            .map(|(k, v)| (*k, (*v).into()))
             .collect();
         pressure_impulse.sort_by_key(|e| e.0);
         FvCheckpoint {
@@ -290,7 +290,11 @@ impl FiniteVolumeFlow {
         }
         self.transient.restore(&self.grid, c.transient)?;
         self.state = c.state;
-        self.pressure_impulse = c.pressure_impulse.into_iter().collect();
+        self.pressure_impulse = c
+            .pressure_impulse
+            .into_iter()
+            .map(|(id, j)| (id, Vector3::from(j)))
+            .collect();
         self.sampler.refresh(&self.grid, &self.state, &self.params);
         Ok(())
     }
@@ -339,7 +343,7 @@ impl FiniteVolumeFlow {
                 self.pressure_impulse
                     .get(&p.id)
                     .copied()
-                    .unwrap_or_default()
+                    .unwrap_or_else(Vector3::zeros)
             }));
         }
         let report = mapper.map(&self.grid, particles, &self.reaction, dt_s, &mut self.state)?;
@@ -389,9 +393,8 @@ impl FiniteVolumeFlow {
         let s = self.sample(p);
         if self.pressure_gradient_force && self.mapper.is_some() {
             let v = 4.0 / 3.0 * core::f64::consts::PI * p.radius_m.powi(3);
-            let g = s.pressure_gradient_pa_m;
-            self.pressure_impulse
-                .insert(p.id, [-v * g[0] * dt_s, -v * g[1] * dt_s, -v * g[2] * dt_s]);
+            let g = Vector3::from(s.pressure_gradient_pa_m);
+            self.pressure_impulse.insert(p.id, -v * g * dt_s);
         }
         s
     }
