@@ -15,6 +15,7 @@ use cfddem_scene::{
 };
 use coupling_protocol::drag::DragLaw;
 use coupling_protocol::{FluidAtParticle, FluidSample, Medium, ParticleState};
+use nalgebra::{Point2, Point3, Vector3};
 use std::collections::HashMap;
 
 #[derive(Debug, thiserror::Error)]
@@ -37,7 +38,8 @@ pub fn grid_spec(scene: &Scene) -> Result<GridSpec, FvError> {
     let (Some(fv), Some(domain)) = (&scene.fluid.finite_volume, &scene.domain) else {
         return Err(FvError::NotConfigured);
     };
-    let length: [f64; 3] = core::array::from_fn(|k| domain.max_m[k] - domain.min_m[k]);
+    let origin = Point3::from(domain.min_m);
+    let length: [f64; 3] = (Point3::from(domain.max_m) - origin).into();
     let cells: [usize; 3] = match fv.cells {
         Some(n) => n.map(|c| c as usize),
         None => core::array::from_fn(|k| ((length[k] / fv.cell_size_m).round() as usize).max(1)),
@@ -57,24 +59,24 @@ pub fn grid_spec(scene: &Scene) -> Result<GridSpec, FvError> {
         .cylinders
         .iter()
         .map(|c| Solid::Cylinder {
-            center_m: c.center_m,
+            center_m: Point2::from(c.center_m),
             radius_m: c.radius_m,
         })
         .collect();
     for o in &fv.obstacles {
         solids.push(match o {
             FluidObstacle::Cylinder { center_m, radius_m } => Solid::Cylinder {
-                center_m: *center_m,
+                center_m: Point2::from(*center_m),
                 radius_m: *radius_m,
             },
             FluidObstacle::Box { min_m, max_m } => Solid::Box {
-                min_m: *min_m,
-                max_m: *max_m,
+                min_m: Point3::from(*min_m),
+                max_m: Point3::from(*max_m),
             },
         });
     }
     Ok(GridSpec {
-        origin_m: domain.min_m,
+        origin_m: origin,
         length_m: length,
         cells,
         sides,
@@ -87,7 +89,7 @@ pub fn flow_params(scene: &Scene, fv: &FiniteVolumeSection) -> FlowParams {
     FlowParams {
         density: scene.fluid.density_kg_m3,
         viscosity: scene.fluid.viscosity_pa_s,
-        driving_gradient: fv.driving_pressure_gradient_pa_m,
+        driving_gradient: Vector3::from(fv.driving_pressure_gradient_pa_m),
         max_cfl: fv.max_cfl,
         max_viscous_number: fv.max_viscous_number,
     }
@@ -141,7 +143,7 @@ pub struct AlongGravity {
 /// Where [`AlongGravity`] looks: the unit vector of gravity and the pack's x range.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct GravityProbe {
-    unit: [f64; 3],
+    unit: Vector3<f64>,
     pack_x_m: Option<(f64, f64)>,
 }
 
@@ -172,9 +174,9 @@ pub struct FiniteVolumeFlow {
     pressure_gradient_force: bool,
     /// Per particle id, the impulse -V grad p dt the DEM applies over the interval of the last
     /// sample sent, N s.
-    pressure_impulse: HashMap<u64, [f64; 3]>,
+    pressure_impulse: HashMap<u64, Vector3<f64>>,
     /// Scratch: that impulse in the order of the particles being mapped.
-    reaction: Vec<[f64; 3]>,
+    reaction: Vec<Vector3<f64>>,
     /// The zones of [`AlongGravity`]; None without gravity.
     gravity_probe: Option<GravityProbe>,
 }
@@ -202,8 +204,8 @@ impl FiniteVolumeFlow {
             ));
         }
         flow.pressure_gradient_force = scene.coupling.pressure_gradient_force;
-        let g = scene.run.gravity_m_s2;
-        let g_norm = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+        let g = Vector3::from(scene.run.gravity_m_s2);
+        let g_norm = g.norm();
         if g_norm > 0.0 {
             let cylinders = &scene.dem.cylinders;
             let pack_x_m = (!cylinders.is_empty()).then(|| {
@@ -218,7 +220,7 @@ impl FiniteVolumeFlow {
                 (lo, hi)
             });
             flow.gravity_probe = Some(GravityProbe {
-                unit: g.map(|gk| gk / g_norm),
+                unit: g / g_norm,
                 pack_x_m,
             });
         }
@@ -267,7 +269,7 @@ impl FiniteVolumeFlow {
         let mut pressure_impulse: Vec<_> = self
             .pressure_impulse
             .iter()
-            .map(|(k, v)| (*k, *v))
+            .map(|(k, v)| (*k, (*v).into()))
             .collect();
         pressure_impulse.sort_by_key(|e| e.0);
         FvCheckpoint {
@@ -288,7 +290,11 @@ impl FiniteVolumeFlow {
         }
         self.transient.restore(&self.grid, c.transient)?;
         self.state = c.state;
-        self.pressure_impulse = c.pressure_impulse.into_iter().collect();
+        self.pressure_impulse = c
+            .pressure_impulse
+            .into_iter()
+            .map(|(id, j)| (id, Vector3::from(j)))
+            .collect();
         self.sampler.refresh(&self.grid, &self.state, &self.params);
         Ok(())
     }
@@ -337,7 +343,7 @@ impl FiniteVolumeFlow {
                 self.pressure_impulse
                     .get(&p.id)
                     .copied()
-                    .unwrap_or_default()
+                    .unwrap_or_else(Vector3::zeros)
             }));
         }
         let report = mapper.map(&self.grid, particles, &self.reaction, dt_s, &mut self.state)?;
@@ -371,7 +377,7 @@ impl FiniteVolumeFlow {
         Ok(report)
     }
 
-    pub fn sample_at(&self, x: &[f64; 3]) -> PointSample {
+    pub fn sample_at(&self, x: &Point3<f64>) -> PointSample {
         self.sampler
             .sample(&self.grid, &self.state, &self.params, x)
     }
@@ -387,9 +393,8 @@ impl FiniteVolumeFlow {
         let s = self.sample(p);
         if self.pressure_gradient_force && self.mapper.is_some() {
             let v = 4.0 / 3.0 * core::f64::consts::PI * p.radius_m.powi(3);
-            let g = s.pressure_gradient_pa_m;
-            self.pressure_impulse
-                .insert(p.id, [-v * g[0] * dt_s, -v * g[1] * dt_s, -v * g[2] * dt_s]);
+            let g = Vector3::from(s.pressure_gradient_pa_m);
+            self.pressure_impulse.insert(p.id, -v * g * dt_s);
         }
         s
     }
@@ -397,11 +402,11 @@ impl FiniteVolumeFlow {
     /// The fluid sample and drag for one particle (paper eqs. 19-22). The drag law sees the
     /// local fluid fraction (only voidage-corrected laws use it).
     pub fn sample(&self, p: &ParticleState) -> FluidSample {
-        let s = self.sample_at(&p.position_m);
+        let s = self.sample_at(&Point3::from(p.position_m));
         let at = FluidAtParticle {
-            velocity_m_s: s.velocity,
+            velocity_m_s: s.velocity.into(),
             fluid_fraction: s.fluid_fraction,
-            pressure_gradient_pa_m: s.pressure_gradient,
+            pressure_gradient_pa_m: s.pressure_gradient.into(),
         };
         let medium = Medium {
             density_kg_m3: self.params.density,
@@ -429,7 +434,7 @@ impl FiniteVolumeFlow {
             if grid.cells.unknown[p] == crate::grid::NONE || open <= 0.0 {
                 return;
             }
-            let x = grid.cell_center(r)[0];
+            let x = grid.cell_center(r).x;
             let zone = match probe.pack_x_m {
                 Some((lo, _)) if x < lo => 0,
                 Some((_, hi)) if x <= hi => 1,
@@ -437,7 +442,7 @@ impl FiniteVolumeFlow {
                 None => 0,
             };
             let u = crate::output::cell_velocity(grid, &self.state, r);
-            let along = u[0] * probe.unit[0] + u[1] * probe.unit[1] + u[2] * probe.unit[2];
+            let along = u.dot(&probe.unit);
             let z = &mut zones[zone];
             z.0 += along * open;
             z.1 += open;
