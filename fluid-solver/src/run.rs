@@ -12,6 +12,7 @@ use engine_kit::checkpoint::{self as ckpt, CheckpointError};
 use engine_kit::cli::EngineArgs;
 use engine_kit::drive::{drive, CoupledEngine};
 use engine_kit::output::{lock_folder, OutputError};
+use nalgebra::Vector3;
 use std::io::Write;
 use std::path::PathBuf;
 
@@ -129,14 +130,12 @@ fn momentum_balance(
             mapping: Some(*m),
         },
         None => {
-            let mut j = [0.0; 3];
-            for p in particles {
-                for k in 0..3 {
-                    j[k] += p.momentum_from_fluid_n_s[k];
-                }
-            }
+            let j: Vector3<f64> = particles
+                .iter()
+                .map(|p| Vector3::from(p.momentum_from_fluid_n_s))
+                .sum();
             MomentumBalance {
-                to_particles: j,
+                to_particles: j.into(),
                 ..Default::default()
             }
         }
