@@ -370,42 +370,69 @@ fn list(dir: &Path) -> Result<Vec<(u64, Role, PathBuf)>, CheckpointError> {
     Ok(found)
 }
 
+/// What a search for a pair to resume from found.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct PairSearch {
+    /// The newest complete, valid pair, if any.
+    pub pair: Option<CheckpointPair>,
+    /// Why each newer step was passed over, newest first: one line each, naming the file.
+    pub skipped: Vec<String>,
+}
+
 /// The newest step of `dir` (a checkpoint folder) whose fluid and DEM checkpoints both pass
-/// [`read_bytes`] and agree on the run; `None` when there is none. A newer step with a missing
-/// or damaged file is skipped with a warning naming the file.
+/// [`read_bytes`], agree on the run and, with `case_hash`, belong to that run; `None` when
+/// there is none. A newer step with a missing or damaged file is skipped with a warning naming
+/// the file.
 pub fn latest_pair(dir: &Path) -> Result<Option<CheckpointPair>, CheckpointError> {
+    let search = find_pair(dir, None)?;
+    for reason in &search.skipped {
+        tracing::warn!("{reason}");
+    }
+    Ok(search.pair)
+}
+
+/// [`latest_pair`], saying why each newer step was passed over instead of logging it: for a
+/// caller (the runner) that prints its own messages.
+pub fn find_pair(dir: &Path, case_hash: Option<u64>) -> Result<PairSearch, CheckpointError> {
     let files = list(dir)?;
     let mut steps: Vec<u64> = files.iter().map(|f| f.0).collect();
     steps.dedup();
+    let mut search = PairSearch::default();
     for step in steps {
         let path = |role| files.iter().find(|f| f.0 == step && f.1 == role);
         let (Some(fluid), Some(dem)) = (path(Role::Fluid), path(Role::Dem)) else {
-            tracing::info!(
-                step,
-                "checkpoint of step {step} is incomplete (one engine's file only); trying an older one"
-            );
+            search.skipped.push(format!(
+                "checkpoint of step {step} is incomplete (one engine's file only)"
+            ));
             continue;
         };
-        match (read_bytes(&fluid.2), read_bytes(&dem.2)) {
+        let reason = match (read_bytes(&fluid.2), read_bytes(&dem.2)) {
             (Ok((f, _)), Ok((d, _)))
-                if f.case_hash == d.case_hash && f.step == step && d.step == step =>
+                if f.case_hash != d.case_hash || f.step != step || d.step != step =>
             {
-                return Ok(Some(CheckpointPair {
-                    step,
-                    fluid: fluid.2.clone(),
-                    dem: dem.2.clone(),
-                }))
+                format!("checkpoints of step {step} disagree on the run or step")
             }
-            (Ok(_), Ok(_)) => tracing::warn!(
-                step,
-                "checkpoints of step {step} disagree on the run or step; trying an older one"
-            ),
-            (Err(e), _) | (_, Err(e)) => {
-                tracing::warn!("{e}; trying an older checkpoint")
-            }
-        }
+            (Ok((f, _)), Ok(_)) => match case_hash {
+                Some(expected) if f.case_hash != expected => CheckpointError::WrongCase {
+                    path: fluid.2.clone(),
+                    found: f.case_hash,
+                    expected,
+                }
+                .to_string(),
+                _ => {
+                    search.pair = Some(CheckpointPair {
+                        step,
+                        fluid: fluid.2.clone(),
+                        dem: dem.2.clone(),
+                    });
+                    return Ok(search);
+                }
+            },
+            (Err(e), _) | (_, Err(e)) => e.to_string(),
+        };
+        search.skipped.push(reason);
     }
-    Ok(None)
+    Ok(search)
 }
 
 /// The checkpoint of `role` that `--resume PATH` names: PATH itself when it is a file, else the

@@ -137,12 +137,12 @@ fn resume_refuses_a_folder_without_checkpoints_and_another_duration() {
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(
-        stderr(&o).contains("no step with a valid checkpoint of both engines"),
+        stderr(&o).contains("no checkpoint to resume from"),
         "{}",
         stderr(&o)
     );
     // A finished run keeps its last pair; resuming it with another end time is refused by
-    // the case hash, naming the file.
+    // the case hash before any engine starts, naming the file and what to give.
     let out = dir.path().join("run");
     let o = runner(&scene, &["--out", out.to_str().unwrap()])
         .output()
@@ -153,11 +153,68 @@ fn resume_refuses_a_folder_without_checkpoints_and_another_duration() {
         .args(["--duration", "6e-3", "--resume", out.to_str().unwrap()])
         .output()
         .unwrap();
-    assert_eq!(o.status.code(), Some(1));
+    assert_eq!(o.status.code(), Some(2));
     let err = stderr(&o);
     assert!(
         err.contains(".ckpt: written for case hash")
             && err.contains("--duration of the stopped run"),
+        "{err}"
+    );
+}
+
+/// Issue 19 item 9: the runner says why a pair cannot be resumed from (here a checksum), and
+/// warns when it falls back from a damaged newest pair to an older one.
+#[test]
+fn resume_names_a_damaged_pair_and_warns_when_it_falls_back() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = scene(dir.path());
+    let out = dir.path().join("run");
+    let o = runner(&scene, &["--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let ckpt = out.join("checkpoint");
+    let names: Vec<String> = std::fs::read_dir(&ckpt)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    let kept = |role: &str| {
+        names
+            .iter()
+            .find(|n| n.starts_with(role) && n.ends_with(".ckpt"))
+            .unwrap_or_else(|| panic!("no {role} checkpoint among {names:?}"))
+            .clone()
+    };
+    let (fluid, dem) = (kept("fluid."), kept("dem."));
+    // A newer pair whose fluid file is damaged: one payload byte flipped.
+    let newer = |name: &str| name.replace(".00", ".99");
+    std::fs::copy(ckpt.join(&dem), ckpt.join(newer(&dem))).unwrap();
+    let mut bytes = std::fs::read(ckpt.join(&fluid)).unwrap();
+    let last = bytes.len() - 1;
+    bytes[last] ^= 0x40;
+    std::fs::write(ckpt.join(newer(&fluid)), &bytes).unwrap();
+    let o = Command::new(bin("cfddem-run"))
+        .arg(&scene)
+        .args(["--duration", DURATION, "--resume", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("warning:") && err.contains("checksum mismatch") && err.contains("older step"),
+        "{err}"
+    );
+    // With the only good pair damaged too, the resume is refused with the reason.
+    std::fs::write(ckpt.join(&fluid), &bytes).unwrap();
+    let o = Command::new(bin("cfddem-run"))
+        .arg(&scene)
+        .args(["--duration", DURATION, "--resume", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("no step with a valid checkpoint") && err.contains("checksum mismatch"),
         "{err}"
     );
 }

@@ -225,15 +225,28 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     let resume = match &args.resume {
         Some(dir) => {
             let checkpoints = dir.join(engine_kit::checkpoint::CHECKPOINT_DIR);
-            match engine_kit::checkpoint::latest_pair(&checkpoints) {
-                Ok(Some(pair)) => Some(pair),
-                Ok(None) => {
+            let search = engine_kit::checkpoint::find_pair(&checkpoints, Some(scene.hash()))
+                .map_err(|e| e.to_string())?;
+            match search.pair {
+                Some(pair) => {
+                    for reason in &search.skipped {
+                        eprintln!("run-case: warning: {reason}; resuming from an older step");
+                    }
+                    Some(pair)
+                }
+                None if search.skipped.is_empty() => {
                     return Err(format!(
-                        "{}: no step with a valid checkpoint of both engines to resume from (does the scene set output.checkpoint_interval_s?)",
+                        "{}: no checkpoint to resume from (does the scene set output.checkpoint_interval_s?)",
                         checkpoints.display()
                     ))
                 }
-                Err(e) => return Err(e.to_string()),
+                None => {
+                    return Err(format!(
+                        "{}: no step with a valid checkpoint of both engines to resume from:\n  {}",
+                        checkpoints.display(),
+                        search.skipped.join("\n  ")
+                    ))
+                }
             }
         }
         None => None,
