@@ -52,6 +52,12 @@ pub struct EndpointConfig {
 pub enum CouplingError {
     #[error("invalid run id {0:?}: use 1-40 characters from A-Z a-z 0-9 -")]
     BadRunId(String),
+    #[error("run id {run_id}: {} belongs to another user (uid {owner}), who could stop or read this run; use another --run-id, and remove the file if it is stale", path.display())]
+    ForeignFile {
+        run_id: String,
+        path: PathBuf,
+        owner: u32,
+    },
     #[error("shared-memory transport: {what}: {detail}")]
     Transport { what: String, detail: String },
     #[error(transparent)]

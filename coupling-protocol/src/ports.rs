@@ -195,6 +195,57 @@ pub fn runs_with_files() -> Vec<String> {
     ids.into_iter().collect()
 }
 
+/// The user this process runs as (the owner of `/proc/self`).
+fn own_uid() -> Option<u32> {
+    use std::os::unix::fs::MetadataExt;
+    std::fs::metadata("/proc/self").ok().map(|m| m.uid())
+}
+
+/// Files of run `run_id` that belong to another user than `uid`, with their owner.
+pub fn files_not_owned_by(run_id: &str, uid: u32) -> Vec<(PathBuf, u32)> {
+    use std::os::unix::fs::MetadataExt;
+    resource_files(run_id)
+        .into_iter()
+        .filter_map(|p| {
+            let owner = std::fs::symlink_metadata(&p).ok()?.uid();
+            (owner != uid).then_some((p, owner))
+        })
+        .collect()
+}
+
+/// Refuses a run whose files another user has already made: that user could stop the run or
+/// read what it exchanges.
+pub fn refuse_foreign_files(run_id: &str) -> Result<(), CouplingError> {
+    let Some(uid) = own_uid() else {
+        return Ok(());
+    };
+    match files_not_owned_by(run_id, uid).first() {
+        None => Ok(()),
+        Some((path, owner)) => Err(CouplingError::ForeignFile {
+            run_id: run_id.to_owned(),
+            path: path.clone(),
+            owner: *owner,
+        }),
+    }
+}
+
+/// Takes the permissions of group and others off every file of the run this user owns.
+fn make_private(run_id: &str) {
+    use std::os::unix::fs::{MetadataExt, PermissionsExt};
+    let Some(uid) = own_uid() else { return };
+    for path in resource_files(run_id) {
+        let Ok(meta) = std::fs::symlink_metadata(&path) else {
+            continue;
+        };
+        if meta.uid() == uid && meta.mode() & 0o077 != 0 && !meta.file_type().is_symlink() {
+            let mode = meta.mode() & 0o700;
+            if let Err(e) = std::fs::set_permissions(&path, std::fs::Permissions::from_mode(mode)) {
+                tracing::warn!("{}: cannot make it private: {e}", path.display());
+            }
+        }
+    }
+}
+
 /// iceoryx2 keeps one small persistent segment per domain (a node counter,
 /// `<prefix>...node...global_mgmt` in /dev/shm); services and nodes are removed with their last
 /// user, this segment is not. Removes it once no node of the domain `config` is left, so that a
@@ -251,11 +302,15 @@ impl<Tx: Record, Rx: Record> Ports<Tx, Rx> {
     /// for `role`, with data messages of up to `capacity` records.
     pub fn open(run_id: &str, role: Role, capacity: usize) -> Result<Self, CouplingError> {
         let config = run_config(run_id)?;
+        refuse_foreign_files(run_id)?;
         let node = NodeBuilder::new()
             .name(&NodeName::new(role.as_str()).map_err(transport("node name"))?)
             .config(&config)
             .create::<Ipc>()
             .map_err(transport("create node"))?;
+        // iceoryx2 makes the domain's segment readable and writable by all; this run's files are
+        // its user's only.
+        make_private(run_id);
         // A crashed earlier run with the same id may have left resources behind.
         node.try_cleanup_dead_nodes();
 

@@ -176,3 +176,54 @@ fn the_next_run_removes_the_files_of_a_run_killed_with_its_runner() {
     );
     assert_eq!(shm_leftovers("killed-group"), Vec::<PathBuf>::new());
 }
+
+/// Issue item 5: iceoryx2 made the run's domain segment (`..._node.0_10_0.global_mgmt`) 0666,
+/// so another local user could stop a run whose id is known. Every file of a running run is now
+/// its user's only, and a run id for which another user has already made a file is refused.
+#[test]
+fn a_runs_shared_memory_is_private_and_a_foreign_file_is_refused() {
+    use std::os::unix::fs::MetadataExt;
+    let dir = tempfile::tempdir().unwrap();
+    let scene = long_run_scene(dir.path());
+    let runner = start_long_run(&scene, &dir.path().join("private"), "private-files");
+    let files = shm_leftovers("private-files");
+    assert!(
+        files
+            .iter()
+            .any(|f| f.to_string_lossy().ends_with("global_mgmt")),
+        "{files:?}"
+    );
+    for f in &files {
+        let mode = std::fs::symlink_metadata(f).unwrap().mode();
+        assert_eq!(mode & 0o077, 0, "{} has mode {mode:o}", f.display());
+    }
+    interrupt(runner, "private-files");
+
+    // A file of the run id made beforehand by another user (here: nobody, uid 65534).
+    let planted = PathBuf::from("/dev/shm/cfddem_foreign-id_planted");
+    std::fs::write(&planted, b"").unwrap();
+    let path = std::ffi::CString::new(planted.to_str().unwrap()).unwrap();
+    // SAFETY: a valid C string; chown only changes the owner of the file made above.
+    let chowned = unsafe { libc::chown(path.as_ptr(), 65534, 65534) } == 0;
+    assert!(
+        chowned,
+        "making a file of another user needs root: {}",
+        std::io::Error::last_os_error()
+    );
+    let o = run_case(&[
+        case("validation/settling-particles.toml").to_str().unwrap(),
+        "--out",
+        dir.path().join("foreign").to_str().unwrap(),
+        "--duration",
+        "2e-3",
+        "--run-id",
+        "foreign-id",
+    ]);
+    std::fs::remove_file(&planted).unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("belongs to another user (uid 65534)"),
+        "{}",
+        stderr(&o)
+    );
+}

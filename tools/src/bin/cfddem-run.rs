@@ -539,7 +539,10 @@ fn find_program(program: &str) -> Option<PathBuf> {
     })
 }
 
+/// A run id no one can guess ahead of the run (so no other user can prepare its files): the
+/// scene's name, the runner's pid and 32 random bits.
 fn fresh_run_id(name: &str) -> String {
+    use std::hash::BuildHasher;
     let stem: String = name
         .chars()
         .filter(|c| c.is_ascii_alphanumeric() || *c == '-')
@@ -547,8 +550,10 @@ fn fresh_run_id(name: &str) -> String {
         .collect();
     let nanos = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.subsec_nanos());
-    format!("{stem}-{}-{nanos:08x}", std::process::id())
+        .map_or(0, |d| d.as_nanos());
+    // RandomState is seeded from the operating system's random source.
+    let random = std::collections::hash_map::RandomState::new().hash_one(nanos) as u32;
+    format!("{stem}-{}-{random:08x}", std::process::id())
 }
 
 /// Both engines have exited: whatever still carries the run's prefix is stale (an engine was
@@ -569,6 +574,7 @@ fn remove_leftovers(run_id: &str) {
 /// A run id that a live run holds is refused before anything starts: the second run's engines
 /// would be refused anyway, and nothing of the live run may be touched.
 fn refuse_live_run_id(run_id: &str) -> Result<(), String> {
+    coupling_protocol::ports::refuse_foreign_files(run_id).map_err(|e| e.to_string())?;
     match coupling_protocol::ports::run_nodes(run_id) {
         Ok(nodes) if nodes.maybe_alive() => {
             let who = if nodes.alive.is_empty() {
