@@ -33,5 +33,9 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         }
     }
-    exit_code(dem_solver::run::ENGINE_NAME, dem_solver::run(&args.engine))
+    exit_code(
+        dem_solver::run::ENGINE_NAME,
+        dem_solver::run(&args.engine),
+        |e| matches!(e, dem_solver::run::DemError::Scene(_)),
+    )
 }

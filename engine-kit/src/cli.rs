@@ -75,14 +75,26 @@ impl EngineArgs {
     }
 }
 
+/// Exit code of an engine refused bad input (a scene it cannot run), as the runner's own.
+pub const EXIT_BAD_INPUT: u8 = 2;
+
 /// An engine's exit status: success, or its error as one line on stderr
-/// (`ENGINE: error: ...`) and a non-zero code.
-pub fn exit_code<E: std::fmt::Display>(engine: &str, result: Result<(), E>) -> ExitCode {
+/// (`ENGINE: error: ...`) and a non-zero code: [`EXIT_BAD_INPUT`] when `bad_input` says the
+/// error is the input's (the scene), else 1.
+pub fn exit_code<E: std::fmt::Display>(
+    engine: &str,
+    result: Result<(), E>,
+    bad_input: impl Fn(&E) -> bool,
+) -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("{engine}: error: {e}");
-            ExitCode::FAILURE
+            if bad_input(&e) {
+                ExitCode::from(EXIT_BAD_INPUT)
+            } else {
+                ExitCode::FAILURE
+            }
         }
     }
 }

@@ -24,5 +24,6 @@ fn main() -> ExitCode {
     exit_code(
         fluid_solver::run::ENGINE_NAME,
         fluid_solver::run(&args.engine),
+        |e| matches!(e, fluid_solver::run::FluidError::Scene(_)),
     )
 }

@@ -546,10 +546,17 @@ struct Check<'a> {
 
 impl Check<'_> {
     fn invalid(&self, key: &str, value: impl std::fmt::Display, reason: &str) -> SceneError {
+        let mut value = value.to_string();
+        // A number of many digits (1e308 prints as 309) is shown with its exponent.
+        if value.len() > 12 {
+            if let Ok(v) = value.parse::<f64>() {
+                value = format!("{v:e}");
+            }
+        }
         SceneError::Invalid {
             path: self.path.to_owned(),
             key: key.to_owned(),
-            value: value.to_string(),
+            value,
             reason: reason.to_owned(),
         }
     }
@@ -631,6 +638,8 @@ mod tests {
             assert_ne!(text, MINIMAL);
             let e = parse(&text).unwrap_err().to_string();
             assert!(e.contains(key) && e.contains("at most"), "{key}: {e}");
+            // Issue 19 item 11: a huge value is shown with its exponent, not as 300 digits.
+            assert!(!e.contains("0000000000"), "{key}: {e}");
         }
     }
 

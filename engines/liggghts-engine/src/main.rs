@@ -23,5 +23,11 @@ fn main() -> ExitCode {
     let args = Args::parse();
     let result = liggghts_engine::run(&args.engine);
     liggghts_engine::ffi::mark_finished();
-    exit_code(liggghts_engine::ENGINE_NAME, result)
+    exit_code(liggghts_engine::ENGINE_NAME, result, |e| {
+        use liggghts_engine::run::EngineError;
+        matches!(
+            e,
+            EngineError::Scene(_) | EngineError::Refused(_) | EngineError::CannotResume(_)
+        )
+    })
 }

@@ -7,7 +7,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::Mutex;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 /// The engines run one at a time: the checks have time limits, and the machine has 2 cores.
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
@@ -64,7 +64,7 @@ fn main_binaries() -> PathBuf {
         .arg(root.join("Cargo.toml"))
         .args([
             "-p",
-            "coupling-protocol",
+            "cfddem-tools",
             "-p",
             "fluid-solver",
             "-p",
@@ -300,11 +300,32 @@ fn refuses_jkr_naming_the_key() {
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&output.stderr);
-    assert_eq!(output.status.code(), Some(1), "{err}");
+    // Exit 2, as for any scene an engine cannot run (issue 19 item 11).
+    assert_eq!(output.status.code(), Some(2), "{err}");
     let line = err.lines().last().unwrap_or_default();
     assert!(
         line.starts_with("liggghts-engine: error: ")
             && line.contains("`dem.material.surface_energy_j_m2` = 1e-2: JKR"),
         "{err}"
+    );
+    // Through the runner: the refusal is the run's (exit 2, as for any bad scene), and the
+    // fluid is stopped at once instead of after the grace period.
+    let started = Instant::now();
+    let output = Command::new(main_binaries().join("cfddem-run"))
+        .arg(&case)
+        .arg("--out")
+        .arg(dir.join("run"))
+        .arg("--dem")
+        .arg(engine())
+        .arg("--grace=60")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(2), "{err}");
+    assert!(err.contains("surface_energy_j_m2"), "{err}");
+    assert!(
+        started.elapsed() < Duration::from_secs(30),
+        "{:?}: the runner waited out the grace period",
+        started.elapsed()
     );
 }

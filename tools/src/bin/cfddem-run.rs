@@ -12,6 +12,7 @@ use cfddem_scene::Scene;
 use cfddem_tools::display::{format_duration, Display};
 use cfddem_tools::interrupt;
 use clap::Parser;
+use engine_kit::cli::EXIT_BAD_INPUT;
 use engine_kit::progress::RunProgress;
 use std::collections::VecDeque;
 use std::io::{BufRead, BufReader, IsTerminal};
@@ -183,6 +184,12 @@ impl Engine {
         }
     }
 
+    /// The engine exited refusing its input (a scene it cannot run).
+    fn refused_input(&self) -> bool {
+        self.status
+            .is_some_and(|s| s.code() == Some(i32::from(EXIT_BAD_INPUT)))
+    }
+
     fn failure(&self) -> Option<String> {
         let status = self.status?;
         if status.success() {
@@ -327,6 +334,7 @@ fn run(args: &Args) -> Result<ExitCode, String> {
 
     let grace = Duration::from_secs_f64(args.grace);
     let mut first_failure: Option<String> = None;
+    let mut bad_input = false;
     let mut forwarded = false;
     loop {
         if interrupt::requested() && !forwarded {
@@ -342,6 +350,12 @@ fn run(args: &Args) -> Result<ExitCode, String> {
             let other = 1 - i;
             if let Some(f) = engines[i].failure() {
                 first_failure.get_or_insert(f);
+                if engines[i].refused_input() {
+                    // A scene the engine cannot run: there is nothing for its peer to report.
+                    bad_input = true;
+                    engines[other].stop();
+                    break;
+                }
                 // The survivor notices the abort or the dead peer by itself; give it the
                 // grace period to report, then stop it.
                 if engines[other].wait_up_to(grace).is_none() {
@@ -362,8 +376,9 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     remove_leftovers(&run_id);
     let wall = started.elapsed().as_secs_f64();
     let failure = first_failure.or_else(|| engines.iter().find_map(Engine::failure));
-    let (status, code) = match (&failure, forwarded) {
+    let (status, code): (&str, u8) = match (&failure, forwarded) {
         (_, true) => ("interrupted", 130),
+        (Some(_), false) if bad_input => ("refused", EXIT_BAD_INPUT),
         (Some(_), false) => ("failed", 1),
         (None, false) => ("finished", 0),
     };
@@ -398,7 +413,7 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     match failure {
         Some(f) => {
             eprintln!("run-case: {f}");
-            Ok(ExitCode::FAILURE)
+            Ok(ExitCode::from(code))
         }
         None => {
             if scene.output.settling_figure {
