@@ -145,8 +145,13 @@ pub fn remove_dead_run(
     let Ok(config) = run_config(run_id) else {
         return Ok(0);
     };
-    let nodes = match list_nodes(&config, true) {
-        Ok(nodes) if !nodes.maybe_alive() => nodes,
+    // First look, removing nothing: while any process of the run may be alive, its dead
+    // peer's resources are the survivor's to notice (it reports the death) and to remove.
+    let nodes = match list_nodes(&config, false) {
+        Ok(nodes) if !nodes.maybe_alive() => {
+            let _ = list_nodes(&config, true);
+            nodes
+        }
         Ok(nodes) => return Err(nodes),
         Err(_) => {
             return Err(RunNodes {
