@@ -42,15 +42,26 @@ fn rows(out: &Path) -> usize {
     std::fs::read_to_string(out.join("dem_timeseries.csv")).map_or(0, |t| t.lines().count())
 }
 
-/// The first run is still alive and still writing a second later.
+/// The first run is still alive and still writing: a new row comes (within a minute, however
+/// busy the machine) while the runner has not exited.
 fn assert_still_running(runner: &mut Child, out: &Path) {
     let before = rows(out);
-    std::thread::sleep(Duration::from_secs(1));
+    let start = Instant::now();
+    while rows(out) == before {
+        assert!(
+            runner.try_wait().unwrap().is_none(),
+            "the first run died beside the second"
+        );
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "the first run stopped writing"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
     assert!(
         runner.try_wait().unwrap().is_none(),
         "the first run died beside the second"
     );
-    assert!(rows(out) > before, "the first run stopped writing");
 }
 
 /// Stops the first run with Ctrl-C, as a user would, and checks it ends as a stopped run does.

@@ -59,15 +59,20 @@ fn children(parent: u32) -> Vec<i32> {
     pids
 }
 
+/// Runs `scene` uninterrupted into `out`; it must finish.
+fn run_to_end(scene: &Path, out: &Path) {
+    let o = runner(scene, &["--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
 #[test]
 fn a_run_killed_after_its_second_checkpoint_resumes_to_the_uninterrupted_bits() {
     let dir = tempfile::tempdir().unwrap();
     let scene = scene(dir.path());
     let whole = dir.path().join("whole");
-    let o = runner(&scene, &["--out", whole.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", stderr(&o));
+    run_to_end(&scene, &whole);
 
     // The same run, both engines killed with SIGKILL once the pair of step 200 is complete.
     let cut = dir.path().join("cut");
@@ -144,10 +149,7 @@ fn resume_refuses_a_folder_without_checkpoints_and_another_duration() {
     // A finished run keeps its last pair; resuming it with another end time is refused by
     // the case hash before any engine starts, naming the file and what to give.
     let out = dir.path().join("run");
-    let o = runner(&scene, &["--out", out.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", stderr(&o));
+    run_to_end(&scene, &out);
     let o = Command::new(bin("cfddem-run"))
         .arg(&scene)
         .args(["--duration", "6e-3", "--resume", out.to_str().unwrap()])
@@ -169,10 +171,7 @@ fn resume_names_a_damaged_pair_and_warns_when_it_falls_back() {
     let dir = tempfile::tempdir().unwrap();
     let scene = scene(dir.path());
     let out = dir.path().join("run");
-    let o = runner(&scene, &["--out", out.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", stderr(&o));
+    run_to_end(&scene, &out);
     let ckpt = out.join("checkpoint");
     let names: Vec<String> = std::fs::read_dir(&ckpt)
         .unwrap()
@@ -193,9 +192,7 @@ fn resume_names_a_damaged_pair_and_warns_when_it_falls_back() {
     let last = bytes.len() - 1;
     bytes[last] ^= 0x40;
     std::fs::write(ckpt.join(newer(&fluid)), &bytes).unwrap();
-    let o = Command::new(bin("cfddem-run"))
-        .arg(&scene)
-        .args(["--duration", DURATION, "--resume", out.to_str().unwrap()])
+    let o = runner(&scene, &["--resume", out.to_str().unwrap()])
         .output()
         .unwrap();
     let err = stderr(&o);
@@ -206,9 +203,7 @@ fn resume_names_a_damaged_pair_and_warns_when_it_falls_back() {
     );
     // With the only good pair damaged too, the resume is refused with the reason.
     std::fs::write(ckpt.join(&fluid), &bytes).unwrap();
-    let o = Command::new(bin("cfddem-run"))
-        .arg(&scene)
-        .args(["--duration", DURATION, "--resume", out.to_str().unwrap()])
+    let o = runner(&scene, &["--resume", out.to_str().unwrap()])
         .output()
         .unwrap();
     let err = stderr(&o);
