@@ -568,11 +568,9 @@ pub fn side_outflow(
         0
     };
     let mut sum = 0.0;
-    f.layout.for_each_real(|r| {
-        if r[axis] == idx {
-            let p = f.layout.index(r);
-            sum += weight[axis][p] * u[axis][p];
-        }
+    f.layout.for_each_in_plane(axis, idx, |r| {
+        let p = f.layout.index(r);
+        sum += weight[axis][p] * u[axis][p];
     });
     if high {
         sum
@@ -598,10 +596,7 @@ pub fn side_pressure(
     let n = grid.n[axis] as isize;
     let (i0, i1) = if high { (n - 1, n - 2) } else { (0, 1) };
     let (mut sum, mut area) = (0.0, 0.0);
-    cl.for_each_real(|r| {
-        if r[axis] != i0 {
-            return;
-        }
+    cl.for_each_in_plane(axis, i0, |r| {
         let mut fr = r;
         if high {
             fr[axis] = f.layout.dims[axis] as isize - 1;

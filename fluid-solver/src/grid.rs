@@ -106,6 +106,25 @@ impl Layout {
             }
         }
     }
+
+    /// Calls `f` with every real index whose `axis` coordinate is `at`, in the order of
+    /// [`Layout::for_each_real`] (so that sums over a plane come out the same either way).
+    pub fn for_each_in_plane(&self, axis: usize, at: isize, mut f: impl FnMut([isize; 3])) {
+        let range = |a: usize| {
+            if a == axis {
+                at..at + 1
+            } else {
+                0..self.dims[a] as isize
+            }
+        };
+        for k in range(2) {
+            for j in range(1) {
+                for i in range(0) {
+                    f([i, j, k]);
+                }
+            }
+        }
+    }
 }
 
 /// How a node of a padded field gets its value.
@@ -833,4 +852,27 @@ fn single_ghost_axis(layout: &Layout, r: [isize; 3]) -> Option<usize> {
         .filter(|&a| r[a] < 0 || r[a] >= layout.dims[a] as isize)
         .collect();
     (out.len() == 1).then(|| out[0])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Layout;
+
+    #[test]
+    fn a_plane_visits_the_real_indices_on_it_in_the_order_of_the_whole_grid() {
+        let layout = Layout::new([4, 3, 2]);
+        for axis in 0..3 {
+            for at in 0..layout.dims[axis] as isize {
+                let mut whole = Vec::new();
+                layout.for_each_real(|r| {
+                    if r[axis] == at {
+                        whole.push(r);
+                    }
+                });
+                let mut plane = Vec::new();
+                layout.for_each_in_plane(axis, at, |r| plane.push(r));
+                assert_eq!(plane, whole, "axis {axis}, at {at}");
+            }
+        }
+    }
 }
