@@ -21,6 +21,7 @@
 use crate::checkpoint::{self as ckpt, CheckpointError, CHECKPOINT_DIR};
 use crate::cli::EngineArgs;
 use crate::progress::{RunProgress, PROGRESS_INTERVAL_S};
+use crate::timing::LoopClock;
 use cfddem_scene::Scene;
 use coupling_protocol::record::FramedRecord;
 use coupling_protocol::{CouplingEndpoint, CouplingError, Handshake, Role};
@@ -135,13 +136,14 @@ fn steps<E: CoupledEngine>(
     // The step whose checkpoint pair becomes complete with the next exchange: each side sends
     // its first message of step n only after its own checkpoint of step n is on disk.
     let mut completes = (start > 0).then_some(start);
+    let mut clock = LoopClock::start();
     for n in start..steps {
         if n > start && checkpoint_every.is_some_and(|e| n % e == 0) {
             let state = engine.checkpoint()?;
             ckpt::save(out, scene, E::ROLE, n, &state)?;
             completes = Some(n);
         }
-        engine.exchange(n, link)?;
+        clock.waiting(|| engine.exchange(n, link))?;
         if let Some(c) = completes.take() {
             ckpt::remove_others(&checkpoint_dir, E::ROLE, c, true);
         }
@@ -151,6 +153,19 @@ fn steps<E: CoupledEngine>(
     }
     engine.finish(link)?;
     progress.write(steps, engine.status());
+    let timing = clock.finish();
+    tracing::info!(
+        busy_s = timing.busy_s,
+        waiting_s = timing.waiting_s,
+        "{} step loop: {:.1} s, {:.0} % own work, {:.0} % waiting for the peer",
+        E::NAME,
+        timing.loop_s,
+        100.0 * timing.busy_s / timing.loop_s.max(f64::MIN_POSITIVE),
+        100.0 * timing.waiting_s / timing.loop_s.max(f64::MIN_POSITIVE)
+    );
+    if let Err(e) = timing.write(out, E::ROLE) {
+        tracing::warn!("{}: cannot write the timing file: {e}", out.display());
+    }
     Ok(())
 }
 

@@ -1,7 +1,8 @@
 //! What every engine of the co-simulation shares beyond the wire: the command line and logging
 //! ([`cli`]), the coupled step loop ([`drive`]), checkpoints ([`checkpoint`]), CSV outputs
-//! ([`csv`]) and their error ([`output`]), and the progress file the runner reads ([`progress`]). An engine is a scene, an
-//! endpoint and its own physics; this crate is the rest (`docs/ARCHITECTURE.md`).
+//! ([`csv`]) and their error ([`output`]), the progress file the runner reads ([`progress`]),
+//! and where the step loop's wall time goes ([`timing`]). An engine is a scene, an endpoint
+//! and its own physics; this crate is the rest (`docs/ARCHITECTURE.md`).
 
 pub mod checkpoint;
 pub mod cli;
@@ -9,3 +10,4 @@ pub mod csv;
 pub mod drive;
 pub mod output;
 pub mod progress;
+pub mod timing;

@@ -185,6 +185,26 @@ fn the_runner_logs_progress_lines_off_a_terminal() {
     assert_eq!(run["exit_code"], 0);
     assert_eq!(run["duration_s"].as_f64(), Some(0.02));
     assert!(run["wall_time_s"].as_f64().unwrap() > 0.0);
+    // Both engines' step loops: every coupling step counted (0.02 s of 1e-5 s steps), their
+    // own work and their waits adding up to the loop, and the overhead within the loop.
+    let timing = &run["timing"];
+    for side in ["fluid", "dem"] {
+        let t = &timing[side];
+        assert_eq!(t["steps"].as_u64(), Some(2000), "{side}: {timing}");
+        let (busy, waiting, whole) = (
+            t["busy_s"].as_f64().unwrap(),
+            t["waiting_s"].as_f64().unwrap(),
+            t["loop_s"].as_f64().unwrap(),
+        );
+        assert!(busy > 0.0 && waiting > 0.0, "{side}: {timing}");
+        assert!(
+            (busy + waiting - whole).abs() <= 1e-6 * whole,
+            "{side}: {timing}"
+        );
+    }
+    let overhead = timing["coupling_overhead_fraction"].as_f64().unwrap();
+    assert!((0.0..1.0).contains(&overhead), "{timing}");
+    assert!(err.contains("coupling overhead"), "{err}");
 }
 
 /// A case stopped after its first checkpoint continues from it under `--resume`: case 6 for

@@ -14,6 +14,7 @@ use cfddem_tools::interrupt;
 use clap::Parser;
 use engine_kit::cli::EXIT_BAD_INPUT;
 use engine_kit::progress::RunProgress;
+use engine_kit::timing::{coupling_overhead_s, LoopTiming};
 use std::collections::VecDeque;
 use std::io::{BufRead, BufReader, IsTerminal};
 use std::path::{Path, PathBuf};
@@ -272,6 +273,10 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     // Held to the end of the run: a second runner on this folder is refused before it starts
     // anything (the engines lock it too, against a stray engine).
     let _lock = engine_kit::output::lock_folder(&out, "runner").map_err(|e| e.to_string())?;
+    // What an earlier run left must not pass for this one's (an engine that writes none).
+    for role in [coupling_protocol::Role::Fluid, coupling_protocol::Role::Dem] {
+        let _ = std::fs::remove_file(engine_kit::timing::timing_file(&out, role));
+    }
     let run_id = args
         .run_id
         .clone()
@@ -382,6 +387,10 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         (Some(_), false) => ("failed", 1),
         (None, false) => ("finished", 0),
     };
+    let timing = match code {
+        0 => loop_timing(&scene, &out, &display),
+        _ => serde_json::Value::Null,
+    };
     let record = serde_json::json!({
         "scene": std::fs::canonicalize(&args.case).unwrap_or_else(|_| args.case.clone()),
         "name": scene.run.name,
@@ -396,6 +405,7 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         "dem": dem.join(" "),
         "progress": RunProgress::read(&out),
         "resumed_from_step": resume.as_ref().map(|p| p.step),
+        "timing": timing,
     });
     if let Err(e) = std::fs::write(
         out.join("run.json"),
@@ -616,4 +626,32 @@ fn remove_dead_runs() {
             eprintln!("run-case: removed {removed} shared-memory files left by dead run {id}");
         }
     }
+}
+
+/// Both engines' step-loop timing of this segment (`OUT/timing-*.json`) and the coupling
+/// overhead, for `run.json`; printed as one line. Null when an engine wrote none.
+fn loop_timing(scene: &Scene, out: &Path, display: &Display) -> serde_json::Value {
+    let (Some(fluid), Some(dem)) = (
+        LoopTiming::read(out, coupling_protocol::Role::Fluid),
+        LoopTiming::read(out, coupling_protocol::Role::Dem),
+    ) else {
+        return serde_json::Value::Null;
+    };
+    let parallel = scene.coupling.scheme == cfddem_scene::CouplingScheme::Parallel;
+    let overhead_s = coupling_overhead_s(&fluid, &dem, parallel);
+    let loop_s = 0.5 * (fluid.loop_s + dem.loop_s);
+    let percent = |s: f64| 100.0 * s / loop_s.max(f64::MIN_POSITIVE);
+    display.log(&format!(
+        "run-case: step loop {loop_s:.1} s: fluid busy {:.0} %, DEM busy {:.0} %, coupling overhead {:.1} % ({} scheme)",
+        percent(fluid.busy_s),
+        percent(dem.busy_s),
+        percent(overhead_s),
+        if parallel { "parallel" } else { "sequential" },
+    ));
+    serde_json::json!({
+        "fluid": fluid,
+        "dem": dem,
+        "coupling_overhead_s": overhead_s,
+        "coupling_overhead_fraction": overhead_s / loop_s.max(f64::MIN_POSITIVE),
+    })
 }
