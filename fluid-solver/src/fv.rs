@@ -482,20 +482,21 @@ pub fn balance(
             .map(|a| grid.length[a])
             .product();
         for high in [false, true] {
+            // Periodic sides and walls carry no flux into the balance: not even read.
+            let side = grid.sides[axis][usize::from(high)];
+            if !matches!(side, Side::Inlet(_) | Side::Outlet(_)) {
+                continue;
+            }
             let out = side_outflow(grid, weight, &state.u, axis, high);
             let p = side_pressure(grid, state, params, axis, high);
-            match grid.sides[axis][usize::from(high)] {
-                Side::Inlet(_) => {
-                    b.inlet_flux_m3_s -= out;
-                    in_area += area;
-                    pin_a += p * area;
-                }
-                Side::Outlet(_) => {
-                    b.outlet_flux_m3_s += out;
-                    out_area += area;
-                    pout_a += p * area;
-                }
-                _ => {}
+            if let Side::Inlet(_) = side {
+                b.inlet_flux_m3_s -= out;
+                in_area += area;
+                pin_a += p * area;
+            } else {
+                b.outlet_flux_m3_s += out;
+                out_area += area;
+                pout_a += p * area;
             }
         }
     }
