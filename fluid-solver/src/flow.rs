@@ -170,7 +170,8 @@ impl TransientSolver {
         let weights = face_weights(grid, &face_fraction);
         let pressure = PressureSolver::new(grid, &weights)?;
         let flux_weight = flux_weights(grid, &face_fraction);
-        let body = body_acceleration(grid, state, &params, &face_fraction);
+        let mut body = Default::default();
+        body_acceleration(grid, state, &params, &face_fraction, &mut body);
         Ok(TransientSolver {
             params,
             pressure,
@@ -226,8 +227,13 @@ impl TransientSolver {
             self.carried.face_fraction = state.face_fraction(grid);
             self.carried.flux_weight = flux_weights(grid, &self.carried.face_fraction);
         }
-        self.carried.body =
-            body_acceleration(grid, state, &self.params, &self.carried.face_fraction);
+        body_acceleration(
+            grid,
+            state,
+            &self.params,
+            &self.carried.face_fraction,
+            &mut self.carried.body,
+        );
         if eps_changed {
             let refactorized = self
                 .pressure
@@ -425,19 +431,23 @@ impl TransientSolver {
     }
 }
 
-/// -G/rho + f_p / (eps_face rho) per face, m/s^2.
+/// -G/rho + f_p / (eps_face rho) per face, m/s^2, into `body` (refilled in place: this runs
+/// every fluid step that particles exchange momentum).
 fn body_acceleration(
     grid: &FluidGrid,
     state: &FlowState,
     params: &FlowParams,
     face_fraction: &[Vec<f64>; 3],
-) -> [Vec<f64>; 3] {
-    core::array::from_fn(|c| {
+    body: &mut [Vec<f64>; 3],
+) {
+    for (c, body) in body.iter_mut().enumerate() {
         let drive = -params.driving_gradient[c] / params.density;
-        (0..grid.faces[c].layout.len)
-            .map(|p| drive + state.source[c][p] / (params.density * face_fraction[c][p]))
-            .collect()
-    })
+        body.clear();
+        body.extend(
+            (0..grid.faces[c].layout.len)
+                .map(|p| drive + state.source[c][p] / (params.density * face_fraction[c][p])),
+        );
+    }
 }
 
 /// open area * face fluid fraction, m^2, per padded face.
