@@ -159,6 +159,7 @@ fn endpoint_config(role: Role, terms: &CaseTerms, run_id: &str) -> EndpointConfi
         handshake: Handshake::new(role, terms, "transport-bench", "0"),
         timeout: STEP_TIMEOUT,
         connect_timeout: CONNECT_TIMEOUT,
+        slow_setup_advice: "raise CONNECT_TIMEOUT".to_owned(),
         record: None,
         replay: None,
     }
@@ -208,9 +209,9 @@ fn iceoryx2_dem(n: usize, warmup: usize, reps: usize) -> Result<(Vec<Duration>, 
             let mut endpoint =
                 match DemEndpoint::initialize(endpoint_config(Role::Dem, &scene, &run_id)) {
                     Ok(endpoint) => endpoint,
-                    Err(e @ CouplingError::NoPeer { .. }) => {
-                        return Err(Failure::Handshake(e.to_string()))
-                    }
+                    Err(
+                        e @ (CouplingError::NoPeer { .. } | CouplingError::PeerSettingUp { .. }),
+                    ) => return Err(Failure::Handshake(e.to_string())),
                     Err(e) => return Err(e.into()),
                 };
             let mut times = Vec::with_capacity(reps);
@@ -258,7 +259,9 @@ fn iceoryx2_fluid(n: usize, steps: usize, run_id: &str) -> Result<(), BoxError> 
     {
         Ok(endpoint) => endpoint,
         // The handshake race described at `iceoryx2_dem`: the DEM retries.
-        Err(CouplingError::NoPeer { .. }) => std::process::exit(EXIT_NO_HANDSHAKE),
+        Err(CouplingError::NoPeer { .. } | CouplingError::PeerSettingUp { .. }) => {
+            std::process::exit(EXIT_NO_HANDSHAKE)
+        }
         Err(e) => return Err(e.into()),
     };
     // `receive` lends the shared-memory slice only inside its closure, and `send` needs the

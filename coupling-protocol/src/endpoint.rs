@@ -42,6 +42,9 @@ pub struct EndpointConfig {
     pub timeout: Duration,
     /// Longest wait for the peer's handshake.
     pub connect_timeout: Duration,
+    /// What to change when the peer is running but has not shaken hands when
+    /// `connect_timeout` ends (it is still setting up), e.g. "raise coupling.connect_timeout_s".
+    pub slow_setup_advice: String,
     /// Record every exchanged message to this file.
     pub record: Option<PathBuf>,
     /// Run against a recording instead of a live peer.
@@ -64,6 +67,12 @@ pub enum CouplingError {
     Refused(#[from] HandshakeRefusal),
     #[error("peer {peer} did not shake hands within {waited_s:.1} s (is its engine running with the same --run-id?)")]
     NoPeer { peer: Role, waited_s: f64 },
+    #[error("peer {peer} is running but still setting up: no handshake within {waited_s:.1} s; {advice}")]
+    PeerSettingUp {
+        peer: Role,
+        waited_s: f64,
+        advice: String,
+    },
     #[error("peer {peer} sent nothing for {waited_s:.1} s while this engine waited for {waiting_for} (raise coupling.timeout_s if its steps are this slow)")]
     PeerTimeout {
         peer: String,
@@ -134,15 +143,44 @@ enum Link<Tx: FramedRecord, Rx: FramedRecord> {
 impl<Tx: FramedRecord, Rx: FramedRecord> CouplingEndpoint<Tx, Rx> {
     /// Connects to the peer (or opens the recording), exchanges and checks handshakes.
     pub fn initialize(config: EndpointConfig) -> Result<Self, CouplingError> {
+        Self::open(config)?.connect()
+    }
+
+    /// Opens this engine's ports without shaking hands, so that an engine with a long set-up
+    /// is seen running by its peer meanwhile (see [`OpenEndpoint`]).
+    pub fn open(config: EndpointConfig) -> Result<OpenEndpoint<Tx, Rx>, CouplingError> {
         let role = Role::from_u32(config.handshake.role).expect("handshakes are built from a Role");
+        let live = match &config.replay {
+            None => Some(LiveLink::<Tx, Rx>::open(&config, role)?),
+            Some(_) => None,
+        };
+        Ok(OpenEndpoint { config, role, live })
+    }
+}
+
+/// An endpoint whose ports (and iceoryx2 node) exist but which has not sent its handshake.
+/// An engine opens it before a long set-up (the fluid's grid): a peer whose handshake wait ends
+/// meanwhile sees this engine's node alive and says it is still setting up, not that it is
+/// missing (`CouplingError::PeerSettingUp`).
+pub struct OpenEndpoint<Tx: FramedRecord, Rx: FramedRecord> {
+    config: EndpointConfig,
+    role: Role,
+    /// `None` for a replay: there is no peer to see it.
+    live: Option<LiveLink<Tx, Rx>>,
+}
+
+impl<Tx: FramedRecord, Rx: FramedRecord> OpenEndpoint<Tx, Rx> {
+    /// Exchanges and checks handshakes with the peer (or the recording).
+    pub fn connect(self) -> Result<CouplingEndpoint<Tx, Rx>, CouplingError> {
+        let Self { config, role, live } = self;
         let own = config.handshake;
-        let (link, peer) = match &config.replay {
-            None => {
-                let mut live = LiveLink::<Tx, Rx>::open(&config, role)?;
+        let (link, peer) = match (live, &config.replay) {
+            (Some(mut live), _) => {
                 let peer = live.shake_hands(&own, config.connect_timeout)?;
                 (Link::Live(Box::new(live)), peer)
             }
-            Some((path, tolerance)) => {
+            (None, None) => unreachable!("an endpoint without a replay is live"),
+            (None, Some((path, tolerance))) => {
                 let replay = ReplayLink::open(path, *tolerance)?;
                 let recorded_own = replay.recording.handshake(role).copied().ok_or_else(|| {
                     CouplingError::Replay(format!("{} holds no {role} handshake", path.display()))
@@ -188,7 +226,7 @@ impl<Tx: FramedRecord, Rx: FramedRecord> CouplingEndpoint<Tx, Rx> {
             rec.write(&Frame::Handshake(dem))?;
         }
         tracing::info!(peer = %peer.describe(), "coupled");
-        Ok(Self {
+        Ok(CouplingEndpoint {
             role,
             own,
             peer,
@@ -199,6 +237,15 @@ impl<Tx: FramedRecord, Rx: FramedRecord> CouplingEndpoint<Tx, Rx> {
         })
     }
 
+    /// The set-up failed before the handshake: tells a waiting peer why.
+    pub fn abort(self, reason: &str) {
+        if let Some(live) = &self.live {
+            live.send_control(ControlKind::Abort, 0, reason);
+        }
+    }
+}
+
+impl<Tx: FramedRecord, Rx: FramedRecord> CouplingEndpoint<Tx, Rx> {
     pub fn peer(&self) -> &Handshake {
         &self.peer
     }
@@ -389,6 +436,7 @@ struct LiveLink<Tx: FramedRecord, Rx: FramedRecord> {
     ports: Ports<Tx, Rx>,
     role: Role,
     timeout: Duration,
+    slow_setup_advice: String,
 }
 
 impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
@@ -398,6 +446,7 @@ impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
             ports: Ports::open(&config.run_id, role, capacity)?,
             role,
             timeout: config.timeout,
+            slow_setup_advice: config.slow_setup_advice.clone(),
         })
     }
 
@@ -439,9 +488,16 @@ impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
             self.check_control(&self.role.peer().to_string())?;
             self.check_interrupt()?;
             if start.elapsed() > timeout {
-                return Err(CouplingError::NoPeer {
-                    peer: self.role.peer(),
-                    waited_s: start.elapsed().as_secs_f64(),
+                let (peer, waited_s) = (self.role.peer(), start.elapsed().as_secs_f64());
+                // A peer whose node is alive is running in this run, but not ready yet.
+                return Err(if self.peer_node_alive()? {
+                    CouplingError::PeerSettingUp {
+                        peer,
+                        waited_s,
+                        advice: self.slow_setup_advice.clone(),
+                    }
+                } else {
+                    CouplingError::NoPeer { peer, waited_s }
                 });
             }
             std::thread::sleep(HANDSHAKE_POLL);
@@ -525,6 +581,17 @@ impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
                 peer: peer.to_owned(),
             });
         }
+        if self.peer_node_alive()? {
+            Ok(())
+        } else {
+            Err(CouplingError::PeerGone {
+                peer: peer.to_owned(),
+            })
+        }
+    }
+
+    /// Whether a live node of the peer's role exists in this run.
+    fn peer_node_alive(&self) -> Result<bool, CouplingError> {
         let mut peer_alive = false;
         let peer_name = self.role.peer().as_str();
         Node::<Ipc>::list(&self.ports.config, |state| {
@@ -541,13 +608,7 @@ impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
             CallbackProgression::Continue
         })
         .map_err(transport("list nodes"))?;
-        if peer_alive {
-            Ok(())
-        } else {
-            Err(CouplingError::PeerGone {
-                peer: peer.to_owned(),
-            })
-        }
+        Ok(peer_alive)
     }
 
     /// Blocks on the wake-up event until `poll` yields a value, the peer stops or fails, or the

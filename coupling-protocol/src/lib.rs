@@ -12,7 +12,9 @@ pub mod messages;
 pub mod ports;
 pub mod record;
 
-pub use endpoint::{CouplingEndpoint, CouplingError, DemEndpoint, EndpointConfig, FluidEndpoint};
+pub use endpoint::{
+    CouplingEndpoint, CouplingError, DemEndpoint, EndpointConfig, FluidEndpoint, OpenEndpoint,
+};
 pub use handshake::{CaseTerms, Handshake, HandshakeRefusal, Role};
 pub use messages::{
     ControlKind, ControlMessage, FluidAtParticle, FluidSample, Medium, ParticleState, StepHeader,

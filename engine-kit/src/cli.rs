@@ -69,6 +69,7 @@ impl EngineArgs {
             handshake,
             timeout: Duration::from_secs_f64(scene.coupling.timeout_s),
             connect_timeout: Duration::from_secs_f64(scene.coupling.connect_timeout_s),
+            slow_setup_advice: scene.slow_setup_advice(),
             record: self.record.clone(),
             replay: self.replay.clone().map(|p| (p, tolerance)),
         }

@@ -23,7 +23,7 @@ use crate::cli::EngineArgs;
 use crate::progress::{RunProgress, PROGRESS_INTERVAL_S};
 use cfddem_scene::Scene;
 use coupling_protocol::record::FramedRecord;
-use coupling_protocol::{CouplingEndpoint, CouplingError, Handshake, Role};
+use coupling_protocol::{CouplingEndpoint, CouplingError, Handshake, OpenEndpoint, Role};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -88,9 +88,30 @@ pub fn drive<E: CoupledEngine>(
     scene: &Scene,
     start: u64,
 ) -> Result<(), E::Error> {
+    let link = open::<E>(args, scene)?;
+    drive_open(engine, link, args, scene, start)
+}
+
+/// Opens `E`'s ports without shaking hands. An engine with a long set-up (the fluid's grid)
+/// opens them first, so that its peer sees it running meanwhile and, if its wait ends, says
+/// the engine is still setting up ([`OpenEndpoint`]); it then runs with [`drive_open`].
+pub fn open<E: CoupledEngine>(
+    args: &EngineArgs,
+    scene: &Scene,
+) -> Result<OpenEndpoint<E::Tx, E::Rx>, CouplingError> {
     let handshake = Handshake::new(E::ROLE, &scene.case_terms(), E::NAME, E::VERSION);
-    let mut link =
-        CouplingEndpoint::<E::Tx, E::Rx>::initialize(args.endpoint_config(scene, handshake))?;
+    CouplingEndpoint::open(args.endpoint_config(scene, handshake))
+}
+
+/// [`drive`] on ports opened by [`open`].
+pub fn drive_open<E: CoupledEngine>(
+    engine: &mut E,
+    link: OpenEndpoint<E::Tx, E::Rx>,
+    args: &EngineArgs,
+    scene: &Scene,
+    start: u64,
+) -> Result<(), E::Error> {
+    let mut link = link.connect()?;
     match steps(engine, &mut link, scene, &args.out, start) {
         Ok(()) => {
             link.finalize()?;

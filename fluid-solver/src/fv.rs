@@ -40,10 +40,10 @@ pub fn grid_spec(scene: &Scene) -> Result<GridSpec, FvError> {
     };
     let origin = Point3::from(domain.min_m);
     let length: [f64; 3] = (Point3::from(domain.max_m) - origin).into();
-    let cells: [usize; 3] = match fv.cells {
-        Some(n) => n.map(|c| c as usize),
-        None => core::array::from_fn(|k| ((length[k] / fv.cell_size_m).round() as usize).max(1)),
-    };
+    let cells = scene
+        .fluid_cells()
+        .ok_or(FvError::NotConfigured)?
+        .map(|c| c as usize);
     let side = |b: &FluidBoundary| match b {
         FluidBoundary::Periodic => Side::Periodic,
         FluidBoundary::VelocityInlet { velocity_m_s } => Side::Inlet(*velocity_m_s),

@@ -16,6 +16,7 @@ pub mod flow;
 pub mod fv;
 pub mod geometry;
 pub mod grid;
+pub mod memory;
 pub mod output;
 pub mod prescribed;
 pub mod pressure;

@@ -24,6 +24,9 @@ fn main() -> ExitCode {
     exit_code(
         fluid_solver::run::ENGINE_NAME,
         fluid_solver::run(&args.engine),
-        |e| matches!(e, fluid_solver::run::FluidError::Scene(_)),
+        |e| {
+            use fluid_solver::run::FluidError;
+            matches!(e, FluidError::Scene(_) | FluidError::GridTooLarge(_))
+        },
     )
 }

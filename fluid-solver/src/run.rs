@@ -4,13 +4,14 @@
 use crate::checkpoint::FluidCheckpoint;
 use crate::coupling::MappingReport;
 use crate::fv::{FiniteVolumeFlow, FvError};
+use crate::memory::{self, GridEstimate, GridTooLarge};
 use crate::output::{flux_csv_row, VtkSeries, FLUX_CSV_HEADER};
 use crate::prescribed::PrescribedFlowField;
-use cfddem_scene::{CouplingScheme, FluidSolverKind, SceneError};
+use cfddem_scene::{CouplingScheme, FluidSolverKind, Scene, SceneError};
 use coupling_protocol::{CouplingError, FluidEndpoint, FluidSample, ParticleState, Role};
 use engine_kit::checkpoint::{self as ckpt, CheckpointError};
 use engine_kit::cli::EngineArgs;
-use engine_kit::drive::{drive, CoupledEngine};
+use engine_kit::drive::{drive_open, open, CoupledEngine};
 use engine_kit::output::{lock_folder, OutputError};
 use nalgebra::Vector3;
 use std::io::Write;
@@ -22,6 +23,8 @@ pub const ENGINE_NAME: &str = "fluid-solver";
 pub enum FluidError {
     #[error(transparent)]
     Scene(#[from] SceneError),
+    #[error(transparent)]
+    GridTooLarge(#[from] GridTooLarge),
     #[error(transparent)]
     Coupling(#[from] CouplingError),
     #[error(transparent)]
@@ -145,17 +148,43 @@ fn momentum_balance(
 /// Runs the fluid side of a coupled run to the end time.
 pub fn run(args: &EngineArgs) -> Result<(), FluidError> {
     let scene = args.load_scene()?;
-    let out_err = OutputError::at(&args.out);
+    let grid =
+        GridEstimate::of(&scene).filter(|_| scene.fluid.solver == FluidSolverKind::FiniteVolume);
+    if let Some(grid) = &grid {
+        grid.check_fits(&scene, memory::available_bytes())?;
+    }
     // Held to the end of the run: a second fluid engine on this folder is refused.
     let _lock = lock_folder(&args.out, "fluid")?;
     // --resume: the state of step `start`, and where the outputs stood then.
-    let (start, mut resumed) = match &args.resume {
+    let (start, resumed) = match &args.resume {
         Some(path) => {
             let (step, state): (u64, FluidCheckpoint) = ckpt::load(path, &scene, Role::Fluid)?;
             (step, Some(state))
         }
         None => (0, None),
     };
+    // Opened before the set-up, which may take minutes on a large grid: meanwhile the DEM sees
+    // this engine running, and if its handshake wait (coupling.connect_timeout_s) ends first it
+    // says the fluid is still setting up, not that it is missing.
+    let link = open::<FluidEngine>(args, &scene)?;
+    match set_up(args, &scene, grid, start, resumed) {
+        Ok(mut engine) => drive_open(&mut engine, link, args, &scene, start),
+        Err(e) => {
+            link.abort(&format!("{ENGINE_NAME}: {e}"));
+            Err(e)
+        }
+    }
+}
+
+/// The outputs and the flow model of a run from step `start` (`resumed`: its checkpoint).
+fn set_up(
+    args: &EngineArgs,
+    scene: &Scene,
+    grid: Option<GridEstimate>,
+    start: u64,
+    mut resumed: Option<FluidCheckpoint>,
+) -> Result<FluidEngine, FluidError> {
+    let out_err = OutputError::at(&args.out);
     let reopen = |name: &str, len: u64| {
         let path = args.out.join(name);
         ckpt::reopen_at(&path, len).map_err(OutputError::at(&path))
@@ -174,10 +203,17 @@ pub fn run(args: &EngineArgs) -> Result<(), FluidError> {
     // (coupling.connect_timeout_s).
     let mut model = match scene.fluid.solver {
         FluidSolverKind::PrescribedFlow => {
-            FlowModel::Prescribed(PrescribedFlowField::from_scene(&scene))
+            FlowModel::Prescribed(PrescribedFlowField::from_scene(scene))
         }
         FluidSolverKind::FiniteVolume => {
-            FlowModel::FiniteVolume(Box::new(FiniteVolumeFlow::from_scene(&scene)?))
+            if let Some(grid) = grid {
+                tracing::info!(
+                    "setting up the grid: {} cells, estimated {:.2} GiB",
+                    grid.cells,
+                    grid.gib()
+                );
+            }
+            FlowModel::FiniteVolume(Box::new(FiniteVolumeFlow::from_scene(scene)?))
         }
     };
     let fv_every = scene
@@ -229,7 +265,7 @@ pub fn run(args: &EngineArgs) -> Result<(), FluidError> {
     };
 
     tracing::info!(dt_fluid_s = scene.coupling.dt_fluid_s, solver = ?scene.fluid.solver, "fluid model");
-    let mut engine = FluidEngine {
+    Ok(FluidEngine {
         model,
         csv,
         fv_out,
@@ -240,8 +276,7 @@ pub fn run(args: &EngineArgs) -> Result<(), FluidError> {
         dt: scene.coupling.dt_fluid_s,
         time_s: start as f64 * scene.coupling.dt_fluid_s,
         out: args.out.clone(),
-    };
-    drive(&mut engine, args, &scene, start)
+    })
 }
 
 /// The fluid solver's side of the coupled step loop ([`engine_kit::drive`]).

@@ -43,6 +43,7 @@ fn finite_volume_engine_answers_the_dem_each_coupling_step() {
         handshake: Handshake::new(Role::Dem, &scene.case_terms(), "test-dem", "0"),
         timeout: Duration::from_secs(60),
         connect_timeout: Duration::from_secs(60),
+        slow_setup_advice: "raise coupling.connect_timeout_s".to_owned(),
         record: None,
         replay: None,
     };

@@ -42,6 +42,57 @@ impl Scene {
             .unwrap_or(2.0 * self.particles.diameter_m)
     }
 
+    /// Cells per axis of the finite-volume grid: `fluid.finite_volume.cells`, or the domain's
+    /// length over `cell_size_m`, rounded, at least 1; `None` without a `[fluid.finite_volume]`
+    /// section and a `[domain]`. In `f64`, so that validation can bound a count before it is
+    /// one (a cell of 1e-300 m would overflow any integer).
+    pub(crate) fn fluid_cells_f64(&self) -> Option<[f64; 3]> {
+        let (fv, domain) = (self.fluid.finite_volume.as_ref()?, self.domain.as_ref()?);
+        Some(match fv.cells {
+            Some(n) => n.map(|c| c as f64),
+            None => core::array::from_fn(|k| {
+                ((domain.max_m[k] - domain.min_m[k]) / fv.cell_size_m)
+                    .round()
+                    .max(1.0)
+            }),
+        })
+    }
+
+    /// Cells per axis of the finite-volume grid (see `fluid_cells_f64`); validation bounds
+    /// their product by 2e8.
+    pub fn fluid_cells(&self) -> Option<[u64; 3]> {
+        self.fluid_cells_f64().map(|n| n.map(|c| c as u64))
+    }
+
+    /// The key that sets the grid's size, for messages: `fluid.finite_volume.cells` when the
+    /// scene gives the counts, else `fluid.finite_volume.cell_size_m`.
+    pub fn fluid_grid_key(&self) -> &'static str {
+        match self.fluid.finite_volume.as_ref().and_then(|f| f.cells) {
+            Some(_) => "fluid.finite_volume.cells",
+            None => "fluid.finite_volume.cell_size_m",
+        }
+    }
+
+    /// What to change when an engine's peer is running but has not shaken hands when
+    /// `coupling.connect_timeout_s` ends: a finite-volume fluid builds and factorises its grid
+    /// before its handshake, the one set-up that can take that long.
+    pub fn slow_setup_advice(&self) -> String {
+        let wait = "raise coupling.connect_timeout_s";
+        match self.fluid_cells() {
+            Some(n) if self.fluid.solver == FluidSolverKind::FiniteVolume => {
+                let smaller = match self.fluid_grid_key() {
+                    "fluid.finite_volume.cells" => "fewer fluid.finite_volume.cells".to_owned(),
+                    key => format!("a coarser {key}"),
+                };
+                format!(
+                    "the fluid sets up a grid of {:e} cells: {wait} or use {smaller}",
+                    n.iter().product::<u64>() as f64
+                )
+            }
+            _ => wait.to_owned(),
+        }
+    }
+
     /// Number of coupling steps from t = 0 to the end time.
     pub fn coupling_steps(&self) -> u64 {
         (self.run.end_time_s / self.coupling.dt_fluid_s).round() as u64

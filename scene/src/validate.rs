@@ -412,23 +412,16 @@ impl Scene {
             ));
         };
         check.positive(&key("cell_size_m"), fv.cell_size_m)?;
-        let cells: [f64; 3] = match fv.cells {
-            Some(n) => {
-                if n.contains(&0) {
-                    return Err(check.invalid(
-                        &key("cells"),
-                        format!("{n:?}"),
-                        "every axis needs at least 1 cell",
-                    ));
-                }
-                n.map(|c| c as f64)
-            }
-            None => core::array::from_fn(|k| {
-                ((domain.max_m[k] - domain.min_m[k]) / fv.cell_size_m)
-                    .round()
-                    .max(1.0)
-            }),
-        };
+        if let Some(n) = fv.cells.filter(|n| n.contains(&0)) {
+            return Err(check.invalid(
+                &key("cells"),
+                format!("{n:?}"),
+                "every axis needs at least 1 cell",
+            ));
+        }
+        let cells = self
+            .fluid_cells_f64()
+            .expect("a finite-volume section and a domain");
         let total = cells[0] * cells[1] * cells[2];
         if total > 2e8 {
             return Err(check.invalid(

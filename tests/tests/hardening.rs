@@ -238,3 +238,82 @@ fn a_runs_shared_memory_is_private_and_a_foreign_file_is_refused() {
         stderr(&o)
     );
 }
+
+/// `cases/paper/fluid-pack.toml` with cell size `h` and `connect_timeout_s`, written into `dir`.
+fn fluid_pack(dir: &Path, h: &str, connect_timeout_s: &str) -> PathBuf {
+    let text = std::fs::read_to_string(case("paper/fluid-pack.toml")).unwrap();
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("cell_size_m = "))
+        .unwrap();
+    let text = text.replace(line, &format!("cell_size_m = {h}")).replacen(
+        "[coupling]\n",
+        &format!("[coupling]\nconnect_timeout_s = {connect_timeout_s}\n"),
+        1,
+    );
+    let path = dir.join("grid.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// Issue item 8, first half: a grid of 1.3e8 cells passes the scene's 2e8 cap but needs some
+/// 500 GiB. The fluid refuses it before allocating anything, naming the key, the cells, its
+/// estimate and what the machine has, and the run ends as a refused scene does (exit 2), at
+/// once: it used to build the grid until the DEM gave up waiting.
+#[test]
+fn a_grid_larger_than_the_machines_memory_is_refused_at_start() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = fluid_pack(dir.path(), "1.2e-6", "30");
+    let started = Instant::now();
+    let o = run_case(&[
+        scene.to_str().unwrap(),
+        "--out",
+        dir.path().join("out").to_str().unwrap(),
+        "--run-id",
+        "huge-grid",
+    ]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    for part in [
+        "fluid.finite_volume.cell_size_m gives a grid of 1.3",
+        "e8 cells, which needs about",
+        "GiB available (MemAvailable",
+    ] {
+        assert!(err.contains(part), "{part:?} in {err}");
+    }
+    assert!(started.elapsed() < Duration::from_secs(20), "{err}");
+    assert!(shm_leftovers("huge-grid").is_empty());
+}
+
+/// Issue item 8, second half: a fluid still building its grid (about 8 s for these 2.2e5
+/// cells with a steady start) when the DEM's handshake wait (1 s here) ends. The DEM used to
+/// say the fluid "did not shake hands (is its engine running with the same --run-id?)"; the
+/// fluid's node now exists while it sets up, so the DEM says it is still setting up, how
+/// large its grid is and what to change.
+#[test]
+fn a_fluid_still_setting_up_is_said_to_be_setting_up_not_missing() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = fluid_pack(dir.path(), "10e-6", "1");
+    let o = run_case(&[
+        scene.to_str().unwrap(),
+        "--out",
+        dir.path().join("out").to_str().unwrap(),
+        "--run-id",
+        "slow-setup",
+        "--grace",
+        "1",
+    ]);
+    let err = stderr(&o);
+    assert!(!o.status.success(), "{err}");
+    assert!(
+        err.contains("peer fluid is running but still setting up: no handshake within 1."),
+        "{err}"
+    );
+    assert!(
+        err.contains("the fluid sets up a grid of 2.244e5 cells: raise coupling.connect_timeout_s or use a coarser fluid.finite_volume.cell_size_m"),
+        "{err}"
+    );
+    assert!(!err.contains("same --run-id"), "{err}");
+    assert!(err.contains("setting up the grid: 224400 cells"), "{err}");
+    assert!(shm_leftovers("slow-setup").is_empty());
+}

@@ -255,6 +255,7 @@ impl Ctx<'_> {
             handshake,
             timeout: Duration::from_secs_f64(scene.coupling.timeout_s),
             connect_timeout: Duration::from_secs_f64(scene.coupling.connect_timeout_s),
+            slow_setup_advice: scene.slow_setup_advice(),
             record: None,
             replay: None,
         }
@@ -1108,6 +1109,7 @@ pub fn run_peer_helper(
         handshake,
         timeout: Duration::from_secs_f64(scene.coupling.timeout_s),
         connect_timeout: Duration::from_secs_f64(scene.coupling.connect_timeout_s),
+        slow_setup_advice: scene.slow_setup_advice(),
         record: None,
         replay: None,
     };
