@@ -271,7 +271,9 @@ fn set_up(
         fv_out,
         fv_every,
         last_substeps,
-        particles: Vec::with_capacity(scene.particles.capacity as usize),
+        // Grows with the particles received, never to `particles.capacity`: a capacity of
+        // 1e10 (880 GB of records) aborted the engine here.
+        particles: Vec::new(),
         parallel: scene.coupling.scheme == CouplingScheme::Parallel,
         dt: scene.coupling.dt_fluid_s,
         time_s: start as f64 * scene.coupling.dt_fluid_s,

@@ -317,3 +317,33 @@ fn a_fluid_still_setting_up_is_said_to_be_setting_up_not_missing() {
     assert!(err.contains("setting up the grid: 224400 cells"), "{err}");
     assert!(shm_leftovers("slow-setup").is_empty());
 }
+
+/// Issue item 11: `particles.capacity` is a bound, not a reservation. A capacity of 1e10 with
+/// the 8 particles of the settling scene used to abort the fluid ("memory allocation of
+/// 880000000000 bytes failed": its particle buffer was reserved for the capacity); the run now
+/// ends as with a capacity of 8. The shared-memory segments are still sized for the capacity
+/// (iceoryx2 fixes a slice's largest length when the port is made), but tmpfs allocates only
+/// the pages written, so they cost what the particles present fill.
+#[test]
+fn a_huge_particle_capacity_with_few_particles_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(case("validation/settling-particles.toml")).unwrap();
+    assert!(text.contains("\ncapacity = 8\n"));
+    let scene = dir.path().join("capacity.toml");
+    std::fs::write(
+        &scene,
+        text.replace("\ncapacity = 8\n", "\ncapacity = 10000000000\n"),
+    )
+    .unwrap();
+    let o = run_case(&[
+        scene.to_str().unwrap(),
+        "--out",
+        dir.path().join("out").to_str().unwrap(),
+        "--duration",
+        "1e-3",
+        "--run-id",
+        "huge-capacity",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(shm_leftovers("huge-capacity").is_empty());
+}
