@@ -555,7 +555,7 @@ impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
                 Some(ControlKind::Abort) => Err(CouplingError::PeerAborted {
                     peer: peer.to_owned(),
                     step: msg.payload().step,
-                    reason: msg.payload().reason(),
+                    reason: crate::messages::shown_reason(&msg.payload().reason()),
                 }),
                 None => Err(CouplingError::Protocol(format!(
                     "peer {peer} sent a control message of unknown kind {}",

@@ -17,7 +17,7 @@ pub use endpoint::{
 };
 pub use handshake::{CaseTerms, Handshake, HandshakeRefusal, Role};
 pub use messages::{
-    ControlKind, ControlMessage, FluidAtParticle, FluidSample, Medium, ParticleState, StepHeader,
-    PROTOCOL_VERSION,
+    shown_reason, ControlKind, ControlMessage, FluidAtParticle, FluidSample, Medium, ParticleState,
+    StepHeader, PROTOCOL_VERSION,
 };
 pub use record::{ExchangeRecorder, Frame, Recording, Tolerance};

@@ -174,6 +174,32 @@ impl ControlMessage {
     }
 }
 
+/// Characters of a peer's or a recording's text (an abort reason) shown in a message.
+pub const SHOWN_REASON_CHARS: usize = 1000;
+
+/// A reason that came from outside (a peer, a recording) as it may be shown: one line (a
+/// control character, a newline or a terminal escape, is shown escaped, `\n`, `\u{1b}`) of
+/// at most [`SHOWN_REASON_CHARS`] characters and then "... (N more bytes)". A recording may
+/// hold a reason of any length (one of 300 kB was printed whole, on one line).
+pub fn shown_reason(reason: &str) -> String {
+    let mut shown = String::with_capacity(reason.len().min(4 * SHOWN_REASON_CHARS));
+    let mut count = 0;
+    for (at, c) in reason.char_indices() {
+        let escaped = c.is_control().then(|| c.escape_default().to_string());
+        let width = escaped.as_ref().map_or(1, |e| e.len());
+        if count + width > SHOWN_REASON_CHARS {
+            shown.push_str(&format!("... ({} more bytes)", reason.len() - at));
+            break;
+        }
+        count += width;
+        match escaped {
+            Some(e) => shown.push_str(&e),
+            None => shown.push(c),
+        }
+    }
+    shown
+}
+
 /// A bulk record type that travels as a slice behind a [`StepHeader`]. Gives the recorder and
 /// the replayer a uniform, field-by-field view of a record.
 pub trait Record:
@@ -304,6 +330,29 @@ mod tests {
         assert_eq!(offset_of!(FluidSample, drag_force_n), 72);
         assert_eq!(size_of::<ControlMessage>(), 16 + CONTROL_REASON_BYTES);
         assert_eq!(align_of::<ParticleState>(), 8);
+    }
+
+    #[test]
+    fn a_shown_reason_is_one_line_of_at_most_a_thousand_characters() {
+        assert_eq!(shown_reason("peer gave up"), "peer gave up");
+        assert_eq!(shown_reason("a\nb\u{1b}[2J"), "a\\nb\\u{1b}[2J");
+        let long = "é".repeat(150_000);
+        let shown = shown_reason(&long);
+        assert!(shown.starts_with(&"é".repeat(SHOWN_REASON_CHARS)));
+        assert!(
+            shown.ends_with(&format!(
+                "... ({} more bytes)",
+                2 * (150_000 - SHOWN_REASON_CHARS)
+            )),
+            "{}",
+            &shown[shown.len() - 40..]
+        );
+        assert_eq!(shown.lines().count(), 1);
+        // Escapes count as what they show: 2 characters per newline.
+        let shown = shown_reason(&"y\n".repeat(5000));
+        let kept = format!("{}y", "y\\n".repeat(333));
+        assert_eq!(kept.chars().count(), SHOWN_REASON_CHARS);
+        assert_eq!(shown, format!("{kept}... ({} more bytes)", 10_000 - 667));
     }
 
     #[test]

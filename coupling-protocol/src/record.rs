@@ -104,7 +104,10 @@ impl Frame {
                 step,
                 reason,
             } => {
-                format!("Control {kind:?} from {from} at step {step} {reason}")
+                format!(
+                    "Control {kind:?} from {from} at step {step} {}",
+                    crate::messages::shown_reason(reason)
+                )
             }
         }
     }

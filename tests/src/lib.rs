@@ -66,6 +66,27 @@ pub fn run_case(args: &[&str]) -> Output {
         .expect("run-case starts")
 }
 
+/// Runs `engine` against `recording` (`--replay`) on the golden short settling scene,
+/// writing into `out`.
+pub fn replay(engine: &str, recording: &Path, out: &Path) -> Output {
+    Command::new(bin(engine))
+        .args([
+            "--case",
+            root()
+                .join("tests/golden/settling-short.toml")
+                .to_str()
+                .unwrap(),
+        ])
+        .args([
+            "--replay",
+            recording.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap()
+}
+
 pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }

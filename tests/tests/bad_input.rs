@@ -150,3 +150,65 @@ fn truncated_and_corrupted_recordings_name_the_offset() {
         stderr(&o)
     );
 }
+
+/// A recording may hold an abort reason of any length (an engine records its own error
+/// whole): one of 300 kB, with a newline and a terminal escape in it, is shown as one line cut
+/// at 1000 characters, by `exchange show` and by an engine replaying against it.
+#[test]
+fn a_300_kb_abort_reason_is_shown_as_one_short_line() {
+    use coupling_protocol::record::{ExchangeRecorder, Frame, Recording};
+    use coupling_protocol::{ControlKind, Role};
+    let dir = tempfile::tempdir().unwrap();
+    let mut rec = Recording::read(&root().join("tests/golden/settling-short.rec")).unwrap();
+    let last = rec.frames.len() - 1;
+    let Frame::Control { step, .. } = rec.frames[last] else {
+        panic!("the recording ends with the fluid's stop")
+    };
+    let reason = format!("gave up\n\u{1b}[2J{}", "x".repeat(300_000));
+    rec.frames[last] = Frame::Control {
+        from: Role::Fluid,
+        kind: ControlKind::Abort,
+        step,
+        reason,
+    };
+    let path = dir.path().join("long-abort.rec");
+    let mut w = ExchangeRecorder::create(&path).unwrap();
+    rec.frames.iter().for_each(|f| w.write(f).unwrap());
+    w.finish().unwrap();
+
+    let short_lines = |text: &str| {
+        assert!(!text.contains('\u{1b}'), "a terminal escape is printed");
+        let longest = text.lines().map(str::len).max().unwrap_or(0);
+        assert!(longest < 1200, "a line of {longest} bytes");
+    };
+    let o = Command::new(bin("exchange"))
+        .arg("show")
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    short_lines(&out);
+    let line = out
+        .lines()
+        .find(|l| l.contains("Control Abort"))
+        .expect("the abort is shown");
+    assert!(line.contains("gave up\\n\\u{1b}[2J"), "{line}");
+    // The 12 bytes before the x's show as 18 characters ("\\n", "\\u{1b}"): 982 x's follow.
+    assert!(
+        line.ends_with(&format!(
+            "[2J{}... ({} more bytes)",
+            "x".repeat(982),
+            300_012 - 994
+        )),
+        "{}",
+        &line[line.len() - 60..]
+    );
+
+    // The DEM expects the stop there: its error names the frame, as briefly.
+    let o = replay("dem-solver", &path, dir.path());
+    assert!(!o.status.success());
+    let err = stderr(&o);
+    short_lines(&err);
+    assert!(err.contains("more bytes)"), "{err}");
+}

@@ -87,25 +87,6 @@ fn golden_recording_obeys_the_discrete_stokes_recurrence() {
     }
 }
 
-fn replay(engine: &str, recording: &Path, out: &Path) -> std::process::Output {
-    Command::new(bin(engine))
-        .args([
-            "--case",
-            root()
-                .join("tests/golden/settling-short.toml")
-                .to_str()
-                .unwrap(),
-        ])
-        .args([
-            "--replay",
-            recording.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap()
-}
-
 #[test]
 fn both_engines_reproduce_the_golden_recording_bit_for_bit() {
     let dir = tempfile::tempdir().unwrap();

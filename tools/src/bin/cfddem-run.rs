@@ -206,7 +206,8 @@ impl Engine {
             .iter()
             .rev()
             .find(|l| l.contains("error"))
-            .cloned()
+            // An engine's error may carry a peer's or a recording's text: shown cut, one line.
+            .map(|l| coupling_protocol::shown_reason(l))
             .unwrap_or_default();
         Some(format!(
             "the {} side ({}) failed with {how}{}{last}",
