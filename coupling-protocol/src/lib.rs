@@ -8,6 +8,7 @@
 pub mod drag;
 pub mod endpoint;
 pub mod handshake;
+mod logging;
 pub mod messages;
 pub mod ports;
 pub mod record;

@@ -28,6 +28,7 @@ pub(crate) fn transport<E: core::fmt::Debug>(what: &str) -> impl FnOnce(E) -> Co
 
 /// The iceoryx2 configuration of one run: every file it creates carries the run id.
 pub fn run_config(run_id: &str) -> Result<Config, CouplingError> {
+    crate::logging::route_iceoryx2_logs();
     let ok = !run_id.is_empty()
         && run_id.len() <= 40
         // No '_': it ends the prefix, so no run's prefix can be the start of another's.
