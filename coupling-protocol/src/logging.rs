@@ -6,7 +6,8 @@
 //! sample unread (`warn!(from self, ...)` in iceoryx2 0.10's `port/details/receiver.rs`, the
 //! survivor of a killed peer), whose origin is the receiver with its connections and segments. Routed here, a message keeps the origin's type name only
 //! (`Node`, `Publisher`), cut as an abort reason is, and goes to `tracing` at iceoryx2's level,
-//! so that `RUST_LOG` selects it like the engines' own messages. Below `warn` nothing is even
+//! so that `RUST_LOG` selects it like the engines' own messages (to stderr in a program
+//! without a tracing subscriber). Below `warn` nothing is even
 //! formatted, unless `IOX2_LOG_LEVEL` asks for it.
 
 use crate::messages::shown_reason;
@@ -18,6 +19,14 @@ struct ToTracing;
 impl iceoryx2_log::Log for ToTracing {
     fn log(&self, level: LogLevel, origin: core::fmt::Arguments, message: core::fmt::Arguments) {
         let line = one_line(&origin.to_string(), &message.to_string());
+        // A program without a tracing subscriber (the runner, `exchange`) still shows what
+        // iceoryx2's own console logger would have, one line each.
+        if !tracing::dispatcher::has_been_set() {
+            if level >= LogLevel::Warn {
+                eprintln!("{line}");
+            }
+            return;
+        }
         match level {
             LogLevel::Trace => tracing::trace!("{line}"),
             LogLevel::Debug => tracing::debug!("{line}"),
