@@ -8,14 +8,17 @@
 pub mod drag;
 pub mod endpoint;
 pub mod handshake;
+mod logging;
 pub mod messages;
 pub mod ports;
 pub mod record;
 
-pub use endpoint::{CouplingEndpoint, CouplingError, DemEndpoint, EndpointConfig, FluidEndpoint};
+pub use endpoint::{
+    CouplingEndpoint, CouplingError, DemEndpoint, EndpointConfig, FluidEndpoint, OpenEndpoint,
+};
 pub use handshake::{CaseTerms, Handshake, HandshakeRefusal, Role};
 pub use messages::{
-    ControlKind, ControlMessage, FluidAtParticle, FluidSample, Medium, ParticleState, StepHeader,
-    PROTOCOL_VERSION,
+    shown_reason, ControlKind, ControlMessage, FluidAtParticle, FluidSample, Medium, ParticleState,
+    StepHeader, PROTOCOL_VERSION,
 };
 pub use record::{ExchangeRecorder, Frame, Recording, Tolerance};
