@@ -127,22 +127,7 @@ fn truncated_and_corrupted_recordings_name_the_offset() {
     );
 
     // An engine asked to replay it refuses the same way.
-    let o = Command::new(bin("dem-solver"))
-        .args([
-            "--case",
-            root()
-                .join("tests/golden/settling-short.toml")
-                .to_str()
-                .unwrap(),
-        ])
-        .args([
-            "--replay",
-            corrupted.to_str().unwrap(),
-            "--out",
-            dir.path().to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
+    let o = replay("dem-solver", &corrupted, dir.path());
     assert!(!o.status.success());
     assert!(
         stderr(&o).contains("checksum mismatch in frame 3 at byte offset 466"),
