@@ -1,11 +1,30 @@
 //! CSV outputs every engine writes: a header row with SI units in the column names (any plot
-//! tool reads it), one row of numbers per line in `{:e}` form, continued after a resume at the
+//! tool reads it), one row of numbers per line ([`Number`]: counts and ids as integers, other
+//! values in the shortest `{:e}` form that reads back bit for bit), continued after a resume at the
 //! length a checkpoint recorded. The columns both DEM engines write are named here once, so
 //! that their outputs compare column by column.
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
+
+/// How a CSV cell shows a number: an integral value below 1e15 (a count, an id, an exact
+/// zero) as an integer, so that pandas and spreadsheets read counts as integers (`337`, not
+/// `3.37e2`; `0`, not `-0e0`); any other in the shortest exponent form that reads back to the
+/// same `f64`.
+#[derive(Debug, Clone, Copy)]
+pub struct Number(pub f64);
+
+impl std::fmt::Display for Number {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let v = self.0;
+        if v.fract() == 0.0 && v.abs() < 1e15 {
+            write!(f, "{}", v as i64)
+        } else {
+            write!(f, "{v:e}")
+        }
+    }
+}
 
 /// A CSV file being written. A row with a value that is not finite is refused: an overflowed
 /// state must stop the run, not end up in the results as `inf`.
@@ -61,11 +80,11 @@ impl CsvFile {
                 values[0],
             )));
         }
-        for (i, v) in values.iter().enumerate() {
+        for (i, &v) in values.iter().enumerate() {
             if i > 0 {
                 self.out.write_all(b",")?;
             }
-            write!(self.out, "{v:e}")?;
+            write!(self.out, "{}", Number(v))?;
         }
         self.out.write_all(b"\n")
     }
@@ -114,7 +133,41 @@ mod tests {
     use super::*;
 
     #[test]
-    fn rows_are_comma_separated_in_exponent_form_and_continue_at_a_mark() {
+    fn counts_are_integers_and_other_values_read_back_bit_for_bit() {
+        let values = [
+            337.0,
+            0.0,
+            -0.0,
+            -4.0,
+            1.5e-3,
+            2e20,
+            1e15,
+            0.1 + 0.2,
+            f64::MIN_POSITIVE,
+        ];
+        let shown: Vec<String> = values.iter().map(|&v| Number(v).to_string()).collect();
+        assert_eq!(
+            shown,
+            [
+                "337",
+                "0",
+                "0",
+                "-4",
+                "1.5e-3",
+                "2e20",
+                "1e15",
+                "3.0000000000000004e-1",
+                "2.2250738585072014e-308"
+            ]
+        );
+        for (v, s) in values.iter().zip(&shown) {
+            // -0 reads back as 0: the same number.
+            assert_eq!(s.parse::<f64>().unwrap(), *v, "{s}");
+        }
+    }
+
+    #[test]
+    fn rows_are_comma_separated_and_continue_at_a_mark() {
         let dir = std::env::temp_dir().join(format!("engine-kit-csv-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("t.csv");
@@ -129,7 +182,7 @@ mod tests {
         f.flush().unwrap();
         assert_eq!(
             std::fs::read_to_string(&path).unwrap(),
-            "a,b\n1e0,-2.5e-1\n7e0,8e0\n"
+            "a,b\n1,-2.5e-1\n7e0,8e0\n"
         );
         std::fs::remove_dir_all(&dir).unwrap();
     }

@@ -247,3 +247,16 @@ fn reproduce_paper_resume_continues_a_case_from_its_checkpoint() {
         );
     }
 }
+
+/// The runner's help names the command users type, `scripts/run-case`, not the binary behind it.
+#[test]
+fn the_runner_help_names_the_script_users_call() {
+    let o = run_case(&["--help"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let help = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        help.contains("Usage: scripts/run-case [OPTIONS] <CASE>"),
+        "{help}"
+    );
+    assert!(!help.contains("Usage: cfddem-run"), "{help}");
+}

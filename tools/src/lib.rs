@@ -1,8 +1,8 @@
 //! The tools around the engines: the runner `cfddem-run`, the scheduler that runs many cases
 //! through it (`reproduce-paper`), the conformance kit (a scripted fake peer for either role),
-//! `exchange` (show and diff recordings), the paper report with its figures and the DEM
-//! benchmark's summary. Tools drive engines as processes and read what they write; no engine
-//! depends on them (`docs/ARCHITECTURE.md`).
+//! `exchange` (show and diff recordings), the paper report with its figures, the DEM
+//! benchmark's summary and the runner's time-left estimate. Tools drive engines as processes
+//! and read what they write; no engine depends on them (`docs/ARCHITECTURE.md`).
 
 pub mod bench;
 pub mod conformance;
@@ -11,3 +11,4 @@ pub mod figures;
 pub mod interrupt;
 pub mod paper;
 pub mod schedule;
+pub mod time_left;

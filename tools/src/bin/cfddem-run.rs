@@ -11,6 +11,7 @@
 use cfddem_scene::Scene;
 use cfddem_tools::display::{format_duration, Display};
 use cfddem_tools::interrupt;
+use cfddem_tools::time_left::{Reading, TimeLeft};
 use clap::Parser;
 use engine_kit::cli::EXIT_BAD_INPUT;
 use engine_kit::progress::RunProgress;
@@ -28,8 +29,11 @@ use std::time::{Duration, Instant};
 /// Both engines get `--case CASE --run-id ID --out DIR` (and `--end-time S` with --duration,
 /// `--resume FILE` with --resume); their logs are shown with a [fluid] / [dem] prefix. Exits 0 when both engines finish, 1
 /// when either fails (naming which), 2 for bad input, 130 after Ctrl-C.
+///
+/// This is the program behind `scripts/run-case`, which builds it first; its usage names the
+/// script, the command users type.
 #[derive(Parser, Debug)]
-#[command(version, about, long_about)]
+#[command(version, about, long_about, bin_name = "scripts/run-case")]
 struct Args {
     /// Scene file (TOML), e.g. cases/validation/settling-particles.toml.
     case: PathBuf,
@@ -327,7 +331,12 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     let display = Arc::new(Display::new(std::io::stderr().is_terminal()));
     // A progress file left by an earlier run in the same folder is not this run's.
     let _ = std::fs::remove_file(out.join(engine_kit::progress::PROGRESS_FILE));
-    let mut progress = ProgressMonitor::new(&scene.run.name, &out, args.log_progress_every);
+    let mut progress = ProgressMonitor::new(
+        &scene.run.name,
+        &out,
+        args.log_progress_every,
+        scene.particles.capacity,
+    );
     let started = Instant::now();
     let mut engines = vec![Engine::start("fluid", &fluid, &fluid_extra, &display)?];
     match Engine::start("dem", &dem, &dem_extra, &display) {
@@ -449,14 +458,16 @@ struct ProgressMonitor {
     last_log: Instant,
     /// (wall s, step) of recent readings, for a rate over the last `RATE_WINDOW_S`.
     samples: VecDeque<(f64, u64)>,
+    /// The time left, fitted over the whole run (the cost per step grows with the particles).
+    time_left: TimeLeft,
 }
 
-/// The steps/s shown, and the time left, are measured over this much recent wall time: the
-/// rate falls as particles fill the domain, so the whole-run average would be too hopeful.
+/// The steps/s shown are measured over this much recent wall time (the time left comes from
+/// [`TimeLeft`], fitted over the whole run).
 const RATE_WINDOW_S: f64 = 30.0;
 
 impl ProgressMonitor {
-    fn new(name: &str, dir: &Path, log_every_s: f64) -> Self {
+    fn new(name: &str, dir: &Path, log_every_s: f64, capacity: u64) -> Self {
         let now = Instant::now();
         Self {
             name: name.to_owned(),
@@ -465,6 +476,7 @@ impl ProgressMonitor {
             last_poll: now,
             last_log: now,
             samples: VecDeque::new(),
+            time_left: TimeLeft::new(capacity),
         }
     }
 
@@ -500,11 +512,15 @@ impl ProgressMonitor {
             _ if p.wall_s > 0.0 => p.step as f64 / p.wall_s,
             _ => 0.0,
         };
-        let left = if rate > 0.0 {
-            format_duration(p.steps.saturating_sub(p.step) as f64 / rate)
-        } else {
-            "?".to_owned()
-        };
+        self.time_left.add(Reading {
+            wall_s: p.wall_s,
+            step: p.step,
+            particles: p.particles,
+        });
+        let left = self
+            .time_left
+            .estimate(p.steps)
+            .map_or_else(|| "?".to_owned(), format_duration);
         let text = format!(
             "{}: t = {:.4} of {} s ({:.1} %), {rate:.0} coupling steps/s, {left} left, {} particles in domain",
             self.name,
