@@ -7,6 +7,7 @@ use crate::observables::{mass_in_pack, SceneObservables};
 use crate::particles::ParticleSet;
 use crate::simulation::DemSimulation;
 use engine_kit::csv::{CsvFile, DEM_TIMESERIES_COMMON, PARTICLES_HEADER};
+use engine_kit::vtk::Appended;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -237,96 +238,43 @@ impl DemOutput {
     }
 }
 
-/// One snapshot as VTK XML PolyData (ASCII): points with velocity, id, radius, agglomerate id
-/// and force magnitude. ParaView: open `particles.pvd`, apply the Glyph filter (sphere, scale by
-/// radius) to see the particles.
+/// One snapshot as VTK XML PolyData (binary, compressed: `engine_kit::vtk`): points with
+/// velocity, id, radius, agglomerate id and force magnitude. ParaView: open `particles.pvd`,
+/// apply the Glyph filter (sphere, scale by radius) to see the particles.
 fn write_vtp(
     path: &Path,
     p: &ParticleSet,
     agglomerate: &[u32],
     force: &[f64],
 ) -> std::io::Result<()> {
-    let mut w = BufWriter::new(File::create(path)?);
     let n = p.len();
-    writeln!(w, r#"<?xml version="1.0"?>"#)?;
-    writeln!(
-        w,
-        r#"<VTKFile type="PolyData" version="0.1" byte_order="LittleEndian">"#
+    let mut data = Appended::default();
+    let points = data.array("", 3, p.position.iter().flat_map(|x| [x[0], x[1], x[2]]))?;
+    let velocity = data.array(
+        "velocity",
+        3,
+        p.velocity.iter().flat_map(|v| [v[0], v[1], v[2]]),
     )?;
-    writeln!(
-        w,
-        r#"<PolyData><Piece NumberOfPoints="{n}" NumberOfVerts="{n}" NumberOfLines="0" NumberOfStrips="0" NumberOfPolys="0">"#
-    )?;
-    writeln!(
-        w,
-        r#"<Points><DataArray type="Float64" NumberOfComponents="3" format="ascii">"#
-    )?;
-    for x in &p.position {
-        writeln!(w, "{:e} {:e} {:e}", x[0], x[1], x[2])?;
-    }
-    writeln!(w, "</DataArray></Points>")?;
-    writeln!(w, r#"<PointData Scalars="radius" Vectors="velocity">"#)?;
-    writeln!(
-        w,
-        r#"<DataArray type="Float64" Name="velocity" NumberOfComponents="3" format="ascii">"#
-    )?;
-    for v in &p.velocity {
-        writeln!(w, "{:e} {:e} {:e}", v[0], v[1], v[2])?;
-    }
-    writeln!(w, "</DataArray>")?;
-    let scalar = |w: &mut BufWriter<File>,
-                  name: &str,
-                  ty: &str,
-                  values: &mut dyn Iterator<Item = String>|
-     -> std::io::Result<()> {
-        writeln!(w, r#"<DataArray type="{ty}" Name="{name}" format="ascii">"#)?;
-        for v in values {
-            writeln!(w, "{v}")?;
-        }
-        writeln!(w, "</DataArray>")
-    };
-    scalar(
-        &mut w,
-        "id",
-        "UInt64",
-        &mut p.id.iter().map(|v| v.to_string()),
-    )?;
-    scalar(
-        &mut w,
-        "radius",
-        "Float64",
-        &mut p.radius.iter().map(|v| format!("{v:e}")),
-    )?;
-    scalar(
-        &mut w,
-        "agglomerate",
-        "UInt32",
-        &mut agglomerate.iter().map(|v| v.to_string()),
-    )?;
-    scalar(
-        &mut w,
-        "force_magnitude",
-        "Float64",
-        &mut force.iter().map(|v| format!("{v:e}")),
-    )?;
-    writeln!(w, "</PointData>")?;
-    writeln!(
-        w,
-        r#"<Verts><DataArray type="Int64" Name="connectivity" format="ascii">"#
-    )?;
-    for i in 0..n {
-        writeln!(w, "{i}")?;
-    }
-    writeln!(
-        w,
-        r#"</DataArray><DataArray type="Int64" Name="offsets" format="ascii">"#
-    )?;
-    for i in 1..=n {
-        writeln!(w, "{i}")?;
-    }
-    writeln!(w, "</DataArray></Verts>")?;
-    writeln!(w, "</Piece></PolyData></VTKFile>")?;
-    w.flush()
+    let id = data.array("id", 1, p.id.iter().copied())?;
+    let radius = data.array("radius", 1, p.radius.iter().copied())?;
+    let agglomerate = data.array("agglomerate", 1, agglomerate.iter().copied())?;
+    let force = data.array("force_magnitude", 1, force.iter().copied())?;
+    let connectivity = data.array("connectivity", 1, 0..n as i64)?;
+    let offsets = data.array("offsets", 1, 1..=n as i64)?;
+    let body = format!(
+        r#"<PolyData><Piece NumberOfPoints="{n}" NumberOfVerts="{n}" NumberOfLines="0" NumberOfStrips="0" NumberOfPolys="0">
+<Points>{points}</Points>
+<PointData Scalars="radius" Vectors="velocity">
+{velocity}
+{id}
+{radius}
+{agglomerate}
+{force}
+</PointData>
+<Verts>{connectivity}{offsets}</Verts>
+</Piece></PolyData>"#
+    );
+    data.write(path, "PolyData", &body)
 }
 
 /// The ParaView collection of all snapshots so far, rewritten after each one so that a stopped

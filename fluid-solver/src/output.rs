@@ -4,6 +4,7 @@
 use crate::flow::{FlowParams, FlowState, StepReport};
 use crate::fv::{AlongGravity, FlowBalance};
 use crate::grid::FluidGrid;
+use engine_kit::vtk::Appended;
 use nalgebra::Vector3;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -17,81 +18,72 @@ pub fn cell_velocity(grid: &FluidGrid, state: &FlowState, r: [isize; 3]) -> Vect
     })
 }
 
-/// Writes one `.vti` snapshot: velocity (cell-centred), pressure (with the driving part),
-/// fluid_fraction (particles), solid_mask (cell centre in a solid) and open_volume_fraction.
+/// Writes one `.vti` snapshot (binary, compressed: `engine_kit::vtk`): velocity
+/// (cell-centred), pressure (with the driving part), fluid_fraction (particles), solid_mask
+/// (cell centre in a solid) and open_volume_fraction.
 pub fn write_vti(
     path: &Path,
     grid: &FluidGrid,
     state: &FlowState,
     params: &FlowParams,
 ) -> std::io::Result<()> {
-    let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
     let [nx, ny, nz] = grid.n;
     let o = grid.origin;
     let h = grid.h;
-    writeln!(w, r#"<?xml version="1.0"?>"#)?;
-    writeln!(
-        w,
-        r#"<VTKFile type="ImageData" version="0.1" byte_order="LittleEndian">"#
-    )?;
-    writeln!(
-        w,
-        r#"<ImageData WholeExtent="0 {nx} 0 {ny} 0 {nz}" Origin="{:e} {:e} {:e}" Spacing="{:e} {:e} {:e}">"#,
-        o[0], o[1], o[2], h[0], h[1], h[2]
-    )?;
-    writeln!(w, r#"<Piece Extent="0 {nx} 0 {ny} 0 {nz}">"#)?;
-    writeln!(w, r#"<CellData Vectors="velocity" Scalars="pressure">"#)?;
     let cl = &grid.cells.layout;
     let mut cells = Vec::with_capacity(grid.cell_count());
     cl.for_each_real(|r| cells.push(r));
-    writeln!(
-        w,
-        r#"<DataArray type="Float64" Name="velocity" NumberOfComponents="3" format="ascii">"#
+    let mut data = Appended::default();
+    let velocity = data.array(
+        "velocity",
+        3,
+        cells.iter().flat_map(|&r| {
+            let v = cell_velocity(grid, state, r);
+            [v.x, v.y, v.z]
+        }),
     )?;
-    for &r in &cells {
-        let v = cell_velocity(grid, state, r);
-        writeln!(w, "{:e} {:e} {:e}", v[0], v[1], v[2])?;
-    }
-    writeln!(w, "</DataArray>")?;
-    writeln!(
-        w,
-        r#"<DataArray type="Float64" Name="pressure" format="ascii">"#
+    let pressure = data.array(
+        "pressure",
+        1,
+        cells.iter().map(|&r| {
+            let p = cl.index(r);
+            if grid.cells.unknown[p] == crate::grid::NONE {
+                0.0
+            } else {
+                state.p[p] + params.driving_gradient.dot(&(grid.cell_center(r) - o))
+            }
+        }),
     )?;
-    for &r in &cells {
-        let x = grid.cell_center(r);
-        let drive = params.driving_gradient.dot(&(x - o));
-        let p = cl.index(r);
-        let v = if grid.cells.unknown[p] == crate::grid::NONE {
-            0.0
-        } else {
-            state.p[p] + drive
-        };
-        writeln!(w, "{v:e}")?;
-    }
-    writeln!(w, "</DataArray>")?;
-    for (name, f) in [
-        ("fluid_fraction", &state.eps),
-        ("open_volume_fraction", &grid.cells.open_volume),
-    ] {
-        writeln!(
-            w,
-            r#"<DataArray type="Float64" Name="{name}" format="ascii">"#
-        )?;
-        for &r in &cells {
-            writeln!(w, "{:e}", f[cl.index(r)])?;
-        }
-        writeln!(w, "</DataArray>")?;
-    }
-    writeln!(
-        w,
-        r#"<DataArray type="UInt8" Name="solid_mask" format="ascii">"#
+    let fraction = data.array(
+        "fluid_fraction",
+        1,
+        cells.iter().map(|&r| state.eps[cl.index(r)]),
     )?;
-    for &r in &cells {
-        writeln!(w, "{}", grid.cells.solid_mask[cl.index(r)])?;
-    }
-    writeln!(w, "</DataArray>")?;
-    writeln!(w, "</CellData>\n</Piece>\n</ImageData>\n</VTKFile>")?;
-    w.flush()
+    let open = data.array(
+        "open_volume_fraction",
+        1,
+        cells.iter().map(|&r| grid.cells.open_volume[cl.index(r)]),
+    )?;
+    let mask = data.array(
+        "solid_mask",
+        1,
+        cells.iter().map(|&r| grid.cells.solid_mask[cl.index(r)]),
+    )?;
+    let body = format!(
+        r#"<ImageData WholeExtent="0 {nx} 0 {ny} 0 {nz}" Origin="{:e} {:e} {:e}" Spacing="{:e} {:e} {:e}">
+<Piece Extent="0 {nx} 0 {ny} 0 {nz}">
+<CellData Vectors="velocity" Scalars="pressure">
+{velocity}
+{pressure}
+{fraction}
+{open}
+{mask}
+</CellData>
+</Piece>
+</ImageData>"#,
+        o[0], o[1], o[2], h[0], h[1], h[2]
+    );
+    data.write(path, "ImageData", &body)
 }
 
 /// A series of snapshots and its `.pvd` index.

@@ -216,11 +216,7 @@ fn set_up(
             FlowModel::FiniteVolume(Box::new(FiniteVolumeFlow::from_scene(scene)?))
         }
     };
-    let fv_every = scene
-        .fluid
-        .finite_volume
-        .as_ref()
-        .map_or(0, |f| f.vtk_every_steps);
+    let fv_every = scene.fluid_snapshot_every_steps();
     let mut last_substeps = 1;
     if let Some(r) = resumed.as_mut() {
         last_substeps = r.last_substeps;

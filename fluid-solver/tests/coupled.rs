@@ -114,7 +114,8 @@ fn finite_volume_engine_answers_the_dem_each_coupling_step() {
     assert_eq!(flux.lines().count(), 1 + 1 + steps as usize, "{flux}");
     let pvd = std::fs::read_to_string(out.join("fluid/fluid.pvd")).unwrap();
     assert_eq!(pvd.matches("<DataSet").count(), 1 + steps as usize);
-    let vti = std::fs::read_to_string(out.join("fluid/fluid_0000001.vti")).unwrap();
+    let vti = std::fs::read(out.join("fluid/fluid_0000001.vti")).unwrap();
+    let vti = String::from_utf8_lossy(&vti);
     for name in [
         "velocity",
         "pressure",

@@ -111,6 +111,17 @@ impl Scene {
         }
     }
 
+    /// Number of coupling steps between fluid VTK snapshots (0: the initial field only):
+    /// `fluid.finite_volume.vtk_every_steps`, else with the particle snapshots.
+    pub fn fluid_snapshot_every_steps(&self) -> u64 {
+        let given = self
+            .fluid
+            .finite_volume
+            .as_ref()
+            .and_then(|f| f.vtk_every_steps);
+        given.unwrap_or_else(|| self.snapshot_every_steps())
+    }
+
     /// Number of coupling steps between checkpoints; `None`: no checkpoints.
     pub fn checkpoint_every_steps(&self) -> Option<u64> {
         let s = self.output.checkpoint_interval_s;

@@ -75,8 +75,10 @@ pub struct FiniteVolumeSection {
     #[serde(default = "default_steady_max_iterations")]
     pub steady_max_iterations: u64,
     /// Write a VTK snapshot every this many coupling steps; 0 = the initial field only.
+    /// Default: with the particle snapshots (`output.snapshot_interval_s`), so that a series of
+    /// both opens side by side in ParaView.
     #[serde(default)]
-    pub vtk_every_steps: u64,
+    pub vtk_every_steps: Option<u64>,
 }
 
 fn default_max_cfl() -> f64 {
