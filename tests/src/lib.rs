@@ -36,7 +36,15 @@ pub fn bin(name: &str) -> PathBuf {
             .expect("cargo runs");
         assert!(status.success(), "building the release binaries failed");
     });
-    root().join("target/release").join(name)
+    target_dir().join("release").join(name)
+}
+
+/// Where cargo builds: `CARGO_TARGET_DIR` (relative to the workspace root) or `target/`.
+pub fn target_dir() -> PathBuf {
+    match std::env::var_os("CARGO_TARGET_DIR") {
+        Some(dir) if !dir.is_empty() => root().join(dir),
+        _ => root().join("target"),
+    }
 }
 
 /// A case file of the repository.
