@@ -22,7 +22,7 @@
 //! | 0 | 8 | magic, ASCII `CFDDEMCK` |
 //! | 8 | 4 | format version, u32, [`CHECKPOINT_FORMAT_VERSION`] |
 //! | 12 | 4 | role, u32 (1 fluid, 2 dem, as in the handshake) |
-//! | 16 | 8 | case hash, u64 ([`cfddem_scene::Scene::hash`]) |
+//! | 16 | 8 | scene hash without the end time, u64 ([`resume_hash`]) |
 //! | 24 | 8 | step n, u64 |
 //! | 32 | 8 | time t_n, f64, s |
 //! | 40 | 8 | payload length L, u64 |
@@ -31,6 +31,14 @@
 //!
 //! The payload is private to each engine (its own state types); only the engine that wrote a
 //! file reads its payload.
+//!
+//! A checkpoint belongs to a scene, not to an end time: the hash in its header leaves the end
+//! time out ([`resume_hash`]), so that `--resume` with a later end time (`--end-time`, the
+//! runner's `--duration`, or an edited `run.end_time_s`) extends a finished run. The resumed
+//! run's end must lie after the checkpoint ([`check_end_time`]). Everything else of the scene
+//! must be the same: the engines' state and the outputs up to the checkpoint do not depend on
+//! the end time, so the extended run is bit for bit a run of the longer duration from the start
+//! (test `a_finished_run_resumed_with_a_longer_duration_ends_as_one_long_run`, tests/tests/resume.rs).
 
 use coupling_protocol::Role;
 use serde::de::DeserializeOwned;
@@ -42,15 +50,16 @@ use std::path::{Path, PathBuf};
 /// Folder of the checkpoints inside a run's output folder.
 pub const CHECKPOINT_DIR: &str = "checkpoint";
 pub const CHECKPOINT_MAGIC: &[u8; 8] = b"CFDDEMCK";
-/// Bumped whenever the header or an engine's payload changes shape.
-pub const CHECKPOINT_FORMAT_VERSION: u32 = 2;
+/// Bumped whenever the header or an engine's payload changes shape (3: the header's hash
+/// leaves the end time out).
+pub const CHECKPOINT_FORMAT_VERSION: u32 = 3;
 const HEADER_LEN: usize = 52;
 
 /// What a checkpoint says about itself.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CheckpointHeader {
     pub role: Role,
-    /// [`cfddem_scene::Scene::hash`] of the run that wrote it.
+    /// [`resume_hash`] of the scene of the run that wrote it.
     pub case_hash: u64,
     /// The coupling step n the state belongs to (the top of step n).
     pub step: u64,
@@ -92,11 +101,17 @@ pub enum CheckpointError {
         expected: Role,
         found: Role,
     },
-    #[error("{path}: written for case hash {found:016x}, this run's is {expected:016x}: resume with the scene and --duration of the stopped run")]
+    #[error("{path}: written for scene hash {found:016x}, this run's is {expected:016x}: resume with the scene of the stopped run (only its end time may change)")]
     WrongCase {
         path: PathBuf,
         found: u64,
         expected: u64,
+    },
+    #[error("{path}: the checkpoint is at t = {time_s:e} s and the run ends at {end_time_s:e} s: give an end time (--duration, run.end_time_s) later than the checkpoint to continue the run")]
+    EndNotAfter {
+        path: PathBuf,
+        time_s: f64,
+        end_time_s: f64,
     },
     #[error("{dir}: no step with a valid checkpoint of both engines to resume from")]
     NoPair { dir: PathBuf },
@@ -111,7 +126,35 @@ impl CheckpointError {
     }
 }
 
-/// `<role>.<step, 10 digits>.ckpt`: names sort by step.
+/// The hash a checkpoint carries: xxh3-64 of the scene's values (serde JSON) with
+/// `run.end_time_s` set to 0, so that only the end time may differ between the run that wrote
+/// it and the run that resumes from it. Unlike the handshake's case hash
+/// ([`cfddem_scene::Scene::hash`], the file's bytes) it ignores comments and layout: a
+/// checkpoint is read only by the engine that wrote it, so it need not be language-neutral.
+pub fn resume_hash(scene: &cfddem_scene::Scene) -> u64 {
+    let mut values = scene.clone();
+    values.run.end_time_s = 0.0;
+    let json = serde_json::to_vec(&values).expect("a scene serialises to JSON");
+    xxhash_rust::xxh3::xxh3_64(&json)
+}
+
+/// Refuses to resume from the checkpoint of coupling step `step` (in the file `path`) when
+/// `scene` ends at or before it: there would be nothing to run.
+pub fn check_end_time(
+    path: &Path,
+    step: u64,
+    scene: &cfddem_scene::Scene,
+) -> Result<(), CheckpointError> {
+    if step < scene.coupling_steps() {
+        return Ok(());
+    }
+    Err(CheckpointError::EndNotAfter {
+        path: path.to_owned(),
+        time_s: step as f64 * scene.coupling.dt_fluid_s,
+        end_time_s: scene.run.end_time_s,
+    })
+}
+
 /// Writes `state` as `role`'s checkpoint of coupling step `step` of `scene` into
 /// `OUT/checkpoint/`, and logs where, how large and how long it took.
 pub fn save<T: Serialize>(
@@ -124,7 +167,7 @@ pub fn save<T: Serialize>(
     let t0 = std::time::Instant::now();
     let header = CheckpointHeader {
         role,
-        case_hash: scene.hash(),
+        case_hash: resume_hash(scene),
         step,
         time_s: step as f64 * scene.coupling.dt_fluid_s,
     };
@@ -140,14 +183,16 @@ pub fn save<T: Serialize>(
 }
 
 /// Reads `role`'s checkpoint that `--resume PATH` names (a file, or an output folder's newest
-/// complete pair), checked against `scene`; returns its step and state.
+/// complete pair), checked against `scene` (its hash, and an end after the checkpoint); returns
+/// its step and state.
 pub fn load<T: DeserializeOwned>(
     path: &Path,
     scene: &cfddem_scene::Scene,
     role: Role,
 ) -> Result<(u64, T), CheckpointError> {
     let file = resolve(path, role)?;
-    let (header, state) = read(&file, role, scene.hash())?;
+    let (header, state) = read(&file, role, resume_hash(scene))?;
+    check_end_time(&file, header.step, scene)?;
     tracing::info!(
         step = header.step,
         time_s = header.time_s,
@@ -157,6 +202,7 @@ pub fn load<T: DeserializeOwned>(
     Ok((header.step, state))
 }
 
+/// `<role>.<step, 10 digits>.ckpt`: names sort by step.
 pub fn file_name(role: Role, step: u64) -> String {
     format!("{}.{step:010}.ckpt", role.as_str())
 }
@@ -519,7 +565,7 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(
-            e.contains("case hash 000000000000feed, this run's is 000000000000beef"),
+            e.contains("scene hash 000000000000feed, this run's is 000000000000beef"),
             "{e}"
         );
         let e = read::<(Vec<f64>, u64)>(&path, Role::Fluid, 0xfeed)
@@ -632,6 +678,35 @@ mod tests {
         assert_eq!(std::fs::read_to_string(&path).unwrap(), "a,b\n1,2\n5,6\n");
         let e = reopen_at(&path, 1000).unwrap_err().to_string();
         assert!(e.contains("fewer than the 1000"), "{e}");
+    }
+
+    #[test]
+    fn the_resume_hash_leaves_the_end_time_out_and_nothing_else() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../cases/validation/settling-particles.toml");
+        let text = std::fs::read_to_string(&path).unwrap();
+        let scene = cfddem_scene::Scene::parse(&text, &path).unwrap();
+        let longer = scene.clone().with_end_time(1.0, &path).unwrap();
+        assert_ne!(scene.hash(), longer.hash(), "the handshake's hash keeps it");
+        assert_eq!(resume_hash(&scene), resume_hash(&longer));
+        // The same for an end time edited in the file.
+        let edited = text.replace("end_time_s = 1e-3", "end_time_s = 2e-3");
+        assert_ne!(edited, text);
+        let edited = cfddem_scene::Scene::parse(&edited, &path).unwrap();
+        assert_eq!(resume_hash(&scene), resume_hash(&edited));
+        let heavier = cfddem_scene::Scene::parse(
+            &text.replace("density_kg_m3 = 2600", "density_kg_m3 = 2601"),
+            &path,
+        )
+        .unwrap();
+        assert_ne!(resume_hash(&scene), resume_hash(&heavier));
+        // An end at or before the checkpoint leaves nothing to run.
+        let steps = scene.coupling_steps();
+        check_end_time(&path, steps - 1, &scene).unwrap();
+        let e = check_end_time(&path, steps, &scene)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("later than the checkpoint"), "{e}");
     }
 
     fn tempdir() -> PathBuf {

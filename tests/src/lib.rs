@@ -65,6 +65,23 @@ pub fn long_run_scene(dir: &Path) -> PathBuf {
     path
 }
 
+/// The two-way golden scene (finite-volume fluid, contacts, a cylinder, insertion, an outlet)
+/// for longer runs, written into `dir`: room for the inserted particles, a row every 5 coupling
+/// steps and a checkpoint every 100.
+pub fn two_way_long_scene(dir: &Path) -> PathBuf {
+    let path = dir.join("two-way-long.toml");
+    let base = root().join("tests/golden/two-way-short.toml");
+    std::fs::write(
+        &path,
+        format!(
+            "base = {:?}\n[particles]\ncapacity = 400\n[output]\ninterval_s = 5e-5\ncheckpoint_interval_s = 1e-3\n",
+            base.display().to_string()
+        ),
+    )
+    .unwrap();
+    path
+}
+
 /// Runs `scripts/run-case` with `args`.
 pub fn run_case(args: &[&str]) -> Output {
     bin("cfddem-run");

@@ -1,26 +1,10 @@
 //! Checkpoints and `--resume`: a run killed mid-way and resumed ends with the same bits as an
-//! uninterrupted one.
+//! uninterrupted one, and so does a finished run extended to a later end time.
 
 use cfddem_tests::*;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-
-/// The two-way golden scene (finite-volume fluid, contacts, a cylinder, insertion, an outlet)
-/// run longer, with room for the inserted particles and a checkpoint every 100 coupling steps.
-fn scene(dir: &Path) -> PathBuf {
-    let path = dir.join("resume.toml");
-    let base = root().join("tests/golden/two-way-short.toml");
-    std::fs::write(
-        &path,
-        format!(
-            "base = {:?}\n[particles]\ncapacity = 400\n[output]\ninterval_s = 5e-5\ncheckpoint_interval_s = 1e-3\n",
-            base.display().to_string()
-        ),
-    )
-    .unwrap();
-    path
-}
 
 const DURATION: &str = "5e-3";
 /// Files a resumed run must reproduce byte for byte.
@@ -35,9 +19,23 @@ const OUTPUTS: [&str; 7] = [
 ];
 
 fn runner(scene: &Path, args: &[&str]) -> Command {
+    runner_for(scene, DURATION, args)
+}
+
+/// The runner on `scene` for `duration` seconds.
+fn runner_for(scene: &Path, duration: &str, args: &[&str]) -> Command {
     let mut c = Command::new(bin("cfddem-run"));
-    c.arg(scene).args(["--duration", DURATION]).args(args);
+    c.arg(scene).args(["--duration", duration]).args(args);
     c
+}
+
+/// Every file of [`OUTPUTS`] is the same, byte for byte, in both run folders.
+fn assert_same_outputs(whole: &Path, resumed: &Path) {
+    for name in OUTPUTS {
+        let (a, b) = (whole.join(name), resumed.join(name));
+        let (a, b) = (std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+        assert!(a == b, "{name} differs after the resume");
+    }
 }
 
 /// Pids of the processes whose parent is `parent` (from /proc).
@@ -70,7 +68,7 @@ fn run_to_end(scene: &Path, out: &Path) {
 #[test]
 fn a_run_killed_after_its_second_checkpoint_resumes_to_the_uninterrupted_bits() {
     let dir = tempfile::tempdir().unwrap();
-    let scene = scene(dir.path());
+    let scene = two_way_long_scene(dir.path());
     let whole = dir.path().join("whole");
     run_to_end(&scene, &whole);
 
@@ -113,11 +111,7 @@ fn a_run_killed_after_its_second_checkpoint_resumes_to_the_uninterrupted_bits() 
     let err = stderr(&o);
     assert!(o.status.success(), "{err}");
     assert!(err.contains("resumed from coupling step"), "{err}");
-    for name in OUTPUTS {
-        let (a, b) = (whole.join(name), cut.join(name));
-        let (a, b) = (std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
-        assert!(a == b, "{name} differs after the resume");
-    }
+    assert_same_outputs(&whole, &cut);
     let run: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(cut.join("run.json")).unwrap()).unwrap();
     assert!(run["resumed_from_step"].as_u64().unwrap() >= 200, "{run}");
@@ -133,10 +127,47 @@ fn a_run_killed_after_its_second_checkpoint_resumes_to_the_uninterrupted_bits() 
     );
 }
 
+/// Issue "a newcomer's first hour" item 11: a finished run of 3 ms (its last checkpoint pair at
+/// 2 ms) resumed with --duration 5 ms continues from that pair and ends with the bits of one
+/// 5 ms run from the start: the checkpoint's scene hash leaves the end time out.
 #[test]
-fn resume_refuses_a_folder_without_checkpoints_and_another_duration() {
+fn a_finished_run_resumed_with_a_longer_duration_ends_as_one_long_run() {
     let dir = tempfile::tempdir().unwrap();
-    let scene = scene(dir.path());
+    let scene = two_way_long_scene(dir.path());
+    let whole = dir.path().join("whole");
+    run_to_end(&scene, &whole);
+    let extended = dir.path().join("extended");
+    let o = runner_for(&scene, "3e-3", &["--out", extended.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let short_rows = std::fs::read_to_string(extended.join("dem_timeseries.csv"))
+        .unwrap()
+        .lines()
+        .count();
+
+    let o = runner(&scene, &["--resume", extended.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("resumed from coupling step 200"), "{err}");
+    let rows = std::fs::read_to_string(extended.join("dem_timeseries.csv"))
+        .unwrap()
+        .lines()
+        .count();
+    assert!(rows > short_rows, "{rows} rows after, {short_rows} before");
+    assert_same_outputs(&whole, &extended);
+    let run: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(extended.join("run.json")).unwrap()).unwrap();
+    assert_eq!(run["duration_s"].as_f64(), Some(5e-3), "{run}");
+    assert_eq!(run["resumed_from_step"], 200, "{run}");
+}
+
+#[test]
+fn resume_refuses_a_folder_without_checkpoints_another_scene_and_an_end_before_the_checkpoint() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = two_way_long_scene(dir.path());
     let o = runner(&scene, &["--resume", dir.path().to_str().unwrap()])
         .output()
         .unwrap();
@@ -146,20 +177,38 @@ fn resume_refuses_a_folder_without_checkpoints_and_another_duration() {
         "{}",
         stderr(&o)
     );
-    // A finished run keeps its last pair; resuming it with another end time is refused by
-    // the case hash before any engine starts, naming the file and what to give.
+    // A finished run keeps its last pair (step 400, 4 ms); resuming it to an end at or before
+    // that is refused before any engine starts, naming the file and what to give.
     let out = dir.path().join("run");
     run_to_end(&scene, &out);
-    let o = Command::new(bin("cfddem-run"))
-        .arg(&scene)
-        .args(["--duration", "6e-3", "--resume", out.to_str().unwrap()])
+    for end in ["4e-3", "3e-3"] {
+        let o = runner_for(&scene, end, &["--resume", out.to_str().unwrap()])
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(2), "{end}: {}", stderr(&o));
+        let err = stderr(&o);
+        assert!(
+            err.contains(".ckpt: the checkpoint is at t = ")
+                && err.contains("later than the checkpoint"),
+            "{end}: {err}"
+        );
+        assert!(!err.contains("[dem]") && !err.contains("[fluid]"), "{err}");
+    }
+    // Another scene (here another insertion seed) is refused by the scene hash.
+    let other = dir.path().join("other.toml");
+    std::fs::write(
+        &other,
+        std::fs::read_to_string(&scene).unwrap() + "[dem.insertion]\nplane_x_m = 0.02e-3\nrate_per_s = 2e4\nvelocity_m_s = [0.01, 0.0, 0.0]\nseed = 8\n",
+    )
+    .unwrap();
+    let o = runner(&other, &["--resume", out.to_str().unwrap()])
         .output()
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
     let err = stderr(&o);
     assert!(
-        err.contains(".ckpt: written for case hash")
-            && err.contains("--duration of the stopped run"),
+        err.contains(".ckpt: written for scene hash")
+            && err.contains("only its end time may change"),
         "{err}"
     );
 }
@@ -169,7 +218,7 @@ fn resume_refuses_a_folder_without_checkpoints_and_another_duration() {
 #[test]
 fn resume_names_a_damaged_pair_and_warns_when_it_falls_back() {
     let dir = tempfile::tempdir().unwrap();
-    let scene = scene(dir.path());
+    let scene = two_way_long_scene(dir.path());
     let out = dir.path().join("run");
     run_to_end(&scene, &out);
     let ckpt = out.join("checkpoint");

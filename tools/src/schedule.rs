@@ -10,15 +10,16 @@
 //!
 //! With [`Scheduler::resume`] a job whose `DIR/run.json` (written by the runner) says it
 //! finished, with the same duration, is kept untouched; one with a valid checkpoint pair in
-//! `DIR/checkpoint/` continues from it (`RUNNER SCENE --resume DIR`, appending to its
-//! run.log; bitwise the same result as an uninterrupted run, README "Checkpoints and
-//! resuming"); the others start afresh.
+//! `DIR/checkpoint/` before the end of this run continues from it (`RUNNER SCENE --resume
+//! DIR`, appending to its run.log; bitwise the same result as an uninterrupted run, README
+//! "Checkpoints and resuming"), a finished one with a longer duration too (it is extended);
+//! the others start afresh.
 //!
 //! A stop request (the `stop` flag, raised by [`crate::interrupt`] on Ctrl-C) sends SIGINT to
 //! every running runner, which stops its engines, and starts nothing more.
 
 use crate::display::{format_duration, Display};
-use engine_kit::checkpoint::{latest_pair, CHECKPOINT_DIR};
+use engine_kit::checkpoint::{latest_pair, read_bytes, CheckpointPair, CHECKPOINT_DIR};
 use engine_kit::progress::RunProgress;
 use serde::Deserialize;
 use std::collections::VecDeque;
@@ -288,6 +289,15 @@ impl Scheduler {
             }
             let dir = job.out.join(CHECKPOINT_DIR);
             match latest_pair(&dir) {
+                // A checkpoint at or after this run's end (a shorter --duration than the first
+                // time) has nothing to continue: the runner would refuse it.
+                Ok(Some(pair)) if !before_end(&pair, job.duration_s) => {
+                    display.log(&format!(
+                        "{}: {}: its checkpoint is not before the end of this run; starting it afresh",
+                        self.label, job.name
+                    ));
+                    None
+                }
                 Ok(pair) => pair,
                 Err(e) => {
                     display.log(&format!(
@@ -377,6 +387,15 @@ impl Scheduler {
         }
         Outcome::Failed(error)
     }
+}
+
+/// Whether the checkpoint `pair` lies before the end of a run of `duration_s` (the scene's
+/// own end when `None`, which the runner checks), by more than round-off.
+fn before_end(pair: &CheckpointPair, duration_s: Option<f64>) -> bool {
+    let Some(end_s) = duration_s else {
+        return true;
+    };
+    read_bytes(&pair.dem).is_ok_and(|(header, _)| header.time_s < end_s * (1.0 - 1e-9))
 }
 
 /// The last `n` lines of a file (none when it cannot be read).
@@ -637,6 +656,42 @@ printf '{"exit_status": "finished", "duration_s": %s, "wall_time_s": 0.3}\n' "$d
         assert_eq!(
             f.log().iter().filter(|l| l.starts_with("start ")).count(),
             2
+        );
+    }
+
+    /// A finished job's last checkpoint (here at 0.4 s): a longer duration continues from it
+    /// (the runner extends the run), a duration that ends before it starts the job afresh.
+    #[test]
+    fn resume_continues_from_a_checkpoint_before_the_end_only() {
+        let f = Fixture::new();
+        let mut job = f.job("case1", "ok.toml");
+        f.run(&f.scheduler(1, false), std::slice::from_ref(&job));
+        let dir = job.out.join(CHECKPOINT_DIR);
+        for role in [coupling_protocol::Role::Fluid, coupling_protocol::Role::Dem] {
+            let header = engine_kit::checkpoint::CheckpointHeader {
+                role,
+                case_hash: 1,
+                step: 40,
+                time_s: 0.4,
+            };
+            engine_kit::checkpoint::write(&dir, &header, &0u8).unwrap();
+        }
+        job.duration_s = Some(0.3);
+        f.run(&f.scheduler(1, true), std::slice::from_ref(&job));
+        job.duration_s = Some(1.0);
+        f.run(&f.scheduler(1, true), std::slice::from_ref(&job));
+        let starts: Vec<String> = f
+            .log()
+            .into_iter()
+            .filter(|l| l.starts_with("start "))
+            .collect();
+        assert_eq!(
+            starts,
+            [
+                "start case1 --out",
+                "start case1 --out",
+                "start case1 --resume"
+            ]
         );
     }
 

@@ -65,8 +65,9 @@ struct Args {
     log_progress_every: f64,
     /// Continue the stopped or killed run whose output folder is DIR from the newest step for
     /// which both engines left a valid checkpoint (the scene's output.checkpoint_interval_s).
-    /// Give the same CASE and --duration as the stopped run. The outputs are cut back to the
-    /// checkpoint and continued; the exchange recording is not (it starts at step 0).
+    /// Give the same CASE; --duration (or run.end_time_s) may differ: a later end extends a
+    /// finished run, an end at or before the checkpoint is refused. The outputs are cut back to
+    /// the checkpoint and continued; the exchange recording is not (it starts at step 0).
     #[arg(long, value_name = "DIR", conflicts_with_all = ["record", "out"])]
     resume: Option<PathBuf>,
 }
@@ -238,13 +239,18 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     let resume = match &args.resume {
         Some(dir) => {
             let checkpoints = dir.join(engine_kit::checkpoint::CHECKPOINT_DIR);
-            let search = engine_kit::checkpoint::find_pair(&checkpoints, Some(scene.hash()))
-                .map_err(|e| e.to_string())?;
+            let search = engine_kit::checkpoint::find_pair(
+                &checkpoints,
+                Some(engine_kit::checkpoint::resume_hash(&scene)),
+            )
+            .map_err(|e| e.to_string())?;
             match search.pair {
                 Some(pair) => {
                     for reason in &search.skipped {
                         eprintln!("run-case: warning: {reason}; resuming from an older step");
                     }
+                    engine_kit::checkpoint::check_end_time(&pair.dem, pair.step, &scene)
+                        .map_err(|e| e.to_string())?;
                     Some(pair)
                 }
                 None if search.skipped.is_empty() => {

@@ -65,9 +65,9 @@ struct Args {
     #[arg(long, value_name = "DIR", default_value = "results/paper")]
     out: PathBuf,
     /// Continue in OUT: a case whose run.json says it finished (with the same --duration) is
-    /// kept; one with a checkpoint continues from it (the runner's --resume, bitwise the same
-    /// result as an uninterrupted run); the others start afresh. Give the same --duration as
-    /// the first time.
+    /// kept; one with a checkpoint before the end continues from it (the runner's --resume,
+    /// bitwise the same result as an uninterrupted run), so a longer --duration extends the
+    /// finished cases; the others start afresh.
     #[arg(long)]
     resume: bool,
     /// Folder holding case1.toml ... case8.toml.
