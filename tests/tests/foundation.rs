@@ -308,12 +308,14 @@ fn the_runner_names_the_side_that_failed() {
 #[test]
 fn ctrl_c_stops_both_engines_and_cleans_up() {
     let dir = tempfile::tempdir().unwrap();
+    // Its own folder: the scene file in dir would make dir a non-empty output folder.
+    let out = dir.path().join("run");
     bin("cfddem-run");
     let mut runner = Command::new(root().join("scripts/run-case"))
         .args([
             long_run_scene(dir.path()).to_str().unwrap(),
             "--out",
-            dir.path().to_str().unwrap(),
+            out.to_str().unwrap(),
             "--duration",
             "50",
             "--run-id",
@@ -322,7 +324,7 @@ fn ctrl_c_stops_both_engines_and_cleans_up() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let csv = dir.path().join("dem_timeseries.csv");
+    let csv = out.join("dem_timeseries.csv");
     let start = Instant::now();
     while std::fs::read_to_string(&csv).map_or(0, |t| t.lines().count()) < 3 {
         assert!(

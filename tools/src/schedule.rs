@@ -3,10 +3,11 @@
 //!
 //! A [`Job`] is one run: a name, a scene, the runner's extra arguments and an output folder.
 //! [`Scheduler::run`] starts them in order, never more than [`Scheduler::concurrency`] at
-//! once, each as `RUNNER SCENE [--duration S] --out DIR ARGS...` with its stdout and stderr
-//! in `DIR/run.log`; it shows one progress line (redrawn on a terminal, a plain log line every
-//! [`Scheduler::log_every`] otherwise) from the `DIR/progress` file the DEM engine writes
-//! (`engine_kit::progress`), and ends with one [`Outcome`] per job.
+//! once, each as `RUNNER SCENE [--duration S] --out DIR --force ARGS...` (replacing what an
+//! earlier run left in DIR) with its stdout and stderr in `DIR/run.log`; it shows one
+//! progress line (redrawn on a terminal, a plain log line every [`Scheduler::log_every`]
+//! otherwise) from the `DIR/progress` file the DEM engine writes (`engine_kit::progress`),
+//! and ends with one [`Outcome`] per job.
 //!
 //! With [`Scheduler::resume`] a job whose `DIR/run.json` (written by the runner) says it
 //! finished, with the same duration, is kept untouched; one with a valid checkpoint pair in
@@ -328,7 +329,9 @@ impl Scheduler {
             command.arg("--resume").arg(&job.out);
             OpenOptions::new().create(true).append(true).open(&log_path)
         } else {
-            command.arg("--out").arg(&job.out);
+            // A fresh start replaces what an earlier run of the job left; the runner keeps the
+            // run.log it writes into (tools/src/run_folder.rs).
+            command.arg("--out").arg(&job.out).arg("--force");
             File::create(&log_path)
         }
         .map_err(|source| JobError::RunLog {

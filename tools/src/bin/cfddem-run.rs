@@ -43,9 +43,15 @@ struct Args {
     /// DEM engine command (program and arguments). Default: this build's dem-solver.
     #[arg(long, value_name = "CMD")]
     dem: Option<String>,
-    /// Output folder. Default: results/<run.name of the scene>.
+    /// Output folder. Default: results/<run.name of the scene>. It must be empty (lock files
+    /// aside), or missing; see --force.
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
+    /// Replace an earlier run's output folder: remove everything in it (files and folders, all
+    /// of them, not only those a run writes) before the run starts. Only a folder a run wrote
+    /// (it holds .runner.lock) is emptied; any other non-empty folder is refused.
+    #[arg(long, conflicts_with = "resume")]
+    force: bool,
     /// Simulated duration in seconds, overriding the scene's run.end_time_s.
     #[arg(long, value_name = "S")]
     duration: Option<f64>,
@@ -281,10 +287,26 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     } else {
         0.0
     };
+    let fluid = engine_command("fluid", args.fluid.as_deref(), "fluid-solver")?;
+    let dem = engine_command("dem", args.dem.as_deref(), "dem-solver")?;
     // Held to the end of the run: a second runner on this folder is refused before it starts
-    // anything (the engines lock it too, against a stray engine).
-    let _lock = engine_kit::output::lock_folder(&out, "runner").map_err(|e| e.to_string())?;
-    // What an earlier run left must not pass for this one's (an engine that writes none).
+    // anything (the engines lock it too, against a stray engine). A fresh run takes an empty
+    // folder only, or empties it with --force (tools/src/run_folder.rs).
+    let _lock = if resume.is_some() {
+        engine_kit::output::lock_folder(&out, "runner").map_err(|e| e.to_string())?
+    } else {
+        let claimed =
+            cfddem_tools::run_folder::claim(&out, args.force).map_err(|e| e.to_string())?;
+        if !claimed.removed.is_empty() {
+            eprintln!(
+                "run-case: --force: removed the {} entries an earlier run left in {}",
+                claimed.removed.len(),
+                out.display()
+            );
+        }
+        claimed.lock
+    };
+    // What an earlier segment left must not pass for this one's (an engine that writes none).
     for role in [coupling_protocol::Role::Fluid, coupling_protocol::Role::Dem] {
         let _ = std::fs::remove_file(engine_kit::timing::timing_file(&out, role));
     }
@@ -294,8 +316,6 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         .unwrap_or_else(|| fresh_run_id(&scene.run.name));
     refuse_live_run_id(&run_id)?;
     remove_dead_runs();
-    let fluid = engine_command("fluid", args.fluid.as_deref(), "fluid-solver")?;
-    let dem = engine_command("dem", args.dem.as_deref(), "dem-solver")?;
 
     let mut common = vec![
         "--case".to_owned(),
