@@ -267,6 +267,19 @@ pub fn last_csv_value(path: &Path, name: &str) -> f64 {
     rows.last().expect("rows")[k]
 }
 
+/// Width and height of a PNG file that decodes whole (every chunk's checksum, the image
+/// data), or why it does not.
+pub fn decoded_png_size(path: &Path) -> Result<(u32, u32), String> {
+    let fail = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
+    let file = std::fs::File::open(path).map_err(|e| fail(&e))?;
+    let mut reader = png::Decoder::new(std::io::BufReader::new(file))
+        .read_info()
+        .map_err(|e| fail(&e))?;
+    let mut pixels = vec![0; reader.output_buffer_size()];
+    let frame = reader.next_frame(&mut pixels).map_err(|e| fail(&e))?;
+    Ok((frame.width, frame.height))
+}
+
 /// Width and height of a PNG file: its signature and IHDR chunk must be there.
 pub fn png_size(path: &Path) -> Result<(u32, u32), String> {
     let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;

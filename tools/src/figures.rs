@@ -265,6 +265,50 @@ pub fn write_mass_figure(
     root.present().map_err(|e| fail(&e))
 }
 
+/// The breakthrough curve of a run: outlet C/C0 against time, one point per output row
+/// (`run_summary::breakthrough` defines it), with the level C/C0 = 1 (as many particles
+/// leave through the outlet as are injected) dashed.
+pub fn write_breakthrough_figure(
+    path: &Path,
+    title: &str,
+    points: &[(f64, f64)],
+) -> Result<(), FigureError> {
+    register_font()?;
+    let fail = |e: &dyn std::fmt::Display| FigureError::Draw {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    };
+    let t_end = points.iter().map(|p| p.0).fold(0.0f64, f64::max);
+    let top = points.iter().map(|p| p.1).fold(1.0f64, f64::max) * 1.1;
+    let root = BitMapBackend::new(path, (900, 560)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| fail(&e))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 22))
+        .margin(14)
+        .x_label_area_size(45)
+        .y_label_area_size(75)
+        .build_cartesian_2d(0.0..t_end.max(1e-12), 0.0..top)
+        .map_err(|e| fail(&e))?;
+    chart
+        .configure_mesh()
+        .x_desc("time (s)")
+        .y_desc("outlet C/C0")
+        .draw()
+        .map_err(|e| fail(&e))?;
+    let dashes = (0..40).map(|k| {
+        let (a, b) = (t_end * k as f64 / 40.0, t_end * (k as f64 + 0.5) / 40.0);
+        PathElement::new([(a, 1.0), (b, 1.0)], BLACK.mix(0.5))
+    });
+    chart.draw_series(dashes).map_err(|e| fail(&e))?;
+    chart
+        .draw_series(LineSeries::new(
+            points.iter().copied(),
+            PALETTE[0].stroke_width(2),
+        ))
+        .map_err(|e| fail(&e))?;
+    root.present().map_err(|e| fail(&e))
+}
+
 /// What a particle-distribution picture shows besides the particles.
 pub struct DistributionView {
     /// The domain in x and y, m.

@@ -6,11 +6,18 @@
 //! time left, particles in the domain) from the `OUT/progress` file an engine writes
 //! (`engine_kit::progress`): one line redrawn in place when stderr is a terminal, a
 //! plain log line every `--log-progress-every` seconds otherwise (CI logs, files). At the end
-//! it writes `OUT/run.json`: scene, simulated duration, wall time and exit status.
+//! it writes `OUT/run.json`: scene, simulated duration, wall time and exit status, and for a
+//! finished run its key numbers (`summary`), which it also prints, and the figures it draws
+//! into OUT (`figures`; tools/src/run_summary.rs).
+//!
+//! A fresh run takes an empty output folder only; `--force` empties an earlier run's first
+//! (tools/src/run_folder.rs). `--resume` continues a run in its folder, to a later end time
+//! too (engine-kit/src/checkpoint.rs).
 
 use cfddem_scene::Scene;
 use cfddem_tools::display::{format_duration, Display};
 use cfddem_tools::interrupt;
+use cfddem_tools::run_summary;
 use cfddem_tools::time_left::{Reading, TimeLeft};
 use clap::Parser;
 use engine_kit::cli::EXIT_BAD_INPUT;
@@ -427,6 +434,16 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         0 => loop_timing(&scene, &out, &display),
         _ => serde_json::Value::Null,
     };
+    let summary = match code {
+        0 => run_summary::summarize(&scene, &out, earlier_wall_s + wall)
+            .map_err(|e| eprintln!("run-case: warning: no summary of the run: {e}"))
+            .ok(),
+        _ => None,
+    };
+    let figures = match summary {
+        Some(_) => run_summary::figure_names(&scene),
+        None => Vec::new(),
+    };
     let record = serde_json::json!({
         "scene": std::fs::canonicalize(&args.case).unwrap_or_else(|_| args.case.clone()),
         "name": scene.run.name,
@@ -442,6 +459,8 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         "progress": RunProgress::read(&out),
         "resumed_from_step": resume.as_ref().map(|p| p.step),
         "timing": timing,
+        "summary": summary,
+        "figures": figures,
     });
     if let Err(e) = std::fs::write(
         out.join("run.json"),
@@ -465,6 +484,19 @@ fn run(args: &Args) -> Result<ExitCode, String> {
             if scene.output.settling_figure {
                 cfddem_tools::figures::write_settling_figure_of_run(&scene, &out)
                     .map_err(|e| e.to_string())?;
+            }
+            if let Some(summary) = &summary {
+                let written =
+                    run_summary::write_figures(&scene, &out).map_err(|e| e.to_string())?;
+                let mut lines = summary.lines(&scene.run.name);
+                if !written.is_empty() {
+                    let shown: Vec<String> =
+                        written.iter().map(|p| p.display().to_string()).collect();
+                    lines.push(format!("  {:<27} {}", "figures", shown.join(", ")));
+                }
+                for line in lines {
+                    eprintln!("run-case: {line}");
+                }
             }
             eprintln!(
                 "run-case: finished in {wall:.2} s; output in {}",
