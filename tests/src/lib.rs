@@ -36,7 +36,15 @@ pub fn bin(name: &str) -> PathBuf {
             .expect("cargo runs");
         assert!(status.success(), "building the release binaries failed");
     });
-    root().join("target/release").join(name)
+    target_dir().join("release").join(name)
+}
+
+/// Where cargo builds: `CARGO_TARGET_DIR` (relative to the workspace root) or `target/`.
+pub fn target_dir() -> PathBuf {
+    match std::env::var_os("CARGO_TARGET_DIR") {
+        Some(dir) if !dir.is_empty() => root().join(dir),
+        _ => root().join("target"),
+    }
 }
 
 /// A case file of the repository.
@@ -54,6 +62,23 @@ pub fn long_run_scene(dir: &Path) -> PathBuf {
     assert!(text.contains("snapshot_interval_s = 1e-2"));
     let path = dir.join("long.toml");
     std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// The two-way golden scene (finite-volume fluid, contacts, a cylinder, insertion, an outlet)
+/// for longer runs, written into `dir`: room for the inserted particles, a row every 5 coupling
+/// steps and a checkpoint every 100.
+pub fn two_way_long_scene(dir: &Path) -> PathBuf {
+    let path = dir.join("two-way-long.toml");
+    let base = root().join("tests/golden/two-way-short.toml");
+    std::fs::write(
+        &path,
+        format!(
+            "base = {:?}\n[particles]\ncapacity = 400\n[output]\ninterval_s = 5e-5\ncheckpoint_interval_s = 1e-3\n",
+            base.display().to_string()
+        ),
+    )
+    .unwrap();
     path
 }
 
@@ -240,6 +265,19 @@ pub fn last_csv_value(path: &Path, name: &str) -> f64 {
         .position(|h| h == name)
         .unwrap_or_else(|| panic!("{}: no column {name}", path.display()));
     rows.last().expect("rows")[k]
+}
+
+/// Width and height of a PNG file that decodes whole (every chunk's checksum, the image
+/// data), or why it does not.
+pub fn decoded_png_size(path: &Path) -> Result<(u32, u32), String> {
+    let fail = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
+    let file = std::fs::File::open(path).map_err(|e| fail(&e))?;
+    let mut reader = png::Decoder::new(std::io::BufReader::new(file))
+        .read_info()
+        .map_err(|e| fail(&e))?;
+    let mut pixels = vec![0; reader.output_buffer_size()];
+    let frame = reader.next_frame(&mut pixels).map_err(|e| fail(&e))?;
+    Ok((frame.width, frame.height))
 }
 
 /// Width and height of a PNG file: its signature and IHDR chunk must be there.

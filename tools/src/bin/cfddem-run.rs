@@ -6,11 +6,18 @@
 //! time left, particles in the domain) from the `OUT/progress` file an engine writes
 //! (`engine_kit::progress`): one line redrawn in place when stderr is a terminal, a
 //! plain log line every `--log-progress-every` seconds otherwise (CI logs, files). At the end
-//! it writes `OUT/run.json`: scene, simulated duration, wall time and exit status.
+//! it writes `OUT/run.json`: scene, simulated duration, wall time and exit status, and for a
+//! finished run its key numbers (`summary`), which it also prints, and the figures it draws
+//! into OUT (`figures`; tools/src/run_summary.rs).
+//!
+//! A fresh run takes an empty output folder only; `--force` empties an earlier run's first
+//! (tools/src/run_folder.rs). `--resume` continues a run in its folder, to a later end time
+//! too (engine-kit/src/checkpoint.rs).
 
 use cfddem_scene::Scene;
 use cfddem_tools::display::{format_duration, Display};
 use cfddem_tools::interrupt;
+use cfddem_tools::run_summary;
 use cfddem_tools::time_left::{Reading, TimeLeft};
 use clap::Parser;
 use engine_kit::cli::EXIT_BAD_INPUT;
@@ -43,9 +50,15 @@ struct Args {
     /// DEM engine command (program and arguments). Default: this build's dem-solver.
     #[arg(long, value_name = "CMD")]
     dem: Option<String>,
-    /// Output folder. Default: results/<run.name of the scene>.
+    /// Output folder. Default: results/<run.name of the scene>. It must be empty (lock files
+    /// aside), or missing; see --force.
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
+    /// Replace an earlier run's output folder: remove everything in it (files and folders, all
+    /// of them, not only those a run writes) before the run starts. Only a folder a run wrote
+    /// (it holds .runner.lock) is emptied; any other non-empty folder is refused.
+    #[arg(long, conflicts_with = "resume")]
+    force: bool,
     /// Simulated duration in seconds, overriding the scene's run.end_time_s.
     #[arg(long, value_name = "S")]
     duration: Option<f64>,
@@ -65,8 +78,9 @@ struct Args {
     log_progress_every: f64,
     /// Continue the stopped or killed run whose output folder is DIR from the newest step for
     /// which both engines left a valid checkpoint (the scene's output.checkpoint_interval_s).
-    /// Give the same CASE and --duration as the stopped run. The outputs are cut back to the
-    /// checkpoint and continued; the exchange recording is not (it starts at step 0).
+    /// Give the same CASE; --duration (or run.end_time_s) may differ: a later end extends a
+    /// finished run, an end at or before the checkpoint is refused. The outputs are cut back to
+    /// the checkpoint and continued; the exchange recording is not (it starts at step 0).
     #[arg(long, value_name = "DIR", conflicts_with_all = ["record", "out"])]
     resume: Option<PathBuf>,
 }
@@ -238,13 +252,18 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     let resume = match &args.resume {
         Some(dir) => {
             let checkpoints = dir.join(engine_kit::checkpoint::CHECKPOINT_DIR);
-            let search = engine_kit::checkpoint::find_pair(&checkpoints, Some(scene.hash()))
-                .map_err(|e| e.to_string())?;
+            let search = engine_kit::checkpoint::find_pair(
+                &checkpoints,
+                Some(engine_kit::checkpoint::resume_hash(&scene)),
+            )
+            .map_err(|e| e.to_string())?;
             match search.pair {
                 Some(pair) => {
                     for reason in &search.skipped {
                         eprintln!("run-case: warning: {reason}; resuming from an older step");
                     }
+                    engine_kit::checkpoint::check_end_time(&pair.dem, pair.step, &scene)
+                        .map_err(|e| e.to_string())?;
                     Some(pair)
                 }
                 None if search.skipped.is_empty() => {
@@ -275,10 +294,26 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     } else {
         0.0
     };
+    let fluid = engine_command("fluid", args.fluid.as_deref(), "fluid-solver")?;
+    let dem = engine_command("dem", args.dem.as_deref(), "dem-solver")?;
     // Held to the end of the run: a second runner on this folder is refused before it starts
-    // anything (the engines lock it too, against a stray engine).
-    let _lock = engine_kit::output::lock_folder(&out, "runner").map_err(|e| e.to_string())?;
-    // What an earlier run left must not pass for this one's (an engine that writes none).
+    // anything (the engines lock it too, against a stray engine). A fresh run takes an empty
+    // folder only, or empties it with --force (tools/src/run_folder.rs).
+    let _lock = if resume.is_some() {
+        engine_kit::output::lock_folder(&out, "runner").map_err(|e| e.to_string())?
+    } else {
+        let claimed =
+            cfddem_tools::run_folder::claim(&out, args.force).map_err(|e| e.to_string())?;
+        if !claimed.removed.is_empty() {
+            eprintln!(
+                "run-case: --force: removed the {} entries an earlier run left in {}",
+                claimed.removed.len(),
+                out.display()
+            );
+        }
+        claimed.lock
+    };
+    // What an earlier segment left must not pass for this one's (an engine that writes none).
     for role in [coupling_protocol::Role::Fluid, coupling_protocol::Role::Dem] {
         let _ = std::fs::remove_file(engine_kit::timing::timing_file(&out, role));
     }
@@ -288,8 +323,6 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         .unwrap_or_else(|| fresh_run_id(&scene.run.name));
     refuse_live_run_id(&run_id)?;
     remove_dead_runs();
-    let fluid = engine_command("fluid", args.fluid.as_deref(), "fluid-solver")?;
-    let dem = engine_command("dem", args.dem.as_deref(), "dem-solver")?;
 
     let mut common = vec![
         "--case".to_owned(),
@@ -401,6 +434,16 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         0 => loop_timing(&scene, &out, &display),
         _ => serde_json::Value::Null,
     };
+    let summary = match code {
+        0 => run_summary::summarize(&scene, &out, earlier_wall_s + wall)
+            .map_err(|e| eprintln!("run-case: warning: no summary of the run: {e}"))
+            .ok(),
+        _ => None,
+    };
+    let figures = match summary {
+        Some(_) => run_summary::figure_names(&scene),
+        None => Vec::new(),
+    };
     let record = serde_json::json!({
         "scene": std::fs::canonicalize(&args.case).unwrap_or_else(|_| args.case.clone()),
         "name": scene.run.name,
@@ -416,6 +459,8 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         "progress": RunProgress::read(&out),
         "resumed_from_step": resume.as_ref().map(|p| p.step),
         "timing": timing,
+        "summary": summary,
+        "figures": figures,
     });
     if let Err(e) = std::fs::write(
         out.join("run.json"),
@@ -439,6 +484,19 @@ fn run(args: &Args) -> Result<ExitCode, String> {
             if scene.output.settling_figure {
                 cfddem_tools::figures::write_settling_figure_of_run(&scene, &out)
                     .map_err(|e| e.to_string())?;
+            }
+            if let Some(summary) = &summary {
+                let written =
+                    run_summary::write_figures(&scene, &out).map_err(|e| e.to_string())?;
+                let mut lines = summary.lines(&scene.run.name);
+                if !written.is_empty() {
+                    let shown: Vec<String> =
+                        written.iter().map(|p| p.display().to_string()).collect();
+                    lines.push(format!("  {:<27} {}", "figures", shown.join(", ")));
+                }
+                for line in lines {
+                    eprintln!("run-case: {line}");
+                }
             }
             eprintln!(
                 "run-case: finished in {wall:.2} s; output in {}",
