@@ -57,10 +57,9 @@ impl MaterialSection {
 }
 
 /// `dem.material.normal_model`: the normal law between two particles (docs/DEM.md, "Force
-/// models"). Read through [`NormalModel::try_from`], so that a misspelt name is refused naming
-/// the key.
+/// models").
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case", try_from = "String")]
+#[serde(rename_all = "kebab-case")]
 pub enum NormalModel {
     /// `"hertz"`: Hertz-Mindlin without adhesion (paper eqs. 6-13).
     Hertz,
@@ -69,43 +68,15 @@ pub enum NormalModel {
     Jkr,
 }
 
-impl TryFrom<String> for NormalModel {
-    type Error = String;
-
-    fn try_from(value: String) -> Result<Self, String> {
-        match value.as_str() {
-            "hertz" => Ok(Self::Hertz),
-            "jkr" => Ok(Self::Jkr),
-            _ => Err(format!(
-                "`dem.material.normal_model` = {value:?}: must be \"hertz\" or \"jkr\""
-            )),
-        }
-    }
-}
-
 /// `dem.material.wall_cohesion_model`: the cohesion added to the Hertz-Mindlin particle-wall
 /// contact (docs/DEM.md, "Force models").
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case", try_from = "String")]
+#[serde(rename_all = "kebab-case")]
 pub enum WallCohesionModel {
     /// `"none"`: plain Hertz-Mindlin against the walls.
     None,
     /// `"linear"`: F = K A of paper eq. 14 on top; needs `wall_cohesion_j_m3` > 0.
     Linear,
-}
-
-impl TryFrom<String> for WallCohesionModel {
-    type Error = String;
-
-    fn try_from(value: String) -> Result<Self, String> {
-        match value.as_str() {
-            "none" => Ok(Self::None),
-            "linear" => Ok(Self::Linear),
-            _ => Err(format!(
-                "`dem.material.wall_cohesion_model` = {value:?}: must be \"none\" or \"linear\""
-            )),
-        }
-    }
 }
 
 /// A plane wall: particles stay on the side the normal points to.
@@ -152,10 +123,9 @@ pub struct CoulombSection {
 }
 
 /// The periodic images a Coulomb pair sums (`dem.coulomb.images`); docs/DEM.md has what each
-/// means physically and costs. Read through [`CoulombImages::try_from`], so that a misspelt
-/// value is refused naming the key.
+/// means physically and costs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case", try_from = "String")]
+#[serde(rename_all = "kebab-case")]
 pub enum CoulombImages {
     /// `"sum"`: every periodic image of the partner within the cutoff (a periodic lattice of
     /// copies of the domain).
@@ -167,21 +137,6 @@ pub enum CoulombImages {
     /// domain; particles still wrap through the periodic sides).
     #[serde(rename = "none")]
     FreeSpace,
-}
-
-impl TryFrom<String> for CoulombImages {
-    type Error = String;
-
-    fn try_from(value: String) -> Result<Self, String> {
-        match value.as_str() {
-            "sum" => Ok(Self::Sum),
-            "nearest" => Ok(Self::Nearest),
-            "none" => Ok(Self::FreeSpace),
-            _ => Err(format!(
-                "`dem.coulomb.images` = {value:?}: must be \"sum\", \"nearest\" or \"none\""
-            )),
-        }
-    }
 }
 
 fn one() -> u64 {

@@ -32,7 +32,7 @@ pub use dem::{
     NormalModel, PlaneWall, WallCohesionModel,
 };
 pub use domain::DomainSection;
-pub use error::SceneError;
+pub use error::{Location, SceneError};
 pub use fluid::{
     FiniteVolumeSection, FluidBoundaries, FluidBoundary, FluidMode, FluidObstacle, FluidSection,
     FluidSolverKind, InitialFlow, PrescribedFlow, WallTreatment,

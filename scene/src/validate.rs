@@ -547,7 +547,7 @@ impl Check<'_> {
             }
         }
         SceneError::Invalid {
-            path: self.path.to_owned(),
+            at: crate::error::Location::file(self.path),
             key: key.to_owned(),
             value,
             reason: reason.to_owned(),
@@ -716,11 +716,11 @@ mod tests {
             ),
             (
                 format!("{MATERIAL}normal_model = \"dmt\"\n"),
-                "`dem.material.normal_model` = \"dmt\": must be \"hertz\" or \"jkr\"",
+                "`dem.material.normal_model`: unknown variant `dmt`, expected `hertz` or `jkr`",
             ),
             (
                 format!("{MATERIAL}wall_cohesion_model = \"sjkr\"\n"),
-                "`dem.material.wall_cohesion_model` = \"sjkr\": must be \"none\" or \"linear\"",
+                "`dem.material.wall_cohesion_model`: unknown variant `sjkr`, expected `none` or `linear`",
             ),
         ];
         for (extra, expected) in cases {
@@ -771,7 +771,7 @@ mod tests {
         let msg = coulomb("images = \"all\"\n").unwrap_err().to_string();
         assert!(
             msg.contains(
-                "`dem.coulomb.images` = \"all\": must be \"sum\", \"nearest\" or \"none\""
+                "`dem.coulomb.images`: unknown variant `all`, expected one of `sum`, `nearest`, `none`"
             ),
             "{msg}"
         );

@@ -71,6 +71,70 @@ fn unknown_key_names_key_and_line() {
     );
 }
 
+/// The 1-based line of the first line of `text` that contains `part`.
+fn line_of(text: &str, part: &str) -> usize {
+    text.lines().position(|l| l.contains(part)).unwrap() + 1
+}
+
+/// An array of the wrong length was refused without its key ("invalid length 4, expected
+/// fewer elements in array") or, in a scene of one file, accepted without its extra element.
+#[test]
+fn wrong_array_length_names_key_and_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = bad_case(
+        dir.path(),
+        "[0.0, 0.0, 1e-3], [1e-4, 0.0, 1e-3],",
+        "[0.0, 0.0, 1e-3, 0.0], [1e-4, 0.0, 1e-3],",
+    );
+    let line = line_of(&std::fs::read_to_string(&path).unwrap(), "1e-3, 0.0]");
+    let err = one_line_error(&run_case(&[path.to_str().unwrap()]));
+    assert!(
+        err.contains(&format!("bad.toml:{line}:3: `particles.positions_m[0]`: "))
+            && err.contains("length 4"),
+        "{err}"
+    );
+}
+
+/// A scene on a base names the file that wrote the bad key, base or scene, and its line
+/// there (it named both files and no line).
+#[test]
+fn a_scene_on_a_base_names_the_file_and_line_of_the_bad_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(case("validation/settling-particles.toml")).unwrap();
+    let base = dir.path().join("base.toml");
+    let scene = dir.path().join("scene.toml");
+    let overlay =
+        "base = \"base.toml\"\n\n[run]\nname = \"on-base\"\n\n[particles]\ncapacity = 9\n";
+
+    std::fs::write(
+        &base,
+        text.replacen("substeps = 100", "substeps = [100]", 1),
+    )
+    .unwrap();
+    std::fs::write(&scene, overlay).unwrap();
+    let err = one_line_error(&run_case(&[scene.to_str().unwrap()]));
+    let line = line_of(&text, "substeps = 100");
+    assert!(
+        err.contains(&format!("base.toml:{line}:1: `coupling.substeps`: ")),
+        "{err}"
+    );
+
+    std::fs::write(&base, &text).unwrap();
+    std::fs::write(&scene, overlay.replace("capacity = 9", "capacity = 9.5")).unwrap();
+    let err = one_line_error(&run_case(&[scene.to_str().unwrap()]));
+    assert!(
+        err.contains("scene.toml:7:1: `particles.capacity`: ") && !err.contains("base.toml"),
+        "{err}"
+    );
+
+    std::fs::write(&scene, overlay.replace("capacity = 9", "capacity = 0")).unwrap();
+    let err = one_line_error(&run_case(&[scene.to_str().unwrap()]));
+    assert!(
+        err.contains("scene.toml:7:1: `particles.capacity` = 0: must be at least 1"),
+        "{err}"
+    );
+}
+
 #[test]
 fn out_of_range_value_names_key_and_value() {
     let dir = tempfile::tempdir().unwrap();
