@@ -1,6 +1,7 @@
 //! `[dem]`: the contact material and its named models, the walls, Coulomb repulsion,
 //! insertion, and the inlet and outlet planes.
 
+use crate::{FluidBoundary, FluidSolverKind, PrescribedFlow};
 use serde::{Deserialize, Serialize};
 
 /// Contact material of the particles (the paper's Table 3) and of the walls.
@@ -155,11 +156,47 @@ pub struct InsertionSection {
     pub plane_x_m: f64,
     /// Particles per second. The paper gives none; our assumption: 1000.
     pub rate_per_s: f64,
-    /// Initial velocity of inserted particles, m/s. The paper: the inlet velocity.
-    pub velocity_m_s: [f64; 3],
+    /// Initial velocity of inserted particles, m/s. Absent: the fluid's inlet velocity, as
+    /// the paper's particles enter (the velocity inlet at `fluid.finite_volume.boundaries.x_min`
+    /// of a finite-volume fluid, or the uniform `fluid.flow` of a prescribed one), so that the
+    /// inlet velocity is written once; a scene whose fluid has neither must give it. Read it
+    /// through [`crate::Scene::insertion_velocity_m_s`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub velocity_m_s: Option<[f64; 3]>,
     /// Seed of the placement's random numbers (runs are reproducible).
     #[serde(default)]
     pub seed: u64,
+}
+
+impl crate::Scene {
+    /// The velocity of the fluid entering the domain, m/s: the velocity inlet at
+    /// `fluid.finite_volume.boundaries.x_min` of a finite-volume fluid, or the uniform
+    /// `fluid.flow` of a prescribed one; `None` for any other fluid (a shear flow, a periodic or
+    /// pressure-driven x axis).
+    pub fn fluid_inlet_velocity_m_s(&self) -> Option<[f64; 3]> {
+        match self.fluid.solver {
+            FluidSolverKind::FiniteVolume => {
+                match &self.fluid.finite_volume.as_ref()?.boundaries.x_min {
+                    FluidBoundary::VelocityInlet { velocity_m_s } => Some(*velocity_m_s),
+                    _ => None,
+                }
+            }
+            FluidSolverKind::PrescribedFlow => match self.fluid.flow {
+                PrescribedFlow::Uniform { velocity_m_s } => Some(velocity_m_s),
+                PrescribedFlow::Shear { .. } => None,
+            },
+        }
+    }
+
+    /// The velocity inserted particles start with, m/s: `dem.insertion.velocity_m_s`, or the
+    /// fluid's inlet velocity ([`Self::fluid_inlet_velocity_m_s`]) when the scene leaves it
+    /// out. `None` without `[dem.insertion]`; validation refuses an insertion with neither.
+    pub fn insertion_velocity_m_s(&self) -> Option<[f64; 3]> {
+        let insertion = self.dem.insertion.as_ref()?;
+        insertion
+            .velocity_m_s
+            .or_else(|| self.fluid_inlet_velocity_m_s())
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
@@ -196,6 +233,63 @@ pub struct DemSection {
 mod tests {
     use super::*;
     use crate::testing::{parse, MATERIAL, MINIMAL};
+
+    /// The insertion velocity is written once: left out, it is the fluid's inlet velocity
+    /// (prescribed or finite-volume); given, it is taken as given; a fluid without an inlet
+    /// velocity makes it required, naming the key.
+    #[test]
+    fn the_insertion_velocity_is_the_inlet_velocity_unless_given() {
+        let domain = "\n[domain]\nmin_m = [-1e-3, -1e-3, -1e-3]\nmax_m = [1e-3, 1e-3, 1e-3]\n";
+        let insertion = |velocity: &str| {
+            format!("{domain}[dem.insertion]\nplane_x_m = 0.0\nrate_per_s = 10\n{velocity}")
+        };
+        let uniform = MINIMAL.replace(
+            "viscosity_pa_s = 0.001",
+            "viscosity_pa_s = 0.001\nflow = { kind = \"uniform\", velocity_m_s = [0.003, 0.0, -0.001] }",
+        );
+        let s = parse(&format!("{uniform}{}", insertion(""))).unwrap();
+        assert_eq!(s.insertion_velocity_m_s(), Some([0.003, 0.0, -0.001]));
+        let given = insertion("velocity_m_s = [0.0, 1e-4, 0.0]\n");
+        let s = parse(&format!("{uniform}{given}")).unwrap();
+        assert_eq!(s.insertion_velocity_m_s(), Some([0.0, 1e-4, 0.0]));
+        assert_eq!(
+            parse(&format!("{uniform}{domain}"))
+                .unwrap()
+                .insertion_velocity_m_s(),
+            None
+        );
+
+        let finite_volume = MINIMAL.replace(
+            "viscosity_pa_s = 0.001",
+            "viscosity_pa_s = 0.001\nsolver = \"finite-volume\"\n\
+             [fluid.finite_volume]\ncell_size_m = 2e-4\nmode = \"steady\"\n\
+             [fluid.finite_volume.boundaries]\n\
+             x_min = { kind = \"velocity-inlet\", velocity_m_s = [0.02, 0.0, 0.0] }\n\
+             x_max = { kind = \"pressure-outlet\" }\ny_min = { kind = \"wall\" }\n\
+             y_max = { kind = \"wall\" }\nz_min = { kind = \"wall\" }\nz_max = { kind = \"wall\" }",
+        );
+        let s = parse(&format!("{finite_volume}{}", insertion(""))).unwrap();
+        assert_eq!(s.insertion_velocity_m_s(), Some([0.02, 0.0, 0.0]));
+        // No inlet velocity to take: an x_min wall, or a shear flow.
+        let walled = finite_volume.replace(
+            "x_min = { kind = \"velocity-inlet\", velocity_m_s = [0.02, 0.0, 0.0] }",
+            "x_min = { kind = \"wall\" }",
+        );
+        let shear = MINIMAL.replace(
+            "viscosity_pa_s = 0.001",
+            "viscosity_pa_s = 0.001\nflow = { kind = \"shear\", rate_1_s = 10.0, z0_m = 0.0 }",
+        );
+        for fluid in [walled, shear] {
+            let msg = parse(&format!("{fluid}{}", insertion("")))
+                .unwrap_err()
+                .to_string();
+            assert!(
+                msg.contains("`dem.insertion.velocity_m_s` = (absent): must be given"),
+                "{msg}"
+            );
+            parse(&format!("{fluid}{given}")).unwrap();
+        }
+    }
 
     /// Scenes without the model keys keep their meaning: the law follows from the values, as
     /// before the keys existed; a named law that agrees with its values is taken as named.

@@ -320,7 +320,17 @@ impl Scene {
         if let Some(ins) = &dem.insertion {
             check.finite("dem.insertion.plane_x_m", ins.plane_x_m)?;
             check.positive("dem.insertion.rate_per_s", ins.rate_per_s)?;
-            check.finite3("dem.insertion.velocity_m_s", &ins.velocity_m_s)?;
+            match (ins.velocity_m_s, self.insertion_velocity_m_s()) {
+                (Some(v), _) => check.finite3("dem.insertion.velocity_m_s", &v)?,
+                (None, Some(_)) => {}
+                (None, None) => {
+                    return Err(check.invalid(
+                        "dem.insertion.velocity_m_s",
+                        "(absent)",
+                        "must be given: the fluid has no inlet velocity to start inserted particles with (fluid.finite_volume.boundaries.x_min is no velocity inlet, or fluid.flow is not uniform)",
+                    ))
+                }
+            }
             if self.domain.is_none() {
                 return Err(check.invalid(
                     "dem.insertion.plane_x_m",

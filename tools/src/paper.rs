@@ -529,7 +529,7 @@ pub fn summarize_case(
         .iter()
         .map(|c| c.center_m[0] - c.radius_m)
         .fold(f64::INFINITY, f64::min);
-    let inlet_velocity_m_s = insertion.map_or(0.0, |i| i.velocity_m_s[0]);
+    let inlet_velocity_m_s = scene.insertion_velocity_m_s().map_or(0.0, |v| v[0]);
     let entrance = Entrance {
         insertion_x_m: insertion.map_or(0.0, |i| i.plane_x_m),
         first_column_x_m,

@@ -106,7 +106,10 @@ impl DemParameters {
             insertion: dem.insertion.as_ref().map(|i| InsertionParams {
                 plane_x_m: i.plane_x_m,
                 rate_per_s: i.rate_per_s,
-                velocity_m_s: i.velocity_m_s.into(),
+                velocity_m_s: scene
+                    .insertion_velocity_m_s()
+                    .expect("validation: an insertion has a velocity, given or the inlet's")
+                    .into(),
             }),
         }
     }

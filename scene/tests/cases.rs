@@ -1,0 +1,81 @@
+//! Every scene under `cases/` loads, and the paper's cases start their particles at the inlet
+//! velocity of docs/PAPER.md's case table, the one velocity each case writes.
+
+use cfddem_scene::Scene;
+use std::path::{Path, PathBuf};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn scenes(dir: &Path, out: &mut Vec<PathBuf>) {
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.is_dir() {
+            scenes(&path, out);
+        } else if path.extension().is_some_and(|e| e == "toml") {
+            out.push(path);
+        }
+    }
+}
+
+/// The inlet velocity of each case, m/s, as docs/PAPER.md's case table gives it
+/// (`| case | charge | inlet velocity | SED | finding |`).
+fn paper_table_inlet_velocities() -> Vec<(u32, f64)> {
+    let text = std::fs::read_to_string(root().join("docs/PAPER.md")).unwrap();
+    let rows: Vec<(u32, f64)> = text
+        .lines()
+        .filter_map(|line| {
+            let cells: Vec<&str> = line.split('|').map(str::trim).collect();
+            if cells.len() != 7 {
+                return None;
+            }
+            Some((cells[1].parse().ok()?, cells[3].parse().ok()?))
+        })
+        .collect();
+    assert_eq!(
+        rows.iter().map(|r| r.0).collect::<Vec<_>>(),
+        (1..=8).collect::<Vec<_>>(),
+        "the case table of docs/PAPER.md: {rows:?}"
+    );
+    rows
+}
+
+#[test]
+fn every_scene_under_cases_loads() {
+    let mut all = Vec::new();
+    scenes(&root().join("cases"), &mut all);
+    assert!(all.len() >= 15, "{all:?}");
+    for path in &all {
+        let scene = Scene::load(path).unwrap_or_else(|e| panic!("{e}"));
+        if let Some(v) = scene.insertion_velocity_m_s() {
+            assert!(v.iter().all(|x| x.is_finite()), "{}", path.display());
+        }
+    }
+}
+
+/// The inlet velocity was once written twice per case (the fluid's inlet and
+/// `dem.insertion.velocity_m_s`); now the insertion takes the inlet's, and both equal the
+/// paper's value bit for bit.
+#[test]
+fn paper_cases_insert_at_their_inlet_velocity() {
+    for (case, inlet) in paper_table_inlet_velocities() {
+        let path = root().join(format!("cases/paper/case{case}.toml"));
+        let scene = Scene::load(&path).unwrap();
+        assert_eq!(
+            scene.fluid_inlet_velocity_m_s(),
+            Some([inlet, 0.0, 0.0]),
+            "case {case}: the fluid's inlet"
+        );
+        assert_eq!(
+            scene.insertion_velocity_m_s(),
+            Some([inlet, 0.0, 0.0]),
+            "case {case}: the inserted particles"
+        );
+        let insertion = scene.dem.insertion.as_ref().unwrap();
+        assert_eq!(
+            insertion.velocity_m_s, None,
+            "case {case} writes the inlet velocity twice"
+        );
+    }
+}
