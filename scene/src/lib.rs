@@ -17,7 +17,8 @@ mod run; // [run]
 mod error;
 mod load;
 
-// Validation of a parsed scene, and the Check helper.
+// Validation of a parsed scene, and the Check helper; the ranges it holds numbers to.
+mod ranges;
 mod validate;
 
 // What follows from a loaded scene: steps, intervals, coupling mode, hash, case terms.
@@ -40,6 +41,7 @@ pub use fluid::{
 pub use load::MAX_SCENE_BYTES;
 pub use output::OutputSection;
 pub use particles::ParticlesSection;
+pub use ranges::{value_range, Bound, Range, VALUE_RANGES};
 pub use run::RunSection;
 
 use serde::{Deserialize, Serialize};

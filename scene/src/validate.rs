@@ -1,10 +1,10 @@
 //! Validation of a parsed scene: every value checked, every refusal naming the file, key and
 //! value.
 
+use crate::ranges::{value_range, Bound};
 use crate::{
     CouplingMode, FluidBoundary, FluidObstacle, FluidSolverKind, NormalModel, PrescribedFlow,
-    Scene, SceneError, WallCohesionModel, MAX_COUPLING_STEPS, MAX_FLUID_DENSITY_KG_M3,
-    MAX_GRAVITY_M_S2, MAX_SUBSTEPS, MAX_WAIT_S,
+    Scene, SceneError, WallCohesionModel, MAX_COUPLING_STEPS,
 };
 use std::path::Path;
 
@@ -28,27 +28,16 @@ impl Scene {
                 "must be 1-64 characters from A-Z a-z 0-9 - _ . starting with a letter or digit (it names the output folder results/<run.name> and the run id)",
             ));
         }
-        check.positive("run.end_time_s", self.run.end_time_s)?;
+        check.range("run.end_time_s", self.run.end_time_s)?;
         check.finite3("run.gravity_m_s2", &self.run.gravity_m_s2)?;
         let g = self.run.gravity_m_s2;
-        check.at_most(
+        check.range(
             "run.gravity_m_s2",
             (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt(),
-            MAX_GRAVITY_M_S2,
-            "1000 g, beyond any centrifuge test",
         )?;
-        check.positive("coupling.dt_fluid_s", c.dt_fluid_s)?;
-        check.positive("coupling.dt_dem_s", c.dt_dem_s)?;
-        if c.substeps == 0 {
-            return Err(check.invalid("coupling.substeps", 0, "must be at least 1"));
-        }
-        if c.substeps > MAX_SUBSTEPS {
-            return Err(check.invalid(
-                "coupling.substeps",
-                c.substeps,
-                &format!("must be at most {MAX_SUBSTEPS:e} DEM steps per coupling step"),
-            ));
-        }
+        check.range("coupling.dt_fluid_s", c.dt_fluid_s)?;
+        check.range("coupling.dt_dem_s", c.dt_dem_s)?;
+        check.count("coupling.substeps", c.substeps)?;
         let implied = c.substeps as f64 * c.dt_dem_s;
         if (implied - c.dt_fluid_s).abs() > 1e-9 * c.dt_fluid_s {
             return Err(check.invalid(
@@ -91,36 +80,17 @@ impl Scene {
             ));
         }
         if let Some(w) = c.mapping_half_width_m {
-            check.positive("coupling.mapping_half_width_m", w)?;
+            check.range("coupling.mapping_half_width_m", w)?;
         }
-        if !(c.min_fluid_fraction > 0.0 && c.min_fluid_fraction < 1.0) {
-            return Err(check.invalid(
-                "coupling.min_fluid_fraction",
-                c.min_fluid_fraction,
-                "must lie in (0, 1)",
-            ));
-        }
-        check.non_negative(
+        check.range("coupling.min_fluid_fraction", c.min_fluid_fraction)?;
+        check.range(
             "coupling.fluid_fraction_tolerance",
             c.fluid_fraction_tolerance,
         )?;
-        check.positive("coupling.timeout_s", c.timeout_s)?;
-        check.at_most("coupling.timeout_s", c.timeout_s, MAX_WAIT_S, "one day")?;
-        check.positive("coupling.connect_timeout_s", c.connect_timeout_s)?;
-        check.at_most(
-            "coupling.connect_timeout_s",
-            c.connect_timeout_s,
-            MAX_WAIT_S,
-            "one day",
-        )?;
-        check.positive("fluid.density_kg_m3", self.fluid.density_kg_m3)?;
-        check.at_most(
-            "fluid.density_kg_m3",
-            self.fluid.density_kg_m3,
-            MAX_FLUID_DENSITY_KG_M3,
-            "denser than any liquid",
-        )?;
-        check.positive("fluid.viscosity_pa_s", self.fluid.viscosity_pa_s)?;
+        check.range("coupling.timeout_s", c.timeout_s)?;
+        check.range("coupling.connect_timeout_s", c.connect_timeout_s)?;
+        check.range("fluid.density_kg_m3", self.fluid.density_kg_m3)?;
+        check.range("fluid.viscosity_pa_s", self.fluid.viscosity_pa_s)?;
         match &self.fluid.flow {
             PrescribedFlow::Uniform { velocity_m_s } => {
                 check.finite3("fluid.flow.velocity_m_s", velocity_m_s)?
@@ -131,11 +101,9 @@ impl Scene {
             }
         }
         let p = &self.particles;
-        check.positive("particles.diameter_m", p.diameter_m)?;
-        check.positive("particles.density_kg_m3", p.density_kg_m3)?;
-        if p.capacity == 0 {
-            return Err(check.invalid("particles.capacity", 0, "must be at least 1"));
-        }
+        check.range("particles.diameter_m", p.diameter_m)?;
+        check.range("particles.density_kg_m3", p.density_kg_m3)?;
+        check.count("particles.capacity", p.capacity)?;
         if p.positions_m.len() as u64 > p.capacity {
             return Err(check.invalid(
                 "particles.capacity",
@@ -153,13 +121,11 @@ impl Scene {
         self.validate_dem(&check)?;
         self.validate_fluid(&check)?;
         if let Some(v) = self.output.snapshot_interval_s {
-            check.positive("output.snapshot_interval_s", v)?;
+            check.range("output.snapshot_interval_s", v)?;
         }
-        if !(self.output.interval_s >= 0.0 && self.output.interval_s.is_finite()) {
-            return Err(check.invalid("output.interval_s", self.output.interval_s, "must be >= 0"));
-        }
+        check.range("output.interval_s", self.output.interval_s)?;
         let every = self.output.checkpoint_interval_s;
-        check.non_negative("output.checkpoint_interval_s", every)?;
+        check.range("output.checkpoint_interval_s", every)?;
         let steps = every / c.dt_fluid_s;
         if every > 0.0 && ((steps - steps.round()).abs() > 1e-6 || steps.round() < 1.0) {
             return Err(check.invalid(
@@ -193,24 +159,12 @@ impl Scene {
         }
         let dem = &self.dem;
         if let Some(m) = &dem.material {
-            check.positive("dem.material.shear_modulus_pa", m.shear_modulus_pa)?;
-            if !(m.poisson_ratio > -1.0 && m.poisson_ratio < 0.5) {
-                return Err(check.invalid(
-                    "dem.material.poisson_ratio",
-                    m.poisson_ratio,
-                    "must lie in (-1, 0.5)",
-                ));
-            }
-            if !(m.restitution > 0.0 && m.restitution <= 1.0) {
-                return Err(check.invalid(
-                    "dem.material.restitution",
-                    m.restitution,
-                    "must lie in (0, 1]",
-                ));
-            }
-            check.non_negative("dem.material.friction", m.friction)?;
-            check.non_negative("dem.material.surface_energy_j_m2", m.surface_energy_j_m2)?;
-            check.non_negative("dem.material.wall_cohesion_j_m3", m.wall_cohesion_j_m3)?;
+            check.range("dem.material.shear_modulus_pa", m.shear_modulus_pa)?;
+            check.range("dem.material.poisson_ratio", m.poisson_ratio)?;
+            check.range("dem.material.restitution", m.restitution)?;
+            check.range("dem.material.friction", m.friction)?;
+            check.range("dem.material.surface_energy_j_m2", m.surface_energy_j_m2)?;
+            check.range("dem.material.wall_cohesion_j_m3", m.wall_cohesion_j_m3)?;
             // A named model must agree with the values it reads: a law named but switched off
             // by its value (or a value the named law would ignore) is a scene mistake.
             match (m.normal_model, m.surface_energy_j_m2 > 0.0) {
@@ -260,7 +214,7 @@ impl Scene {
             }
         }
         for (i, c) in dem.cylinders.iter().enumerate() {
-            check.positive(&format!("dem.cylinders[{i}].radius_m"), c.radius_m)?;
+            check.range(&format!("dem.cylinders[{i}].radius_m"), c.radius_m)?;
             if let Some(d) = &self.domain {
                 for k in 0..2 {
                     let inside = c.center_m[k] >= d.min_m[k] && c.center_m[k] <= d.max_m[k];
@@ -296,19 +250,13 @@ impl Scene {
             }
         }
         if let Some(c) = &dem.coulomb {
-            check.non_negative("dem.coulomb.charge_c", c.charge_c)?;
-            check.positive("dem.coulomb.cutoff_m", c.cutoff_m)?;
-            if c.refresh_every_steps == 0 {
-                return Err(check.invalid(
-                    "dem.coulomb.refresh_every_steps",
-                    0,
-                    "must be at least 1",
-                ));
-            }
+            check.range("dem.coulomb.charge_c", c.charge_c)?;
+            check.range("dem.coulomb.cutoff_m", c.cutoff_m)?;
+            check.count("dem.coulomb.refresh_every_steps", c.refresh_every_steps)?;
             if let Some(l) = c.debye_length_m {
-                check.positive("dem.coulomb.debye_length_m", l)?;
+                check.range("dem.coulomb.debye_length_m", l)?;
             }
-            check.positive("dem.coulomb.relative_permittivity", c.relative_permittivity)?;
+            check.range("dem.coulomb.relative_permittivity", c.relative_permittivity)?;
             if c.cutoff_m <= 2.0 * radius && !dem.allow_short_coulomb_cutoff {
                 return Err(check.invalid(
                     "dem.coulomb.cutoff_m",
@@ -319,7 +267,7 @@ impl Scene {
         }
         if let Some(ins) = &dem.insertion {
             check.finite("dem.insertion.plane_x_m", ins.plane_x_m)?;
-            check.positive("dem.insertion.rate_per_s", ins.rate_per_s)?;
+            check.range("dem.insertion.rate_per_s", ins.rate_per_s)?;
             match (ins.velocity_m_s, self.insertion_velocity_m_s()) {
                 (Some(v), _) => check.finite3("dem.insertion.velocity_m_s", &v)?,
                 (None, Some(_)) => {}
@@ -421,7 +369,7 @@ impl Scene {
                 "needs a [domain] box to put the grid in",
             ));
         };
-        check.positive(&key("cell_size_m"), fv.cell_size_m)?;
+        check.range(&key("cell_size_m"), fv.cell_size_m)?;
         if let Some(n) = fv.cells.filter(|n| n.contains(&0)) {
             return Err(check.invalid(
                 &key("cells"),
@@ -489,7 +437,7 @@ impl Scene {
             let at = key(&format!("obstacles[{i}]"));
             match o {
                 FluidObstacle::Cylinder { center_m, radius_m } => {
-                    check.positive(&format!("{at}.radius_m"), *radius_m)?;
+                    check.range(&format!("{at}.radius_m"), *radius_m)?;
                     if !(center_m.iter().all(|x| x.is_finite())
                         && inside(0, center_m[0])
                         && inside(1, center_m[1]))
@@ -525,20 +473,10 @@ impl Scene {
             &key("driving_pressure_gradient_pa_m"),
             &fv.driving_pressure_gradient_pa_m,
         )?;
-        if !(fv.max_cfl > 0.0 && fv.max_cfl <= 1.0) {
-            return Err(check.invalid(&key("max_cfl"), fv.max_cfl, "must lie in (0, 1]"));
-        }
-        if !(fv.max_viscous_number > 0.0 && fv.max_viscous_number <= 0.5) {
-            return Err(check.invalid(
-                &key("max_viscous_number"),
-                fv.max_viscous_number,
-                "must lie in (0, 0.5] (explicit diffusion)",
-            ));
-        }
-        check.positive(&key("steady_tolerance"), fv.steady_tolerance)?;
-        if fv.steady_max_iterations == 0 {
-            return Err(check.invalid(&key("steady_max_iterations"), 0, "must be at least 1"));
-        }
+        check.range(&key("max_cfl"), fv.max_cfl)?;
+        check.range(&key("max_viscous_number"), fv.max_viscous_number)?;
+        check.range(&key("steady_tolerance"), fv.steady_tolerance)?;
+        check.count(&key("steady_max_iterations"), fv.steady_max_iterations)?;
         Ok(())
     }
 }
@@ -564,27 +502,27 @@ impl Check<'_> {
         }
     }
 
-    fn positive(&self, key: &str, value: f64) -> Result<(), SceneError> {
-        if value > 0.0 && value.is_finite() {
+    /// `value` within the range [`VALUE_RANGES`](crate::ranges::VALUE_RANGES) gives `key`.
+    fn range(&self, key: &str, value: f64) -> Result<(), SceneError> {
+        let range =
+            value_range(key).unwrap_or_else(|| panic!("`{key}` has no range in VALUE_RANGES"));
+        if range.contains(value) {
             Ok(())
         } else {
-            Err(self.invalid(key, value, "must be a finite number > 0"))
+            Err(self.invalid(key, value, &range.refusal(value)))
         }
     }
 
-    fn non_negative(&self, key: &str, value: f64) -> Result<(), SceneError> {
-        if value >= 0.0 && value.is_finite() {
-            Ok(())
-        } else {
-            Err(self.invalid(key, value, "must be a finite number >= 0"))
-        }
-    }
-
-    fn at_most(&self, key: &str, value: f64, limit: f64, what: &str) -> Result<(), SceneError> {
-        if value <= limit {
-            Ok(())
-        } else {
-            Err(self.invalid(key, value, &format!("must be at most {limit:e} ({what})")))
+    /// A count (steps, particles, iterations) within the range of `key`.
+    fn count(&self, key: &str, value: u64) -> Result<(), SceneError> {
+        let range =
+            value_range(key).unwrap_or_else(|| panic!("`{key}` has no range in VALUE_RANGES"));
+        match range.min {
+            Bound::Closed(min) if (value as f64) < min => {
+                Err(self.invalid(key, value, &format!("must be at least {min}")))
+            }
+            _ if range.contains(value as f64) => Ok(()),
+            _ => Err(self.invalid(key, value, &range.refusal(value as f64))),
         }
     }
 
