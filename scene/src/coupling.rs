@@ -3,6 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 /// How the drag force is applied during the DEM substeps of one coupling interval.
+#[cfg_attr(test, derive(schemars::JsonSchema))]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum DragUpdate {
@@ -14,6 +15,7 @@ pub enum DragUpdate {
     Substep,
 }
 
+#[cfg_attr(test, derive(schemars::JsonSchema))]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CouplingSection {
@@ -25,8 +27,9 @@ pub struct CouplingSection {
     pub substeps: u64,
     #[serde(default)]
     pub drag_update: DragUpdate,
-    /// Drag law used by the fluid engine (see `drag::DragLaw`).
+    /// Drag law used by the fluid engine (coupling-protocol/src/drag.rs, `DragLaw`).
     #[serde(default)]
+    #[cfg_attr(test, schemars(schema_with = "crate::reference::drag_law_schema"))]
     pub drag_law: coupling_protocol::drag::DragLaw,
     /// Order of the two solvers within a coupling step. Default: sequential.
     #[serde(default)]
@@ -83,6 +86,7 @@ fn default_fluid_fraction_tolerance() -> f64 {
 }
 
 /// Order of the solvers within a coupling step (`coupling.scheme`).
+#[cfg_attr(test, derive(schemars::JsonSchema))]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum CouplingScheme {
@@ -103,6 +107,7 @@ pub enum CouplingScheme {
 /// suspension); along a periodic axis the pressure is periodic, has no mean gradient, and
 /// nothing but the grains' no-slip walls holds the fluid back: it is driven along gravity
 /// without bound, as fast as the inlet flow within hundredths of a second in the paper's slab.
+#[cfg_attr(test, derive(schemars::JsonSchema))]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum PeriodicWeight {
@@ -125,6 +130,7 @@ pub enum PeriodicWeight {
 }
 
 /// Whether the particles act back on the fluid (`coupling.mode`).
+#[cfg_attr(test, derive(schemars::JsonSchema))]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum CouplingMode {

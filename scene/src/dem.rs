@@ -5,6 +5,7 @@ use crate::{FluidBoundary, FluidSolverKind, PrescribedFlow};
 use serde::{Deserialize, Serialize};
 
 /// Contact material of the particles (the paper's Table 3) and of the walls.
+#[cfg_attr(test, derive(schemars::JsonSchema))]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MaterialSection {
@@ -59,6 +60,7 @@ impl MaterialSection {
 
 /// `dem.material.normal_model`: the normal law between two particles (docs/DEM.md, "Force
 /// models").
+#[cfg_attr(test, derive(schemars::JsonSchema))]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum NormalModel {
@@ -71,6 +73,7 @@ pub enum NormalModel {
 
 /// `dem.material.wall_cohesion_model`: the cohesion added to the Hertz-Mindlin particle-wall
 /// contact (docs/DEM.md, "Force models").
+#[cfg_attr(test, derive(schemars::JsonSchema))]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum WallCohesionModel {
@@ -81,22 +84,29 @@ pub enum WallCohesionModel {
 }
 
 /// A plane wall: particles stay on the side the normal points to.
+#[cfg_attr(test, derive(schemars::JsonSchema))]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlaneWall {
+    /// A point of the plane, m.
     pub point_m: [f64; 3],
+    /// The plane's normal, towards the particles' side; any non-zero length.
     pub normal: [f64; 3],
 }
 
 /// A solid cylinder along z (a soil grain of the paper's slab), centre (x, y).
+#[cfg_attr(test, derive(schemars::JsonSchema))]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CylinderWall {
+    /// The axis's (x, y), m; inside the domain.
     pub center_m: [f64; 2],
+    /// Radius, m. The paper: 0.25e-3.
     pub radius_m: f64,
 }
 
 /// Coulomb repulsion between charged particles (paper eq. 15).
+#[cfg_attr(test, derive(schemars::JsonSchema))]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CoulombSection {
@@ -125,6 +135,7 @@ pub struct CoulombSection {
 
 /// The periodic images a Coulomb pair sums (`dem.coulomb.images`); docs/DEM.md has what each
 /// means physically and costs.
+#[cfg_attr(test, derive(schemars::JsonSchema))]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum CoulombImages {
@@ -149,6 +160,7 @@ fn unit_permittivity() -> f64 {
 }
 
 /// Particles entering through a plane x = const.
+#[cfg_attr(test, derive(schemars::JsonSchema))]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct InsertionSection {
@@ -199,14 +211,17 @@ impl crate::Scene {
     }
 }
 
+#[cfg_attr(test, derive(schemars::JsonSchema))]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct DemSection {
     /// Contact material. Absent: particles do not touch (free particles).
     #[serde(default)]
     pub material: Option<MaterialSection>,
+    /// Plane walls.
     #[serde(default)]
     pub planes: Vec<PlaneWall>,
+    /// Solid cylinders along z: the soil grains (the fluid sees them too).
     #[serde(default)]
     pub cylinders: Vec<CylinderWall>,
     #[serde(default)]

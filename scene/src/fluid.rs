@@ -3,6 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
+#[cfg_attr(test, derive(schemars::JsonSchema))]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FluidSection {
@@ -22,6 +23,7 @@ pub struct FluidSection {
 }
 
 /// Flow model of the fluid engine (`fluid.solver`).
+#[cfg_attr(test, derive(schemars::JsonSchema))]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum FluidSolverKind {
@@ -34,12 +36,14 @@ pub enum FluidSolverKind {
 
 /// The finite-volume fluid solver (`[fluid.finite_volume]`): a staggered Cartesian grid over
 /// `[domain]`, with `dem.cylinders` and `obstacles` masked out as solids.
+#[cfg_attr(test, derive(schemars::JsonSchema))]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FiniteVolumeSection {
     /// Target cell edge, m: axis k gets max(1, round(L_k / cell_size_m)) cells. The paper: 20e-6.
     pub cell_size_m: f64,
-    /// Cells along x, y, z; overrides `cell_size_m` when given.
+    /// Cells along x, y, z, at least 1 each; overrides `cell_size_m` when given. Either way
+    /// the grid may have at most 2e8 cells.
     #[serde(default)]
     pub cells: Option<[u64; 3]>,
     /// Boundary condition on each side of the domain box.
@@ -96,6 +100,7 @@ fn default_steady_max_iterations() -> u64 {
 }
 
 /// Boundary conditions of the six sides of the domain box.
+#[cfg_attr(test, derive(schemars::JsonSchema))]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FluidBoundaries {
@@ -119,6 +124,7 @@ impl FluidBoundaries {
 }
 
 /// One side of the domain box.
+#[cfg_attr(test, derive(schemars::JsonSchema))]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum FluidBoundary {
@@ -136,6 +142,7 @@ pub enum FluidBoundary {
 }
 
 /// A solid seen by the fluid only.
+#[cfg_attr(test, derive(schemars::JsonSchema))]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum FluidObstacle {
@@ -146,6 +153,7 @@ pub enum FluidObstacle {
 }
 
 /// Treatment of a solid's no-slip wall on the Cartesian grid.
+#[cfg_attr(test, derive(schemars::JsonSchema))]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum WallTreatment {
@@ -158,6 +166,7 @@ pub enum WallTreatment {
 }
 
 /// Transient or steady (frozen) fluid.
+#[cfg_attr(test, derive(schemars::JsonSchema))]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum FluidMode {
@@ -167,6 +176,7 @@ pub enum FluidMode {
 }
 
 /// Initial field of a transient run.
+#[cfg_attr(test, derive(schemars::JsonSchema))]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum InitialFlow {
@@ -178,6 +188,7 @@ pub enum InitialFlow {
 }
 
 /// An analytic flow field, for one-way coupling without CFD.
+#[cfg_attr(test, derive(schemars::JsonSchema))]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum PrescribedFlow {

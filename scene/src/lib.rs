@@ -27,6 +27,9 @@ mod derived;
 #[cfg(test)]
 mod testing; // the scenes the unit tests start from
 
+#[cfg(test)]
+mod reference; // docs/SCENE.md from the schema, and the test that keeps it in step
+
 pub use coupling::{CouplingMode, CouplingScheme, CouplingSection, DragUpdate, PeriodicWeight};
 pub use dem::{
     CoulombImages, CoulombSection, CylinderWall, DemSection, InsertionSection, MaterialSection,
@@ -61,13 +64,19 @@ pub const MAX_FLUID_DENSITY_KG_M3: f64 = 1e5;
 /// Standard gravity, m/s^2 (CGPM 1901 conventional value).
 pub const STANDARD_GRAVITY_M_S2: f64 = 9.80665;
 
+#[cfg_attr(test, derive(schemars::JsonSchema))]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Scene {
+    /// The scene's name, end time and gravity.
     pub run: RunSection,
+    /// The time steps, the drag, the scheme and mode, the mapping, the waits.
     pub coupling: CouplingSection,
+    /// The medium, and the flow: prescribed or finite-volume.
     pub fluid: FluidSection,
+    /// Size, density, capacity and the initial particles.
     pub particles: ParticlesSection,
+    /// Output intervals, recordings, figures, checkpoints.
     #[serde(default)]
     pub output: OutputSection,
     /// The simulation box. Absent: unbounded, nothing periodic.
