@@ -1,9 +1,11 @@
 //! `[dem]`: the contact material and its named models, the walls, Coulomb repulsion,
 //! insertion, and the inlet and outlet planes.
 
+use crate::{FluidBoundary, FluidSolverKind, PrescribedFlow};
 use serde::{Deserialize, Serialize};
 
 /// Contact material of the particles (the paper's Table 3) and of the walls.
+#[cfg_attr(test, derive(schemars::JsonSchema))]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MaterialSection {
@@ -57,10 +59,10 @@ impl MaterialSection {
 }
 
 /// `dem.material.normal_model`: the normal law between two particles (docs/DEM.md, "Force
-/// models"). Read through [`NormalModel::try_from`], so that a misspelt name is refused naming
-/// the key.
+/// models").
+#[cfg_attr(test, derive(schemars::JsonSchema))]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case", try_from = "String")]
+#[serde(rename_all = "kebab-case")]
 pub enum NormalModel {
     /// `"hertz"`: Hertz-Mindlin without adhesion (paper eqs. 6-13).
     Hertz,
@@ -69,24 +71,11 @@ pub enum NormalModel {
     Jkr,
 }
 
-impl TryFrom<String> for NormalModel {
-    type Error = String;
-
-    fn try_from(value: String) -> Result<Self, String> {
-        match value.as_str() {
-            "hertz" => Ok(Self::Hertz),
-            "jkr" => Ok(Self::Jkr),
-            _ => Err(format!(
-                "`dem.material.normal_model` = {value:?}: must be \"hertz\" or \"jkr\""
-            )),
-        }
-    }
-}
-
 /// `dem.material.wall_cohesion_model`: the cohesion added to the Hertz-Mindlin particle-wall
 /// contact (docs/DEM.md, "Force models").
+#[cfg_attr(test, derive(schemars::JsonSchema))]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case", try_from = "String")]
+#[serde(rename_all = "kebab-case")]
 pub enum WallCohesionModel {
     /// `"none"`: plain Hertz-Mindlin against the walls.
     None,
@@ -94,37 +83,30 @@ pub enum WallCohesionModel {
     Linear,
 }
 
-impl TryFrom<String> for WallCohesionModel {
-    type Error = String;
-
-    fn try_from(value: String) -> Result<Self, String> {
-        match value.as_str() {
-            "none" => Ok(Self::None),
-            "linear" => Ok(Self::Linear),
-            _ => Err(format!(
-                "`dem.material.wall_cohesion_model` = {value:?}: must be \"none\" or \"linear\""
-            )),
-        }
-    }
-}
-
 /// A plane wall: particles stay on the side the normal points to.
+#[cfg_attr(test, derive(schemars::JsonSchema))]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlaneWall {
+    /// A point of the plane, m.
     pub point_m: [f64; 3],
+    /// The plane's normal, towards the particles' side; any non-zero length.
     pub normal: [f64; 3],
 }
 
 /// A solid cylinder along z (a soil grain of the paper's slab), centre (x, y).
+#[cfg_attr(test, derive(schemars::JsonSchema))]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CylinderWall {
+    /// The axis's (x, y), m; inside the domain.
     pub center_m: [f64; 2],
+    /// Radius, m. The paper: 0.25e-3.
     pub radius_m: f64,
 }
 
 /// Coulomb repulsion between charged particles (paper eq. 15).
+#[cfg_attr(test, derive(schemars::JsonSchema))]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CoulombSection {
@@ -152,10 +134,10 @@ pub struct CoulombSection {
 }
 
 /// The periodic images a Coulomb pair sums (`dem.coulomb.images`); docs/DEM.md has what each
-/// means physically and costs. Read through [`CoulombImages::try_from`], so that a misspelt
-/// value is refused naming the key.
+/// means physically and costs.
+#[cfg_attr(test, derive(schemars::JsonSchema))]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case", try_from = "String")]
+#[serde(rename_all = "kebab-case")]
 pub enum CoulombImages {
     /// `"sum"`: every periodic image of the partner within the cutoff (a periodic lattice of
     /// copies of the domain).
@@ -169,21 +151,6 @@ pub enum CoulombImages {
     FreeSpace,
 }
 
-impl TryFrom<String> for CoulombImages {
-    type Error = String;
-
-    fn try_from(value: String) -> Result<Self, String> {
-        match value.as_str() {
-            "sum" => Ok(Self::Sum),
-            "nearest" => Ok(Self::Nearest),
-            "none" => Ok(Self::FreeSpace),
-            _ => Err(format!(
-                "`dem.coulomb.images` = {value:?}: must be \"sum\", \"nearest\" or \"none\""
-            )),
-        }
-    }
-}
-
 fn one() -> u64 {
     1
 }
@@ -193,6 +160,7 @@ fn unit_permittivity() -> f64 {
 }
 
 /// Particles entering through a plane x = const.
+#[cfg_attr(test, derive(schemars::JsonSchema))]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct InsertionSection {
@@ -200,21 +168,60 @@ pub struct InsertionSection {
     pub plane_x_m: f64,
     /// Particles per second. The paper gives none; our assumption: 1000.
     pub rate_per_s: f64,
-    /// Initial velocity of inserted particles, m/s. The paper: the inlet velocity.
-    pub velocity_m_s: [f64; 3],
+    /// Initial velocity of inserted particles, m/s. Absent: the fluid's inlet velocity, as
+    /// the paper's particles enter (the velocity inlet at `fluid.finite_volume.boundaries.x_min`
+    /// of a finite-volume fluid, or the uniform `fluid.flow` of a prescribed one), so that the
+    /// inlet velocity is written once; a scene whose fluid has neither must give it. Read it
+    /// through [`crate::Scene::insertion_velocity_m_s`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub velocity_m_s: Option<[f64; 3]>,
     /// Seed of the placement's random numbers (runs are reproducible).
     #[serde(default)]
     pub seed: u64,
 }
 
+impl crate::Scene {
+    /// The velocity of the fluid entering the domain, m/s: the velocity inlet at
+    /// `fluid.finite_volume.boundaries.x_min` of a finite-volume fluid, or the uniform
+    /// `fluid.flow` of a prescribed one; `None` for any other fluid (a shear flow, a periodic or
+    /// pressure-driven x axis).
+    pub fn fluid_inlet_velocity_m_s(&self) -> Option<[f64; 3]> {
+        match self.fluid.solver {
+            FluidSolverKind::FiniteVolume => {
+                match &self.fluid.finite_volume.as_ref()?.boundaries.x_min {
+                    FluidBoundary::VelocityInlet { velocity_m_s } => Some(*velocity_m_s),
+                    _ => None,
+                }
+            }
+            FluidSolverKind::PrescribedFlow => match self.fluid.flow {
+                PrescribedFlow::Uniform { velocity_m_s } => Some(velocity_m_s),
+                PrescribedFlow::Shear { .. } => None,
+            },
+        }
+    }
+
+    /// The velocity inserted particles start with, m/s: `dem.insertion.velocity_m_s`, or the
+    /// fluid's inlet velocity ([`Self::fluid_inlet_velocity_m_s`]) when the scene leaves it
+    /// out. `None` without `[dem.insertion]`; validation refuses an insertion with neither.
+    pub fn insertion_velocity_m_s(&self) -> Option<[f64; 3]> {
+        let insertion = self.dem.insertion.as_ref()?;
+        insertion
+            .velocity_m_s
+            .or_else(|| self.fluid_inlet_velocity_m_s())
+    }
+}
+
+#[cfg_attr(test, derive(schemars::JsonSchema))]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct DemSection {
     /// Contact material. Absent: particles do not touch (free particles).
     #[serde(default)]
     pub material: Option<MaterialSection>,
+    /// Plane walls.
     #[serde(default)]
     pub planes: Vec<PlaneWall>,
+    /// Solid cylinders along z: the soil grains (the fluid sees them too).
     #[serde(default)]
     pub cylinders: Vec<CylinderWall>,
     #[serde(default)]
@@ -241,6 +248,63 @@ pub struct DemSection {
 mod tests {
     use super::*;
     use crate::testing::{parse, MATERIAL, MINIMAL};
+
+    /// The insertion velocity is written once: left out, it is the fluid's inlet velocity
+    /// (prescribed or finite-volume); given, it is taken as given; a fluid without an inlet
+    /// velocity makes it required, naming the key.
+    #[test]
+    fn the_insertion_velocity_is_the_inlet_velocity_unless_given() {
+        let domain = "\n[domain]\nmin_m = [-1e-3, -1e-3, -1e-3]\nmax_m = [1e-3, 1e-3, 1e-3]\n";
+        let insertion = |velocity: &str| {
+            format!("{domain}[dem.insertion]\nplane_x_m = 0.0\nrate_per_s = 10\n{velocity}")
+        };
+        let uniform = MINIMAL.replace(
+            "viscosity_pa_s = 0.001",
+            "viscosity_pa_s = 0.001\nflow = { kind = \"uniform\", velocity_m_s = [0.003, 0.0, -0.001] }",
+        );
+        let s = parse(&format!("{uniform}{}", insertion(""))).unwrap();
+        assert_eq!(s.insertion_velocity_m_s(), Some([0.003, 0.0, -0.001]));
+        let given = insertion("velocity_m_s = [0.0, 1e-4, 0.0]\n");
+        let s = parse(&format!("{uniform}{given}")).unwrap();
+        assert_eq!(s.insertion_velocity_m_s(), Some([0.0, 1e-4, 0.0]));
+        assert_eq!(
+            parse(&format!("{uniform}{domain}"))
+                .unwrap()
+                .insertion_velocity_m_s(),
+            None
+        );
+
+        let finite_volume = MINIMAL.replace(
+            "viscosity_pa_s = 0.001",
+            "viscosity_pa_s = 0.001\nsolver = \"finite-volume\"\n\
+             [fluid.finite_volume]\ncell_size_m = 2e-4\nmode = \"steady\"\n\
+             [fluid.finite_volume.boundaries]\n\
+             x_min = { kind = \"velocity-inlet\", velocity_m_s = [0.02, 0.0, 0.0] }\n\
+             x_max = { kind = \"pressure-outlet\" }\ny_min = { kind = \"wall\" }\n\
+             y_max = { kind = \"wall\" }\nz_min = { kind = \"wall\" }\nz_max = { kind = \"wall\" }",
+        );
+        let s = parse(&format!("{finite_volume}{}", insertion(""))).unwrap();
+        assert_eq!(s.insertion_velocity_m_s(), Some([0.02, 0.0, 0.0]));
+        // No inlet velocity to take: an x_min wall, or a shear flow.
+        let walled = finite_volume.replace(
+            "x_min = { kind = \"velocity-inlet\", velocity_m_s = [0.02, 0.0, 0.0] }",
+            "x_min = { kind = \"wall\" }",
+        );
+        let shear = MINIMAL.replace(
+            "viscosity_pa_s = 0.001",
+            "viscosity_pa_s = 0.001\nflow = { kind = \"shear\", rate_1_s = 10.0, z0_m = 0.0 }",
+        );
+        for fluid in [walled, shear] {
+            let msg = parse(&format!("{fluid}{}", insertion("")))
+                .unwrap_err()
+                .to_string();
+            assert!(
+                msg.contains("`dem.insertion.velocity_m_s` = (absent): must be given"),
+                "{msg}"
+            );
+            parse(&format!("{fluid}{given}")).unwrap();
+        }
+    }
 
     /// Scenes without the model keys keep their meaning: the law follows from the values, as
     /// before the keys existed; a named law that agrees with its values is taken as named.

@@ -17,7 +17,8 @@ mod run; // [run]
 mod error;
 mod load;
 
-// Validation of a parsed scene, and the Check helper.
+// Validation of a parsed scene, and the Check helper; the ranges it holds numbers to.
+mod ranges;
 mod validate;
 
 // What follows from a loaded scene: steps, intervals, coupling mode, hash, case terms.
@@ -26,13 +27,16 @@ mod derived;
 #[cfg(test)]
 mod testing; // the scenes the unit tests start from
 
+#[cfg(test)]
+mod reference; // docs/SCENE.md from the schema, and the test that keeps it in step
+
 pub use coupling::{CouplingMode, CouplingScheme, CouplingSection, DragUpdate, PeriodicWeight};
 pub use dem::{
     CoulombImages, CoulombSection, CylinderWall, DemSection, InsertionSection, MaterialSection,
     NormalModel, PlaneWall, WallCohesionModel,
 };
 pub use domain::DomainSection;
-pub use error::SceneError;
+pub use error::{Location, SceneError};
 pub use fluid::{
     FiniteVolumeSection, FluidBoundaries, FluidBoundary, FluidMode, FluidObstacle, FluidSection,
     FluidSolverKind, InitialFlow, PrescribedFlow, WallTreatment,
@@ -40,6 +44,7 @@ pub use fluid::{
 pub use load::MAX_SCENE_BYTES;
 pub use output::OutputSection;
 pub use particles::ParticlesSection;
+pub use ranges::{value_range, Bound, Range, VALUE_RANGES};
 pub use run::RunSection;
 
 use serde::{Deserialize, Serialize};
@@ -59,13 +64,19 @@ pub const MAX_FLUID_DENSITY_KG_M3: f64 = 1e5;
 /// Standard gravity, m/s^2 (CGPM 1901 conventional value).
 pub const STANDARD_GRAVITY_M_S2: f64 = 9.80665;
 
+#[cfg_attr(test, derive(schemars::JsonSchema))]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Scene {
+    /// The scene's name, end time and gravity.
     pub run: RunSection,
+    /// The time steps, the drag, the scheme and mode, the mapping, the waits.
     pub coupling: CouplingSection,
+    /// The medium, and the flow: prescribed or finite-volume.
     pub fluid: FluidSection,
+    /// Size, density, capacity and the initial particles.
     pub particles: ParticlesSection,
+    /// Output intervals, recordings, figures, checkpoints.
     #[serde(default)]
     pub output: OutputSection,
     /// The simulation box. Absent: unbounded, nothing periodic.
