@@ -133,6 +133,7 @@ impl CoupledEngine for DemEngine {
                 });
             }
             sim.set_fluid(samples);
+            sim.check_drag_step()?;
             Ok(())
         })?
     }

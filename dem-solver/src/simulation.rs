@@ -110,6 +110,14 @@ pub enum NumericalError {
     Neighbors(#[from] NeighborError),
     #[error("dem.coulomb: {0}")]
     Coulomb(String),
+    #[error("particle {id} at t = {time_s:e} s: its drag relaxation time m / K_D = {relaxation_time_s:.3e} s is shorter than the {step_s:e} s over which the drag is applied, so the explicit drag update would overshoot the fluid velocity; reduce {key} below {relaxation_time_s:.3e} s (larger particles or a less viscous fluid relax more slowly)")]
+    StiffDrag {
+        id: u64,
+        relaxation_time_s: f64,
+        step_s: f64,
+        time_s: f64,
+        key: &'static str,
+    },
 }
 
 /// Running totals of the particle population.
@@ -290,6 +298,12 @@ impl DemSimulation {
     /// Takes the fluid samples of the interval (same particle order as sent).
     pub fn set_fluid(&mut self, samples: &[FluidSample]) {
         fluid::set_fluid(&self.params, &mut self.state, samples);
+    }
+
+    /// Refuses fluid samples whose drag is too stiff for the explicit drag update
+    /// (`simulation/fluid.rs`, `check_drag_step`).
+    pub fn check_drag_step(&self) -> Result<(), NumericalError> {
+        fluid::check_drag_step(&self.params, &self.state)
     }
 
     /// Advances one coupling interval, accumulating the momentum each particle receives from

@@ -261,3 +261,30 @@ fn a_300_kb_abort_reason_is_shown_as_one_short_line() {
     short_lines(&err);
     assert!(err.contains("more bytes)"), "{err}");
 }
+
+/// Particles of 0.2 um relax towards the fluid in tau = rho d^2 / (18 mu) = 5.8e-9 s, far
+/// below the DEM step of 1e-7 s: the explicit drag update would overshoot, so the DEM stops at
+/// the first exchange naming the relaxation time and the key, and nothing is left behind.
+#[test]
+fn a_drag_too_stiff_for_its_step_stops_the_run_naming_the_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = bad_case(dir.path(), "diameter_m = 20e-6", "diameter_m = 0.2e-6");
+    let run_id = format!("stiffdrag{}", std::process::id());
+    let out = dir.path().join("out");
+    let o = run_case(&[
+        path.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--run-id",
+        &run_id,
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(
+        err.contains("drag relaxation time m / K_D = 5.778e-9 s")
+            && err.contains("reduce coupling.dt_dem_s"),
+        "{err}"
+    );
+    assert!(!err.contains("overflowed"), "{err}");
+    assert!(shm_leftovers(&run_id).is_empty());
+}

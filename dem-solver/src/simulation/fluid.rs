@@ -3,7 +3,7 @@
 
 use super::params::DemParameters;
 use super::state::DemState;
-use super::FluidForce;
+use super::{FluidForce, NumericalError};
 use cfddem_scene::DragUpdate;
 use coupling_protocol::FluidSample;
 use nalgebra::Vector3;
@@ -35,6 +35,42 @@ pub(super) fn set_fluid(params: &DemParameters, state: &mut DemState, samples: &
         state.force[i] += new - state.drag[i];
         state.drag[i] = new;
     }
+}
+
+/// Refuses a drag too stiff for its explicit update. Over one application of the drag (a DEM
+/// step when it is re-evaluated every substep, the whole coupling interval when it is held) the
+/// slip u - v relaxes by the fraction K_D dt / m (explicit Euler of dv/dt = (u - v) / tau,
+/// tau = m / K_D). Above 1 the particle's velocity passes the fluid's within one application
+/// and the slip reverses sign; above 2 it grows without bound. Small particles (tau = rho d^2 /
+/// 18 mu in Stokes drag: 5.8e-9 s for the paper's material at 0.2 um, against dt_dem = 1e-7 s)
+/// and viscous fluids get there, so the run stops at the first such particle, naming the
+/// relaxation time and the key that brings the step below it (docs/COUPLING.md, "A drag too
+/// stiff for its step is refused").
+pub(super) fn check_drag_step(
+    params: &DemParameters,
+    state: &DemState,
+) -> Result<(), NumericalError> {
+    let (step, key) = match params.drag_update {
+        DragUpdate::Substep => (params.dt_s, "coupling.dt_dem_s"),
+        DragUpdate::Interval => (
+            params.interval_s,
+            "coupling.dt_fluid_s, or set coupling.drag_update = \"substep\"",
+        ),
+    };
+    let p = &state.particles;
+    for (i, f) in state.fluid.iter().enumerate() {
+        let relaxation = f.drag_coefficient * p.inv_mass[i] * step;
+        if relaxation > 1.0 {
+            return Err(NumericalError::StiffDrag {
+                id: p.id[i],
+                relaxation_time_s: 1.0 / (f.drag_coefficient * p.inv_mass[i]),
+                step_s: step,
+                time_s: state.time_s,
+                key,
+            });
+        }
+    }
+    Ok(())
 }
 
 /// The fluid force on a particle at velocity `v`.

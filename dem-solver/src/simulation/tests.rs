@@ -411,3 +411,50 @@ fn a_contact_present_at_the_start_acts_in_full_from_the_first_step() {
     );
     assert!((dv2 - dv1).abs() <= 1e-6 * expect, "{dv2:e} vs {dv1:e}");
 }
+
+/// The drag check's boundary is the particle's relaxation time: in Stokes drag K_D = 3 pi mu d
+/// and m = rho pi d^3 / 6, so tau = m / K_D = rho d^2 / (18 mu). A particle whose tau is 10 %
+/// above the step the drag is applied over runs; 10 % below, it is refused, naming tau (to
+/// round-off) and the key; "interval" applies it over the coupling step, "substep" over a DEM
+/// step.
+#[test]
+fn a_drag_stiffer_than_its_step_is_refused_at_the_relaxation_time() {
+    let (mu, rho) = (1e-3f64, 2600.0f64);
+    for (mode, step) in [("substep", 1e-7), ("interval", 1e-5)] {
+        let d_at_step = (18.0 * mu * step / rho).sqrt();
+        for (factor, refused) in [(1.1f64, false), (0.9, true)] {
+            let d = d_at_step * factor.sqrt();
+            let text = format!(
+                "[run]\nname = \"unit\"\nend_time_s = 1e-3\n[coupling]\ndt_fluid_s = 1e-5\ndt_dem_s = 1e-7\nsubsteps = 100\ndrag_update = \"{mode}\"\n[fluid]\ndensity_kg_m3 = 998.2\nviscosity_pa_s = {mu:e}\n[particles]\ndiameter_m = {d:e}\ndensity_kg_m3 = {rho:e}\ncapacity = 1\npositions_m = [[0.0, 0.0, 0.0]]\n"
+            );
+            let s = Scene::parse(&text, Path::new("unit.toml")).unwrap();
+            let mut sim = DemSimulation::from_scene(&s).unwrap();
+            let k = 3.0 * core::f64::consts::PI * mu * d;
+            sim.set_fluid(&[FluidSample {
+                drag_coefficient_n_s_m: k,
+                ..Default::default()
+            }]);
+            let tau = rho * d * d / (18.0 * mu);
+            match sim.check_drag_step() {
+                Ok(()) => assert!(!refused, "{mode}: tau {tau:e} s, step {step:e} s"),
+                Err(NumericalError::StiffDrag {
+                    relaxation_time_s,
+                    step_s,
+                    key,
+                    ..
+                }) => {
+                    assert!(refused, "{mode}: tau {tau:e} s refused");
+                    assert!((relaxation_time_s - tau).abs() < 1e-12 * tau);
+                    assert_eq!(step_s, step);
+                    let expected = if mode == "substep" {
+                        "coupling.dt_dem_s"
+                    } else {
+                        "coupling.drag_update"
+                    };
+                    assert!(key.contains(expected), "{key}");
+                }
+                Err(e) => panic!("{e}"),
+            }
+        }
+    }
+}
