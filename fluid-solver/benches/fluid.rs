@@ -80,7 +80,7 @@ fn main() {
             flow.transient.pressure.refactorize().unwrap();
             factor.push(t0.elapsed().as_secs_f64());
             let t0 = Instant::now();
-            flow.transient.pressure.solve(&mut rhs);
+            flow.transient.pressure.solve(&mut rhs).unwrap();
             solve.push(t0.elapsed().as_secs_f64());
         }
         println!(

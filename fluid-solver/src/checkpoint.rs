@@ -79,7 +79,7 @@ mod tests {
             step(&mut flow, n);
             step(&mut restored, n);
         }
-        assert!(flow.transient.pressure.last_cg_iterations > 0);
+        assert!(flow.transient.pressure.last_cg_iterations() > 0);
         assert_eq!(bytes(&restored.checkpoint()), bytes(&flow.checkpoint()));
         let probe = &particles(3)[2];
         assert_eq!(

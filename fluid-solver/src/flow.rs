@@ -19,6 +19,7 @@
 
 use crate::grid::{FluidGrid, Side};
 use crate::pressure::{face_weights, PressureError, PressureSolver};
+use cfddem_scene::PressureSolverKind;
 use nalgebra::Vector3;
 
 /// Physical and numerical parameters of the fluid.
@@ -34,6 +35,8 @@ pub struct FlowParams {
     pub max_cfl: f64,
     /// Largest viscous number nu dt sum_k 1/h_k^2 of a substep.
     pub max_viscous_number: f64,
+    /// Solver of the pressure equation (`fluid.finite_volume.pressure_solver`).
+    pub pressure_solver: PressureSolverKind,
 }
 
 impl FlowParams {
@@ -168,7 +171,7 @@ impl TransientSolver {
     ) -> Result<Self, PressureError> {
         let face_fraction = state.face_fraction(grid);
         let weights = face_weights(grid, &face_fraction);
-        let pressure = PressureSolver::new(grid, &weights)?;
+        let pressure = PressureSolver::new(grid, &weights, params.pressure_solver)?;
         let flux_weight = flux_weights(grid, &face_fraction);
         let mut body = Default::default();
         body_acceleration(grid, state, &params, &face_fraction, &mut body);
@@ -287,16 +290,21 @@ impl TransientSolver {
     /// Advances `state` by `dt` (one coupling step), in as many equal substeps as stability
     /// requires.
     /// Expects the ghosts of `state` filled (every constructor and solver leaves them so).
-    pub fn advance(&mut self, grid: &FluidGrid, state: &mut FlowState, dt: f64) -> StepReport {
+    pub fn advance(
+        &mut self,
+        grid: &FluidGrid,
+        state: &mut FlowState,
+        dt: f64,
+    ) -> Result<StepReport, PressureError> {
         let (rate, speed2) = Self::speeds(grid, state);
         let substeps = (dt / self.limit(grid, rate, speed2)).ceil().max(1.0) as u32;
         let h = dt / substeps as f64;
         let mut pressure_iterations = 0;
         for _ in 0..substeps {
-            self.substep(grid, state, h);
-            pressure_iterations += self.pressure.last_cg_iterations;
+            self.substep(grid, state, h)?;
+            pressure_iterations += self.pressure.last_cg_iterations();
         }
-        StepReport {
+        Ok(StepReport {
             substeps,
             dt_s: h,
             cfl: h * rate,
@@ -305,11 +313,16 @@ impl TransientSolver {
                 * grid.h.iter().map(|x| 1.0 / (x * x)).sum::<f64>(),
             refactorized: false,
             pressure_iterations,
-        }
+        })
     }
 
     /// One projection step of length dt. Expects (and leaves) the ghosts of `state` filled.
-    pub fn substep(&mut self, grid: &FluidGrid, state: &mut FlowState, dt: f64) {
+    pub fn substep(
+        &mut self,
+        grid: &FluidGrid,
+        state: &mut FlowState,
+        dt: f64,
+    ) -> Result<(), PressureError> {
         let rho = self.params.density;
         let nu = self.params.nu();
         let c = &mut self.carried;
@@ -334,7 +347,7 @@ impl TransientSolver {
         for v in self.rhs.iter_mut() {
             *v *= scale;
         }
-        self.pressure.solve(&mut self.rhs);
+        self.pressure.solve(&mut self.rhs)?;
         for (&cell, &x) in grid.cells.cell_of.iter().zip(&self.rhs) {
             self.carried.phi[cell as usize] = x;
             state.p[cell as usize] += x;
@@ -359,6 +372,7 @@ impl TransientSolver {
         }
         state.fill_flow_ghosts(grid);
         state.time += dt;
+        Ok(())
     }
 
     /// max |D u| over cells divided by the largest face flux magnitude (round-off after a

@@ -92,6 +92,7 @@ pub fn flow_params(scene: &Scene, fv: &FiniteVolumeSection) -> FlowParams {
         driving_gradient: Vector3::from(fv.driving_pressure_gradient_pa_m),
         max_cfl: fv.max_cfl,
         max_viscous_number: fv.max_viscous_number,
+        pressure_solver: fv.pressure_solver,
     }
 }
 
@@ -364,7 +365,7 @@ impl FiniteVolumeFlow {
         let refactorized = self
             .transient
             .update_coupling_fields(&self.grid, &self.state)?;
-        let mut report = self.transient.advance(&self.grid, &mut self.state, dt_s);
+        let mut report = self.transient.advance(&self.grid, &mut self.state, dt_s)?;
         report.refactorized = refactorized;
         if report.substeps > 1 {
             tracing::debug!(

@@ -3,8 +3,8 @@
 //! - `prescribed-flow` ([`prescribed`]): an analytic field, no CFD (one-way coupling).
 //! - `finite-volume` ([`fv`]): incompressible, volume-averaged Navier-Stokes on a staggered
 //!   Cartesian grid with cut-cell solids ([`grid`]), a projection scheme for the transient
-//!   ([`flow`]), a coupled steady solver ([`steady`]), faer sparse factorisations for the
-//!   pressure ([`pressure`]), point sampling ([`sample`]) and VTK/CSV output ([`output`]).
+//!   ([`flow`]), a coupled steady solver ([`steady`]), faer sparse factorisations or
+//!   multigrid-preconditioned CG for the pressure ([`pressure`], [`multigrid`]), point sampling ([`sample`]) and VTK/CSV output ([`output`]).
 //!   In two-way coupling the particles' volume and momentum are mapped onto the grid by
 //!   [`coupling`].
 //!
@@ -17,6 +17,7 @@ pub mod fv;
 pub mod geometry;
 pub mod grid;
 pub mod memory;
+pub mod multigrid;
 pub mod output;
 pub mod prescribed;
 pub mod pressure;

@@ -12,6 +12,10 @@
 //! direct one cost more than a factorisation ([`REFACTOR_SOLVES`]): never much worse than
 //! refactorising every time, much cheaper when changes are rare or small. The choice depends on
 //! solve counts only, so runs stay bitwise reproducible.
+//!
+//! `fluid.finite_volume.pressure_solver = "multigrid-cg"` solves instead by CG preconditioned
+//! with a multigrid V-cycle ([`crate::multigrid`]) to the same [`CG_TOLERANCE`]; a change of
+//! the coefficients rebuilds the hierarchy, with no factorisation.
 
 use crate::grid::{FluidGrid, NodeKind};
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
@@ -22,6 +26,8 @@ use faer::sparse::linalg::cholesky::{
 };
 use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::{SparseColMat, Triplet};
+use crate::multigrid::Multigrid;
+use cfddem_scene::PressureSolverKind;
 use faer::{Mat, Par, Side};
 
 #[derive(Debug, thiserror::Error)]
@@ -30,6 +36,11 @@ pub enum PressureError {
     Build(String),
     #[error("pressure matrix is not positive definite ({0}); is a fluid region enclosed with no outlet?")]
     NotPositiveDefinite(String),
+    #[error("the multigrid-preconditioned pressure CG did not converge: |r|/|b| = {relative_residual:.3e} after {iterations} iterations (tolerance {CG_TOLERANCE:e}); set fluid.finite_volume.pressure_solver = \"cholesky\"")]
+    NoConvergence {
+        iterations: u32,
+        relative_residual: f64,
+    },
 }
 
 /// Face weights of the pressure matrix, per component and padded face node (m): open area *
@@ -65,14 +76,26 @@ pub const REFACTOR_CHANGE: f64 = 0.2;
 /// never more than twice the cost of the best choice made in hindsight (the rent-or-buy rule).
 pub const REFACTOR_SOLVES: u32 = 16;
 /// CG stops at |r| <= CG_TOLERANCE |b| (round-off of the direct solve is ~1e-15).
-const CG_TOLERANCE: f64 = 1e-13;
+pub const CG_TOLERANCE: f64 = 1e-13;
 const CG_MAX_ITERATIONS: u32 = 500;
 
 /// What a [`PressureSolver`] carries from one solve to the next, for checkpoints. The matrices
 /// and the factor are rebuilt from the weights on restore: assembly and the numeric
 /// factorisation are deterministic, so the rebuilt factor has the same bits.
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
-pub struct PressureCheckpoint {
+pub enum PressureCheckpoint {
+    Cholesky(CholeskyCheckpoint),
+    /// The matrix and its hierarchy are rebuilt from the weights on restore (deterministic).
+    MultigridCg {
+        weights: Vec<f64>,
+        last_cg_iterations: u32,
+        rebuilds: u64,
+    },
+}
+
+/// The state of a [`CholeskyPressure`] (see [`PressureCheckpoint`]).
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct CholeskyCheckpoint {
     weights: Vec<f64>,
     current_weights: Vec<f64>,
     /// Whether the current matrix differs from the factorised one (CG).
@@ -82,8 +105,249 @@ pub struct PressureCheckpoint {
     factorizations: u64,
 }
 
-/// The pressure solver of one grid.
-pub struct PressureSolver {
+/// The pressure solver of one grid, as `fluid.finite_volume.pressure_solver` chooses.
+pub enum PressureSolver {
+    Cholesky(CholeskyPressure),
+    MultigridCg(MultigridPressure),
+}
+
+impl PressureSolver {
+    /// Builds the solver of `kind` for the matrix of `weights` (see [`face_weights`]).
+    pub fn new(
+        grid: &FluidGrid,
+        weights: &[Vec<f64>; 3],
+        kind: PressureSolverKind,
+    ) -> Result<Self, PressureError> {
+        Ok(match kind {
+            PressureSolverKind::Cholesky => {
+                PressureSolver::Cholesky(CholeskyPressure::new(grid, weights)?)
+            }
+            PressureSolverKind::MultigridCg => {
+                PressureSolver::MultigridCg(MultigridPressure::new(grid, weights)?)
+            }
+        })
+    }
+
+    /// Takes new coefficients. Returns whether a numeric factorisation ran (never with
+    /// multigrid, which rebuilds its hierarchy instead).
+    pub fn update(
+        &mut self,
+        grid: &FluidGrid,
+        weights: &[Vec<f64>; 3],
+    ) -> Result<bool, PressureError> {
+        match self {
+            PressureSolver::Cholesky(s) => s.update(grid, weights),
+            PressureSolver::MultigridCg(s) => s.update(grid, weights).map(|_| false),
+        }
+    }
+
+    /// Solves M phi = rhs in place (`rhs` indexed by pressure unknown).
+    pub fn solve(&mut self, rhs: &mut [f64]) -> Result<(), PressureError> {
+        match self {
+            PressureSolver::Cholesky(s) => {
+                s.solve(rhs);
+                Ok(())
+            }
+            PressureSolver::MultigridCg(s) => s.solve(rhs),
+        }
+    }
+
+    /// See [`CholeskyPressure::renew_if_slow`]; multigrid never renews.
+    pub fn renew_if_slow(&mut self) -> Result<bool, PressureError> {
+        match self {
+            PressureSolver::Cholesky(s) => s.renew_if_slow(),
+            PressureSolver::MultigridCg(_) => Ok(false),
+        }
+    }
+
+    /// Rebuilds what a change of coefficients rebuilds, now (benchmarks): the numeric
+    /// factorisation, or the multigrid hierarchy.
+    pub fn refactorize(&mut self) -> Result<(), PressureError> {
+        match self {
+            PressureSolver::Cholesky(s) => s.refactorize(),
+            PressureSolver::MultigridCg(s) => s.rebuild(),
+        }
+    }
+
+    pub fn checkpoint(&self) -> PressureCheckpoint {
+        match self {
+            PressureSolver::Cholesky(s) => PressureCheckpoint::Cholesky(s.checkpoint()),
+            PressureSolver::MultigridCg(s) => PressureCheckpoint::MultigridCg {
+                weights: s.weights.clone(),
+                last_cg_iterations: s.last_cg_iterations,
+                rebuilds: s.rebuilds,
+            },
+        }
+    }
+
+    /// Takes the state of a checkpoint of a solver of the same grid and kind.
+    pub fn restore(
+        &mut self,
+        grid: &FluidGrid,
+        c: PressureCheckpoint,
+    ) -> Result<(), PressureError> {
+        match (self, c) {
+            (PressureSolver::Cholesky(s), PressureCheckpoint::Cholesky(c)) => s.restore(grid, c),
+            (
+                PressureSolver::MultigridCg(s),
+                PressureCheckpoint::MultigridCg {
+                    weights,
+                    last_cg_iterations,
+                    rebuilds,
+                },
+            ) => {
+                s.update(grid, &unflatten(grid, &weights)?)?;
+                s.last_cg_iterations = last_cg_iterations;
+                s.rebuilds = rebuilds;
+                Ok(())
+            }
+            _ => Err(PressureError::Build(
+                "the checkpoint was written with another fluid.finite_volume.pressure_solver"
+                    .into(),
+            )),
+        }
+    }
+
+    /// CG iterations of the last solve (0: a direct solve with the factor).
+    pub fn last_cg_iterations(&self) -> u32 {
+        match self {
+            PressureSolver::Cholesky(s) => s.last_cg_iterations,
+            PressureSolver::MultigridCg(s) => s.last_cg_iterations,
+        }
+    }
+
+    /// Numeric factorisations so far (multigrid: 0).
+    pub fn factorizations(&self) -> u64 {
+        match self {
+            PressureSolver::Cholesky(s) => s.factorizations,
+            PressureSolver::MultigridCg(_) => 0,
+        }
+    }
+
+    pub fn unknowns(&self) -> usize {
+        match self {
+            PressureSolver::Cholesky(s) => s.unknowns(),
+            PressureSolver::MultigridCg(s) => s.mg.unknowns(),
+        }
+    }
+
+    /// Entries of the Cholesky factor (multigrid: of the matrices of all levels).
+    pub fn factor_nonzeros(&self) -> usize {
+        match self {
+            PressureSolver::Cholesky(s) => s.factor_nonzeros(),
+            PressureSolver::MultigridCg(s) => s.mg.entries(),
+        }
+    }
+}
+
+/// The `multigrid-cg` pressure solver: CG preconditioned with a V-cycle ([`Multigrid`]).
+pub struct MultigridPressure {
+    mg: Multigrid,
+    /// Column pointers of the lower triangle, to check that new weights keep the pattern.
+    col_ptr: Vec<u32>,
+    /// The weights of the current matrix.
+    weights: Vec<f64>,
+    /// CG iterations of the last solve.
+    pub last_cg_iterations: u32,
+    /// Hierarchy rebuilds after the first build.
+    pub rebuilds: u64,
+}
+
+impl MultigridPressure {
+    pub fn new(grid: &FluidGrid, weights: &[Vec<f64>; 3]) -> Result<Self, PressureError> {
+        let (matrix, flat, _) = assemble(grid, weights)?;
+        let coords: Vec<[usize; 3]> = grid
+            .cells
+            .cell_of
+            .iter()
+            .map(|&c| grid.cells.layout.coords(c as usize).map(|x| x as usize))
+            .collect();
+        let mg = Multigrid::new(&matrix, &coords, grid.n).ok_or_else(not_spd)?;
+        Ok(MultigridPressure {
+            mg,
+            col_ptr: matrix.symbolic().col_ptr().to_vec(),
+            weights: flat,
+            last_cg_iterations: 0,
+            rebuilds: 0,
+        })
+    }
+
+    /// Takes new coefficients (the same active faces) and rebuilds the hierarchy if they
+    /// differ. Returns whether it did.
+    pub fn update(
+        &mut self,
+        grid: &FluidGrid,
+        weights: &[Vec<f64>; 3],
+    ) -> Result<bool, PressureError> {
+        let flat: Vec<f64> = weights.iter().flatten().copied().collect();
+        if flat == self.weights {
+            return Ok(false);
+        }
+        let (matrix, flat, _) = assemble(grid, weights)?;
+        if matrix.symbolic().col_ptr() != self.col_ptr.as_slice() {
+            return Err(PressureError::Build(
+                "new face weights open or close faces; the pressure pattern is fixed per grid"
+                    .into(),
+            ));
+        }
+        if !self.mg.set_values(matrix.val()) {
+            return Err(not_spd());
+        }
+        self.weights = flat;
+        self.rebuilds += 1;
+        Ok(true)
+    }
+
+    /// The hierarchy (tests look at its V-cycle).
+    pub fn multigrid(&mut self) -> &mut Multigrid {
+        &mut self.mg
+    }
+
+    /// Rebuilds the hierarchy from the current matrix (benchmarks measure what it costs).
+    pub fn rebuild(&mut self) -> Result<(), PressureError> {
+        // The level matrices are rebuilt from the finest one's entries; the finest stays.
+        if !self.mg.rebuild() {
+            return Err(not_spd());
+        }
+        self.rebuilds += 1;
+        Ok(())
+    }
+
+    pub fn solve(&mut self, rhs: &mut [f64]) -> Result<(), PressureError> {
+        match self.mg.solve(rhs, CG_TOLERANCE, CG_MAX_ITERATIONS) {
+            Ok(it) => {
+                self.last_cg_iterations = it;
+                Ok(())
+            }
+            Err(e) => Err(PressureError::NoConvergence {
+                iterations: e.iterations,
+                relative_residual: e.relative_residual,
+            }),
+        }
+    }
+}
+
+fn not_spd() -> PressureError {
+    PressureError::NotPositiveDefinite("coarsest multigrid level".into())
+}
+
+/// The per-component face weights of a flattened weight vector of `grid`.
+fn unflatten(grid: &FluidGrid, flat: &[f64]) -> Result<[Vec<f64>; 3], PressureError> {
+    let lens: [usize; 3] = core::array::from_fn(|k| grid.faces[k].layout.len);
+    if flat.len() != lens.iter().sum::<usize>() {
+        return Err(PressureError::Build(format!(
+            "checkpoint has {} face weights, this grid {}",
+            flat.len(),
+            lens.iter().sum::<usize>()
+        )));
+    }
+    let (a, rest) = flat.split_at(lens[0]);
+    let (b, c) = rest.split_at(lens[1]);
+    Ok([a.to_vec(), b.to_vec(), c.to_vec()])
+}
+
+/// The `cholesky` pressure solver of one grid.
+pub struct CholeskyPressure {
     n: usize,
     /// Lower triangle of the factorised M.
     pattern: SparseColMat<u32, f64>,
@@ -110,7 +374,7 @@ pub struct PressureSolver {
     pub factorizations: u64,
 }
 
-impl PressureSolver {
+impl CholeskyPressure {
     /// Analyses the pattern and factorises with `weights` (see [`face_weights`]).
     pub fn new(grid: &FluidGrid, weights: &[Vec<f64>; 3]) -> Result<Self, PressureError> {
         let (matrix, flat, pinned) = assemble(grid, weights)?;
@@ -140,7 +404,7 @@ impl PressureSolver {
             symbolic.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),
             symbolic.solve_in_place_scratch::<f64>(1, Par::Seq),
         ]));
-        let mut s = PressureSolver {
+        let mut s = CholeskyPressure {
             n,
             factor: vec![0.0; symbolic.len_val()],
             pattern: matrix,
@@ -218,8 +482,8 @@ impl PressureSolver {
         Ok(true)
     }
 
-    pub fn checkpoint(&self) -> PressureCheckpoint {
-        PressureCheckpoint {
+    pub fn checkpoint(&self) -> CholeskyCheckpoint {
+        CholeskyCheckpoint {
             weights: self.weights.clone(),
             current_weights: self.current_weights.clone(),
             has_current: self.current.is_some(),
@@ -234,21 +498,9 @@ impl PressureSolver {
     pub fn restore(
         &mut self,
         grid: &FluidGrid,
-        c: PressureCheckpoint,
+        c: CholeskyCheckpoint,
     ) -> Result<(), PressureError> {
-        let unflatten = |flat: &[f64]| -> Result<[Vec<f64>; 3], PressureError> {
-            let lens: [usize; 3] = core::array::from_fn(|k| grid.faces[k].layout.len);
-            if flat.len() != lens.iter().sum::<usize>() {
-                return Err(PressureError::Build(format!(
-                    "checkpoint has {} face weights, this grid {}",
-                    flat.len(),
-                    lens.iter().sum::<usize>()
-                )));
-            }
-            let (a, rest) = flat.split_at(lens[0]);
-            let (b, c) = rest.split_at(lens[1]);
-            Ok([a.to_vec(), b.to_vec(), c.to_vec()])
-        };
+        let unflatten = |flat: &[f64]| unflatten(grid, flat);
         let (factored, weights, _) = assemble(grid, &unflatten(&c.weights)?)?;
         self.current = if c.has_current {
             Some(assemble(grid, &unflatten(&c.current_weights)?)?.0)

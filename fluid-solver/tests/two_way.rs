@@ -47,6 +47,7 @@ fn periodic_box(axes: [bool; 3], weight: PeriodicWeight) -> FiniteVolumeFlow {
         driving_gradient: Vector3::zeros(),
         max_cfl: 0.5,
         max_viscous_number: 0.4,
+        pressure_solver: Default::default(),
     };
     let mut flow =
         FiniteVolumeFlow::new(grid, params, FluidMode::Transient, DragLaw::Stokes).unwrap();

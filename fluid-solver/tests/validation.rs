@@ -314,7 +314,7 @@ fn transient_from_rest_relaxes_to_the_steady_flow() {
     let steps = (t_end / dt).round() as usize;
     let mut substeps = 0;
     for _ in 0..steps {
-        substeps = transient.advance(&grid, &mut st, dt).substeps;
+        substeps = transient.advance(&grid, &mut st, dt).unwrap().substeps;
     }
     assert!(
         substeps > 1,

@@ -83,6 +83,24 @@ pub struct FiniteVolumeSection {
     /// both opens side by side in ParaView.
     #[serde(default)]
     pub vtk_every_steps: Option<u64>,
+    /// How the transient's pressure equation is solved. Default: `cholesky`.
+    #[serde(default)]
+    pub pressure_solver: PressureSolverKind,
+}
+
+/// Solver of the pressure equation of the transient (`fluid.finite_volume.pressure_solver`;
+/// docs/FLUID.md, "Pressure solve").
+#[cfg_attr(test, derive(schemars::JsonSchema))]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum PressureSolverKind {
+    /// Sparse Cholesky factor, reused; a changed matrix is solved by CG preconditioned with the
+    /// old factor, or refactorised.
+    #[default]
+    Cholesky,
+    /// Conjugate gradients preconditioned with one multigrid V-cycle; a changed matrix
+    /// rebuilds the hierarchy (no factorisation).
+    MultigridCg,
 }
 
 fn default_max_cfl() -> f64 {

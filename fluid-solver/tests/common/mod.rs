@@ -18,6 +18,7 @@ pub fn params(drive_x: f64) -> FlowParams {
         driving_gradient: Vector3::new(drive_x, 0.0, 0.0),
         max_cfl: 0.5,
         max_viscous_number: 0.4,
+        pressure_solver: Default::default(),
     }
 }
 
