@@ -10,7 +10,8 @@
 //! fine entry to its coarse entry) and a dense Cholesky factorisation of the coarsest matrix
 //! (at most [`COARSEST`] unknowns): no sparse factorisation.
 //!
-//! The V-cycle smooths with forward Gauss-Seidel before the coarse correction and backward
+//! The coarse correction is scaled by [`OVERCORRECTION`]. The V-cycle smooths with forward
+//! Gauss-Seidel before the coarse correction and backward
 //! Gauss-Seidel after it, the same number of sweeps: the cycle is then a symmetric positive
 //! definite operator (the smoother converges for an SPD matrix, and the post-smoother is the
 //! adjoint of the pre-smoother), as preconditioned CG requires. Everything runs sequentially in
@@ -21,8 +22,16 @@ use faer::sparse::SparseColMat;
 /// Largest coarsest level, solved by dense Cholesky (its factorisation, n^3 / 3 flops, stays
 /// below a tenth of a millisecond).
 pub const COARSEST: usize = 100;
-/// Gauss-Seidel sweeps before and after each coarse correction.
+/// Gauss-Seidel sweeps before and after each coarse correction: on the paper's 20 um grid 2
+/// sweeps take 20 CG iterations, 1 sweep 31, for the same time per solve (docs/BENCHMARKS.md).
 pub const SWEEPS: usize = 2;
+/// Factor on the coarse correction. A piecewise-constant prolongation represents a smooth error
+/// by a staircase whose energy is too large, so the plain correction falls short; scaling it
+/// up (over-correction, docs/FLUID.md "Pressure solve") took the CG iterations on the 20 um pack
+/// from 51 to 20 (1.5: 28). Below 2 a two-level cycle with an exact coarse solve stays positive
+/// definite (the scaled correction is a contraction in the energy norm); for the recursive
+/// cycle the test on the V-cycle checks positivity.
+pub const OVERCORRECTION: f64 = 1.8;
 
 /// A symmetric sparse matrix stored whole, row by row (columns sorted).
 #[derive(Debug, Clone)]
@@ -81,17 +90,25 @@ impl Csr {
         }
     }
 
-    /// One Gauss-Seidel sweep on A x = b, rows ascending (`forward`) or descending.
-    fn gauss_seidel(&self, b: &[f64], x: &mut [f64], forward: bool) {
+    /// One Gauss-Seidel sweep on A x = b, rows ascending (`forward`) or descending; `inv_diag`
+    /// holds 1 / a_ii.
+    fn gauss_seidel(&self, inv_diag: &[f64], b: &[f64], x: &mut [f64], forward: bool) {
         let n = self.n();
         let mut row = |i: usize| {
             let (a, e) = (self.ptr[i] as usize, self.ptr[i + 1] as usize);
-            let mut s = b[i];
-            for k in a..e {
-                s -= self.val[k] * x[self.col[k] as usize];
+            // Two partial sums: the row's products are not one serial chain.
+            let (mut s0, mut s1) = (b[i], 0.0);
+            let (val, col) = (&self.val[a..e], &self.col[a..e]);
+            let mut k = 0;
+            while k + 1 < val.len() {
+                s0 -= val[k] * x[col[k] as usize];
+                s1 -= val[k + 1] * x[col[k + 1] as usize];
+                k += 2;
             }
-            let d = self.val[self.diag[i] as usize];
-            x[i] += s / d;
+            if k < val.len() {
+                s0 -= val[k] * x[col[k] as usize];
+            }
+            x[i] += (s0 + s1) * inv_diag[i];
         };
         if forward {
             (0..n).for_each(&mut row);
@@ -121,6 +138,8 @@ pub struct Multigrid {
     coarse: Vec<Coarse>,
     /// Lower Cholesky factor of the coarsest matrix, dense, row-major.
     chol: Vec<f64>,
+    /// 1 / diagonal of every level, finest first.
+    inv_diag: Vec<Vec<f64>>,
     /// Scratch per level (finest first): solution, right-hand side, residual.
     work: Vec<[Vec<f64>; 3]>,
     cg: [Vec<f64>; 4],
@@ -219,6 +238,7 @@ impl Multigrid {
             from_lower,
             coarse,
             chol: Vec::new(),
+            inv_diag: Vec::new(),
             work,
             cg: core::array::from_fn(|_| vec![0.0; n]),
         };
@@ -265,6 +285,12 @@ impl Multigrid {
                 c.a.val[c.entry[k] as usize] += v;
             }
         }
+        self.inv_diag = (0..=self.coarse.len())
+            .map(|l| {
+                let a = self.level(l);
+                a.diag.iter().map(|&k| 1.0 / a.val[k as usize]).collect()
+            })
+            .collect();
         let last = self.coarse.last().map_or(&self.fine, |c| &c.a);
         let n = last.n();
         let mut a = vec![0.0; n * n];
@@ -339,7 +365,7 @@ impl Multigrid {
             x.fill(0.0);
             let a = self.level(l);
             for _ in 0..SWEEPS {
-                a.gauss_seidel(b, x, true);
+                a.gauss_seidel(&self.inv_diag[l], b, x, true);
             }
             a.mul(x, r);
             for (ri, bi) in r.iter_mut().zip(b.iter()) {
@@ -358,11 +384,11 @@ impl Multigrid {
             let agg = &self.coarse[l].agg;
             let [x, b, _] = &mut w;
             for (i, &g) in agg.iter().enumerate() {
-                x[i] += xc[g as usize];
+                x[i] += OVERCORRECTION * xc[g as usize];
             }
             let a = self.level(l);
             for _ in 0..SWEEPS {
-                a.gauss_seidel(b, x, false);
+                a.gauss_seidel(&self.inv_diag[l], b, x, false);
             }
         }
         self.work[l] = w;
