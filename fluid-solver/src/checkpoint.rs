@@ -23,7 +23,7 @@ pub struct FluidCheckpoint {
 #[cfg(test)]
 mod tests {
     use crate::fv::{FiniteVolumeFlow, FvCheckpoint};
-    use cfddem_scene::Scene;
+    use cfddem_scene::{PressureSolverKind, Scene};
     use coupling_protocol::ParticleState;
 
     fn particles(n: u64) -> Vec<ParticleState> {
@@ -60,11 +60,23 @@ mod tests {
     /// CG on a matrix newer than its factor, which the restored solver must rebuild exactly.
     #[test]
     fn a_restored_flow_continues_bit_for_bit() {
+        restored_flow_continues_bit_for_bit(PressureSolverKind::Cholesky);
+    }
+
+    /// The same with `pressure_solver = "multigrid-cg"`: the hierarchy is rebuilt from the
+    /// checkpoint's weights.
+    #[test]
+    fn a_restored_flow_with_the_multigrid_pressure_solver_continues_bit_for_bit() {
+        restored_flow_continues_bit_for_bit(PressureSolverKind::MultigridCg);
+    }
+
+    fn restored_flow_continues_bit_for_bit(kind: PressureSolverKind) {
         let path = concat!(
             env!("CARGO_MANIFEST_DIR"),
             "/../tests/golden/two-way-short.toml"
         );
-        let scene = Scene::load(std::path::Path::new(path)).unwrap();
+        let mut scene = Scene::load(std::path::Path::new(path)).unwrap();
+        scene.fluid.finite_volume.as_mut().unwrap().pressure_solver = kind;
         let mut flow = FiniteVolumeFlow::from_scene(&scene).unwrap();
         for n in 0..5 {
             step(&mut flow, n);

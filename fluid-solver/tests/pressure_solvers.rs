@@ -7,7 +7,7 @@ mod common;
 use cfddem_scene::{PressureSolverKind, WallTreatment};
 use fluid_solver::fv::grid_spec;
 use fluid_solver::grid::{FluidGrid, GridSpec, NodeKind, Side};
-use fluid_solver::pressure::{face_weights, PressureSolver, CG_TOLERANCE};
+use fluid_solver::pressure::{face_weights, PressureError, PressureSolver, CG_TOLERANCE};
 use nalgebra::Point3;
 use std::f64::consts::PI;
 
@@ -73,7 +73,7 @@ fn multigrid_cg_matches_the_direct_solve_on_the_pack_with_random_fluid_fractions
         let diff: Vec<f64> = x_mg.iter().zip(&x_direct).map(|(a, b)| a - b).collect();
         let rel = norm(&diff) / norm(&x_direct);
         println!("seed {seed}: {} unknowns, MG-PCG {it} iterations, |x_mg - x_direct| / |x_direct| = {rel:.2e}", b.len());
-        assert!(it > 0 && it < 60, "{it} iterations");
+        assert!(it > 0 && it <= 30, "{it} iterations");
         assert!(rel < 1e-9, "relative difference {rel:e}");
 
         // New weights: Cholesky refactorises or runs CG on its old factor, MG rebuilds.
@@ -194,4 +194,27 @@ fn a_manufactured_pressure_problem_converges_at_second_order_with_both_solvers()
     }
     // CG_TOLERANCE is the stop rule of both CGs; the direct solve needs none.
     assert!(CG_TOLERANCE <= 1e-12);
+}
+
+/// A CG stopped before it converges is an error that says so and names the key to change.
+#[test]
+fn a_multigrid_cg_that_does_not_converge_is_an_error_naming_the_key() {
+    let grid = pack_grid(40.0);
+    let weights = face_weights(&grid, &random_fractions(&grid, 4));
+    let PressureSolver::MultigridCg(mut mg) =
+        PressureSolver::new(&grid, &weights, PressureSolverKind::MultigridCg).unwrap()
+    else {
+        unreachable!()
+    };
+    let mut rng = Lcg(9);
+    let mut b: Vec<f64> = (0..mg.multigrid().unknowns()).map(|_| rng.next() - 0.5).collect();
+    let e = mg.multigrid().solve(&mut b, CG_TOLERANCE, 3).unwrap_err();
+    assert_eq!(e.iterations, 3);
+    assert!(e.relative_residual > CG_TOLERANCE);
+    let message = PressureError::NoConvergence {
+        iterations: e.iterations,
+        relative_residual: e.relative_residual,
+    }
+    .to_string();
+    assert!(message.contains("fluid.finite_volume.pressure_solver"), "{message}");
 }
