@@ -95,7 +95,10 @@ fn main() {
                 .collect()
         });
         let frac_b: [Vec<f64>; 3] = core::array::from_fn(|c| {
-            frac_a[c].iter().map(|v| v * (1.0 - 0.05 * rng.next())).collect()
+            frac_a[c]
+                .iter()
+                .map(|v| v * (1.0 - 0.05 * rng.next()))
+                .collect()
         });
         let (wa, wb) = (face_weights(&grid, &frac_a), face_weights(&grid, &frac_b));
         let reps = match um {
@@ -176,7 +179,10 @@ fn main() {
     // cells (fixed, drawn once) get eps in [0.9, 1), redrawn every step.
     for um in grids("PRESSURE_BENCH_STEP_GRID", &[20]) {
         let steps = 200;
-        for kind in [PressureSolverKind::Cholesky, PressureSolverKind::MultigridCg] {
+        for kind in [
+            PressureSolverKind::Cholesky,
+            PressureSolverKind::MultigridCg,
+        ] {
             let mut flow = FiniteVolumeFlow::from_scene(&scene(um, kind)).unwrap();
             let mut rng = Lcg(5);
             let cells: Vec<usize> = flow
@@ -194,7 +200,10 @@ fn main() {
                 for &c in &cells {
                     flow.state.eps[c] = 0.9 + 0.1 * rng.next();
                 }
-                flow.grid.cells.scalar_ghosts.apply(&mut flow.state.eps, 1.0);
+                flow.grid
+                    .cells
+                    .scalar_ghosts
+                    .apply(&mut flow.state.eps, 1.0);
                 flow.state.coupling_revision += 1;
                 let r = flow.step(1e-5).unwrap();
                 times.push(t0.elapsed().as_secs_f64());

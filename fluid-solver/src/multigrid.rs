@@ -75,7 +75,15 @@ impl Csr {
             })
             .collect();
         let val = vec![0.0; col.len()];
-        (Csr { ptr, col, val, diag }, to)
+        (
+            Csr {
+                ptr,
+                col,
+                val,
+                diag,
+            },
+            to,
+        )
     }
 
     /// y = A x.
@@ -209,7 +217,11 @@ impl Multigrid {
                 if *v == 0 {
                     *v = nc;
                     nc += 1;
-                    ccoords.push([b % cdims[0], (b / cdims[0]) % cdims[1], b / (cdims[0] * cdims[1])]);
+                    ccoords.push([
+                        b % cdims[0],
+                        (b / cdims[0]) % cdims[1],
+                        b / (cdims[0] * cdims[1]),
+                    ]);
                 }
             }
             let agg: Vec<u32> = coords.iter().map(|c| id[block(*c)]).collect();

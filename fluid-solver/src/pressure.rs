@@ -18,6 +18,8 @@
 //! the coefficients rebuilds the hierarchy, with no factorisation.
 
 use crate::grid::{FluidGrid, NodeKind};
+use crate::multigrid::Multigrid;
+use cfddem_scene::PressureSolverKind;
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::llt::factor::LltRegularization;
 use faer::sparse::linalg::cholesky::{
@@ -26,8 +28,6 @@ use faer::sparse::linalg::cholesky::{
 };
 use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::{SparseColMat, Triplet};
-use crate::multigrid::Multigrid;
-use cfddem_scene::PressureSolverKind;
 use faer::{Mat, Par, Side};
 
 #[derive(Debug, thiserror::Error)]
@@ -107,8 +107,8 @@ pub struct CholeskyCheckpoint {
 
 /// The pressure solver of one grid, as `fluid.finite_volume.pressure_solver` chooses.
 pub enum PressureSolver {
-    Cholesky(CholeskyPressure),
-    MultigridCg(MultigridPressure),
+    Cholesky(Box<CholeskyPressure>),
+    MultigridCg(Box<MultigridPressure>),
 }
 
 impl PressureSolver {
@@ -120,10 +120,10 @@ impl PressureSolver {
     ) -> Result<Self, PressureError> {
         Ok(match kind {
             PressureSolverKind::Cholesky => {
-                PressureSolver::Cholesky(CholeskyPressure::new(grid, weights)?)
+                PressureSolver::Cholesky(Box::new(CholeskyPressure::new(grid, weights)?))
             }
             PressureSolverKind::MultigridCg => {
-                PressureSolver::MultigridCg(MultigridPressure::new(grid, weights)?)
+                PressureSolver::MultigridCg(Box::new(MultigridPressure::new(grid, weights)?))
             }
         })
     }

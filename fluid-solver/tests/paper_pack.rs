@@ -93,7 +93,8 @@ fn mass_balance_and_pressure_drop_on_the_papers_20_um_grid() {
     assert_eq!(step.substeps, 1);
     assert!(flow.transient.relative_divergence(&flow.grid, &flow.state) < 1e-11);
     assert_eq!(
-        flow.transient.pressure.factorizations(), 1,
+        flow.transient.pressure.factorizations(),
+        1,
         "no refactorisation while coefficients stay fixed"
     );
 }

@@ -51,16 +51,17 @@ fn norm(a: &[f64]) -> f64 {
 }
 
 /// The paper's pack at 40 um, random fluid fractions on every face, a random right-hand side:
-/// MG-PCG converges to CG_TOLERANCE and agrees with the direct solve. The difference of two
-/// solutions whose residuals are below tol |b| is bounded by cond(M) tol |x| (cond(M) ~ 1e4
-/// here, a Laplacian on 90 x 30 cells with weights varying by 2.5x): 1e-9 relative leaves a
-/// margin of 10x. Then new weights rebuild the hierarchy and the agreement holds again.
+/// MG-PCG converges to CG_TOLERANCE and agrees with the direct solve. Two solutions whose
+/// residuals are below tol |b| differ by at most cond(M) tol relative; 1e-9 allows cond(M) up to
+/// 1e4 (measured differences: 2e-14 to 3e-13). Then new weights rebuild the hierarchy and the
+/// agreement holds again.
 #[test]
 fn multigrid_cg_matches_the_direct_solve_on_the_pack_with_random_fluid_fractions() {
     let grid = pack_grid(40.0);
     for seed in [1, 2] {
         let weights = face_weights(&grid, &random_fractions(&grid, seed));
-        let mut direct = PressureSolver::new(&grid, &weights, PressureSolverKind::Cholesky).unwrap();
+        let mut direct =
+            PressureSolver::new(&grid, &weights, PressureSolverKind::Cholesky).unwrap();
         let mut mg = PressureSolver::new(&grid, &weights, PressureSolverKind::MultigridCg).unwrap();
         let mut rng = Lcg(seed + 10);
         let b: Vec<f64> = (0..direct.unknowns()).map(|_| rng.next() - 0.5).collect();
@@ -87,7 +88,10 @@ fn multigrid_cg_matches_the_direct_solve_on_the_pack_with_random_fluid_fractions
         mg.solve(&mut x_mg).unwrap();
         let diff: Vec<f64> = x_mg.iter().zip(&x_direct).map(|(a, b)| a - b).collect();
         let rel = norm(&diff) / norm(&x_direct);
-        println!("  after new weights: {} iterations, difference {rel:.2e}", mg.last_cg_iterations());
+        println!(
+            "  after new weights: {} iterations, difference {rel:.2e}",
+            mg.last_cg_iterations()
+        );
         assert!(rel < 1e-9, "relative difference {rel:e}");
     }
 }
@@ -116,7 +120,10 @@ fn the_v_cycle_is_a_symmetric_positive_preconditioner() {
         let xby: f64 = x.iter().zip(&by).map(|(a, b)| a * b).sum();
         let ybx: f64 = y.iter().zip(&bx).map(|(a, b)| a * b).sum();
         let scale = norm(&x) * norm(&by);
-        println!("x^T B y = {xby:.16e}, y^T B x = {ybx:.16e}, relative {:.1e}", (xby - ybx).abs() / scale);
+        println!(
+            "x^T B y = {xby:.16e}, y^T B x = {ybx:.16e}, relative {:.1e}",
+            (xby - ybx).abs() / scale
+        );
         assert!((xby - ybx).abs() <= 1e-12 * scale);
         let xbx: f64 = x.iter().zip(&bx).map(|(a, b)| a * b).sum();
         assert!(xbx > 0.0);
@@ -162,14 +169,23 @@ fn a_manufactured_pressure_problem_converges_at_second_order_with_both_solvers()
             .iter()
             .map(|&c| {
                 let r = grid.cells.layout.coords(c as usize);
-                [(r[0] as f64 + 0.5) * grid.h[0], (r[1] as f64 + 0.5) * grid.h[1]]
+                [
+                    (r[0] as f64 + 0.5) * grid.h[0],
+                    (r[1] as f64 + 0.5) * grid.h[1],
+                ]
             })
             .collect();
-        let b: Vec<f64> = centres.iter().map(|c| minus_lap(c[0], c[1]) * volume).collect();
+        let b: Vec<f64> = centres
+            .iter()
+            .map(|c| minus_lap(c[0], c[1]) * volume)
+            .collect();
         let mut solutions = Vec::new();
-        for (s, kind) in [PressureSolverKind::Cholesky, PressureSolverKind::MultigridCg]
-            .into_iter()
-            .enumerate()
+        for (s, kind) in [
+            PressureSolverKind::Cholesky,
+            PressureSolverKind::MultigridCg,
+        ]
+        .into_iter()
+        .enumerate()
         {
             let mut solver = PressureSolver::new(&grid, &weights, kind).unwrap();
             let mut x = b.clone();
@@ -183,17 +199,22 @@ fn a_manufactured_pressure_problem_converges_at_second_order_with_both_solvers()
             errors[s].push(e);
             solutions.push(x);
         }
-        let diff: Vec<f64> = solutions[0].iter().zip(&solutions[1]).map(|(a, b)| a - b).collect();
+        let diff: Vec<f64> = solutions[0]
+            .iter()
+            .zip(&solutions[1])
+            .map(|(a, b)| a - b)
+            .collect();
         assert!(norm(&diff) <= 1e-9 * norm(&solutions[0]));
         hs.push(grid.h[0]);
     }
     for (name, e) in ["cholesky", "multigrid-cg"].iter().zip(&errors) {
         let order = common::observed_order(&hs, e);
-        println!("{name}: max errors {}, observed order {order:.3}", common::sci(e));
+        println!(
+            "{name}: max errors {}, observed order {order:.3}",
+            common::sci(e)
+        );
         assert!((order - 2.0).abs() < 0.15, "{name}: order {order}");
     }
-    // CG_TOLERANCE is the stop rule of both CGs; the direct solve needs none.
-    assert!(CG_TOLERANCE <= 1e-12);
 }
 
 /// A CG stopped before it converges is an error that says so and names the key to change.
@@ -207,7 +228,9 @@ fn a_multigrid_cg_that_does_not_converge_is_an_error_naming_the_key() {
         unreachable!()
     };
     let mut rng = Lcg(9);
-    let mut b: Vec<f64> = (0..mg.multigrid().unknowns()).map(|_| rng.next() - 0.5).collect();
+    let mut b: Vec<f64> = (0..mg.multigrid().unknowns())
+        .map(|_| rng.next() - 0.5)
+        .collect();
     let e = mg.multigrid().solve(&mut b, CG_TOLERANCE, 3).unwrap_err();
     assert_eq!(e.iterations, 3);
     assert!(e.relative_residual > CG_TOLERANCE);
@@ -216,5 +239,8 @@ fn a_multigrid_cg_that_does_not_converge_is_an_error_naming_the_key() {
         relative_residual: e.relative_residual,
     }
     .to_string();
-    assert!(message.contains("fluid.finite_volume.pressure_solver"), "{message}");
+    assert!(
+        message.contains("fluid.finite_volume.pressure_solver"),
+        "{message}"
+    );
 }

@@ -39,7 +39,7 @@ pub use domain::DomainSection;
 pub use error::{Location, SceneError};
 pub use fluid::{
     FiniteVolumeSection, FluidBoundaries, FluidBoundary, FluidMode, FluidObstacle, FluidSection,
-    FluidSolverKind, InitialFlow, PressureSolverKind, PrescribedFlow, WallTreatment,
+    FluidSolverKind, InitialFlow, PrescribedFlow, PressureSolverKind, WallTreatment,
 };
 pub use load::MAX_SCENE_BYTES;
 pub use output::OutputSection;
