@@ -10,12 +10,12 @@
 //! fine entry to its coarse entry) and a dense Cholesky factorisation of the coarsest matrix
 //! (at most [`COARSEST`] unknowns): no sparse factorisation.
 //!
-//! The coarse correction is scaled by [`OVERCORRECTION`]. The V-cycle smooths with forward
-//! Gauss-Seidel before the coarse correction and backward
-//! Gauss-Seidel after it, the same number of sweeps: the cycle is then a symmetric positive
-//! definite operator (the smoother converges for an SPD matrix, and the post-smoother is the
-//! adjoint of the pre-smoother), as preconditioned CG requires. Everything runs sequentially in
-//! a fixed order, so the results do not depend on the machine's threads.
+//! The V-cycle smooths with forward Gauss-Seidel before the coarse correction and backward
+//! Gauss-Seidel after it, the same number of sweeps: the post-smoother is the adjoint of the
+//! pre-smoother, so the cycle is a symmetric operator, as preconditioned CG requires; it is
+//! positive definite because Gauss-Seidel converges for an SPD matrix and the coarse correction,
+//! scaled by [`OVERCORRECTION`], stays below twice the energy projection. Everything runs
+//! sequentially in a fixed order, so the results do not depend on the machine's threads.
 
 use faer::sparse::SparseColMat;
 
@@ -23,7 +23,8 @@ use faer::sparse::SparseColMat;
 /// below a tenth of a millisecond).
 pub const COARSEST: usize = 100;
 /// Gauss-Seidel sweeps before and after each coarse correction: on the paper's 20 um grid 2
-/// sweeps take 20 CG iterations, 1 sweep 31, for the same time per solve (docs/BENCHMARKS.md).
+/// sweeps take 20 CG iterations, 1 sweep 31, for about the same time per solve (measured with
+/// `benches/pressure.rs` while choosing it).
 pub const SWEEPS: usize = 2;
 /// Factor on the coarse correction. A piecewise-constant prolongation represents a smooth error
 /// by a staircase whose energy is too large, so the plain correction falls short; scaling it
