@@ -12,9 +12,10 @@
 //!
 //! The V-cycle smooths with forward Gauss-Seidel before the coarse correction and backward
 //! Gauss-Seidel after it, the same number of sweeps: the post-smoother is the adjoint of the
-//! pre-smoother, so the cycle is a symmetric operator, as preconditioned CG requires; it is
-//! positive definite because Gauss-Seidel converges for an SPD matrix and the coarse correction,
-//! scaled by [`OVERCORRECTION`], stays below twice the energy projection. Everything runs
+//! pre-smoother, so the cycle is a symmetric operator, as preconditioned CG requires. It is
+//! positive definite for two levels with an exact coarse solve (Gauss-Seidel converges for an
+//! SPD matrix, and the coarse correction, scaled by [`OVERCORRECTION`] < 2, is a contraction in
+//! the energy norm); for the whole cycle a test checks it. Everything runs
 //! sequentially in a fixed order, so the results do not depend on the machine's threads.
 
 use faer::sparse::SparseColMat;
