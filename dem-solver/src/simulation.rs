@@ -173,10 +173,11 @@ impl DemSimulation {
             particles.push(
                 i as u64,
                 (*x).into(),
-                p.initial_velocity_m_s.into(),
+                p.initial_velocity_of(i).into(),
                 radius,
                 p.density_kg_m3,
             );
+            particles.omega[i] = p.initial_angular_velocity_of(i).into();
         }
         let dem = &scene.dem;
         let (particle_law, wall_law) = match &dem.material {

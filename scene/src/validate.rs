@@ -118,6 +118,33 @@ impl Scene {
             check.finite3(&format!("particles.positions_m[{i}]"), x)?;
         }
         check.finite3("particles.initial_velocity_m_s", &p.initial_velocity_m_s)?;
+        let per_particle = [
+            ("particles.velocities_m_s", &p.velocities_m_s),
+            ("particles.angular_velocities_rad_s", &p.angular_velocities_rad_s),
+        ];
+        for (key, values) in per_particle {
+            let Some(values) = values else { continue };
+            if values.len() != p.positions_m.len() {
+                return Err(check.invalid(
+                    key,
+                    format!("{} entries", values.len()),
+                    &format!(
+                        "must have one entry per particles.positions_m ({})",
+                        p.positions_m.len()
+                    ),
+                ));
+            }
+            for (i, v) in values.iter().enumerate() {
+                check.finite3(&format!("{key}[{i}]"), v)?;
+            }
+        }
+        if p.velocities_m_s.is_some() && p.initial_velocity_m_s != [0.0; 3] {
+            return Err(check.invalid(
+                "particles.initial_velocity_m_s",
+                format!("{:?}", p.initial_velocity_m_s),
+                "is ignored when particles.velocities_m_s gives every particle's velocity; remove one of the two",
+            ));
+        }
         self.validate_dem(&check)?;
         self.validate_fluid(&check)?;
         if let Some(v) = self.output.snapshot_interval_s {
@@ -749,6 +776,62 @@ mod tests {
             let msg = parse(&text).unwrap_err().to_string();
             assert!(msg.contains(key), "{msg}");
         }
+    }
+
+    /// `particles.velocities_m_s` and `angular_velocities_rad_s`: one finite entry per
+    /// position; a refusal names the key (with the entry's index) and the line that wrote it.
+    #[test]
+    fn per_particle_initial_state_is_checked_naming_the_key_and_line() {
+        let two = MINIMAL.replace(
+            "positions_m = [[0.0, 0.0, 0.0]]",
+            "positions_m = [[0.0, 0.0, 0.0], [5e-5, 0.0, 0.0]]",
+        );
+        let line = two.lines().count() + 1;
+        let with = |extra: &str| parse(&format!("{two}{extra}\n"));
+        let s = with("velocities_m_s = [[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]]\nangular_velocities_rad_s = [[0.0, 0.0, 0.0], [0.0, 2.0, 0.0]]").unwrap();
+        let p = &s.particles;
+        assert_eq!(p.initial_velocity_of(1), [-1.0, 0.0, 0.0]);
+        assert_eq!(p.initial_angular_velocity_of(1), [0.0, 2.0, 0.0]);
+        let s = with("initial_velocity_m_s = [0.5, 0.0, 0.0]").unwrap();
+        let p = &s.particles;
+        assert_eq!(p.initial_velocity_of(1), [0.5, 0.0, 0.0]);
+        assert_eq!(p.initial_angular_velocity_of(1), [0.0; 3]);
+        for key in ["velocities_m_s", "angular_velocities_rad_s"] {
+            let cases = [
+                (
+                    format!("{key} = [[1.0, 0.0, 0.0]]"),
+                    format!("case.toml:{line}:1: `particles.{key}` = 1 entries: must have one entry per particles.positions_m (2)"),
+                ),
+                (
+                    format!("{key} = [[1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 0.0, 0.0]]"),
+                    format!("`particles.{key}` = 3 entries: must have one entry per particles.positions_m (2)"),
+                ),
+                (
+                    format!("{key} = [[1.0, 0.0, 0.0], [1.0, nan, 0.0]]"),
+                    format!("case.toml:{line}:"),
+                ),
+                (
+                    format!("{key} = [[1.0, 0.0, 0.0], [1.0, inf, 0.0]]"),
+                    format!("`particles.{key}[1]` = [1.0, inf, 0.0]: every component must be finite"),
+                ),
+                (
+                    format!("{key} = [[1.0, 0.0, 0.0], [1.0, 0.0]]"),
+                    format!("case.toml:{line}:"),
+                ),
+            ];
+            for (extra, expected) in cases {
+                let msg = with(&extra).unwrap_err().to_string();
+                assert!(msg.contains(&expected), "{extra}: {msg}");
+                assert!(msg.contains(&format!("particles.{key}")), "{extra}: {msg}");
+            }
+        }
+        let msg = with("initial_velocity_m_s = [0.5, 0.0, 0.0]\nvelocities_m_s = [[1.0, 0.0, 0.0], [1.0, 0.0, 0.0]]")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            msg.contains("`particles.initial_velocity_m_s` = [0.5, 0.0, 0.0]: is ignored when particles.velocities_m_s"),
+            "{msg}"
+        );
     }
 
     #[test]

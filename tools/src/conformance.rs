@@ -1073,7 +1073,7 @@ impl KitPeer {
             .map(|(i, x)| ParticleState {
                 id: i as u64,
                 position_m: *x,
-                velocity_m_s: p.initial_velocity_m_s,
+                velocity_m_s: p.initial_velocity_of(i),
                 radius_m: 0.5 * p.diameter_m,
                 momentum_from_fluid_n_s: [0.0; 3],
             })

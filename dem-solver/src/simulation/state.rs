@@ -203,6 +203,34 @@ mod tests {
         continues_bit_for_bit(&scene);
     }
 
+    /// The same with a velocity and a spin given per particle (`particles.velocities_m_s`,
+    /// `particles.angular_velocities_rad_s`): the spins are state like the velocities.
+    #[test]
+    fn a_restored_simulation_with_per_particle_spins_continues_bit_for_bit() {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../tests/golden/two-way-short.toml"
+        );
+        let per_particle: String = (0..8)
+            .map(|i| format!("[0.01, {:e}, 0.0], ", 1e-3 * (i as f64 - 3.5)))
+            .collect();
+        let spins: String = (0..8)
+            .map(|i| format!("[{:e}, 0.0, {:e}], ", 300.0 * i as f64, -150.0 * i as f64))
+            .collect();
+        let text = std::fs::read_to_string(path).unwrap().replace(
+            "initial_velocity_m_s = [0.01, 0.0, 0.0]",
+            &format!(
+                "velocities_m_s = [{per_particle}]\nangular_velocities_rad_s = [{spins}]"
+            ),
+        );
+        let scene = Scene::parse(&text, std::path::Path::new("spins.toml")).unwrap();
+        let sim = DemSimulation::from_scene(&scene).unwrap();
+        let p = &sim.state.particles;
+        assert_eq!(p.velocity[7], nalgebra::Vector3::new(0.01, 3.5e-3, 0.0));
+        assert_eq!(p.omega[7], nalgebra::Vector3::new(2100.0, 0.0, -1050.0));
+        continues_bit_for_bit(&scene);
+    }
+
     fn continues_bit_for_bit(scene: &Scene) {
         let mut sim = DemSimulation::from_scene(scene).unwrap();
         for n in 0..20 {

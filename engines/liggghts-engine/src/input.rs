@@ -162,6 +162,26 @@ pub fn build(scene: &Scene, path: &Path) -> Result<LiggghtsInput, SceneRefusal> 
                 v[0], v[1], v[2]
             ));
         }
+        // Per-particle initial state (`particles.velocities_m_s`, `angular_velocities_rad_s`):
+        // atom i + 1 is protocol id i.
+        for (i, v) in p.velocities_m_s.iter().flatten().enumerate() {
+            push(format!(
+                "set atom {} vx {:e} vy {:e} vz {:e}",
+                i + 1,
+                v[0],
+                v[1],
+                v[2]
+            ));
+        }
+        for (i, w) in p.angular_velocities_rad_s.iter().flatten().enumerate() {
+            push(format!(
+                "set atom {} omega {:e} {:e} {:e}",
+                i + 1,
+                w[0],
+                w[1],
+                w[2]
+            ));
+        }
     }
 
     let buoyancy = if scene.coupling.buoyancy {
