@@ -6,7 +6,7 @@ use crate::agglomerates::Agglomerates;
 use crate::observables::{mass_in_pack, SceneObservables};
 use crate::particles::ParticleSet;
 use crate::simulation::DemSimulation;
-use engine_kit::csv::{CsvFile, DEM_TIMESERIES_COMMON, PARTICLES_HEADER};
+use engine_kit::csv::{contacts_per_particle, CsvFile, DEM_TIMESERIES_COMMON, PARTICLES_HEADER};
 use engine_kit::vtk::Appended;
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -65,8 +65,10 @@ fn timeseries_header() -> String {
 
 /// The final state of every particle, written once at the end of a run.
 pub const FINAL_PARTICLES_FILE: &str = "particles_final.csv";
-pub const FINAL_PARTICLES_HEADER: &str =
-    "time_s,id,x_m,y_m,z_m,vx_m_s,vy_m_s,vz_m_s,radius_m,agglomerate,agglomerate_size";
+/// The columns of [`PARTICLES_HEADER`] (with the angular velocity and the contacts per
+/// particle), then the radius and the agglomerate.
+pub const FINAL_PARTICLES_HEADER: &str = "time_s,id,x_m,y_m,z_m,vx_m_s,vy_m_s,vz_m_s,\
+     wx_rad_s,wy_rad_s,wz_rad_s,contacts,radius_m,agglomerate,agglomerate_size";
 
 /// `dem_timeseries.csv`, `particles.csv`, `particles_final.csv`, and `particles/particles_NNNNNN.vtp` with
 /// `particles.pvd`.
@@ -185,10 +187,23 @@ impl DemOutput {
             inlet_rate,
         ])?;
         self.last_row = Some(now);
+        let per_particle = contacts_per_particle(p.len(), &contacts);
         for i in 0..p.len() {
-            let (x, v) = (p.position[i], p.velocity[i]);
-            self.particles
-                .row(&[time_s, p.id[i] as f64, x[0], x[1], x[2], v[0], v[1], v[2]])?;
+            let (x, v, w) = (p.position[i], p.velocity[i], p.omega[i]);
+            self.particles.row(&[
+                time_s,
+                p.id[i] as f64,
+                x[0],
+                x[1],
+                x[2],
+                v[0],
+                v[1],
+                v[2],
+                w[0],
+                w[1],
+                w[2],
+                per_particle[i] as f64,
+            ])?;
         }
         if !snapshot {
             return Ok(());
@@ -199,6 +214,7 @@ impl DemOutput {
             p,
             &agg.label,
             &sim.force_magnitudes(),
+            &per_particle,
         )?;
         self.snapshots.push((time_s, name));
         write_pvd(&self.dir.join("particles.pvd"), &self.snapshots)
@@ -209,11 +225,13 @@ impl DemOutput {
     /// for the particle-distribution pictures of the paper report.
     pub fn write_final(&mut self, sim: &DemSimulation) -> std::io::Result<()> {
         let p = &sim.state.particles;
-        let agg = Agglomerates::from_contacts(p.len(), &sim.contacts());
+        let contacts = sim.contacts();
+        let agg = Agglomerates::from_contacts(p.len(), &contacts);
+        let per_particle = contacts_per_particle(p.len(), &contacts);
         let mut csv =
             CsvFile::create(&self.dir.join(FINAL_PARTICLES_FILE), FINAL_PARTICLES_HEADER)?;
         for i in 0..p.len() {
-            let (x, v) = (p.position[i], p.velocity[i]);
+            let (x, v, w) = (p.position[i], p.velocity[i], p.omega[i]);
             let label = agg.label[i];
             csv.row(&[
                 sim.state.time_s,
@@ -224,6 +242,10 @@ impl DemOutput {
                 v[0],
                 v[1],
                 v[2],
+                w[0],
+                w[1],
+                w[2],
+                per_particle[i] as f64,
                 p.radius[i],
                 label as f64,
                 agg.sizes[label as usize] as f64,
@@ -239,13 +261,15 @@ impl DemOutput {
 }
 
 /// One snapshot as VTK XML PolyData (binary, compressed: `engine_kit::vtk`): points with
-/// velocity, id, radius, agglomerate id and force magnitude. ParaView: open `particles.pvd`,
-/// apply the Glyph filter (sphere, scale by radius) to see the particles.
+/// velocity, angular velocity, id, radius, agglomerate id, force magnitude and contact count.
+/// ParaView: open `particles.pvd`, apply the Glyph filter (sphere, scale by radius) to see the
+/// particles.
 fn write_vtp(
     path: &Path,
     p: &ParticleSet,
     agglomerate: &[u32],
     force: &[f64],
+    contacts: &[u32],
 ) -> std::io::Result<()> {
     let n = p.len();
     let mut data = Appended::default();
@@ -255,10 +279,16 @@ fn write_vtp(
         3,
         p.velocity.iter().flat_map(|v| [v[0], v[1], v[2]]),
     )?;
+    let angular_velocity = data.array(
+        "angular_velocity",
+        3,
+        p.omega.iter().flat_map(|w| [w[0], w[1], w[2]]),
+    )?;
     let id = data.array("id", 1, p.id.iter().copied())?;
     let radius = data.array("radius", 1, p.radius.iter().copied())?;
     let agglomerate = data.array("agglomerate", 1, agglomerate.iter().copied())?;
     let force = data.array("force_magnitude", 1, force.iter().copied())?;
+    let contacts = data.array("contacts", 1, contacts.iter().copied())?;
     let connectivity = data.array("connectivity", 1, 0..n as i64)?;
     let offsets = data.array("offsets", 1, 1..=n as i64)?;
     let body = format!(
@@ -266,10 +296,12 @@ fn write_vtp(
 <Points>{points}</Points>
 <PointData Scalars="radius" Vectors="velocity">
 {velocity}
+{angular_velocity}
 {id}
 {radius}
 {agglomerate}
 {force}
+{contacts}
 </PointData>
 <Verts>{connectivity}{offsets}</Verts>
 </Piece></PolyData>"#

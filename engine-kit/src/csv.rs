@@ -125,8 +125,22 @@ pub const DEM_TIMESERIES_COMMON: [&str; 16] = [
     "momentum_from_fluid_z_n_s",
 ];
 
-/// The columns of `particles.csv`: every particle at every output interval.
-pub const PARTICLES_HEADER: &str = "time_s,id,x_m,y_m,z_m,vx_m_s,vy_m_s,vz_m_s";
+/// The columns of `particles.csv`: every particle at every output interval. After the
+/// position and the velocity, the angular velocity (rad/s) and `contacts`: the
+/// particle-particle contacts the particle takes part in (count; each contact of
+/// `dem_timeseries.csv`'s `contacts` counted at both its particles, wall contacts not counted).
+pub const PARTICLES_HEADER: &str =
+    "time_s,id,x_m,y_m,z_m,vx_m_s,vy_m_s,vz_m_s,wx_rad_s,wy_rad_s,wz_rad_s,contacts";
+
+/// How many contacts each of `n` particles takes part in, from the contact pairs (slots).
+pub fn contacts_per_particle(n: usize, pairs: &[(usize, usize)]) -> Vec<u32> {
+    let mut count = vec![0; n];
+    for &(i, j) in pairs {
+        count[i] += 1;
+        count[j] += 1;
+    }
+    count
+}
 
 #[cfg(test)]
 mod tests {
@@ -164,6 +178,14 @@ mod tests {
             // -0 reads back as 0: the same number.
             assert_eq!(s.parse::<f64>().unwrap(), *v, "{s}");
         }
+    }
+
+    #[test]
+    fn each_contact_counts_at_both_its_particles() {
+        let pairs = [(0, 2), (2, 3), (1, 2)];
+        assert_eq!(contacts_per_particle(5, &pairs), [1, 1, 3, 1, 0]);
+        let sum: u32 = contacts_per_particle(5, &pairs).iter().sum();
+        assert_eq!(sum as usize, 2 * pairs.len());
     }
 
     #[test]

@@ -42,7 +42,7 @@ pub fn write_settling_figure_of_run(scene: &Scene, dir: &Path) -> Result<(), Fig
     let mut first: Option<(String, f64)> = None;
     let mut simulation = Vec::new();
     for line in text.lines().skip(1) {
-        // time_s,id,x_m,y_m,z_m,vx_m_s,vy_m_s,vz_m_s
+        // time_s,id,x_m,y_m,z_m,vx_m_s,vy_m_s,vz_m_s,... (engine_kit::csv::PARTICLES_HEADER)
         let f: Vec<&str> = line.split(',').collect();
         let num = |k: usize| -> Result<f64, FigureError> {
             f.get(k)

@@ -3,7 +3,7 @@
 
 use crate::state::ParticleArrays;
 use cfddem_scene::CylinderWall;
-use engine_kit::csv::{CsvFile, DEM_TIMESERIES_COMMON, PARTICLES_HEADER};
+use engine_kit::csv::{contacts_per_particle, CsvFile, DEM_TIMESERIES_COMMON, PARTICLES_HEADER};
 use std::path::Path;
 
 pub struct DemOutput {
@@ -62,10 +62,23 @@ impl DemOutput {
             from_fluid[2],
         ];
         self.timeseries.row(&row)?;
+        let per_particle = contacts_per_particle(p.len(), &contacts);
         for i in 0..p.len() {
-            let (x, v) = (p.position[i], p.velocity[i]);
-            self.particles
-                .row(&[time_s, p.id[i] as f64, x[0], x[1], x[2], v[0], v[1], v[2]])?;
+            let (x, v, w) = (p.position[i], p.velocity[i], p.omega[i]);
+            self.particles.row(&[
+                time_s,
+                p.id[i] as f64,
+                x[0],
+                x[1],
+                x[2],
+                v[0],
+                v[1],
+                v[2],
+                w[0],
+                w[1],
+                w[2],
+                per_particle[i] as f64,
+            ])?;
         }
         Ok(())
     }

@@ -11,6 +11,8 @@ pub struct ParticleArrays {
     pub position: Vec<[f64; 3]>,
     /// Velocity, m/s.
     pub velocity: Vec<[f64; 3]>,
+    /// Angular velocity, rad/s.
+    pub omega: Vec<[f64; 3]>,
     /// Radius, m.
     pub radius: Vec<f64>,
     /// Mass, kg.
@@ -25,11 +27,13 @@ impl ParticleArrays {
         let n = lmp.natoms();
         let x = lmp.gather("x", 3);
         let v = lmp.gather("v", 3);
+        let w = lmp.gather("omega", 3);
         self.radius = lmp.gather("radius", 1);
         self.mass = lmp.gather("rmass", 1);
         self.id = (0..n as u64).collect();
         self.position = x.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
         self.velocity = v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+        self.omega = w.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
         self.momentum_from_fluid.resize(n, [0.0; 3]);
     }
 
@@ -129,6 +133,7 @@ mod tests {
             id: vec![0, 1, 2],
             position: vec![[0.05, 0.0, 0.0], [0.95, 0.0, 0.0], [0.5, 0.0, 0.0]],
             velocity: vec![[0.0; 3]; 3],
+            omega: vec![[0.0; 3]; 3],
             radius: vec![0.06; 3],
             mass: vec![1.0; 3],
             momentum_from_fluid: vec![[0.0; 3]; 3],
