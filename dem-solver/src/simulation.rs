@@ -31,7 +31,7 @@ use nalgebra::Vector3;
 use pair_pass::PairOut;
 
 pub use insertion::SplitMix64;
-pub use params::{DemParameters, InsertionParams, OVERLAP_LIMIT, SKIN_FRACTION};
+pub use params::{DemParameters, InsertionParams, SKIN_FRACTION};
 pub use state::DemState;
 
 /// Immobile (attached) particles: how long each has been in contact and slow.
@@ -83,7 +83,7 @@ pub enum NumericalError {
         what: &'static str,
         time_s: f64,
     },
-    #[error("particles {a} and {b} overlap by {percent:.1} % of a radius at t = {time_s:e} s (limit {limit:.0} %); reduce coupling.dt_dem_s or the impact speed")]
+    #[error("particles {a} and {b} overlap by {percent:.1} % of a radius at t = {time_s:e} s (limit {limit} %, dem.max_overlap_fraction); reduce coupling.dt_dem_s or the impact speed, or raise dem.max_overlap_fraction if such overlaps are meant")]
     Overlap {
         a: u64,
         b: u64,

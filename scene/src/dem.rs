@@ -151,6 +151,13 @@ pub enum CoulombImages {
     FreeSpace,
 }
 
+/// `dem.max_overlap_fraction` when the scene leaves it out.
+pub const DEFAULT_MAX_OVERLAP_FRACTION: f64 = 0.1;
+
+fn default_max_overlap_fraction() -> f64 {
+    DEFAULT_MAX_OVERLAP_FRACTION
+}
+
 fn one() -> u64 {
     1
 }
@@ -212,7 +219,7 @@ impl crate::Scene {
 }
 
 #[cfg_attr(test, derive(schemars::JsonSchema))]
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DemSection {
     /// Contact material. Absent: particles do not touch (free particles).
@@ -236,12 +243,36 @@ pub struct DemSection {
     /// particle there is outside the domain and stops the run.
     #[serde(default)]
     pub inlet_x_m: Option<f64>,
+    /// Largest overlap of two particles the engine accepts at any moment, as a fraction of the
+    /// smaller radius; a larger one stops the run, naming the pair. Default 0.1 (our
+    /// assumption: 10 % is far beyond what a resolved contact reaches at a time step below the
+    /// Rayleigh time step, so more means the step is too long or the impact too fast); raise
+    /// it for impacts meant to be that hard.
+    #[serde(default = "default_max_overlap_fraction")]
+    pub max_overlap_fraction: f64,
     /// Allow coupling.dt_dem_s above the Rayleigh time step (unstable contacts: tests only).
     #[serde(default)]
     pub allow_dt_above_rayleigh: bool,
     /// Allow a Coulomb cutoff shorter than the contact range (cuts the force inside contacts).
     #[serde(default)]
     pub allow_short_coulomb_cutoff: bool,
+}
+
+impl Default for DemSection {
+    fn default() -> Self {
+        Self {
+            material: None,
+            planes: Vec::new(),
+            cylinders: Vec::new(),
+            coulomb: None,
+            insertion: None,
+            outlet_x_m: None,
+            inlet_x_m: None,
+            max_overlap_fraction: DEFAULT_MAX_OVERLAP_FRACTION,
+            allow_dt_above_rayleigh: false,
+            allow_short_coulomb_cutoff: false,
+        }
+    }
 }
 
 #[cfg(test)]

@@ -198,6 +198,13 @@ pub const VALUE_RANGES: &[(&str, Range)] = &[
     ("dem.coulomb.refresh_every_steps", Range::AT_LEAST_ONE),
     ("dem.coulomb.relative_permittivity", Range::POSITIVE),
     ("dem.insertion.rate_per_s", Range::POSITIVE),
+    (
+        "dem.max_overlap_fraction",
+        Range::positive_at_most(
+            1.0,
+            "an overlap of a whole radius puts a centre on the partner's surface",
+        ),
+    ),
 ];
 
 /// The range of `key` (indices written `[]` or `[3]`), if it has one.

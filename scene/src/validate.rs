@@ -171,6 +171,7 @@ impl Scene {
 impl Scene {
     fn validate_dem(&self, check: &Check) -> Result<(), SceneError> {
         let radius = 0.5 * self.particles.diameter_m;
+        check.range("dem.max_overlap_fraction", self.dem.max_overlap_fraction)?;
         if let Some(d) = &self.domain {
             check.finite3("domain.min_m", &d.min_m)?;
             check.finite3("domain.max_m", &d.max_m)?;
@@ -832,6 +833,31 @@ mod tests {
             msg.contains("`particles.initial_velocity_m_s` = [0.5, 0.0, 0.0]: is ignored when particles.velocities_m_s"),
             "{msg}"
         );
+    }
+
+    /// `dem.max_overlap_fraction`: 0.1 when absent, taken as given within (0, 1], refused
+    /// outside naming the key and its line.
+    #[test]
+    fn the_overlap_limit_is_a_key_with_a_range() {
+        assert_eq!(parse(MINIMAL).unwrap().dem.max_overlap_fraction, 0.1);
+        let line = MINIMAL.lines().count() + 2;
+        let with = |v: &str| parse(&format!("{MINIMAL}[dem]\nmax_overlap_fraction = {v}\n"));
+        assert_eq!(with("0.25").unwrap().dem.max_overlap_fraction, 0.25);
+        assert_eq!(with("1.0").unwrap().dem.max_overlap_fraction, 1.0);
+        for (bad, reason) in [
+            ("0.0", "must lie in (0, 1]"),
+            ("-0.1", "must lie in (0, 1]"),
+            ("nan", "must lie in (0, 1]"),
+            ("inf", "must be at most 1e0"),
+            ("1.5", "must be at most 1e0 (an overlap of a whole radius"),
+        ] {
+            let msg = with(bad).unwrap_err().to_string();
+            assert!(
+                msg.starts_with(&format!("case.toml:{line}:1: `dem.max_overlap_fraction` = "))
+                    && msg.contains(reason),
+                "{bad}: {msg}"
+            );
+        }
     }
 
     #[test]

@@ -4,10 +4,6 @@
 use cfddem_scene::{DragUpdate, Scene};
 use nalgebra::Vector3;
 
-/// Largest overlap accepted, as a fraction of the smaller radius (our assumption: 10 % is far
-/// beyond what a resolved contact reaches at dt below the Rayleigh time step, so more means
-/// the step is too long or the impact too fast).
-pub const OVERLAP_LIMIT: f64 = 0.1;
 /// Neighbour-list skin as a fraction of the particle diameter (docs/DEM.md, "Neighbour search
 /// and boundaries"; LIGGGHTS' usual 0.1 d).
 pub const SKIN_FRACTION: f64 = 0.1;
@@ -43,7 +39,8 @@ pub struct DemParameters {
     pub reduced_gravity_m_s2: Vector3<f64>,
     /// The buoyancy factor 1 - rho_f / rho_p (1 without `coupling.buoyancy`), -.
     pub buoyancy_factor: f64,
-    /// Largest overlap accepted, fraction of the smaller radius ([`OVERLAP_LIMIT`]).
+    /// Largest pair overlap accepted, fraction of the smaller radius
+    /// (`dem.max_overlap_fraction`).
     pub overlap_limit: f64,
     /// Neighbour-list skin, m ([`SKIN_FRACTION`] of the diameter).
     pub skin_m: f64,
@@ -92,7 +89,7 @@ impl DemParameters {
                 g[2] * buoyancy_factor,
             ),
             buoyancy_factor,
-            overlap_limit: OVERLAP_LIMIT,
+            overlap_limit: dem.max_overlap_fraction,
             skin_m: SKIN_FRACTION * 2.0 * radius_m,
             periods: scene.domain.as_ref().map_or([None; 3], |d| d.periods()),
             origin_m: scene.domain.as_ref().map_or([0.0; 3], |d| d.min_m),

@@ -226,8 +226,8 @@ mod tests {
         let scene = Scene::parse(&text, std::path::Path::new("spins.toml")).unwrap();
         let sim = DemSimulation::from_scene(&scene).unwrap();
         let p = &sim.state.particles;
-        assert_eq!(p.velocity[7], nalgebra::Vector3::new(0.01, 3.5e-3, 0.0));
-        assert_eq!(p.omega[7], nalgebra::Vector3::new(2100.0, 0.0, -1050.0));
+        assert_eq!(p.velocity[7], Vector3::new(0.01, 3.5e-3, 0.0));
+        assert_eq!(p.omega[7], Vector3::new(2100.0, 0.0, -1050.0));
         continues_bit_for_bit(&scene);
     }
 

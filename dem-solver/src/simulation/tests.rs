@@ -411,3 +411,37 @@ fn a_contact_present_at_the_start_acts_in_full_from_the_first_step() {
     );
     assert!((dv2 - dv1).abs() <= 1e-6 * expect, "{dv2:e} vs {dv1:e}");
 }
+
+/// `dem.max_overlap_fraction`: a head-on impact at 6 m/s relative of two paper particles
+/// reaches a Hertz peak overlap of 0.21 r (d_max = (15 m* v^2 / (16 E* sqrt(R*)))^(2/5)); the
+/// default limit of 0.1 r stops it naming the key to raise, a limit of 0.3 r lets it rebound.
+#[test]
+fn the_overlap_limit_is_the_scenes() {
+    let run = |limit: &str| {
+        let s = one_step_scene(
+            "[[0.0, 0.0, 0.0], [20.2e-6, 0.0, 0.0]]",
+            &format!(
+                "velocities_m_s = [[3.0, 0.0, 0.0], [-3.0, 0.0, 0.0]]\n[dem]\n{limit}\n\
+                 [dem.material]\nshear_modulus_pa = 1e7\npoisson_ratio = 0.25\n\
+                 restitution = 0.9\nfriction = 0.5\n"
+            ),
+        );
+        let mut sim = DemSimulation::from_scene(&s).unwrap();
+        for n in 0..100 {
+            sim.advance_interval(n)?;
+        }
+        Ok::<_, NumericalError>(sim)
+    };
+    let err = run("").err().expect("the default limit stops the impact");
+    let NumericalError::Overlap { percent, limit, .. } = &err else {
+        panic!("{err}");
+    };
+    assert!(*percent > 10.0 && *limit == 10.0, "{err}");
+    assert!(
+        err.to_string().contains("raise dem.max_overlap_fraction"),
+        "{err}"
+    );
+    let sim = run("max_overlap_fraction = 0.3").unwrap();
+    let v = sim.state.particles.velocity[slot_of(&sim, 0)][0];
+    assert!(v < 0.0, "rebounds: {v}");
+}
