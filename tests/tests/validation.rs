@@ -167,3 +167,226 @@ fn settling_particles_relax_with_the_stokes_time() {
         );
     }
 }
+
+/// The paper's particles and material, as the impact cases write them: radius m, density
+/// kg/m^3, shear modulus Pa, Poisson ratio.
+const R: f64 = 10e-6;
+const RHO: f64 = 2600.0;
+const G: f64 = 1e7;
+const NU: f64 = 0.25;
+
+fn sphere_mass() -> f64 {
+    RHO * 4.0 / 3.0 * std::f64::consts::PI * R * R * R
+}
+
+/// `particles.csv` of a run as (time, id) -> row, with the header to look columns up.
+struct ParticleTable {
+    header: Vec<String>,
+    rows: Vec<Vec<f64>>,
+}
+
+impl ParticleTable {
+    fn read(dir: &std::path::Path) -> Self {
+        let (header, rows) = read_csv(&dir.join("particles.csv"));
+        Self { header, rows }
+    }
+
+    fn col(&self, name: &str) -> usize {
+        self.header.iter().position(|h| h == name).expect(name)
+    }
+
+    /// The rows of particle `id`, in time order.
+    fn of(&self, id: u64) -> Vec<&Vec<f64>> {
+        let k = self.col("id");
+        self.rows.iter().filter(|r| r[k] as u64 == id).collect()
+    }
+}
+
+fn run_impact(scene: &std::path::Path, out: &std::path::Path) {
+    let o = run_case(&[scene.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
+/// Where `series` (time, value) first crosses zero upwards (`rising`) or downwards after
+/// `after`, linearly interpolated between rows, s.
+fn zero_crossing(series: &[(f64, f64)], rising: bool, after: f64) -> f64 {
+    for w in series.windows(2) {
+        let ((t0, a), (t1, b)) = (w[0], w[1]);
+        let crosses = if rising { a <= 0.0 && b > 0.0 } else { a > 0.0 && b <= 0.0 };
+        if t0 >= after && crosses {
+            return t0 + (t1 - t0) * a / (a - b);
+        }
+    }
+    panic!("no crossing");
+}
+
+/// Two equal spheres sent at each other (cases/validation/head-on-impact.toml), Hertz without
+/// damping: contact duration t_c = 2.868 (m*^2 / (R* E*^2 v))^(1/5), peak overlap
+/// d_max = (15 m* v^2 / (16 E* sqrt(R*)))^(2/5) and peak force 4/3 E* sqrt(R*) d_max^1.5
+/// (Hertz's impact, docs/DEM.md "Validation through the runner"), each within 0.5 %; then with
+/// restitution 0.55 the relative speed after the impact is 0.55 of the one before, within 1 %.
+/// The contact spans 200 DEM steps and 200 output rows; the duration is read from the
+/// overlap's zero crossings interpolated between rows, the peak force as m dv/dt by central
+/// differences of the velocity (both errors of order (dt / t_c)^2 = 3e-5).
+#[test]
+fn head_on_impact_of_two_spheres_matches_hertz_and_the_restitution() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = case("validation/head-on-impact.toml");
+    run_impact(&scene, &dir.path().join("elastic"));
+    let t = ParticleTable::read(&dir.path().join("elastic"));
+    let (a, b) = (t.of(0), t.of(1));
+    let (time, x, vx) = (t.col("time_s"), t.col("x_m"), t.col("vx_m_s"));
+    let contacts = t.col("contacts");
+    let overlap: Vec<(f64, f64)> = a
+        .iter()
+        .zip(&b)
+        .map(|(p, q)| {
+            assert_eq!(p[time], q[time]);
+            (p[time], 2.0 * R - (q[x] - p[x]))
+        })
+        .collect();
+
+    let m = sphere_mass();
+    let m_star = m / 2.0;
+    let r_star = R / 2.0;
+    let e_star = 2.0 * G * (1.0 + NU) / (2.0 * (1.0 - NU * NU));
+    let v = 0.2;
+    let t_c = 2.868 * (m_star * m_star / (r_star * e_star * e_star * v)).powf(0.2);
+    let d_max = (15.0 * m_star * v * v / (16.0 * e_star * r_star.sqrt())).powf(0.4);
+    let f_max = 4.0 / 3.0 * e_star * r_star.sqrt() * d_max.powf(1.5);
+
+    let t_in = zero_crossing(&overlap, true, 0.0);
+    let t_out = zero_crossing(&overlap, false, t_in);
+    let duration = t_out - t_in;
+    let peak_overlap = overlap.iter().map(|o| o.1).fold(f64::MIN, f64::max);
+    let peak_force = a
+        .windows(3)
+        .map(|w| m * (w[2][vx] - w[0][vx]).abs() / (w[2][time] - w[0][time]))
+        .fold(0.0, f64::max);
+    eprintln!(
+        "contact {duration:.6e} s vs Hertz {t_c:.6e} s; overlap {peak_overlap:.6e} vs {d_max:.6e} m; \
+         peak force {peak_force:.6e} vs {f_max:.6e} N"
+    );
+    assert!((duration - t_c).abs() < 5e-3 * t_c, "duration {duration:e} vs {t_c:e}");
+    assert!((peak_overlap - d_max).abs() < 5e-3 * d_max, "{peak_overlap:e} vs {d_max:e}");
+    assert!((peak_force - f_max).abs() < 5e-3 * f_max, "{peak_force:e} vs {f_max:e}");
+    // The contact count per particle follows the overlap; a head-on impact spins nothing.
+    for (k, (_, o)) in overlap.iter().enumerate() {
+        let expected = if *o > 0.0 { 1.0 } else { 0.0 };
+        assert_eq!((a[k][contacts], b[k][contacts]), (expected, expected), "row {k}");
+        for w in ["wx_rad_s", "wy_rad_s", "wz_rad_s"] {
+            assert_eq!((a[k][t.col(w)], b[k][t.col(w)]), (0.0, 0.0), "row {k} {w}");
+        }
+    }
+
+    // Restitution 0.55: rebound at 0.55 of the approach speed.
+    let damped = std::fs::read_to_string(&scene)
+        .unwrap()
+        .replace("restitution = 1.0", "restitution = 0.55");
+    let damped_scene = dir.path().join("damped.toml");
+    std::fs::write(&damped_scene, damped).unwrap();
+    run_impact(&damped_scene, &dir.path().join("damped"));
+    let t = ParticleTable::read(&dir.path().join("damped"));
+    let (a, b) = (t.of(0), t.of(1));
+    let (first, last) = (0, a.len() - 1);
+    assert_eq!(a[last][t.col("contacts")], 0.0, "apart at the end");
+    let before = a[first][vx] - b[first][vx];
+    let after = b[last][vx] - a[last][vx];
+    let e = after / before;
+    eprintln!("restitution {e:.5} vs 0.55");
+    assert!((e - 0.55).abs() < 0.01 * 0.55, "restitution {e}");
+}
+
+/// Spheres spinning onto a plane wall (cases/validation/spin-impact.toml; docs/DEM.md, "A
+/// sphere spinning onto a wall"). For any tangential law the contact force acts at the
+/// contact point, so the angular momentum about it, I w_y + m R v_x, is conserved (to 1e-9:
+/// round-off and the 1e-10 drag). Particle 0 slides throughout: v_x' = v_x - mu (1 + e) v_n,
+/// w_y' = w_y + (5/2) mu (1 + e) v_n / R (rigid-body impulse with Coulomb friction), within
+/// 1 % of the change. Particles 1 and 2 arrive slipping slower than that limit (1 never slides,
+/// 2 slides through part of the contact): their contact points' slip after the impact matches
+/// a reduced integration of the same law written here (Hertz normal force, Mindlin spring
+/// S_t = 8 G* sqrt(R d) capped at mu F_n with the spring reset to the cap, on a sphere's
+/// effective tangential mass 2/7 m), within 1 % of the slip before.
+#[test]
+fn a_sphere_spinning_onto_a_wall_follows_the_impulse_relations() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = case("validation/spin-impact.toml");
+    run_impact(&scene, dir.path());
+    let t = ParticleTable::read(dir.path());
+    let (vx, vz, wy) = (t.col("vx_m_s"), t.col("vz_m_s"), t.col("wy_rad_s"));
+    let m = sphere_mass();
+    let inertia = 0.4 * m * R * R;
+    let (mu, e, v_n) = (0.3, 1.0, 0.1);
+    // Rigid wall: E* = E / (1 - nu^2), G* = G / (2 - nu) (docs/DEM.md, equivalent moduli).
+    let e_star = 2.0 * G * (1.0 + NU) / (1.0 - NU * NU);
+    let g_star = G / (2.0 - NU);
+    let inputs = [(0.1, -40000.0), (0.05, 3000.0), (0.05, 0.0)];
+    let mut last = Vec::new();
+    for (id, (vx0, wy0)) in inputs.iter().enumerate() {
+        let rows = t.of(id as u64);
+        let end = rows.last().unwrap();
+        assert!(end[vz] > 0.0, "particle {id} rebounds");
+        assert_eq!(end[t.col("contacts")], 0.0);
+        let l0 = inertia * wy0 + m * R * vx0;
+        let l1 = inertia * end[wy] + m * R * end[vx];
+        let scale = inertia * wy0.abs() + m * R * vx0.abs();
+        assert!((l1 - l0).abs() < 1e-9 * scale, "particle {id}: L {l1:e} vs {l0:e}");
+        last.push((end[vx], end[wy], end[vz]));
+    }
+
+    // Sliding: the tangential impulse is mu times the normal one, m (1 + e) v_n.
+    let dv = mu * (1.0 + e) * v_n;
+    let (vx1, wy1, vz1) = last[0];
+    let (vx_ref, wy_ref) = (inputs[0].0 - dv, inputs[0].1 + 2.5 * dv / R);
+    eprintln!("sliding: v_x {vx1:.6e} vs {vx_ref:.6e} m/s, w_y {wy1:.6e} vs {wy_ref:.6e} rad/s, v_z {vz1:.6e}");
+    assert!((vx1 - vx_ref).abs() < 0.01 * dv, "v_x {vx1} vs {vx_ref}");
+    assert!((wy1 - wy_ref).abs() < 0.01 * 2.5 * dv / R, "w_y {wy1} vs {wy_ref}");
+    assert!((vz1 - e * v_n).abs() < 0.01 * v_n, "v_z {vz1}");
+
+    // Slips below the rigid-body sliding limit: the reduced integration, semi-implicit Euler
+    // at 1e-11 s (2e5 steps a contact; at 1e-10 s the slip after changes by 1e-8 of itself).
+    let reduced = |vx0: f64, wy0: f64| {
+        let (mut z, mut w_z, mut v_x, mut w_y, mut h) = (R, -v_n, vx0, wy0, 0.0);
+        let dt = 1e-11;
+        let mut touched = false;
+        while !(touched && z >= R && w_z > 0.0) {
+            let d = R - z;
+            let (mut f_n, mut f_t) = (0.0, 0.0);
+            if d > 0.0 {
+                touched = true;
+                f_n = 4.0 / 3.0 * e_star * R.sqrt() * d.powf(1.5);
+                let s_t = 8.0 * g_star * (R * d).sqrt();
+                h += (v_x - R * w_y) * dt;
+                f_t = -s_t * h;
+                if f_t.abs() > mu * f_n {
+                    f_t = mu * f_n * f_t.signum();
+                    h = -f_t / s_t;
+                }
+            } else {
+                h = 0.0;
+            }
+            w_z += f_n / m * dt;
+            v_x += f_t / m * dt;
+            w_y += -R * f_t / inertia * dt;
+            z += w_z * dt;
+        }
+        v_x - R * w_y
+    };
+    for id in [1, 2] {
+        let (vx0, wy0) = inputs[id];
+        let slip0 = vx0 - R * wy0;
+        let slip_ref = reduced(vx0, wy0);
+        let (vx2, wy2, _) = last[id];
+        let slip = vx2 - R * wy2;
+        let rolling = (5.0 * vx0 + 2.0 * R * wy0) / 7.0;
+        eprintln!(
+            "particle {id}: slip {slip0:.4e} -> {slip:.6e} m/s, reduced law {slip_ref:.6e} \
+             (tangential restitution {:.4}); v_x {vx2:.6e} vs rolling without slip {rolling:.6e} m/s",
+            -slip / slip0
+        );
+        assert!(
+            (slip - slip_ref).abs() < 0.01 * slip0.abs(),
+            "particle {id}: slip {slip} vs {slip_ref}"
+        );
+    }
+}
