@@ -120,7 +120,10 @@ impl Scene {
         check.finite3("particles.initial_velocity_m_s", &p.initial_velocity_m_s)?;
         let per_particle = [
             ("particles.velocities_m_s", &p.velocities_m_s),
-            ("particles.angular_velocities_rad_s", &p.angular_velocities_rad_s),
+            (
+                "particles.angular_velocities_rad_s",
+                &p.angular_velocities_rad_s,
+            ),
         ];
         for (key, values) in per_particle {
             let Some(values) = values else { continue };
@@ -853,8 +856,9 @@ mod tests {
         ] {
             let msg = with(bad).unwrap_err().to_string();
             assert!(
-                msg.starts_with(&format!("case.toml:{line}:1: `dem.max_overlap_fraction` = "))
-                    && msg.contains(reason),
+                msg.starts_with(&format!(
+                    "case.toml:{line}:1: `dem.max_overlap_fraction` = "
+                )) && msg.contains(reason),
                 "{bad}: {msg}"
             );
         }

@@ -261,3 +261,42 @@ fn a_300_kb_abort_reason_is_shown_as_one_short_line() {
     short_lines(&err);
     assert!(err.contains("more bytes)"), "{err}");
 }
+
+/// The per-particle initial state and the overlap limit through the runner: a wrong length, a
+/// non-finite entry and a limit out of range are each refused in one line naming the key and
+/// its line in the file.
+#[test]
+fn per_particle_state_and_overlap_limit_are_refused_naming_key_and_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(case("validation/spin-impact.toml")).unwrap();
+    for (from, to, expected) in [
+        (
+            "velocities_m_s = [[0.1, 0.0, -0.1], [0.05, 0.0, -0.1], [0.05, 0.0, -0.1]]",
+            "velocities_m_s = [[0.1, 0.0, -0.1], [0.05, 0.0, -0.1]]",
+            "`particles.velocities_m_s` = 2 entries: must have one entry per particles.positions_m (3)",
+        ),
+        (
+            "[0.0, 3000.0, 0.0]",
+            "[0.0, nan, 0.0]",
+            "`particles.angular_velocities_rad_s[1]` = [0.0, NaN, 0.0]: every component must be finite",
+        ),
+        (
+            "[[dem.planes]]",
+            "[dem]\nmax_overlap_fraction = 2.0\n[[dem.planes]]",
+            "`dem.max_overlap_fraction` = 2: must be at most 1e0",
+        ),
+    ] {
+        assert!(text.contains(from), "{from}");
+        let bad = text.replacen(from, to, 1);
+        let key = expected.split('`').nth(1).unwrap();
+        let written = key.rsplit('.').next().unwrap().split('[').next().unwrap();
+        let line = line_of(&bad, &format!("{written} ="));
+        let path = dir.path().join("bad.toml");
+        std::fs::write(&path, bad).unwrap();
+        let err = one_line_error(&run_case(&[path.to_str().unwrap()]));
+        assert!(
+            err.contains(&format!("bad.toml:{line}:")) && err.contains(expected),
+            "{to}: {err}"
+        );
+    }
+}

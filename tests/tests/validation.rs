@@ -212,7 +212,11 @@ fn run_impact(scene: &std::path::Path, out: &std::path::Path) {
 fn zero_crossing(series: &[(f64, f64)], rising: bool, after: f64) -> f64 {
     for w in series.windows(2) {
         let ((t0, a), (t1, b)) = (w[0], w[1]);
-        let crosses = if rising { a <= 0.0 && b > 0.0 } else { a > 0.0 && b <= 0.0 };
+        let crosses = if rising {
+            a <= 0.0 && b > 0.0
+        } else {
+            a > 0.0 && b <= 0.0
+        };
         if t0 >= after && crosses {
             return t0 + (t1 - t0) * a / (a - b);
         }
@@ -267,13 +271,26 @@ fn head_on_impact_of_two_spheres_matches_hertz_and_the_restitution() {
         "contact {duration:.6e} s vs Hertz {t_c:.6e} s; overlap {peak_overlap:.6e} vs {d_max:.6e} m; \
          peak force {peak_force:.6e} vs {f_max:.6e} N"
     );
-    assert!((duration - t_c).abs() < 5e-3 * t_c, "duration {duration:e} vs {t_c:e}");
-    assert!((peak_overlap - d_max).abs() < 5e-3 * d_max, "{peak_overlap:e} vs {d_max:e}");
-    assert!((peak_force - f_max).abs() < 5e-3 * f_max, "{peak_force:e} vs {f_max:e}");
+    assert!(
+        (duration - t_c).abs() < 5e-3 * t_c,
+        "duration {duration:e} vs {t_c:e}"
+    );
+    assert!(
+        (peak_overlap - d_max).abs() < 5e-3 * d_max,
+        "{peak_overlap:e} vs {d_max:e}"
+    );
+    assert!(
+        (peak_force - f_max).abs() < 5e-3 * f_max,
+        "{peak_force:e} vs {f_max:e}"
+    );
     // The contact count per particle follows the overlap; a head-on impact spins nothing.
     for (k, (_, o)) in overlap.iter().enumerate() {
         let expected = if *o > 0.0 { 1.0 } else { 0.0 };
-        assert_eq!((a[k][contacts], b[k][contacts]), (expected, expected), "row {k}");
+        assert_eq!(
+            (a[k][contacts], b[k][contacts]),
+            (expected, expected),
+            "row {k}"
+        );
         for w in ["wx_rad_s", "wy_rad_s", "wz_rad_s"] {
             assert_eq!((a[k][t.col(w)], b[k][t.col(w)]), (0.0, 0.0), "row {k} {w}");
         }
@@ -330,7 +347,10 @@ fn a_sphere_spinning_onto_a_wall_follows_the_impulse_relations() {
         let l0 = inertia * wy0 + m * R * vx0;
         let l1 = inertia * end[wy] + m * R * end[vx];
         let scale = inertia * wy0.abs() + m * R * vx0.abs();
-        assert!((l1 - l0).abs() < 1e-9 * scale, "particle {id}: L {l1:e} vs {l0:e}");
+        assert!(
+            (l1 - l0).abs() < 1e-9 * scale,
+            "particle {id}: L {l1:e} vs {l0:e}"
+        );
         last.push((end[vx], end[wy], end[vz]));
     }
 
@@ -340,7 +360,10 @@ fn a_sphere_spinning_onto_a_wall_follows_the_impulse_relations() {
     let (vx_ref, wy_ref) = (inputs[0].0 - dv, inputs[0].1 + 2.5 * dv / R);
     eprintln!("sliding: v_x {vx1:.6e} vs {vx_ref:.6e} m/s, w_y {wy1:.6e} vs {wy_ref:.6e} rad/s, v_z {vz1:.6e}");
     assert!((vx1 - vx_ref).abs() < 0.01 * dv, "v_x {vx1} vs {vx_ref}");
-    assert!((wy1 - wy_ref).abs() < 0.01 * 2.5 * dv / R, "w_y {wy1} vs {wy_ref}");
+    assert!(
+        (wy1 - wy_ref).abs() < 0.01 * 2.5 * dv / R,
+        "w_y {wy1} vs {wy_ref}"
+    );
     assert!((vz1 - e * v_n).abs() < 0.01 * v_n, "v_z {vz1}");
 
     // Slips below the rigid-body sliding limit: the reduced integration, semi-implicit Euler

@@ -219,9 +219,7 @@ mod tests {
             .collect();
         let text = std::fs::read_to_string(path).unwrap().replace(
             "initial_velocity_m_s = [0.01, 0.0, 0.0]",
-            &format!(
-                "velocities_m_s = [{per_particle}]\nangular_velocities_rad_s = [{spins}]"
-            ),
+            &format!("velocities_m_s = [{per_particle}]\nangular_velocities_rad_s = [{spins}]"),
         );
         let scene = Scene::parse(&text, std::path::Path::new("spins.toml")).unwrap();
         let sim = DemSimulation::from_scene(&scene).unwrap();
