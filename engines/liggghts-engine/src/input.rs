@@ -162,8 +162,8 @@ pub fn build(scene: &Scene, path: &Path) -> Result<LiggghtsInput, SceneRefusal> 
                 v[0], v[1], v[2]
             ));
         }
-        // Per-particle initial state (`particles.velocities_m_s`, `angular_velocities_rad_s`):
-        // atom i + 1 is protocol id i.
+        // Per-particle initial velocities (`particles.velocities_m_s`): atom i + 1 is protocol
+        // id i. (Initial spins are refused in `check_supported`.)
         for (i, v) in p.velocities_m_s.iter().flatten().enumerate() {
             push(format!(
                 "set atom {} vx {:e} vy {:e} vz {:e}",
@@ -171,15 +171,6 @@ pub fn build(scene: &Scene, path: &Path) -> Result<LiggghtsInput, SceneRefusal> 
                 v[0],
                 v[1],
                 v[2]
-            ));
-        }
-        for (i, w) in p.angular_velocities_rad_s.iter().flatten().enumerate() {
-            push(format!(
-                "set atom {} omega {:e} {:e} {:e}",
-                i + 1,
-                w[0],
-                w[1],
-                w[2]
             ));
         }
     }
@@ -320,6 +311,14 @@ fn check_supported(
     refuse: &dyn Fn(&str, String, &str) -> SceneRefusal,
 ) -> Result<(), SceneRefusal> {
     let dem = &scene.dem;
+    if let Some(w) = &scene.particles.angular_velocities_rad_s {
+        // LIGGGHTS 3.8's `set` has no angular-velocity keyword ("Illegal set command").
+        return Err(refuse(
+            "particles.angular_velocities_rad_s",
+            format!("{} entries", w.len()),
+            "LIGGGHTS 3.8 cannot set an atom's angular velocity; run this scene with dem-solver",
+        ));
+    }
     if let Some(m) = &dem.material {
         if scene.particles.positions_m.is_empty() {
             // LIGGGHTS' granular models read their material per atom type at set-up and stop
@@ -520,6 +519,30 @@ normal = [0.0, 0.0, 1.0]
             let e = build(&scene(extra), Path::new("t.toml")).unwrap_err();
             assert_eq!(e.key, key, "{e}");
         }
+        // Initial spins are refused; initial velocities per particle become `set atom`.
+        let positions = "positions_m = [[0.0, 0.0, 1e-5], [3e-5, 0.0, 1e-5]]";
+        let spins = BED.replace(
+            positions,
+            &format!("{positions}\nangular_velocities_rad_s = [[0.0, 1.0, 0.0], [0.0, 0.0, 0.0]]"),
+        );
+        let e = build(
+            &Scene::parse(&spins, Path::new("t.toml")).unwrap(),
+            Path::new("t.toml"),
+        )
+        .unwrap_err();
+        assert_eq!(e.key, "particles.angular_velocities_rad_s", "{e}");
+        let velocities = BED.replace(
+            positions,
+            &format!("{positions}\nvelocities_m_s = [[0.0, 0.0, -0.1], [0.2, 0.0, 0.0]]"),
+        );
+        let input = build(
+            &Scene::parse(&velocities, Path::new("t.toml")).unwrap(),
+            Path::new("t.toml"),
+        )
+        .unwrap();
+        assert!(input
+            .commands
+            .contains(&"set atom 2 vx 2e-1 vy 0e0 vz 0e0".to_string()));
         let jkr = BED.replace(
             "friction = 0.8",
             "friction = 0.8\nsurface_energy_j_m2 = 0.01",
