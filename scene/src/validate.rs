@@ -130,7 +130,10 @@ impl Scene {
             if values.len() != p.positions_m.len() {
                 return Err(check.invalid(
                     key,
-                    format!("{} entries", values.len()),
+                    match values.len() {
+                        1 => "1 entry".to_owned(),
+                        n => format!("{n} entries"),
+                    },
                     &format!(
                         "must have one entry per particles.positions_m ({})",
                         p.positions_m.len()
@@ -804,7 +807,7 @@ mod tests {
             let cases = [
                 (
                     format!("{key} = [[1.0, 0.0, 0.0]]"),
-                    format!("case.toml:{line}:1: `particles.{key}` = 1 entries: must have one entry per particles.positions_m (2)"),
+                    format!("case.toml:{line}:1: `particles.{key}` = 1 entry: must have one entry per particles.positions_m (2)"),
                 ),
                 (
                     format!("{key} = [[1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 0.0, 0.0]]"),
