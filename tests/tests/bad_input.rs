@@ -287,6 +287,7 @@ fn a_drag_too_stiff_for_its_step_stops_the_run_naming_the_key() {
     );
     assert!(!err.contains("overflowed"), "{err}");
     assert!(shm_leftovers(&run_id).is_empty());
+}
 
 /// The per-particle initial state and the overlap limit through the runner: a wrong length, a
 /// non-finite entry and a limit out of range are each refused in one line naming the key and

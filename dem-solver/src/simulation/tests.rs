@@ -457,6 +457,7 @@ fn a_drag_stiffer_than_its_step_is_refused_at_the_relaxation_time() {
             }
         }
     }
+}
 
 /// `dem.max_overlap_fraction`: a head-on impact at 6 m/s relative of two paper particles
 /// reaches a Hertz peak overlap of 0.21 r (d_max = (15 m* v^2 / (16 E* sqrt(R*)))^(2/5)); the
