@@ -6,7 +6,9 @@ use crate::agglomerates::Agglomerates;
 use crate::observables::{mass_in_pack, SceneObservables};
 use crate::particles::ParticleSet;
 use crate::simulation::DemSimulation;
-use engine_kit::csv::{contacts_per_particle, CsvFile, DEM_TIMESERIES_COMMON, PARTICLES_HEADER};
+use engine_kit::csv::{
+    contacts_per_particle, particle_row, CsvFile, DEM_TIMESERIES_COMMON, PARTICLES_HEADER,
+};
 use engine_kit::vtk::Appended;
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -189,21 +191,14 @@ impl DemOutput {
         self.last_row = Some(now);
         let per_particle = contacts_per_particle(p.len(), &contacts);
         for i in 0..p.len() {
-            let (x, v, w) = (p.position[i], p.velocity[i], p.omega[i]);
-            self.particles.row(&[
+            self.particles.row(&particle_row(
                 time_s,
-                p.id[i] as f64,
-                x[0],
-                x[1],
-                x[2],
-                v[0],
-                v[1],
-                v[2],
-                w[0],
-                w[1],
-                w[2],
-                per_particle[i] as f64,
-            ])?;
+                p.id[i],
+                p.position[i].into(),
+                p.velocity[i].into(),
+                p.omega[i].into(),
+                per_particle[i],
+            ))?;
         }
         if !snapshot {
             return Ok(());
@@ -231,25 +226,17 @@ impl DemOutput {
         let mut csv =
             CsvFile::create(&self.dir.join(FINAL_PARTICLES_FILE), FINAL_PARTICLES_HEADER)?;
         for i in 0..p.len() {
-            let (x, v, w) = (p.position[i], p.velocity[i], p.omega[i]);
             let label = agg.label[i];
-            csv.row(&[
+            let head = particle_row(
                 sim.state.time_s,
-                p.id[i] as f64,
-                x[0],
-                x[1],
-                x[2],
-                v[0],
-                v[1],
-                v[2],
-                w[0],
-                w[1],
-                w[2],
-                per_particle[i] as f64,
-                p.radius[i],
-                label as f64,
-                agg.sizes[label as usize] as f64,
-            ])?;
+                p.id[i],
+                p.position[i].into(),
+                p.velocity[i].into(),
+                p.omega[i].into(),
+                per_particle[i],
+            );
+            let tail = [p.radius[i], label as f64, agg.sizes[label as usize] as f64];
+            csv.row(&[head.as_slice(), &tail].concat())?;
         }
         csv.flush()
     }

@@ -132,6 +132,32 @@ pub const DEM_TIMESERIES_COMMON: [&str; 16] = [
 pub const PARTICLES_HEADER: &str =
     "time_s,id,x_m,y_m,z_m,vx_m_s,vy_m_s,vz_m_s,wx_rad_s,wy_rad_s,wz_rad_s,contacts";
 
+/// One row of `particles.csv` ([`PARTICLES_HEADER`]), and the start of a row of
+/// `particles_final.csv`: time, id, position, velocity, angular velocity, contacts.
+pub fn particle_row(
+    time_s: f64,
+    id: u64,
+    [x, y, z]: [f64; 3],
+    [vx, vy, vz]: [f64; 3],
+    [wx, wy, wz]: [f64; 3],
+    contacts: u32,
+) -> [f64; 12] {
+    [
+        time_s,
+        id as f64,
+        x,
+        y,
+        z,
+        vx,
+        vy,
+        vz,
+        wx,
+        wy,
+        wz,
+        f64::from(contacts),
+    ]
+}
+
 /// How many contacts each of `n` particles takes part in, from the contact pairs (slots).
 pub fn contacts_per_particle(n: usize, pairs: &[(usize, usize)]) -> Vec<u32> {
     let mut count = vec![0; n];

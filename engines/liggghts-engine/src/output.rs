@@ -3,7 +3,9 @@
 
 use crate::state::ParticleArrays;
 use cfddem_scene::CylinderWall;
-use engine_kit::csv::{contacts_per_particle, CsvFile, DEM_TIMESERIES_COMMON, PARTICLES_HEADER};
+use engine_kit::csv::{
+    contacts_per_particle, particle_row, CsvFile, DEM_TIMESERIES_COMMON, PARTICLES_HEADER,
+};
 use std::path::Path;
 
 pub struct DemOutput {
@@ -64,21 +66,14 @@ impl DemOutput {
         self.timeseries.row(&row)?;
         let per_particle = contacts_per_particle(p.len(), &contacts);
         for i in 0..p.len() {
-            let (x, v, w) = (p.position[i], p.velocity[i], p.omega[i]);
-            self.particles.row(&[
+            self.particles.row(&particle_row(
                 time_s,
-                p.id[i] as f64,
-                x[0],
-                x[1],
-                x[2],
-                v[0],
-                v[1],
-                v[2],
-                w[0],
-                w[1],
-                w[2],
-                per_particle[i] as f64,
-            ])?;
+                p.id[i],
+                p.position[i],
+                p.velocity[i],
+                p.omega[i],
+                per_particle[i],
+            ))?;
         }
         Ok(())
     }
