@@ -15,7 +15,7 @@ pub struct OutputSection {
     /// Interval between VTK particle snapshots, seconds. Default: `interval_s`.
     #[serde(default)]
     pub snapshot_interval_s: Option<f64>,
-    /// Draw `settling.png`: the first particle's velocity and displacement against seed
+    /// Draw `settling.png`: the first particle's velocity and displacement against paper
     /// eq. 23 integrated for the scene's drag law (the paper's Figure 2b).
     #[serde(default)]
     pub settling_figure: bool,
