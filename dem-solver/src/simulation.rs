@@ -110,7 +110,7 @@ pub enum NumericalError {
     Neighbors(#[from] NeighborError),
     #[error("dem.coulomb: {0}")]
     Coulomb(String),
-    #[error("particle {id} at t = {time_s:e} s: its drag relaxation time m / K_D = {relaxation_time_s:.3e} s is shorter than the {step_s:e} s over which the drag is applied, so the explicit drag update would overshoot the fluid velocity; reduce {key} below {relaxation_time_s:.3e} s (larger particles or a less viscous fluid relax more slowly)")]
+    #[error("particle {id} at t = {time_s:e} s: its drag relaxation time m / K_D = {relaxation_time_s:.3e} s is shorter than the {step_s:e} s over which the drag is applied, so the explicit drag update would overshoot the fluid velocity; set coupling.drag_update = \"exponential\" (stable for any step), or reduce {key} below {relaxation_time_s:.3e} s (larger particles or a less viscous fluid relax more slowly)")]
     StiffDrag {
         id: u64,
         relaxation_time_s: f64,
@@ -378,3 +378,6 @@ impl DemSimulation {
 
 #[cfg(test)]
 mod tests;
+
+#[cfg(test)]
+mod exponential_tests;

@@ -13,6 +13,12 @@ pub enum DragUpdate {
     /// Drag is re-evaluated every DEM substep from the received fluid sample,
     /// F = K_D (u - v(t)) (FLUENT-EDEM style).
     Substep,
+    /// Every half kick solves dv/dt = K_D (u - v) / m + a exactly (a: gravity and the other
+    /// forces, held over the half step), so the velocity relaxes towards u + a m / K_D however
+    /// short the relaxation time m / K_D: stable for any step, and the momentum reported to the
+    /// fluid is the particle's change of momentum less the other forces' impulse
+    /// (docs/COUPLING.md, "The exponential drag update").
+    Exponential,
 }
 
 #[cfg_attr(test, derive(schemars::JsonSchema))]

@@ -8,6 +8,7 @@
 mod coupling; // [coupling]
 mod dem; // [dem]: material, walls, Coulomb, insertion, inlet and outlet
 mod domain; // [domain]
+mod expect; // [expect]: read by the extremes suite only
 mod fluid; // [fluid], [fluid.flow], [fluid.finite_volume]
 mod output; // [output]
 mod particles; // [particles]
@@ -37,6 +38,7 @@ pub use dem::{
 };
 pub use domain::DomainSection;
 pub use error::{Location, SceneError};
+pub use expect::{ExpectSection, Outcome};
 pub use fluid::{
     FiniteVolumeSection, FluidBoundaries, FluidBoundary, FluidMode, FluidObstacle, FluidSection,
     FluidSolverKind, InitialFlow, PrescribedFlow, PressureSolverKind, WallTreatment,
@@ -85,6 +87,10 @@ pub struct Scene {
     /// DEM physics beyond free particles: contacts, walls, cohesion, charge, insertion.
     #[serde(default)]
     pub dem: DemSection,
+    /// The outcome a scene of `cases/extremes/` declares: read only by the extremes suite's
+    /// test (`tests/tests/extremes.rs`), ignored by the engines and the runner.
+    #[serde(default)]
+    pub expect: Option<ExpectSection>,
     /// xxh3-64 of the scene file's bytes, set on parsing (see [`Scene::hash`]).
     #[serde(skip)]
     source_hash: u64,

@@ -198,6 +198,8 @@ pub const VALUE_RANGES: &[(&str, Range)] = &[
     ("dem.coulomb.refresh_every_steps", Range::AT_LEAST_ONE),
     ("dem.coulomb.relative_permittivity", Range::POSITIVE),
     ("dem.insertion.rate_per_s", Range::POSITIVE),
+    ("expect.end_time_s", Range::POSITIVE),
+    ("expect.max_speed_m_s", Range::POSITIVE),
     (
         "dem.max_overlap_fraction",
         Range::positive_at_most(

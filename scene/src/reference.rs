@@ -55,6 +55,7 @@ const EXAMPLES: &[(&str, &str)] = &[
     ("dem.material", "paper/nzvi-base.toml"),
     ("dem.planes", "engines/settling-bed.toml"),
     ("domain", "paper/nzvi-base.toml"),
+    ("expect", "extremes/charge-1e-13.toml"),
     ("fluid", "validation/settling-particles.toml"),
     ("fluid.finite_volume", "validation/fluid-channel.toml"),
     ("fluid.finite_volume.boundaries", "paper/nzvi-base.toml"),
@@ -511,7 +512,7 @@ mod tests {
         }
         let rows = rows(&scene_md());
         let mut files = vec![root().join("tests/golden/two-way-short.toml")];
-        for dir in ["paper", "validation", "engines"] {
+        for dir in ["paper", "validation", "engines", "extremes"] {
             for entry in std::fs::read_dir(root().join("cases").join(dir)).unwrap() {
                 let path = entry.unwrap().path();
                 if path.extension().is_some_and(|e| e == "toml") {

@@ -3,8 +3,8 @@
 
 use crate::ranges::{value_range, Bound};
 use crate::{
-    CouplingMode, FluidBoundary, FluidObstacle, FluidSolverKind, NormalModel, PrescribedFlow,
-    Scene, SceneError, WallCohesionModel, MAX_COUPLING_STEPS,
+    CouplingMode, FluidBoundary, FluidObstacle, FluidSolverKind, NormalModel, Outcome,
+    PrescribedFlow, Scene, SceneError, WallCohesionModel, MAX_COUPLING_STEPS,
 };
 use std::path::Path;
 
@@ -170,6 +170,7 @@ impl Scene {
                 ),
             ));
         }
+        self.validate_expect(&check)?;
         Ok(())
     }
 }
@@ -511,6 +512,70 @@ impl Scene {
         check.range(&key("max_viscous_number"), fv.max_viscous_number)?;
         check.range(&key("steady_tolerance"), fv.steady_tolerance)?;
         check.count(&key("steady_max_iterations"), fv.steady_max_iterations)?;
+        Ok(())
+    }
+}
+
+impl Scene {
+    /// `[expect]` (read by the extremes suite only): a message for a failure, a speed bound
+    /// for a run, a duration of whole fluid steps.
+    fn validate_expect(&self, check: &Check) -> Result<(), SceneError> {
+        let Some(e) = &self.expect else {
+            return Ok(());
+        };
+        let fails = e.outcome != Outcome::Runs;
+        match (&e.message, fails) {
+            (None, true) => {
+                return Err(check.invalid(
+                    "expect.outcome",
+                    format!("{:?}", e.outcome).to_lowercase(),
+                    "needs expect.message, a fragment of the error the run must end with",
+                ))
+            }
+            (Some(m), false) => {
+                return Err(check.invalid(
+                    "expect.message",
+                    format!("{m:?}"),
+                    "is for a run expected to fail; remove it, or set expect.outcome = \"refused\" or \"stops\"",
+                ))
+            }
+            (Some(m), true) if m.trim().is_empty() => {
+                return Err(check.invalid("expect.message", "\"\"", "must not be empty"))
+            }
+            _ => {}
+        }
+        match (e.max_speed_m_s, fails) {
+            (None, false) => {
+                return Err(check.invalid(
+                    "expect.outcome",
+                    "runs",
+                    "needs expect.max_speed_m_s, the fastest a particle may move (it bounds the kinetic energy)",
+                ))
+            }
+            (Some(v), false) => check.range("expect.max_speed_m_s", v)?,
+            (Some(v), true) => {
+                return Err(check.invalid(
+                    "expect.max_speed_m_s",
+                    v,
+                    "is for a run expected to finish; remove it, or set expect.outcome = \"runs\"",
+                ))
+            }
+            (None, true) => {}
+        }
+        if let Some(t) = e.end_time_s {
+            check.range("expect.end_time_s", t)?;
+            let steps = t / self.coupling.dt_fluid_s;
+            if (steps - steps.round()).abs() > 1e-6 || steps.round() < 1.0 {
+                return Err(check.invalid(
+                    "expect.end_time_s",
+                    t,
+                    &format!(
+                        "must be a whole number (>= 1) of fluid steps of {} s",
+                        self.coupling.dt_fluid_s
+                    ),
+                ));
+            }
+        }
         Ok(())
     }
 }
@@ -902,5 +967,57 @@ mod tests {
                 "axis {axis}: {msg}"
             );
         }
+    }
+
+    /// `[expect]` is read by the extremes suite only, but a declaration it cannot check is
+    /// refused naming the key: a failure without its message, a run without its speed bound,
+    /// a message for a run, a duration of part of a fluid step.
+    #[test]
+    fn an_expectation_the_extremes_suite_cannot_check_is_refused_naming_the_key() {
+        let with = |table: &str| parse(&format!("{MINIMAL}\n[expect]\n{table}\n"));
+        for ok in [
+            "outcome = \"runs\"\nmax_speed_m_s = 0.1",
+            "outcome = \"stops\"\nmessage = \"Rayleigh\"",
+            "outcome = \"refused\"\nmessage = \"x\"\nend_time_s = 2e-5",
+        ] {
+            assert!(with(ok).is_ok(), "{ok}: {:?}", with(ok));
+        }
+        assert!(with("outcome = \"runs\"\nmax_speed_m_s = 0.1")
+            .unwrap()
+            .expect
+            .is_some());
+        for (bad, key, line) in [
+            ("outcome = \"stops\"", "expect.outcome", 22),
+            ("outcome = \"runs\"", "expect.outcome", 22),
+            (
+                "outcome = \"runs\"\nmax_speed_m_s = 1\nmessage = \"x\"",
+                "expect.message",
+                24,
+            ),
+            (
+                "outcome = \"refused\"\nmessage = \"x\"\nmax_speed_m_s = 1",
+                "expect.max_speed_m_s",
+                24,
+            ),
+            (
+                "outcome = \"runs\"\nmax_speed_m_s = -1",
+                "expect.max_speed_m_s",
+                23,
+            ),
+            (
+                "outcome = \"runs\"\nmax_speed_m_s = 1\nend_time_s = 1.5e-5",
+                "expect.end_time_s",
+                24,
+            ),
+            ("outcome = \"stops\"\nmessage = \" \"", "expect.message", 23),
+        ] {
+            let msg = with(bad).unwrap_err().to_string();
+            assert!(
+                msg.starts_with(&format!("case.toml:{line}:1: `{key}`")),
+                "{bad}: {msg}"
+            );
+        }
+        let msg = with("outcome = \"maybe\"").unwrap_err().to_string();
+        assert!(msg.contains("outcome") && msg.contains("maybe"), "{msg}");
     }
 }

@@ -1,5 +1,6 @@
 //! The fluid's intake: the samples of an interval turned into the force on each particle, held
-//! for the interval or re-evaluated every substep (`coupling.drag_update`).
+//! for the interval, re-evaluated every substep, or solved exactly within each half kick
+//! (`coupling.drag_update`).
 
 use super::params::DemParameters;
 use super::state::DemState;
@@ -37,7 +38,8 @@ pub(super) fn set_fluid(params: &DemParameters, state: &mut DemState, samples: &
     }
 }
 
-/// Refuses a drag too stiff for its explicit update. Over one application of the drag (a DEM
+/// Refuses a drag too stiff for its explicit update (`"interval"`, `"substep"`; the
+/// `"exponential"` update is stable for any step and passes). Over one application of the drag (a DEM
 /// step when it is re-evaluated every substep, the whole coupling interval when it is held) the
 /// slip u - v relaxes by the fraction K_D dt / m (explicit Euler of dv/dt = (u - v) / tau,
 /// tau = m / K_D). Above 1 the particle's velocity passes the fluid's within one application
@@ -54,8 +56,10 @@ pub(super) fn check_drag_step(
         DragUpdate::Substep => (params.dt_s, "coupling.dt_dem_s"),
         DragUpdate::Interval => (
             params.interval_s,
-            "coupling.dt_fluid_s, or set coupling.drag_update = \"substep\"",
+            "coupling.dt_fluid_s (or, with coupling.drag_update = \"substep\", coupling.dt_dem_s)",
         ),
+        // Solved exactly over each half kick: stable for any step (integrate.rs, `relax`).
+        DragUpdate::Exponential => return Ok(()),
     };
     let p = &state.particles;
     for (i, f) in state.fluid.iter().enumerate() {
@@ -80,11 +84,14 @@ pub(super) trait DragForce {
 
 impl DragForce for DragUpdate {
     /// Held: the force the fluid evaluated. Substep: K_D (u - v) at the current velocity.
+    /// Exponential: the pressure-gradient force only, the drag being solved within each half
+    /// kick (integrate.rs, `relax`).
     #[inline]
     fn force(&self, f: &FluidForce, v: &Vector3<f64>) -> Vector3<f64> {
         match self {
             DragUpdate::Interval => f.drag + f.pressure,
             DragUpdate::Substep => (f.velocity - v) * f.drag_coefficient + f.pressure,
+            DragUpdate::Exponential => f.pressure,
         }
     }
 }

@@ -2,13 +2,28 @@
 
 use super::params::DemParameters;
 use super::state::DemState;
+use super::FluidForce;
+use cfddem_scene::DragUpdate;
 use nalgebra::Vector3;
 
 /// `KICKS` half kicks of every particle, one after the other (1, or 2: the closing one of a
 /// step and the opening one of the next), then with `DRIFT` the drift x += v dt and the wrap
 /// into the periodic box, checking the neighbour list's displacement criterion on the way (one
-/// pass over the positions fewer).
+/// pass over the positions fewer). With `coupling.drag_update = "exponential"` each half kick
+/// solves the drag exactly ([`relax`]); the other updates' kicks are as before, bit for bit.
 pub(super) fn kick<const KICKS: usize, const DRIFT: bool>(
+    params: &DemParameters,
+    state: &mut DemState,
+) {
+    if params.drag_update == DragUpdate::Exponential {
+        kick_with::<KICKS, DRIFT, true>(params, state)
+    } else {
+        kick_with::<KICKS, DRIFT, false>(params, state)
+    }
+}
+
+/// [`kick`], with `EXPONENTIAL` the drag solved exactly over each half kick.
+fn kick_with<const KICKS: usize, const DRIFT: bool, const EXPONENTIAL: bool>(
     params: &DemParameters,
     state: &mut DemState,
 ) {
@@ -23,12 +38,20 @@ pub(super) fn kick<const KICKS: usize, const DRIFT: bool>(
     let mut moved_too_far = false;
     let p = &mut state.particles;
     let (force, torque, drag) = (&state.force, &state.torque, &state.drag);
+    let fluid = &state.fluid;
     for i in 0..p.len() {
         let (inv_m, inv_i) = (p.inv_mass[i], p.inv_inertia[i]);
         for _ in 0..KICKS {
-            p.velocity[i] += (g + force[i] * inv_m) * half;
+            if EXPONENTIAL {
+                // `drag` holds the pressure-gradient force only: the drag is in `relax`.
+                let a = g + force[i] * inv_m;
+                let j = relax(&mut p.velocity[i], &a, &fluid[i], inv_m, p.mass[i], half);
+                p.momentum_from_fluid[i] += drag[i] * half + j;
+            } else {
+                p.velocity[i] += (g + force[i] * inv_m) * half;
+                p.momentum_from_fluid[i] += drag[i] * half;
+            }
             p.omega[i] += torque[i] * inv_i * half;
-            p.momentum_from_fluid[i] += drag[i] * half;
         }
         if DRIFT {
             let x = &mut p.position[i];
@@ -44,6 +67,34 @@ pub(super) fn kick<const KICKS: usize, const DRIFT: bool>(
     if DRIFT {
         state.moved_too_far = moved_too_far;
     }
+}
+
+/// One half kick of length `h` with the drag solved exactly (docs/COUPLING.md, "The exponential
+/// drag update"): dv/dt = lambda (u - v) + a, lambda = K_D / m, with the fluid velocity u, K_D
+/// and the acceleration `a` of every other force (gravity less buoyancy, contacts, Coulomb,
+/// pressure gradient) held over the half step, has the solution
+/// v(h) = v + (lambda (u - v) + a) phi, phi = (1 - exp(-lambda h)) / lambda (h without drag).
+/// Returns the drag's impulse, the particle's change of momentum less the other forces'
+/// impulse m a h: what the fluid gives up.
+#[inline(always)]
+fn relax(
+    v: &mut Vector3<f64>,
+    a: &Vector3<f64>,
+    f: &FluidForce,
+    inv_m: f64,
+    m: f64,
+    h: f64,
+) -> Vector3<f64> {
+    let lambda = f.drag_coefficient * inv_m;
+    let phi = if lambda > 0.0 {
+        // -expm1 keeps 1 - exp(-x) exact to round-off for small x = lambda h.
+        -(-lambda * h).exp_m1() / lambda
+    } else {
+        h
+    };
+    let dv = ((f.velocity - *v) * lambda + a) * phi;
+    *v += dv;
+    (dv - a * h) * m
 }
 
 /// Wraps a position into the box [lo, lo + period) along the periodic axes.

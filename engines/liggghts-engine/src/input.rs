@@ -233,6 +233,7 @@ pub fn build(scene: &Scene, path: &Path) -> Result<LiggghtsInput, SceneRefusal> 
                 k + 1,
                 k + 5
             ),
+            DragUpdate::Exponential => unreachable!("refused by check_supported"),
         };
         push(format!("variable fluid_f{axis} atom {expr}"));
     }
@@ -311,6 +312,15 @@ fn check_supported(
     refuse: &dyn Fn(&str, String, &str) -> SceneRefusal,
 ) -> Result<(), SceneRefusal> {
     let dem = &scene.dem;
+    if scene.coupling.drag_update == DragUpdate::Exponential {
+        // `fix addforce` adds the drag as an explicit force; the exact relaxation of
+        // dem-solver's half kicks (docs/COUPLING.md) is not mapped onto LIGGGHTS.
+        return Err(refuse(
+            "coupling.drag_update",
+            "\"exponential\"".into(),
+            "LIGGGHTS applies the drag as an explicit force; set \"substep\" or \"interval\", or run this scene with dem-solver",
+        ));
+    }
     if let Some(w) = &scene.particles.angular_velocities_rad_s {
         // LIGGGHTS 3.8's `set` has no angular-velocity keyword ("Illegal set command").
         return Err(refuse(

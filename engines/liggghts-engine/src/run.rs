@@ -174,6 +174,7 @@ impl LiggghtsEngine {
                 let (u, fp) = (f.velocity, f.pressure);
                 [u[0], u[1], u[2], f.drag_coefficient, fp[0], fp[1], fp[2]]
             }),
+            DragUpdate::Exponential => unreachable!("refused by input::check_supported"),
         }
         .map_err(EngineError::Liggghts)
     }
