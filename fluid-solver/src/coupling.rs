@@ -50,6 +50,10 @@ pub struct MappingReport {
     /// What the particles and that gradient together give the fluid along each balanced axis
     /// over one step, N s, summed from the final source field: zero to round-off.
     pub periodic_net_n_s: [f64; 3],
+    /// The sum of |source| over the faces before the balance, times face volume and dt, N s:
+    /// the scale of the round-off in `periodic_net_n_s` (the particles' momenta may cancel in
+    /// a column, leaving a balance far smaller than the terms the net is summed from).
+    pub periodic_scale_n_s: [f64; 3],
 }
 
 impl MappingReport {
@@ -68,12 +72,24 @@ impl MappingReport {
         }
     }
 
-    /// |net| / |balance| over the balanced axes: how far the mean pressure gradient is from
-    /// cancelling what the particles took along them (round-off; 0 when nothing moved).
+    /// |net| / max(|balance|, scale) over the balanced axes: how far the mean pressure
+    /// gradient is from cancelling what the particles took along them, relative to the sum of
+    /// the magnitudes the net is summed from (round-off; 0 when nothing moved). Relative to the
+    /// balance alone, particles whose momenta cancel in a column (a pack symmetric about the
+    /// slab's mid-plane) left a balance of round-off size and a ratio of round-off to
+    /// round-off: 9e-5 for `cases/extremes/packed-throat.toml`, which stopped the run.
     pub fn periodic_imbalance(&self) -> f64 {
         (0..3)
-            .filter(|&k| self.periodic_balance_n_s[k] != 0.0)
-            .map(|k| (self.periodic_net_n_s[k] / self.periodic_balance_n_s[k]).abs())
+            .map(|k| {
+                let scale = self.periodic_balance_n_s[k]
+                    .abs()
+                    .max(self.periodic_scale_n_s[k]);
+                if scale > 0.0 {
+                    (self.periodic_net_n_s[k] / scale).abs()
+                } else {
+                    0.0
+                }
+            })
             .fold(0.0, f64::max)
     }
 
@@ -337,6 +353,8 @@ impl ParticleMapper {
             // carry it (docs/COUPLING.md, "Gravity along a periodic axis").
             if !self.balance_groups[c].is_empty() && taken != 0.0 {
                 let source = &mut state.source[c];
+                report.periodic_scale_n_s[c] =
+                    source.iter().map(|s| s.abs()).sum::<f64>() * cell_volume * dt_s;
                 let mut added = 0.0;
                 for group in &self.balance_groups[c] {
                     let in_group: f64 = group.faces.iter().map(|&(node, _)| source[node]).sum();

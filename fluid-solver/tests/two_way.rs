@@ -122,6 +122,37 @@ fn a_balanced_periodic_axis_gives_the_fluid_back_what_the_particles_take() {
     }
 }
 
+/// Particles whose momenta along the balanced axis cancel within a column (one above the
+/// other, equal and opposite to 1e-9): the balance is 1e-9 of each particle's share and the net
+/// sums terms a billion times larger than it. The imbalance is measured against those terms, so
+/// it stays at round-off (it was |net| / |balance|, round-off over round-off, up to 9e-5 on a
+/// pack symmetric about the slab's mid-plane, which stopped the run).
+#[test]
+fn momenta_that_cancel_in_a_column_keep_the_periodic_balance_at_round_off() {
+    for weight in [PeriodicWeight::Column, PeriodicWeight::MeanPressureGradient] {
+        let mut flow = periodic_box([false, false, true], weight);
+        let particles = [
+            ([70e-6, 50e-6, 20e-6], 3e-21),
+            ([70e-6, 50e-6, 60e-6], -3e-21 * (1.0 - 1e-9)),
+            ([130e-6, 90e-6, 35e-6], 1e-21),
+            ([130e-6, 90e-6, 75e-6], -1e-21 * (1.0 + 1e-9)),
+        ]
+        .map(|(x, jz)| ParticleState {
+            id: 0,
+            position_m: x,
+            velocity_m_s: [0.0; 3],
+            radius_m: 1e-9,
+            momentum_from_fluid_n_s: [0.0, 0.0, jz],
+        });
+        for _ in 0..5 {
+            let m = flow.map_particles(&particles, 1e-5).unwrap().unwrap();
+            assert!(m.periodic_balance_n_s[2].abs() < 1e-8 * 3e-21, "{m:?}");
+            assert!(m.periodic_imbalance() < 1e-12, "{weight:?}: {m:?}");
+            flow.step(1e-5).unwrap();
+        }
+    }
+}
+
 fn balanced_box(weight: PeriodicWeight) {
     let mut flow = periodic_box([false, false, true], weight);
     let dt = 1e-5;
