@@ -563,6 +563,13 @@ normal = [0.0, 0.0, 1.0]
         )
         .unwrap_err();
         assert_eq!(e.key, "dem.material.surface_energy_j_m2");
+        let exponential = BED.replace("substeps = ", "drag_update = \"exponential\"\nsubsteps = ");
+        let e = build(
+            &Scene::parse(&exponential, Path::new("t.toml")).unwrap(),
+            Path::new("t.toml"),
+        )
+        .unwrap_err();
+        assert_eq!(e.key, "coupling.drag_update", "{e}");
         let empty = BED.replace(
             "positions_m = [[0.0, 0.0, 1e-5], [3e-5, 0.0, 1e-5]]",
             "positions_m = []",
