@@ -47,6 +47,16 @@ fn every_scene_under_cases_loads() {
     scenes(&root().join("cases"), &mut all);
     assert!(all.len() >= 15, "{all:?}");
     for path in &all {
+        // A scene of cases/extremes/ that declares it is refused must not load.
+        let table: toml::Table = std::fs::read_to_string(path).unwrap().parse().unwrap();
+        let refused = table
+            .get("expect")
+            .and_then(|e| e.get("outcome"))
+            .is_some_and(|o| o.as_str() == Some("refused"));
+        if refused {
+            assert!(Scene::load(path).is_err(), "{} loads", path.display());
+            continue;
+        }
         let scene = Scene::load(path).unwrap_or_else(|e| panic!("{e}"));
         if let Some(v) = scene.insertion_velocity_m_s() {
             assert!(v.iter().all(|x| x.is_finite()), "{}", path.display());
