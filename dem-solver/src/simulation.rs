@@ -23,14 +23,14 @@ use crate::neighbors::{NeighborError, NeighborList};
 use crate::particles::ParticleSet;
 use crate::physics::{rayleigh_time_step_s, ParticleLaw, WallLaw};
 use crate::walls::Wall;
-use cfddem_scene::Scene;
+use cfddem_scene::{Scene, SizeDistribution};
 use coupling_protocol::FluidSample;
 use forces::ForcePass;
 use insertion::InsertionState;
 use nalgebra::Vector3;
 use pair_pass::PairOut;
 
-pub use insertion::SplitMix64;
+pub use insertion::{drawn_diameter_m, SplitMix64};
 pub use params::{DemParameters, InsertionParams, SKIN_FRACTION};
 pub use state::DemState;
 
@@ -136,6 +136,9 @@ pub(crate) struct World {
     pub walls: Vec<Wall>,
     /// The Coulomb pass, if the particles are charged.
     pub coulomb: Option<CoulombRepulsion>,
+    /// The diameters insertion draws from (`dem.insertion.size_distribution`); `None`: every
+    /// inserted particle has `particles.diameter_m`.
+    pub insertion_sizes: Option<SizeDistribution>,
 }
 
 /// Buffers every pass overwrites; not part of the state.
@@ -188,10 +191,16 @@ impl DemSimulation {
             particles.omega[i] = p.initial_angular_velocity_of(i).into();
         }
         let dem = &scene.dem;
+        // The smallest and the largest particle the run can hold: the initial ones and what
+        // insertion can draw (docs/DEM.md, "Size distributions").
+        let (d_lo, d_hi) = scene.diameter_range_m();
+        let r_min = particles.radius.iter().copied().fold(0.5 * d_lo, f64::min);
+        let r_max = particles.radius.iter().copied().fold(0.5 * d_hi, f64::max);
         let (particle_law, wall_law) = match &dem.material {
             Some(m) => {
+                // The Rayleigh time step is shortest for the smallest particle.
                 let rayleigh = rayleigh_time_step_s(
-                    radius,
+                    r_min,
                     p.density_kg_m3,
                     m.shear_modulus_pa,
                     m.poisson_ratio,
@@ -217,8 +226,10 @@ impl DemSimulation {
         };
         let neighbors = match &particle_law {
             Some(law) => {
-                let range = 2.0 * radius + law.reach_m(0.5 * radius);
+                // The largest pair reaches farthest (its R* is r_max / 2).
+                let range = 2.0 * r_max + law.reach_m(0.5 * r_max);
                 Some(NeighborList::new(
+                    r_max,
                     range,
                     params.skin_m,
                     params.periods,
@@ -232,7 +243,7 @@ impl DemSimulation {
                 let model = CoulombRepulsion::from_section(
                     c,
                     Periodicity::new(params.periods),
-                    2.0 * radius,
+                    2.0 * r_max,
                     dem.allow_short_coulomb_cutoff,
                 )
                 .map_err(|e| NumericalError::Coulomb(e.to_string()))?;
@@ -285,7 +296,14 @@ impl DemSimulation {
         let mut sim = Self {
             params,
             state,
-            world: World { walls, coulomb },
+            world: World {
+                walls,
+                coulomb,
+                insertion_sizes: dem
+                    .insertion
+                    .as_ref()
+                    .and_then(|i| i.size_distribution.clone()),
+            },
             forces: forces::force_pass(particle_law, wall_law),
             scratch: Scratch::default(),
         };

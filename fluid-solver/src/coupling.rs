@@ -5,9 +5,11 @@
 //! Both use one separable tent kernel of half-width L (`coupling.mapping_half_width_m`):
 //! w(x) = prod_a max(0, 1 - |x_a - x_node,a| / L), evaluated on each field's own lattice (cell
 //! centres for the volume, the staggered faces for each momentum component). L = h is
-//! cloud-in-cell; the default L = 2 d spreads a 20 um particle over about 4 x 4 x 4 cells of
-//! 20 um, so that a particle crossing a cell changes eps by a few per cent, not by half
-//! (cells here hold only 1.9 particle volumes).
+//! cloud-in-cell; the default L = 2 d, with d each particle's own diameter, spreads a 20 um
+//! particle over about 4 x 4 x 4 cells of 20 um, so that a particle crossing a cell changes
+//! eps by a few per cent, not by half (cells here hold only 1.9 particle volumes); mixed sizes
+//! each spread over their own kernel, so a large particle's peak solid fraction is a small
+//! one's, not a thousand times it.
 //!
 //! Conservation is exact by construction: the weights of a particle are multiplied by what each
 //! node can hold (the open volume of a cell, the open area of an active face; 0 for solid
@@ -101,7 +103,14 @@ pub enum MappingError {
 /// Settings of the mapping (from `[coupling]`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MappingParams {
+    /// The kernel's half-width L, m: of every particle, or, with `half_width_diameters`, of
+    /// those reported without a radius (just departed: momentum, no volume).
     pub half_width_m: f64,
+    /// `Some(k)`: each particle's kernel is k times its own diameter (`coupling`'s default
+    /// k = 2, `Scene::mapping_half_width_diameters`), so that a particle ten times larger
+    /// spreads over a kernel ten times wider and holds the same peak solid fraction; at least
+    /// the smaller of `half_width_m` and a cell (a kernel narrower than a cell finds no node).
+    pub half_width_diameters: Option<f64>,
     pub min_fluid_fraction: f64,
     /// Replace the fluid fraction in use only when it moved by more than this.
     pub fluid_fraction_tolerance: f64,
@@ -285,7 +294,8 @@ impl ParticleMapper {
         for c in 0..3 {
             state.source[c].fill(0.0);
         }
-        let l = self.params.half_width_m;
+        let (fixed, per_diameter) = (self.params.half_width_m, self.params.half_width_diameters);
+        let floor = fixed.min(grid.h.iter().copied().fold(0.0, f64::max));
         // The report's two momentum sums, N s.
         let mut to_particles = Vector3::zeros();
         let mut from_fluid = Vector3::zeros();
@@ -298,6 +308,12 @@ impl ParticleMapper {
                 j -= r;
                 from_fluid += r;
             }
+            // This particle's kernel: its own size, unless the scene fixes one for all; never
+            // narrower than a cell (cloud-in-cell) or the fixed kernel, whichever is less.
+            let l = match per_diameter {
+                Some(k) if p.radius_m > 0.0 => (k * (2.0 * p.radius_m)).max(floor),
+                _ => fixed,
+            };
             if volume > 0.0 {
                 let nodes = spread(grid, &self.cells, l, p, "cell", &mut self.scratch)?;
                 for &(node, w) in nodes {
@@ -530,6 +546,7 @@ mod tests {
     fn params(half_width_m: f64) -> MappingParams {
         MappingParams {
             half_width_m,
+            half_width_diameters: None,
             min_fluid_fraction: 1e-6,
             fluid_fraction_tolerance: 0.0,
             periodic_weight_axes: [false; 3],
@@ -613,6 +630,108 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// The conservation test on a polydisperse population: radii from 1 um to 10 um
+    /// (log-spaced, a factor 10), with one kernel for all and with each particle's own
+    /// (twice its diameter, floored at a cell), next to a cylinder, the inlet and the periodic
+    /// seams. Conservation law: the cells hold the particles' volume and the sources remove
+    /// their momentum, to round-off, whatever the sizes.
+    #[test]
+    fn mixed_sizes_conserve_volume_and_momentum_to_round_off() {
+        for treatment in [WallTreatment::CutCell, WallTreatment::Staircase] {
+            for (half_width, per_diameter) in [
+                (20e-6, None),
+                (40e-6, None),
+                (40e-6, Some(2.0)),
+                (70e-6, Some(3.0)),
+            ] {
+                let g = grid(true, treatment);
+                let mut state = FlowState::at_rest(&g);
+                let mut mapper = ParticleMapper::new(
+                    &g,
+                    MappingParams {
+                        half_width_diameters: per_diameter,
+                        ..params(half_width)
+                    },
+                );
+                let mut ps = scattered(16, &g);
+                let n = ps.len();
+                for (i, p) in ps.iter_mut().enumerate() {
+                    p.radius_m = 1e-6 * 10f64.powf(i as f64 / (n - 1) as f64);
+                }
+                // And one that just left: momentum, no volume.
+                ps[3].radius_m = 0.0;
+                let (lo, hi) = ps
+                    .iter()
+                    .filter(|p| p.radius_m > 0.0)
+                    .fold((f64::INFINITY, 0.0f64), |(a, b), p| {
+                        (a.min(p.radius_m), b.max(p.radius_m))
+                    });
+                assert!(hi / lo >= 9.99, "sizes span {}", hi / lo);
+                let r = mapper.map(&g, &ps, &[], 1e-5, &mut state).unwrap();
+                let volume: f64 = ps
+                    .iter()
+                    .map(|p| 4.0 / 3.0 * core::f64::consts::PI * p.radius_m.powi(3))
+                    .sum();
+                let at = format!("{treatment:?} {half_width} {per_diameter:?}");
+                assert!(
+                    (r.particle_volume_m3 - volume).abs() <= 1e-15 * volume,
+                    "{at}: {r:?}"
+                );
+                assert!(r.volume_error().abs() < 1e-13, "{at}: {r:?}");
+                assert!(r.momentum_imbalance() < 1e-12, "{at}: {r:?}");
+                assert_eq!(r.clamped_cells, 0, "{at}");
+                let cv = 8e-15;
+                let mut from_eps = 0.0;
+                g.cells.layout.for_each_real(|q| {
+                    let p = g.cells.layout.index(q);
+                    from_eps += (1.0 - state.eps[p]) * mapper.cells.capacity[p] * cv;
+                });
+                assert!(
+                    (from_eps - volume).abs() < 1e-12 * volume,
+                    "{at}: {from_eps} {volume}"
+                );
+            }
+        }
+    }
+
+    /// Each particle's own kernel: a particle twice as large spreads over a kernel twice as
+    /// wide. At a cell centre a tent of half-width m cells has normalised weights
+    /// (1 - |i|/m) / m, so the peak solid fraction is V / (m h)^3: the same for both sizes
+    /// (V and m^3 both grow 8 times), where one kernel for both makes it 8 times larger.
+    #[test]
+    fn a_larger_particle_spreads_over_its_own_wider_kernel() {
+        let h = 20e-6;
+        let g = FluidGrid::build(&GridSpec {
+            origin_m: Point3::origin(),
+            length_m: [16.0 * h; 3],
+            cells: [16; 3],
+            sides: [[Side::Periodic; 2]; 3],
+            solids: Vec::new(),
+            treatment: WallTreatment::CutCell,
+        })
+        .unwrap();
+        let peak = |radius: f64, per_diameter: Option<f64>| -> f64 {
+            let mut mapper = ParticleMapper::new(
+                &g,
+                MappingParams {
+                    half_width_diameters: per_diameter,
+                    ..params(40e-6)
+                },
+            );
+            let mut state = FlowState::at_rest(&g);
+            let mut p = particle(0, [8.5 * h; 3], [0.0; 3]);
+            p.radius_m = radius;
+            mapper.map(&g, &[p], &[], 1e-5, &mut state).unwrap();
+            state.eps.iter().map(|e| 1.0 - e).fold(0.0, f64::max)
+        };
+        let own = peak(20e-6, Some(2.0)) / peak(10e-6, Some(2.0));
+        assert!((own - 1.0).abs() < 1e-9, "{own}");
+        let expected = 4.0 / 3.0 * core::f64::consts::PI * 1e-15 / (2.0 * h).powi(3);
+        assert!((peak(10e-6, Some(2.0)) / expected - 1.0).abs() < 1e-9);
+        let shared = peak(20e-6, None) / peak(10e-6, None);
+        assert!((shared - 8.0).abs() < 1e-9, "{shared}");
     }
 
     #[test]

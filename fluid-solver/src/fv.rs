@@ -197,6 +197,7 @@ impl FiniteVolumeFlow {
                 &flow.grid,
                 MappingParams {
                     half_width_m: scene.mapping_half_width_m(),
+                    half_width_diameters: scene.mapping_half_width_diameters(),
                     min_fluid_fraction: scene.coupling.min_fluid_fraction,
                     fluid_fraction_tolerance: scene.coupling.fluid_fraction_tolerance,
                     periodic_weight_axes: scene.periodic_weight_axes(),

@@ -55,6 +55,7 @@ fn periodic_box(axes: [bool; 3], weight: PeriodicWeight) -> FiniteVolumeFlow {
         &flow.grid,
         MappingParams {
             half_width_m: 40e-6,
+            half_width_diameters: None,
             min_fluid_fraction: 0.05,
             fluid_fraction_tolerance: 0.0,
             periodic_weight_axes: axes,

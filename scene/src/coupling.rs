@@ -51,8 +51,10 @@ pub struct CouplingSection {
     #[serde(default)]
     pub periodic_weight: PeriodicWeight,
     /// Half-width of the tent kernel that spreads each particle's volume and momentum over
-    /// the grid, m. Default: twice the particle diameter (seed grid: 2 cells). One cell size
-    /// is cloud-in-cell.
+    /// the grid, m, the same for every particle. Default: twice each particle's own diameter
+    /// (seed grid: 2 cells; a particle that just left, reported without volume, takes twice
+    /// `particles.diameter_m`), so that mixed sizes each spread over their own kernel. One
+    /// cell size is cloud-in-cell.
     #[serde(default)]
     pub mapping_half_width_m: Option<f64>,
     /// Smallest fluid fraction the fluid equations use; mapped values below it are clamped

@@ -182,12 +182,172 @@ pub struct InsertionSection {
     /// through [`crate::Scene::insertion_velocity_m_s`].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub velocity_m_s: Option<[f64; 3]>,
-    /// Seed of the placement's random numbers (runs are reproducible).
+    /// Seed of the placement's random numbers and of the diameters drawn from
+    /// `size_distribution` (runs are reproducible, for any thread count).
     #[serde(default)]
     pub seed: u64,
+    /// The diameters of inserted particles, drawn with `seed` (docs/DEM.md, "Size
+    /// distributions"). Absent: every inserted particle has `particles.diameter_m`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub size_distribution: Option<SizeDistribution>,
+}
+
+/// `dem.insertion.size_distribution`: a number distribution of particle diameters, bounded, so
+/// that the smallest particle (the Rayleigh time step) and the largest (the neighbour search,
+/// the Coulomb contact range) are known before the run starts.
+#[cfg_attr(test, derive(schemars::JsonSchema))]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum SizeDistribution {
+    /// Discrete sizes: a particle has diameter `diameters_m[k]` with probability
+    /// `number_fractions[k]` (fractions of the number of particles, >= 0, summing to 1).
+    Discrete {
+        diameters_m: Vec<f64>,
+        number_fractions: Vec<f64>,
+    },
+    /// Log-normal by number: ln d is normal, of median `median_m` and geometric standard
+    /// deviation `geometric_std` (> 1; ln of it is the standard deviation of ln d), truncated to
+    /// [`min_m`, `max_m`] (both required, holding at least 1 % of the untruncated distribution).
+    LogNormal {
+        median_m: f64,
+        geometric_std: f64,
+        min_m: f64,
+        max_m: f64,
+    },
+}
+
+impl SizeDistribution {
+    /// The smallest and the largest diameter the distribution can produce, m.
+    pub fn diameter_range_m(&self) -> (f64, f64) {
+        match self {
+            SizeDistribution::Discrete { diameters_m, .. } => (
+                diameters_m.iter().copied().fold(f64::INFINITY, f64::min),
+                diameters_m.iter().copied().fold(0.0, f64::max),
+            ),
+            SizeDistribution::LogNormal { min_m, max_m, .. } => (*min_m, *max_m),
+        }
+    }
+
+    /// The untruncated log-normal CDF at `d`: Phi((ln d - ln median) / ln sigma_g), with
+    /// Phi(z) = erfc(-z / sqrt 2) / 2.
+    fn log_normal_cdf(median_m: f64, geometric_std: f64, d: f64) -> f64 {
+        let z = (d / median_m).ln() / geometric_std.ln();
+        0.5 * libm::erfc(-z / core::f64::consts::SQRT_2)
+    }
+
+    /// The probability that a drawn diameter is at most `d_m`: the distribution's cumulative
+    /// number fraction (for the log-normal, the truncated one).
+    pub fn cdf(&self, d_m: f64) -> f64 {
+        match self {
+            SizeDistribution::Discrete {
+                diameters_m,
+                number_fractions,
+            } => {
+                let total: f64 = number_fractions.iter().sum();
+                let below: f64 = diameters_m
+                    .iter()
+                    .zip(number_fractions)
+                    .filter(|(d, _)| **d <= d_m)
+                    .map(|(_, f)| f)
+                    .sum();
+                below / total
+            }
+            &SizeDistribution::LogNormal {
+                median_m,
+                geometric_std,
+                min_m,
+                max_m,
+            } => {
+                let f = |d: f64| Self::log_normal_cdf(median_m, geometric_std, d);
+                let (lo, hi) = (f(min_m), f(max_m));
+                ((f(d_m.clamp(min_m, max_m)) - lo) / (hi - lo)).clamp(0.0, 1.0)
+            }
+        }
+    }
+
+    /// The share of the untruncated log-normal within [`min_m`, `max_m`] (1 for a discrete
+    /// distribution); validation asks for at least 1 %.
+    pub fn truncated_share(&self) -> f64 {
+        match self {
+            SizeDistribution::Discrete { .. } => 1.0,
+            &SizeDistribution::LogNormal {
+                median_m,
+                geometric_std,
+                min_m,
+                max_m,
+            } => {
+                Self::log_normal_cdf(median_m, geometric_std, max_m)
+                    - Self::log_normal_cdf(median_m, geometric_std, min_m)
+            }
+        }
+    }
+
+    /// The diameter of cumulative probability `u` in [0, 1), m: the smallest listed diameter
+    /// whose cumulative fraction exceeds `u` (discrete), or the truncated log-normal's quantile,
+    /// found by bisection of [`Self::cdf`] on ln d to the last bit. A uniform `u` gives a
+    /// diameter of this distribution.
+    pub fn quantile_m(&self, u: f64) -> f64 {
+        match self {
+            SizeDistribution::Discrete {
+                diameters_m,
+                number_fractions,
+            } => {
+                let total: f64 = number_fractions.iter().sum();
+                let mut below = 0.0;
+                for (d, f) in diameters_m.iter().zip(number_fractions) {
+                    below += f / total;
+                    if *f > 0.0 && u < below {
+                        return *d;
+                    }
+                }
+                // Round-off left the fractions' sum just under u: the last size drawn.
+                let last = number_fractions.iter().rposition(|f| *f > 0.0);
+                diameters_m[last.unwrap_or(diameters_m.len() - 1)]
+            }
+            &SizeDistribution::LogNormal { min_m, max_m, .. } => {
+                let (mut lo, mut hi) = (min_m.ln(), max_m.ln());
+                loop {
+                    let mid = 0.5 * (lo + hi);
+                    if mid <= lo || mid >= hi {
+                        break;
+                    }
+                    if self.cdf(mid.exp()) <= u {
+                        lo = mid;
+                    } else {
+                        hi = mid;
+                    }
+                }
+                hi.exp().clamp(min_m, max_m)
+            }
+        }
+    }
 }
 
 impl crate::Scene {
+    /// The smallest and the largest particle diameter of the run, m: `particles.diameter_m`
+    /// (for the initial particles, and for inserted ones without a
+    /// `dem.insertion.size_distribution`) and the distribution's bounds. The Rayleigh time step
+    /// is taken at the smallest, the neighbour search and the contact range at the largest.
+    pub fn diameter_range_m(&self) -> (f64, f64) {
+        let own = self.particles.diameter_m;
+        let distribution = self
+            .dem
+            .insertion
+            .as_ref()
+            .and_then(|i| i.size_distribution.as_ref());
+        match distribution {
+            Some(s) => {
+                let (lo, hi) = s.diameter_range_m();
+                if self.particles.positions_m.is_empty() {
+                    (lo, hi)
+                } else {
+                    (lo.min(own), hi.max(own))
+                }
+            }
+            None => (own, own),
+        }
+    }
+
     /// The velocity of the fluid entering the domain, m/s: the velocity inlet at
     /// `fluid.finite_volume.boundaries.x_min` of a finite-volume fluid, or the uniform
     /// `fluid.flow` of a prescribed one; `None` for any other fluid (a shear flow, a periodic or
@@ -335,6 +495,146 @@ mod tests {
             );
             parse(&format!("{fluid}{given}")).unwrap();
         }
+    }
+
+    /// A scene with an insertion, and `extra` appended to `[dem.insertion]`.
+    fn with_sizes(extra: &str) -> Result<crate::Scene, crate::SceneError> {
+        let uniform = MINIMAL.replace(
+            "viscosity_pa_s = 0.001",
+            "viscosity_pa_s = 0.001\nflow = { kind = \"uniform\", velocity_m_s = [0.003, 0.0, 0.0] }",
+        );
+        parse(&format!(
+            "{uniform}\n[domain]\nmin_m = [-1e-3, -1e-3, -1e-3]\nmax_m = [1e-3, 1e-3, 1e-3]\n\
+             [dem.insertion]\nplane_x_m = 0.0\nrate_per_s = 10\n{extra}"
+        ))
+    }
+
+    /// Each bad value of `dem.insertion.size_distribution` is refused naming its key.
+    #[test]
+    fn bad_size_distributions_are_refused_naming_the_key() {
+        const AT: &str = "dem.insertion.size_distribution";
+        let log_normal = |median: &str, sigma: &str, lo: &str, hi: &str| {
+            format!("size_distribution = {{ kind = \"log-normal\", median_m = {median}, geometric_std = {sigma}, min_m = {lo}, max_m = {hi} }}")
+        };
+        let discrete = |d: &str, f: &str| {
+            format!("size_distribution = {{ kind = \"discrete\", diameters_m = {d}, number_fractions = {f} }}")
+        };
+        for (extra, key) in [
+            (discrete("[]", "[]"), format!("{AT}.diameters_m")),
+            (
+                discrete("[1e-5, 2e-5]", "[1.0]"),
+                format!("{AT}.number_fractions"),
+            ),
+            (
+                discrete("[1e-5, -2e-5]", "[0.5, 0.5]"),
+                format!("{AT}.diameters_m[1]"),
+            ),
+            (
+                discrete("[1e-5, 2e-5]", "[1.5, -0.5]"),
+                format!("{AT}.number_fractions[0]"),
+            ),
+            (
+                discrete("[1e-5, 2e-5]", "[0.5, 0.4]"),
+                format!("{AT}.number_fractions"),
+            ),
+            (
+                log_normal("0.0", "1.5", "1e-5", "4e-5"),
+                format!("{AT}.median_m"),
+            ),
+            (
+                log_normal("2e-5", "1.0", "1e-5", "4e-5"),
+                format!("{AT}.geometric_std"),
+            ),
+            (
+                log_normal("2e-5", "1.5", "-1e-5", "4e-5"),
+                format!("{AT}.min_m"),
+            ),
+            (
+                log_normal("2e-5", "1.5", "1e-5", "inf"),
+                format!("{AT}.max_m"),
+            ),
+            (
+                log_normal("2e-5", "1.5", "4e-5", "1e-5"),
+                format!("{AT}.max_m"),
+            ),
+            // Both bounds far in the upper tail: almost none of the distribution is left.
+            (
+                log_normal("2e-5", "1.2", "1e-4", "2e-4"),
+                format!("{AT}.max_m"),
+            ),
+            // Wider than the domain's 2 mm.
+            (
+                log_normal("2e-5", "1.5", "1e-5", "3e-3"),
+                "dem.insertion.plane_x_m".to_owned(),
+            ),
+        ] {
+            let msg = with_sizes(&extra).unwrap_err().to_string();
+            assert!(msg.contains(&format!("`{key}` = ")), "{extra}: {msg}");
+        }
+        let bad_kind = with_sizes("size_distribution = { kind = \"normal\", median_m = 1e-5 }")
+            .unwrap_err()
+            .to_string();
+        assert!(bad_kind.contains("size_distribution"), "{bad_kind}");
+        with_sizes(&log_normal("2e-5", "1.5", "1e-5", "4e-5")).unwrap();
+        with_sizes(&discrete("[1e-5, 1e-4]", "[0.9, 0.1]")).unwrap();
+    }
+
+    /// The range of the run's diameters: the distribution's bounds, and `particles.diameter_m`
+    /// only where particles have it (initial particles, or insertion without a distribution).
+    #[test]
+    fn the_diameter_range_spans_what_the_run_can_hold() {
+        let s = with_sizes("size_distribution = { kind = \"discrete\", diameters_m = [5e-6, 50e-6], number_fractions = [0.5, 0.5] }").unwrap();
+        assert_eq!(s.diameter_range_m(), (5e-6, 50e-6));
+        let s = with_sizes("size_distribution = { kind = \"discrete\", diameters_m = [30e-6, 50e-6], number_fractions = [0.5, 0.5] }").unwrap();
+        assert_eq!(
+            s.diameter_range_m(),
+            (20e-6, 50e-6),
+            "the initial particle's 20 um"
+        );
+        let s = with_sizes("").unwrap();
+        assert_eq!(s.diameter_range_m(), (20e-6, 20e-6));
+    }
+
+    /// The log-normal's CDF and quantile against the analytic values: at the median the CDF is
+    /// 1/2, at median x sigma_g it is Phi(1) = 0.841344746... (Abramowitz & Stegun, Table
+    /// 26.1); truncated, it is (F(d) - F(min)) / (F(max) - F(min)); the quantile inverts it to
+    /// round-off. The discrete quantile steps at the cumulative fractions.
+    #[test]
+    fn the_log_normal_cdf_and_quantile_match_the_analytic_values() {
+        let wide = SizeDistribution::LogNormal {
+            median_m: 20e-6,
+            geometric_std: 1.5,
+            min_m: 1e-9,
+            max_m: 1.0,
+        };
+        assert!((wide.cdf(20e-6) - 0.5).abs() < 1e-12);
+        assert!((wide.cdf(30e-6) - 0.841_344_746_068_543).abs() < 1e-12);
+        let cut = SizeDistribution::LogNormal {
+            median_m: 20e-6,
+            geometric_std: 1.5,
+            min_m: 20e-6,
+            max_m: 30e-6,
+        };
+        // F(min) = 1/2, F(max) = Phi(1): F(median x sigma^0.5) = Phi(0.5) = 0.691462461...
+        let expected = (0.691_462_461_274_013 - 0.5) / (0.841_344_746_068_543 - 0.5);
+        assert!((cut.cdf(20e-6 * 1.5f64.sqrt()) - expected).abs() < 1e-12);
+        assert_eq!(cut.cdf(10e-6), 0.0);
+        assert_eq!(cut.cdf(40e-6), 1.0);
+        for u in [0.0, 1e-9, 0.25, 0.5, 0.9, 0.999_999] {
+            let d = cut.quantile_m(u);
+            assert!((20e-6..=30e-6).contains(&d), "{u}: {d}");
+            assert!((cut.cdf(d) - u).abs() < 1e-12, "{u}: {d} {}", cut.cdf(d));
+        }
+        let discrete = SizeDistribution::Discrete {
+            diameters_m: vec![10e-6, 20e-6, 40e-6],
+            number_fractions: vec![0.25, 0.0, 0.75],
+        };
+        assert_eq!(discrete.quantile_m(0.0), 10e-6);
+        assert_eq!(discrete.quantile_m(0.249), 10e-6);
+        assert_eq!(discrete.quantile_m(0.25), 40e-6);
+        assert_eq!(discrete.quantile_m(0.999_999_999), 40e-6);
+        assert_eq!(discrete.cdf(20e-6), 0.25);
+        assert_eq!(discrete.diameter_range_m(), (10e-6, 40e-6));
     }
 
     /// Scenes without the model keys keep their meaning: the law follows from the values, as

@@ -35,11 +35,23 @@ impl Scene {
         core::array::from_fn(|k| on && periodic[k] && self.run.gravity_m_s2[k] != 0.0)
     }
 
-    /// `coupling.mapping_half_width_m`, or its default: twice the particle diameter.
+    /// `coupling.mapping_half_width_m`, or its default: twice `particles.diameter_m` (the
+    /// kernel of a particle reported without a radius when
+    /// [`Self::mapping_half_width_diameters`] sizes the others).
     pub fn mapping_half_width_m(&self) -> f64 {
         self.coupling
             .mapping_half_width_m
             .unwrap_or(2.0 * self.particles.diameter_m)
+    }
+
+    /// The mapping kernel's half-width in diameters of each particle: `Some(2.0)` when
+    /// `coupling.mapping_half_width_m` is left out (each particle spreads over twice its own
+    /// diameter), `None` when the scene gives one half-width for all.
+    pub fn mapping_half_width_diameters(&self) -> Option<f64> {
+        match self.coupling.mapping_half_width_m {
+            Some(_) => None,
+            None => Some(2.0),
+        }
     }
 
     /// Cells per axis of the finite-volume grid: `fluid.finite_volume.cells`, or the domain's
@@ -184,6 +196,7 @@ mod tests {
         assert_eq!(s.coupling_mode(), CouplingMode::OneWay);
         assert_eq!(s.coupling.scheme, CouplingScheme::Sequential);
         assert_eq!(s.mapping_half_width_m(), 40e-6);
+        assert_eq!(s.mapping_half_width_diameters(), Some(2.0));
         let text = MINIMAL.replace("substeps = 100", "substeps = 100\nmode = \"two-way\"");
         let msg = parse(&text).unwrap_err().to_string();
         assert!(

@@ -33,7 +33,7 @@ mod reference; // docs/SCENE.md from the schema, and the test that keeps it in s
 pub use coupling::{CouplingMode, CouplingScheme, CouplingSection, DragUpdate, PeriodicWeight};
 pub use dem::{
     CoulombImages, CoulombSection, CylinderWall, DemSection, InsertionSection, MaterialSection,
-    NormalModel, PlaneWall, WallCohesionModel,
+    NormalModel, PlaneWall, SizeDistribution, WallCohesionModel,
 };
 pub use domain::DomainSection;
 pub use error::{Location, SceneError};

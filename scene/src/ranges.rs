@@ -199,6 +199,21 @@ pub const VALUE_RANGES: &[(&str, Range)] = &[
     ("dem.coulomb.relative_permittivity", Range::POSITIVE),
     ("dem.insertion.rate_per_s", Range::POSITIVE),
     (
+        "dem.insertion.size_distribution.diameters_m",
+        Range::POSITIVE,
+    ),
+    (
+        "dem.insertion.size_distribution.number_fractions",
+        Range::between(Bound::Closed(0.0), Bound::Closed(1.0)),
+    ),
+    ("dem.insertion.size_distribution.median_m", Range::POSITIVE),
+    (
+        "dem.insertion.size_distribution.geometric_std",
+        Range::between(Bound::Open(1.0), Bound::Closed(10.0)),
+    ),
+    ("dem.insertion.size_distribution.min_m", Range::POSITIVE),
+    ("dem.insertion.size_distribution.max_m", Range::POSITIVE),
+    (
         "dem.max_overlap_fraction",
         Range::positive_at_most(
             1.0,

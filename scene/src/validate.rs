@@ -4,7 +4,7 @@
 use crate::ranges::{value_range, Bound};
 use crate::{
     CouplingMode, FluidBoundary, FluidObstacle, FluidSolverKind, NormalModel, PrescribedFlow,
-    Scene, SceneError, WallCohesionModel, MAX_COUPLING_STEPS,
+    Scene, SceneError, SizeDistribution, WallCohesionModel, MAX_COUPLING_STEPS,
 };
 use std::path::Path;
 
@@ -176,7 +176,8 @@ impl Scene {
 
 impl Scene {
     fn validate_dem(&self, check: &Check) -> Result<(), SceneError> {
-        let radius = 0.5 * self.particles.diameter_m;
+        // The contact range of the largest pair (docs/DEM.md, "Size distributions").
+        let radius = 0.5 * self.diameter_range_m().1;
         check.range("dem.max_overlap_fraction", self.dem.max_overlap_fraction)?;
         if let Some(d) = &self.domain {
             check.finite3("domain.min_m", &d.min_m)?;
@@ -295,7 +296,7 @@ impl Scene {
                 return Err(check.invalid(
                     "dem.coulomb.cutoff_m",
                     c.cutoff_m,
-                    &format!("is not beyond the contact range (a particle diameter, {} m): raise it, or set dem.allow_short_coulomb_cutoff = true", 2.0 * radius),
+                    &format!("is not beyond the contact range (the largest particle diameter, {} m): raise it, or set dem.allow_short_coulomb_cutoff = true", 2.0 * radius),
                 ));
             }
         }
@@ -319,6 +320,21 @@ impl Scene {
                     ins.plane_x_m,
                     "needs a [domain] to place particles in",
                 ));
+            }
+            if let Some(sizes) = &ins.size_distribution {
+                validate_size_distribution(check, sizes)?;
+            }
+            if let Some(d) = &self.domain {
+                let largest = self.diameter_range_m().1;
+                for (k, axis) in [(1, 'y'), (2, 'z')] {
+                    if d.max_m[k] - d.min_m[k] <= largest {
+                        return Err(check.invalid(
+                            "dem.insertion.plane_x_m",
+                            ins.plane_x_m,
+                            &format!("has no room along {axis} for the largest inserted particle ({largest:e} m): the domain is {:e} m wide", d.max_m[k] - d.min_m[k]),
+                        ));
+                    }
+                }
             }
         }
         // Initial particles must not overlap, also across a periodic side (sorted sweep along
@@ -575,6 +591,84 @@ impl Check<'_> {
             Err(self.invalid(key, format!("{v:?}"), "every component must be finite"))
         }
     }
+}
+
+/// `dem.insertion.size_distribution`: every number in its range, the lists of one length, the
+/// fractions summing to 1, the log-normal's bounds ordered and holding some of it.
+fn validate_size_distribution(check: &Check, sizes: &SizeDistribution) -> Result<(), SceneError> {
+    const AT: &str = "dem.insertion.size_distribution";
+    match sizes {
+        SizeDistribution::Discrete {
+            diameters_m,
+            number_fractions,
+        } => {
+            if diameters_m.is_empty() {
+                return Err(check.invalid(
+                    &format!("{AT}.diameters_m"),
+                    "[]",
+                    "must list at least one diameter",
+                ));
+            }
+            if number_fractions.len() != diameters_m.len() {
+                return Err(check.invalid(
+                    &format!("{AT}.number_fractions"),
+                    format!("{} entries", number_fractions.len()),
+                    &format!(
+                        "must have one entry per {AT}.diameters_m ({})",
+                        diameters_m.len()
+                    ),
+                ));
+            }
+            // Each entry within the range of its list, the entry named.
+            for (name, values) in [
+                ("diameters_m", diameters_m),
+                ("number_fractions", number_fractions),
+            ] {
+                let key = format!("{AT}.{name}");
+                let range = value_range(&key).expect("a range in VALUE_RANGES");
+                for (i, v) in values.iter().enumerate() {
+                    if !range.contains(*v) {
+                        return Err(check.invalid(&format!("{key}[{i}]"), v, &range.refusal(*v)));
+                    }
+                }
+            }
+            let sum: f64 = number_fractions.iter().sum();
+            if (sum - 1.0).abs() > 1e-9 {
+                return Err(check.invalid(
+                    &format!("{AT}.number_fractions"),
+                    format!("{number_fractions:?}"),
+                    &format!("must sum to 1 (they sum to {sum})"),
+                ));
+            }
+        }
+        &SizeDistribution::LogNormal {
+            median_m,
+            geometric_std,
+            min_m,
+            max_m,
+        } => {
+            check.range(&format!("{AT}.median_m"), median_m)?;
+            check.range(&format!("{AT}.geometric_std"), geometric_std)?;
+            check.range(&format!("{AT}.min_m"), min_m)?;
+            check.range(&format!("{AT}.max_m"), max_m)?;
+            if !(max_m > min_m) {
+                return Err(check.invalid(
+                    &format!("{AT}.max_m"),
+                    max_m,
+                    &format!("must exceed {AT}.min_m = {min_m}"),
+                ));
+            }
+            let share = sizes.truncated_share();
+            if !(share >= 0.01) {
+                return Err(check.invalid(
+                    &format!("{AT}.max_m"),
+                    max_m,
+                    &format!("and {AT}.min_m = {min_m} hold {:.2e} of the log-normal (median {median_m}, geometric_std {geometric_std}): at least 1 % is needed; widen the bounds or move them towards the median", share),
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]

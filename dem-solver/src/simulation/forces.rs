@@ -232,7 +232,8 @@ impl<N: ContactModel + Sync, W: WallModel> ContactPass<N, W> {
             state.permute_particles(&order);
         }
         if let Some(nl) = state.neighbors.as_mut() {
-            nl.rebuild(&state.particles.position, &state.particles.id);
+            let p = &state.particles;
+            nl.rebuild(&p.position, &p.radius, &p.id);
         }
         find_near_walls(&self.wall, &world.walls, params, state, scratch);
     }

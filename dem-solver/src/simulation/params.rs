@@ -17,6 +17,9 @@ pub struct InsertionParams {
     pub rate_per_s: f64,
     /// Initial velocity of an inserted particle, m/s.
     pub velocity_m_s: Vector3<f64>,
+    /// `dem.insertion.seed`: the placement's generator starts from it, and the diameter drawn
+    /// for each particle follows from it and the particle's id.
+    pub seed: u64,
 }
 
 /// The fixed parameters of a DEM run, the way rapier's `IntegrationParameters` holds a
@@ -42,7 +45,7 @@ pub struct DemParameters {
     /// Largest pair overlap accepted, fraction of the smaller radius
     /// (`dem.max_overlap_fraction`).
     pub overlap_limit: f64,
-    /// Neighbour-list skin, m ([`SKIN_FRACTION`] of the diameter).
+    /// Neighbour-list skin, m ([`SKIN_FRACTION`] of the largest diameter the run can hold).
     pub skin_m: f64,
     /// Period along each axis, m (`None`: not periodic).
     pub periods: [Option<f64>; 3],
@@ -58,7 +61,8 @@ pub struct DemParameters {
     pub coulomb_every_steps: u64,
     /// Charge of every particle, C (0 without `[dem.coulomb]`).
     pub charge_c: f64,
-    /// Radius of every particle, m (`particles.diameter_m` / 2).
+    /// Radius of the initial particles, and of the inserted ones without a
+    /// `dem.insertion.size_distribution`, m (`particles.diameter_m` / 2).
     pub radius_m: f64,
     /// Particle density, kg/m^3.
     pub density_kg_m3: f64,
@@ -90,7 +94,7 @@ impl DemParameters {
             ),
             buoyancy_factor,
             overlap_limit: dem.max_overlap_fraction,
-            skin_m: SKIN_FRACTION * 2.0 * radius_m,
+            skin_m: SKIN_FRACTION * scene.diameter_range_m().1,
             periods: scene.domain.as_ref().map_or([None; 3], |d| d.periods()),
             origin_m: scene.domain.as_ref().map_or([0.0; 3], |d| d.min_m),
             domain_m: scene.domain.as_ref().map(|d| (d.min_m, d.max_m)),
@@ -107,6 +111,7 @@ impl DemParameters {
                     .insertion_velocity_m_s()
                     .expect("validation: an insertion has a velocity, given or the inlet's")
                     .into(),
+                seed: i.seed,
             }),
         }
     }
