@@ -309,6 +309,89 @@ pub fn write_breakthrough_figure(
     root.present().map_err(|e| fail(&e))
 }
 
+/// The size distribution of a run (`run_summary::size_bins`): the particles counted in each
+/// diameter bin as bars, the count the scene's distribution expects as a line through the bin
+/// centres, diameters in um on the x axis.
+pub fn write_size_figure(
+    path: &Path,
+    title: &str,
+    bins: &[crate::run_summary::SizeBin],
+) -> Result<(), FigureError> {
+    register_font()?;
+    let fail = |e: &dyn std::fmt::Display| FigureError::Draw {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    };
+    let um = |m: f64| m * 1e6;
+    let x0 = bins.first().map_or(0.0, |b| um(b.low_m));
+    let x1 = bins.last().map_or(1.0, |b| um(b.high_m));
+    // Discrete sizes: each bin drawn at least 2 % of the axis wide around its size.
+    let pad = 0.05 * (x1 - x0).max(1e-3);
+    let top = bins
+        .iter()
+        .map(|b| (b.count as f64).max(b.expected))
+        .fold(1.0f64, f64::max)
+        * 1.15;
+    let root = BitMapBackend::new(path, (900, 560)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| fail(&e))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 20))
+        .margin(14)
+        .x_label_area_size(45)
+        .y_label_area_size(60)
+        .build_cartesian_2d((x0 - pad)..(x1 + pad), 0.0..top)
+        .map_err(|e| fail(&e))?;
+    chart
+        .configure_mesh()
+        .x_desc("diameter (um)")
+        .y_desc("particles per bin")
+        .draw()
+        .map_err(|e| fail(&e))?;
+    let half = 0.01 * (x1 - x0 + 2.0 * pad);
+    let bar = |b: &crate::run_summary::SizeBin| {
+        let (a, c) = (um(b.low_m), um(b.high_m));
+        let (a, c) = if c - a < 2.0 * half {
+            let mid = 0.5 * (a + c);
+            (mid - half, mid + half)
+        } else {
+            (a, c)
+        };
+        Rectangle::new(
+            [(a, 0.0), (c, b.count as f64)],
+            PALETTE[0].mix(0.6).filled(),
+        )
+    };
+    chart
+        .draw_series(bins.iter().map(bar))
+        .map_err(|e| fail(&e))?
+        .label("particles in the model")
+        .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 20, y + 5)], PALETTE[0].filled()));
+    let expected: Vec<(f64, f64)> = bins
+        .iter()
+        .map(|b| (0.5 * (um(b.low_m) + um(b.high_m)), b.expected))
+        .collect();
+    let red = PALETTE[1];
+    chart
+        .draw_series(LineSeries::new(
+            expected.iter().copied(),
+            red.stroke_width(2),
+        ))
+        .map_err(|e| fail(&e))?
+        .label("expected by the scene's distribution")
+        .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], red.stroke_width(2)));
+    chart
+        .draw_series(expected.iter().map(|&p| Circle::new(p, 4, red.filled())))
+        .map_err(|e| fail(&e))?;
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()
+        .map_err(|e| fail(&e))?;
+    root.present().map_err(|e| fail(&e))
+}
+
 /// What a particle-distribution picture shows besides the particles.
 pub struct DistributionView {
     /// The domain in x and y, m.

@@ -12,16 +12,119 @@
 //! The figures, into the run folder, only when the scene has something to show:
 //! - `mass_in_model.png`: mass in model against time (with insertion or an outlet);
 //! - `breakthrough.png`: the breakthrough curve, outlet C/C0 against time (with insertion and
-//!   an outlet), defined at [`breakthrough`].
+//!   an outlet), defined at [`breakthrough`];
+//! - `size_distribution.png` and its table `sizes.csv` (with a
+//!   `dem.insertion.size_distribution`): the diameters of the particles in the model at the end
+//!   (`particles_final.csv`) in bins, against the count the scene's distribution expects
+//!   ([`size_bins`]).
 
 use crate::figures::{self, MassSeries};
 use crate::paper::{PaperError, Table};
-use cfddem_scene::{CouplingMode, Scene};
+use cfddem_scene::{CouplingMode, Scene, SizeDistribution};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
 pub const MASS_FIGURE: &str = "mass_in_model.png";
 pub const BREAKTHROUGH_FIGURE: &str = "breakthrough.png";
+pub const SIZE_FIGURE: &str = "size_distribution.png";
+/// The table [`SIZE_FIGURE`] draws: one row per diameter bin.
+pub const SIZES_TABLE: &str = "sizes.csv";
+/// The columns of [`SIZES_TABLE`].
+pub const SIZES_HEADER: &str = "diameter_low_m,diameter_high_m,count,expected_count";
+
+/// Bins of a log-normal's diameters in [`size_bins`], equal in ln d over [min_m, max_m].
+const LOG_NORMAL_BINS: usize = 16;
+
+/// One diameter bin of [`SIZES_TABLE`]: (low, high], the first bin closed at its low end.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SizeBin {
+    /// Bin edges, m.
+    pub low_m: f64,
+    pub high_m: f64,
+    /// Particles whose diameter falls in the bin.
+    pub count: u64,
+    /// The particles the distribution expects in it: N (F(high) - F(low)), N the particles
+    /// counted, F the distribution's CDF (`SizeDistribution::cdf`), 0 below the first bin and
+    /// 1 above the last.
+    pub expected: f64,
+}
+
+/// `diameters_m` in bins of `sizes`, with the count `sizes` expects in each: for a log-normal,
+/// [`LOG_NORMAL_BINS`] bins equal in ln d over its bounds; for discrete sizes, one bin per
+/// listed diameter, bounded at the geometric means of neighbouring diameters (and at the
+/// smallest and the largest), so that each size is its own bin.
+pub fn size_bins(sizes: &SizeDistribution, diameters_m: &[f64]) -> Vec<SizeBin> {
+    let edges: Vec<f64> = match sizes {
+        SizeDistribution::LogNormal { min_m, max_m, .. } => (0..=LOG_NORMAL_BINS)
+            .map(|k| min_m * (max_m / min_m).powf(k as f64 / LOG_NORMAL_BINS as f64))
+            .collect(),
+        SizeDistribution::Discrete { diameters_m, .. } => {
+            let mut d = diameters_m.clone();
+            d.sort_by(f64::total_cmp);
+            d.dedup();
+            let mut edges = vec![d[0]];
+            edges.extend(d.windows(2).map(|w| (w[0] * w[1]).sqrt()));
+            edges.push(d[d.len() - 1]);
+            edges
+        }
+    };
+    let bins = edges.len() - 1;
+    let n = diameters_m.len() as f64;
+    let mut out: Vec<SizeBin> = (0..bins)
+        .map(|k| {
+            let low = if k == 0 { 0.0 } else { sizes.cdf(edges[k]) };
+            let high = if k + 1 == bins {
+                1.0
+            } else {
+                sizes.cdf(edges[k + 1])
+            };
+            SizeBin {
+                low_m: edges[k],
+                high_m: edges[k + 1],
+                count: 0,
+                expected: n * (high - low),
+            }
+        })
+        .collect();
+    for &d in diameters_m {
+        // The inner edges below d: d on an edge belongs to the bin below it.
+        let k = edges[1..bins].iter().filter(|&&e| e < d).count();
+        out[k].count += 1;
+    }
+    out
+}
+
+/// Writes [`SIZES_TABLE`] and [`SIZE_FIGURE`] of the finished run in `out` from its
+/// `particles_final.csv`; returns the figure's path.
+fn write_size_outputs(
+    scene: &Scene,
+    sizes: &SizeDistribution,
+    out: &Path,
+) -> Result<PathBuf, PaperError> {
+    let particles = crate::paper::read_final_particles(&out.join("particles_final.csv"))?;
+    let diameters: Vec<f64> = particles.iter().map(|p| 2.0 * p.radius_m).collect();
+    let bins = size_bins(sizes, &diameters);
+    let mut table = format!("{SIZES_HEADER}\n");
+    for b in &bins {
+        table += &format!(
+            "{:e},{:e},{},{:e}\n",
+            b.low_m, b.high_m, b.count, b.expected
+        );
+    }
+    let path = out.join(SIZES_TABLE);
+    std::fs::write(&path, table).map_err(|e| read_error(&path, e))?;
+    let figure = out.join(SIZE_FIGURE);
+    figures::write_size_figure(
+        &figure,
+        &format!(
+            "{}: diameters of the {} particles in the model at the end",
+            scene.run.name,
+            diameters.len()
+        ),
+        &bins,
+    )?;
+    Ok(figure)
+}
 
 /// The key numbers of a run, as `run.json` holds them under `summary`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -177,7 +280,14 @@ pub fn figure_names(scene: &Scene) -> Vec<&'static str> {
     if insertion && outlet {
         names.push(BREAKTHROUGH_FIGURE);
     }
+    if size_distribution(scene).is_some() {
+        names.push(SIZE_FIGURE);
+    }
     names
+}
+
+fn size_distribution(scene: &Scene) -> Option<&SizeDistribution> {
+    scene.dem.insertion.as_ref()?.size_distribution.as_ref()
 }
 
 /// Draws the figures of [`figure_names`] for the finished run in `out`; returns their paths.
@@ -190,6 +300,10 @@ pub fn write_figures(scene: &Scene, out: &Path) -> Result<Vec<PathBuf>, PaperErr
     let mut written = Vec::new();
     for name in names {
         let path = out.join(name);
+        if let (SIZE_FIGURE, Some(sizes)) = (name, size_distribution(scene)) {
+            written.push(write_size_outputs(scene, sizes, out)?);
+            continue;
+        }
         match name {
             MASS_FIGURE => figures::write_mass_figure(
                 &path,

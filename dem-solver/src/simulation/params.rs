@@ -45,7 +45,10 @@ pub struct DemParameters {
     /// Largest pair overlap accepted, fraction of the smaller radius
     /// (`dem.max_overlap_fraction`).
     pub overlap_limit: f64,
-    /// Neighbour-list skin, m ([`SKIN_FRACTION`] of the largest diameter the run can hold).
+    /// Neighbour-list skin, m ([`SKIN_FRACTION`] of the smallest diameter the run can hold:
+    /// the skin is a distance moved between rebuilds, the same for every size, and the
+    /// smallest particles' lists, the most numerous, stay as short as in a run of that size
+    /// alone).
     pub skin_m: f64,
     /// Period along each axis, m (`None`: not periodic).
     pub periods: [Option<f64>; 3],
@@ -94,7 +97,7 @@ impl DemParameters {
             ),
             buoyancy_factor,
             overlap_limit: dem.max_overlap_fraction,
-            skin_m: SKIN_FRACTION * scene.diameter_range_m().1,
+            skin_m: SKIN_FRACTION * scene.diameter_range_m().0,
             periods: scene.domain.as_ref().map_or([None; 3], |d| d.periods()),
             origin_m: scene.domain.as_ref().map_or([0.0; 3], |d| d.min_m),
             domain_m: scene.domain.as_ref().map(|d| (d.min_m, d.max_m)),
