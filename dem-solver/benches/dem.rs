@@ -18,6 +18,12 @@
 //! - `charged-multirate`: the same with `dem.coulomb.refresh_every_steps = 100` (the Coulomb
 //!   sum once per coupling interval, held in between: the multi-rate lever of dem.coulomb.refresh_every_steps).
 //! - `uncharged`: the same without charge (Hertz-Mindlin + JKR).
+//! - `sizes-1`, `sizes-10`: the neighbour search at mixed sizes: dilute 5 % solids (periodic
+//!   cube, gravity off, HM + JKR, random velocities as above), 1 % of the particles of 10 d
+//!   (`sizes-10`; they hold 91 % of the solids) or of d (`sizes-1`, the same placement with one
+//!   size), the others of d = 20 um. These two also print a line `NEIGHBOURS ...`: listed pairs
+//!   per particle, rebuilds in the run, and the neighbour search alone (the median of 5
+//!   rebuilds from the final state), ns per particle.
 //! - `bed`: dense settled bed, Hertz-Mindlin only (no JKR, no charge), the scene measured side
 //!   by side with LIGGGHTS: an FCC lattice ([001] vertical, nearest-neighbour distance
 //!   d (1 + 1e-5), every coordinate jittered by up to 2.5e-6 d, so pairs start 0.03 to 0.37 nm
@@ -99,6 +105,9 @@ enum Kind {
     ChargedMultirate,
     Uncharged,
     Bed,
+    /// Dilute 5 % solids, HM + JKR, with 1 % of the particles `ratio` times the diameter of
+    /// the others (`sizes-1`, `sizes-10`).
+    Sizes(u32),
 }
 
 impl Kind {
@@ -108,6 +117,8 @@ impl Kind {
             Kind::ChargedMultirate => "charged-multirate",
             Kind::Uncharged => "uncharged",
             Kind::Bed => "bed",
+            Kind::Sizes(1) => "sizes-1",
+            Kind::Sizes(_) => "sizes-10",
         }
     }
 
@@ -117,6 +128,8 @@ impl Kind {
             Kind::ChargedMultirate => "dilute 5 %, HM + JKR + Coulomb every 100 steps",
             Kind::Uncharged => "dilute 5 %, HM + JKR",
             Kind::Bed => "dense bed, HM only",
+            Kind::Sizes(1) => "dilute 5 %, HM + JKR, one size (1 % of them as 'large')",
+            Kind::Sizes(_) => "dilute 5 %, HM + JKR, 1 % of the particles 10 d",
         }
     }
 }
@@ -126,6 +139,9 @@ struct Built {
     toml: String,
     /// Initial velocities (the scene gives one velocity for all).
     velocities: Option<Vec<[f64; 3]>>,
+    /// Diameters of the particles that are not `DIAMETER_M` (slot, diameter): a scene's
+    /// particles all have `particles.diameter_m`, the sizes are set after it is built.
+    large: Vec<(usize, f64)>,
     lo: [f64; 3],
     hi: [f64; 3],
 }
@@ -204,6 +220,7 @@ fn dilute(n: usize, coulomb_refresh: Option<u64>, seed: u64) -> Built {
     Built {
         toml,
         velocities: Some(velocities),
+        large: Vec::new(),
         lo,
         hi,
     }
@@ -264,6 +281,96 @@ fn bed(n: usize) -> Built {
     Built {
         toml,
         velocities: None,
+        large: Vec::new(),
+        lo,
+        hi,
+    }
+}
+
+/// Mixed sizes at the dilute scenes' 5 % solids: 1 % of the N particles (at least one) of
+/// `ratio` d, placed at random at least 0.1 d apart (periodic images too), the others on the
+/// free sites of a jittered simple-cubic lattice of about 2 N sites (0.1 d clear of every large
+/// particle), chosen at random; velocities as the dilute scenes'. The scene's insertion (at a
+/// rate that inserts nothing) carries the two sizes as a discrete distribution, so that the
+/// DEM sizes its neighbour search and checks its time step for both; the large particles get
+/// their diameter after the scene is built. `ratio` 1 is the same placement with one size.
+fn sizes(n: usize, ratio: u32, seed: u64) -> Built {
+    let (d_s, d_l) = (DIAMETER_M, ratio as f64 * DIAMETER_M);
+    let n_large = ((0.01 * n as f64).round() as usize).max(1);
+    let n_small = n - n_large;
+    let volume =
+        std::f64::consts::PI / 6.0 * (n_small as f64 * d_s.powi(3) + n_large as f64 * d_l.powi(3));
+    let side = (volume / SOLIDS_FRACTION).cbrt();
+    let mut rng = Rng(SplitMix64(seed));
+    let image = |a: &[f64; 3], b: &[f64; 3]| -> f64 {
+        (0..3)
+            .map(|k| {
+                let d = a[k] - b[k];
+                let d = d - side * (d / side).round();
+                d * d
+            })
+            .sum::<f64>()
+            .sqrt()
+    };
+    let mut large: Vec<[f64; 3]> = Vec::with_capacity(n_large);
+    while large.len() < n_large {
+        let x = [(); 3].map(|_| rng.unit() * side);
+        if large.iter().all(|q| image(&x, q) > d_l + 0.1 * d_s) {
+            large.push(x);
+        }
+    }
+    let cells = (2.0 * n as f64).cbrt().ceil() as usize;
+    let spacing = side / cells as f64;
+    let jitter = 0.95 * (spacing - d_s) / (2.0 * 3f64.sqrt());
+    assert!(jitter > 0.0, "the lattice is too dense");
+    let mut sites: Vec<[f64; 3]> = (0..cells.pow(3))
+        .map(|s| {
+            let (i, j, k) = (s / (cells * cells), (s / cells) % cells, s % cells);
+            [i, j, k].map(|c| (c as f64 + 0.5) * spacing + jitter * rng.sym())
+        })
+        .filter(|x| {
+            large
+                .iter()
+                .all(|q| image(x, q) > 0.5 * (d_l + d_s) + 0.1 * d_s)
+        })
+        .collect();
+    assert!(
+        sites.len() >= n_small,
+        "{} free sites for {n_small}",
+        sites.len()
+    );
+    for i in (1..sites.len()).rev() {
+        let j = (rng.unit() * (i + 1) as f64) as usize;
+        sites.swap(i, j.min(i));
+    }
+    sites.truncate(n_small);
+    sites.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    let mut positions = sites;
+    let first_large = positions.len();
+    positions.extend(large);
+    let velocities = (0..n)
+        .map(|_| [(); 3].map(|_| DILUTE_SPEED_M_S * rng.sym()))
+        .collect();
+    let (lo, hi) = ([0.0; 3], [side; 3]);
+    let extra = format!(
+        "[dem.insertion]\nplane_x_m = {:e}\nrate_per_s = 1e-9\nvelocity_m_s = [0.0, 0.0, 0.0]\n\
+         size_distribution = {{ kind = \"discrete\", diameters_m = [{d_s:e}, {d_l:e}], number_fractions = [0.99, 0.01] }}\n",
+        0.5 * side
+    );
+    let toml = scene_toml(
+        "dem-bench-sizes",
+        [0.0; 3],
+        &positions,
+        lo,
+        hi,
+        [true; 3],
+        SURFACE_ENERGY_J_M2,
+        &extra,
+    );
+    Built {
+        toml,
+        velocities: Some(velocities),
+        large: (first_large..n).map(|i| (i, d_l)).collect(),
         lo,
         hi,
     }
@@ -373,6 +480,15 @@ fn new_sim(b: &Built, name: &str) -> DemSimulation {
     if let Some(v) = &b.velocities {
         set_vectors(&mut sim.state.particles.velocity, v);
     }
+    let p = &mut sim.state.particles;
+    for &(i, d) in &b.large {
+        let r = 0.5 * d;
+        let mass = DENSITY_KG_M3 * std::f64::consts::PI / 6.0 * d.powi(3);
+        p.radius[i] = r;
+        p.mass[i] = mass;
+        p.inv_mass[i] = 1.0 / mass;
+        p.inv_inertia[i] = 1.0 / (0.4 * mass * r * r);
+    }
     sim
 }
 
@@ -478,6 +594,7 @@ fn build(kind: Kind, n: usize) -> Built {
         Kind::ChargedMultirate => dilute(n, Some(COULOMB_REFRESH_STEPS), 0xD1CE + n as u64),
         Kind::Uncharged => dilute(n, None, 0xD1CE + n as u64),
         Kind::Bed => bed(n),
+        Kind::Sizes(ratio) => sizes(n, ratio, 0x5123 + n as u64),
     }
 }
 
@@ -625,6 +742,28 @@ fn run(kind: Kind, n: usize, state_dir: Option<&Path>) -> Outcome {
         psps.push(rate);
     }
     assert_eq!(sim.state.particles.len(), n, "particles were lost");
+    if let Kind::Sizes(_) = kind {
+        // The neighbour search alone: the list's pairs, and the median of 5 rebuilds from the
+        // final state, per particle.
+        let p = &sim.state.particles;
+        let (x, r, id) = (p.position.clone(), p.radius.clone(), p.id.clone());
+        let nl = sim.state.neighbors.as_mut().expect("a contact law");
+        let mut times: Vec<f64> = (0..5)
+            .map(|_| {
+                let t = Instant::now();
+                nl.rebuild(&x, &r, &id);
+                t.elapsed().as_secs_f64()
+            })
+            .collect();
+        times.sort_by(f64::total_cmp);
+        println!(
+            "NEIGHBOURS scene={} n={n} pairs_per_particle={:.3} rebuilds={} rebuild_ns_per_particle={:.0}",
+            kind.name(),
+            nl.pairs.len() as f64 / n as f64,
+            nl.rebuilds,
+            times[2] * 1e9 / n as f64
+        );
+    }
     let contacts_end = sim.contacts().len() as f64 / n as f64;
     println!(
         "CONTACTS scene={} n={n} per_particle_start={contacts_start:.4} per_particle_end={contacts_end:.4} warmup_steps={}",
@@ -669,7 +808,9 @@ fn main() {
             "charged-multirate" => Kind::ChargedMultirate,
             "uncharged" => Kind::Uncharged,
             "bed" => Kind::Bed,
-            other => panic!("CFDDEM_DEM_BENCH_SCENES: unknown scene {other} (charged, charged-multirate, uncharged, bed)"),
+            "sizes-1" => Kind::Sizes(1),
+            "sizes-10" => Kind::Sizes(10),
+            other => panic!("CFDDEM_DEM_BENCH_SCENES: unknown scene {other} (charged, charged-multirate, uncharged, bed, sizes-1, sizes-10)"),
         })
         .collect();
     let mut state_dir = std::env::var("CFDDEM_DEM_BENCH_BED_STATE_DIR")

@@ -593,6 +593,25 @@ mod tests {
         );
         let s = with_sizes("").unwrap();
         assert_eq!(s.diameter_range_m(), (20e-6, 20e-6));
+        // Initial particles keep particles.diameter_m: 25 um apart they do not overlap,
+        // however large the inserted ones may be.
+        let two = with_sizes("size_distribution = { kind = \"discrete\", diameters_m = [5e-6, 50e-6], number_fractions = [0.5, 0.5] }")
+            .map(|_| ())
+            .and_then(|_| {
+                let text = format!(
+                    "{}\n",
+                    MINIMAL.replace(
+                        "positions_m = [[0.0, 0.0, 0.0]]",
+                        "positions_m = [[0.0, 0.0, 0.0], [25e-6, 0.0, 0.0]]"
+                    )
+                );
+                parse(&format!(
+                    "{text}[domain]\nmin_m = [-1e-3, -1e-3, -1e-3]\nmax_m = [1e-3, 1e-3, 1e-3]\n\
+                     [dem.insertion]\nplane_x_m = 0.0\nrate_per_s = 10\nvelocity_m_s = [0.0, 0.0, 0.0]\n\
+                     size_distribution = {{ kind = \"discrete\", diameters_m = [5e-6, 50e-6], number_fractions = [0.5, 0.5] }}\n"
+                ))
+            });
+        assert!(two.is_ok(), "{:?}", two.err());
     }
 
     /// The log-normal's CDF and quantile against the analytic values: at the median the CDF is

@@ -176,8 +176,9 @@ impl Scene {
 
 impl Scene {
     fn validate_dem(&self, check: &Check) -> Result<(), SceneError> {
+        let radius = 0.5 * self.particles.diameter_m;
         // The contact range of the largest pair (docs/DEM.md, "Size distributions").
-        let radius = 0.5 * self.diameter_range_m().1;
+        let largest_radius = 0.5 * self.diameter_range_m().1;
         check.range("dem.max_overlap_fraction", self.dem.max_overlap_fraction)?;
         if let Some(d) = &self.domain {
             check.finite3("domain.min_m", &d.min_m)?;
@@ -292,11 +293,11 @@ impl Scene {
                 check.range("dem.coulomb.debye_length_m", l)?;
             }
             check.range("dem.coulomb.relative_permittivity", c.relative_permittivity)?;
-            if c.cutoff_m <= 2.0 * radius && !dem.allow_short_coulomb_cutoff {
+            if c.cutoff_m <= 2.0 * largest_radius && !dem.allow_short_coulomb_cutoff {
                 return Err(check.invalid(
                     "dem.coulomb.cutoff_m",
                     c.cutoff_m,
-                    &format!("is not beyond the contact range (the largest particle diameter, {} m): raise it, or set dem.allow_short_coulomb_cutoff = true", 2.0 * radius),
+                    &format!("is not beyond the contact range (the largest particle diameter, {} m): raise it, or set dem.allow_short_coulomb_cutoff = true", 2.0 * largest_radius),
                 ));
             }
         }
