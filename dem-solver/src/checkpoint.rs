@@ -11,8 +11,9 @@ use serde::{Deserialize, Serialize};
 /// Shape of the DEM payload, its first field: bumped whenever [`DemState`] or
 /// [`DemCheckpoint`] changes shape, so that a file of another shape is refused by name
 /// instead of failing somewhere inside the decode. (Payloads before this field began with the
-/// particle count; the value is chosen far beyond any count, "DEM" and 3 in its bytes.)
-pub const DEM_CHECKPOINT_FORMAT: u32 = 0x4445_4d03;
+/// particle count; the value is chosen far beyond any count, "DEM" and the shape's number in
+/// its bytes: 4 since each particle carries its material.)
+pub const DEM_CHECKPOINT_FORMAT: u32 = 0x4445_4d04;
 
 /// The DEM's state at the top of a coupling step, and where its outputs stood.
 #[derive(Debug, Clone, Serialize)]
@@ -116,7 +117,7 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(
-            err.contains("DEM payload format 0x44454d02") && err.contains("without --resume"),
+            err.contains("DEM payload format 0x44454d03") && err.contains("without --resume"),
             "{err}"
         );
         // A payload from before the format field (it began with the particle count) too.

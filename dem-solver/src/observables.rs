@@ -375,6 +375,7 @@ mod tests {
         let c = [CylinderWall {
             center_m: [0.1e-3, 0.05e-3],
             radius_m: 0.02e-3,
+            material: None,
         }];
         let t = find_throats(&c, [None, Some(0.1e-3)], 0.06e-3, 20e-6);
         assert_eq!(t.len(), 1);

@@ -23,6 +23,8 @@ pub struct ParticleSet {
     pub inv_inertia: Vec<f64>,
     /// Momentum received from the fluid since the last coupling exchange, N s.
     pub momentum_from_fluid: Vec<Vector3<f64>>,
+    /// Material index (the scene's `cfddem_scene::MaterialTable`; 0: the default material).
+    pub material: Vec<u16>,
 }
 
 impl ParticleSet {
@@ -34,6 +36,7 @@ impl ParticleSet {
         self.id.is_empty()
     }
 
+    /// Appends a particle of the default material (set `material` after for another).
     pub fn push(
         &mut self,
         id: u64,
@@ -52,6 +55,7 @@ impl ParticleSet {
         self.inv_mass.push(1.0 / mass);
         self.inv_inertia.push(1.0 / (0.4 * mass * radius * radius));
         self.momentum_from_fluid.push(Vector3::zeros());
+        self.material.push(0);
     }
 
     /// Removes slot `i`; the last particle takes its slot.
@@ -65,6 +69,7 @@ impl ParticleSet {
         self.inv_mass.swap_remove(i);
         self.inv_inertia.swap_remove(i);
         self.momentum_from_fluid.swap_remove(i);
+        self.material.swap_remove(i);
     }
 
     /// Reorders the particles: slot k takes the particle of slot `order[k]`.
@@ -78,6 +83,7 @@ impl ParticleSet {
         permute(&mut self.inv_mass, order);
         permute(&mut self.inv_inertia, order);
         permute(&mut self.momentum_from_fluid, order);
+        permute(&mut self.material, order);
     }
 
     /// Total kinetic energy of translation, J.

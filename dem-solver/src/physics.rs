@@ -6,7 +6,7 @@ use crate::contact::{
     ContactModel, ContactParamError, ElasticMaterial, HertzMindlin, HertzMindlinJkr,
     LinearWallCohesion, WallElasticity, WithWallCohesion,
 };
-use cfddem_scene::{MaterialSection, NormalModel, WallCohesionModel};
+use cfddem_scene::{MaterialSection, MaterialTable, NormalModel, WallCohesionModel};
 
 /// Particle-particle contact law.
 #[derive(Debug, Clone, Copy)]
@@ -73,6 +73,140 @@ impl WallLaw {
                 LinearWallCohesion::new(m.wall_cohesion_j_m3)?,
             )),
             WallCohesionModel::None => WallLaw::Hertz(hertz),
+        })
+    }
+}
+
+/// The law of every pair of materials, as LIGGGHTS' per-type-pair matrices: `laws[a * n + b]`
+/// for materials a and b (of two particles, or of a particle and a wall), symmetric. With one
+/// material it holds one law, the one `from_material` builds.
+#[derive(Debug, Clone)]
+pub struct LawTable<M> {
+    n: usize,
+    laws: Vec<M>,
+}
+
+impl<M> LawTable<M> {
+    /// The table of `n` materials from the law of each pair (a, b), a and b < n.
+    pub fn build<E>(n: usize, law: impl Fn(usize, usize) -> Result<M, E>) -> Result<Self, E> {
+        let mut laws = Vec::with_capacity(n * n);
+        for a in 0..n {
+            for b in 0..n {
+                laws.push(law(a, b)?);
+            }
+        }
+        Ok(Self { n, laws })
+    }
+
+    /// The table of one material.
+    pub fn one(law: M) -> Self {
+        Self {
+            n: 1,
+            laws: vec![law],
+        }
+    }
+
+    /// The law between materials `a` and `b`.
+    #[inline(always)]
+    pub fn get(&self, a: usize, b: usize) -> &M {
+        &self.laws[a * self.n + b]
+    }
+
+    /// Every law, for what holds over all of them (the largest reach).
+    pub fn iter(&self) -> impl Iterator<Item = &M> {
+        self.laws.iter()
+    }
+}
+
+impl<M: ContactModel> LawTable<M> {
+    /// The largest reach of any pair's law at effective radius `r_star_m`, m.
+    pub fn max_reach_m(&self, r_star_m: f64) -> f64 {
+        self.laws
+            .iter()
+            .map(|m| m.reach_m(r_star_m))
+            .fold(0.0, f64::max)
+    }
+}
+
+/// The particle-particle laws of every pair of materials: one normal law for all of them.
+#[derive(Debug, Clone)]
+pub enum ParticleLaws {
+    Hertz(LawTable<HertzMindlin>),
+    Jkr(LawTable<HertzMindlinJkr>),
+}
+
+/// The particle-wall laws of every (particle material, wall material) pair.
+#[derive(Debug, Clone)]
+pub enum WallLaws {
+    Hertz(LawTable<HertzMindlin>),
+    Cohesive(LawTable<WithWallCohesion<HertzMindlin>>),
+}
+
+/// The elastic constants of material `i`.
+fn elastic(t: &MaterialTable, i: usize) -> Result<ElasticMaterial, ContactParamError> {
+    let s = t.solid(i);
+    ElasticMaterial::from_shear_modulus(s.shear_modulus_pa, s.poisson_ratio)
+}
+
+impl ParticleLaws {
+    /// Between particles of materials a and b: E* and G* of the two (paper eqs. 5 and 13 as
+    /// corrected in docs/ARCHITECTURE.md), the pair's restitution, friction and surface energy.
+    pub fn from_table(t: &MaterialTable) -> Result<Self, ContactParamError> {
+        let n = t.len();
+        Ok(match t.normal_model() {
+            NormalModel::Jkr => ParticleLaws::Jkr(LawTable::build(n, |a, b| {
+                let v = t.pair(a, b);
+                HertzMindlinJkr::between_particles(
+                    &elastic(t, a)?,
+                    &elastic(t, b)?,
+                    v.restitution,
+                    v.friction,
+                    v.surface_energy_j_m2,
+                )
+            })?),
+            NormalModel::Hertz => ParticleLaws::Hertz(LawTable::build(n, |a, b| {
+                let v = t.pair(a, b);
+                HertzMindlin::between_particles(
+                    &elastic(t, a)?,
+                    &elastic(t, b)?,
+                    v.restitution,
+                    v.friction,
+                )
+            })?),
+        })
+    }
+
+    /// Largest gap across which an attached pair of any materials still interacts, m.
+    pub fn max_reach_m(&self, r_star_m: f64) -> f64 {
+        match self {
+            ParticleLaws::Hertz(t) => t.max_reach_m(r_star_m),
+            ParticleLaws::Jkr(t) => t.max_reach_m(r_star_m),
+        }
+    }
+}
+
+impl WallLaws {
+    /// A particle of material a against a wall of material b: the default material's walls
+    /// (b = 0) are rigid, as before materials could be named; a named material's are elastic
+    /// with its G and nu. The pair's restitution, friction and wall cohesion.
+    pub fn from_table(t: &MaterialTable) -> Result<Self, ContactParamError> {
+        let n = t.len();
+        let hertz = |a: usize, b: usize| -> Result<HertzMindlin, ContactParamError> {
+            let wall = match b {
+                0 => WallElasticity::Rigid,
+                b => WallElasticity::Elastic(elastic(t, b)?),
+            };
+            let v = t.pair(a, b);
+            HertzMindlin::against_wall(&elastic(t, a)?, &wall, v.restitution, v.friction)
+        };
+        Ok(match t.wall_cohesion_model() {
+            WallCohesionModel::Linear => WallLaws::Cohesive(LawTable::build(n, |a, b| {
+                Ok(WithWallCohesion::new(
+                    hertz(a, b)?,
+                    LinearWallCohesion::new(t.pair(a, b).wall_cohesion_j_m3)?,
+                ))
+            })?),
+            WallCohesionModel::None => WallLaws::Hertz(LawTable::build(n, hertz)?),
         })
     }
 }

@@ -21,7 +21,7 @@ use crate::contact::{ContactParamError, ContactState};
 use crate::coulomb::{CoulombCells, CoulombRepulsion, Periodicity};
 use crate::neighbors::{NeighborError, NeighborList};
 use crate::particles::ParticleSet;
-use crate::physics::{rayleigh_time_step_s, ParticleLaw, WallLaw};
+use crate::physics::{rayleigh_time_step_s, ParticleLaws, WallLaws};
 use crate::walls::Wall;
 use cfddem_scene::Scene;
 use coupling_protocol::FluidSample;
@@ -98,11 +98,13 @@ pub enum NumericalError {
         position: [f64; 3],
         time_s: f64,
     },
-    #[error("coupling.dt_dem_s = {dt:e} s is {percent:.1} % of the Rayleigh time step {rayleigh:e} s: contacts would be unstable; reduce coupling.dt_dem_s (and raise coupling.substeps), or set dem.allow_dt_above_rayleigh = true")]
+    #[error("coupling.dt_dem_s = {dt:e} s is {percent:.1} % of the Rayleigh time step {rayleigh:e} s{of}: contacts would be unstable; reduce coupling.dt_dem_s (and raise coupling.substeps), or set dem.allow_dt_above_rayleigh = true")]
     AboveRayleigh {
         dt: f64,
         rayleigh: f64,
         percent: f64,
+        /// Which particle sets it, when the scene has more than one size or material.
+        of: String,
     },
     #[error("dem.material: {0}")]
     Material(#[from] ContactParamError),
@@ -134,6 +136,11 @@ pub struct Counters {
 pub(crate) struct World {
     /// Planes and cylinders, in scene order (planes first).
     pub walls: Vec<Wall>,
+    /// The material of each wall (`dem.planes[].material`, `dem.cylinders[].material`).
+    pub wall_material: Vec<u16>,
+    /// Gravity less buoyancy of a particle of each material, m/s^2 (the default material's is
+    /// `DemParameters::reduced_gravity_m_s2`).
+    pub gravity: Vec<Vector3<f64>>,
     /// The Coulomb pass, if the particles are charged.
     pub coulomb: Option<CoulombRepulsion>,
 }
@@ -171,53 +178,100 @@ pub struct DemSimulation {
     scratch: Scratch,
 }
 
+/// Refuses a DEM step above the Rayleigh time step of the particle that sets the shortest one
+/// (the smallest and softest: T_R ~ R sqrt(rho / G)), over the initial particles and, when the
+/// scene inserts particles or has none, the default particle (`particles.diameter_m` of the
+/// default material).
+fn check_rayleigh(
+    scene: &Scene,
+    table: &cfddem_scene::MaterialTable,
+    particles: &ParticleSet,
+    dt: f64,
+) -> Result<(), NumericalError> {
+    let of = |radius: f64, m: usize| {
+        let s = table.solid(m);
+        rayleigh_time_step_s(radius, s.density_kg_m3, s.shear_modulus_pa, s.poisson_ratio)
+    };
+    let default = (scene.dem.insertion.is_some() || particles.is_empty())
+        .then(|| (of(0.5 * scene.particles.diameter_m, 0), None));
+    let initial = (0..particles.len()).map(|i| {
+        let m = particles.material[i] as usize;
+        (of(particles.radius[i], m), Some(i))
+    });
+    let Some((rayleigh, which)) = default
+        .into_iter()
+        .chain(initial)
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+    else {
+        return Ok(());
+    };
+    tracing::info!(
+        "dt_dem = {dt:e} s is {:.1} % of the Rayleigh time step {rayleigh:.4e} s",
+        100.0 * dt / rayleigh
+    );
+    if dt > rayleigh && !scene.dem.allow_dt_above_rayleigh {
+        let of = match (scene.beyond_one_particle_type(), which) {
+            (None, _) => String::new(),
+            (Some(_), Some(i)) => format!(
+                " of particles.positions_m[{i}] (diameter {:e} m, material {:?})",
+                2.0 * particles.radius[i],
+                table.name(particles.material[i] as usize)
+            ),
+            (Some(_), None) => format!(
+                " of an inserted particle (particles.diameter_m = {:e} m, material \"default\")",
+                scene.particles.diameter_m
+            ),
+        };
+        return Err(NumericalError::AboveRayleigh {
+            dt,
+            rayleigh,
+            percent: 100.0 * dt / rayleigh,
+            of,
+        });
+    }
+    Ok(())
+}
+
 impl DemSimulation {
     pub fn from_scene(scene: &Scene) -> Result<Self, NumericalError> {
         let params = DemParameters::from_scene(scene);
         let p = &scene.particles;
         let radius = params.radius_m;
+        let table = scene.material_table();
+        let density = |m: usize| {
+            table
+                .as_ref()
+                .map_or(p.density_kg_m3, |t| t.solid(m).density_kg_m3)
+        };
+        let materials = scene.particle_materials();
         let mut particles = ParticleSet::default();
         for (i, x) in p.positions_m.iter().enumerate() {
             particles.push(
                 i as u64,
                 (*x).into(),
                 p.initial_velocity_of(i).into(),
-                radius,
-                p.density_kg_m3,
+                0.5 * p.diameter_of(i),
+                density(materials[i]),
             );
             particles.omega[i] = p.initial_angular_velocity_of(i).into();
+            particles.material[i] = materials[i] as u16;
         }
+        // The largest particle, initial or inserted: the contact range.
+        let largest_radius = particles.radius.iter().fold(radius, |a, &b| a.max(b));
         let dem = &scene.dem;
-        let (particle_law, wall_law) = match &dem.material {
-            Some(m) => {
-                let rayleigh = rayleigh_time_step_s(
-                    radius,
-                    p.density_kg_m3,
-                    m.shear_modulus_pa,
-                    m.poisson_ratio,
-                );
-                let dt = params.dt_s;
-                tracing::info!(
-                    "dt_dem = {dt:e} s is {:.1} % of the Rayleigh time step {rayleigh:.4e} s",
-                    100.0 * dt / rayleigh
-                );
-                if dt > rayleigh && !dem.allow_dt_above_rayleigh {
-                    return Err(NumericalError::AboveRayleigh {
-                        dt,
-                        rayleigh,
-                        percent: 100.0 * dt / rayleigh,
-                    });
-                }
+        let (particle_law, wall_law) = match &table {
+            Some(t) => {
+                check_rayleigh(scene, t, &particles, params.dt_s)?;
                 (
-                    Some(ParticleLaw::from_material(m)?),
-                    Some(WallLaw::from_material(m)?),
+                    Some(ParticleLaws::from_table(t)?),
+                    Some(WallLaws::from_table(t)?),
                 )
             }
             None => (None, None),
         };
         let neighbors = match &particle_law {
             Some(law) => {
-                let range = 2.0 * radius + law.reach_m(0.5 * radius);
+                let range = 2.0 * largest_radius + law.max_reach_m(0.5 * largest_radius);
                 Some(NeighborList::new(
                     range,
                     params.skin_m,
@@ -232,7 +286,7 @@ impl DemSimulation {
                 let model = CoulombRepulsion::from_section(
                     c,
                     Periodicity::new(params.periods),
-                    2.0 * radius,
+                    2.0 * largest_radius,
                     dem.allow_short_coulomb_cutoff,
                 )
                 .map_err(|e| NumericalError::Coulomb(e.to_string()))?;
@@ -256,6 +310,27 @@ impl DemSimulation {
             .chain(dem.cylinders.iter().map(Wall::cylinder))
             .collect();
         let wall_law = if walls.is_empty() { None } else { wall_law };
+        let wall_material = scene
+            .wall_materials()
+            .into_iter()
+            .map(|m| m as u16)
+            .collect();
+        // Gravity less buoyancy of each material (`DemParameters::reduced_gravity_m_s2`, which
+        // is the default material's, with each material's density).
+        let g = scene.run.gravity_m_s2;
+        let gravity = (0..table.as_ref().map_or(1, |t| t.len()))
+            .map(|m| match m {
+                0 => params.reduced_gravity_m_s2,
+                m => {
+                    let f = if scene.coupling.buoyancy {
+                        1.0 - scene.fluid.density_kg_m3 / density(m)
+                    } else {
+                        1.0
+                    };
+                    Vector3::new(g[0] * f, g[1] * f, g[2] * f)
+                }
+            })
+            .collect();
         let n = particles.len();
         let state = DemState {
             fluid: vec![FluidForce::default(); n],
@@ -285,7 +360,12 @@ impl DemSimulation {
         let mut sim = Self {
             params,
             state,
-            world: World { walls, coulomb },
+            world: World {
+                walls,
+                wall_material,
+                gravity,
+                coulomb,
+            },
             forces: forces::force_pass(particle_law, wall_law),
             scratch: Scratch::default(),
         };
@@ -376,5 +456,7 @@ impl DemSimulation {
     }
 }
 
+#[cfg(test)]
+mod material_tests;
 #[cfg(test)]
 mod tests;

@@ -87,6 +87,7 @@ mod tests {
         let w = Wall::cylinder(&CylinderWall {
             center_m: [1e-3, 0.0],
             radius_m: 0.25e-3,
+            material: None,
         });
         let periods = [None, Some(1.2e-3), None];
         // Just inside y = L_y, 0.26 mm from the axis image at y = 1.2 mm.
@@ -114,6 +115,7 @@ mod tests {
         let w = Wall::plane(&PlaneWall {
             point_m: [0.0, 0.0, 1.0],
             normal: [0.0, 0.0, 2.0],
+            material: None,
         });
         let c = w.contact(&Vector3::new(0.3, 0.1, 1.0 + 8e-6), 10e-6, &[None; 3]);
         assert!((c.overlap_m - 2e-6).abs() < 1e-15);

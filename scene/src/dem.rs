@@ -83,6 +83,66 @@ pub enum WallCohesionModel {
     Linear,
 }
 
+/// A named particle or wall material (`[[dem.materials]]`, docs/DEM.md, "Materials"): its
+/// elastic constants and density, and optionally its own contact values. The default material
+/// is `[dem.material]` with `particles.density_kg_m3`, named `"default"`.
+#[cfg_attr(test, derive(schemars::JsonSchema))]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NamedMaterial {
+    /// The name particles, walls and pairs refer to it by: 1-64 characters from A-Z a-z 0-9
+    /// - _, unique, not `"default"` (the name of `[dem.material]`).
+    pub name: String,
+    /// Shear modulus G, Pa.
+    pub shear_modulus_pa: f64,
+    /// Poisson ratio.
+    pub poisson_ratio: f64,
+    /// Density of its particles, kg/m^3 (unused by a material only walls are made of).
+    pub density_kg_m3: f64,
+    /// Its restitution with itself and, where the partner agrees, with others. Absent:
+    /// `dem.material.restitution`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub restitution: Option<f64>,
+    /// Its friction coefficient, as `restitution`. Absent: `dem.material.friction`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub friction: Option<f64>,
+    /// Its JKR surface energy density, J/m^2, as `restitution`. Absent:
+    /// `dem.material.surface_energy_j_m2`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub surface_energy_j_m2: Option<f64>,
+    /// Its particle-wall cohesion energy density (paper eq. 14), J/m^3, as `restitution`.
+    /// Absent: `dem.material.wall_cohesion_j_m3`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wall_cohesion_j_m3: Option<f64>,
+}
+
+/// The interaction values of one pair of materials (`[[dem.pairs]]`), as LIGGGHTS'
+/// per-type-pair matrices: each value given here holds for every contact between the two
+/// (particle-particle, or a particle of one against a wall of the other). A value left out, or
+/// a pair with no entry, takes the two materials' own value when they agree; where they
+/// differ, the pair must give it (docs/DEM.md, "Materials").
+#[cfg_attr(test, derive(schemars::JsonSchema))]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MaterialPair {
+    /// The two materials by name (`"default"`: `[dem.material]`); the same name twice is the
+    /// material with itself. Each pair at most once, in either order.
+    pub materials: [String; 2],
+    /// Coefficient of restitution of the pair, in (0, 1].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub restitution: Option<f64>,
+    /// Coulomb friction coefficient of the pair.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub friction: Option<f64>,
+    /// JKR surface energy density of the pair between particles, J/m^2.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub surface_energy_j_m2: Option<f64>,
+    /// Linear cohesion energy density (paper eq. 14) of a particle of one against a wall of
+    /// the other, J/m^3.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wall_cohesion_j_m3: Option<f64>,
+}
+
 /// A plane wall: particles stay on the side the normal points to.
 #[cfg_attr(test, derive(schemars::JsonSchema))]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -92,6 +152,11 @@ pub struct PlaneWall {
     pub point_m: [f64; 3],
     /// The plane's normal, towards the particles' side; any non-zero length.
     pub normal: [f64; 3],
+    /// The wall's material by name (`[[dem.materials]]`). Absent: `"default"`, the rigid wall
+    /// with `[dem.material]`'s values. A named material makes the wall elastic (its G and nu
+    /// enter E* and G*, paper eqs. 5 and 13) and its pair values apply.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub material: Option<String>,
 }
 
 /// A solid cylinder along z (a soil grain of the paper's slab), centre (x, y).
@@ -103,6 +168,9 @@ pub struct CylinderWall {
     pub center_m: [f64; 2],
     /// Radius, m. The paper: 0.25e-3.
     pub radius_m: f64,
+    /// The cylinder's material by name, as `dem.planes[].material`. Absent: `"default"`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub material: Option<String>,
 }
 
 /// Coulomb repulsion between charged particles (paper eq. 15).
@@ -222,9 +290,19 @@ impl crate::Scene {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DemSection {
-    /// Contact material. Absent: particles do not touch (free particles).
+    /// Contact material, the default one (`"default"`) of particles and walls. Absent:
+    /// particles do not touch (free particles).
     #[serde(default)]
     pub material: Option<MaterialSection>,
+    /// Further materials, for particles (`particles.materials`) and walls
+    /// (`dem.planes[].material`); they need `[dem.material]`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub materials: Vec<NamedMaterial>,
+    /// Interaction values per pair of materials, as LIGGGHTS' per-type-pair matrices. A value
+    /// a pair leaves out, or a pair with no entry, takes the two materials' own value where
+    /// they agree; where they differ the pair must give it (docs/DEM.md, "Materials").
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub pairs: Vec<MaterialPair>,
     /// Plane walls.
     #[serde(default)]
     pub planes: Vec<PlaneWall>,
@@ -262,6 +340,8 @@ impl Default for DemSection {
     fn default() -> Self {
         Self {
             material: None,
+            materials: Vec::new(),
+            pairs: Vec::new(),
             planes: Vec::new(),
             cylinders: Vec::new(),
             coulomb: None,

@@ -27,6 +27,13 @@ pub enum SceneError {
         key: String,
         message: String,
     },
+    /// A line of the particle file (`particles.file`) is wrong, or a particle it gives.
+    #[error("{path}:{line}: `particles.file`: {message}")]
+    ParticleFile {
+        path: PathBuf,
+        line: usize,
+        message: String,
+    },
     /// A value fits the schema but not the rules of validation.
     #[error("{at}: `{key}` = {value}: {reason}")]
     Invalid {

@@ -17,6 +17,10 @@ mod run; // [run]
 mod error;
 mod load;
 
+// The materials resolved into a table of their pairs; the particle file (`particles.file`).
+mod materials;
+mod particle_file;
+
 // Validation of a parsed scene, and the Check helper; the ranges it holds numbers to.
 mod ranges;
 mod validate;
@@ -32,8 +36,8 @@ mod reference; // docs/SCENE.md from the schema, and the test that keeps it in s
 
 pub use coupling::{CouplingMode, CouplingScheme, CouplingSection, DragUpdate, PeriodicWeight};
 pub use dem::{
-    CoulombImages, CoulombSection, CylinderWall, DemSection, InsertionSection, MaterialSection,
-    NormalModel, PlaneWall, WallCohesionModel,
+    CoulombImages, CoulombSection, CylinderWall, DemSection, InsertionSection, MaterialPair,
+    MaterialSection, NamedMaterial, NormalModel, PlaneWall, WallCohesionModel,
 };
 pub use domain::DomainSection;
 pub use error::{Location, SceneError};
@@ -42,6 +46,7 @@ pub use fluid::{
     FluidSolverKind, InitialFlow, PrescribedFlow, PressureSolverKind, WallTreatment,
 };
 pub use load::MAX_SCENE_BYTES;
+pub use materials::{MaterialTable, PairValues, Solid, DEFAULT_MATERIAL};
 pub use output::OutputSection;
 pub use particles::ParticlesSection;
 pub use ranges::{value_range, Bound, Range, VALUE_RANGES};

@@ -57,14 +57,36 @@ impl Scene {
             case,
             base: Some(base_source),
         };
-        let mut scene: Scene = serde_path_to_error::deserialize(toml::Value::Table(merged))
+        let scene: Scene = serde_path_to_error::deserialize(toml::Value::Table(merged))
             .map_err(|e| sources.schema_error(e))?;
-        scene.validate(path).map_err(|e| sources.locate(e))?;
-        let mut both = base_text.into_bytes();
+        let mut both = base_text.as_bytes().to_vec();
         both.push(0);
         both.extend_from_slice(text.as_bytes());
-        scene.source_hash = xxhash_rust::xxh3::xxh3_64(&both);
-        Ok(scene)
+        scene.finish(path, &sources, both)
+    }
+
+    /// Reads the particle file, validates, and sets the hash of `bytes` (the scene text, a
+    /// base's first) and the particle file's after a 0 byte.
+    fn finish(
+        mut self,
+        path: &Path,
+        sources: &Sources,
+        mut bytes: Vec<u8>,
+    ) -> Result<Scene, SceneError> {
+        let file = crate::particle_file::read(&mut self, path).map_err(|e| sources.locate(e))?;
+        self.validate(path).map_err(|e| {
+            let e = sources.locate(e);
+            match &file {
+                Some(f) => f.locate(e),
+                None => e,
+            }
+        })?;
+        if let Some(f) = file {
+            bytes.push(0);
+            bytes.extend_from_slice(&f.bytes);
+        }
+        self.source_hash = xxhash_rust::xxh3::xxh3_64(&bytes);
+        Ok(self)
     }
 
     /// Parses and validates scene text; `path` is only used in messages.
@@ -76,11 +98,9 @@ impl Scene {
         };
         // NOTE: through a `toml::Value`, as a merged scene is: toml's reader of text drops the
         // elements of an array beyond the three of `[f64; 3]`, where the value's refuses them.
-        let mut scene: Scene = serde_path_to_error::deserialize(toml::Value::Table(table))
+        let scene: Scene = serde_path_to_error::deserialize(toml::Value::Table(table))
             .map_err(|e| sources.schema_error(e))?;
-        scene.validate(path).map_err(|e| sources.locate(e))?;
-        scene.source_hash = xxhash_rust::xxh3::xxh3_64(text.as_bytes());
-        Ok(scene)
+        scene.finish(path, &sources, text.as_bytes().to_vec())
     }
 
     /// Replaces the end time (the runner's `--duration`), re-validating it.

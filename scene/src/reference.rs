@@ -53,6 +53,8 @@ const EXAMPLES: &[(&str, &str)] = &[
     ("dem.cylinders", "engines/cylinder-graze.toml"),
     ("dem.insertion", "paper/nzvi-base.toml"),
     ("dem.material", "paper/nzvi-base.toml"),
+    ("dem.materials", "validation/head-on-two-materials.toml"),
+    ("dem.pairs", "validation/head-on-two-materials.toml"),
     ("dem.planes", "engines/settling-bed.toml"),
     ("domain", "paper/nzvi-base.toml"),
     ("fluid", "validation/settling-particles.toml"),

@@ -144,6 +144,35 @@ impl Scene {
                 check.finite3(&format!("{key}[{i}]"), v)?;
             }
         }
+        let count = |key: &str, len: usize| -> Result<(), SceneError> {
+            if len == p.positions_m.len() {
+                return Ok(());
+            }
+            Err(check.invalid(
+                key,
+                match len {
+                    1 => "1 entry".to_owned(),
+                    n => format!("{n} entries"),
+                },
+                &format!(
+                    "must have one entry per particles.positions_m ({})",
+                    p.positions_m.len()
+                ),
+            ))
+        };
+        if let Some(d) = &p.diameters_m {
+            count("particles.diameters_m", d.len())?;
+            for (i, &d) in d.iter().enumerate() {
+                check.range_as(
+                    &format!("particles.diameters_m[{i}]"),
+                    "particles.diameters_m",
+                    d,
+                )?;
+            }
+        }
+        if let Some(m) = &p.materials {
+            count("particles.materials", m.len())?;
+        }
         if p.velocities_m_s.is_some() && p.initial_velocity_m_s != [0.0; 3] {
             return Err(check.invalid(
                 "particles.initial_velocity_m_s",
@@ -176,7 +205,8 @@ impl Scene {
 
 impl Scene {
     fn validate_dem(&self, check: &Check) -> Result<(), SceneError> {
-        let radius = 0.5 * self.particles.diameter_m;
+        // The largest particle: the contact range of the Coulomb check and the overlap sweep.
+        let radius = 0.5 * self.particles.largest_diameter_m();
         check.range("dem.max_overlap_fraction", self.dem.max_overlap_fraction)?;
         if let Some(d) = &self.domain {
             check.finite3("domain.min_m", &d.min_m)?;
@@ -200,8 +230,11 @@ impl Scene {
             check.range("dem.material.surface_energy_j_m2", m.surface_energy_j_m2)?;
             check.range("dem.material.wall_cohesion_j_m3", m.wall_cohesion_j_m3)?;
             // A named model must agree with the values it reads: a law named but switched off
-            // by its value (or a value the named law would ignore) is a scene mistake.
+            // by its value (or a value the named law would ignore) is a scene mistake. With
+            // further materials, the values of every pair (`validate_materials`).
+            let one_material = dem.materials.is_empty() && dem.pairs.is_empty();
             match (m.normal_model, m.surface_energy_j_m2 > 0.0) {
+                _ if !one_material => {}
                 (Some(NormalModel::Jkr), false) => {
                     return Err(check.invalid(
                         "dem.material.surface_energy_j_m2",
@@ -219,6 +252,7 @@ impl Scene {
                 _ => {}
             }
             match (m.wall_cohesion_model, m.wall_cohesion_j_m3 > 0.0) {
+                _ if !one_material => {}
                 (Some(WallCohesionModel::Linear), false) => {
                     return Err(check.invalid(
                         "dem.material.wall_cohesion_j_m3",
@@ -236,6 +270,7 @@ impl Scene {
                 _ => {}
             }
         }
+        self.validate_materials(check)?;
         for (i, w) in dem.planes.iter().enumerate() {
             check.finite3(&format!("dem.planes[{i}].point_m"), &w.point_m)?;
             let n = w.normal;
@@ -295,7 +330,7 @@ impl Scene {
                 return Err(check.invalid(
                     "dem.coulomb.cutoff_m",
                     c.cutoff_m,
-                    &format!("is not beyond the contact range (a particle diameter, {} m): raise it, or set dem.allow_short_coulomb_cutoff = true", 2.0 * radius),
+                    &format!("is not beyond the contact range (the largest particle diameter, {} m): raise it, or set dem.allow_short_coulomb_cutoff = true", 2.0 * radius),
                 ));
             }
         }
@@ -346,13 +381,15 @@ impl Scene {
         let mut order: Vec<usize> = (0..p.len()).collect();
         order.sort_by(|&a, &b| p[a][0].total_cmp(&p[b][0]));
         let d = 2.0 * radius;
+        let particles = &self.particles;
         let overlap = |a: usize, b: usize| -> Result<(), SceneError> {
             let dist = distance(a, b);
-            if dist < d {
+            let touch = 0.5 * (particles.diameter_of(a) + particles.diameter_of(b));
+            if dist < touch {
                 return Err(check.invalid(
                     &format!("particles.positions_m[{}]", a.max(b)),
                     format!("{:?}", p[a.max(b)]),
-                    &format!("overlaps particles.positions_m[{}] (centres {dist:e} m apart, diameter {d:e} m)", a.min(b)),
+                    &format!("overlaps particles.positions_m[{}] (centres {dist:e} m apart, touching at {touch:e} m)", a.min(b)),
                 ));
             }
             Ok(())
@@ -375,6 +412,81 @@ impl Scene {
                 for &b in high.filter(|&&b| b != a) {
                     overlap(a, b)?;
                 }
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Scene {
+    /// `[[dem.materials]]` and `[[dem.pairs]]` in range, resolved into a table of every pair
+    /// (`materials.rs`), and every material a particle or wall names known.
+    fn validate_materials(&self, check: &Check) -> Result<(), SceneError> {
+        let dem = &self.dem;
+        for (i, m) in dem.materials.iter().enumerate() {
+            let key = |k: &str| format!("dem.materials[{i}].{k}");
+            check.range(&key("shear_modulus_pa"), m.shear_modulus_pa)?;
+            check.range(&key("poisson_ratio"), m.poisson_ratio)?;
+            check.range(&key("density_kg_m3"), m.density_kg_m3)?;
+            let optional = [
+                ("restitution", m.restitution),
+                ("friction", m.friction),
+                ("surface_energy_j_m2", m.surface_energy_j_m2),
+                ("wall_cohesion_j_m3", m.wall_cohesion_j_m3),
+            ];
+            for (k, v) in optional {
+                if let Some(v) = v {
+                    check.range(&key(k), v)?;
+                }
+            }
+        }
+        for (i, pair) in dem.pairs.iter().enumerate() {
+            let optional = [
+                ("restitution", pair.restitution),
+                ("friction", pair.friction),
+                ("surface_energy_j_m2", pair.surface_energy_j_m2),
+                ("wall_cohesion_j_m3", pair.wall_cohesion_j_m3),
+            ];
+            for (k, v) in optional {
+                if let Some(v) = v {
+                    check.range(&format!("dem.pairs[{i}].{k}"), v)?;
+                }
+            }
+        }
+        let p = &self.particles;
+        let walls =
+            dem.planes.iter().enumerate().filter_map(|(i, w)| {
+                Some((format!("dem.planes[{i}].material"), w.material.as_ref()?))
+            });
+        let cylinders = dem.cylinders.iter().enumerate().filter_map(|(i, c)| {
+            Some((format!("dem.cylinders[{i}].material"), c.material.as_ref()?))
+        });
+        let named: Vec<(String, &String)> = p
+            .materials
+            .iter()
+            .flatten()
+            .enumerate()
+            .map(|(i, m)| (format!("particles.materials[{i}]"), m))
+            .chain(walls)
+            .chain(cylinders)
+            .collect();
+        let uses = !dem.materials.is_empty() || !dem.pairs.is_empty() || !named.is_empty();
+        if dem.material.is_none() && !uses {
+            return Ok(());
+        }
+        let table = crate::MaterialTable::build(dem, p.density_kg_m3)
+            .map_err(|(key, value, reason)| check.invalid(&key, value, &reason))?;
+        for (key, name) in named {
+            if table.index(name).is_none() {
+                let known: Vec<&str> = (0..table.len()).map(|i| table.name(i)).collect();
+                return Err(check.invalid(
+                    &key,
+                    format!("{name:?}"),
+                    &format!(
+                        "is no material (known: {}; add it as a [[dem.materials]] entry)",
+                        known.join(", ")
+                    ),
+                ));
             }
         }
         Ok(())
@@ -540,6 +652,17 @@ impl Check<'_> {
     fn range(&self, key: &str, value: f64) -> Result<(), SceneError> {
         let range =
             value_range(key).unwrap_or_else(|| panic!("`{key}` has no range in VALUE_RANGES"));
+        if range.contains(value) {
+            Ok(())
+        } else {
+            Err(self.invalid(key, value, &range.refusal(value)))
+        }
+    }
+
+    /// `value`, named `key`, within the range of `range_key` (an entry of an array of numbers).
+    fn range_as(&self, key: &str, range_key: &str, value: f64) -> Result<(), SceneError> {
+        let range = value_range(range_key)
+            .unwrap_or_else(|| panic!("`{range_key}` has no range in VALUE_RANGES"));
         if range.contains(value) {
             Ok(())
         } else {

@@ -314,6 +314,93 @@ fn head_on_impact_of_two_spheres_matches_hertz_and_the_restitution() {
     assert!((e - 0.55).abs() < 0.01 * 0.55, "restitution {e}");
 }
 
+/// Two spheres of different sizes and materials sent at each other
+/// (cases/validation/head-on-two-materials.toml): Hertz's impact with the pair's effective
+/// radius R* = r0 r1 / (r0 + r1) (paper eq. 6), mass m* = m0 m1 / (m0 + m1) and modulus
+/// 1/E* = (1 - nu0^2)/E0 + (1 - nu1^2)/E1 (paper eq. 5 as corrected in docs/ARCHITECTURE.md):
+/// duration t_c = 2.868 (m*^2 / (R* E*^2 v))^(1/5), peak overlap (15 m* v^2 / (16 E*
+/// sqrt(R*)))^(2/5) and peak force 4/3 E* sqrt(R*) d_max^1.5, each within 0.5 %, total
+/// momentum kept to 1e-9; then with the pair's restitution 0.55 (neither material's own, 0.9
+/// and 0.3) each sphere leaves with the velocity of momentum conservation and that
+/// restitution, v0' = v_cm - e m1 (v0 - v1) / (m0 + m1) (and v1' likewise), within 1 % of the
+/// relative speed.
+#[test]
+fn head_on_impact_of_two_materials_matches_hertz_with_the_pair_values() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = case("validation/head-on-two-materials.toml");
+    run_impact(&scene, &dir.path().join("elastic"));
+    let t = ParticleTable::read(&dir.path().join("elastic"));
+    let (a, b) = (t.of(0), t.of(1));
+    let (time, x, vx) = (t.col("time_s"), t.col("x_m"), t.col("vx_m_s"));
+    let (r0, r1) = (10e-6, 20e-6);
+    let volume = |r: f64| 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
+    let (m0, m1) = (2600.0 * volume(r0), 7800.0 * volume(r1));
+    let youngs = |g: f64, nu: f64| 2.0 * g * (1.0 + nu);
+    let e_star = 1.0 / ((1.0 - NU * NU) / youngs(G, NU) + (1.0 - 0.09) / youngs(4e7, 0.3));
+    let (r_star, m_star) = (r0 * r1 / (r0 + r1), m0 * m1 / (m0 + m1));
+    let v = 0.2;
+    let t_c = 2.868 * (m_star * m_star / (r_star * e_star * e_star * v)).powf(0.2);
+    let d_max = (15.0 * m_star * v * v / (16.0 * e_star * r_star.sqrt())).powf(0.4);
+    let f_max = 4.0 / 3.0 * e_star * r_star.sqrt() * d_max.powf(1.5);
+    let overlap: Vec<(f64, f64)> = a
+        .iter()
+        .zip(&b)
+        .map(|(p, q)| (p[time], r0 + r1 - (q[x] - p[x])))
+        .collect();
+    let t_in = zero_crossing(&overlap, true, 0.0);
+    let duration = zero_crossing(&overlap, false, t_in) - t_in;
+    let peak_overlap = overlap.iter().map(|o| o.1).fold(f64::MIN, f64::max);
+    let peak_force = a
+        .windows(3)
+        .map(|w| m0 * (w[2][vx] - w[0][vx]).abs() / (w[2][time] - w[0][time]))
+        .fold(0.0, f64::max);
+    eprintln!(
+        "contact {duration:.6e} s vs Hertz {t_c:.6e} s; overlap {peak_overlap:.6e} vs {d_max:.6e} m; \
+         peak force {peak_force:.6e} vs {f_max:.6e} N"
+    );
+    assert!(
+        (duration - t_c).abs() < 5e-3 * t_c,
+        "{duration:e} vs {t_c:e}"
+    );
+    assert!(
+        (peak_overlap - d_max).abs() < 5e-3 * d_max,
+        "{peak_overlap:e} vs {d_max:e}"
+    );
+    assert!(
+        (peak_force - f_max).abs() < 5e-3 * f_max,
+        "{peak_force:e} vs {f_max:e}"
+    );
+    let momentum = |k: usize| m0 * a[k][vx] + m1 * b[k][vx];
+    let p0 = momentum(0);
+    for k in 0..a.len() {
+        assert!(
+            (momentum(k) - p0).abs() < 1e-9 * m0 * v,
+            "row {k}: momentum {:e} vs {p0:e}",
+            momentum(k)
+        );
+    }
+
+    let damped = std::fs::read_to_string(&scene)
+        .unwrap()
+        .replace("restitution = 1.0", "restitution = 0.55");
+    let damped_scene = dir.path().join("damped.toml");
+    std::fs::write(&damped_scene, damped).unwrap();
+    run_impact(&damped_scene, &dir.path().join("damped"));
+    let t = ParticleTable::read(&dir.path().join("damped"));
+    let (a, b) = (t.of(0), t.of(1));
+    let last = a.len() - 1;
+    assert_eq!(a[last][t.col("contacts")], 0.0, "apart at the end");
+    let (v0, v1) = (a[0][vx], b[0][vx]);
+    let v_cm = (m0 * v0 + m1 * v1) / (m0 + m1);
+    let e = 0.55;
+    let v0_after = v_cm - e * m1 * (v0 - v1) / (m0 + m1);
+    let v1_after = v_cm + e * m0 * (v0 - v1) / (m0 + m1);
+    let (u0, u1) = (a[last][vx], b[last][vx]);
+    eprintln!("rebound {u0:.6e}, {u1:.6e} m/s vs {v0_after:.6e}, {v1_after:.6e} m/s");
+    assert!((u0 - v0_after).abs() < 0.01 * v, "v0' {u0} vs {v0_after}");
+    assert!((u1 - v1_after).abs() < 0.01 * v, "v1' {u1} vs {v1_after}");
+}
+
 /// Spheres spinning onto a plane wall (cases/validation/spin-impact.toml; docs/DEM.md, "A
 /// sphere spinning onto a wall"). For any tangential law the contact force acts at the
 /// contact point, so the angular momentum about it, I w_y + m R v_x, is conserved (to 1e-9:

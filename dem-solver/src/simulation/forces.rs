@@ -4,13 +4,13 @@
 //! the concrete particle law `N`, wall law `W` and pair sizes `S`.
 
 use super::integrate::kick;
-use super::pair_pass::{contact_pass, Monodisperse, PerParticle, Sizes};
+use super::pair_pass::{contact_pass, one_material, Monodisperse, PerMaterial, PerParticle, Sizes};
 use super::params::DemParameters;
 use super::state::DemState;
 use super::walls::{add_new_wall_contacts, find_near_walls, NoWalls, WallModel};
 use super::{fluid::DragForce, NumericalError, Scratch, World};
 use crate::contact::{ContactForce, ContactModel, ContactState, PairGeometry};
-use crate::physics::{ParticleLaw, WallLaw};
+use crate::physics::{LawTable, ParticleLaws, WallLaws};
 use nalgebra::Vector3;
 
 /// What a scene's force models do over an interval, whatever they are.
@@ -66,35 +66,36 @@ impl ContactModel for NoContact {
     }
 }
 
-/// The force pass of one combination of particle law and wall law.
-#[derive(Debug, Clone, Copy)]
+/// The force pass of one combination of particle law and wall law, each a table by material
+/// pair.
+#[derive(Debug, Clone)]
 pub(crate) struct ContactPass<N, W> {
-    particle: N,
-    wall: W,
+    particle: LawTable<N>,
+    wall: LawTable<W>,
 }
 
 /// The pass for the scene's laws: the one place where the combination is picked.
 pub(crate) fn force_pass(
-    particle: Option<ParticleLaw>,
-    wall: Option<WallLaw>,
+    particle: Option<ParticleLaws>,
+    wall: Option<WallLaws>,
 ) -> Box<dyn ForcePass> {
     fn with<N: ContactModel + Send + Sync + 'static>(
-        particle: N,
-        wall: Option<WallLaw>,
+        particle: LawTable<N>,
+        wall: Option<WallLaws>,
     ) -> Box<dyn ForcePass> {
         match wall {
             None => Box::new(ContactPass {
                 particle,
-                wall: NoWalls,
+                wall: LawTable::one(NoWalls),
             }),
-            Some(WallLaw::Hertz(wall)) => Box::new(ContactPass { particle, wall }),
-            Some(WallLaw::Cohesive(wall)) => Box::new(ContactPass { particle, wall }),
+            Some(WallLaws::Hertz(wall)) => Box::new(ContactPass { particle, wall }),
+            Some(WallLaws::Cohesive(wall)) => Box::new(ContactPass { particle, wall }),
         }
     }
     match particle {
-        None => with(NoContact, wall),
-        Some(ParticleLaw::Hertz(m)) => with(m, wall),
-        Some(ParticleLaw::Jkr(m)) => with(m, wall),
+        None => with(LawTable::one(NoContact), wall),
+        Some(ParticleLaws::Hertz(m)) => with(m, wall),
+        Some(ParticleLaws::Jkr(m)) => with(m, wall),
     }
 }
 
@@ -113,7 +114,10 @@ where
         // The particle set changes only between intervals, so one look per interval decides.
         match Monodisperse::of(&state.particles) {
             Some(sizes) => self.substeps(&sizes, params, world, state, scratch),
-            None => self.substeps(&PerParticle, params, world, state, scratch),
+            None if one_material(&state.particles) => {
+                self.substeps(&PerParticle, params, world, state, scratch)
+            }
+            None => self.substeps(&PerMaterial, params, world, state, scratch),
         }
     }
 
@@ -125,7 +129,7 @@ where
         scratch: &mut Scratch,
         first: usize,
     ) {
-        add_new_wall_contacts(&self.wall, &world.walls, params, state, first);
+        add_new_wall_contacts(&self.wall, world, params, state, first);
         let Some(model) = &world.coulomb else { return };
         let (x, q) = (&state.particles.position, &state.charges);
         if first == 0 {
@@ -165,16 +169,17 @@ impl<N: ContactModel + Sync, W: WallModel> ContactPass<N, W> {
             *j = Vector3::zeros();
         }
         let n = params.substeps;
+        let g = &world.gravity;
         if n > 0 {
-            kick::<1, true>(params, state);
+            kick::<1, true, S>(params, g, state);
         }
         for s in 0..n {
             let t = state.time_s + (s + 1) as f64 * params.dt_s;
             self.forces(sizes, params, world, state, scratch, t)?;
             if s + 1 < n {
-                kick::<2, true>(params, state);
+                kick::<2, true, S>(params, g, state);
             } else {
-                kick::<1, false>(params, state);
+                kick::<1, false, S>(params, g, state);
             }
         }
         Ok(())
@@ -202,7 +207,7 @@ impl<N: ContactModel + Sync, W: WallModel> ContactPass<N, W> {
         contact_pass(
             &self.particle,
             &self.wall,
-            &world.walls,
+            world,
             sizes,
             params,
             state,

@@ -1,5 +1,6 @@
 //! Velocity-Verlet with rotation (docs/DEM.md, "Integration"): the kicks and the drift.
 
+use super::pair_pass::Sizes;
 use super::params::DemParameters;
 use super::state::DemState;
 use nalgebra::Vector3;
@@ -7,9 +8,11 @@ use nalgebra::Vector3;
 /// `KICKS` half kicks of every particle, one after the other (1, or 2: the closing one of a
 /// step and the opening one of the next), then with `DRIFT` the drift x += v dt and the wrap
 /// into the periodic box, checking the neighbour list's displacement criterion on the way (one
-/// pass over the positions fewer).
-pub(super) fn kick<const KICKS: usize, const DRIFT: bool>(
+/// pass over the positions fewer). Gravity less buoyancy is `params`' unless the particles'
+/// materials differ (`S::PER_MATERIAL`): then `gravity[material]`.
+pub(super) fn kick<const KICKS: usize, const DRIFT: bool, S: Sizes>(
     params: &DemParameters,
+    gravity: &[Vector3<f64>],
     state: &mut DemState,
 ) {
     let (dt, periods) = (params.dt_s, params.periods);
@@ -25,6 +28,11 @@ pub(super) fn kick<const KICKS: usize, const DRIFT: bool>(
     let (force, torque, drag) = (&state.force, &state.torque, &state.drag);
     for i in 0..p.len() {
         let (inv_m, inv_i) = (p.inv_mass[i], p.inv_inertia[i]);
+        let g = if S::PER_MATERIAL {
+            gravity[p.material[i] as usize]
+        } else {
+            g
+        };
         for _ in 0..KICKS {
             p.velocity[i] += (g + force[i] * inv_m) * half;
             p.omega[i] += torque[i] * inv_i * half;

@@ -6,10 +6,10 @@
 use super::params::DemParameters;
 use super::state::DemState;
 use super::walls::{wall_contacts, WallModel, WallPass};
-use super::{NumericalError, Scratch};
+use super::{NumericalError, Scratch, World};
 use crate::contact::{ContactForce, ContactModel, ContactState, PairGeometry};
 use crate::particles::ParticleSet;
-use crate::walls::Wall;
+use crate::physics::LawTable;
 use nalgebra::Vector3;
 use rayon::prelude::*;
 
@@ -72,26 +72,42 @@ pub(super) struct PairSizes {
     inv_min_r: f64,
 }
 
-/// Where the pair pass gets its radii and masses from; picked once per interval, so the pair
-/// loop does not branch on it.
+/// Where the pair pass gets its radii, masses and materials from (and the kick each particle's
+/// gravity less buoyancy); picked once per interval, so the loops do not branch on it.
 pub(super) trait Sizes: Sync {
+    /// Whether the particles' materials differ: their laws, and gravity less buoyancy, are
+    /// then read by material.
+    const PER_MATERIAL: bool = false;
+
     fn pair(&self, p: &ParticleSet, i: usize, j: usize) -> PairSizes;
+
+    /// The material of particle `i`: 0 (the default) unless the sizes say otherwise.
+    #[inline(always)]
+    fn material(&self, _: &ParticleSet, _: usize) -> usize {
+        0
+    }
 }
 
 /// Every particle has the same radius and mass (the scene has one diameter and one density,
-/// and insertion adds the same particles). R*, m* and 1/r are computed once, by the same
-/// expressions as per pair, so the bits are those of [`PerParticle`]; the pair loop saves three
-/// divisions and four loads.
+/// and insertion adds the same particles) and the default material. R*, m* and 1/r are
+/// computed once, by the same expressions as per pair, so the bits are those of
+/// [`PerParticle`]; the pair loop saves three divisions and four loads.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct Monodisperse(PairSizes);
 
 impl Monodisperse {
-    /// `None` unless every particle has the radius and the mass of the first.
+    /// `None` unless every particle has the radius and the mass of the first, and the default
+    /// material.
     pub fn of(p: &ParticleSet) -> Option<Self> {
         let (&r, &m) = (p.radius.first()?, p.mass.first()?);
         let same = p.radius.iter().all(|&x| x == r) && p.mass.iter().all(|&x| x == m);
-        same.then(|| Self(PerParticle.pair(p, 0, 0)))
+        (same && one_material(p)).then(|| Self(PerParticle.pair(p, 0, 0)))
     }
+}
+
+/// Whether every particle is of the default material.
+pub(super) fn one_material(p: &ParticleSet) -> bool {
+    p.material.iter().all(|&m| m == 0)
 }
 
 impl Sizes for Monodisperse {
@@ -101,8 +117,25 @@ impl Sizes for Monodisperse {
     }
 }
 
-/// Radii and masses read per particle.
+/// Radii and masses read per particle, every particle of the default material.
 pub(super) struct PerParticle;
+
+/// Radii, masses and materials read per particle.
+pub(super) struct PerMaterial;
+
+impl Sizes for PerMaterial {
+    const PER_MATERIAL: bool = true;
+
+    #[inline(always)]
+    fn pair(&self, p: &ParticleSet, i: usize, j: usize) -> PairSizes {
+        PerParticle.pair(p, i, j)
+    }
+
+    #[inline(always)]
+    fn material(&self, p: &ParticleSet, i: usize) -> usize {
+        p.material[i] as usize
+    }
+}
 
 impl Sizes for PerParticle {
     #[inline(always)]
@@ -143,9 +176,9 @@ impl Body {
 /// bitwise the same for any thread count.
 #[allow(clippy::too_many_arguments)] // the pass's inputs, each borrowed apart
 pub(super) fn contact_pass<N: ContactModel + Sync, W: WallModel, S: Sizes>(
-    model: &N,
-    wall_model: &W,
-    walls: &[Wall],
+    model: &LawTable<N>,
+    wall_model: &LawTable<W>,
+    world: &World,
     sizes: &S,
     params: &DemParameters,
     state: &mut DemState,
@@ -153,7 +186,7 @@ pub(super) fn contact_pass<N: ContactModel + Sync, W: WallModel, S: Sizes>(
     time_s: f64,
 ) -> Result<(), NumericalError> {
     let Some(nl) = state.neighbors.as_mut() else {
-        wall_contacts(wall_model, walls, params, state, scratch);
+        wall_contacts(wall_model, world, params, state, scratch);
         return Ok(());
     };
     // One thread, and a list of every particle (always so after the refresh): the walls in the
@@ -170,14 +203,16 @@ pub(super) fn contact_pass<N: ContactModel + Sync, W: WallModel, S: Sizes>(
         // buffer. Particle i's sums stay in locals over its block of pairs (i, j > i). Every
         // pair (h, i) with h < i comes before that block, so each particle receives the same
         // additions in the same order as in the two-pass version below: the bits are the same.
-        let wall_pass = WallPass::new(wall_model, walls, params, scratch, p.len());
+        let wall_pass = WallPass::new(wall_model, world, params, scratch, p.len());
         for i in 0..nl.start.len() - 1 {
             let bi = Body::of(p, i);
+            let mi = sizes.material(p, i);
             let (mut fi, mut ti) = (force[i], torque[i]);
             for k in nl.start[i]..nl.start[i + 1] {
                 let j = nl.pairs[k].j as usize;
                 let s = sizes.pair(p, i, j);
-                let out = pair_contact(model, &bi, p, j, &s, &image, dt, &mut nl.states[k]);
+                let law = model.get(mi, sizes.material(p, j));
+                let out = pair_contact(law, &bi, p, j, &s, &image, dt, &mut nl.states[k]);
                 note_overlap(&mut worst, out.overlap_ratio, k, limit);
                 if !out.active {
                     continue;
@@ -209,7 +244,8 @@ pub(super) fn contact_pass<N: ContactModel + Sync, W: WallModel, S: Sizes>(
             .for_each(|((pair, state), out)| {
                 let (i, j) = (pair.i as usize, pair.j as usize);
                 let s = sizes.pair(p, i, j);
-                *out = pair_contact(model, &Body::of(p, i), p, j, &s, &image, dt, state);
+                let law = model.get(sizes.material(p, i), sizes.material(p, j));
+                *out = pair_contact(law, &Body::of(p, i), p, j, &s, &image, dt, state);
             });
         for (k, (pair, out)) in nl.pairs.iter().zip(pair_out.iter()).enumerate() {
             note_overlap(&mut worst, out.overlap_ratio, k, limit);
@@ -235,7 +271,7 @@ pub(super) fn contact_pass<N: ContactModel + Sync, W: WallModel, S: Sizes>(
         }
     });
     if !fused {
-        wall_contacts(wall_model, walls, params, state, scratch);
+        wall_contacts(wall_model, world, params, state, scratch);
     }
     overlap.map_or(Ok(()), Err)
 }

@@ -1,6 +1,7 @@
 //! Unit tests of the DEM pipeline: integration, fluid impulse, boundaries, start-up forces.
 
 use super::*;
+use crate::physics::WallLaw;
 use std::path::Path;
 
 fn scene(drag_update: &str, extra: &str) -> Scene {

@@ -2,9 +2,10 @@
 
 use super::params::DemParameters;
 use super::state::DemState;
-use super::Scratch;
+use super::{Scratch, World};
 use crate::contact::{ContactForce, ContactModel, ContactState, PairGeometry};
 use crate::particles::ParticleSet;
+use crate::physics::LawTable;
 use crate::walls::Wall;
 use nalgebra::Vector3;
 use rayon::prelude::*;
@@ -38,8 +39,11 @@ impl WallModel for NoWalls {
 
 /// The walls' contacts with one particle, in wall order.
 pub(super) struct WallPass<'a, M> {
-    pub model: &'a M,
+    /// The law of each (particle material, wall material) pair.
+    pub model: &'a LawTable<M>,
     pub walls: &'a [Wall],
+    /// The material of each wall.
+    pub wall_material: &'a [u16],
     pub periods: [Option<f64>; 3],
     pub dt: f64,
     /// `wall_near_start` and `wall_near` of the scratch when they cover every particle.
@@ -49,8 +53,8 @@ pub(super) struct WallPass<'a, M> {
 impl<'a, M: ContactModel> WallPass<'a, M> {
     /// The pass of one step, testing only the walls near each particle when they are known.
     pub fn new(
-        model: &'a M,
-        walls: &'a [Wall],
+        model: &'a LawTable<M>,
+        world: &'a World,
         params: &DemParameters,
         scratch: &'a Scratch,
         n: usize,
@@ -59,7 +63,8 @@ impl<'a, M: ContactModel> WallPass<'a, M> {
             .then_some((&scratch.wall_near_start[..], &scratch.wall_near[..]));
         Self {
             model,
-            walls,
+            walls: &world.walls,
+            wall_material: &world.wall_material,
             periods: params.periods,
             dt: params.dt_s,
             near,
@@ -78,8 +83,7 @@ impl<'a, M: ContactModel> WallPass<'a, M> {
         force: &mut Vector3<f64>,
         torque: &mut Vector3<f64>,
     ) {
-        let r = p.radius[i];
-        let reach = self.model.reach_m(r);
+        let (r, material) = (p.radius[i], p.material[i] as usize);
         let all = 0..self.walls.len() as u16;
         let near = self
             .near
@@ -92,6 +96,8 @@ impl<'a, M: ContactModel> WallPass<'a, M> {
         };
         for w in std::iter::from_fn(next) {
             let (w, wall) = (w as usize, &self.walls[w as usize]);
+            let model = self.model.get(material, self.wall_material[w] as usize);
+            let reach = model.reach_m(r);
             let c = wall.contact(x, r, &self.periods);
             let slot = states.iter().position(|(k, _)| *k as usize == w);
             if c.overlap_m < -reach || (c.overlap_m < 0.0 && slot.is_none()) {
@@ -113,7 +119,7 @@ impl<'a, M: ContactModel> WallPass<'a, M> {
                 states.push((w as u16, ContactState::default()));
                 states.len() - 1
             });
-            match self.model.force(&geometry, &mut states[s].1, self.dt) {
+            match model.force(&geometry, &mut states[s].1, self.dt) {
                 Some(ContactForce { force_n: f, .. }) => {
                     *force += f;
                     *torque += (nrm * -r).cross(&f);
@@ -130,8 +136,8 @@ impl<'a, M: ContactModel> WallPass<'a, M> {
 /// not depend on the thread count), in parallel unless the pool has one thread. (With one
 /// thread and particle contacts, the pair pass does this particle by particle instead.)
 pub(super) fn wall_contacts<W: WallModel>(
-    model: &W,
-    walls: &[Wall],
+    model: &LawTable<W>,
+    world: &World,
     params: &DemParameters,
     state: &mut DemState,
     scratch: &Scratch,
@@ -140,7 +146,7 @@ pub(super) fn wall_contacts<W: WallModel>(
         return;
     }
     let p = &state.particles;
-    let pass = WallPass::new(model, walls, params, scratch, p.len());
+    let pass = WallPass::new(model, world, params, scratch, p.len());
     type Slot<'a> = (
         usize,
         (
@@ -178,7 +184,7 @@ pub(super) fn wall_contacts<W: WallModel>(
 /// gives the same sums in the same order as testing every wall (a wall out of reach without a
 /// contact adds nothing).
 pub(super) fn find_near_walls<W: WallModel>(
-    model: &W,
+    model: &LawTable<W>,
     walls: &[Wall],
     params: &DemParameters,
     state: &DemState,
@@ -195,7 +201,7 @@ pub(super) fn find_near_walls<W: WallModel>(
     scratch.wall_near_start.push(0);
     for i in 0..p.len() {
         let r = p.radius[i];
-        let margin = model.reach_m(r) + skin;
+        let margin = model.max_reach_m(r) + skin;
         for (w, wall) in walls.iter().enumerate() {
             if wall.contact(&p.position[i], r, &params.periods).overlap_m > -margin {
                 scratch.wall_near.push(w as u16);
@@ -209,8 +215,8 @@ pub(super) fn find_near_walls<W: WallModel>(
 /// of new particles: every wall, each particle on a fresh history that is dropped, dt = 0 (the
 /// tangential spring at its zero displacement).
 pub(super) fn add_new_wall_contacts<W: WallModel>(
-    model: &W,
-    walls: &[Wall],
+    model: &LawTable<W>,
+    world: &World,
     params: &DemParameters,
     state: &mut DemState,
     first: usize,
@@ -220,7 +226,8 @@ pub(super) fn add_new_wall_contacts<W: WallModel>(
     }
     let pass = WallPass {
         model,
-        walls,
+        walls: &world.walls,
+        wall_material: &world.wall_material,
         periods: params.periods,
         dt: 0.0,
         near: None,
