@@ -95,7 +95,7 @@ def load(path: str, end_time_s: float | None = None) -> Scene:
     text = _read(path)
     table = _parse(text, path)
     label = path
-    file_hash = xxhash.xxh3_64_intdigest(text)
+    hashed = text
     if "base" in table:
         base = table.pop("base")
         if not isinstance(base, str):
@@ -108,7 +108,14 @@ def load(path: str, end_time_s: float | None = None) -> Scene:
         _merge(merged, table)
         table = merged
         label = f"{path} (on {base_path})"
-        file_hash = xxhash.xxh3_64_intdigest(base_text + b"\0" + text)
+        hashed = base_text + b"\0" + text
+    particle_file = table.get("particles", {}).get("file") if isinstance(table.get("particles"), dict) else None
+    if particle_file is not None:
+        # Section 5: the particle file's bytes after a 0 byte (relative to the scene's folder).
+        if not isinstance(particle_file, str):
+            raise SceneError(f"{path}: `particles.file` = {particle_file!r}: must be a path string")
+        hashed = hashed + b"\0" + _read(os.path.join(os.path.dirname(path) or ".", particle_file))
+    file_hash = xxhash.xxh3_64_intdigest(hashed)
     return _validate(table, label, file_hash, end_time_s)
 
 

@@ -257,8 +257,18 @@ mod tests {
         assert_eq!(p.initial_angular_velocity_of(1), [0.0; 3]);
         assert_eq!(p.diameter_of(1), 40e-6);
         assert_eq!(s.particle_materials(), vec![0, 1]);
-        let (_dir, other) = load(&csv.replace("0.1,0,0", "0.2,0,0"), "");
+        let (dir, other) = load(&csv.replace("0.1,0,0", "0.2,0,0"), "");
         assert_ne!(s.hash(), other.unwrap().hash());
+        // PROTOCOL.md section 5, computed independently: the scene's bytes, a 0 byte, the
+        // particle file's bytes.
+        let text = std::fs::read(dir.path().join("case.toml")).unwrap();
+        let csv = std::fs::read(dir.path().join("x.csv")).unwrap();
+        let file = xxhash_rust::xxh3::xxh3_64(&[text, vec![0], csv].concat());
+        let again = Scene::load(&dir.path().join("case.toml")).unwrap();
+        assert_eq!(
+            again.hash(),
+            xxhash_rust::xxh3::xxh3_64_with_seed(&file.to_le_bytes(), 1e-4f64.to_bits())
+        );
         let (_dir, s) = load("x,y,z\n0,0,0\n1e-3,0,0\n", "");
         let p = &s.unwrap().particles;
         assert_eq!((p.positions_m.len(), p.diameter_of(1)), (2, 20e-6));
