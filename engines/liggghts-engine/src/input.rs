@@ -311,6 +311,15 @@ fn check_supported(
     refuse: &dyn Fn(&str, String, &str) -> SceneRefusal,
 ) -> Result<(), SceneRefusal> {
     let dem = &scene.dem;
+    if let Some(key) = scene.beyond_one_particle_type() {
+        // The input script maps one particle type (type 1) with one diameter and density, and
+        // one wall type (type 2): the materials and sizes of dem-solver are not mapped.
+        return Err(refuse(
+            key,
+            "(given)".into(),
+            "liggghts-engine maps one particle type with one particles.diameter_m and one [dem.material]; run scenes with several materials or diameters with dem-solver",
+        ));
+    }
     if let Some(w) = &scene.particles.angular_velocities_rad_s {
         // LIGGGHTS 3.8's `set` has no angular-velocity keyword ("Illegal set command").
         return Err(refuse(
@@ -521,6 +530,25 @@ normal = [0.0, 0.0, 1.0]
         }
         // Initial spins are refused; initial velocities per particle become `set atom`.
         let positions = "positions_m = [[0.0, 0.0, 1e-5], [3e-5, 0.0, 1e-5]]";
+        // Several materials or diameters: refused naming the key.
+        let hard = "[[dem.materials]]\nname = \"hard\"\nshear_modulus_pa = 4e7\npoisson_ratio = 0.3\ndensity_kg_m3 = 7800\n";
+        for (key, text) in [
+            ("dem.materials", format!("{BED}{hard}")),
+            (
+                "particles.diameters_m",
+                BED.replace(
+                    positions,
+                    &format!("{positions}\ndiameters_m = [20e-6, 10e-6]"),
+                ),
+            ),
+        ] {
+            let e = build(
+                &Scene::parse(&text, Path::new("t.toml")).unwrap(),
+                Path::new("t.toml"),
+            )
+            .unwrap_err();
+            assert_eq!(e.key, key, "{e}");
+        }
         let spins = BED.replace(
             positions,
             &format!("{positions}\nangular_velocities_rad_s = [[0.0, 1.0, 0.0], [0.0, 0.0, 0.0]]"),
