@@ -1,5 +1,6 @@
 //! Velocity-Verlet with rotation (docs/DEM.md, "Integration"): the kicks and the drift.
 
+use super::pair_pass::Sizes;
 use super::params::DemParameters;
 use super::state::DemState;
 use super::FluidForce;
@@ -9,22 +10,26 @@ use nalgebra::Vector3;
 /// `KICKS` half kicks of every particle, one after the other (1, or 2: the closing one of a
 /// step and the opening one of the next), then with `DRIFT` the drift x += v dt and the wrap
 /// into the periodic box, checking the neighbour list's displacement criterion on the way (one
-/// pass over the positions fewer). With `coupling.drag_update = "exponential"` each half kick
-/// solves the drag exactly ([`relax`]); the other updates' kicks are as before, bit for bit.
-pub(super) fn kick<const KICKS: usize, const DRIFT: bool>(
+/// pass over the positions fewer). Gravity less buoyancy is `params`' unless the particles'
+/// materials differ (`S::PER_MATERIAL`): then `gravity[material]`. With
+/// `coupling.drag_update = "exponential"` each half kick solves the drag exactly ([`relax`]);
+/// the other updates' kicks are as before, bit for bit.
+pub(super) fn kick<const KICKS: usize, const DRIFT: bool, S: Sizes>(
     params: &DemParameters,
+    gravity: &[Vector3<f64>],
     state: &mut DemState,
 ) {
     if params.drag_update == DragUpdate::Exponential {
-        kick_with::<KICKS, DRIFT, true>(params, state)
+        kick_with::<KICKS, DRIFT, S, true>(params, gravity, state)
     } else {
-        kick_with::<KICKS, DRIFT, false>(params, state)
+        kick_with::<KICKS, DRIFT, S, false>(params, gravity, state)
     }
 }
 
 /// [`kick`], with `EXPONENTIAL` the drag solved exactly over each half kick.
-fn kick_with<const KICKS: usize, const DRIFT: bool, const EXPONENTIAL: bool>(
+fn kick_with<const KICKS: usize, const DRIFT: bool, S: Sizes, const EXPONENTIAL: bool>(
     params: &DemParameters,
+    gravity: &[Vector3<f64>],
     state: &mut DemState,
 ) {
     let (dt, periods) = (params.dt_s, params.periods);
@@ -41,6 +46,11 @@ fn kick_with<const KICKS: usize, const DRIFT: bool, const EXPONENTIAL: bool>(
     let fluid = &state.fluid;
     for i in 0..p.len() {
         let (inv_m, inv_i) = (p.inv_mass[i], p.inv_inertia[i]);
+        let g = if S::PER_MATERIAL {
+            gravity[p.material[i] as usize]
+        } else {
+            g
+        };
         for _ in 0..KICKS {
             if EXPONENTIAL {
                 // `drag` holds the pressure-gradient force only: the drag is in `relax`.
