@@ -128,6 +128,22 @@ pub struct StepReport {
     pub pressure_iterations: u32,
 }
 
+/// Wall time of the phases of the last [`TransientSolver::update_coupling_fields`] and
+/// [`TransientSolver::advance`] (summed over its substeps), s: what `benches/step.rs` reports
+/// per phase. Two clock reads per phase, nothing else.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PhaseTimes {
+    /// Face fractions, flux and pressure weights, the pressure matrix update (and any
+    /// refactorisation) after a new fluid fraction or momentum source.
+    pub coupling_update_s: f64,
+    /// The momentum predictor u* (three components and the wall links).
+    pub predictor_s: f64,
+    /// The divergence of u* and the pressure solve.
+    pub pressure_s: f64,
+    /// The correction of u and p and the ghosts.
+    pub correction_s: f64,
+}
+
 /// What of a [`TransientSolver`] the next steps depend on beyond the [`FlowState`]: the fields
 /// built at the last coupling update (which may lag the state by a mapping) and the scratch
 /// fields whose untouched entries carry over between substeps, so that a resumed run continues
@@ -161,6 +177,8 @@ pub struct TransientSolver {
     pub pressure: PressureSolver,
     carried: Carried,
     rhs: Vec<f64>,
+    /// The phases of the last update and step.
+    pub times: PhaseTimes,
 }
 
 impl TransientSolver {
@@ -190,6 +208,7 @@ impl TransientSolver {
                 phi: vec![0.0; grid.cells.layout.len],
             },
             rhs: vec![0.0; grid.fluid_cell_count()],
+            times: PhaseTimes::default(),
         })
     }
 
@@ -215,6 +234,17 @@ impl TransientSolver {
     /// `coupling_revision` changed; refactorises the pressure matrix only if its coefficients
     /// changed. Returns whether it refactorised.
     pub fn update_coupling_fields(
+        &mut self,
+        grid: &FluidGrid,
+        state: &FlowState,
+    ) -> Result<bool, PressureError> {
+        let t0 = std::time::Instant::now();
+        let r = self.update_coupling_fields_untimed(grid, state);
+        self.times.coupling_update_s = t0.elapsed().as_secs_f64();
+        r
+    }
+
+    fn update_coupling_fields_untimed(
         &mut self,
         grid: &FluidGrid,
         state: &FlowState,
@@ -300,6 +330,9 @@ impl TransientSolver {
         let substeps = (dt / self.limit(grid, rate, speed2)).ceil().max(1.0) as u32;
         let h = dt / substeps as f64;
         let mut pressure_iterations = 0;
+        self.times.predictor_s = 0.0;
+        self.times.pressure_s = 0.0;
+        self.times.correction_s = 0.0;
         for _ in 0..substeps {
             self.substep(grid, state, h)?;
             pressure_iterations += self.pressure.last_cg_iterations();
@@ -325,6 +358,7 @@ impl TransientSolver {
     ) -> Result<(), PressureError> {
         let rho = self.params.density;
         let nu = self.params.nu();
+        let t0 = std::time::Instant::now();
         let c = &mut self.carried;
         momentum_predictor::<0>(grid, state, dt, nu, rho, &c.body[0], &mut c.ustar[0]);
         momentum_predictor::<1>(grid, state, dt, nu, rho, &c.body[1], &mut c.ustar[1]);
@@ -336,6 +370,8 @@ impl TransientSolver {
                 .ghosts
                 .copy_periodic_axis(&mut self.carried.ustar[c], c);
         }
+        let t1 = std::time::Instant::now();
+        self.times.predictor_s += (t1 - t0).as_secs_f64();
         // Pressure increment: M phi = -(rho / dt) D u*.
         divergence(
             grid,
@@ -348,6 +384,8 @@ impl TransientSolver {
             *v *= scale;
         }
         self.pressure.solve(&mut self.rhs)?;
+        let t2 = std::time::Instant::now();
+        self.times.pressure_s += (t2 - t1).as_secs_f64();
         for (&cell, &x) in grid.cells.cell_of.iter().zip(&self.rhs) {
             self.carried.phi[cell as usize] = x;
             state.p[cell as usize] += x;
@@ -372,6 +410,7 @@ impl TransientSolver {
         }
         state.fill_flow_ghosts(grid);
         state.time += dt;
+        self.times.correction_s += t2.elapsed().as_secs_f64();
         Ok(())
     }
 
