@@ -18,7 +18,7 @@
 //! steady problem solved by [`crate::steady`].
 
 use crate::grid::{FluidGrid, Side};
-use crate::pressure::{face_weights, PressureError, PressureSolver};
+use crate::pressure::{face_distances, face_weights_into, PressureError, PressureSolver};
 use cfddem_scene::PressureSolverKind;
 use nalgebra::Vector3;
 
@@ -98,17 +98,38 @@ impl FlowState {
 
     /// Fluid fraction on each face: mean of the two cells (1 where eps = 1).
     pub fn face_fraction(&self, grid: &FluidGrid) -> [Vec<f64>; 3] {
-        core::array::from_fn(|c| {
+        let mut out = Default::default();
+        self.face_fraction_into(grid, &mut out);
+        out
+    }
+
+    /// [`FlowState::face_fraction`] into `out`, reusing its memory.
+    pub fn face_fraction_into(&self, grid: &FluidGrid, out: &mut [Vec<f64>; 3]) {
+        let cl = &grid.cells.layout;
+        for (c, out) in out.iter_mut().enumerate() {
             let f = &grid.faces[c];
-            let mut out = vec![1.0; f.layout.len];
-            f.layout.for_each_real(|r| {
-                let p = f.layout.index(r);
-                let (l, rr) = grid.face_cells(c, p);
-                out[p] = 0.5 * (self.eps[l] + self.eps[rr]);
-            });
-            f.ghosts.apply_copy(&mut out);
-            out
-        })
+            out.clear();
+            out.resize(f.layout.len, 1.0);
+            // The real faces row by row along x: face (i, j, k) lies between cells (i, j, k)
+            // less one along c, and (i, j, k) (grid::FluidGrid::face_cells).
+            let cs = cl.stride[c];
+            let [nx, ny, nz] = f.layout.dims;
+            for k in 0..nz as isize {
+                for j in 0..ny as isize {
+                    let p0 = f.layout.index([0, j, k]);
+                    let r0 = cl.index([0, j, k]);
+                    let (o, hi, lo) = (
+                        &mut out[p0..p0 + nx],
+                        &self.eps[r0..r0 + nx],
+                        &self.eps[r0 - cs..r0 - cs + nx],
+                    );
+                    for i in 0..nx {
+                        o[i] = 0.5 * (lo[i] + hi[i]);
+                    }
+                }
+            }
+            f.ghosts.apply_copy(out);
+        }
     }
 }
 
@@ -177,6 +198,10 @@ pub struct TransientSolver {
     pub pressure: PressureSolver,
     carried: Carried,
     rhs: Vec<f64>,
+    /// The distances the pressure weights divide by, per face (fixed per grid).
+    distance: [Vec<f64>; 3],
+    /// Scratch: the pressure weights of the last update.
+    weights: [Vec<f64>; 3],
     /// The phases of the last update and step.
     pub times: PhaseTimes,
 }
@@ -188,7 +213,9 @@ impl TransientSolver {
         params: FlowParams,
     ) -> Result<Self, PressureError> {
         let face_fraction = state.face_fraction(grid);
-        let weights = face_weights(grid, &face_fraction);
+        let distance = face_distances(grid);
+        let mut weights = Default::default();
+        face_weights_into(grid, &distance, &face_fraction, &mut weights);
         let pressure = PressureSolver::new(grid, &weights, params.pressure_solver)?;
         let flux_weight = flux_weights(grid, &face_fraction);
         let mut body = Default::default();
@@ -208,6 +235,8 @@ impl TransientSolver {
                 phi: vec![0.0; grid.cells.layout.len],
             },
             rhs: vec![0.0; grid.fluid_cell_count()],
+            distance,
+            weights,
             times: PhaseTimes::default(),
         })
     }
@@ -257,8 +286,17 @@ impl TransientSolver {
         self.carried.revision = state.coupling_revision;
         self.carried.source_revision = state.source_revision;
         if eps_changed {
-            self.carried.face_fraction = state.face_fraction(grid);
-            self.carried.flux_weight = flux_weights(grid, &self.carried.face_fraction);
+            let c = &mut self.carried;
+            state.face_fraction_into(grid, &mut c.face_fraction);
+            for ((w, a), e) in c
+                .flux_weight
+                .iter_mut()
+                .zip(&grid.faces)
+                .zip(&c.face_fraction)
+            {
+                w.clear();
+                w.extend(a.open_area.iter().zip(e).map(|(a, e)| a * e));
+            }
         }
         body_acceleration(
             grid,
@@ -268,9 +306,13 @@ impl TransientSolver {
             &mut self.carried.body,
         );
         if eps_changed {
-            let refactorized = self
-                .pressure
-                .update(grid, &face_weights(grid, &self.carried.face_fraction))?;
+            face_weights_into(
+                grid,
+                &self.distance,
+                &self.carried.face_fraction,
+                &mut self.weights,
+            );
+            let refactorized = self.pressure.update(grid, &self.weights)?;
             Ok(renewed || refactorized)
         } else {
             Ok(renewed)

@@ -28,7 +28,7 @@ use faer::sparse::linalg::cholesky::{
 };
 use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::{SparseColMat, Triplet};
-use faer::{Mat, Par, Side};
+use faer::{Par, Side};
 
 #[derive(Debug, thiserror::Error)]
 pub enum PressureError {
@@ -46,10 +46,18 @@ pub enum PressureError {
 /// Face weights of the pressure matrix, per component and padded face node (m): open area *
 /// face fluid fraction / distance between the pressure nodes.
 pub fn face_weights(grid: &FluidGrid, face_fraction: &[Vec<f64>; 3]) -> [Vec<f64>; 3] {
+    let mut w = Default::default();
+    face_weights_into(grid, &face_distances(grid), face_fraction, &mut w);
+    w
+}
+
+/// The distance between the pressure nodes of each active face (m; 0 elsewhere), which
+/// [`face_weights`] divides by: fixed per grid.
+pub fn face_distances(grid: &FluidGrid) -> [Vec<f64>; 3] {
     core::array::from_fn(|c| {
         let f = &grid.faces[c];
-        let mut w = vec![0.0; f.layout.len];
-        for (p, wp) in w.iter_mut().enumerate() {
+        let mut d = vec![0.0; f.layout.len];
+        for (p, dp) in d.iter_mut().enumerate() {
             if f.kind[p] != NodeKind::Active {
                 continue;
             }
@@ -59,11 +67,40 @@ pub fn face_weights(grid: &FluidGrid, face_fraction: &[Vec<f64>; 3]) -> [Vec<f64
             // A boundary face (outlet) is half a cell from its only pressure node.
             let boundary = !grid.periodic[c]
                 && (!grid.cells.layout.is_real(lr) || !grid.cells.layout.is_real(rr));
-            let dist = if boundary { 0.5 * grid.h[c] } else { grid.h[c] };
-            *wp = f.open_area[p] * face_fraction[c][p] / dist;
+            *dp = if boundary { 0.5 * grid.h[c] } else { grid.h[c] };
         }
-        w
+        d
     })
+}
+
+/// [`face_weights`] into `out` (resized to the faces and zeroed if it does not fit), with the
+/// distances of [`face_distances`]: only the active faces are written.
+pub fn face_weights_into(
+    grid: &FluidGrid,
+    distance: &[Vec<f64>; 3],
+    face_fraction: &[Vec<f64>; 3],
+    out: &mut [Vec<f64>; 3],
+) {
+    for c in 0..3 {
+        let f = &grid.faces[c];
+        let w = &mut out[c];
+        if w.len() != f.layout.len {
+            w.clear();
+            w.resize(f.layout.len, 0.0);
+        }
+        for &(a, b) in &f.spans {
+            let (a, b) = (a as usize, b as usize);
+            let (w, area, ff, d) = (
+                &mut w[a..b],
+                &f.open_area[a..b],
+                &face_fraction[c][a..b],
+                &distance[c][a..b],
+            );
+            for i in 0..w.len() {
+                w[i] = area[i] * ff[i] / d[i];
+            }
+        }
+    }
 }
 
 /// Largest relative change of a face weight since the factorisation that is still solved with
@@ -243,8 +280,10 @@ impl PressureSolver {
 /// The `multigrid-cg` pressure solver: CG preconditioned with a V-cycle ([`Multigrid`]).
 pub struct MultigridPressure {
     mg: Multigrid,
-    /// Column pointers of the lower triangle, to check that new weights keep the pattern.
-    col_ptr: Vec<u32>,
+    /// Where the weights go in the values of the lower triangle.
+    scatter: Scatter,
+    /// The values of the lower triangle of the current matrix (scratch of an update).
+    lower: Vec<f64>,
     /// The weights of the current matrix.
     weights: Vec<f64>,
     /// CG iterations of the last solve.
@@ -255,7 +294,7 @@ pub struct MultigridPressure {
 
 impl MultigridPressure {
     pub fn new(grid: &FluidGrid, weights: &[Vec<f64>; 3]) -> Result<Self, PressureError> {
-        let (matrix, flat, _) = assemble(grid, weights)?;
+        let (matrix, flat, pinned) = assemble(grid, weights)?;
         let coords: Vec<[usize; 3]> = grid
             .cells
             .cell_of
@@ -265,7 +304,8 @@ impl MultigridPressure {
         let mg = Multigrid::new(&matrix, &coords, grid.n).ok_or_else(not_spd)?;
         Ok(MultigridPressure {
             mg,
-            col_ptr: matrix.symbolic().col_ptr().to_vec(),
+            scatter: Scatter::new(grid, weights, &matrix, pinned),
+            lower: matrix.val().to_vec(),
             weights: flat,
             last_cg_iterations: 0,
             rebuilds: 0,
@@ -276,24 +316,16 @@ impl MultigridPressure {
     /// differ. Returns whether it did.
     pub fn update(
         &mut self,
-        grid: &FluidGrid,
+        _grid: &FluidGrid,
         weights: &[Vec<f64>; 3],
     ) -> Result<bool, PressureError> {
-        let flat: Vec<f64> = weights.iter().flatten().copied().collect();
-        if flat == self.weights {
+        if !copy_flat(weights, &mut self.weights) {
             return Ok(false);
         }
-        let (matrix, flat, _) = assemble(grid, weights)?;
-        if matrix.symbolic().col_ptr() != self.col_ptr.as_slice() {
-            return Err(PressureError::Build(
-                "new face weights open or close faces; the pressure pattern is fixed per grid"
-                    .into(),
-            ));
-        }
-        if !self.mg.set_values(matrix.val()) {
+        self.scatter.fill(&self.weights, &mut self.lower)?;
+        if !self.mg.set_values(&self.lower) {
             return Err(not_spd());
         }
-        self.weights = flat;
         self.rebuilds += 1;
         Ok(true)
     }
@@ -351,17 +383,20 @@ pub struct CholeskyPressure {
     n: usize,
     /// Lower triangle of the factorised M.
     pattern: SparseColMat<u32, f64>,
-    /// Lower triangle of the current M when it differs from the factorised one (CG).
-    current: Option<SparseColMat<u32, f64>>,
+    /// Lower triangle of the current M (same pattern), written in place by every update.
+    current: SparseColMat<u32, f64>,
+    /// Whether the current M differs from the factorised one (then solved by CG).
+    has_current: bool,
+    /// Where the weights go in the values of M.
+    scatter: Scatter,
     /// CG iterations of the last solve (0: direct).
     pub last_cg_iterations: u32,
     /// Solves with the factor beyond one per solve, since the last factorisation.
     extra_solves_since_factor: u32,
-    cg: [Vec<f64>; 4],
+    cg: [Vec<f64>; 5],
     symbolic: SymbolicCholesky<u32>,
     factor: Vec<f64>,
     mem: MemBuffer,
-    rhs: Mat<f64>,
     /// The weights of the current factorisation, to detect changes.
     weights: Vec<f64>,
     /// The weights of the current matrix.
@@ -378,6 +413,7 @@ impl CholeskyPressure {
     /// Analyses the pattern and factorises with `weights` (see [`face_weights`]).
     pub fn new(grid: &FluidGrid, weights: &[Vec<f64>; 3]) -> Result<Self, PressureError> {
         let (matrix, flat, pinned) = assemble(grid, weights)?;
+        let scatter = Scatter::new(grid, weights, &matrix, pinned);
         // NOTE: measured on the paper's 20 um grid (19k unknowns, 0.67M factor entries), the
         // simplicial factor with u32 indices solves in ~1.0 ms against ~1.6 ms for the
         // supernodal one with relaxed supernodes: its supernodes are too small to pay off.
@@ -407,11 +443,12 @@ impl CholeskyPressure {
         let mut s = CholeskyPressure {
             n,
             factor: vec![0.0; symbolic.len_val()],
+            current: matrix.clone(),
             pattern: matrix,
+            has_current: false,
+            scatter,
             symbolic,
             mem,
-            rhs: Mat::zeros(n, 1),
-            current: None,
             last_cg_iterations: 0,
             extra_solves_since_factor: 0,
             cg: core::array::from_fn(|_| vec![0.0; n]),
@@ -440,45 +477,43 @@ impl CholeskyPressure {
         Ok(())
     }
 
+    /// Makes the current matrix the factorised one and factorises it.
+    fn factorize_current(&mut self) -> Result<(), PressureError> {
+        self.pattern.val_mut().copy_from_slice(self.current.val());
+        self.weights.copy_from_slice(&self.current_weights);
+        self.has_current = false;
+        self.extra_solves_since_factor = 0;
+        self.factorize()
+    }
+
     /// Updates the coefficients. A small change keeps the factorisation, which then
     /// preconditions CG on the new matrix; a large one (or a slow last CG) refactorises
     /// (numeric only). Returns whether a factorisation ran.
     pub fn update(
         &mut self,
-        grid: &FluidGrid,
+        _grid: &FluidGrid,
         weights: &[Vec<f64>; 3],
     ) -> Result<bool, PressureError> {
-        let flat: Vec<f64> = weights.iter().flatten().copied().collect();
-        if flat == self.current_weights {
+        if !copy_flat(weights, &mut self.current_weights) {
             return Ok(false);
         }
-        let (matrix, flat, _) = assemble(grid, weights)?;
         // Same grid, same active faces: the pattern is unchanged, only the values.
-        assert_eq!(
-            matrix.symbolic().col_ptr(),
-            self.pattern.symbolic().col_ptr()
-        );
-        let change = flat
-            .iter()
-            .zip(&self.weights)
-            .map(|(a, b)| {
-                if *b != 0.0 {
-                    (a - b).abs() / b
-                } else {
-                    (a != b) as u8 as f64
-                }
-            })
-            .fold(0.0, f64::max);
-        self.current_weights = flat;
+        self.scatter
+            .fill(&self.current_weights, self.current.val_mut())?;
+        let mut change: f64 = 0.0;
+        for (a, b) in self.current_weights.iter().zip(&self.weights) {
+            let c = if *b != 0.0 {
+                (a - b).abs() / b
+            } else {
+                (a != b) as u8 as f64
+            };
+            change = change.max(c);
+        }
         if change <= REFACTOR_CHANGE && self.extra_solves_since_factor <= REFACTOR_SOLVES {
-            self.current = (change > 0.0).then_some(matrix);
+            self.has_current = change > 0.0;
             return Ok(false);
         }
-        self.pattern = matrix;
-        self.current = None;
-        self.weights = self.current_weights.clone();
-        self.factorize()?;
-        self.extra_solves_since_factor = 0;
+        self.factorize_current()?;
         Ok(true)
     }
 
@@ -486,29 +521,36 @@ impl CholeskyPressure {
         CholeskyCheckpoint {
             weights: self.weights.clone(),
             current_weights: self.current_weights.clone(),
-            has_current: self.current.is_some(),
+            has_current: self.has_current,
             last_cg_iterations: self.last_cg_iterations,
             extra_solves_since_factor: self.extra_solves_since_factor,
             factorizations: self.factorizations,
         }
     }
 
-    /// Takes the state of a checkpoint of a solver of the same grid: reassembles the factorised
+    /// Takes the state of a checkpoint of a solver of the same grid: rewrites the factorised
     /// and the current matrix from their weights and refactorises (one numeric factorisation).
     pub fn restore(
         &mut self,
-        grid: &FluidGrid,
+        _grid: &FluidGrid,
         c: CholeskyCheckpoint,
     ) -> Result<(), PressureError> {
-        let unflatten = |flat: &[f64]| unflatten(grid, flat);
-        let (factored, weights, _) = assemble(grid, &unflatten(&c.weights)?)?;
-        self.current = if c.has_current {
-            Some(assemble(grid, &unflatten(&c.current_weights)?)?.0)
+        if c.weights.len() != self.weights.len() || c.current_weights.len() != self.weights.len() {
+            return Err(PressureError::Build(format!(
+                "checkpoint has {} face weights, this grid {}",
+                c.weights.len(),
+                self.weights.len()
+            )));
+        }
+        self.scatter.fill(&c.weights, self.pattern.val_mut())?;
+        let current = if c.has_current {
+            &c.current_weights
         } else {
-            None
+            &c.weights
         };
-        self.pattern = factored;
-        self.weights = weights;
+        self.scatter.fill(current, self.current.val_mut())?;
+        self.has_current = c.has_current;
+        self.weights = c.weights;
         self.current_weights = c.current_weights;
         self.factorize()?;
         self.last_cg_iterations = c.last_cg_iterations;
@@ -519,9 +561,10 @@ impl CholeskyPressure {
 
     /// Refactorises the current matrix now (benchmarks measure what a renewal costs).
     pub fn refactorize(&mut self) -> Result<(), PressureError> {
-        if let Some(current) = self.current.take() {
-            self.pattern = current;
-            self.weights = self.current_weights.clone();
+        if self.has_current {
+            self.pattern.val_mut().copy_from_slice(self.current.val());
+            self.weights.copy_from_slice(&self.current_weights);
+            self.has_current = false;
         }
         self.extra_solves_since_factor = 0;
         self.factorize()
@@ -530,34 +573,22 @@ impl CholeskyPressure {
     /// Refactorises the current matrix once the CG iterations since the last factorisation
     /// cost more than a factorisation. Returns whether it did.
     pub fn renew_if_slow(&mut self) -> Result<bool, PressureError> {
-        if self.extra_solves_since_factor <= REFACTOR_SOLVES {
+        if self.extra_solves_since_factor <= REFACTOR_SOLVES || !self.has_current {
             return Ok(false);
         }
-        let Some(current) = self.current.take() else {
-            return Ok(false);
-        };
-        self.pattern = current;
-        self.weights = self.current_weights.clone();
-        self.factorize()?;
-        self.extra_solves_since_factor = 0;
+        self.factorize_current()?;
         Ok(true)
     }
 
     /// Solves with the factor: `rhs` holds b in, x = L^-T L^-1 b out.
     fn factor_solve(&mut self, rhs: &mut [f64]) {
-        let mut col = self.rhs.as_mut();
-        for (i, v) in rhs.iter().enumerate() {
-            col[(i, 0)] = *v;
-        }
+        let n = rhs.len();
         LltRef::new(&self.symbolic, &self.factor).solve_in_place_with_conj(
             faer::Conj::No,
-            self.rhs.as_mut(),
+            faer::MatMut::from_column_major_slice_mut(rhs, n, 1),
             Par::Seq,
             MemStack::new(&mut self.mem),
         );
-        for (i, v) in rhs.iter_mut().enumerate() {
-            *v = self.rhs[(i, 0)];
-        }
     }
 
     pub fn unknowns(&self) -> usize {
@@ -572,24 +603,23 @@ impl CholeskyPressure {
     /// factor, or by CG preconditioned with it when M moved since the factorisation.
     pub fn solve(&mut self, rhs: &mut [f64]) {
         assert_eq!(rhs.len(), self.n);
-        if self.current.is_none() {
+        if !self.has_current {
             self.factor_solve(rhs);
             self.last_cg_iterations = 0;
             return;
         }
-        let [mut x, mut r, mut z, mut q] = std::mem::take(&mut self.cg);
+        let [mut x, mut r, mut z, mut q, mut d] = std::mem::take(&mut self.cg);
         let b_norm = rhs.iter().map(|v| v * v).sum::<f64>().sqrt();
         // x0 = P^-1 b: the old matrix's solution, already close.
         x.copy_from_slice(rhs);
         self.factor_solve(&mut x);
-        let m = self.current.as_ref().expect("current matrix");
-        sym_lower_mul(m, &x, &mut q);
+        sym_lower_mul(&self.current, &x, &mut q);
         for i in 0..self.n {
             r[i] = rhs[i] - q[i];
         }
         z.copy_from_slice(&r);
         self.factor_solve(&mut z);
-        let mut d = z.clone();
+        d.copy_from_slice(&z);
         let mut rz: f64 = r.iter().zip(&z).map(|(a, b)| a * b).sum();
         let mut iterations = 0;
         // Two solves with the factor so far (x0 and z0); each iteration adds one, except the
@@ -600,8 +630,7 @@ impl CholeskyPressure {
         if !converged(&r) && rz != 0.0 {
             while iterations < CG_MAX_ITERATIONS {
                 iterations += 1;
-                let m = self.current.as_ref().expect("current matrix");
-                sym_lower_mul(m, &d, &mut q);
+                sym_lower_mul(&self.current, &d, &mut q);
                 let alpha = rz / d.iter().zip(&q).map(|(a, b)| a * b).sum::<f64>();
                 for i in 0..self.n {
                     x[i] += alpha * d[i];
@@ -627,7 +656,7 @@ impl CholeskyPressure {
         rhs.copy_from_slice(&x);
         self.last_cg_iterations = iterations;
         self.extra_solves_since_factor += solves - 1;
-        self.cg = [x, r, z, q];
+        self.cg = [x, r, z, q, d];
     }
 }
 
@@ -648,6 +677,175 @@ fn sym_lower_mul(m: &SparseColMat<u32, f64>, x: &[f64], y: &mut [f64]) {
             }
         }
     }
+}
+
+/// Where the face weights go in the lower triangle of M, fixed per grid: built once from the
+/// pattern of the first weights, so that new weights are written into the values in place,
+/// with the same additions in the same order as [`assemble`] (the values have the same bits).
+struct Scatter {
+    /// Per face (the components' padded faces concatenated): its entry in `targets`, or
+    /// [`NONE`] when it has no weight in the pattern.
+    slot: Vec<u32>,
+    targets: Vec<Target>,
+    /// Position of each unknown's diagonal entry in the values.
+    diag_pos: Vec<u32>,
+    pinned: Option<usize>,
+    /// Scratch: the diagonal being summed.
+    diag: Vec<f64>,
+}
+
+/// What the weight of one face adds to: the diagonal of unknowns `a` and `b` and the
+/// off-diagonal entry at `off` ([`NONE`]: a boundary face has no `b` and no `off`; a face of a
+/// one-cell periodic axis adds nothing).
+#[derive(Debug, Clone, Copy)]
+struct Target {
+    a: u32,
+    b: u32,
+    off: u32,
+}
+
+const NONE: u32 = u32::MAX;
+
+impl Scatter {
+    /// The scatter of the pattern that `assemble(grid, weights)` produced as `m`.
+    fn new(
+        grid: &FluidGrid,
+        weights: &[Vec<f64>; 3],
+        m: &SparseColMat<u32, f64>,
+        pinned: Option<usize>,
+    ) -> Scatter {
+        let cells = &grid.cells;
+        let col_ptr = m.symbolic().col_ptr();
+        let row_idx = m.symbolic().row_idx();
+        let position = |row: usize, col: usize| -> u32 {
+            let (a, b) = (col_ptr[col] as usize, col_ptr[col + 1] as usize);
+            let k = row_idx[a..b]
+                .binary_search(&(row as u32))
+                .expect("entry in the pattern");
+            (a + k) as u32
+        };
+        let mut slot = Vec::new();
+        let mut targets = Vec::new();
+        for (c, w) in weights.iter().enumerate() {
+            for (p, &wp) in w.iter().enumerate() {
+                if wp == 0.0 {
+                    slot.push(NONE);
+                    continue;
+                }
+                let (l, r) = grid.face_cells(grid.faces[c].axis, p);
+                let unknown_of = |q: usize| -> Option<usize> {
+                    let rq = cells.layout.coords(q);
+                    let q = if cells.layout.is_real(rq) {
+                        q
+                    } else if grid.periodic[c] {
+                        let mut w = rq;
+                        w[c] = rq[c].rem_euclid(grid.n[c] as isize);
+                        cells.layout.index(w)
+                    } else {
+                        return None;
+                    };
+                    let u = cells.unknown[q];
+                    (u != crate::grid::NONE).then_some(u as usize)
+                };
+                let t = match (unknown_of(l), unknown_of(r)) {
+                    (Some(a), Some(b)) if a != b => Target {
+                        a: a as u32,
+                        b: b as u32,
+                        off: position(a.max(b), a.min(b)),
+                    },
+                    (Some(a), None) | (None, Some(a)) => Target {
+                        a: a as u32,
+                        b: NONE,
+                        off: NONE,
+                    },
+                    _ => Target {
+                        a: NONE,
+                        b: NONE,
+                        off: NONE,
+                    },
+                };
+                slot.push(targets.len() as u32);
+                targets.push(t);
+            }
+        }
+        let n = m.nrows();
+        Scatter {
+            slot,
+            targets,
+            diag_pos: (0..n).map(|i| position(i, i)).collect(),
+            pinned,
+            diag: vec![0.0; n],
+        }
+    }
+
+    /// Writes the lower triangle of M for the flattened `weights` into `val` (the values of
+    /// the pattern). Fails when a weight is zero where the pattern has an entry or the other
+    /// way round.
+    fn fill(&mut self, weights: &[f64], val: &mut [f64]) -> Result<(), PressureError> {
+        if weights.len() != self.slot.len() {
+            return Err(pattern_changed());
+        }
+        let diag = &mut self.diag;
+        diag.fill(0.0);
+        val.fill(0.0);
+        for (&s, &w) in self.slot.iter().zip(weights) {
+            if s == NONE {
+                if w != 0.0 {
+                    return Err(pattern_changed());
+                }
+                continue;
+            }
+            if w == 0.0 {
+                return Err(pattern_changed());
+            }
+            let t = self.targets[s as usize];
+            if t.a == NONE {
+                continue;
+            }
+            diag[t.a as usize] += w;
+            if t.b != NONE {
+                diag[t.b as usize] += w;
+                val[t.off as usize] += -w;
+            }
+        }
+        if let Some(p) = self.pinned {
+            let mean = diag.iter().sum::<f64>() / diag.len() as f64;
+            diag[p] += mean;
+        }
+        for (&k, &d) in self.diag_pos.iter().zip(diag.iter()) {
+            val[k as usize] = d;
+        }
+        Ok(())
+    }
+}
+
+fn pattern_changed() -> PressureError {
+    PressureError::Build(
+        "new face weights open or close faces; the pressure pattern is fixed per grid".into(),
+    )
+}
+
+/// Copies the components of `weights` into `flat`; returns whether anything changed.
+fn copy_flat(weights: &[Vec<f64>; 3], flat: &mut Vec<f64>) -> bool {
+    let len: usize = weights.iter().map(Vec::len).sum();
+    if flat.len() != len {
+        flat.clear();
+        flat.extend(weights.iter().flatten());
+        return true;
+    }
+    let mut changed = false;
+    let mut at = 0;
+    for w in weights {
+        let dst = &mut flat[at..at + w.len()];
+        if !changed && dst != w.as_slice() {
+            changed = true;
+        }
+        if changed {
+            dst.copy_from_slice(w);
+        }
+        at += w.len();
+    }
+    changed
 }
 
 /// Lower triangle of M, the flattened weights, and the pinned cell if M alone is singular.
@@ -711,4 +909,75 @@ fn assemble(grid: &FluidGrid, weights: &[Vec<f64>; 3]) -> Result<Assembled, Pres
     let m = SparseColMat::try_new_from_triplets(n, n, &t)
         .map_err(|e| PressureError::Build(format!("{e:?}")))?;
     Ok((m, flat, pinned))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::Solid;
+    use crate::grid::{GridSpec, Side};
+    use cfddem_scene::WallTreatment;
+    use nalgebra::{Point2, Point3};
+
+    fn grid(sides_x: [Side; 2]) -> FluidGrid {
+        let h = 20e-6;
+        FluidGrid::build(&GridSpec {
+            origin_m: Point3::origin(),
+            length_m: [8.0 * h, 6.0 * h, 3.0 * h],
+            cells: [8, 6, 3],
+            sides: [sides_x, [Side::Periodic; 2], [Side::Periodic; 2]],
+            solids: vec![Solid::Cylinder {
+                center_m: Point2::new(4.0 * h, 3.0 * h),
+                radius_m: 1.3 * h,
+            }],
+            treatment: WallTreatment::CutCell,
+        })
+        .unwrap()
+    }
+
+    #[test]
+    fn weights_written_in_place_give_the_assembled_matrix_bit_for_bit() {
+        // With an outlet (Dirichlet) and fully periodic (a pinned cell): the in-place values
+        // of new weights equal a fresh assembly's, bit for bit, over several changes.
+        for sides in [
+            [Side::Inlet([1e-3, 0.0, 0.0]), Side::Outlet(0.0)],
+            [Side::Periodic; 2],
+        ] {
+            let g = grid(sides);
+            let mut s = 0x9e37_79b9_7f4a_7c15u64;
+            let mut next = || {
+                s ^= s << 13;
+                s ^= s >> 7;
+                s ^= s << 17;
+                (s >> 11) as f64 / (1u64 << 53) as f64
+            };
+            let mut fractions = |g: &FluidGrid| -> [Vec<f64>; 3] {
+                core::array::from_fn(|c| {
+                    (0..g.faces[c].layout.len)
+                        .map(|_| 0.4 + 0.6 * next())
+                        .collect()
+                })
+            };
+            let w0 = face_weights(&g, &fractions(&g));
+            let (m0, _, pinned) = assemble(&g, &w0).unwrap();
+            let mut scatter = Scatter::new(&g, &w0, &m0, pinned);
+            let mut val = vec![f64::NAN; m0.val().len()];
+            for _ in 0..4 {
+                let w = face_weights(&g, &fractions(&g));
+                let (m, flat, _) = assemble(&g, &w).unwrap();
+                assert_eq!(m.symbolic().col_ptr(), m0.symbolic().col_ptr());
+                scatter.fill(&flat, &mut val).unwrap();
+                let same = val
+                    .iter()
+                    .zip(m.val())
+                    .all(|(a, b)| a.to_bits() == b.to_bits());
+                assert!(same, "{sides:?}");
+            }
+            // A weight that closes a face of the pattern is refused.
+            let mut flat: Vec<f64> = w0.iter().flatten().copied().collect();
+            let k = flat.iter().position(|&v| v != 0.0).unwrap();
+            flat[k] = 0.0;
+            assert!(scatter.fill(&flat, &mut val).is_err());
+        }
+    }
 }
