@@ -38,6 +38,17 @@ impl Lcg {
     }
 }
 
+/// CPU time of this thread, s.
+fn cpu_s() -> f64 {
+    let mut t = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes one timespec into `t`, which lives on this stack frame.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
+    t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
+}
+
 fn median(v: &[f64]) -> f64 {
     let mut v = v.to_vec();
     v.sort_by(f64::total_cmp);
@@ -114,17 +125,23 @@ fn main() {
             }
         }
         let mut times: Vec<[f64; 9]> = Vec::new();
+        // CPU time of mapping, the whole fluid step, diagnostics, sampling and all of it.
+        let mut cpu: Vec<[f64; 5]> = Vec::new();
         let (mut refactorizations, mut iterations) = (0u64, 0u64);
         let f0 = flow.transient.pressure.factorizations();
         for step in 0..warm + steps {
             let mut t = [0.0; 9];
+            let mut c = [0.0; 5];
+            let c0 = cpu_s();
             let start = Instant::now();
             let r = flow.map_particles(&ps, dt).unwrap().unwrap();
             assert!(r.fluid_fraction_updated || step == 0 || particles == 0);
             t[0] = start.elapsed().as_secs_f64();
+            let c1 = cpu_s();
             let t1 = Instant::now();
             let report = flow.step(dt).unwrap();
             let whole = t1.elapsed().as_secs_f64();
+            let c2 = cpu_s();
             let pt = flow.transient.times;
             t[1] = pt.coupling_update_s;
             t[2] = pt.predictor_s;
@@ -137,6 +154,7 @@ fn main() {
             let along = flow.along_gravity();
             std::hint::black_box((div, balance, along));
             t[6] = t2.elapsed().as_secs_f64();
+            let c3 = cpu_s();
             let t3 = Instant::now();
             flow.begin_samples();
             for p in ps.iter_mut() {
@@ -151,8 +169,15 @@ fn main() {
             }
             t[7] = t3.elapsed().as_secs_f64();
             t[8] = start.elapsed().as_secs_f64();
+            let c4 = cpu_s();
+            c[0] = c1 - c0;
+            c[1] = c2 - c1;
+            c[2] = c3 - c2;
+            c[3] = c4 - c3;
+            c[4] = c4 - c0;
             if step >= warm {
                 times.push(t);
+                cpu.push(c);
                 refactorizations += u64::from(report.refactorized);
                 iterations += u64::from(report.pressure_iterations);
             } else if step + 1 == warm {
@@ -168,12 +193,46 @@ fn main() {
             flow.grid.fluid_cell_count(),
             flow.balance().pressure_drop_pa()
         );
-        println!("| phase | median (ms) | mean (ms) |");
-        println!("|---|---:|---:|");
+        println!(
+            "| phase | wall, median (ms) | wall, mean (ms) | CPU, median (ms) | CPU, mean (ms) |"
+        );
+        println!("|---|---:|---:|---:|---:|");
+        // The CPU clock covers the phases outside the engine's fluid step, and the step whole.
+        let cpu_of = |k: usize| match k {
+            0 => Some(0),
+            6 => Some(2),
+            7 => Some(3),
+            8 => Some(4),
+            _ => None,
+        };
         for (k, name) in PHASES.iter().enumerate() {
             let v: Vec<f64> = times.iter().map(|t| t[k]).collect();
             let mean = v.iter().sum::<f64>() / v.len() as f64;
-            println!("| {name} | {:.3} | {:.3} |", median(&v) * 1e3, mean * 1e3);
+            let (cm, ca) = match cpu_of(k) {
+                Some(j) => {
+                    let c: Vec<f64> = cpu.iter().map(|c| c[j]).collect();
+                    let a = c.iter().sum::<f64>() / c.len() as f64;
+                    (
+                        format!("{:.3}", median(&c) * 1e3),
+                        format!("{:.3}", a * 1e3),
+                    )
+                }
+                None => ("".into(), "".into()),
+            };
+            println!(
+                "| {name} | {:.3} | {:.3} | {cm} | {ca} |",
+                median(&v) * 1e3,
+                mean * 1e3
+            );
+            if k == 5 {
+                let c: Vec<f64> = cpu.iter().map(|c| c[1]).collect();
+                let a = c.iter().sum::<f64>() / c.len() as f64;
+                println!(
+                    "| (the engine's fluid step, phases above and rest) | | | {:.3} | {:.3} |",
+                    median(&c) * 1e3,
+                    a * 1e3
+                );
+            }
         }
     }
 }
