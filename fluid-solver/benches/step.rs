@@ -11,9 +11,11 @@
 //! - diagnostics: what `fluid_flux.csv` gets every step (divergence, balance, along gravity);
 //! - sampling: the samples of all particles, as `send_samples` builds them.
 //!
-//!   cargo bench -p fluid-solver --bench step
-//!   STEP_BENCH_GRIDS=40,20,10 STEP_BENCH_PARTICLES=300 STEP_BENCH_STEPS=200 \
-//!     STEP_BENCH_SOLVER=cholesky cargo bench -p fluid-solver --bench step
+//! ```text
+//! cargo bench -p fluid-solver --bench step
+//! STEP_BENCH_GRIDS=40,20,10 STEP_BENCH_PARTICLES=300 STEP_BENCH_STEPS=200 \
+//!   STEP_BENCH_SOLVER=cholesky cargo bench -p fluid-solver --bench step
+//! ```
 //!
 //! The particles (d = 20 um) start at random places in the fluid of the pack's first two
 //! columns and move with 0.9 times the fluid velocity sampled at them (the slip gives the drag
