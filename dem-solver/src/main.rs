@@ -7,7 +7,8 @@ use std::process::ExitCode;
 /// Steps the scene's particles with velocity-Verlet (dt = coupling.dt_dem_s, coupling.substeps
 /// steps per coupling step) under gravity, buoyancy and the fluid forces received from the
 /// fluid engine over iceoryx2 shared memory. Normally started by scripts/run-case together
-/// with a fluid engine; run it by hand with the same --case and --run-id as the fluid side.
+/// with a fluid engine; run it by hand with the same --case and --run-id as the fluid side. A
+/// scene without [fluid] (a dry scene) it runs alone, with no peer and no shared memory.
 /// Writes dem_timeseries.csv and particles.csv to --out. Logs go to stderr (RUST_LOG).
 #[derive(Parser, Debug)]
 #[command(version, about, long_about)]
@@ -36,6 +37,11 @@ fn main() -> ExitCode {
     exit_code(
         dem_solver::run::ENGINE_NAME,
         dem_solver::run(&args.engine),
-        |e| matches!(e, dem_solver::run::DemError::Scene(_)),
+        |e| {
+            matches!(
+                e,
+                dem_solver::run::DemError::Scene(_) | dem_solver::run::DemError::Alone { .. }
+            )
+        },
     )
 }

@@ -1,4 +1,5 @@
-//! The coupled run loop of the DEM engine.
+//! The run loop of the DEM engine: coupled to a fluid engine, or alone for a dry scene (no
+//! `[fluid]`: no peer, no drag, no buoyancy; docs/DEM.md, "A dry run").
 
 use crate::checkpoint::DemCheckpoint;
 use crate::observables::SceneObservables;
@@ -8,7 +9,7 @@ use cfddem_scene::SceneError;
 use coupling_protocol::{CouplingError, DemEndpoint, FluidSample, ParticleState, Role};
 use engine_kit::checkpoint::{self as ckpt, CheckpointError};
 use engine_kit::cli::EngineArgs;
-use engine_kit::drive::{drive, CoupledEngine};
+use engine_kit::drive::{drive, drive_alone, CoupledEngine, SoloEngine};
 use engine_kit::output::{lock_folder, OutputError};
 use std::path::PathBuf;
 
@@ -29,6 +30,11 @@ pub enum DemError {
     Checkpoint(#[from] CheckpointError),
     #[error("{path}: the checkpoint does not fit this scene: {reason}")]
     Restore { path: String, reason: String },
+    #[error("{flag}: the scene has no [fluid] section, so the DEM runs alone and exchanges no messages to {what}")]
+    Alone {
+        flag: &'static str,
+        what: &'static str,
+    },
     #[error("fluid message of step {step} has {found} samples for {expected} particles, or ids out of order")]
     FluidMismatch {
         step: u64,
@@ -46,6 +52,20 @@ impl From<CouplingError> for DemError {
 /// Runs the DEM side of a coupled run to the end time.
 pub fn run(args: &EngineArgs) -> Result<(), DemError> {
     let scene = args.load_scene()?;
+    if scene.is_dry() {
+        if args.record.is_some() {
+            return Err(DemError::Alone {
+                flag: "--record",
+                what: "record",
+            });
+        }
+        if args.replay.is_some() {
+            return Err(DemError::Alone {
+                flag: "--replay",
+                what: "replay",
+            });
+        }
+    }
     // Held to the end of the run: a second DEM engine on this folder is refused.
     let _lock = lock_folder(&args.out, "dem")?;
     let out_err = OutputError::at(&args.out);
@@ -79,7 +99,11 @@ pub fn run(args: &EngineArgs) -> Result<(), DemError> {
         output_every: scene.output_every_steps(),
         snapshot_every: scene.snapshot_every_steps(),
     };
-    drive(&mut engine, args, &scene, start)
+    if scene.is_dry() {
+        drive_alone(&mut engine, args, &scene, start)
+    } else {
+        drive(&mut engine, args, &scene, start)
+    }
 }
 
 /// The DEM solver's side of the coupled step loop ([`engine_kit::drive`]).
@@ -94,7 +118,42 @@ struct DemEngine {
     snapshot_every: u64,
 }
 
-impl DemEngine {}
+impl DemEngine {
+    /// The outputs of the start (not of a resumed run's: they are there).
+    fn write_start(&mut self) -> Result<(), DemError> {
+        if self.start == 0 {
+            self.output
+                .write(&self.sim, true)
+                .map_err(OutputError::at(&self.out))?;
+        }
+        Ok(())
+    }
+
+    fn state_to_checkpoint(&mut self) -> Result<DemCheckpoint, DemError> {
+        let marks = self.output.marks().map_err(OutputError::at(&self.out))?;
+        Ok(DemCheckpoint::new(self.sim.checkpoint().clone(), marks))
+    }
+
+    /// The interval of step `n`, and the outputs due at its end.
+    fn step(&mut self, n: u64) -> Result<(), DemError> {
+        self.sim.advance_interval(n)?;
+        let done = n + 1;
+        if done.is_multiple_of(self.output_every) || done == self.steps {
+            let snapshot = done.is_multiple_of(self.snapshot_every) || done == self.steps;
+            self.output
+                .write(&self.sim, snapshot)
+                .map_err(OutputError::at(&self.out))?;
+        }
+        Ok(())
+    }
+
+    fn write_end(&mut self) -> Result<(), DemError> {
+        self.output
+            .write_final(&self.sim)
+            .map_err(OutputError::at(&self.out))?;
+        Ok(self.output.flush().map_err(OutputError::at(&self.out))?)
+    }
+}
 
 impl CoupledEngine for DemEngine {
     type Tx = ParticleState;
@@ -107,17 +166,11 @@ impl CoupledEngine for DemEngine {
     const CHECKPOINTS: bool = true;
 
     fn begin(&mut self) -> Result<(), DemError> {
-        if self.start == 0 {
-            self.output
-                .write(&self.sim, true)
-                .map_err(OutputError::at(&self.out))?;
-        }
-        Ok(())
+        self.write_start()
     }
 
     fn checkpoint(&mut self) -> Result<DemCheckpoint, DemError> {
-        let marks = self.output.marks().map_err(OutputError::at(&self.out))?;
-        Ok(DemCheckpoint::new(self.sim.checkpoint().clone(), marks))
+        self.state_to_checkpoint()
     }
 
     fn exchange(&mut self, _: u64, link: &mut DemEndpoint) -> Result<(), DemError> {
@@ -139,23 +192,48 @@ impl CoupledEngine for DemEngine {
     }
 
     fn advance(&mut self, n: u64, _: &mut DemEndpoint) -> Result<(), DemError> {
-        self.sim.advance_interval(n)?;
-        let done = n + 1;
-        if done.is_multiple_of(self.output_every) || done == self.steps {
-            let snapshot = done.is_multiple_of(self.snapshot_every) || done == self.steps;
-            self.output
-                .write(&self.sim, snapshot)
-                .map_err(OutputError::at(&self.out))?;
-        }
-        Ok(())
+        self.step(n)
     }
 
     fn finish(&mut self, link: &mut DemEndpoint) -> Result<(), DemError> {
         send_particles(link, &mut self.sim)?;
-        self.output
-            .write_final(&self.sim)
-            .map_err(OutputError::at(&self.out))?;
-        Ok(self.output.flush().map_err(OutputError::at(&self.out))?)
+        self.write_end()
+    }
+
+    fn salvage(&mut self) {
+        let _ = self.output.flush();
+    }
+
+    fn status(&self) -> (f64, u64) {
+        (self.sim.state.time_s, self.sim.state.particles.len() as u64)
+    }
+}
+
+/// The DEM alone (a dry scene): the same steps and outputs, no messages.
+impl SoloEngine for DemEngine {
+    type Error = DemError;
+    type Checkpoint = DemCheckpoint;
+    const NAME: &'static str = ENGINE_NAME;
+    const ROLE: Role = Role::Dem;
+    const CHECKPOINTS: bool = true;
+
+    fn begin(&mut self) -> Result<(), DemError> {
+        self.write_start()
+    }
+
+    fn checkpoint(&mut self) -> Result<DemCheckpoint, DemError> {
+        self.state_to_checkpoint()
+    }
+
+    fn advance(&mut self, n: u64) -> Result<(), DemError> {
+        self.step(n)?;
+        // The particles that left through the outlet are kept only to be reported to a fluid.
+        self.sim.state.departed.clear();
+        Ok(())
+    }
+
+    fn finish(&mut self) -> Result<(), DemError> {
+        self.write_end()
     }
 
     fn salvage(&mut self) {

@@ -15,6 +15,9 @@
 //! back to an older one when the newest is incomplete or damaged. No message of the protocol
 //! changes.
 //!
+//! A dry scene's run has the DEM engine alone ([`crate::drive::drive_alone`]): its checkpoint of
+//! a step is complete by itself, and the readers are told so (`alone`).
+//!
 //! File layout (little-endian):
 //!
 //! | offset | size | field |
@@ -113,8 +116,8 @@ pub enum CheckpointError {
         time_s: f64,
         end_time_s: f64,
     },
-    #[error("{dir}: no step with a valid checkpoint of both engines to resume from")]
-    NoPair { dir: PathBuf },
+    #[error("{dir}: no step with a valid checkpoint of {} to resume from", if *alone { "the engine" } else { "both engines" })]
+    NoPair { dir: PathBuf, alone: bool },
 }
 
 impl CheckpointError {
@@ -183,14 +186,14 @@ pub fn save<T: Serialize>(
 }
 
 /// Reads `role`'s checkpoint that `--resume PATH` names (a file, or an output folder's newest
-/// complete pair), checked against `scene` (its hash, and an end after the checkpoint); returns
-/// its step and state.
+/// complete pair, of the DEM's file alone for a dry scene), checked against `scene` (its hash,
+/// and an end after the checkpoint); returns its step and state.
 pub fn load<T: DeserializeOwned>(
     path: &Path,
     scene: &cfddem_scene::Scene,
     role: Role,
 ) -> Result<(u64, T), CheckpointError> {
-    let file = resolve(path, role)?;
+    let file = resolve(path, role, scene.is_dry())?;
     let (header, state) = read(&file, role, resume_hash(scene))?;
     check_end_time(&file, header.step, scene)?;
     tracing::info!(
@@ -382,19 +385,20 @@ pub fn read<T: DeserializeOwned>(
     Ok((header, state))
 }
 
-/// The two files of one step.
+/// The two files of one step; the DEM's alone for a run without a fluid (a dry scene).
 #[derive(Debug, Clone, PartialEq)]
 pub struct CheckpointPair {
     pub step: u64,
-    pub fluid: PathBuf,
+    /// `None` in a run without a fluid.
+    pub fluid: Option<PathBuf>,
     pub dem: PathBuf,
 }
 
 impl CheckpointPair {
-    pub fn of(&self, role: Role) -> &Path {
+    pub fn of(&self, role: Role) -> Option<&Path> {
         match role {
-            Role::Fluid => &self.fluid,
-            Role::Dem => &self.dem,
+            Role::Fluid => self.fluid.as_deref(),
+            Role::Dem => Some(&self.dem),
         }
     }
 }
@@ -428,9 +432,9 @@ pub struct PairSearch {
 /// The newest step of `dir` (a checkpoint folder) whose fluid and DEM checkpoints both pass
 /// [`read_bytes`], agree on the run and, with `case_hash`, belong to that run; `None` when
 /// there is none. A newer step with a missing or damaged file is skipped with a warning naming
-/// the file.
-pub fn latest_pair(dir: &Path) -> Result<Option<CheckpointPair>, CheckpointError> {
-    let search = find_pair(dir, None)?;
+/// the file. `alone`: a run of the DEM without a fluid, whose DEM file is the whole pair.
+pub fn latest_pair(dir: &Path, alone: bool) -> Result<Option<CheckpointPair>, CheckpointError> {
+    let search = find_pair(dir, None, alone)?;
     for reason in &search.skipped {
         tracing::warn!("{reason}");
     }
@@ -439,13 +443,48 @@ pub fn latest_pair(dir: &Path) -> Result<Option<CheckpointPair>, CheckpointError
 
 /// [`latest_pair`], saying why each newer step was passed over instead of logging it: for a
 /// caller (the runner) that prints its own messages.
-pub fn find_pair(dir: &Path, case_hash: Option<u64>) -> Result<PairSearch, CheckpointError> {
+pub fn find_pair(
+    dir: &Path,
+    case_hash: Option<u64>,
+    alone: bool,
+) -> Result<PairSearch, CheckpointError> {
     let files = list(dir)?;
     let mut steps: Vec<u64> = files.iter().map(|f| f.0).collect();
     steps.dedup();
     let mut search = PairSearch::default();
     for step in steps {
         let path = |role| files.iter().find(|f| f.0 == step && f.1 == role);
+        if alone {
+            let Some(dem) = path(Role::Dem) else { continue };
+            let reason = match read_bytes(&dem.2) {
+                Ok((d, _)) if d.step != step => {
+                    format!(
+                        "{}: the checkpoint of step {step} says step {}",
+                        dem.2.display(),
+                        d.step
+                    )
+                }
+                Ok((d, _)) if case_hash.is_some_and(|h| h != d.case_hash) => {
+                    CheckpointError::WrongCase {
+                        path: dem.2.clone(),
+                        found: d.case_hash,
+                        expected: case_hash.unwrap_or_default(),
+                    }
+                    .to_string()
+                }
+                Ok(_) => {
+                    search.pair = Some(CheckpointPair {
+                        step,
+                        fluid: None,
+                        dem: dem.2.clone(),
+                    });
+                    return Ok(search);
+                }
+                Err(e) => e.to_string(),
+            };
+            search.skipped.push(reason);
+            continue;
+        }
         let (Some(fluid), Some(dem)) = (path(Role::Fluid), path(Role::Dem)) else {
             search.skipped.push(format!(
                 "checkpoint of step {step} is incomplete (one engine's file only)"
@@ -468,7 +507,7 @@ pub fn find_pair(dir: &Path, case_hash: Option<u64>) -> Result<PairSearch, Check
                 _ => {
                     search.pair = Some(CheckpointPair {
                         step,
-                        fluid: fluid.2.clone(),
+                        fluid: Some(fluid.2.clone()),
                         dem: dem.2.clone(),
                     });
                     return Ok(search);
@@ -483,8 +522,8 @@ pub fn find_pair(dir: &Path, case_hash: Option<u64>) -> Result<PairSearch, Check
 
 /// The checkpoint of `role` that `--resume PATH` names: PATH itself when it is a file, else the
 /// `role` file of the [`latest_pair`] in PATH/checkpoint (or in PATH, when it is the checkpoint
-/// folder itself).
-pub fn resolve(path: &Path, role: Role) -> Result<PathBuf, CheckpointError> {
+/// folder itself); `alone` as for [`latest_pair`].
+pub fn resolve(path: &Path, role: Role, alone: bool) -> Result<PathBuf, CheckpointError> {
     if path.is_file() {
         return Ok(path.to_owned());
     }
@@ -494,9 +533,9 @@ pub fn resolve(path: &Path, role: Role) -> Result<PathBuf, CheckpointError> {
     } else {
         path.to_owned()
     };
-    match latest_pair(&dir)? {
-        Some(pair) => Ok(pair.of(role).to_owned()),
-        None => Err(CheckpointError::NoPair { dir }),
+    match latest_pair(&dir, alone)?.and_then(|pair| pair.of(role).map(Path::to_owned)) {
+        Some(file) => Ok(file),
+        None => Err(CheckpointError::NoPair { dir, alone }),
     }
 }
 
@@ -623,7 +662,7 @@ mod tests {
     #[test]
     fn an_incomplete_or_damaged_pair_falls_back_to_the_previous_complete_one() {
         let dir = tempdir();
-        assert_eq!(latest_pair(&dir).unwrap(), None);
+        assert_eq!(latest_pair(&dir, false).unwrap(), None);
         for step in [10, 20] {
             write(&dir, &header(Role::Fluid, step), &step).unwrap();
             write(&dir, &header(Role::Dem, step), &step).unwrap();
@@ -632,9 +671,12 @@ mod tests {
         write(&dir, &header(Role::Dem, 30), &30u64).unwrap();
         // A leftover temporary file is not a checkpoint.
         std::fs::write(dir.join(".fluid.0000000030.ckpt.tmp"), b"partial").unwrap();
-        let pair = latest_pair(&dir).unwrap().unwrap();
+        let pair = latest_pair(&dir, false).unwrap().unwrap();
         assert_eq!(pair.step, 20);
-        assert_eq!(pair.fluid, dir.join("fluid.0000000020.ckpt"));
+        assert_eq!(pair.fluid, Some(dir.join("fluid.0000000020.ckpt")));
+        // A run of the DEM alone: its file of step 30 is the whole pair.
+        let alone = latest_pair(&dir, true).unwrap().unwrap();
+        assert_eq!((alone.step, alone.fluid), (30, None));
         // A damaged file of step 20 sends the reader back to step 10.
         let f20 = dir.join("fluid.0000000020.ckpt");
         let len = std::fs::metadata(&f20).unwrap().len();
@@ -644,9 +686,9 @@ mod tests {
             .unwrap()
             .set_len(len - 1)
             .unwrap();
-        assert_eq!(latest_pair(&dir).unwrap().unwrap().step, 10);
+        assert_eq!(latest_pair(&dir, false).unwrap().unwrap().step, 10);
         assert_eq!(
-            resolve(&dir, Role::Dem).unwrap(),
+            resolve(&dir, Role::Dem, false).unwrap(),
             dir.join("dem.0000000010.ckpt")
         );
         remove_others(&dir, Role::Dem, 20, true);
@@ -657,9 +699,14 @@ mod tests {
         assert!(dir.join("dem.0000000020.ckpt").exists());
         let empty = dir.join("empty");
         std::fs::create_dir(&empty).unwrap();
-        let e = resolve(&empty, Role::Fluid).unwrap_err().to_string();
+        let e = resolve(&empty, Role::Fluid, false).unwrap_err().to_string();
         assert!(
             e.ends_with("no step with a valid checkpoint of both engines to resume from"),
+            "{e}"
+        );
+        let e = resolve(&empty, Role::Dem, true).unwrap_err().to_string();
+        assert!(
+            e.ends_with("no step with a valid checkpoint of the engine to resume from"),
             "{e}"
         );
     }

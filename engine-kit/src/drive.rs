@@ -17,9 +17,15 @@
 //!
 //! The message order (coupling-protocol/PROTOCOL.md, section 6.2) lies in what `exchange` and
 //! `advance` do; the loop never sends or receives itself.
+//!
+//! A dry scene (no `[fluid]`) has no peer: [`drive_alone`] runs a [`SoloEngine`] through the
+//! same loop without the messages (no handshake, no iceoryx2 node or service at all), with
+//! the same checkpoints, progress, timing and outputs; it catches SIGINT and SIGTERM itself
+//! ([`crate::interrupt`]) and ends as a coupled engine does when its node reports them.
 
 use crate::checkpoint::{self as ckpt, CheckpointError, CHECKPOINT_DIR};
 use crate::cli::EngineArgs;
+use crate::interrupt;
 use crate::progress::{RunProgress, PROGRESS_INTERVAL_S};
 use crate::timing::LoopClock;
 use cfddem_scene::Scene;
@@ -80,6 +86,67 @@ pub trait CoupledEngine {
     fn status(&self) -> (f64, u64);
 }
 
+/// One engine's side of a run without a peer (a dry scene), as [`drive_alone`] runs it: a
+/// [`CoupledEngine`] without the messages.
+pub trait SoloEngine {
+    type Error: From<CouplingError> + From<CheckpointError> + std::fmt::Display;
+    /// The state a checkpoint holds.
+    type Checkpoint: Serialize;
+    const NAME: &'static str;
+    const ROLE: Role;
+    /// Whether the engine writes checkpoints (every `output.checkpoint_every_s`) and can resume.
+    const CHECKPOINTS: bool;
+
+    /// Writes the outputs of the start step.
+    fn begin(&mut self) -> Result<(), Self::Error> {
+        Ok(())
+    }
+
+    /// The state at the top of the current step, for a checkpoint.
+    fn checkpoint(&mut self) -> Result<Self::Checkpoint, Self::Error>;
+
+    /// Step `n`.
+    fn advance(&mut self, n: u64) -> Result<(), Self::Error>;
+
+    /// After the last step: the outputs' end.
+    fn finish(&mut self) -> Result<(), Self::Error>;
+
+    /// The run failed: keep what was written (flush the outputs).
+    fn salvage(&mut self) {}
+
+    /// Simulated time, s, and particles in the domain.
+    fn status(&self) -> (f64, u64);
+}
+
+/// Runs `engine` alone from step `start` (a resumed run's, else 0) to the scene's end: the
+/// step loop of [`drive`] with no peer, no handshake and no shared memory. SIGINT or SIGTERM
+/// stops it at the end of the step under way, with the outputs flushed, as
+/// [`CouplingError::Interrupted`].
+pub fn drive_alone<E: SoloEngine>(
+    engine: &mut E,
+    args: &EngineArgs,
+    scene: &Scene,
+    start: u64,
+) -> Result<(), E::Error> {
+    interrupt::install();
+    tracing::info!(
+        "{}: the scene has no fluid: running alone, with no peer",
+        E::NAME
+    );
+    let result = steps(&mut Alone(&mut *engine), scene, &args.out, start);
+    match result {
+        Ok(()) => {
+            let (time_s, _) = engine.status();
+            tracing::info!(time_s, "{} run finished", E::NAME);
+            Ok(())
+        }
+        Err(e) => {
+            engine.salvage();
+            Err(e)
+        }
+    }
+}
+
 /// Shakes hands with the peer as `E` and runs `engine` from coupling step `start` (a resumed
 /// run's, else 0) to the scene's end, then ends the link in order; on an error, salvages the
 /// outputs, sends `Abort` with the reason and returns the error.
@@ -113,7 +180,17 @@ pub fn drive_open<E: CoupledEngine>(
     start: u64,
 ) -> Result<(), E::Error> {
     let mut link = link.connect()?;
-    match steps(engine, &mut link, scene, &args.out, start) {
+    link.resume_at(start);
+    let result = steps(
+        &mut Coupled {
+            engine: &mut *engine,
+            link: &mut link,
+        },
+        scene,
+        &args.out,
+        start,
+    );
+    match result {
         Ok(()) => {
             link.finalize()?;
             let (time_s, _) = engine.status();
@@ -128,63 +205,150 @@ pub fn drive_open<E: CoupledEngine>(
     }
 }
 
-fn steps<E: CoupledEngine>(
-    engine: &mut E,
-    link: &mut CouplingEndpoint<E::Tx, E::Rx>,
-    scene: &Scene,
-    out: &Path,
-    start: u64,
-) -> Result<(), E::Error> {
+/// What the step loop asks of a side: a coupled engine with its link, or an engine alone.
+trait StepLoop {
+    type Error: From<CheckpointError>;
+    type Checkpoint: Serialize;
+    const NAME: &'static str;
+    const ROLE: Role;
+    const CHECKPOINTS: bool;
+    /// Whether the side has a peer (whose checkpoints complete a pair, whom it waits for).
+    const PEER: bool;
+    fn begin(&mut self) -> Result<(), Self::Error>;
+    fn checkpoint(&mut self) -> Result<Self::Checkpoint, Self::Error>;
+    /// The messages of step `n` (none alone: there it only looks for a signal).
+    fn exchange(&mut self, n: u64) -> Result<(), Self::Error>;
+    fn advance(&mut self, n: u64) -> Result<(), Self::Error>;
+    fn finish(&mut self) -> Result<(), Self::Error>;
+    fn status(&self) -> (f64, u64);
+}
+
+struct Coupled<'a, E: CoupledEngine> {
+    engine: &'a mut E,
+    link: &'a mut CouplingEndpoint<E::Tx, E::Rx>,
+}
+
+impl<E: CoupledEngine> StepLoop for Coupled<'_, E> {
+    type Error = E::Error;
+    type Checkpoint = E::Checkpoint;
+    const NAME: &'static str = E::NAME;
+    const ROLE: Role = E::ROLE;
+    const CHECKPOINTS: bool = E::CHECKPOINTS;
+    const PEER: bool = true;
+    fn begin(&mut self) -> Result<(), E::Error> {
+        self.engine.begin()
+    }
+    fn checkpoint(&mut self) -> Result<E::Checkpoint, E::Error> {
+        self.engine.checkpoint()
+    }
+    fn exchange(&mut self, n: u64) -> Result<(), E::Error> {
+        self.engine.exchange(n, self.link)
+    }
+    fn advance(&mut self, n: u64) -> Result<(), E::Error> {
+        self.engine.advance(n, self.link)?;
+        self.link.advance();
+        Ok(())
+    }
+    fn finish(&mut self) -> Result<(), E::Error> {
+        self.engine.finish(self.link)
+    }
+    fn status(&self) -> (f64, u64) {
+        self.engine.status()
+    }
+}
+
+struct Alone<'a, E: SoloEngine>(&'a mut E);
+
+impl<E: SoloEngine> StepLoop for Alone<'_, E> {
+    type Error = E::Error;
+    type Checkpoint = E::Checkpoint;
+    const NAME: &'static str = E::NAME;
+    const ROLE: Role = E::ROLE;
+    const CHECKPOINTS: bool = E::CHECKPOINTS;
+    const PEER: bool = false;
+    fn begin(&mut self) -> Result<(), E::Error> {
+        self.0.begin()
+    }
+    fn checkpoint(&mut self) -> Result<E::Checkpoint, E::Error> {
+        self.0.checkpoint()
+    }
+    fn exchange(&mut self, _: u64) -> Result<(), E::Error> {
+        if interrupt::requested() {
+            return Err(CouplingError::Interrupted.into());
+        }
+        Ok(())
+    }
+    fn advance(&mut self, n: u64) -> Result<(), E::Error> {
+        self.0.advance(n)
+    }
+    fn finish(&mut self) -> Result<(), E::Error> {
+        self.0.finish()
+    }
+    fn status(&self) -> (f64, u64) {
+        self.0.status()
+    }
+}
+
+fn steps<S: StepLoop>(side: &mut S, scene: &Scene, out: &Path, start: u64) -> Result<(), S::Error> {
     let steps = scene.coupling_steps();
-    let checkpoint_every = E::CHECKPOINTS
+    let checkpoint_every = S::CHECKPOINTS
         .then(|| scene.checkpoint_every_steps())
         .flatten();
     let checkpoint_dir = out.join(CHECKPOINT_DIR);
-    link.resume_at(start);
     if start > 0 {
         // What the stopped run wrote after this step is replaced as the run gets there again.
-        ckpt::remove_others(&checkpoint_dir, E::ROLE, start, false);
+        ckpt::remove_others(&checkpoint_dir, S::ROLE, start, false);
     }
     tracing::info!(
         start,
         steps,
-        particles = engine.status().1,
+        particles = side.status().1,
         "{} run starts",
-        E::NAME
+        S::NAME
     );
-    let mut progress = Progress::new(out, scene.run.end_time_s, start, steps, E::ROLE);
-    engine.begin()?;
+    let mut progress = Progress::new(out, scene.run.end_time_s, start, steps, S::ROLE);
+    side.begin()?;
     // The step whose checkpoint pair becomes complete with the next exchange: each side sends
-    // its first message of step n only after its own checkpoint of step n is on disk.
+    // its first message of step n only after its own checkpoint of step n is on disk. Alone,
+    // a checkpoint is complete once written.
     let mut completes = (start > 0).then_some(start);
     let mut clock = LoopClock::start();
     for n in start..steps {
         if n > start && checkpoint_every.is_some_and(|e| n % e == 0) {
-            let state = engine.checkpoint()?;
-            ckpt::save(out, scene, E::ROLE, n, &state)?;
+            let state = side.checkpoint()?;
+            ckpt::save(out, scene, S::ROLE, n, &state)?;
             completes = Some(n);
         }
-        clock.waiting(|| engine.exchange(n, link))?;
+        clock.waiting(|| side.exchange(n))?;
         if let Some(c) = completes.take() {
-            ckpt::remove_others(&checkpoint_dir, E::ROLE, c, true);
+            ckpt::remove_others(&checkpoint_dir, S::ROLE, c, true);
         }
-        engine.advance(n, link)?;
-        link.advance();
-        progress.update(n + 1, engine.status());
+        side.advance(n)?;
+        progress.update(n + 1, side.status());
     }
-    engine.finish(link)?;
-    progress.write(steps, engine.status());
+    side.finish()?;
+    progress.write(steps, side.status());
     let timing = clock.finish();
-    tracing::info!(
-        busy_s = timing.busy_s,
-        waiting_s = timing.waiting_s,
-        "{} step loop: {:.1} s, {:.0} % own work, {:.0} % waiting for the peer",
-        E::NAME,
-        timing.loop_s,
-        100.0 * timing.busy_s / timing.loop_s.max(f64::MIN_POSITIVE),
-        100.0 * timing.waiting_s / timing.loop_s.max(f64::MIN_POSITIVE)
-    );
-    if let Err(e) = timing.write(out, E::ROLE) {
+    let percent = |s: f64| 100.0 * s / timing.loop_s.max(f64::MIN_POSITIVE);
+    if S::PEER {
+        tracing::info!(
+            busy_s = timing.busy_s,
+            waiting_s = timing.waiting_s,
+            "{} step loop: {:.1} s, {:.0} % own work, {:.0} % waiting for the peer",
+            S::NAME,
+            timing.loop_s,
+            percent(timing.busy_s),
+            percent(timing.waiting_s)
+        );
+    } else {
+        tracing::info!(
+            busy_s = timing.busy_s,
+            "{} step loop: {:.1} s, alone (no peer to wait for)",
+            S::NAME,
+            timing.loop_s
+        );
+    }
+    if let Err(e) = timing.write(out, S::ROLE) {
         tracing::warn!("{}: cannot write the timing file: {e}", out.display());
     }
     Ok(())

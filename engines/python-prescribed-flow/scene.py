@@ -158,6 +158,9 @@ def _validate(t: dict, path: str, file_hash: int, end_time_override: float | Non
             raise invalid(f"{sec}.{key}", v, "every component must be finite")
         return tuple(float(x) for x in v)
 
+    if "fluid" not in t:
+        raise SceneError(f"{path}: the scene has no [fluid] section: it is a dry scene, which the DEM engine runs "
+                         "alone (scripts/run-case starts no fluid engine for it)")
     run, coupling, fluid, particles = section("run"), section("coupling"), section("fluid"), section("particles")
     output = section("output", required=False)
     name = get(run, "run", "name")

@@ -39,7 +39,13 @@ fn main() {
     let mut slow = false;
     for um in grids {
         let mut scene = Scene::load(&path).unwrap();
-        let fv = scene.fluid.finite_volume.as_mut().unwrap();
+        let fv = scene
+            .fluid
+            .as_mut()
+            .unwrap()
+            .finite_volume
+            .as_mut()
+            .unwrap();
         fv.cell_size_m = um as f64 * 1e-6;
         fv.initial = InitialFlow::Rest;
         fv.boundaries.x_min = FluidBoundary::VelocityInlet {

@@ -45,7 +45,13 @@ fn scene(um: u32, kind: PressureSolverKind) -> Scene {
     let path =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../cases/paper/fluid-pack.toml");
     let mut scene = Scene::load(&path).unwrap();
-    let fv = scene.fluid.finite_volume.as_mut().unwrap();
+    let fv = scene
+        .fluid
+        .as_mut()
+        .unwrap()
+        .finite_volume
+        .as_mut()
+        .unwrap();
     fv.cell_size_m = um as f64 * 1e-6;
     fv.pressure_solver = kind;
     fv.initial = InitialFlow::Steady;

@@ -76,7 +76,8 @@ mod tests {
             "/../tests/golden/two-way-short.toml"
         );
         let mut scene = Scene::load(std::path::Path::new(path)).unwrap();
-        scene.fluid.finite_volume.as_mut().unwrap().pressure_solver = kind;
+        let fluid = scene.fluid.as_mut().unwrap();
+        fluid.finite_volume.as_mut().unwrap().pressure_solver = kind;
         let mut flow = FiniteVolumeFlow::from_scene(&scene).unwrap();
         for n in 0..5 {
             step(&mut flow, n);

@@ -35,7 +35,8 @@ pub enum FvError {
 /// The grid specification of a scene: the domain box, its sides, `dem.cylinders` (solid for
 /// both phases) plus the fluid-only obstacles.
 pub fn grid_spec(scene: &Scene) -> Result<GridSpec, FvError> {
-    let (Some(fv), Some(domain)) = (&scene.fluid.finite_volume, &scene.domain) else {
+    let fv = scene.fluid.as_ref().and_then(|f| f.finite_volume.as_ref());
+    let (Some(fv), Some(domain)) = (fv, &scene.domain) else {
         return Err(FvError::NotConfigured);
     };
     let origin = Point3::from(domain.min_m);
@@ -86,9 +87,11 @@ pub fn grid_spec(scene: &Scene) -> Result<GridSpec, FvError> {
 }
 
 pub fn flow_params(scene: &Scene, fv: &FiniteVolumeSection) -> FlowParams {
+    let fluid = (scene.fluid.as_ref())
+        .expect("the fluid engine refuses a scene without [fluid] at start (run.rs)");
     FlowParams {
-        density: scene.fluid.density_kg_m3,
-        viscosity: scene.fluid.viscosity_pa_s,
+        density: fluid.density_kg_m3,
+        viscosity: fluid.viscosity_pa_s,
         driving_gradient: Vector3::from(fv.driving_pressure_gradient_pa_m),
         max_cfl: fv.max_cfl,
         max_viscous_number: fv.max_viscous_number,
@@ -184,10 +187,8 @@ pub struct FiniteVolumeFlow {
 
 impl FiniteVolumeFlow {
     pub fn from_scene(scene: &Scene) -> Result<Self, FvError> {
-        let fv = scene
-            .fluid
-            .finite_volume
-            .as_ref()
+        let fv = (scene.fluid.as_ref())
+            .and_then(|f| f.finite_volume.as_ref())
             .ok_or(FvError::NotConfigured)?;
         let grid = FluidGrid::build(&grid_spec(scene)?)?;
         let params = flow_params(scene, fv);

@@ -26,7 +26,10 @@ fn main() -> ExitCode {
         fluid_solver::run(&args.engine),
         |e| {
             use fluid_solver::run::FluidError;
-            matches!(e, FluidError::Scene(_) | FluidError::GridTooLarge(_))
+            matches!(
+                e,
+                FluidError::Scene(_) | FluidError::GridTooLarge(_) | FluidError::Dry { .. }
+            )
         },
     )
 }

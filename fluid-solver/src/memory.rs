@@ -70,7 +70,7 @@ pub struct GridEstimate {
 impl GridEstimate {
     /// The estimate for the scene's grid; `None` without a finite-volume fluid.
     pub fn of(scene: &Scene) -> Option<Self> {
-        let fv = scene.fluid.finite_volume.as_ref()?;
+        let fv = scene.fluid.as_ref()?.finite_volume.as_ref()?;
         let cells = scene.fluid_cells()?.iter().product::<u64>();
         let per_cell = if fv.mode == FluidMode::Steady || fv.initial == InitialFlow::Steady {
             BYTES_PER_CELL_STEADY

@@ -12,9 +12,10 @@ pub struct PrescribedFlowField {
 
 impl PrescribedFlowField {
     pub fn from_scene(scene: &Scene) -> Self {
+        const WET: &str = "the fluid engine refuses a scene without [fluid] at start (run.rs)";
         Self {
-            flow: scene.fluid.flow.clone(),
-            medium: scene.medium(),
+            flow: scene.fluid.as_ref().expect(WET).flow.clone(),
+            medium: scene.medium().expect(WET),
         }
     }
 

@@ -47,6 +47,8 @@ pub enum FluidError {
     },
     #[error(transparent)]
     Output(#[from] OutputError),
+    #[error("{path}: the scene has no [fluid] section: it is a dry scene, which the DEM engine runs alone (scripts/run-case starts no fluid engine for it)")]
+    Dry { path: String },
 }
 
 /// The flow model of a run, chosen once from the scene.
@@ -148,8 +150,12 @@ fn momentum_balance(
 /// Runs the fluid side of a coupled run to the end time.
 pub fn run(args: &EngineArgs) -> Result<(), FluidError> {
     let scene = args.load_scene()?;
-    let grid =
-        GridEstimate::of(&scene).filter(|_| scene.fluid.solver == FluidSolverKind::FiniteVolume);
+    let Some(fluid) = &scene.fluid else {
+        return Err(FluidError::Dry {
+            path: args.case.display().to_string(),
+        });
+    };
+    let grid = GridEstimate::of(&scene).filter(|_| fluid.solver == FluidSolverKind::FiniteVolume);
     if let Some(grid) = &grid {
         grid.check_fits(&scene, memory::available_bytes())?;
     }
@@ -201,7 +207,8 @@ fn set_up(
 
     // Built before the handshake: a steady start may take seconds, and the peer waits for it
     // (coupling.connect_timeout_s).
-    let mut model = match scene.fluid.solver {
+    let fluid = (scene.fluid.as_ref()).expect("refused at the start of run");
+    let mut model = match fluid.solver {
         FluidSolverKind::PrescribedFlow => {
             FlowModel::Prescribed(PrescribedFlowField::from_scene(scene))
         }
@@ -260,7 +267,7 @@ fn set_up(
         FlowModel::Prescribed(_) => None,
     };
 
-    tracing::info!(dt_fluid_s = scene.coupling.dt_fluid_s, solver = ?scene.fluid.solver, "fluid model");
+    tracing::info!(dt_fluid_s = scene.coupling.dt_fluid_s, solver = ?fluid.solver, "fluid model");
     Ok(FluidEngine {
         model,
         csv,

@@ -131,8 +131,9 @@ fn an_inlet_without_an_outlet_is_refused() {
 #[test]
 fn scenes_without_the_new_keys_keep_the_prescribed_flow() {
     let scene = Scene::load(&root().join("cases/validation/settling-particles.toml")).unwrap();
-    assert_eq!(scene.fluid.solver, FluidSolverKind::PrescribedFlow);
-    assert!(scene.fluid.finite_volume.is_none());
+    let fluid = scene.fluid.as_ref().unwrap();
+    assert_eq!(fluid.solver, FluidSolverKind::PrescribedFlow);
+    assert!(fluid.finite_volume.is_none());
 }
 
 /// The validation scenes load and their fluid matches the analytic profile they state.

@@ -19,11 +19,13 @@ pub enum DragUpdate {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CouplingSection {
-    /// Fluid (coupling) time step, seconds. The paper: 1e-5 s.
+    /// Fluid (coupling) time step, seconds. The paper: 1e-5 s. A dry scene (no `[fluid]`) may
+    /// leave it out: its loop step is then `substeps * dt_dem_s`.
     pub dt_fluid_s: f64,
     /// DEM time step, seconds. The paper: 1e-7 s.
     pub dt_dem_s: f64,
-    /// DEM steps per fluid step; must satisfy dt_fluid_s = substeps * dt_dem_s.
+    /// DEM steps per fluid step; must satisfy dt_fluid_s = substeps * dt_dem_s. A dry scene
+    /// may leave it out: 1 (or dt_fluid_s / dt_dem_s when that is given).
     pub substeps: u64,
     #[serde(default)]
     pub drag_update: DragUpdate,

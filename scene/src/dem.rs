@@ -191,16 +191,17 @@ impl crate::Scene {
     /// The velocity of the fluid entering the domain, m/s: the velocity inlet at
     /// `fluid.finite_volume.boundaries.x_min` of a finite-volume fluid, or the uniform
     /// `fluid.flow` of a prescribed one; `None` for any other fluid (a shear flow, a periodic or
-    /// pressure-driven x axis).
+    /// pressure-driven x axis), and for a dry scene.
     pub fn fluid_inlet_velocity_m_s(&self) -> Option<[f64; 3]> {
-        match self.fluid.solver {
+        let fluid = self.fluid.as_ref()?;
+        match fluid.solver {
             FluidSolverKind::FiniteVolume => {
-                match &self.fluid.finite_volume.as_ref()?.boundaries.x_min {
+                match &fluid.finite_volume.as_ref()?.boundaries.x_min {
                     FluidBoundary::VelocityInlet { velocity_m_s } => Some(*velocity_m_s),
                     _ => None,
                 }
             }
-            FluidSolverKind::PrescribedFlow => match self.fluid.flow {
+            FluidSolverKind::PrescribedFlow => match fluid.flow {
                 PrescribedFlow::Uniform { velocity_m_s } => Some(velocity_m_s),
                 PrescribedFlow::Shear { .. } => None,
             },

@@ -6,12 +6,26 @@ use crate::{CouplingMode, FluidMode, FluidSolverKind, PeriodicWeight, Scene};
 impl Scene {
     /// Whether the fluid can feel the particles: a transient finite-volume flow.
     pub(crate) fn fluid_can_take_feedback(&self) -> bool {
-        self.fluid.solver == FluidSolverKind::FiniteVolume
-            && self
-                .fluid
-                .finite_volume
-                .as_ref()
-                .is_some_and(|f| f.mode == FluidMode::Transient)
+        self.fluid.as_ref().is_some_and(|fluid| {
+            fluid.solver == FluidSolverKind::FiniteVolume
+                && fluid
+                    .finite_volume
+                    .as_ref()
+                    .is_some_and(|f| f.mode == FluidMode::Transient)
+        })
+    }
+
+    /// Whether the scene has no fluid (no `[fluid]`): the DEM engine runs it alone, with no
+    /// peer, no drag and no buoyancy (scene/src/dry.rs).
+    pub fn is_dry(&self) -> bool {
+        self.fluid.is_none()
+    }
+
+    /// The density of the fluid that buoys the particles, kg/m^3: `fluid.density_kg_m3` with
+    /// `coupling.buoyancy`; `None` without buoyancy or without a fluid (gravity acts as given).
+    pub fn buoyancy_fluid_density_kg_m3(&self) -> Option<f64> {
+        let fluid = self.fluid.as_ref()?;
+        self.coupling.buoyancy.then_some(fluid.density_kg_m3)
     }
 
     /// `coupling.mode`, or its default: two-way where the fluid can feel the particles.
@@ -47,7 +61,8 @@ impl Scene {
     /// section and a `[domain]`. In `f64`, so that validation can bound a count before it is
     /// one (a cell of 1e-300 m would overflow any integer).
     pub(crate) fn fluid_cells_f64(&self) -> Option<[f64; 3]> {
-        let (fv, domain) = (self.fluid.finite_volume.as_ref()?, self.domain.as_ref()?);
+        let fv = self.fluid.as_ref()?.finite_volume.as_ref()?;
+        let domain = self.domain.as_ref()?;
         Some(match fv.cells {
             Some(n) => n.map(|c| c as f64),
             None => core::array::from_fn(|k| {
@@ -67,7 +82,12 @@ impl Scene {
     /// The key that sets the grid's size, for messages: `fluid.finite_volume.cells` when the
     /// scene gives the counts, else `fluid.finite_volume.cell_size_m`.
     pub fn fluid_grid_key(&self) -> &'static str {
-        match self.fluid.finite_volume.as_ref().and_then(|f| f.cells) {
+        match self
+            .fluid
+            .as_ref()
+            .and_then(|f| f.finite_volume.as_ref())
+            .and_then(|f| f.cells)
+        {
             Some(_) => "fluid.finite_volume.cells",
             None => "fluid.finite_volume.cell_size_m",
         }
@@ -79,7 +99,12 @@ impl Scene {
     pub fn slow_setup_advice(&self) -> String {
         let wait = "raise coupling.connect_timeout_s";
         match self.fluid_cells() {
-            Some(n) if self.fluid.solver == FluidSolverKind::FiniteVolume => {
+            Some(n)
+                if self
+                    .fluid
+                    .as_ref()
+                    .is_some_and(|f| f.solver == FluidSolverKind::FiniteVolume) =>
+            {
                 let smaller = match self.fluid_grid_key() {
                     "fluid.finite_volume.cells" => "fewer fluid.finite_volume.cells".to_owned(),
                     key => format!("a coarser {key}"),
@@ -116,8 +141,8 @@ impl Scene {
     pub fn fluid_snapshot_every_steps(&self) -> u64 {
         let given = self
             .fluid
-            .finite_volume
             .as_ref()
+            .and_then(|f| f.finite_volume.as_ref())
             .and_then(|f| f.vtk_every_steps);
         given.unwrap_or_else(|| self.snapshot_every_steps())
     }
@@ -140,13 +165,14 @@ impl Scene {
     }
 
     /// The fluid's density and viscosity and the drag law, as every fluid engine needs them
-    /// to build its samples.
-    pub fn medium(&self) -> coupling_protocol::Medium {
-        coupling_protocol::Medium {
-            density_kg_m3: self.fluid.density_kg_m3,
-            viscosity_pa_s: self.fluid.viscosity_pa_s,
+    /// to build its samples; `None` for a dry scene.
+    pub fn medium(&self) -> Option<coupling_protocol::Medium> {
+        let fluid = self.fluid.as_ref()?;
+        Some(coupling_protocol::Medium {
+            density_kg_m3: fluid.density_kg_m3,
+            viscosity_pa_s: fluid.viscosity_pa_s,
             drag_law: self.coupling.drag_law,
-        }
+        })
     }
 
     /// What the handshake compares: this scene's hash, steps, end time and capacity.

@@ -8,6 +8,7 @@
 mod coupling; // [coupling]
 mod dem; // [dem]: material, walls, Coulomb, insertion, inlet and outlet
 mod domain; // [domain]
+mod dry; // a scene without [fluid]: what its [coupling] may hold, and its loop step
 mod fluid; // [fluid], [fluid.flow], [fluid.finite_volume]
 mod output; // [output]
 mod particles; // [particles]
@@ -72,8 +73,12 @@ pub struct Scene {
     pub run: RunSection,
     /// The time steps, the drag, the scheme and mode, the mapping, the waits.
     pub coupling: CouplingSection,
-    /// The medium, and the flow: prescribed or finite-volume.
-    pub fluid: FluidSection,
+    /// The medium, and the flow: prescribed or finite-volume. Absent: a dry scene, which the
+    /// DEM engine runs alone, with no fluid engine, no drag and no buoyancy (docs/DEM.md, "A
+    /// dry run"); its `[coupling]` holds the DEM step only (`dt_dem_s`, and optionally
+    /// `substeps`, the DEM steps per loop step, default 1).
+    #[serde(default)]
+    pub fluid: Option<FluidSection>,
     /// Size, density, capacity and the initial particles.
     pub particles: ParticlesSection,
     /// Output intervals, recordings, figures, checkpoints.

@@ -57,6 +57,7 @@ impl Scene {
             case,
             base: Some(base_source),
         };
+        crate::dry::complete_dry_scene(&mut merged, path).map_err(|e| sources.locate(e))?;
         let mut scene: Scene = serde_path_to_error::deserialize(toml::Value::Table(merged))
             .map_err(|e| sources.schema_error(e))?;
         scene.validate(path).map_err(|e| sources.locate(e))?;
@@ -69,11 +70,12 @@ impl Scene {
 
     /// Parses and validates scene text; `path` is only used in messages.
     pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
-        let table = parse_table(text, path)?;
+        let mut table = parse_table(text, path)?;
         let sources = Sources {
             case: Source::parse(path, text)?,
             base: None,
         };
+        crate::dry::complete_dry_scene(&mut table, path).map_err(|e| sources.locate(e))?;
         // NOTE: through a `toml::Value`, as a merged scene is: toml's reader of text drops the
         // elements of an array beyond the three of `[f64; 3]`, where the value's refuses them.
         let mut scene: Scene = serde_path_to_error::deserialize(toml::Value::Table(table))

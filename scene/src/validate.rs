@@ -89,15 +89,33 @@ impl Scene {
         )?;
         check.range("coupling.timeout_s", c.timeout_s)?;
         check.range("coupling.connect_timeout_s", c.connect_timeout_s)?;
-        check.range("fluid.density_kg_m3", self.fluid.density_kg_m3)?;
-        check.range("fluid.viscosity_pa_s", self.fluid.viscosity_pa_s)?;
-        match &self.fluid.flow {
-            PrescribedFlow::Uniform { velocity_m_s } => {
-                check.finite3("fluid.flow.velocity_m_s", velocity_m_s)?
+        if let Some(fluid) = &self.fluid {
+            check.range("fluid.density_kg_m3", fluid.density_kg_m3)?;
+            check.range("fluid.viscosity_pa_s", fluid.viscosity_pa_s)?;
+            match &fluid.flow {
+                PrescribedFlow::Uniform { velocity_m_s } => {
+                    check.finite3("fluid.flow.velocity_m_s", velocity_m_s)?
+                }
+                PrescribedFlow::Shear { rate_1_s, z0_m } => {
+                    check.finite("fluid.flow.rate_1_s", *rate_1_s)?;
+                    check.finite("fluid.flow.z0_m", *z0_m)?;
+                }
             }
-            PrescribedFlow::Shear { rate_1_s, z0_m } => {
-                check.finite("fluid.flow.rate_1_s", *rate_1_s)?;
-                check.finite("fluid.flow.z0_m", *z0_m)?;
+        } else {
+            // A dry scene's [coupling] is checked on its table (scene/src/dry.rs); what else
+            // needs a fluid is refused here.
+            let o = &self.output;
+            for (key, on) in [
+                ("output.record_exchange", o.record_exchange),
+                ("output.settling_figure", o.settling_figure),
+            ] {
+                if on {
+                    return Err(check.invalid(
+                        key,
+                        true,
+                        "needs a fluid, and the scene has no [fluid] section (a dry scene runs the DEM alone, with no exchange to record or drag to compare): remove the key, or add [fluid]",
+                    ));
+                }
             }
         }
         let p = &self.particles;
@@ -305,6 +323,13 @@ impl Scene {
             match (ins.velocity_m_s, self.insertion_velocity_m_s()) {
                 (Some(v), _) => check.finite3("dem.insertion.velocity_m_s", &v)?,
                 (None, Some(_)) => {}
+                (None, None) if self.is_dry() => {
+                    return Err(check.invalid(
+                        "dem.insertion.velocity_m_s",
+                        "(absent)",
+                        "must be given: the scene has no [fluid] section whose inlet velocity inserted particles could start with",
+                    ))
+                }
                 (None, None) => {
                     return Err(check.invalid(
                         "dem.insertion.velocity_m_s",
@@ -385,8 +410,11 @@ impl Scene {
     /// The `finite-volume` fluid: grid, boundaries (periodic pairs consistent with each other
     /// and with `domain.periodic`), obstacles inside the domain, solver limits.
     fn validate_fluid(&self, check: &Check) -> Result<(), SceneError> {
-        let Some(fv) = &self.fluid.finite_volume else {
-            if self.fluid.solver == FluidSolverKind::FiniteVolume {
+        let Some(fluid) = &self.fluid else {
+            return Ok(());
+        };
+        let Some(fv) = &fluid.finite_volume else {
+            if fluid.solver == FluidSolverKind::FiniteVolume {
                 return Err(check.invalid(
                     "fluid.solver",
                     "\"finite-volume\"",

@@ -317,7 +317,7 @@ fn head_on_impact_of_two_spheres_matches_hertz_and_the_restitution() {
 /// Spheres spinning onto a plane wall (cases/validation/spin-impact.toml; docs/DEM.md, "A
 /// sphere spinning onto a wall"). For any tangential law the contact force acts at the
 /// contact point, so the angular momentum about it, I w_y + m R v_x, is conserved (to 1e-9:
-/// round-off and the 1e-10 drag). Particle 0 slides throughout: v_x' = v_x - mu (1 + e) v_n,
+/// round-off; the scene is dry, so no drag acts). Particle 0 slides throughout: v_x' = v_x - mu (1 + e) v_n,
 /// w_y' = w_y + (5/2) mu (1 + e) v_n / R (rigid-body impulse with Coulomb friction), within
 /// 1 % of the change. Particles 1 and 2 arrive slipping slower than that limit (1 never slides,
 /// 2 slides through part of the contact): their contact points' slip after the impact matches

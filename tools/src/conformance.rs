@@ -175,6 +175,12 @@ pub fn run(
         }
     };
     let scene = Scene::load(&case).map_err(|e| e.to_string())?;
+    if scene.is_dry() {
+        return Err(format!(
+            "{}: the scene has no [fluid] section: the conformance kit checks a coupled engine, and a dry scene runs the DEM alone",
+            case.display()
+        ));
+    }
     let ctx = Ctx {
         config,
         case,
@@ -457,7 +463,9 @@ impl KitPeer {
         let p = &scene.particles;
         let particles = Self::initial_particles(scene);
         let mass_kg = p.density_kg_m3 * std::f64::consts::PI * p.diameter_m.powi(3) / 6.0;
-        let reduced = 1.0 - scene.fluid.density_kg_m3 / p.density_kg_m3;
+        // A dry scene is refused at the start of the kit.
+        let rho_f = scene.fluid.as_ref().map_or(0.0, |f| f.density_kg_m3);
+        let reduced = 1.0 - rho_f / p.density_kg_m3;
         let gravity = scene.run.gravity_m_s2.map(|g| g * reduced);
         KitPeer::Dem {
             ep,
@@ -597,12 +605,13 @@ impl KitPeer {
 
 /// The fluid the kit's fluid side sends: the scene's prescribed flow and drag law.
 fn prescribed_sample(scene: &Scene, p: &ParticleState) -> FluidSample {
+    const WET: &str = "a dry scene is refused at the start of the kit";
     let at = FluidAtParticle {
-        velocity_m_s: scene.fluid.flow.velocity_at(&p.position_m),
+        velocity_m_s: (scene.fluid.as_ref().expect(WET).flow).velocity_at(&p.position_m),
         fluid_fraction: 1.0,
         pressure_gradient_pa_m: [0.0; 3],
     };
-    FluidSample::for_particle(p, at, &scene.medium())
+    FluidSample::for_particle(p, at, &scene.medium().expect(WET))
 }
 
 /// A node in the run's domain that keeps the domain alive while an engine finishes on its
@@ -1095,6 +1104,12 @@ pub fn run_peer_helper(
 ) -> Result<(), String> {
     use std::io::Write;
     let mut scene = Scene::load(case).map_err(|e| e.to_string())?;
+    if scene.is_dry() {
+        return Err(format!(
+            "{}: the scene has no [fluid] section: the conformance kit checks a coupled engine, and a dry scene runs the DEM alone",
+            case.display()
+        ));
+    }
     if let Some(t) = end_time_s {
         scene = scene.with_end_time(t, case).map_err(|e| e.to_string())?;
     }

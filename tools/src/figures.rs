@@ -75,10 +75,14 @@ pub fn write_settling_figure_of_run(scene: &Scene, dir: &Path) -> Result<(), Fig
 /// `dt_s`: returns (t, fall velocity, fall distance) every `every` steps. Positive down.
 pub fn settling_theory(scene: &Scene, end_s: f64, dt_s: f64, every: usize) -> Vec<[f64; 3]> {
     let d = scene.particles.diameter_m;
+    // No fluid, no settling (a dry scene cannot ask for the figure: output.settling_figure).
+    let Some(fluid) = &scene.fluid else {
+        return Vec::new();
+    };
     let (rho_p, rho, mu) = (
         scene.particles.density_kg_m3,
-        scene.fluid.density_kg_m3,
-        scene.fluid.viscosity_pa_s,
+        fluid.density_kg_m3,
+        fluid.viscosity_pa_s,
     );
     let g = {
         let v = scene.run.gravity_m_s2;

@@ -289,7 +289,10 @@ impl Scheduler {
                 }
             }
             let dir = job.out.join(CHECKPOINT_DIR);
-            match latest_pair(&dir) {
+            // A dry scene's run has the DEM alone, whose checkpoint is a pair by itself; a
+            // scene that does not load is the runner's to report.
+            let alone = cfddem_scene::Scene::load(&job.scene).is_ok_and(|s| s.is_dry());
+            match latest_pair(&dir, alone) {
                 // A checkpoint at or after this run's end (a shorter --duration than the first
                 // time) has nothing to continue: the runner would refuse it.
                 Ok(Some(pair)) if !before_end(&pair, job.duration_s) => {

@@ -70,11 +70,10 @@ impl DemParameters {
     pub fn from_scene(scene: &Scene) -> Self {
         let p = &scene.particles;
         let radius_m = 0.5 * p.diameter_m;
-        let buoyancy_factor = if scene.coupling.buoyancy {
-            1.0 - scene.fluid.density_kg_m3 / p.density_kg_m3
-        } else {
-            1.0
-        };
+        // A dry scene has no fluid to buoy the particles: gravity as given.
+        let buoyancy_factor = scene
+            .buoyancy_fluid_density_kg_m3()
+            .map_or(1.0, |rho_f| 1.0 - rho_f / p.density_kg_m3);
         let g = scene.run.gravity_m_s2;
         let dem = &scene.dem;
         Self {

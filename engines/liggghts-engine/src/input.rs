@@ -175,11 +175,9 @@ pub fn build(scene: &Scene, path: &Path) -> Result<LiggghtsInput, SceneRefusal> 
         }
     }
 
-    let buoyancy = if scene.coupling.buoyancy {
-        1.0 - scene.fluid.density_kg_m3 / p.density_kg_m3
-    } else {
-        1.0
-    };
+    let buoyancy = scene
+        .buoyancy_fluid_density_kg_m3()
+        .map_or(1.0, |rho_f| 1.0 - rho_f / p.density_kg_m3);
     let g = scene.run.gravity_m_s2.map(|gk| gk * buoyancy);
     let g_norm = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
     if g_norm > 0.0 {
@@ -311,6 +309,14 @@ fn check_supported(
     refuse: &dyn Fn(&str, String, &str) -> SceneRefusal,
 ) -> Result<(), SceneRefusal> {
     let dem = &scene.dem;
+    if scene.is_dry() {
+        // This engine is driven by its fluid peer's messages and has no loop of its own.
+        return Err(refuse(
+            "fluid",
+            "(absent)".into(),
+            "liggghts-engine runs only coupled to a fluid engine; run a dry scene (no [fluid]) with dem-solver, which runs it alone",
+        ));
+    }
     if let Some(w) = &scene.particles.angular_velocities_rad_s {
         // LIGGGHTS 3.8's `set` has no angular-velocity keyword ("Illegal set command").
         return Err(refuse(
@@ -500,6 +506,26 @@ normal = [0.0, 0.0, 1.0]
         assert!(
             all.contains("primitive type 2 zcylinder 1e-5 -1e-4 -1e-4"),
             "{all}"
+        );
+    }
+
+    /// A dry scene (no [fluid]) is refused in one line naming dem-solver, which runs it alone.
+    #[test]
+    fn refuses_a_dry_scene_naming_the_engine_that_runs_it() {
+        let dry = BED
+            .replace("dt_fluid_s = 1e-5\n", "")
+            .replace("substeps = 100\n", "")
+            .replace(
+                "[fluid]\ndensity_kg_m3 = 998.2\nviscosity_pa_s = 0.001\n",
+                "",
+            );
+        let s = Scene::parse(&dry, Path::new("t.toml")).unwrap();
+        let e = build(&s, Path::new("t.toml")).unwrap_err().to_string();
+        assert!(
+            e.starts_with("t.toml: `fluid` = (absent): ")
+                && e.contains("dem-solver")
+                && !e.contains('\n'),
+            "{e}"
         );
     }
 

@@ -52,7 +52,13 @@ pub fn root() -> PathBuf {
 /// the grid, inlet velocity and wall treatment replaced.
 pub fn paper_scene(cell_m: f64, inlet_m_s: f64, treatment: WallTreatment) -> Scene {
     let mut scene = Scene::load(&root().join("cases/paper/fluid-pack.toml")).unwrap();
-    let fv = scene.fluid.finite_volume.as_mut().unwrap();
+    let fv = scene
+        .fluid
+        .as_mut()
+        .unwrap()
+        .finite_volume
+        .as_mut()
+        .unwrap();
     fv.cell_size_m = cell_m;
     fv.wall_treatment = treatment;
     fv.initial = InitialFlow::Steady;

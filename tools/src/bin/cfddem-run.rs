@@ -10,6 +10,9 @@
 //! finished run its key numbers (`summary`), which it also prints, and the figures it draws
 //! into OUT (`figures`; tools/src/run_summary.rs).
 //!
+//! A dry scene (no `[fluid]`) gets the DEM engine alone: no fluid process, no shared memory
+//! (docs/DEM.md, "A dry run"); `run.json` says `"fluid": "none"`.
+//!
 //! A fresh run takes an empty output folder only; `--force` empties an earlier run's first
 //! (tools/src/run_folder.rs). `--resume` continues a run in its folder, to a later end time
 //! too (engine-kit/src/checkpoint.rs).
@@ -31,7 +34,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 /// Run one coupled case: a fluid engine and a DEM engine on the same scene, coupled through
-/// iceoryx2 shared memory.
+/// iceoryx2 shared memory. A scene without [fluid] (a dry scene) runs the DEM engine alone.
 ///
 /// Both engines get `--case CASE --run-id ID --out DIR` (and `--end-time S` with --duration,
 /// `--resume FILE` with --resume); their logs are shown with a [fluid] / [dem] prefix. Exits 0 when both engines finish, 1
@@ -44,7 +47,8 @@ use std::time::{Duration, Instant};
 struct Args {
     /// Scene file (TOML), e.g. cases/validation/settling-particles.toml.
     case: PathBuf,
-    /// Fluid engine command (program and arguments). Default: this build's fluid-solver.
+    /// Fluid engine command (program and arguments). Default: this build's fluid-solver. A
+    /// scene without [fluid] (a dry scene) starts no fluid engine and refuses this option.
     #[arg(long, value_name = "CMD")]
     fluid: Option<String>,
     /// DEM engine command (program and arguments). Default: this build's dem-solver.
@@ -244,6 +248,20 @@ fn run(args: &Args) -> Result<ExitCode, String> {
             .with_end_time(d, &args.case)
             .map_err(|e| e.to_string())?;
     }
+    // A dry scene: the DEM alone, no fluid engine and no exchange.
+    let dry = scene.is_dry();
+    if dry {
+        let refused = [
+            (args.fluid.is_some(), "--fluid", "starts no fluid engine"),
+            (args.record, "--record", "has no exchange to record"),
+        ];
+        if let Some((_, flag, what)) = refused.iter().find(|r| r.0) {
+            return Err(format!(
+                "{flag}: {} has no [fluid] section: a dry scene runs the DEM engine alone and {what}; leave {flag} out",
+                args.case.display()
+            ));
+        }
+    }
     let out = args
         .resume
         .clone()
@@ -255,6 +273,7 @@ fn run(args: &Args) -> Result<ExitCode, String> {
             let search = engine_kit::checkpoint::find_pair(
                 &checkpoints,
                 Some(engine_kit::checkpoint::resume_hash(&scene)),
+                dry,
             )
             .map_err(|e| e.to_string())?;
             match search.pair {
@@ -274,8 +293,9 @@ fn run(args: &Args) -> Result<ExitCode, String> {
                 }
                 None => {
                     return Err(format!(
-                        "{}: no step with a valid checkpoint of both engines to resume from:\n  {}",
+                        "{}: no step with a valid checkpoint of {} to resume from:\n  {}",
                         checkpoints.display(),
+                        if dry { "the DEM engine" } else { "both engines" },
                         search.skipped.join("\n  ")
                     ))
                 }
@@ -294,7 +314,14 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     } else {
         0.0
     };
-    let fluid = engine_command("fluid", args.fluid.as_deref(), "fluid-solver")?;
+    let fluid = match dry {
+        true => None,
+        false => Some(engine_command(
+            "fluid",
+            args.fluid.as_deref(),
+            "fluid-solver",
+        )?),
+    };
     let dem = engine_command("dem", args.dem.as_deref(), "dem-solver")?;
     // Held to the end of the run: a second runner on this folder is refused before it starts
     // anything (the engines lock it too, against a stray engine). A fresh run takes an empty
@@ -337,7 +364,9 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     let mut fluid_extra = common.clone();
     let mut dem_extra = common.clone();
     if let Some(pair) = &resume {
-        fluid_extra.extend(["--resume".to_owned(), pair.fluid.display().to_string()]);
+        if let Some(f) = &pair.fluid {
+            fluid_extra.extend(["--resume".to_owned(), f.display().to_string()]);
+        }
         dem_extra.extend(["--resume".to_owned(), pair.dem.display().to_string()]);
         if scene.output.record_exchange {
             eprintln!("run-case: the exchange recording is not continued on --resume (a recording starts at step 0)");
@@ -351,10 +380,15 @@ fn run(args: &Args) -> Result<ExitCode, String> {
 
     interrupt::install();
     eprintln!(
-        "run-case: {} ({}), run id {run_id}, output {}{}",
+        "run-case: {} ({}), run id {run_id}, output {}{}{}",
         scene.run.name,
         args.case.display(),
         out.display(),
+        if dry {
+            ", fluid: none (the scene has no [fluid]: the DEM engine runs alone)"
+        } else {
+            ""
+        },
         resume.as_ref().map_or(String::new(), |p| format!(
             ", resumed from coupling step {} (t = {:e} s)",
             p.step,
@@ -371,14 +405,18 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         scene.particles.capacity,
     );
     let started = Instant::now();
-    let mut engines = vec![Engine::start("fluid", &fluid, &fluid_extra, &display)?];
+    let mut engines = Vec::new();
+    if let Some(fluid) = &fluid {
+        engines.push(Engine::start("fluid", fluid, &fluid_extra, &display)?);
+    }
     match Engine::start("dem", &dem, &dem_extra, &display) {
         Ok(e) => engines.push(e),
         Err(e) => {
-            engines[0].stop();
+            engines.iter_mut().for_each(Engine::stop);
             return Err(e);
         }
     }
+    let count = engines.len();
 
     let grace = Duration::from_secs_f64(args.grace);
     let mut first_failure: Option<String> = None;
@@ -387,11 +425,18 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     loop {
         if interrupt::requested() && !forwarded {
             forwarded = true;
-            display.log("run-case: interrupted, stopping both engines");
+            display.log(match count {
+                1 => "run-case: interrupted, stopping the engine",
+                _ => "run-case: interrupted, stopping both engines",
+            });
             engines.iter().for_each(|e| e.signal(libc::SIGINT));
         }
-        let exited: Vec<usize> = (0..2).filter(|&i| engines[i].poll().is_some()).collect();
-        if exited.len() == 2 {
+        let exited: Vec<usize> = (0..count)
+            .filter(|&i| engines[i].poll().is_some())
+            .collect();
+        if exited.len() == count {
+            // Alone, the engine's own refusal of its input is the run's.
+            bad_input |= count == 1 && engines[0].refused_input();
             break;
         }
         if let Some(&i) = exited.first() {
@@ -454,7 +499,7 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         "exit_status": status,
         "exit_code": code,
         "failure": if forwarded { None } else { failure.clone() },
-        "fluid": fluid.join(" "),
+        "fluid": fluid.as_ref().map_or("none".to_owned(), |f| f.join(" ")),
         "dem": dem.join(" "),
         "progress": RunProgress::read(&out),
         "resumed_from_step": resume.as_ref().map(|p| p.step),
@@ -704,8 +749,19 @@ fn remove_dead_runs() {
 }
 
 /// Both engines' step-loop timing of this segment (`OUT/timing-*.json`) and the coupling
-/// overhead, for `run.json`; printed as one line. Null when an engine wrote none.
+/// overhead, for `run.json`; printed as one line. Null when an engine wrote none. A dry run's
+/// is the DEM's alone, with no coupling overhead.
 fn loop_timing(scene: &Scene, out: &Path, display: &Display) -> serde_json::Value {
+    if scene.is_dry() {
+        let Some(dem) = LoopTiming::read(out, coupling_protocol::Role::Dem) else {
+            return serde_json::Value::Null;
+        };
+        display.log(&format!(
+            "run-case: step loop {:.1} s: the DEM alone (no fluid)",
+            dem.loop_s
+        ));
+        return serde_json::json!({ "fluid": null, "dem": dem });
+    }
     let (Some(fluid), Some(dem)) = (
         LoopTiming::read(out, coupling_protocol::Role::Fluid),
         LoopTiming::read(out, coupling_protocol::Role::Dem),
