@@ -339,11 +339,10 @@ impl DemSimulation {
             .map(|m| match m {
                 0 => params.reduced_gravity_m_s2,
                 m => {
-                    let f = if scene.coupling.buoyancy {
-                        1.0 - scene.fluid.density_kg_m3 / density(m)
-                    } else {
-                        1.0
-                    };
+                    // A dry scene has no fluid to buoy the particles: gravity as given.
+                    let f = scene
+                        .buoyancy_fluid_density_kg_m3()
+                        .map_or(1.0, |rho_f| 1.0 - rho_f / density(m));
                     Vector3::new(g[0] * f, g[1] * f, g[2] * f)
                 }
             })

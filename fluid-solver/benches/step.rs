@@ -92,7 +92,11 @@ fn main() {
     for um in env_list("STEP_BENCH_GRIDS", &[20]) {
         let mut scene = Scene::load(&path).unwrap();
         scene.coupling.fluid_fraction_tolerance = 0.0;
-        let fv = scene.fluid.finite_volume.as_mut().unwrap();
+        let fv = scene
+            .fluid
+            .as_mut()
+            .and_then(|f| f.finite_volume.as_mut())
+            .unwrap();
         fv.cell_size_m = um as f64 * 1e-6;
         fv.pressure_solver = solver;
         let dt = scene.coupling.dt_fluid_s;
