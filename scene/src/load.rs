@@ -67,6 +67,35 @@ impl Scene {
         Ok(scene)
     }
 
+    /// The scene file as one TOML table, its `base` laid in (and the `base` key removed): what
+    /// [`Scene::load`] deserialises, for a tool that writes variants of a scene
+    /// (`trade-study`). Only the TOML syntax is checked here; loading a written variant
+    /// validates it.
+    pub fn merged_table(path: &Path) -> Result<toml::Table, SceneError> {
+        let read = |p: &Path| {
+            read_scene_text(p).map_err(|source| SceneError::Io {
+                path: p.to_owned(),
+                source,
+            })
+        };
+        let mut table = parse_table(&read(path)?, path)?;
+        let Some(base) = table.remove("base") else {
+            return Ok(table);
+        };
+        let Some(base) = base.as_str() else {
+            return Err(SceneError::Invalid {
+                at: Location::file(path),
+                key: "base".into(),
+                value: base.to_string(),
+                reason: "must be a path string".into(),
+            });
+        };
+        let base_path = path.parent().unwrap_or(Path::new(".")).join(base);
+        let mut merged = parse_table(&read(&base_path)?, &base_path)?;
+        merge_tables(&mut merged, table);
+        Ok(merged)
+    }
+
     /// Parses and validates scene text; `path` is only used in messages.
     pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
         let table = parse_table(text, path)?;

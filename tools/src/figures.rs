@@ -419,3 +419,103 @@ pub fn write_distribution_figure(
     chart.draw_series(dots).map_err(|e| fail(&e))?;
     root.present().map_err(|e| fail(&e))
 }
+
+/// One knob of a trade study: (wall time s, error, label) per setting.
+pub struct TradeSeries {
+    pub label: String,
+    pub points: Vec<(f64, f64, String)>,
+}
+
+/// A trade study's figure (`tools/src/trade.rs`): error against wall time, log-log, one
+/// colour and marker per knob, each point labelled with its setting, and the Pareto front
+/// (`front`, by wall time) drawn as a dashed staircase.
+pub fn write_trade_figure(
+    path: &Path,
+    title: &str,
+    y_desc: &str,
+    series: &[TradeSeries],
+    front: &[(f64, f64)],
+) -> Result<(), FigureError> {
+    register_font()?;
+    let fail = |e: &dyn std::fmt::Display| FigureError::Draw {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    };
+    let all = || series.iter().flat_map(|s| s.points.iter());
+    let span = |f: fn(&(f64, f64, String)) -> f64| {
+        let (lo, hi) = all().map(f).fold((f64::INFINITY, 0.0f64), |(lo, hi), v| {
+            (lo.min(v), hi.max(v))
+        });
+        if lo.is_finite() && hi > 0.0 {
+            (lo / 2.0, hi * 2.0)
+        } else {
+            (1e-3, 1.0)
+        }
+    };
+    let (x, y) = (span(|p| p.0), span(|p| p.1));
+    let root = BitMapBackend::new(path, (900, 600)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| fail(&e))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 22))
+        .margin(14)
+        .x_label_area_size(45)
+        .y_label_area_size(80)
+        .build_cartesian_2d((x.0..x.1).log_scale(), (y.0..y.1).log_scale())
+        .map_err(|e| fail(&e))?;
+    chart
+        .configure_mesh()
+        .x_desc("wall time (s)")
+        .y_desc(y_desc)
+        .draw()
+        .map_err(|e| fail(&e))?;
+    if front.len() > 1 {
+        let mut stairs = Vec::new();
+        for w in front.windows(2) {
+            stairs.push(w[0]);
+            stairs.push((w[1].0, w[0].1));
+        }
+        stairs.push(front[front.len() - 1]);
+        chart
+            .draw_series(DashedLineSeries::new(stairs, 6, 4, BLACK.stroke_width(1)))
+            .map_err(|e| fail(&e))?
+            .label("Pareto front")
+            .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK));
+    }
+    for (k, s) in series.iter().enumerate() {
+        let colour = PALETTE[k % PALETTE.len()];
+        // One marker shape per knob as well as one colour: the shapes stay apart in print.
+        macro_rules! markers {
+            ($shape:ident, $size:expr, $style:expr) => {
+                chart
+                    .draw_series(
+                        s.points
+                            .iter()
+                            .map(|p| $shape::new((p.0, p.1), $size, $style)),
+                    )
+                    .map_err(|e| fail(&e))?
+                    .label(&s.label)
+                    .legend(move |(x, y)| $shape::new((x + 10, y), $size, $style))
+            };
+        }
+        match k % 3 {
+            0 => markers!(Circle, 5, colour.filled()),
+            1 => markers!(TriangleMarker, 6, colour.filled()),
+            _ => markers!(Cross, 5, colour.stroke_width(2)),
+        };
+        chart
+            .draw_series(
+                s.points
+                    .iter()
+                    .map(|p| Text::new(p.2.clone(), (p.0, p.1), ("sans-serif", 13).into_font())),
+            )
+            .map_err(|e| fail(&e))?;
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()
+        .map_err(|e| fail(&e))?;
+    root.present().map_err(|e| fail(&e))
+}

@@ -154,6 +154,33 @@ impl RunRecord {
     }
 }
 
+/// A binary of this build, next to the running one (the runner beside `reproduce-paper`).
+pub fn sibling(name: &str) -> Result<String, String> {
+    let exe = std::env::current_exe()
+        .map_err(|e| format!("cannot locate this program to find {name} beside it: {e}"))?;
+    let path = exe.with_file_name(name);
+    if !path.is_file() {
+        return Err(format!(
+            "{}: the runner is missing (cargo build --release -p cfddem-tools)",
+            path.display()
+        ));
+    }
+    Ok(path.display().to_string())
+}
+
+/// The environment that gives each of `jobs` runs side by side cores / jobs DEM force-pass
+/// threads (`RAYON_NUM_THREADS`), unless the caller's environment sets it: with two runs on
+/// two cores a second DEM thread only takes the core from the other run's fluid. The results
+/// are bitwise the same for any thread count (dem-solver/tests/determinism.rs).
+pub fn thread_env(jobs: NonZeroUsize) -> Vec<(String, String)> {
+    if std::env::var_os("RAYON_NUM_THREADS").is_some() {
+        return Vec::new();
+    }
+    let cores = std::thread::available_parallelism().map_or(1, NonZeroUsize::get);
+    let threads = (cores / jobs.get()).max(1);
+    vec![("RAYON_NUM_THREADS".to_owned(), threads.to_string())]
+}
+
 /// A job whose runner is running.
 struct Running {
     index: usize,

@@ -285,15 +285,19 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     };
     // A resumed run's wall time adds to what the earlier segments spent (their run.json), the
     // work redone since the checkpoint included: what the case cost on this machine.
-    let earlier_wall_s = if resume.is_some() {
-        std::fs::read_to_string(out.join("run.json"))
+    let earlier_record = match &resume {
+        Some(_) => std::fs::read_to_string(out.join("run.json"))
             .ok()
-            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-            .and_then(|v| v["wall_time_s"].as_f64())
-            .unwrap_or(0.0)
-    } else {
-        0.0
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok()),
+        None => None,
     };
+    let earlier = |key: &str| {
+        earlier_record
+            .as_ref()
+            .and_then(|v| v[key].as_f64())
+            .unwrap_or(0.0)
+    };
+    let (earlier_wall_s, earlier_cpu_s) = (earlier("wall_time_s"), earlier("engine_cpu_s"));
     let fluid = engine_command("fluid", args.fluid.as_deref(), "fluid-solver")?;
     let dem = engine_command("dem", args.dem.as_deref(), "dem-solver")?;
     // Held to the end of the run: a second runner on this folder is refused before it starts
@@ -451,6 +455,7 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         "duration_s": scene.run.end_time_s,
         "wall_time_s": earlier_wall_s + wall,
         "segment_wall_time_s": wall,
+        "engine_cpu_s": earlier_cpu_s + children_cpu_s(),
         "exit_status": status,
         "exit_code": code,
         "failure": if forwarded { None } else { failure.clone() },
@@ -729,4 +734,17 @@ fn loop_timing(scene: &Scene, out: &Path, display: &Display) -> serde_json::Valu
         "coupling_overhead_s": overhead_s,
         "coupling_overhead_fraction": overhead_s / loop_s.max(f64::MIN_POSITIVE),
     })
+}
+
+/// CPU time, user and system, of the engines this runner started and has waited for (every
+/// child process it reaped, and theirs), s: what a run costs in core-seconds, beside its wall
+/// time (`run.json`'s `engine_cpu_s`, summed over the segments of a resumed run).
+fn children_cpu_s() -> f64 {
+    // SAFETY: getrusage only writes the struct it is given.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    if unsafe { libc::getrusage(libc::RUSAGE_CHILDREN, &mut usage) } != 0 {
+        return 0.0;
+    }
+    let seconds = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    seconds(usage.ru_utime) + seconds(usage.ru_stime)
 }

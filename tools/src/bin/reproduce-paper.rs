@@ -4,7 +4,7 @@
 
 use cfddem_tools::display::Display;
 use cfddem_tools::interrupt;
-use cfddem_tools::schedule::{Job, Scheduler};
+use cfddem_tools::schedule::{sibling, thread_env, Job, Scheduler};
 use clap::Parser;
 use std::io::IsTerminal;
 use std::num::NonZeroUsize;
@@ -124,17 +124,11 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         )
     })?;
 
-    let mut env = Vec::new();
-    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
-        let cores = std::thread::available_parallelism().map_or(1, NonZeroUsize::get);
-        let threads = (cores / args.jobs.get()).max(1);
-        env.push(("RAYON_NUM_THREADS".to_owned(), threads.to_string()));
-    }
     let scheduler = Scheduler {
         runner,
         concurrency: args.jobs,
         resume: args.resume,
-        env,
+        env: thread_env(args.jobs),
         log_every: LOG_PROGRESS_EVERY,
         label: "reproduce-paper".to_owned(),
     };
@@ -217,18 +211,4 @@ fn run(args: &Args) -> Result<ExitCode, String> {
 
 fn scene_of(scenes: &Path, case: u32) -> PathBuf {
     scenes.join(format!("case{case}.toml"))
-}
-
-/// A binary of this build, next to this one.
-fn sibling(name: &str) -> Result<String, String> {
-    let exe = std::env::current_exe()
-        .map_err(|e| format!("cannot locate this program to find {name} beside it: {e}"))?;
-    let path = exe.with_file_name(name);
-    if !path.is_file() {
-        return Err(format!(
-            "{}: the runner is missing (cargo build --release -p cfddem-tools)",
-            path.display()
-        ));
-    }
-    Ok(path.display().to_string())
 }
