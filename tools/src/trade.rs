@@ -268,13 +268,16 @@ pub struct Point {
     pub dir: PathBuf,
 }
 
-/// Writes every point's scene into `out/points/` (one file per distinct scene, named by the
-/// hash of the scene it loads as) and checks that it loads; returns the points, knob by knob.
+/// Writes every point's scene into `out/points/` (named by the hash of its text) and checks
+/// that it loads; points whose scenes load the same share one run. Returns the points, knob
+/// by knob.
 pub fn write_points(sweep: &Sweep, out: &Path) -> Result<Vec<Point>, TradeError> {
     let base = Scene::merged_table(&sweep.scene)?;
     let points_dir = out.join(POINTS_DIR);
     std::fs::create_dir_all(&points_dir).map_err(io_error(&points_dir))?;
     let mut points = Vec::new();
+    // (the loaded scene as JSON, its point's name) of every distinct scene so far.
+    let mut seen: Vec<(String, String)> = Vec::new();
     for (k, knob) in sweep.knob.iter().enumerate() {
         let settings = knob.settings().map_err(|message| TradeError::Sweep {
             path: sweep.scene.display().to_string(),
@@ -297,15 +300,21 @@ pub fn write_points(sweep: &Sweep, out: &Path) -> Result<Vec<Point>, TradeError>
                 setting.label,
                 toml::to_string(&table).expect("a TOML table serialises")
             );
-            // Named by the hash of the scene as loaded (defaults filled in), so that points
-            // whose scenes mean the same, a default written out or left out, are one run.
-            let pending = points_dir.join("pending.toml");
-            std::fs::write(&pending, text).map_err(io_error(&pending))?;
-            let loaded = Scene::load(&pending)?;
-            let canonical = serde_json::to_string(&loaded).expect("a scene serialises");
-            let name = format!("{:016x}", xxhash_rust::xxh3::xxh3_64(canonical.as_bytes()));
+            // Named by the hash of the written table, which stays the same as long as the
+            // scene files do; points whose scenes load the same (a default written out or
+            // left out) share the first one's run.
+            let body = toml::to_string(&table).expect("a TOML table serialises");
+            let name = format!("{:016x}", xxhash_rust::xxh3::xxh3_64(body.as_bytes()));
             let scene = points_dir.join(format!("{name}.toml"));
-            std::fs::rename(&pending, &scene).map_err(io_error(&scene))?;
+            std::fs::write(&scene, text).map_err(io_error(&scene))?;
+            let loaded = serde_json::to_string(&Scene::load(&scene)?).expect("a scene serialises");
+            let (scene, name) = match seen.iter().find(|(l, _)| *l == loaded) {
+                Some((_, first)) => (points_dir.join(format!("{first}.toml")), first.clone()),
+                None => {
+                    seen.push((loaded, name.clone()));
+                    (scene, name)
+                }
+            };
             points.push(Point {
                 knob: k,
                 setting: s,
