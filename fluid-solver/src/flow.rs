@@ -18,7 +18,7 @@
 //! steady problem solved by [`crate::steady`].
 
 use crate::grid::{FluidGrid, Side};
-use crate::pressure::{face_weights, PressureError, PressureSolver};
+use crate::pressure::{face_distances, face_weights_into, PressureError, PressureSolver};
 use cfddem_scene::PressureSolverKind;
 use nalgebra::Vector3;
 
@@ -98,17 +98,38 @@ impl FlowState {
 
     /// Fluid fraction on each face: mean of the two cells (1 where eps = 1).
     pub fn face_fraction(&self, grid: &FluidGrid) -> [Vec<f64>; 3] {
-        core::array::from_fn(|c| {
+        let mut out = Default::default();
+        self.face_fraction_into(grid, &mut out);
+        out
+    }
+
+    /// [`FlowState::face_fraction`] into `out`, reusing its memory.
+    pub fn face_fraction_into(&self, grid: &FluidGrid, out: &mut [Vec<f64>; 3]) {
+        let cl = &grid.cells.layout;
+        for (c, out) in out.iter_mut().enumerate() {
             let f = &grid.faces[c];
-            let mut out = vec![1.0; f.layout.len];
-            f.layout.for_each_real(|r| {
-                let p = f.layout.index(r);
-                let (l, rr) = grid.face_cells(c, p);
-                out[p] = 0.5 * (self.eps[l] + self.eps[rr]);
-            });
-            f.ghosts.apply_copy(&mut out);
-            out
-        })
+            out.clear();
+            out.resize(f.layout.len, 1.0);
+            // The real faces row by row along x: face (i, j, k) lies between cells (i, j, k)
+            // less one along c, and (i, j, k) (grid::FluidGrid::face_cells).
+            let cs = cl.stride[c];
+            let [nx, ny, nz] = f.layout.dims;
+            for k in 0..nz as isize {
+                for j in 0..ny as isize {
+                    let p0 = f.layout.index([0, j, k]);
+                    let r0 = cl.index([0, j, k]);
+                    let (o, hi, lo) = (
+                        &mut out[p0..p0 + nx],
+                        &self.eps[r0..r0 + nx],
+                        &self.eps[r0 - cs..r0 - cs + nx],
+                    );
+                    for i in 0..nx {
+                        o[i] = 0.5 * (lo[i] + hi[i]);
+                    }
+                }
+            }
+            f.ghosts.apply_copy(out);
+        }
     }
 }
 
@@ -126,6 +147,22 @@ pub struct StepReport {
     pub refactorized: bool,
     /// Conjugate-gradient iterations of the pressure solves (0: direct solves with the factor).
     pub pressure_iterations: u32,
+}
+
+/// Wall time of the phases of the last [`TransientSolver::update_coupling_fields`] and
+/// [`TransientSolver::advance`] (summed over its substeps), s: what `benches/step.rs` reports
+/// per phase. Two clock reads per phase, nothing else.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PhaseTimes {
+    /// Face fractions, flux and pressure weights, the pressure matrix update (and any
+    /// refactorisation) after a new fluid fraction or momentum source.
+    pub coupling_update_s: f64,
+    /// The momentum predictor u* (three components and the wall links).
+    pub predictor_s: f64,
+    /// The divergence of u* and the pressure solve.
+    pub pressure_s: f64,
+    /// The correction of u and p and the ghosts.
+    pub correction_s: f64,
 }
 
 /// What of a [`TransientSolver`] the next steps depend on beyond the [`FlowState`]: the fields
@@ -161,6 +198,12 @@ pub struct TransientSolver {
     pub pressure: PressureSolver,
     carried: Carried,
     rhs: Vec<f64>,
+    /// The distances the pressure weights divide by, per face (fixed per grid).
+    distance: [Vec<f64>; 3],
+    /// Scratch: the pressure weights of the last update.
+    weights: [Vec<f64>; 3],
+    /// The phases of the last update and step.
+    pub times: PhaseTimes,
 }
 
 impl TransientSolver {
@@ -170,7 +213,9 @@ impl TransientSolver {
         params: FlowParams,
     ) -> Result<Self, PressureError> {
         let face_fraction = state.face_fraction(grid);
-        let weights = face_weights(grid, &face_fraction);
+        let distance = face_distances(grid);
+        let mut weights = Default::default();
+        face_weights_into(grid, &distance, &face_fraction, &mut weights);
         let pressure = PressureSolver::new(grid, &weights, params.pressure_solver)?;
         let flux_weight = flux_weights(grid, &face_fraction);
         let mut body = Default::default();
@@ -190,6 +235,9 @@ impl TransientSolver {
                 phi: vec![0.0; grid.cells.layout.len],
             },
             rhs: vec![0.0; grid.fluid_cell_count()],
+            distance,
+            weights,
+            times: PhaseTimes::default(),
         })
     }
 
@@ -219,6 +267,17 @@ impl TransientSolver {
         grid: &FluidGrid,
         state: &FlowState,
     ) -> Result<bool, PressureError> {
+        let t0 = std::time::Instant::now();
+        let r = self.update_coupling_fields_untimed(grid, state);
+        self.times.coupling_update_s = t0.elapsed().as_secs_f64();
+        r
+    }
+
+    fn update_coupling_fields_untimed(
+        &mut self,
+        grid: &FluidGrid,
+        state: &FlowState,
+    ) -> Result<bool, PressureError> {
         let renewed = self.pressure.renew_if_slow()?;
         let eps_changed = state.coupling_revision != self.carried.revision;
         if !eps_changed && state.source_revision == self.carried.source_revision {
@@ -227,8 +286,17 @@ impl TransientSolver {
         self.carried.revision = state.coupling_revision;
         self.carried.source_revision = state.source_revision;
         if eps_changed {
-            self.carried.face_fraction = state.face_fraction(grid);
-            self.carried.flux_weight = flux_weights(grid, &self.carried.face_fraction);
+            let c = &mut self.carried;
+            state.face_fraction_into(grid, &mut c.face_fraction);
+            for ((w, a), e) in c
+                .flux_weight
+                .iter_mut()
+                .zip(&grid.faces)
+                .zip(&c.face_fraction)
+            {
+                w.clear();
+                w.extend(a.open_area.iter().zip(e).map(|(a, e)| a * e));
+            }
         }
         body_acceleration(
             grid,
@@ -238,9 +306,13 @@ impl TransientSolver {
             &mut self.carried.body,
         );
         if eps_changed {
-            let refactorized = self
-                .pressure
-                .update(grid, &face_weights(grid, &self.carried.face_fraction))?;
+            face_weights_into(
+                grid,
+                &self.distance,
+                &self.carried.face_fraction,
+                &mut self.weights,
+            );
+            let refactorized = self.pressure.update(grid, &self.weights)?;
             Ok(renewed || refactorized)
         } else {
             Ok(renewed)
@@ -300,6 +372,9 @@ impl TransientSolver {
         let substeps = (dt / self.limit(grid, rate, speed2)).ceil().max(1.0) as u32;
         let h = dt / substeps as f64;
         let mut pressure_iterations = 0;
+        self.times.predictor_s = 0.0;
+        self.times.pressure_s = 0.0;
+        self.times.correction_s = 0.0;
         for _ in 0..substeps {
             self.substep(grid, state, h)?;
             pressure_iterations += self.pressure.last_cg_iterations();
@@ -325,6 +400,7 @@ impl TransientSolver {
     ) -> Result<(), PressureError> {
         let rho = self.params.density;
         let nu = self.params.nu();
+        let t0 = std::time::Instant::now();
         let c = &mut self.carried;
         momentum_predictor::<0>(grid, state, dt, nu, rho, &c.body[0], &mut c.ustar[0]);
         momentum_predictor::<1>(grid, state, dt, nu, rho, &c.body[1], &mut c.ustar[1]);
@@ -336,6 +412,8 @@ impl TransientSolver {
                 .ghosts
                 .copy_periodic_axis(&mut self.carried.ustar[c], c);
         }
+        let t1 = std::time::Instant::now();
+        self.times.predictor_s += (t1 - t0).as_secs_f64();
         // Pressure increment: M phi = -(rho / dt) D u*.
         divergence(
             grid,
@@ -348,6 +426,8 @@ impl TransientSolver {
             *v *= scale;
         }
         self.pressure.solve(&mut self.rhs)?;
+        let t2 = std::time::Instant::now();
+        self.times.pressure_s += (t2 - t1).as_secs_f64();
         for (&cell, &x) in grid.cells.cell_of.iter().zip(&self.rhs) {
             self.carried.phi[cell as usize] = x;
             state.p[cell as usize] += x;
@@ -372,6 +452,7 @@ impl TransientSolver {
         }
         state.fill_flow_ghosts(grid);
         state.time += dt;
+        self.times.correction_s += t2.elapsed().as_secs_f64();
         Ok(())
     }
 

@@ -8,6 +8,7 @@
 mod coupling; // [coupling]
 mod dem; // [dem]: material, walls, Coulomb, insertion, inlet and outlet
 mod domain; // [domain]
+mod expect; // [expect]: read by the extremes suite only
 mod fluid; // [fluid], [fluid.flow], [fluid.finite_volume]
 mod output; // [output]
 mod particles; // [particles]
@@ -16,6 +17,10 @@ mod run; // [run]
 // SceneError, and loading: reading a file, the `base` merge, TOML errors with line and column.
 mod error;
 mod load;
+
+// The materials resolved into a table of their pairs; the particle file (`particles.file`).
+mod materials;
+mod particle_file;
 
 // Validation of a parsed scene, and the Check helper; the ranges it holds numbers to.
 mod ranges;
@@ -32,16 +37,18 @@ mod reference; // docs/SCENE.md from the schema, and the test that keeps it in s
 
 pub use coupling::{CouplingMode, CouplingScheme, CouplingSection, DragUpdate, PeriodicWeight};
 pub use dem::{
-    CoulombImages, CoulombSection, CylinderWall, DemSection, InsertionSection, MaterialSection,
-    NormalModel, PlaneWall, WallCohesionModel,
+    CoulombImages, CoulombSection, CylinderWall, DemSection, InsertionSection, MaterialPair,
+    MaterialSection, NamedMaterial, NormalModel, PlaneWall, SizeDistribution, WallCohesionModel,
 };
 pub use domain::DomainSection;
 pub use error::{Location, SceneError};
+pub use expect::{ExpectSection, Outcome};
 pub use fluid::{
     FiniteVolumeSection, FluidBoundaries, FluidBoundary, FluidMode, FluidObstacle, FluidSection,
     FluidSolverKind, InitialFlow, PrescribedFlow, PressureSolverKind, WallTreatment,
 };
 pub use load::MAX_SCENE_BYTES;
+pub use materials::{MaterialTable, PairValues, Solid, DEFAULT_MATERIAL};
 pub use output::OutputSection;
 pub use particles::ParticlesSection;
 pub use ranges::{value_range, Bound, Range, VALUE_RANGES};
@@ -85,6 +92,10 @@ pub struct Scene {
     /// DEM physics beyond free particles: contacts, walls, cohesion, charge, insertion.
     #[serde(default)]
     pub dem: DemSection,
+    /// The outcome a scene of `cases/extremes/` declares: read only by the extremes suite's
+    /// test (`tests/tests/extremes.rs`), ignored by the engines and the runner.
+    #[serde(default)]
+    pub expect: Option<ExpectSection>,
     /// xxh3-64 of the scene file's bytes, set on parsing (see [`Scene::hash`]).
     #[serde(skip)]
     source_hash: u64,

@@ -174,6 +174,8 @@ pub const VALUE_RANGES: &[(&str, Range)] = &[
     ),
     ("fluid.finite_volume.obstacles[].radius_m", Range::POSITIVE),
     ("particles.diameter_m", Range::POSITIVE),
+    // Of each entry.
+    ("particles.diameters_m", Range::POSITIVE),
     ("particles.density_kg_m3", Range::POSITIVE),
     ("particles.capacity", Range::AT_LEAST_ONE),
     ("output.interval_s", Range::NON_NEGATIVE),
@@ -191,6 +193,26 @@ pub const VALUE_RANGES: &[(&str, Range)] = &[
     ("dem.material.friction", Range::NON_NEGATIVE),
     ("dem.material.surface_energy_j_m2", Range::NON_NEGATIVE),
     ("dem.material.wall_cohesion_j_m3", Range::NON_NEGATIVE),
+    ("dem.materials[].shear_modulus_pa", Range::POSITIVE),
+    (
+        "dem.materials[].poisson_ratio",
+        Range::between(Bound::Open(-1.0), Bound::Open(0.5)),
+    ),
+    ("dem.materials[].density_kg_m3", Range::POSITIVE),
+    (
+        "dem.materials[].restitution",
+        Range::between(Bound::Open(0.0), Bound::Closed(1.0)),
+    ),
+    ("dem.materials[].friction", Range::NON_NEGATIVE),
+    ("dem.materials[].surface_energy_j_m2", Range::NON_NEGATIVE),
+    ("dem.materials[].wall_cohesion_j_m3", Range::NON_NEGATIVE),
+    (
+        "dem.pairs[].restitution",
+        Range::between(Bound::Open(0.0), Bound::Closed(1.0)),
+    ),
+    ("dem.pairs[].friction", Range::NON_NEGATIVE),
+    ("dem.pairs[].surface_energy_j_m2", Range::NON_NEGATIVE),
+    ("dem.pairs[].wall_cohesion_j_m3", Range::NON_NEGATIVE),
     ("dem.cylinders[].radius_m", Range::POSITIVE),
     ("dem.coulomb.charge_c", Range::NON_NEGATIVE),
     ("dem.coulomb.cutoff_m", Range::POSITIVE),
@@ -198,6 +220,23 @@ pub const VALUE_RANGES: &[(&str, Range)] = &[
     ("dem.coulomb.refresh_every_steps", Range::AT_LEAST_ONE),
     ("dem.coulomb.relative_permittivity", Range::POSITIVE),
     ("dem.insertion.rate_per_s", Range::POSITIVE),
+    ("expect.end_time_s", Range::POSITIVE),
+    ("expect.max_speed_m_s", Range::POSITIVE),
+    (
+        "dem.insertion.size_distribution.diameters_m",
+        Range::POSITIVE,
+    ),
+    (
+        "dem.insertion.size_distribution.number_fractions",
+        Range::between(Bound::Closed(0.0), Bound::Closed(1.0)),
+    ),
+    ("dem.insertion.size_distribution.median_m", Range::POSITIVE),
+    (
+        "dem.insertion.size_distribution.geometric_std",
+        Range::between(Bound::Open(1.0), Bound::Closed(10.0)),
+    ),
+    ("dem.insertion.size_distribution.min_m", Range::POSITIVE),
+    ("dem.insertion.size_distribution.max_m", Range::POSITIVE),
     (
         "dem.max_overlap_fraction",
         Range::positive_at_most(

@@ -3,8 +3,8 @@
 
 use crate::ranges::{value_range, Bound};
 use crate::{
-    CouplingMode, FluidBoundary, FluidObstacle, FluidSolverKind, NormalModel, PrescribedFlow,
-    Scene, SceneError, WallCohesionModel, MAX_COUPLING_STEPS,
+    CouplingMode, FluidBoundary, FluidObstacle, FluidSolverKind, NormalModel, Outcome,
+    PrescribedFlow, Scene, SceneError, SizeDistribution, WallCohesionModel, MAX_COUPLING_STEPS,
 };
 use std::path::Path;
 
@@ -144,6 +144,35 @@ impl Scene {
                 check.finite3(&format!("{key}[{i}]"), v)?;
             }
         }
+        let count = |key: &str, len: usize| -> Result<(), SceneError> {
+            if len == p.positions_m.len() {
+                return Ok(());
+            }
+            Err(check.invalid(
+                key,
+                match len {
+                    1 => "1 entry".to_owned(),
+                    n => format!("{n} entries"),
+                },
+                &format!(
+                    "must have one entry per particles.positions_m ({})",
+                    p.positions_m.len()
+                ),
+            ))
+        };
+        if let Some(d) = &p.diameters_m {
+            count("particles.diameters_m", d.len())?;
+            for (i, &d) in d.iter().enumerate() {
+                check.range_as(
+                    &format!("particles.diameters_m[{i}]"),
+                    "particles.diameters_m",
+                    d,
+                )?;
+            }
+        }
+        if let Some(m) = &p.materials {
+            count("particles.materials", m.len())?;
+        }
         if p.velocities_m_s.is_some() && p.initial_velocity_m_s != [0.0; 3] {
             return Err(check.invalid(
                 "particles.initial_velocity_m_s",
@@ -170,13 +199,16 @@ impl Scene {
                 ),
             ));
         }
+        self.validate_expect(&check)?;
         Ok(())
     }
 }
 
 impl Scene {
     fn validate_dem(&self, check: &Check) -> Result<(), SceneError> {
-        let radius = 0.5 * self.particles.diameter_m;
+        // The largest particle, initial or inserted (a size distribution's bound included):
+        // the contact range of the Coulomb check and the reach of the overlap sweep.
+        let radius = 0.5 * self.diameter_range_m().1;
         check.range("dem.max_overlap_fraction", self.dem.max_overlap_fraction)?;
         if let Some(d) = &self.domain {
             check.finite3("domain.min_m", &d.min_m)?;
@@ -200,8 +232,11 @@ impl Scene {
             check.range("dem.material.surface_energy_j_m2", m.surface_energy_j_m2)?;
             check.range("dem.material.wall_cohesion_j_m3", m.wall_cohesion_j_m3)?;
             // A named model must agree with the values it reads: a law named but switched off
-            // by its value (or a value the named law would ignore) is a scene mistake.
+            // by its value (or a value the named law would ignore) is a scene mistake. With
+            // further materials, the values of every pair (`validate_materials`).
+            let one_material = dem.materials.is_empty() && dem.pairs.is_empty();
             match (m.normal_model, m.surface_energy_j_m2 > 0.0) {
+                _ if !one_material => {}
                 (Some(NormalModel::Jkr), false) => {
                     return Err(check.invalid(
                         "dem.material.surface_energy_j_m2",
@@ -219,6 +254,7 @@ impl Scene {
                 _ => {}
             }
             match (m.wall_cohesion_model, m.wall_cohesion_j_m3 > 0.0) {
+                _ if !one_material => {}
                 (Some(WallCohesionModel::Linear), false) => {
                     return Err(check.invalid(
                         "dem.material.wall_cohesion_j_m3",
@@ -236,6 +272,7 @@ impl Scene {
                 _ => {}
             }
         }
+        self.validate_materials(check)?;
         for (i, w) in dem.planes.iter().enumerate() {
             check.finite3(&format!("dem.planes[{i}].point_m"), &w.point_m)?;
             let n = w.normal;
@@ -295,7 +332,7 @@ impl Scene {
                 return Err(check.invalid(
                     "dem.coulomb.cutoff_m",
                     c.cutoff_m,
-                    &format!("is not beyond the contact range (a particle diameter, {} m): raise it, or set dem.allow_short_coulomb_cutoff = true", 2.0 * radius),
+                    &format!("is not beyond the contact range (the largest particle diameter, {} m): raise it, or set dem.allow_short_coulomb_cutoff = true", 2.0 * radius),
                 ));
             }
         }
@@ -319,6 +356,21 @@ impl Scene {
                     ins.plane_x_m,
                     "needs a [domain] to place particles in",
                 ));
+            }
+            if let Some(sizes) = &ins.size_distribution {
+                validate_size_distribution(check, sizes)?;
+            }
+            if let Some(d) = &self.domain {
+                let largest = self.diameter_range_m().1;
+                for (k, axis) in [(1, 'y'), (2, 'z')] {
+                    if d.max_m[k] - d.min_m[k] <= largest {
+                        return Err(check.invalid(
+                            "dem.insertion.plane_x_m",
+                            ins.plane_x_m,
+                            &format!("has no room along {axis} for the largest inserted particle ({largest:e} m): the domain is {:e} m wide", d.max_m[k] - d.min_m[k]),
+                        ));
+                    }
+                }
             }
         }
         // Initial particles must not overlap, also across a periodic side (sorted sweep along
@@ -346,13 +398,15 @@ impl Scene {
         let mut order: Vec<usize> = (0..p.len()).collect();
         order.sort_by(|&a, &b| p[a][0].total_cmp(&p[b][0]));
         let d = 2.0 * radius;
+        let particles = &self.particles;
         let overlap = |a: usize, b: usize| -> Result<(), SceneError> {
             let dist = distance(a, b);
-            if dist < d {
+            let touch = 0.5 * (particles.diameter_of(a) + particles.diameter_of(b));
+            if dist < touch {
                 return Err(check.invalid(
                     &format!("particles.positions_m[{}]", a.max(b)),
                     format!("{:?}", p[a.max(b)]),
-                    &format!("overlaps particles.positions_m[{}] (centres {dist:e} m apart, diameter {d:e} m)", a.min(b)),
+                    &format!("overlaps particles.positions_m[{}] (centres {dist:e} m apart, touching at {touch:e} m)", a.min(b)),
                 ));
             }
             Ok(())
@@ -375,6 +429,81 @@ impl Scene {
                 for &b in high.filter(|&&b| b != a) {
                     overlap(a, b)?;
                 }
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Scene {
+    /// `[[dem.materials]]` and `[[dem.pairs]]` in range, resolved into a table of every pair
+    /// (`materials.rs`), and every material a particle or wall names known.
+    fn validate_materials(&self, check: &Check) -> Result<(), SceneError> {
+        let dem = &self.dem;
+        for (i, m) in dem.materials.iter().enumerate() {
+            let key = |k: &str| format!("dem.materials[{i}].{k}");
+            check.range(&key("shear_modulus_pa"), m.shear_modulus_pa)?;
+            check.range(&key("poisson_ratio"), m.poisson_ratio)?;
+            check.range(&key("density_kg_m3"), m.density_kg_m3)?;
+            let optional = [
+                ("restitution", m.restitution),
+                ("friction", m.friction),
+                ("surface_energy_j_m2", m.surface_energy_j_m2),
+                ("wall_cohesion_j_m3", m.wall_cohesion_j_m3),
+            ];
+            for (k, v) in optional {
+                if let Some(v) = v {
+                    check.range(&key(k), v)?;
+                }
+            }
+        }
+        for (i, pair) in dem.pairs.iter().enumerate() {
+            let optional = [
+                ("restitution", pair.restitution),
+                ("friction", pair.friction),
+                ("surface_energy_j_m2", pair.surface_energy_j_m2),
+                ("wall_cohesion_j_m3", pair.wall_cohesion_j_m3),
+            ];
+            for (k, v) in optional {
+                if let Some(v) = v {
+                    check.range(&format!("dem.pairs[{i}].{k}"), v)?;
+                }
+            }
+        }
+        let p = &self.particles;
+        let walls =
+            dem.planes.iter().enumerate().filter_map(|(i, w)| {
+                Some((format!("dem.planes[{i}].material"), w.material.as_ref()?))
+            });
+        let cylinders = dem.cylinders.iter().enumerate().filter_map(|(i, c)| {
+            Some((format!("dem.cylinders[{i}].material"), c.material.as_ref()?))
+        });
+        let named: Vec<(String, &String)> = p
+            .materials
+            .iter()
+            .flatten()
+            .enumerate()
+            .map(|(i, m)| (format!("particles.materials[{i}]"), m))
+            .chain(walls)
+            .chain(cylinders)
+            .collect();
+        let uses = !dem.materials.is_empty() || !dem.pairs.is_empty() || !named.is_empty();
+        if dem.material.is_none() && !uses {
+            return Ok(());
+        }
+        let table = crate::MaterialTable::build(dem, p.density_kg_m3)
+            .map_err(|(key, value, reason)| check.invalid(&key, value, &reason))?;
+        for (key, name) in named {
+            if table.index(name).is_none() {
+                let known: Vec<&str> = (0..table.len()).map(|i| table.name(i)).collect();
+                return Err(check.invalid(
+                    &key,
+                    format!("{name:?}"),
+                    &format!(
+                        "is no material (known: {}; add it as a [[dem.materials]] entry)",
+                        known.join(", ")
+                    ),
+                ));
             }
         }
         Ok(())
@@ -515,6 +644,70 @@ impl Scene {
     }
 }
 
+impl Scene {
+    /// `[expect]` (read by the extremes suite only): a message for a failure, a speed bound
+    /// for a run, a duration of whole fluid steps.
+    fn validate_expect(&self, check: &Check) -> Result<(), SceneError> {
+        let Some(e) = &self.expect else {
+            return Ok(());
+        };
+        let fails = e.outcome != Outcome::Runs;
+        match (&e.message, fails) {
+            (None, true) => {
+                return Err(check.invalid(
+                    "expect.outcome",
+                    format!("{:?}", e.outcome).to_lowercase(),
+                    "needs expect.message, a fragment of the error the run must end with",
+                ))
+            }
+            (Some(m), false) => {
+                return Err(check.invalid(
+                    "expect.message",
+                    format!("{m:?}"),
+                    "is for a run expected to fail; remove it, or set expect.outcome = \"refused\" or \"stops\"",
+                ))
+            }
+            (Some(m), true) if m.trim().is_empty() => {
+                return Err(check.invalid("expect.message", "\"\"", "must not be empty"))
+            }
+            _ => {}
+        }
+        match (e.max_speed_m_s, fails) {
+            (None, false) => {
+                return Err(check.invalid(
+                    "expect.outcome",
+                    "runs",
+                    "needs expect.max_speed_m_s, the fastest a particle may move (it bounds the kinetic energy)",
+                ))
+            }
+            (Some(v), false) => check.range("expect.max_speed_m_s", v)?,
+            (Some(v), true) => {
+                return Err(check.invalid(
+                    "expect.max_speed_m_s",
+                    v,
+                    "is for a run expected to finish; remove it, or set expect.outcome = \"runs\"",
+                ))
+            }
+            (None, true) => {}
+        }
+        if let Some(t) = e.end_time_s {
+            check.range("expect.end_time_s", t)?;
+            let steps = t / self.coupling.dt_fluid_s;
+            if (steps - steps.round()).abs() > 1e-6 || steps.round() < 1.0 {
+                return Err(check.invalid(
+                    "expect.end_time_s",
+                    t,
+                    &format!(
+                        "must be a whole number (>= 1) of fluid steps of {} s",
+                        self.coupling.dt_fluid_s
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
 struct Check<'a> {
     path: &'a Path,
 }
@@ -540,6 +733,17 @@ impl Check<'_> {
     fn range(&self, key: &str, value: f64) -> Result<(), SceneError> {
         let range =
             value_range(key).unwrap_or_else(|| panic!("`{key}` has no range in VALUE_RANGES"));
+        if range.contains(value) {
+            Ok(())
+        } else {
+            Err(self.invalid(key, value, &range.refusal(value)))
+        }
+    }
+
+    /// `value`, named `key`, within the range of `range_key` (an entry of an array of numbers).
+    fn range_as(&self, key: &str, range_key: &str, value: f64) -> Result<(), SceneError> {
+        let range = value_range(range_key)
+            .unwrap_or_else(|| panic!("`{range_key}` has no range in VALUE_RANGES"));
         if range.contains(value) {
             Ok(())
         } else {
@@ -575,6 +779,84 @@ impl Check<'_> {
             Err(self.invalid(key, format!("{v:?}"), "every component must be finite"))
         }
     }
+}
+
+/// `dem.insertion.size_distribution`: every number in its range, the lists of one length, the
+/// fractions summing to 1, the log-normal's bounds ordered and holding some of it.
+fn validate_size_distribution(check: &Check, sizes: &SizeDistribution) -> Result<(), SceneError> {
+    const AT: &str = "dem.insertion.size_distribution";
+    match sizes {
+        SizeDistribution::Discrete {
+            diameters_m,
+            number_fractions,
+        } => {
+            if diameters_m.is_empty() {
+                return Err(check.invalid(
+                    &format!("{AT}.diameters_m"),
+                    "[]",
+                    "must list at least one diameter",
+                ));
+            }
+            if number_fractions.len() != diameters_m.len() {
+                return Err(check.invalid(
+                    &format!("{AT}.number_fractions"),
+                    format!("{} entries", number_fractions.len()),
+                    &format!(
+                        "must have one entry per {AT}.diameters_m ({})",
+                        diameters_m.len()
+                    ),
+                ));
+            }
+            // Each entry within the range of its list, the entry named.
+            for (name, values) in [
+                ("diameters_m", diameters_m),
+                ("number_fractions", number_fractions),
+            ] {
+                let key = format!("{AT}.{name}");
+                let range = value_range(&key).expect("a range in VALUE_RANGES");
+                for (i, v) in values.iter().enumerate() {
+                    if !range.contains(*v) {
+                        return Err(check.invalid(&format!("{key}[{i}]"), v, &range.refusal(*v)));
+                    }
+                }
+            }
+            let sum: f64 = number_fractions.iter().sum();
+            if (sum - 1.0).abs() > 1e-9 {
+                return Err(check.invalid(
+                    &format!("{AT}.number_fractions"),
+                    format!("{number_fractions:?}"),
+                    &format!("must sum to 1 (they sum to {sum})"),
+                ));
+            }
+        }
+        &SizeDistribution::LogNormal {
+            median_m,
+            geometric_std,
+            min_m,
+            max_m,
+        } => {
+            check.range(&format!("{AT}.median_m"), median_m)?;
+            check.range(&format!("{AT}.geometric_std"), geometric_std)?;
+            check.range(&format!("{AT}.min_m"), min_m)?;
+            check.range(&format!("{AT}.max_m"), max_m)?;
+            if !(max_m > min_m) {
+                return Err(check.invalid(
+                    &format!("{AT}.max_m"),
+                    max_m,
+                    &format!("must exceed {AT}.min_m = {min_m}"),
+                ));
+            }
+            let share = sizes.truncated_share();
+            if !(share >= 0.01) {
+                return Err(check.invalid(
+                    &format!("{AT}.max_m"),
+                    max_m,
+                    &format!("and {AT}.min_m = {min_m} hold {:.2e} of the log-normal (median {median_m}, geometric_std {geometric_std}): at least 1 % is needed; widen the bounds or move them towards the median", share),
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -902,5 +1184,57 @@ mod tests {
                 "axis {axis}: {msg}"
             );
         }
+    }
+
+    /// `[expect]` is read by the extremes suite only, but a declaration it cannot check is
+    /// refused naming the key: a failure without its message, a run without its speed bound,
+    /// a message for a run, a duration of part of a fluid step.
+    #[test]
+    fn an_expectation_the_extremes_suite_cannot_check_is_refused_naming_the_key() {
+        let with = |table: &str| parse(&format!("{MINIMAL}\n[expect]\n{table}\n"));
+        for ok in [
+            "outcome = \"runs\"\nmax_speed_m_s = 0.1",
+            "outcome = \"stops\"\nmessage = \"Rayleigh\"",
+            "outcome = \"refused\"\nmessage = \"x\"\nend_time_s = 2e-5",
+        ] {
+            assert!(with(ok).is_ok(), "{ok}: {:?}", with(ok));
+        }
+        assert!(with("outcome = \"runs\"\nmax_speed_m_s = 0.1")
+            .unwrap()
+            .expect
+            .is_some());
+        for (bad, key, line) in [
+            ("outcome = \"stops\"", "expect.outcome", 22),
+            ("outcome = \"runs\"", "expect.outcome", 22),
+            (
+                "outcome = \"runs\"\nmax_speed_m_s = 1\nmessage = \"x\"",
+                "expect.message",
+                24,
+            ),
+            (
+                "outcome = \"refused\"\nmessage = \"x\"\nmax_speed_m_s = 1",
+                "expect.max_speed_m_s",
+                24,
+            ),
+            (
+                "outcome = \"runs\"\nmax_speed_m_s = -1",
+                "expect.max_speed_m_s",
+                23,
+            ),
+            (
+                "outcome = \"runs\"\nmax_speed_m_s = 1\nend_time_s = 1.5e-5",
+                "expect.end_time_s",
+                24,
+            ),
+            ("outcome = \"stops\"\nmessage = \" \"", "expect.message", 23),
+        ] {
+            let msg = with(bad).unwrap_err().to_string();
+            assert!(
+                msg.starts_with(&format!("case.toml:{line}:1: `{key}`")),
+                "{bad}: {msg}"
+            );
+        }
+        let msg = with("outcome = \"maybe\"").unwrap_err().to_string();
+        assert!(msg.contains("outcome") && msg.contains("maybe"), "{msg}");
     }
 }
