@@ -12,6 +12,11 @@ fn scenes(dir: &Path, out: &mut Vec<PathBuf>) {
     for entry in std::fs::read_dir(dir).unwrap() {
         let path = entry.unwrap().path();
         if path.is_dir() {
+            // cases/trade/ holds the trade study's sweep files, not scenes: tests/tests/trade.rs
+            // loads them and every scene they name.
+            if path.file_name().is_some_and(|n| n == "trade") {
+                continue;
+            }
             scenes(&path, out);
         } else if path.extension().is_some_and(|e| e == "toml") {
             out.push(path);

@@ -47,8 +47,8 @@ fn the_settling_study_measures_each_knob_against_the_analytic_answer() {
     let o = study(&case("trade/settling.toml"), &out, &[]);
     assert!(o.status.success(), "{}", stderr(&o));
     let rows = rows(&out.join("trade.csv"));
-    // 4 DEM steps, 3 coupling intervals, 2 drag updates.
-    assert_eq!(rows.len(), 9, "{rows:?}");
+    // 4 DEM steps, 3 coupling intervals, 3 drag updates.
+    assert_eq!(rows.len(), 10, "{rows:?}");
     for r in &rows {
         assert_eq!(r["status"], "finished", "{r:?}");
         // After 17 relaxation times the velocity is v_t to 3e-8 whatever the step: the
@@ -71,13 +71,16 @@ fn the_settling_study_measures_each_knob_against_the_analytic_answer() {
     let dem = of("DEM step");
     assert!(dem.windows(2).all(|w| w[0] < w[1]), "{dem:?}");
     assert!(dem[1] < 1e-4, "{dem:?}");
-    // A drag held over the 1e-5 s interval (0.17 tau) lags the particle's acceleration: the
-    // distance is off by more than with the drag re-evaluated every DEM step.
+    // The exponential update solves the Stokes relaxation exactly over each half kick (only
+    // round-off and the output's digits are left); a drag held over the 1e-5 s interval
+    // (0.17 tau) lags the particle's acceleration: off by more than with the drag re-evaluated
+    // every DEM step.
     let drag = of("drag update");
-    assert!(drag[1] > 10.0 * drag[0], "{drag:?}");
+    assert!(drag[1] < 1e-2 * drag[0], "{drag:?}");
+    assert!(drag[2] > 10.0 * drag[0], "{drag:?}");
     let md = std::fs::read_to_string(out.join("trade.md")).unwrap();
     assert_eq!(
-        md.matches("Fastest within every tolerance").count(),
+        md.matches("Cheapest within every tolerance").count(),
         3,
         "{md}"
     );
@@ -95,7 +98,7 @@ fn the_settling_study_measures_each_knob_against_the_analytic_answer() {
         t
     };
     let before = logs(&out);
-    assert_eq!(before.len(), 7, "9 points, 7 distinct scenes");
+    assert_eq!(before.len(), 8, "10 points, 8 distinct scenes");
     let o = study(&case("trade/settling.toml"), &out, &["--resume"]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(logs(&out), before, "{}", stderr(&o));
@@ -135,5 +138,23 @@ fn a_bad_sweep_is_refused_naming_what_is_wrong() {
         let o = study(&write(name, text), &dir.path().join("out"), &[]);
         assert_eq!(o.status.code(), Some(2), "{name}: {}", stderr(&o));
         assert!(stderr(&o).contains(fragment), "{name}: {}", stderr(&o));
+    }
+}
+
+#[test]
+fn every_sweep_under_cases_trade_names_points_that_load() {
+    let dir = tempfile::tempdir().unwrap();
+    let sweeps: Vec<_> = std::fs::read_dir(case("trade"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    assert!(sweeps.len() >= 2, "{sweeps:?}");
+    for sweep in sweeps {
+        let out = dir.path().join(sweep.file_stem().unwrap());
+        // --report-only writes every point's scene and loads it, running nothing.
+        let o = study(&sweep, &out, &["--report-only"]);
+        assert!(o.status.success(), "{}: {}", sweep.display(), stderr(&o));
+        assert!(out.join("trade.md").is_file(), "{}", sweep.display());
     }
 }

@@ -507,18 +507,19 @@ pub fn write_distribution_figure(
     root.present().map_err(|e| fail(&e))
 }
 
-/// One knob of a trade study: (wall time s, error, label) per setting.
+/// One knob of a trade study: (cost s, error, label) per setting.
 pub struct TradeSeries {
     pub label: String,
     pub points: Vec<(f64, f64, String)>,
 }
 
-/// A trade study's figure (`tools/src/trade.rs`): error against wall time, log-log, one
-/// colour and marker per knob, each point labelled with its setting, and the Pareto front
-/// (`front`, by wall time) drawn as a dashed staircase.
+/// A trade study's figure (`tools/src/trade.rs`): error against cost (`x_desc`: CPU or wall
+/// time), log-log, one colour and marker per knob, each point labelled with its setting, and
+/// the Pareto front (`front`, by cost) drawn as a dashed staircase.
 pub fn write_trade_figure(
     path: &Path,
     title: &str,
+    x_desc: &str,
     y_desc: &str,
     series: &[TradeSeries],
     front: &[(f64, f64)],
@@ -551,8 +552,9 @@ pub fn write_trade_figure(
         .map_err(|e| fail(&e))?;
     chart
         .configure_mesh()
-        .x_desc("wall time (s)")
+        .x_desc(x_desc)
         .y_desc(y_desc)
+        .y_label_formatter(&|v| format!("{v:.0e}"))
         .draw()
         .map_err(|e| fail(&e))?;
     if front.len() > 1 {
@@ -601,7 +603,7 @@ pub fn write_trade_figure(
         .configure_series_labels()
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
-        .position(SeriesLabelPosition::UpperRight)
+        .position(SeriesLabelPosition::LowerLeft)
         .draw()
         .map_err(|e| fail(&e))?;
     root.present().map_err(|e| fail(&e))

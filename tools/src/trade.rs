@@ -11,8 +11,10 @@
 //!
 //! What it writes into the output folder: `points/<hash>.toml` and `points/<hash>/` (each
 //! point's scene and run), `trade.csv` (one row per point), `trade.png` (the headline
-//! observable's error against wall time, log-log, one marker per knob, the Pareto front drawn)
-//! and `trade.md` (the tables, and per knob the fastest value within every tolerance).
+//! observable's error against the engines' CPU time, log-log, one marker per knob, the Pareto
+//! front drawn)
+//! and `trade.md` (the tables, and per knob the cheapest value, by the engines' CPU time,
+//! within every tolerance).
 
 use crate::figures::{self, FigureError};
 use crate::paper::{PaperError, Table};
@@ -637,7 +639,15 @@ pub fn csv(sweep: &Sweep, rows: &[Row]) -> String {
     out
 }
 
-/// The fastest setting of a knob whose every error is within its tolerance (its reference
+/// What a point cost: the engines' CPU time (`run.json` `engine_cpu_s`), or its wall time
+/// from a runner that does not record it. CPU time, because wall times on a machine shared
+/// with other work vary with the load (measured: a case 6 window took 63 s alone and 284 s
+/// beside five builds, for 42 and 46 s of CPU).
+fn cost_s(m: &Measured) -> Option<f64> {
+    m.engine_cpu_s.or(m.wall_time_s)
+}
+
+/// The cheapest setting of a knob whose every error is within its tolerance (its reference
 /// qualifies by definition when it has no exact value to miss).
 fn recommended<'a>(sweep: &Sweep, rows: &[&'a Row]) -> Option<&'a Row> {
     rows.iter()
@@ -652,7 +662,7 @@ fn recommended<'a>(sweep: &Sweep, rows: &[&'a Row]) -> Option<&'a Row> {
                 })
         })
         .min_by(|a, b| {
-            let w = |r: &Row| r.measured.wall_time_s.unwrap_or(f64::INFINITY);
+            let w = |r: &Row| cost_s(&r.measured).unwrap_or(f64::INFINITY);
             w(a).total_cmp(&w(b))
         })
 }
@@ -664,7 +674,8 @@ pub fn markdown(sweep: &Sweep, rows: &[Row], duration_s: f64) -> String {
         md,
         "# Trade study of {}\n\nEach knob turned alone from the scene's settings, {} s of \
          simulated time per point; errors against the knob's reference setting (marked \\*){}. \
-         Wall and engine CPU time as the runner measured them (run.json).\n",
+         Wall and engine CPU time as the runner measured them (run.json); the speed-up and the \
+         recommendation go by CPU time, which a shared machine's load changes far less.\n",
         sweep.scene.display(),
         duration_s,
         if sweep.exact.is_empty() {
@@ -686,12 +697,12 @@ pub fn markdown(sweep: &Sweep, rows: &[Row], duration_s: f64) -> String {
     let _ = writeln!(md, "Tolerances: {}.\n", tolerances.join(", "));
     for (k, knob) in sweep.knob.iter().enumerate() {
         let of_knob: Vec<&Row> = rows.iter().filter(|r| r.point.knob == k).collect();
-        let reference_wall = of_knob
+        let reference_cost = of_knob
             .iter()
             .find(|r| r.point.setting == knob.reference)
-            .and_then(|r| r.measured.wall_time_s);
+            .and_then(|r| cost_s(&r.measured));
         let _ = writeln!(md, "## {}\n", knob.name);
-        let mut head = "| setting | status | wall s | speed-up | CPU s |".to_owned();
+        let mut head = "| setting | status | wall s | CPU s | CPU speed-up |".to_owned();
         let mut rule = "|---|---|---|---|---|".to_owned();
         for o in &sweep.observables {
             head += &format!(" {} error |", o.name());
@@ -712,16 +723,14 @@ pub fn markdown(sweep: &Sweep, rows: &[Row], duration_s: f64) -> String {
                 v.map(|v| format!("{v:.digits$}"))
                     .unwrap_or_else(|| "-".into())
             };
-            let speed_up = reference_wall
-                .zip(r.measured.wall_time_s)
-                .map(|(a, b)| a / b);
+            let speed_up = reference_cost.zip(cost_s(&r.measured)).map(|(a, b)| a / b);
             let mut line = format!(
                 "| {}{star} | {} | {} | {} | {} |",
                 r.point.label,
                 r.measured.status,
                 f(r.measured.wall_time_s, 1),
-                f(speed_up, 2),
-                f(r.measured.engine_cpu_s, 1)
+                f(r.measured.engine_cpu_s, 1),
+                f(speed_up, 2)
             );
             for o in &sweep.observables {
                 line += &format!(
@@ -748,12 +757,12 @@ pub fn markdown(sweep: &Sweep, rows: &[Row], duration_s: f64) -> String {
             Some(r) => {
                 let _ = writeln!(
                     md,
-                    "\nFastest within every tolerance: **{}** ({}).\n",
+                    "\nCheapest within every tolerance: **{}** ({}).\n",
                     r.point.label,
-                    reference_wall
-                        .zip(r.measured.wall_time_s)
-                        .map(|(a, b)| format!("{:.2}x the reference's speed", a / b))
-                        .unwrap_or_else(|| "no wall time".into())
+                    reference_cost
+                        .zip(cost_s(&r.measured))
+                        .map(|(a, b)| format!("{:.2}x cheaper than the reference", a / b))
+                        .unwrap_or_else(|| "no time recorded".into())
                 );
             }
             None => {
@@ -764,7 +773,8 @@ pub fn markdown(sweep: &Sweep, rows: &[Row], duration_s: f64) -> String {
     md
 }
 
-/// `trade.png`: the headline observable's error against wall time.
+/// `trade.png`: the headline observable's error against cost (the engines' CPU time, as the
+/// tables; wall time from a runner that records no CPU time).
 pub fn figure(sweep: &Sweep, rows: &[Row], path: &Path) -> Result<(), TradeError> {
     let headline = sweep.observables[0];
     let series: Vec<figures::TradeSeries> = sweep
@@ -778,7 +788,7 @@ pub fn figure(sweep: &Sweep, rows: &[Row], path: &Path) -> Result<(), TradeError
                 .filter(|r| r.point.knob == k)
                 .filter_map(|r| {
                     let e = *r.errors.of.get(&headline)?;
-                    Some((r.measured.wall_time_s?, e, r.point.label.clone()))
+                    Some((cost_s(&r.measured)?, e, r.point.label.clone()))
                 })
                 .filter(|p| p.0 > 0.0 && p.1 > 0.0)
                 .collect(),
@@ -789,9 +799,15 @@ pub fn figure(sweep: &Sweep, rows: &[Row], path: &Path) -> Result<(), TradeError
         .flat_map(|s| s.points.iter().map(|p| (p.0, p.1)))
         .collect();
     let front: Vec<(f64, f64)> = pareto_front(&all).into_iter().map(|i| all[i]).collect();
+    let cpu = rows.iter().any(|r| r.measured.engine_cpu_s.is_some());
     figures::write_trade_figure(
         path,
-        &format!("{} error against wall time", headline.name()),
+        &format!("{} error against cost", headline.name()),
+        if cpu {
+            "engine CPU time (s)"
+        } else {
+            "wall time (s)"
+        },
         &format!("{} error ({})", headline.name(), headline.error_unit()),
         &series,
         &front,

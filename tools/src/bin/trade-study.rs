@@ -22,9 +22,9 @@ use std::time::Duration;
 /// accurate, by default the first listed) or against the exact values the sweep gives.
 ///
 /// Writes OUT/trade.csv (one row per point: settings, wall and engine CPU time, every
-/// observable and its error), OUT/trade.png (the first observable's error against wall time,
-/// log-log, the Pareto front drawn) and OUT/trade.md (the tables and, per knob, the fastest
-/// setting within every tolerance).
+/// observable and its error), OUT/trade.png (the first observable's error against the engines'
+/// CPU time, log-log, the Pareto front drawn) and OUT/trade.md (the tables and, per knob, the fastest
+/// setting within every tolerance, by the engines' CPU time).
 ///
 /// Runs two points at a time by default: one coupled run keeps about one core busy (the
 /// engines take turns), so on two cores two side by side cost little more than one; the wall
