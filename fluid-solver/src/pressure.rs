@@ -714,7 +714,6 @@ impl Scatter {
         m: &SparseColMat<u32, f64>,
         pinned: Option<usize>,
     ) -> Scatter {
-        let cells = &grid.cells;
         let col_ptr = m.symbolic().col_ptr();
         let row_idx = m.symbolic().row_idx();
         let position = |row: usize, col: usize| -> u32 {
@@ -733,20 +732,7 @@ impl Scatter {
                     continue;
                 }
                 let (l, r) = grid.face_cells(grid.faces[c].axis, p);
-                let unknown_of = |q: usize| -> Option<usize> {
-                    let rq = cells.layout.coords(q);
-                    let q = if cells.layout.is_real(rq) {
-                        q
-                    } else if grid.periodic[c] {
-                        let mut w = rq;
-                        w[c] = rq[c].rem_euclid(grid.n[c] as isize);
-                        cells.layout.index(w)
-                    } else {
-                        return None;
-                    };
-                    let u = cells.unknown[q];
-                    (u != crate::grid::NONE).then_some(u as usize)
-                };
+                let unknown_of = |q: usize| face_unknown(grid, c, q);
                 let t = match (unknown_of(l), unknown_of(r)) {
                     (Some(a), Some(b)) if a != b => Target {
                         a: a as u32,
@@ -848,6 +834,25 @@ fn copy_flat(weights: &[Vec<f64>; 3], flat: &mut Vec<f64>) -> bool {
     changed
 }
 
+/// The unknown of cell `q` on one side of a face normal to axis `c`: a ghost cell across a
+/// periodic side is its real image's, a cell without a pressure unknown (solid, or a boundary
+/// ghost) has none. Shared by the assembly and the scatter, which must agree on every entry.
+fn face_unknown(grid: &FluidGrid, c: usize, q: usize) -> Option<usize> {
+    let cells = &grid.cells;
+    let rq = cells.layout.coords(q);
+    let q = if cells.layout.is_real(rq) {
+        q
+    } else if grid.periodic[c] {
+        let mut w = rq;
+        w[c] = rq[c].rem_euclid(grid.n[c] as isize);
+        cells.layout.index(w)
+    } else {
+        return None;
+    };
+    let u = cells.unknown[q];
+    (u != crate::grid::NONE).then_some(u as usize)
+}
+
 /// Lower triangle of M, the flattened weights, and the pinned cell if M alone is singular.
 type Assembled = (SparseColMat<u32, f64>, Vec<f64>, Option<usize>);
 
@@ -863,20 +868,7 @@ fn assemble(grid: &FluidGrid, weights: &[Vec<f64>; 3]) -> Result<Assembled, Pres
                 continue;
             }
             let (l, r) = grid.face_cells(grid.faces[c].axis, p);
-            let unknown_of = |q: usize| -> Option<usize> {
-                let rq = cells.layout.coords(q);
-                let q = if cells.layout.is_real(rq) {
-                    q
-                } else if grid.periodic[c] {
-                    let mut w = rq;
-                    w[c] = rq[c].rem_euclid(grid.n[c] as isize);
-                    cells.layout.index(w)
-                } else {
-                    return None;
-                };
-                let u = cells.unknown[q];
-                (u != crate::grid::NONE).then_some(u as usize)
-            };
+            let unknown_of = |q: usize| face_unknown(grid, c, q);
             match (unknown_of(l), unknown_of(r)) {
                 (Some(a), Some(b)) if a != b => {
                     diag[a] += wp;
