@@ -12,9 +12,13 @@ fn scenes(dir: &Path, out: &mut Vec<PathBuf>) {
     for entry in std::fs::read_dir(dir).unwrap() {
         let path = entry.unwrap().path();
         if path.is_dir() {
-            // cases/trade/ holds the trade study's sweep files, not scenes: tests/tests/trade.rs
-            // loads them and every scene they name.
-            if path.file_name().is_some_and(|n| n == "trade") {
+            // cases/trade/ holds the trade study's sweep files and cases/profiles/ the named
+            // profiles, not scenes: tests/tests/trade.rs loads them and every scene they name,
+            // and lays every profile over every paper case.
+            if path
+                .file_name()
+                .is_some_and(|n| n == "trade" || n == "profiles")
+            {
                 continue;
             }
             scenes(&path, out);

@@ -88,7 +88,8 @@ pub struct Knob {
     #[serde(default)]
     pub values: Vec<toml::Value>,
     /// Instead of `key` and `values`: each point's label and the keys it sets, e.g.
-    /// `{ label = "1e-6 s", set = { "coupling.dt_fluid_s" = 1e-6, "coupling.substeps" = 10 } }`.
+    /// `{ label = "1e-6 s", set = { "coupling.dt_fluid_s" = 1e-6, "coupling.substeps" = 10 } }`,
+    /// or a named profile's, `{ label = "fast", profile = "../profiles/fast.toml" }`.
     #[serde(default)]
     pub points: Vec<KnobPoint>,
     /// Index of the most accurate value, the reference of this knob's errors. Default 0.
@@ -100,7 +101,13 @@ pub struct Knob {
 #[serde(deny_unknown_fields)]
 pub struct KnobPoint {
     pub label: String,
+    /// Dotted scene keys and their values.
+    #[serde(default)]
     pub set: toml::Table,
+    /// A profile file (crate::profile; relative to the sweep file's folder) whose keys the
+    /// point sets, under those of `set`.
+    #[serde(default)]
+    pub profile: Option<PathBuf>,
 }
 
 /// What a point is compared on.
@@ -169,7 +176,18 @@ impl Sweep {
             message,
         };
         let mut sweep: Sweep = toml::from_str(&text).map_err(|e| fail(e.to_string()))?;
-        sweep.scene = path.parent().unwrap_or(Path::new(".")).join(&sweep.scene);
+        let folder = path.parent().unwrap_or(Path::new("."));
+        sweep.scene = folder.join(&sweep.scene);
+        for point in sweep.knob.iter_mut().flat_map(|k| k.points.iter_mut()) {
+            let Some(file) = point.profile.take() else {
+                continue;
+            };
+            let profile = crate::profile::Profile::read(&folder.join(file))
+                .map_err(|e| fail(format!("point '{}': {e}", point.label)))?;
+            for (key, value) in profile.keys {
+                point.set.entry(key).or_insert(value);
+            }
+        }
         if sweep.observables.is_empty() {
             return Err(fail("`observables` is empty: name at least one".into()));
         }

@@ -20,6 +20,7 @@
 use cfddem_scene::Scene;
 use cfddem_tools::display::{format_duration, Display};
 use cfddem_tools::interrupt;
+use cfddem_tools::profile::Profile;
 use cfddem_tools::run_summary;
 use cfddem_tools::time_left::{Reading, TimeLeft};
 use clap::Parser;
@@ -87,6 +88,13 @@ struct Args {
     /// the checkpoint and continued; the exchange recording is not (it starts at step 0).
     #[arg(long, value_name = "DIR", conflicts_with_all = ["record", "out"])]
     resume: Option<PathBuf>,
+    /// Lay a speed-for-accuracy profile over the scene: `paper` (the study's own settings),
+    /// `fast` or `accurate` (cases/profiles/, docs/TRADEOFFS.md "Profiles"), or a profile
+    /// file. The engines read the profiled scene, written to DIR/scene-profiled.toml; the
+    /// default output folder becomes results/<run.name>-<profile>. --resume takes the same
+    /// profile.
+    #[arg(long, value_name = "NAME|FILE")]
+    profile: Option<String>,
 }
 
 /// A span of seconds the runner waits: finite, from 0 to one day (it becomes a `Duration`).
@@ -242,7 +250,22 @@ impl Engine {
 }
 
 fn run(args: &Args) -> Result<ExitCode, String> {
-    let mut scene = Scene::load(&args.case).map_err(|e| e.to_string())?;
+    let profile = match &args.profile {
+        Some(name) => {
+            let profile = Profile::find(name, &args.case).map_err(|e| e.to_string())?;
+            let (text, skipped) = profile.apply(&args.case).map_err(|e| e.to_string())?;
+            for key in skipped {
+                eprintln!("run-case: profile {}: {key} left out", profile.name);
+            }
+            Some((profile, text))
+        }
+        None => None,
+    };
+    let mut scene = match &profile {
+        Some((_, text)) => Scene::parse(text, &args.case),
+        None => Scene::load(&args.case),
+    }
+    .map_err(|e| e.to_string())?;
     if let Some(d) = args.duration {
         scene = scene
             .with_end_time(d, &args.case)
@@ -266,7 +289,12 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         .resume
         .clone()
         .or_else(|| args.out.clone())
-        .unwrap_or_else(|| Path::new("results").join(&scene.run.name));
+        .unwrap_or_else(|| {
+            Path::new("results").join(match &profile {
+                Some((p, _)) => format!("{}-{}", scene.run.name, p.name),
+                None => scene.run.name.clone(),
+            })
+        });
     let resume = match &args.resume {
         Some(dir) => {
             let checkpoints = dir.join(engine_kit::checkpoint::CHECKPOINT_DIR);
@@ -348,6 +376,16 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     for role in [coupling_protocol::Role::Fluid, coupling_protocol::Role::Dem] {
         let _ = std::fs::remove_file(engine_kit::timing::timing_file(&out, role));
     }
+    // The engines read the profiled scene from the run folder (the same text on --resume, so
+    // the case hash matches the checkpoints).
+    let case = match &profile {
+        Some((_, text)) => {
+            let path = out.join(cfddem_tools::profile::PROFILED_SCENE);
+            std::fs::write(&path, text).map_err(|e| format!("{}: {e}", path.display()))?;
+            path
+        }
+        None => args.case.clone(),
+    };
     let run_id = args
         .run_id
         .clone()
@@ -357,7 +395,7 @@ fn run(args: &Args) -> Result<ExitCode, String> {
 
     let mut common = vec![
         "--case".to_owned(),
-        args.case.display().to_string(),
+        case.display().to_string(),
         "--run-id".to_owned(),
         run_id.clone(),
     ];
@@ -384,9 +422,14 @@ fn run(args: &Args) -> Result<ExitCode, String> {
 
     interrupt::install();
     eprintln!(
-        "run-case: {} ({}), run id {run_id}, output {}{}{}",
+        "run-case: {} ({}{}), run id {run_id}, output {}{}{}",
         scene.run.name,
         args.case.display(),
+        profile.as_ref().map_or(String::new(), |(p, _)| format!(
+            ", profile {} from {}",
+            p.name,
+            p.path.display()
+        )),
         out.display(),
         if dry {
             ", fluid: none (the scene has no [fluid]: the DEM engine runs alone)"
@@ -495,6 +538,7 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     };
     let record = serde_json::json!({
         "scene": std::fs::canonicalize(&args.case).unwrap_or_else(|_| args.case.clone()),
+        "profile": profile.as_ref().map(|(p, _)| p.path.display().to_string()),
         "name": scene.run.name,
         "run_id": run_id,
         "duration_s": scene.run.end_time_s,

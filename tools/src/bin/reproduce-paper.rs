@@ -73,6 +73,11 @@ struct Args {
     /// Folder holding case1.toml ... case8.toml.
     #[arg(long, value_name = "DIR", default_value = "cases/paper")]
     scenes: PathBuf,
+    /// Run every case with a speed-for-accuracy profile laid over it: `paper`, `fast`,
+    /// `accurate` (cases/profiles/) or a profile file (the runner's --profile; docs/TRADEOFFS.md
+    /// "Profiles"). Give it its own --out.
+    #[arg(long, value_name = "NAME|FILE")]
+    profile: Option<String>,
     /// The runner command (program and arguments). Default: this build's cfddem-run.
     #[arg(long, value_name = "CMD", hide = true)]
     runner: Option<String>,
@@ -110,6 +115,17 @@ fn run(args: &Args) -> Result<ExitCode, String> {
             ));
         }
     }
+    // A bad profile is refused here, before any case starts.
+    let mut runner_args = Vec::new();
+    if let Some(p) = &args.profile {
+        for &n in &args.cases {
+            let scene = scene_of(&args.scenes, n);
+            cfddem_tools::profile::Profile::find(p, &scene)
+                .and_then(|profile| profile.apply(&scene))
+                .map_err(|e| format!("case {n}: {e}"))?;
+        }
+        runner_args = vec!["--profile".to_owned(), p.clone()];
+    }
     let runner = match &args.runner {
         Some(cmd) => cmd.split_whitespace().map(str::to_owned).collect(),
         None => vec![sibling("cfddem-run")?],
@@ -139,7 +155,7 @@ fn run(args: &Args) -> Result<ExitCode, String> {
             name: format!("case{n}"),
             scene: scene_of(&args.scenes, n),
             duration_s: Some(args.duration),
-            runner_args: Vec::new(),
+            runner_args: runner_args.clone(),
             out: args.out.join(format!("case{n}")),
         })
         .collect();
