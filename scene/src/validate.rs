@@ -398,6 +398,46 @@ impl Scene {
                 }
             }
         }
+        // An initial particle must not overlap a grain (the wall contact would shoot it out:
+        // 0.4 m/s measured from a centre inside one, docs/RELIABILITY.md), nearest image along
+        // the periodic axes. Inserted particles avoid the walls by construction.
+        let image_periods: [Option<f64>; 2] = core::array::from_fn(|k| {
+            self.domain
+                .as_ref()
+                .filter(|dm| dm.periodic[k])
+                .map(|dm| dm.max_m[k] - dm.min_m[k])
+        });
+        for (i, x) in self.particles.positions_m.iter().enumerate() {
+            let r = 0.5 * self.particles.diameter_of(i);
+            for (j, c) in dem.cylinders.iter().enumerate() {
+                let axis_distance = (0..2)
+                    .map(|k| {
+                        let mut d = x[k] - c.center_m[k];
+                        if let Some(l) = image_periods[k] {
+                            d -= l * (d / l).round();
+                        }
+                        d * d
+                    })
+                    .sum::<f64>()
+                    .sqrt();
+                // Touching is allowed, to the rounding of the positions as written.
+                if axis_distance < (c.radius_m + r) * (1.0 - 1e-12) {
+                    let what = if axis_distance < c.radius_m {
+                        "lies inside"
+                    } else {
+                        "overlaps"
+                    };
+                    return Err(check.invalid(
+                        &format!("particles.positions_m[{i}]"),
+                        format!("{x:?}"),
+                        &format!(
+                            "{what} the grain dem.cylinders[{j}] (centre {axis_distance:e} m from its axis; it touches at {:e} m): move the particle out of the grain",
+                            c.radius_m + r
+                        ),
+                    ));
+                }
+            }
+        }
         // Initial particles must not overlap, also across a periodic side (sorted sweep along
         // x with the nearest image along the periodic axes: O(N log N); along a periodic x,
         // the particles within a diameter of the two ends are compared across the seam).
@@ -926,6 +966,40 @@ mod tests {
             // Issue 19 item 11: a huge value is shown with its exponent, not as 300 digits.
             assert!(!e.contains("0000000000"), "{key}: {e}");
         }
+    }
+
+    /// An initial particle in a grain, or overlapping one (also through the periodic side,
+    /// the grain's image at y + 1 mm), is refused naming the particle and the grain; one just
+    /// touching it loads (docs/RELIABILITY.md).
+    #[test]
+    fn an_initial_particle_in_a_grain_is_refused_naming_both() {
+        let scene = |y_m: f64| {
+            MINIMAL.replacen(
+                "positions_m = [[0.0, 0.0, 0.0]]",
+                &format!(
+                    "positions_m = [[0.1e-3, 0.5e-3, 0.0], [0.5e-3, {y_m:e}, 0.0]]
+                     [domain]
+min_m = [0.0, 0.0, -0.05e-3]
+max_m = [1e-3, 1e-3, 0.05e-3]
+                     periodic = [false, true, true]
+                     [dem]
+cylinders = [{{ center_m = [0.5e-3, 0.0], radius_m = 0.2e-3 }}]"
+                ),
+                1,
+            )
+        };
+        // Centre inside the grain; 5 um into it from the image side (touching at 0.21 mm).
+        for (y, what) in [(0.1e-3, "lies inside"), (0.795e-3, "overlaps")] {
+            let e = parse(&scene(y)).unwrap_err().to_string();
+            assert!(
+                e.contains("particles.positions_m[1]")
+                    && e.contains(what)
+                    && e.contains("dem.cylinders[0]"),
+                "{y}: {e}"
+            );
+        }
+        parse(&scene(0.79e-3)).unwrap();
+        parse(&scene(0.21e-3)).unwrap();
     }
 
     /// `run.name` names the default output folder and the run id: it may not escape
