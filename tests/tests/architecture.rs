@@ -11,6 +11,8 @@ use std::process::Command;
 const ALLOWED: &[(&str, &[&str])] = &[
     ("coupling-protocol", &[]),
     ("cfddem-scene", &["coupling-protocol"]),
+    // The C interface: the endpoint, and the scene it loads for the C side.
+    ("coupling-capi", &["coupling-protocol", "cfddem-scene"]),
     ("engine-kit", &["coupling-protocol", "cfddem-scene"]),
     (
         "fluid-solver",
