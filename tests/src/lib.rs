@@ -184,6 +184,98 @@ pub fn python_engine_unavailable() -> Option<String> {
     }
 }
 
+/// Where `cargo build -p coupling-capi` puts `libcfddem_coupling.so` and `.a`, built once per
+/// test process (as [`bin`] builds the binaries), so that a C engine links the current library.
+pub fn capi_library_dir() -> PathBuf {
+    static BUILT: OnceLock<()> = OnceLock::new();
+    BUILT.get_or_init(|| {
+        let status = Command::new(env!("CARGO"))
+            .args([
+                "build",
+                "--release",
+                "--quiet",
+                "-p",
+                "coupling-capi",
+                "--lib",
+            ])
+            .current_dir(root())
+            .status()
+            .expect("cargo runs");
+        assert!(status.success(), "building libcfddem_coupling failed");
+    });
+    target_dir().join("release")
+}
+
+/// Why the system C compiler `cc` cannot run here, or `None` when `cc --version` succeeds.
+pub fn c_compiler_unavailable() -> Option<String> {
+    match Command::new("cc").arg("--version").output() {
+        Ok(o) if o.status.success() => None,
+        Ok(o) => Some(format!("cc --version failed: {}", stderr(&o).trim())),
+        Err(e) => Some(format!(
+            "cc cannot be started ({e}); scripts/install-deps installs gcc"
+        )),
+    }
+}
+
+/// The C example fluid engine (`coupling-capi/examples/c/uniform_fluid.c`), compiled once per
+/// test process with `cc` as C99 (warnings are errors) against the current
+/// `libcfddem_coupling.so`, into the target folder; `Err` with the compiler's output when it
+/// does not compile.
+pub fn c_fluid_engine() -> Result<PathBuf, String> {
+    static BUILT: OnceLock<Result<PathBuf, String>> = OnceLock::new();
+    BUILT
+        .get_or_init(|| {
+            let lib = capi_library_dir();
+            let dir = target_dir().join("c-engines");
+            std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+            let exe = dir.join("uniform-fluid");
+            let capi = root().join("coupling-capi");
+            let o = Command::new("cc")
+                .args([
+                    "-std=c99",
+                    "-Wall",
+                    "-Wextra",
+                    "-pedantic",
+                    "-Werror",
+                    "-O2",
+                ])
+                .arg("-I")
+                .arg(capi.join("include"))
+                .arg(capi.join("examples/c/uniform_fluid.c"))
+                .arg("-L")
+                .arg(&lib)
+                .arg("-lcfddem_coupling")
+                .arg(format!("-Wl,-rpath,{}", lib.display()))
+                .arg("-lm")
+                .arg("-o")
+                .arg(&exe)
+                .output()
+                .map_err(|e| format!("cc: {e}"))?;
+            if o.status.success() {
+                Ok(exe)
+            } else {
+                Err(format!("cc failed on uniform_fluid.c:\n{}", stderr(&o)))
+            }
+        })
+        .clone()
+}
+
+/// Runs the conformance kit against `engine` in the role `role_flag` (`--fluid`, `--dem`) and
+/// requires every check to pass, showing the kit's lines when one does not. Returns the
+/// number of checks passed.
+pub fn assert_passes_the_kit(role_flag: &str, engine: &str) -> usize {
+    let o = conformance_kit(&[role_flag, engine]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    let checks = cfddem_tools::conformance::CHECKS.len();
+    let passed = out.lines().filter(|l| l.starts_with("PASS ")).count();
+    assert!(
+        o.status.success() && passed == checks,
+        "{engine}: {passed} of {checks} checks passed\n{out}{}",
+        stderr(&o)
+    );
+    passed
+}
+
 /// Set (to anything but "0") by `.ci/run`: a test that would skip for a missing engine
 /// dependency fails instead, so that CI always exercises every engine.
 pub const REQUIRE_ENGINES_ENV: &str = "CFDDEM_REQUIRE_ENGINES";

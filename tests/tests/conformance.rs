@@ -6,27 +6,14 @@ use cfddem_tests::*;
 use coupling_protocol::record::Recording;
 use std::process::Command;
 
-/// Runs the kit and requires every check to pass, showing the kit's lines when one does not.
-fn passes_the_kit(role_flag: &str, engine: &str) {
-    let o = conformance_kit(&[role_flag, engine]);
-    let out = String::from_utf8_lossy(&o.stdout);
-    let checks = cfddem_tools::conformance::CHECKS.len();
-    let passed = out.lines().filter(|l| l.starts_with("PASS ")).count();
-    assert!(
-        o.status.success() && passed == checks,
-        "{engine}: {passed} of {checks} checks passed\n{out}{}",
-        stderr(&o)
-    );
-}
-
 #[test]
 fn fluid_solver_passes_the_conformance_kit() {
-    passes_the_kit("--fluid", bin("fluid-solver").to_str().unwrap());
+    assert_passes_the_kit("--fluid", bin("fluid-solver").to_str().unwrap());
 }
 
 #[test]
 fn dem_solver_passes_the_conformance_kit() {
-    passes_the_kit("--dem", bin("dem-solver").to_str().unwrap());
+    assert_passes_the_kit("--dem", bin("dem-solver").to_str().unwrap());
 }
 
 #[test]
@@ -37,7 +24,7 @@ fn python_prescribed_flow_engine_passes_the_conformance_kit() {
             &reason,
         );
     }
-    passes_the_kit("--fluid", python_engine().to_str().unwrap());
+    assert_passes_the_kit("--fluid", python_engine().to_str().unwrap());
 }
 
 /// The kit fails an engine that does not speak the protocol, naming it: a kit that passes
