@@ -114,7 +114,8 @@
 
 /**
  * An endpoint of a coupled run, opaque to C: created by `cfddem_open`, freed by
- * `cfddem_close`. Not thread-safe: call its functions from one thread at a time.
+ * `cfddem_close`. Not thread-safe: call its functions from the thread that opened it only
+ * (its iceoryx2 ports are of the single-threaded `ipc` variant).
  */
 typedef struct CfddemEndpoint CfddemEndpoint;
 

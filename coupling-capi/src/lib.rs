@@ -82,7 +82,8 @@ pub const CFDDEM_FLUID_PRESCRIBED_FLOW: u32 = 1;
 pub const CFDDEM_FLUID_FINITE_VOLUME: u32 = 2;
 
 /// An endpoint of a coupled run, opaque to C: created by `cfddem_open`, freed by
-/// `cfddem_close`. Not thread-safe: call its functions from one thread at a time.
+/// `cfddem_close`. Not thread-safe: call its functions from the thread that opened it only
+/// (its iceoryx2 ports are of the single-threaded `ipc` variant).
 pub struct CfddemEndpoint {
     scene: Scene,
     medium: Medium,
