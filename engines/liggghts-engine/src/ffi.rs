@@ -6,11 +6,18 @@
 //! any command reaches LIGGGHTS (`crate::input`), and [`install_exit_report`] turns an exit
 //! from inside LIGGGHTS into one `liggghts-engine: error: ...` line on stderr (the runner shows
 //! that line), read from the LIGGGHTS log.
+//!
+//! On N MPI ranks every call that touches the instance is led by rank 0 and followed by the
+//! others in the same order ([`crate::mpi`]): [`Liggghts`] broadcasts each operation before
+//! performing it on rank 0, and [`Liggghts::perform`] performs it on a follower. Only the
+//! reads of this rank's own numbers ([`Liggghts::natoms`], [`Liggghts::nlocal`]) are not led.
 
 use std::ffi::{c_char, c_int, c_void, CString};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::OnceLock;
+
+use crate::mpi::{self, cfddem_lammps_open_world, Op, World};
 
 /// How to get the library, for the refusal of a build without it.
 pub const INSTALL_HINT: &str = "install Debian's LIGGGHTS library (scripts/install-liggghts, or apt-get install -y --no-install-recommends liggghts libliggghts-dev) and rebuild liggghts-engine";
@@ -24,7 +31,6 @@ use sys::*;
 mod sys {
     use std::ffi::{c_char, c_int, c_void};
     extern "C" {
-        pub fn lammps_open_no_mpi(argc: c_int, argv: *mut *mut c_char, ptr: *mut *mut c_void);
         pub fn lammps_close(ptr: *mut c_void);
         pub fn lammps_command(ptr: *mut c_void, cmd: *const c_char) -> *mut c_char;
         pub fn lammps_extract_atom(ptr: *mut c_void, name: *const c_char) -> *mut c_void;
@@ -55,9 +61,6 @@ use missing::*;
 #[allow(clippy::missing_safety_doc)]
 mod missing {
     use std::ffi::{c_char, c_int, c_void};
-    pub unsafe fn lammps_open_no_mpi(_: c_int, _: *mut *mut c_char, ptr: *mut *mut c_void) {
-        *ptr = std::ptr::null_mut();
-    }
     pub unsafe fn lammps_close(_: *mut c_void) {}
     pub unsafe fn lammps_command(_: *mut c_void, _: *const c_char) -> *mut c_char {
         unreachable!("no LIGGGHTS instance without the library")
@@ -98,21 +101,22 @@ const GATHER_DOUBLE: c_int = 1;
 const FIX_PER_ATOM: c_int = 1;
 const FIX_ARRAY: c_int = 2;
 
-/// One LIGGGHTS instance (serial: `MPI_COMM_WORLD` of this one process).
+/// One LIGGGHTS instance on all ranks of `MPI_COMM_WORLD` (one rank without `mpirun`).
 pub struct Liggghts {
     handle: *mut c_void,
+    world: World,
 }
 
 impl Liggghts {
-    /// Starts LIGGGHTS with its screen output off and its log in `log`. Initialises MPI as a
-    /// singleton when nobody has (no `mpirun` needed).
-    pub fn open(log: &Path) -> Result<Self, String> {
+    /// Starts LIGGGHTS on every rank with its screen output off and its log in `log` (written
+    /// by rank 0). Called on rank 0, which leads the others ([`crate::mpi::follow`]).
+    pub fn open(log: &Path, world: World) -> Result<Self, String> {
         if !LINKED {
             return Err(format!(
                 "this liggghts-engine was built without libliggghts.so: {INSTALL_HINT}"
             ));
         }
-        let args = [
+        let args: Vec<String> = [
             "liggghts-engine",
             "-screen",
             "none",
@@ -122,21 +126,63 @@ impl Liggghts {
             "-log",
             &log.display().to_string(),
         ]
-        .map(|a| CString::new(a).expect("no NUL in the arguments"));
+        .map(str::to_owned)
+        .into();
+        lead(world, || Op::Open(args.clone()));
+        Self::open_with(world, &args)
+    }
+
+    /// A follower's instance, with rank 0's arguments (LIGGGHTS writes the log on rank 0 only).
+    pub(crate) fn open_follower(world: World, args: &[String]) -> Result<Self, String> {
+        Self::open_with(world, args)
+    }
+
+    fn open_with(world: World, args: &[String]) -> Result<Self, String> {
+        let args: Vec<CString> = args
+            .iter()
+            .map(|a| CString::new(a.as_str()).expect("no NUL in the arguments"))
+            .collect();
         let mut argv: Vec<*mut c_char> = args.iter().map(|a| a.as_ptr() as *mut c_char).collect();
         let mut handle = std::ptr::null_mut();
         // SAFETY: argv holds argc valid C strings that outlive the call (LAMMPS copies what it
-        // keeps); handle receives the instance.
-        unsafe { lammps_open_no_mpi(argv.len() as c_int, argv.as_mut_ptr(), &mut handle) };
+        // keeps); handle receives the instance. Collective: every rank calls it.
+        unsafe { cfddem_lammps_open_world(argv.len() as c_int, argv.as_mut_ptr(), &mut handle) };
         if handle.is_null() {
-            return Err("lammps_open_no_mpi returned no instance".into());
+            return Err("lammps_open returned no instance".into());
         }
-        Ok(Self { handle })
+        Ok(Self { handle, world })
     }
 
-    /// Runs one input command. A command LIGGGHTS refuses ends the process (see the module
-    /// note), so only commands built from a checked scene are passed here.
+    fn lead(&self, op: impl FnOnce() -> Op) {
+        lead(self.world, op)
+    }
+
+    /// A follower: performs one operation rank 0 leads (the same call rank 0 makes).
+    pub(crate) fn perform(&mut self, op: &Op) -> Result<(), String> {
+        match op {
+            Op::Command(c) => self.command_here(c),
+            Op::Gather { name, count } => {
+                self.gather_here(name, *count);
+            }
+            Op::SetFix { fix, cols, table } => self.set_fix_here(fix, *cols, table)?,
+            Op::Present { expected } => {
+                self.present_here(*expected);
+            }
+            Op::Open(_) | Op::Close | Op::Stop => {
+                return Err(format!("{op:?} is not an operation on an open instance"))
+            }
+        }
+        Ok(())
+    }
+
+    /// Runs one input command (on every rank). A command LIGGGHTS refuses ends the process
+    /// (see the module note), so only commands built from a checked scene are passed here.
     pub fn command(&mut self, cmd: &str) {
+        self.lead(|| Op::Command(cmd.to_owned()));
+        self.command_here(cmd);
+    }
+
+    fn command_here(&mut self, cmd: &str) {
         tracing::debug!("liggghts: {cmd}");
         let c = CString::new(cmd).expect("no NUL in a LIGGGHTS command");
         // SAFETY: valid instance and C string; the returned pointer is LIGGGHTS' own (the
@@ -144,13 +190,13 @@ impl Liggghts {
         unsafe { lammps_command(self.handle, c.as_ptr()) };
     }
 
-    /// Number of atoms in the system.
+    /// Number of atoms in the system (all ranks').
     pub fn natoms(&self) -> usize {
         // SAFETY: valid instance.
         unsafe { lammps_get_natoms(self.handle) }.max(0) as usize
     }
 
-    /// Atoms owned by this process (all of them, serially).
+    /// Atoms owned by this rank.
     pub fn nlocal(&self) -> usize {
         let name = CString::new("nlocal").unwrap();
         // SAFETY: `nlocal` is an int of the instance.
@@ -164,8 +210,19 @@ impl Liggghts {
     }
 
     /// `count` doubles per atom of the per-atom quantity `name` (`x`, `v`, `radius`, `rmass`,
-    /// ...), ordered by atom id 1..=natoms. Needs consecutive ids and an atom map.
+    /// ...) of all ranks' atoms, ordered by atom id 1..=natoms (`lammps_gather_atoms`, an
+    /// `MPI_Allreduce` over the ranks). Needs consecutive ids and an atom map: LIGGGHTS
+    /// returns without the collective on rank 0 alone otherwise, so this is called only once
+    /// every atom is known to be there ([`Liggghts::present`]).
     pub fn gather(&self, name: &str, count: usize) -> Vec<f64> {
+        self.lead(|| Op::Gather {
+            name: name.to_owned(),
+            count,
+        });
+        self.gather_here(name, count)
+    }
+
+    fn gather_here(&self, name: &str, count: usize) -> Vec<f64> {
         let mut data = vec![0.0f64; self.natoms() * count];
         let c = CString::new(name).unwrap();
         // SAFETY: data holds natoms * count doubles, as lammps_gather_atoms writes.
@@ -181,8 +238,8 @@ impl Liggghts {
         data
     }
 
-    /// Atom ids of the local atoms, in local order.
-    pub fn local_ids(&self) -> Vec<i32> {
+    /// Atom ids of this rank's atoms, in local order (rank-local: `lammps_extract_atom`).
+    fn local_ids(&self) -> Vec<i32> {
         let c = CString::new("id").unwrap();
         let n = self.nlocal();
         // SAFETY: atom->tag is an int array of at least nlocal entries.
@@ -194,13 +251,40 @@ impl Liggghts {
         unsafe { std::slice::from_raw_parts(p, n) }.to_vec()
     }
 
-    /// Writes `value(id)` into the per-atom array of fix `fix` (a `fix property/atom` of `C`
-    /// columns), for every local atom.
-    pub fn set_fix_per_atom<const C: usize>(
+    /// Which of atoms 1..=`expected` exist on some rank (slot `id - 1`; collective).
+    pub fn present(&self, expected: usize) -> Vec<bool> {
+        self.lead(|| Op::Present { expected });
+        self.present_here(expected)
+    }
+
+    fn present_here(&self, expected: usize) -> Vec<bool> {
+        let mut here = vec![0 as c_int; expected];
+        for id in self.local_ids() {
+            if let Some(slot) = here.get_mut((id - 1) as usize) {
+                *slot = 1;
+            }
+        }
+        self.world.max_over_ranks(&mut here);
+        here.into_iter().map(|h| h != 0).collect()
+    }
+
+    /// Writes the per-atom array of fix `fix` (a `fix property/atom` of `cols` columns) from
+    /// `table`, whose row `id - 1` holds atom `id`'s values: every rank writes its own atoms.
+    pub fn set_fix_per_atom(
         &mut self,
         fix: &str,
-        mut value: impl FnMut(i32) -> [f64; C],
+        cols: usize,
+        table: &[f64],
     ) -> Result<(), String> {
+        self.lead(|| Op::SetFix {
+            fix: fix.to_owned(),
+            cols,
+            table: table.to_vec(),
+        });
+        self.set_fix_here(fix, cols, table)
+    }
+
+    fn set_fix_here(&mut self, fix: &str, cols: usize, table: &[f64]) -> Result<(), String> {
         let ids = self.local_ids();
         let c = CString::new(fix).unwrap();
         // SAFETY: valid instance; the fix's array_atom pointer (double**), or null.
@@ -211,10 +295,12 @@ impl Liggghts {
             return Err(format!("LIGGGHTS has no per-atom array for fix {fix}"));
         }
         for (i, id) in ids.iter().enumerate() {
-            let v = value(*id);
-            // SAFETY: array_atom has at least nlocal rows of C doubles (the fix was declared
-            // with C values and grows with the atom arrays), and nothing in LIGGGHTS runs
-            // while we write.
+            let Some(v) = table.get((*id as usize - 1) * cols..*id as usize * cols) else {
+                return Err(format!("fix {fix}: no row for atom {id}"));
+            };
+            // SAFETY: array_atom has at least nlocal rows of `cols` doubles (the fix was
+            // declared with that many values and grows with the atom arrays), and nothing in
+            // LIGGGHTS runs while we write.
             unsafe {
                 let row = *rows.add(i);
                 for (k, vk) in v.iter().enumerate() {
@@ -226,9 +312,17 @@ impl Liggghts {
     }
 }
 
+/// Rank 0 of several: broadcasts the operation the caller performs next (built only then).
+fn lead(world: World, op: impl FnOnce() -> Op) {
+    if world.is_root() && world.is_parallel() {
+        mpi::lead(&op());
+    }
+}
+
 impl Drop for Liggghts {
     fn drop(&mut self) {
-        // SAFETY: the instance is valid and dropped once.
+        self.lead(|| Op::Close);
+        // SAFETY: the instance is valid and dropped once (collective: every rank drops it).
         unsafe { lammps_close(self.handle) };
     }
 }

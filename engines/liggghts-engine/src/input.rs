@@ -45,8 +45,15 @@ pub struct LiggghtsInput {
     pub reduced_gravity_m_s2: [f64; 3],
 }
 
-/// Builds the LIGGGHTS input of `scene` (read from `path`), or refuses the scene.
+/// Builds the LIGGGHTS input of `scene` (read from `path`) for one process, or refuses the
+/// scene.
 pub fn build(scene: &Scene, path: &Path) -> Result<LiggghtsInput, SceneRefusal> {
+    build_on(scene, path, 1)
+}
+
+/// [`build`] for `ranks` MPI ranks: the same commands but the processor grid
+/// ([`processor_grid`]).
+pub fn build_on(scene: &Scene, path: &Path, ranks: usize) -> Result<LiggghtsInput, SceneRefusal> {
     let refuse = |key: &str, value: String, reason: &str| SceneRefusal {
         path: path.to_owned(),
         key: key.to_owned(),
@@ -99,7 +106,8 @@ pub fn build(scene: &Scene, path: &Path) -> Result<LiggghtsInput, SceneRefusal> 
     push(format!("boundary {boundary}"));
     push("newton off".into());
     push("communicate single vel yes".into());
-    push("processors 1 1 1".into());
+    let [px, py, pz] = processor_grid(ranks, &p.positions_m, d, lo, hi);
+    push(format!("processors {px} {py} {pz}"));
     push(format!(
         "region domain block {:e} {:e} {:e} {:e} {:e} {:e} units box",
         lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]
@@ -245,6 +253,56 @@ pub fn build(scene: &Scene, path: &Path) -> Result<LiggghtsInput, SceneRefusal> 
         commands: c,
         reduced_gravity_m_s2: g,
     })
+}
+
+/// The grid of `ranks` sub-domains (`processors px py pz`): LIGGGHTS' rule, the grid whose
+/// sub-domains have the least surface (ghost atoms to exchange), applied to the particles'
+/// starting bounding box (grown by a diameter) rather than to the whole box, and splitting no
+/// axis along which the particles span less than half of the box: LIGGGHTS cuts the box
+/// evenly, so a cut through empty space (the fluid above a bed) gives a rank no particles.
+/// When every grid would cut such an axis, the least-surface grid of the bounding box is
+/// taken (correct, only less balanced). One rank: `1 1 1`.
+pub fn processor_grid(
+    ranks: usize,
+    positions: &[[f64; 3]],
+    diameter_m: f64,
+    lo: [f64; 3],
+    hi: [f64; 3],
+) -> [usize; 3] {
+    let ranks = ranks.max(1);
+    let mut extent = [0.0f64; 3];
+    for k in 0..3 {
+        let (a, b) = positions
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+                (a.min(x[k]), b.max(x[k]))
+            });
+        let box_k = hi[k] - lo[k];
+        extent[k] = if a <= b {
+            (b - a + diameter_m).min(box_k)
+        } else {
+            box_k
+        };
+    }
+    let splittable: [bool; 3] = core::array::from_fn(|k| extent[k] >= 0.5 * (hi[k] - lo[k]));
+    let mut best: Option<(bool, f64, [usize; 3])> = None;
+    for px in (1..=ranks).rev().filter(|p| ranks % p == 0) {
+        for py in (1..=ranks / px).rev().filter(|p| (ranks / px) % p == 0) {
+            let grid = [px, py, ranks / px / py];
+            let s: [f64; 3] = core::array::from_fn(|k| extent[k] / grid[k] as f64);
+            let area = s[0] * s[1] + s[1] * s[2] + s[0] * s[2];
+            let allowed = (0..3).all(|k| grid[k] == 1 || splittable[k]);
+            // Allowed grids first, then the least surface; of equals, the one cutting x most.
+            let better = match best {
+                None => true,
+                Some((ok, a, _)) => (allowed && !ok) || (allowed == ok && area < a * (1.0 - 1e-12)),
+            };
+            if better {
+                best = Some((allowed, area, grid));
+            }
+        }
+    }
+    best.map_or([1, 1, 1], |b| b.2)
 }
 
 /// Axis positions of a z cylinder and of each periodic image whose surface comes within
@@ -458,6 +516,33 @@ fn check_supported(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_processor_grid_splits_where_the_particles_are() {
+        // A bed 200 um wide and 40 um high in a box 1 mm high (cases/engines/settling-bed.toml):
+        // never cut along z, where the box is mostly water.
+        let bed: Vec<[f64; 3]> = (0..10)
+            .flat_map(|i| (0..3).map(move |j| [i as f64 * 2e-5, i as f64 * 2e-5, j as f64 * 2e-5]))
+            .collect();
+        let (lo, hi) = ([0.0; 3], [2.15e-4, 2.15e-4, 1e-3]);
+        assert_eq!(processor_grid(1, &bed, 2e-5, lo, hi), [1, 1, 1]);
+        assert_eq!(processor_grid(2, &bed, 2e-5, lo, hi), [2, 1, 1]);
+        assert_eq!(processor_grid(4, &bed, 2e-5, lo, hi), [2, 2, 1]);
+        assert_eq!(processor_grid(3, &bed, 2e-5, lo, hi), [3, 1, 1]);
+        // A column filling a tall box is cut along its height.
+        let column: Vec<[f64; 3]> = (0..50).map(|j| [1e-5, 1e-5, j as f64 * 2e-5]).collect();
+        let hi = [2e-5, 2e-5, 1e-3];
+        assert_eq!(processor_grid(2, &column, 2e-5, lo, hi), [1, 1, 2]);
+        // One particle: no axis is filled; the least surface of its own box.
+        assert_eq!(
+            processor_grid(2, &[[0.5, 0.5, 0.5]], 0.1, [0.0; 3], [1.0; 3]),
+            [2, 1, 1]
+        );
+        assert_eq!(
+            processor_grid(7, &[], 0.1, [0.0; 3], [1.0, 1.0, 9.0]),
+            [1, 1, 7]
+        );
+    }
 
     const BED: &str = r#"
 [run]

@@ -4,13 +4,15 @@
 //!
 //! - [`input`]: the scene as LIGGGHTS commands, or a refusal naming the key LIGGGHTS lacks;
 //! - [`ffi`]: the C functions of `library.h` and a safe [`ffi::Liggghts`] instance;
-//! - [`run`]: the coupled step loop;
+//! - [`mpi`]: the engine on N MPI ranks, rank 0 leading the others' LIGGGHTS calls;
+//! - [`run`]: the coupled step loop (on rank 0);
 //! - [`state`], [`output`]: the particles read back, and `dem-solver`'s CSV columns.
 //! - [`compare`]: two DEM engines' outputs of one scene, side by side.
 
 pub mod compare;
 pub mod ffi;
 pub mod input;
+pub mod mpi;
 pub mod output;
 pub mod run;
 pub mod state;

@@ -1,5 +1,6 @@
 use clap::Parser;
 use engine_kit::cli::{exit_code, init_logging, EngineArgs};
+use liggghts_engine::mpi::{self, World};
 use std::process::ExitCode;
 
 /// DEM engine of the nZVI CFD-DEM co-simulation, backed by LIGGGHTS 3.8.
@@ -11,6 +12,9 @@ use std::process::ExitCode;
 /// coupling.drag_update = "substep"). Refuses, naming the key, what LIGGGHTS cannot do here
 /// (JKR, wall cohesion, Coulomb, insertion, outlet).
 /// Writes dem_timeseries.csv, particles.csv and log.liggghts to --out. Logs go to stderr.
+///
+/// Runs on N MPI ranks under `mpirun -np N liggghts-engine ...` (docs/SCALING.md): rank 0
+/// speaks the coupling protocol and writes the outputs, the others follow its LIGGGHTS calls.
 #[derive(Parser, Debug)]
 #[command(version, about, long_about)]
 struct Args {
@@ -19,15 +23,34 @@ struct Args {
 }
 
 fn main() -> ExitCode {
+    let world = match World::init() {
+        Ok(w) => w,
+        Err(e) => {
+            eprintln!("liggghts-engine: error: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    if !world.is_root() {
+        // The followers take everything from rank 0: no arguments, no files, no logs.
+        return ExitCode::from(mpi::follow(world) as u8);
+    }
     init_logging();
-    let args = Args::parse();
-    let result = liggghts_engine::run(&args.engine);
+    let args = match Args::try_parse() {
+        Ok(a) => a,
+        Err(e) => {
+            world.stop();
+            e.exit()
+        }
+    };
+    let result = liggghts_engine::run(&args.engine, world);
     liggghts_engine::ffi::mark_finished();
-    exit_code(liggghts_engine::ENGINE_NAME, result, |e| {
+    let code = exit_code(liggghts_engine::ENGINE_NAME, result, |e| {
         use liggghts_engine::run::EngineError;
         matches!(
             e,
             EngineError::Scene(_) | EngineError::Refused(_) | EngineError::CannotResume(_)
         )
-    })
+    });
+    world.stop();
+    code
 }

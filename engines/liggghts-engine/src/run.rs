@@ -4,6 +4,7 @@
 
 use crate::ffi::{self, Liggghts};
 use crate::input::{self, SceneRefusal, FLUID_COLUMNS, FLUID_FORCE_FIX};
+use crate::mpi::World;
 use crate::output::DemOutput;
 use crate::state::ParticleArrays;
 use cfddem_scene::{DragUpdate, SceneError};
@@ -54,8 +55,9 @@ pub enum EngineError {
     CannotResume(String),
 }
 
-/// Runs the DEM side of a coupled run to the end time, with LIGGGHTS doing the particle physics.
-pub fn run(args: &EngineArgs) -> Result<(), EngineError> {
+/// Runs the DEM side of a coupled run to the end time, with LIGGGHTS doing the particle physics
+/// on every rank of `world` (this is rank 0: it leads the others, [`crate::mpi`]).
+pub fn run(args: &EngineArgs, world: World) -> Result<(), EngineError> {
     if let Some(from) = &args.resume {
         return Err(EngineError::CannotResume(from.display().to_string()));
     }
@@ -63,12 +65,12 @@ pub fn run(args: &EngineArgs) -> Result<(), EngineError> {
     // Held to the end of the run: a second DEM engine on this folder is refused.
     let _lock = lock_folder(&args.out, "dem")?;
     // Refuse what LIGGGHTS cannot do before anything starts, naming the key.
-    let lig_input = input::build(&scene, &args.case)?;
+    let lig_input = input::build_on(&scene, &args.case, world.size)?;
     let out_err = OutputError::at(&args.out);
     let output = DemOutput::create(&args.out).map_err(out_err)?;
     let log = args.out.join("log.liggghts");
     ffi::install_exit_report(&log);
-    let mut lmp = Liggghts::open(&log).map_err(EngineError::Liggghts)?;
+    let mut lmp = Liggghts::open(&log, world).map_err(EngineError::Liggghts)?;
     for c in &lig_input.commands {
         lmp.command(c);
     }
@@ -86,6 +88,7 @@ pub fn run(args: &EngineArgs) -> Result<(), EngineError> {
     p.read(&lmp);
     tracing::info!(
         particles = p.len(),
+        ranks = world.size,
         reduced_gravity_m_s2 = ?lig_input.reduced_gravity_m_s2,
         "LIGGGHTS set up (log: {})",
         log.display()
@@ -151,32 +154,43 @@ impl LiggghtsEngine {
         Ok(())
     }
 
-    /// Hands the fluid's answer to LIGGGHTS as the per-atom fluid force of the interval.
+    /// Hands the fluid's answer to LIGGGHTS as the per-atom fluid force of the interval (row
+    /// `id` of the table is protocol id `id`, atom `id + 1`; every rank takes its own atoms').
     fn set_fluid_force(&mut self) -> Result<(), EngineError> {
         let fluid = &self.fluid;
+        let mut table = vec![0.0; fluid.len() * FLUID_COLUMNS];
+        let rows = table.chunks_exact_mut(FLUID_COLUMNS).zip(fluid);
         match self.drag_update {
             DragUpdate::Interval => {
                 // Held for the interval: the momentum received is exactly F dt_fluid.
                 for (j, f) in self.p.momentum_from_fluid.iter_mut().zip(fluid) {
                     *j = core::array::from_fn(|k| (f.drag[k] + f.pressure[k]) * self.dt_fluid);
                 }
-                self.lmp.set_fix_per_atom(FLUID_FORCE_FIX, |id| {
-                    let f = &fluid[(id - 1) as usize];
-                    let mut row = [0.0; FLUID_COLUMNS];
-                    for (k, r) in row.iter_mut().take(3).enumerate() {
-                        *r = f.drag[k] + f.pressure[k];
+                for (row, f) in rows {
+                    for k in 0..3 {
+                        row[k] = f.drag[k] + f.pressure[k];
                     }
-                    row
-                })
+                }
             }
-            DragUpdate::Substep => self.lmp.set_fix_per_atom(FLUID_FORCE_FIX, |id| {
-                let f = &fluid[(id - 1) as usize];
-                let (u, fp) = (f.velocity, f.pressure);
-                [u[0], u[1], u[2], f.drag_coefficient, fp[0], fp[1], fp[2]]
-            }),
+            DragUpdate::Substep => {
+                for (row, f) in rows {
+                    let (u, fp) = (f.velocity, f.pressure);
+                    row.copy_from_slice(&[
+                        u[0],
+                        u[1],
+                        u[2],
+                        f.drag_coefficient,
+                        fp[0],
+                        fp[1],
+                        fp[2],
+                    ]);
+                }
+            }
             DragUpdate::Exponential => unreachable!("refused by input::check_supported"),
         }
-        .map_err(EngineError::Liggghts)
+        self.lmp
+            .set_fix_per_atom(FLUID_FORCE_FIX, FLUID_COLUMNS, &table)
+            .map_err(EngineError::Liggghts)
     }
 }
 
@@ -326,18 +340,15 @@ fn substep_momentum(
 }
 
 /// LIGGGHTS drops atoms that cross a non-periodic side (`thermo_modify lost ignore`); the
-/// engine reports them instead, naming the first missing particle.
+/// engine reports them instead, naming the first missing particle. Checked before any gather,
+/// which needs every atom (`Liggghts::gather`).
 fn check_all_present(lmp: &Liggghts, expected: usize, time_s: f64) -> Result<(), EngineError> {
     let n = lmp.natoms();
     if n == expected {
         return Ok(());
     }
-    let mut present = vec![false; expected];
-    for id in lmp.local_ids() {
-        if let Some(slot) = present.get_mut((id - 1) as usize) {
-            *slot = true;
-        }
-    }
+    // Over all ranks: an atom lost on one is not on another.
+    let present = lmp.present(expected);
     let first = present.iter().position(|&here| !here).unwrap_or(0) as u64;
     Err(EngineError::LeftDomain {
         lost: expected.saturating_sub(n),

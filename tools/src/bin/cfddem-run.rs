@@ -51,7 +51,11 @@ struct Args {
     /// scene without [fluid] (a dry scene) starts no fluid engine and refuses this option.
     #[arg(long, value_name = "CMD")]
     fluid: Option<String>,
-    /// DEM engine command (program and arguments). Default: this build's dem-solver.
+    /// DEM engine command (program and arguments, split at whitespace). Default: this build's
+    /// dem-solver. An MPI launcher runs the DEM on N ranks, e.g. "mpirun -np 2
+    /// target/liggghts/release/liggghts-engine" (scripts/run-case --dem-ranks N builds that
+    /// command; docs/SCALING.md); it runs in a process group of its own, so that a Ctrl-C
+    /// reaches it once, through this runner.
     #[arg(long, value_name = "CMD")]
     dem: Option<String>,
     /// Output folder. Default: results/<run.name of the scene>. It must be empty (lock files
@@ -120,6 +124,8 @@ struct Engine {
     side: &'static str,
     program: String,
     child: Child,
+    /// The engine leads a process group of its own (an MPI launcher and its ranks).
+    own_group: bool,
     status: Option<ExitStatus>,
     last_lines: Arc<Mutex<Vec<String>>>,
     log_thread: Option<std::thread::JoinHandle<()>>,
@@ -132,11 +138,20 @@ impl Engine {
         extra: &[String],
         display: &Arc<Display>,
     ) -> Result<Engine, String> {
-        let mut child = Command::new(&command[0])
-            .args(&command[1..])
+        let own_group = is_mpi_launcher(&command[0]);
+        let mut cmd = Command::new(&command[0]);
+        cmd.args(&command[1..])
             .args(extra)
             .stdin(Stdio::null())
-            .stderr(Stdio::piped())
+            .stderr(Stdio::piped());
+        if own_group {
+            // An MPI launcher ends its job in order on one SIGINT (SIGTERM to the ranks), but
+            // exits at once on a second one, leaving its ranks behind: out of the terminal's
+            // process group, a Ctrl-C reaches it once, forwarded by this runner
+            // (docs/SCALING.md, "Stopping").
+            std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
+        }
+        let mut child = cmd
             .spawn()
             .map_err(|e| format!("cannot start the {side} engine '{}': {e}", command[0]))?;
         let last_lines = Arc::new(Mutex::new(Vec::new()));
@@ -157,6 +172,7 @@ impl Engine {
             side,
             program: command[0].clone(),
             child,
+            own_group,
             status: None,
             last_lines,
             log_thread: Some(log_thread),
@@ -172,8 +188,16 @@ impl Engine {
 
     fn signal(&self, signal: libc::c_int) {
         if self.status.is_none() {
-            // SAFETY: kill(2) on our own child's pid.
-            unsafe { libc::kill(self.child.id() as libc::pid_t, signal) };
+            let pid = self.child.id() as libc::pid_t;
+            // SIGKILL goes to the whole group of an engine that leads one (an MPI launcher's
+            // ranks with it); any other signal to the engine itself, which forwards it.
+            let target = if self.own_group && signal == libc::SIGKILL {
+                -pid
+            } else {
+                pid
+            };
+            // SAFETY: kill(2) on our own child's pid, or on the process group it leads.
+            unsafe { libc::kill(target, signal) };
         }
     }
 
@@ -669,6 +693,15 @@ fn engine_command(side: &str, given: Option<&str>, default: &str) -> Result<Vec<
         return Err(format!("the {side} engine binary '{program}' was not found (give a path, or a program on PATH, with --{side})"));
     }
     Ok(words)
+}
+
+/// Whether an engine command starts with an MPI launcher (`mpirun -np 2 liggghts-engine`).
+fn is_mpi_launcher(program: &str) -> bool {
+    let name = Path::new(program)
+        .file_name()
+        .and_then(|n| n.to_str())
+        .unwrap_or(program);
+    matches!(name, "mpirun" | "mpiexec" | "orterun")
 }
 
 fn find_program(program: &str) -> Option<PathBuf> {
