@@ -7,16 +7,24 @@
 #include <limits.h>
 #include <mpi.h>
 #include <stdint.h>
+#include <stdlib.h>
 #include <time.h>
 
 #include <liggghts/library.h>
 
 /* MPI_SUCCESS, or MPI's error code. Initialises MPI when nobody has: under mpirun every rank
- * joins MPI_COMM_WORLD; a plain start is a singleton world of one. */
+ * joins MPI_COMM_WORLD; a plain start is a singleton world of one.
+ *
+ * A rank waiting in a collective yields its core (OpenMPI's mpi_yield_when_idle) unless the
+ * user set the parameter: the ranks share the cores with the fluid engine and with whatever
+ * else runs, and a rank spinning on a core its peer needs makes every LIGGGHTS step wait for
+ * the scheduler (the settling bed on 2 ranks of a loaded 2-core machine: 53 s spinning, 10 s
+ * yielding; docs/SCALING.md). */
 int cfddem_mpi_init(int *rank, int *size) {
   int initialized = 0;
   MPI_Initialized(&initialized);
   if (!initialized) {
+    setenv("OMPI_MCA_mpi_yield_when_idle", "1", 0);
     /* Only the main thread calls MPI (iceoryx2's threads never do). */
     int provided = 0;
     int rc = MPI_Init_thread(NULL, NULL, MPI_THREAD_FUNNELED, &provided);

@@ -286,8 +286,11 @@ pub fn processor_grid(
     }
     let splittable: [bool; 3] = core::array::from_fn(|k| extent[k] >= 0.5 * (hi[k] - lo[k]));
     let mut best: Option<(bool, f64, [usize; 3])> = None;
-    for px in (1..=ranks).rev().filter(|p| ranks % p == 0) {
-        for py in (1..=ranks / px).rev().filter(|p| (ranks / px) % p == 0) {
+    for px in (1..=ranks).rev().filter(|p| ranks.is_multiple_of(*p)) {
+        for py in (1..=ranks / px)
+            .rev()
+            .filter(|p| (ranks / px).is_multiple_of(*p))
+        {
             let grid = [px, py, ranks / px / py];
             let s: [f64; 3] = core::array::from_fn(|k| extent[k] / grid[k] as f64);
             let area = s[0] * s[1] + s[1] * s[2] + s[0] * s[2];

@@ -2,9 +2,12 @@
 //! (contacts, held drag), cases/engines/cylinder-graze.toml (cylinders, periodic images) and
 //! cases/validation/settling-particles.toml (substep drag) under the same prescribed-flow fluid, the conformance kit, and the refusal of a scene it cannot run. Every test skips, printing why, when this build has no libliggghts.so.
 
+mod common;
+
+use common::{engine, main_binaries, root, scratch, skip};
 use liggghts_engine::compare::{compare, RowAgreement, Table};
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
@@ -21,71 +24,6 @@ const POSITION_TOLERANCE_M: f64 = 1e-7;
 /// Largest relative difference of the kinetic energy allowed, while the bed moves (seen:
 /// 0.1 % up to 4 ms; the engines differ in how friction is capped, docs/ENGINES.md).
 const KINETIC_ENERGY_TOLERANCE: f64 = 0.01;
-
-fn skip() -> bool {
-    if liggghts_engine::ffi::LINKED {
-        return false;
-    }
-    // CI sets CFDDEM_REQUIRE_ENGINES (tests/src/lib.rs): there a skip is a failure.
-    assert!(
-        std::env::var_os("CFDDEM_REQUIRE_ENGINES").is_none_or(|v| v == "0"),
-        "liggghts-engine tests: this build has no libliggghts.so and CFDDEM_REQUIRE_ENGINES \
-         forbids skipping; {}",
-        liggghts_engine::ffi::INSTALL_HINT
-    );
-    // Straight to stderr, past the harness's capture, so that the reason is seen.
-    let _ = writeln!(
-        std::io::stderr(),
-        "liggghts-engine tests: skipped: this build has no libliggghts.so; {}",
-        liggghts_engine::ffi::INSTALL_HINT
-    );
-    true
-}
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../..")
-        .canonicalize()
-        .unwrap()
-}
-
-fn engine() -> PathBuf {
-    PathBuf::from(env!("CARGO_BIN_EXE_liggghts-engine"))
-}
-
-/// The main workspace's release binaries (runner, fluid-solver, dem-solver, conformance),
-/// built as scripts/run-case builds them, into the main target folder.
-fn main_binaries() -> PathBuf {
-    let root = root();
-    let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
-    let status = Command::new(cargo)
-        .env_remove("CARGO_TARGET_DIR")
-        .args(["build", "--release", "--quiet", "--manifest-path"])
-        .arg(root.join("Cargo.toml"))
-        .args([
-            "-p",
-            "cfddem-tools",
-            "-p",
-            "fluid-solver",
-            "-p",
-            "dem-solver",
-            "--bins",
-        ])
-        .status()
-        .expect("cargo runs");
-    assert!(
-        status.success(),
-        "building the main workspace's binaries failed"
-    );
-    root.join("target/release")
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
 
 /// Runs the scene through the runner with the given DEM command; returns the wall time, s.
 fn run_case(bin: &Path, case: &Path, out: &Path, dem: Option<&Path>) -> f64 {
