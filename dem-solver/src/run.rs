@@ -11,6 +11,7 @@ use engine_kit::checkpoint::{self as ckpt, CheckpointError};
 use engine_kit::cli::EngineArgs;
 use engine_kit::drive::{drive, drive_alone, CoupledEngine, SoloEngine};
 use engine_kit::output::{lock_folder, OutputError};
+use engine_kit::timing::EngineCost;
 use std::path::PathBuf;
 
 pub const ENGINE_NAME: &str = "dem-solver";
@@ -139,10 +140,12 @@ impl DemEngine {
         self.sim.advance_interval(n)?;
         let done = n + 1;
         if done.is_multiple_of(self.output_every) || done == self.steps {
+            let t0 = std::time::Instant::now();
             let snapshot = done.is_multiple_of(self.snapshot_every) || done == self.steps;
             self.output
                 .write(&self.sim, snapshot)
                 .map_err(OutputError::at(&self.out))?;
+            self.sim.add_output_time(t0.elapsed());
         }
         Ok(())
     }
@@ -207,6 +210,10 @@ impl CoupledEngine for DemEngine {
     fn status(&self) -> (f64, u64) {
         (self.sim.state.time_s, self.sim.state.particles.len() as u64)
     }
+
+    fn cost(&self) -> Option<EngineCost> {
+        Some(self.sim.cost().report())
+    }
 }
 
 /// The DEM alone (a dry scene): the same steps and outputs, no messages.
@@ -242,6 +249,10 @@ impl SoloEngine for DemEngine {
 
     fn status(&self) -> (f64, u64) {
         (self.sim.state.time_s, self.sim.state.particles.len() as u64)
+    }
+
+    fn cost(&self) -> Option<EngineCost> {
+        Some(self.sim.cost().report())
     }
 }
 

@@ -16,6 +16,9 @@
 //! | outlet, inlet, domain and finiteness checks | `simulation/boundaries.rs` |
 //! | insertion | `simulation/insertion.rs` |
 //! | immobile particles | `simulation/attachment.rs` |
+//!
+//! Every stage ends its phase on the run's cost clock and counts the models it evaluated
+//! (`simulation/cost.rs`): the DEM's part of the cost breakdown of `run.json`.
 
 use crate::contact::{ContactParamError, ContactState};
 use crate::coulomb::{CoulombCells, CoulombRepulsion, Periodicity};
@@ -24,12 +27,14 @@ use crate::particles::ParticleSet;
 use crate::physics::{rayleigh_time_step_s, ParticleLaws, WallLaws};
 use crate::walls::Wall;
 use cfddem_scene::{Scene, SizeDistribution};
+use cost::DemPhase;
 use coupling_protocol::FluidSample;
 use forces::ForcePass;
 use insertion::InsertionState;
 use nalgebra::Vector3;
 use pair_pass::PairOut;
 
+pub use cost::{DemCost, DemCounters};
 pub use insertion::{drawn_diameter_m, SplitMix64};
 pub use params::{DemParameters, InsertionParams, SKIN_FRACTION};
 pub use state::DemState;
@@ -37,6 +42,7 @@ pub use state::DemState;
 /// Immobile (attached) particles: how long each has been in contact and slow.
 pub mod attachment;
 mod boundaries;
+mod cost;
 mod fluid;
 mod forces;
 mod insertion;
@@ -161,6 +167,9 @@ pub(crate) struct Scratch {
     /// neighbour list; empty (every wall is tested) without one.
     pub wall_near_start: Vec<u32>,
     pub wall_near: Vec<u16>,
+    /// The phase clock and the counters of the cost breakdown (not state either: a resumed
+    /// run counts its own segment).
+    pub cost: DemCost,
 }
 
 impl Scratch {
@@ -410,6 +419,7 @@ impl DemSimulation {
     /// Advances one coupling interval, accumulating the momentum each particle receives from
     /// the fluid (exactly the impulse applied, so the fluid can remove the same amount).
     pub fn advance_interval(&mut self, interval_index: u64) -> Result<(), NumericalError> {
+        self.scratch.cost.restart();
         let (params, state) = (&self.params, &mut self.state);
         self.forces
             .advance(params, &self.world, state, &mut self.scratch)?;
@@ -427,7 +437,19 @@ impl DemSimulation {
                 first,
             );
         }
+        self.scratch.cost.split(DemPhase::Boundaries);
         Ok(())
+    }
+
+    /// The run's cost so far: the phase times of its intervals and how often each model was
+    /// evaluated (from the start-up on).
+    pub fn cost(&self) -> &DemCost {
+        &self.scratch.cost
+    }
+
+    /// Adds the time of writing the outputs to the cost breakdown.
+    pub fn add_output_time(&mut self, d: std::time::Duration) {
+        self.scratch.cost.add(DemPhase::Output, d);
     }
 
     /// Pairs currently in contact (or attached), as slot pairs.

@@ -27,7 +27,7 @@ use crate::checkpoint::{self as ckpt, CheckpointError, CHECKPOINT_DIR};
 use crate::cli::EngineArgs;
 use crate::interrupt;
 use crate::progress::{RunProgress, PROGRESS_INTERVAL_S};
-use crate::timing::LoopClock;
+use crate::timing::{EngineCost, LoopClock};
 use cfddem_scene::Scene;
 use coupling_protocol::record::FramedRecord;
 use coupling_protocol::{CouplingEndpoint, CouplingError, Handshake, OpenEndpoint, Role};
@@ -84,6 +84,12 @@ pub trait CoupledEngine {
 
     /// Simulated time, s, and particles in the domain.
     fn status(&self) -> (f64, u64);
+
+    /// The engine's own phases and counters over the loop so far ([`crate::timing`]); `None`
+    /// for an engine that times none (its `run.json` then shows no phases).
+    fn cost(&self) -> Option<EngineCost> {
+        None
+    }
 }
 
 /// One engine's side of a run without a peer (a dry scene), as [`drive_alone`] runs it: a
@@ -116,6 +122,11 @@ pub trait SoloEngine {
 
     /// Simulated time, s, and particles in the domain.
     fn status(&self) -> (f64, u64);
+
+    /// As [`CoupledEngine::cost`].
+    fn cost(&self) -> Option<EngineCost> {
+        None
+    }
 }
 
 /// Runs `engine` alone from step `start` (a resumed run's, else 0) to the scene's end: the
@@ -221,6 +232,7 @@ trait StepLoop {
     fn advance(&mut self, n: u64) -> Result<(), Self::Error>;
     fn finish(&mut self) -> Result<(), Self::Error>;
     fn status(&self) -> (f64, u64);
+    fn cost(&self) -> Option<EngineCost>;
 }
 
 struct Coupled<'a, E: CoupledEngine> {
@@ -255,6 +267,9 @@ impl<E: CoupledEngine> StepLoop for Coupled<'_, E> {
     fn status(&self) -> (f64, u64) {
         self.engine.status()
     }
+    fn cost(&self) -> Option<EngineCost> {
+        self.engine.cost()
+    }
 }
 
 struct Alone<'a, E: SoloEngine>(&'a mut E);
@@ -287,6 +302,9 @@ impl<E: SoloEngine> StepLoop for Alone<'_, E> {
     fn status(&self) -> (f64, u64) {
         self.0.status()
     }
+    fn cost(&self) -> Option<EngineCost> {
+        self.0.cost()
+    }
 }
 
 fn steps<S: StepLoop>(side: &mut S, scene: &Scene, out: &Path, start: u64) -> Result<(), S::Error> {
@@ -315,8 +333,10 @@ fn steps<S: StepLoop>(side: &mut S, scene: &Scene, out: &Path, start: u64) -> Re
     let mut clock = LoopClock::start();
     for n in start..steps {
         if n > start && checkpoint_every.is_some_and(|e| n % e == 0) {
-            let state = side.checkpoint()?;
-            ckpt::save(out, scene, S::ROLE, n, &state)?;
+            clock.checkpoint(|| -> Result<(), S::Error> {
+                let state = side.checkpoint()?;
+                Ok(ckpt::save(out, scene, S::ROLE, n, &state)?)
+            })?;
             completes = Some(n);
         }
         clock.waiting(|| side.exchange(n))?;
@@ -328,8 +348,15 @@ fn steps<S: StepLoop>(side: &mut S, scene: &Scene, out: &Path, start: u64) -> Re
     }
     side.finish()?;
     progress.write(steps, side.status());
-    let timing = clock.finish();
+    let timing = clock.finish(side.cost(), S::PEER);
     let percent = |s: f64| 100.0 * s / timing.loop_s.max(f64::MIN_POSITIVE);
+    if let Some(phases) = &timing.phases {
+        let shares: Vec<String> = phases
+            .iter()
+            .map(|p| format!("{} {:.0} %", p.name, percent(p.seconds)))
+            .collect();
+        tracing::info!("{} cost breakdown: {}", S::NAME, shares.join(", "));
+    }
     if S::PEER {
         tracing::info!(
             busy_s = timing.busy_s,

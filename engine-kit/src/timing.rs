@@ -1,18 +1,81 @@
-//! Where an engine's step loop spends its wall time: its own work, or waiting for its peer.
+//! Where an engine's step loop spends its wall time: its own work, phase by phase, or waiting
+//! for its peer.
 //!
 //! The step loop ([`crate::drive`]) times every `exchange` (the engine sends its message and
 //! waits for the peer's: with the sequential scheme that wait holds the peer's whole step) and
-//! counts the rest of the loop as the engine's own work. At the end of the loop it writes
-//! `OUT/timing-<role>.json`, replaced whole, for the runner, which puts both sides into
-//! `run.json` with the coupling overhead ([`coupling_overhead_s`]).
+//! every checkpoint, and counts the rest of the loop as the engine's own work. An engine that
+//! times its own phases reports them with its counters ([`EngineCost`], from
+//! `CoupledEngine::cost`); the loop adds its own phases ([`CHECKPOINTS`], [`COUPLING_WAIT`])
+//! and what is left of the loop time ([`OTHER`]), so that the phases add up to the loop time.
+//! At the end of the loop it writes `OUT/timing-<role>.json`, replaced whole, for the runner,
+//! which puts both sides into `run.json` with the coupling overhead ([`coupling_overhead_s`])
+//! and logs the cost breakdown (docs/RELIABILITY.md, "What run.json holds").
 
 use coupling_protocol::Role;
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
+/// The loop's phase of the time in `exchange`: sending and waiting for the peer's message
+/// (none for an engine alone).
+pub const COUPLING_WAIT: &str = "coupling wait";
+/// The loop's phase of writing checkpoints.
+pub const CHECKPOINTS: &str = "checkpoints";
+/// The loop time no other phase holds (the progress file, the last message, what an engine
+/// does not time): the phases add up to the loop time with it.
+pub const OTHER: &str = "other";
+
+/// One phase of a step loop: its wall time summed over the loop, and a count where one means
+/// something.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Phase {
+    /// What the phase is (`"contacts"`, `"pressure solve"`), as the runner's table names it.
+    pub name: String,
+    /// Wall time, s, summed over the loop.
+    pub seconds: f64,
+    /// How many of what `counts` names the phase did; absent where no count means anything.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub count: Option<u64>,
+    /// What `count` counts (`"pair contacts evaluated"`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub counts: Option<String>,
+}
+
+impl Phase {
+    /// A phase with a count of `counts`.
+    pub fn counted(name: &str, seconds: f64, count: u64, counts: &str) -> Self {
+        Self {
+            name: name.to_owned(),
+            seconds,
+            count: Some(count),
+            counts: Some(counts.to_owned()),
+        }
+    }
+
+    /// A phase without a count.
+    pub fn timed(name: &str, seconds: f64) -> Self {
+        Self {
+            name: name.to_owned(),
+            seconds,
+            count: None,
+            counts: None,
+        }
+    }
+}
+
+/// What an engine reports of its own work over the loop: the phases it timed (wall time
+/// within `exchange` and the checkpoints excluded: the loop times those) and how often it
+/// evaluated each model, by name (`"coulomb_pair_evaluations"`): zero for a model the scene
+/// does not use.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct EngineCost {
+    pub phases: Vec<Phase>,
+    pub counters: BTreeMap<String, u64>,
+}
+
 /// One engine's step loop, in seconds of wall time.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LoopTiming {
     /// Coupling steps the loop ran (this segment of the run).
     pub steps: u64,
@@ -22,6 +85,14 @@ pub struct LoopTiming {
     pub waiting_s: f64,
     /// The rest: the engine's own work (`loop_s - waiting_s`).
     pub busy_s: f64,
+    /// The loop phase by phase: the engine's own phases, then [`CHECKPOINTS`] (if it wrote
+    /// any), [`COUPLING_WAIT`] (`waiting_s`; not alone) and [`OTHER`], which add up to `loop_s`.
+    /// Absent: the engine reports no phases (the LIGGGHTS engine).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub phases: Option<Vec<Phase>>,
+    /// The engine's counters ([`EngineCost::counters`]); absent with `phases`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub counters: Option<BTreeMap<String, u64>>,
 }
 
 /// The file a role's [`LoopTiming`] goes to, inside the run's output folder.
@@ -71,6 +142,8 @@ pub fn coupling_overhead_s(fluid: &LoopTiming, dem: &LoopTiming, parallel: bool)
 pub(crate) struct LoopClock {
     started: Instant,
     waiting: Duration,
+    checkpoints: Duration,
+    checkpoints_written: u64,
     steps: u64,
 }
 
@@ -79,8 +152,19 @@ impl LoopClock {
         Self {
             started: Instant::now(),
             waiting: Duration::ZERO,
+            checkpoints: Duration::ZERO,
+            checkpoints_written: 0,
             steps: 0,
         }
+    }
+
+    /// Runs `f` (a checkpoint), counting its time as the checkpoints'.
+    pub(crate) fn checkpoint<T>(&mut self, f: impl FnOnce() -> T) -> T {
+        let t0 = Instant::now();
+        let out = f();
+        self.checkpoints += t0.elapsed();
+        self.checkpoints_written += 1;
+        out
     }
 
     /// Runs `f` (an exchange), counting its time as waiting.
@@ -92,14 +176,48 @@ impl LoopClock {
         out
     }
 
-    pub(crate) fn finish(&self) -> LoopTiming {
+    /// The loop's timing, with the engine's `cost` (if it reports one) completed by the loop's
+    /// own phases; `peer`: whether the exchanges waited for a peer (alone their time is
+    /// [`OTHER`]'s).
+    pub(crate) fn finish(&self, cost: Option<EngineCost>, peer: bool) -> LoopTiming {
         let loop_s = self.started.elapsed().as_secs_f64();
         let waiting_s = self.waiting.as_secs_f64();
+        let (phases, counters) = match cost {
+            Some(EngineCost {
+                mut phases,
+                counters,
+            }) => {
+                if self.checkpoints_written > 0 {
+                    phases.push(Phase::counted(
+                        CHECKPOINTS,
+                        self.checkpoints.as_secs_f64(),
+                        self.checkpoints_written,
+                        "checkpoints written",
+                    ));
+                }
+                if peer {
+                    phases.push(Phase::counted(
+                        COUPLING_WAIT,
+                        waiting_s,
+                        self.steps,
+                        "exchanges",
+                    ));
+                }
+                // Every other phase is a part of the loop apart from the rest, so this is the
+                // loop's untimed rest (never below 0 but for round-off).
+                let timed: f64 = phases.iter().map(|p| p.seconds).sum();
+                phases.push(Phase::timed(OTHER, loop_s - timed));
+                (Some(phases), Some(counters))
+            }
+            None => (None, None),
+        };
         LoopTiming {
             steps: self.steps,
             loop_s,
             waiting_s,
             busy_s: (loop_s - waiting_s).max(0.0),
+            phases,
+            counters,
         }
     }
 }
@@ -114,6 +232,8 @@ mod tests {
             loop_s,
             waiting_s,
             busy_s: loop_s - waiting_s,
+            phases: None,
+            counters: None,
         }
     }
 
@@ -141,10 +261,64 @@ mod tests {
         let mut clock = LoopClock::start();
         clock.waiting(|| std::thread::sleep(Duration::from_millis(30)));
         std::thread::sleep(Duration::from_millis(20));
-        let t = clock.finish();
+        let t = clock.finish(None, true);
         assert_eq!(t.steps, 1);
         assert!(t.waiting_s >= 0.030, "{t:?}");
         assert!(t.busy_s >= 0.020, "{t:?}");
         assert!((t.busy_s + t.waiting_s - t.loop_s).abs() < 1e-9, "{t:?}");
+        assert_eq!(t.phases, None);
+    }
+
+    /// The engine's phases (two sleeps it timed), the checkpoint, the wait and the rest add up
+    /// to the loop time, and the rest is what nobody timed (a third sleep).
+    #[test]
+    fn the_phases_and_the_rest_add_up_to_the_loop_time() {
+        let mut clock = LoopClock::start();
+        let sleep = |ms| std::thread::sleep(Duration::from_millis(ms));
+        clock.waiting(|| sleep(20));
+        clock.checkpoint(|| sleep(10));
+        let (mut a, mut b) = (Duration::ZERO, Duration::ZERO);
+        for (ms, into) in [(15, &mut a), (25, &mut b)] {
+            let t0 = Instant::now();
+            sleep(ms);
+            *into += t0.elapsed();
+        }
+        sleep(30);
+        let cost = EngineCost {
+            phases: vec![
+                Phase::counted("a", a.as_secs_f64(), 3, "things"),
+                Phase::timed("b", b.as_secs_f64()),
+            ],
+            counters: BTreeMap::from([("model_evaluations".to_owned(), 0)]),
+        };
+        let t = clock.finish(Some(cost), true);
+        let phases = t.phases.clone().unwrap();
+        let names: Vec<&str> = phases.iter().map(|p| p.name.as_str()).collect();
+        assert_eq!(names, ["a", "b", CHECKPOINTS, COUPLING_WAIT, OTHER]);
+        let sum: f64 = phases.iter().map(|p| p.seconds).sum();
+        assert!((sum - t.loop_s).abs() < 1e-9, "{t:?}");
+        assert_eq!(phases[3].seconds, t.waiting_s);
+        assert_eq!(phases[2].count, Some(1));
+        assert!(phases[4].seconds >= 0.030, "{t:?}");
+        assert_eq!(t.counters.as_ref().unwrap()["model_evaluations"], 0);
+        // Alone, the exchanges are no phase: their time is the rest's.
+        let alone = clock.finish(Some(EngineCost::default()), false);
+        let names: Vec<String> = alone.phases.unwrap().into_iter().map(|p| p.name).collect();
+        assert_eq!(names, [CHECKPOINTS, OTHER]);
+        // No checkpoint written, no such phase.
+        let fresh = LoopClock::start().finish(Some(EngineCost::default()), true);
+        let names: Vec<String> = fresh.phases.unwrap().into_iter().map(|p| p.name).collect();
+        assert_eq!(names, [COUPLING_WAIT, OTHER]);
+        // Through the file and back (serde_json reads floats to within an ulp or so).
+        let dir = tempfile::tempdir().unwrap();
+        t.write(dir.path(), Role::Dem).unwrap();
+        let back = LoopTiming::read(dir.path(), Role::Dem).unwrap();
+        assert_eq!(back.counters, t.counters);
+        let back = back.phases.unwrap();
+        assert_eq!(back.len(), phases.len());
+        for (b, p) in back.iter().zip(&phases) {
+            assert_eq!((&b.name, b.count, &b.counts), (&p.name, p.count, &p.counts));
+            assert!((b.seconds - p.seconds).abs() <= 1e-15 * p.seconds.abs());
+        }
     }
 }

@@ -1,6 +1,7 @@
 //! The finite-volume flow model as the coupled run uses it: built from the scene, stepped once
 //! per coupling step (or solved once, steady/frozen), sampled at the particles.
 
+use crate::cost::FlowCounters;
 use crate::coupling::{MappingError, MappingParams, MappingReport, ParticleMapper};
 use crate::flow::{
     side_outflow, side_pressure, FlowParams, FlowState, StepReport, TransientSolver,
@@ -183,6 +184,8 @@ pub struct FiniteVolumeFlow {
     reaction: Vec<Vector3<f64>>,
     /// The zones of [`AlongGravity`]; None without gravity.
     gravity_probe: Option<GravityProbe>,
+    /// How often each part ran (the cost breakdown of `run.json`; not part of a checkpoint).
+    pub counters: FlowCounters,
 }
 
 impl FiniteVolumeFlow {
@@ -265,6 +268,7 @@ impl FiniteVolumeFlow {
             pressure_impulse: HashMap::new(),
             reaction: Vec::new(),
             gravity_probe: None,
+            counters: FlowCounters::default(),
         })
     }
 
@@ -350,6 +354,8 @@ impl FiniteVolumeFlow {
             }));
         }
         let report = mapper.map(&self.grid, particles, &self.reaction, dt_s, &mut self.state)?;
+        self.counters.mapping_calls += 1;
+        self.counters.fluid_fraction_updates += u64::from(report.fluid_fraction_updated);
         Ok(Some(report))
     }
 
@@ -369,6 +375,9 @@ impl FiniteVolumeFlow {
             .update_coupling_fields(&self.grid, &self.state)?;
         let mut report = self.transient.advance(&self.grid, &mut self.state, dt_s)?;
         report.refactorized = refactorized;
+        self.counters.transient_steps += 1;
+        self.counters.substeps += u64::from(report.substeps);
+        self.counters.refactorisations += u64::from(refactorized);
         if report.substeps > 1 {
             tracing::debug!(
                 substeps = report.substeps,

@@ -11,6 +11,7 @@
 //! docs/FLUID.md describes the discretisation and its verification.
 
 pub mod checkpoint;
+pub mod cost;
 pub mod coupling;
 pub mod flow;
 pub mod fv;

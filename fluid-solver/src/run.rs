@@ -2,8 +2,10 @@
 //! scene's `fluid.solver`: the prescribed field, or the finite-volume solver.
 
 use crate::checkpoint::FluidCheckpoint;
+use crate::cost::FluidCost;
 use crate::coupling::MappingReport;
-use crate::fv::{FiniteVolumeFlow, FvError};
+use crate::flow::PhaseTimes;
+use crate::fv::{AlongGravity, FiniteVolumeFlow, FlowBalance, FvError};
 use crate::memory::{self, GridEstimate, GridTooLarge};
 use crate::output::{flux_csv_row, VtkSeries, FLUX_CSV_HEADER};
 use crate::prescribed::PrescribedFlowField;
@@ -13,9 +15,11 @@ use engine_kit::checkpoint::{self as ckpt, CheckpointError};
 use engine_kit::cli::EngineArgs;
 use engine_kit::drive::{drive_open, open, CoupledEngine};
 use engine_kit::output::{lock_folder, OutputError};
+use engine_kit::timing::EngineCost;
 use nalgebra::Vector3;
 use std::io::Write;
 use std::path::PathBuf;
+use std::time::Instant;
 
 pub const ENGINE_NAME: &str = "fluid-solver";
 
@@ -281,6 +285,8 @@ fn set_up(
         dt: scene.coupling.dt_fluid_s,
         time_s: start as f64 * scene.coupling.dt_fluid_s,
         out: args.out.clone(),
+        cost: FluidCost::default(),
+        frozen_diagnostics: None,
     })
 }
 
@@ -304,6 +310,11 @@ struct FluidEngine {
     time_s: f64,
     /// The output folder, for error messages.
     out: PathBuf,
+    /// Phase times and sample count of the cost breakdown.
+    cost: FluidCost,
+    /// A frozen flow's divergence, balance and velocity along gravity: computed at its first
+    /// step and written unchanged after (the field never changes, so neither do they).
+    frozen_diagnostics: Option<(f64, FlowBalance, AlongGravity)>,
 }
 
 impl FluidEngine {
@@ -347,13 +358,11 @@ impl FluidEngine {
     }
 
     fn answer(&mut self, n: u64, link: &mut FluidEndpoint) -> Result<(), FluidError> {
-        Ok(send_samples(
-            link,
-            &mut self.model,
-            &self.particles,
-            n + 1,
-            self.dt,
-        )?)
+        let t0 = Instant::now();
+        send_samples(link, &mut self.model, &self.particles, n + 1, self.dt)?;
+        self.cost.sampling += t0.elapsed();
+        self.cost.samples += self.particles.len() as u64;
+        Ok(())
     }
 
     /// Steps the finite-volume flow over the interval of step `n` and writes its outputs.
@@ -361,7 +370,15 @@ impl FluidEngine {
         let FlowModel::FiniteVolume(flow) = &mut self.model else {
             return Ok(());
         };
+        let t0 = Instant::now();
         let report = flow.step(self.dt)?;
+        let stepped = t0.elapsed();
+        // A frozen flow (no substep) ran none of the solver's phases.
+        match report.substeps {
+            0 => self.cost.add_step(stepped, &PhaseTimes::default()),
+            _ => self.cost.add_step(stepped, &flow.transient.times),
+        }
+        let t1 = Instant::now();
         if report.substeps != self.last_substeps && report.substeps > 0 {
             tracing::info!(
                 step = n,
@@ -372,7 +389,18 @@ impl FluidEngine {
             );
             self.last_substeps = report.substeps;
         }
-        let div = flow.transient.relative_divergence(&flow.grid, &flow.state);
+        // The frozen flow's diagnostics once: each is a pass over the whole grid.
+        let (div, balance, along) = match self.frozen_diagnostics {
+            Some(d) => d,
+            None => {
+                let div = flow.transient.relative_divergence(&flow.grid, &flow.state);
+                let d = (div, flow.balance(), flow.along_gravity());
+                if flow.mode == cfddem_scene::FluidMode::Steady {
+                    self.frozen_diagnostics = Some(d);
+                }
+                d
+            }
+        };
         tracing::debug!(
             step = n,
             cfl = report.cfl,
@@ -386,14 +414,7 @@ impl FluidEngine {
         writeln!(
             flux,
             "{}",
-            flux_csv_row(
-                n + 1,
-                t,
-                &report,
-                &flow.balance(),
-                &flow.along_gravity(),
-                div
-            )
+            flux_csv_row(n + 1, t, &report, &balance, &along, div)
         )
         .map_err(out_err)?;
         if self.fv_every > 0 && (n + 1).is_multiple_of(self.fv_every) {
@@ -401,6 +422,7 @@ impl FluidEngine {
                 .write(n + 1, t, &flow.grid, &flow.state, &flow.params)
                 .map_err(out_err)?;
         }
+        self.cost.output += t1.elapsed();
         Ok(())
     }
 }
@@ -442,11 +464,15 @@ impl CoupledEngine for FluidEngine {
     fn advance(&mut self, n: u64, link: &mut FluidEndpoint) -> Result<(), FluidError> {
         // Two-way coupling: the particles' volume, and the momentum they took from the
         // fluid during the interval that just ended, go onto the grid for the next step.
+        let t0 = Instant::now();
         let mapping = match &mut self.model {
             FlowModel::FiniteVolume(flow) => flow.map_particles(&self.particles, self.dt)?,
             FlowModel::Prescribed(_) => None,
         };
+        let t1 = Instant::now();
+        self.cost.mapping += t1 - t0;
         self.check_balance(n, mapping.as_ref())?;
+        self.cost.output += t1.elapsed();
         // Parallel (Jacobi) scheme: answer from the current flow at once, so that the DEM
         // runs its interval while the fluid steps.
         if self.parallel {
@@ -473,5 +499,13 @@ impl CoupledEngine for FluidEngine {
 
     fn status(&self) -> (f64, u64) {
         (self.time_s, self.particles.len() as u64)
+    }
+
+    fn cost(&self) -> Option<EngineCost> {
+        let flow = match &self.model {
+            FlowModel::FiniteVolume(flow) => Some(&flow.counters),
+            FlowModel::Prescribed(_) => None,
+        };
+        Some(self.cost.report(flow))
     }
 }

@@ -215,6 +215,8 @@ impl HertzMindlinJkr {
 }
 
 impl ContactModel for HertzMindlinJkr {
+    const COHESIVE: bool = true;
+
     #[inline(always)]
     fn force(
         &self,

@@ -72,6 +72,11 @@ pub struct ContactForce {
 }
 
 pub trait ContactModel {
+    /// Whether the law is cohesive (JKR, paper eqs. 3-4; the linear wall cohesion, paper
+    /// eq. 14): its evaluations are counted as cohesion evaluations in the run's cost
+    /// breakdown, which a scene without cohesion must show at zero.
+    const COHESIVE: bool = false;
+
     /// Force on i for this step, updating the contact's state, or `None` when the pair is not
     /// (or no longer) in contact, in which case the caller drops the state.
     fn force(

@@ -66,6 +66,8 @@ impl<M> WithWallCohesion<M> {
 }
 
 impl<M: ContactModel> ContactModel for WithWallCohesion<M> {
+    const COHESIVE: bool = true;
+
     #[inline]
     fn force(
         &self,

@@ -3,6 +3,7 @@
 //! per coupling interval. Inside, the substeps, the contact pass and each pair are generic over
 //! the concrete particle law `N`, wall law `W` and pair sizes `S`.
 
+use super::cost::DemPhase;
 use super::integrate::kick;
 use super::pair_pass::{contact_pass, one_material, Monodisperse, PerMaterial, PerParticle, Sizes};
 use super::params::DemParameters;
@@ -129,18 +130,30 @@ where
         scratch: &mut Scratch,
         first: usize,
     ) {
-        add_new_wall_contacts(&self.wall, world, params, state, first);
+        let walls = add_new_wall_contacts(&self.wall, world, params, state, first);
+        let counters = &mut scratch.cost.counters;
+        counters.wall_contact_evaluations += walls;
+        if W::COHESIVE {
+            counters.cohesion_evaluations += walls;
+        }
         let Some(model) = &world.coulomb else { return };
         let (x, q) = (&state.particles.position, &state.charges);
+        let counters = &mut scratch.cost.counters;
         if first == 0 {
             // Every pair: the cell-list pass, into a buffer of its own.
             let mut f = vec![Vector3::zeros(); x.len()];
-            model.add_forces(x, q, &mut f, &mut scratch.coulomb_cells);
+            let stats = model.add_forces(x, q, &mut f, &mut scratch.coulomb_cells);
+            counters.coulomb_list_builds += 1;
+            counters.coulomb_pair_evaluations += stats.candidate_pairs;
             for (total, c) in state.force.iter_mut().zip(&f) {
                 *total += c;
             }
         } else {
             // A few new particles: each with every other particle, directly.
+            let n = x.len() as u64;
+            let new = n - first as u64;
+            counters.coulomb_pair_evaluations +=
+                new * new.saturating_sub(1) / 2 + new * first as u64;
             for j in first..x.len() {
                 for i in 0..j {
                     let f = Vector3::from(model.pair_force((x[i] - x[j]).into(), q[i], q[j]));
@@ -173,6 +186,7 @@ impl<N: ContactModel + Sync, W: WallModel> ContactPass<N, W> {
         if n > 0 {
             kick::<1, true, S>(params, g, state);
         }
+        scratch.cost.counters.steps += n;
         for s in 0..n {
             let t = state.time_s + (s + 1) as f64 * params.dt_s;
             self.forces(sizes, params, world, state, scratch, t)?;
@@ -182,6 +196,7 @@ impl<N: ContactModel + Sync, W: WallModel> ContactPass<N, W> {
                 kick::<1, false, S>(params, g, state);
             }
         }
+        scratch.cost.split(DemPhase::Integration);
         Ok(())
     }
 
@@ -203,6 +218,7 @@ impl<N: ContactModel + Sync, W: WallModel> ContactPass<N, W> {
             state.force[i] = drag;
             state.torque[i] = Vector3::zeros();
         }
+        scratch.cost.split(DemPhase::Integration);
         self.refresh_neighbors(params, world, state, scratch);
         contact_pass(
             &self.particle,
@@ -241,6 +257,8 @@ impl<N: ContactModel + Sync, W: WallModel> ContactPass<N, W> {
             nl.rebuild(&p.position, &p.radius, &p.id);
         }
         find_near_walls(&self.wall, &world.walls, params, state, scratch);
+        scratch.cost.counters.neighbour_list_builds += 1;
+        scratch.cost.split(DemPhase::NeighbourLists);
     }
 }
 
@@ -257,12 +275,15 @@ fn coulomb_forces(
     if state.coulomb_age >= params.coulomb_every_steps - 1 || state.coulomb_force.len() != n {
         state.coulomb_force.clear();
         state.coulomb_force.resize(n, Vector3::zeros());
-        model.add_forces(
+        let stats = model.add_forces(
             &state.particles.position,
             &state.charges,
             &mut state.coulomb_force,
             &mut scratch.coulomb_cells,
         );
+        let counters = &mut scratch.cost.counters;
+        counters.coulomb_list_builds += 1;
+        counters.coulomb_pair_evaluations += stats.candidate_pairs;
         state.coulomb_age = 0;
     } else {
         state.coulomb_age += 1;
@@ -270,4 +291,5 @@ fn coulomb_forces(
     for (f, c) in state.force.iter_mut().zip(&state.coulomb_force) {
         *f += c;
     }
+    scratch.cost.split(DemPhase::Coulomb);
 }

@@ -3,6 +3,7 @@
 //! sizes come from `S`, all picked before the interval starts: the per-pair code has no branch
 //! for a model the scene does not use.
 
+use super::cost::DemPhase;
 use super::params::DemParameters;
 use super::state::DemState;
 use super::walls::{wall_contacts, WallModel, WallPass};
@@ -17,6 +18,8 @@ use rayon::prelude::*;
 #[derive(Debug, Clone, Copy, Default)]
 pub(crate) struct PairOut {
     active: bool,
+    /// Whether the law was evaluated (the pair touches, or is attached across a gap).
+    evaluated: bool,
     /// Force on the first particle, N.
     force: Vector3<f64>,
     /// n x f, for the torques.
@@ -173,7 +176,8 @@ impl Body {
 
 /// Contact forces of every listed pair, then the walls'. Each pair's force is a pure function
 /// of the state; the forces are summed onto the particles in pair order, so the result is
-/// bitwise the same for any thread count.
+/// bitwise the same for any thread count. Ends its phases on the cost clock and counts the
+/// contacts it evaluated (simulation/cost.rs).
 #[allow(clippy::too_many_arguments)] // the pass's inputs, each borrowed apart
 pub(super) fn contact_pass<N: ContactModel + Sync, W: WallModel, S: Sizes>(
     model: &LawTable<N>,
@@ -186,7 +190,8 @@ pub(super) fn contact_pass<N: ContactModel + Sync, W: WallModel, S: Sizes>(
     time_s: f64,
 ) -> Result<(), NumericalError> {
     let Some(nl) = state.neighbors.as_mut() else {
-        wall_contacts(wall_model, world, params, state, scratch);
+        let walls = wall_contacts(wall_model, world, params, state, scratch);
+        count_walls::<W>(scratch, walls);
         return Ok(());
     };
     // One thread, and a list of every particle (always so after the refresh): the walls in the
@@ -198,6 +203,7 @@ pub(super) fn contact_pass<N: ContactModel + Sync, W: WallModel, S: Sizes>(
     let (force, torque) = (&mut state.force, &mut state.torque);
     let mut worst: Option<(f64, usize)> = None;
     let limit = params.overlap_limit;
+    let (mut pairs_evaluated, mut walls_evaluated) = (0u64, 0u64);
     if fused {
         // One thread: compute and sum each pair in one go, without a hand-off to the pool or a
         // buffer. Particle i's sums stay in locals over its block of pairs (i, j > i). Every
@@ -214,6 +220,7 @@ pub(super) fn contact_pass<N: ContactModel + Sync, W: WallModel, S: Sizes>(
                 let law = model.get(mi, sizes.material(p, j));
                 let out = pair_contact(law, &bi, p, j, &s, &image, dt, &mut nl.states[k]);
                 note_overlap(&mut worst, out.overlap_ratio, k, limit);
+                pairs_evaluated += u64::from(out.evaluated);
                 if !out.active {
                     continue;
                 }
@@ -227,7 +234,7 @@ pub(super) fn contact_pass<N: ContactModel + Sync, W: WallModel, S: Sizes>(
             // The walls last, as in the separate wall pass: every pair force on i is in.
             if W::PRESENT {
                 let states = &mut state.wall_states[i];
-                wall_pass.add(p, i, &bi.x, states, &mut fi, &mut ti);
+                walls_evaluated += wall_pass.add(p, i, &bi.x, states, &mut fi, &mut ti);
             }
             force[i] = fi;
             torque[i] = ti;
@@ -249,6 +256,7 @@ pub(super) fn contact_pass<N: ContactModel + Sync, W: WallModel, S: Sizes>(
             });
         for (k, (pair, out)) in nl.pairs.iter().zip(pair_out.iter()).enumerate() {
             note_overlap(&mut worst, out.overlap_ratio, k, limit);
+            pairs_evaluated += u64::from(out.evaluated);
             if !out.active {
                 continue;
             }
@@ -270,10 +278,41 @@ pub(super) fn contact_pass<N: ContactModel + Sync, W: WallModel, S: Sizes>(
             time_s,
         }
     });
-    if !fused {
-        wall_contacts(wall_model, world, params, state, scratch);
+    let counters = &mut scratch.cost.counters;
+    counters.pair_contact_evaluations += pairs_evaluated;
+    if N::COHESIVE {
+        counters.cohesion_evaluations += pairs_evaluated;
+    }
+    if fused {
+        if W::PRESENT {
+            counters.wall_contact_evaluations += walls_evaluated;
+            if W::COHESIVE {
+                counters.cohesion_evaluations += walls_evaluated;
+            }
+        }
+        scratch.cost.split(match W::PRESENT {
+            true => DemPhase::ContactsAndWalls,
+            false => DemPhase::Contacts,
+        });
+    } else {
+        scratch.cost.split(DemPhase::Contacts);
+        let walls = wall_contacts(wall_model, world, params, state, scratch);
+        count_walls::<W>(scratch, walls);
     }
     overlap.map_or(Ok(()), Err)
+}
+
+/// Counts the wall contacts of a wall pass of their own and ends its phase.
+fn count_walls<W: WallModel>(scratch: &mut Scratch, evaluated: u64) {
+    if !W::PRESENT {
+        return;
+    }
+    let counters = &mut scratch.cost.counters;
+    counters.wall_contact_evaluations += evaluated;
+    if W::COHESIVE {
+        counters.cohesion_evaluations += evaluated;
+    }
+    scratch.cost.split(DemPhase::Walls);
 }
 
 /// The contact of particle `bi` with slot `j`: a pure function of the state and the pair's
@@ -317,6 +356,7 @@ fn pair_contact<M: ContactModel>(
     match model.force(&geometry, state, dt) {
         Some(ContactForce { force_n: f, .. }) => PairOut {
             active: true,
+            evaluated: true,
             force: f,
             n_cross_f: nrm.cross(&f),
             overlap_ratio,
@@ -324,6 +364,7 @@ fn pair_contact<M: ContactModel>(
         None => {
             *state = ContactState::default();
             PairOut {
+                evaluated: true,
                 overlap_ratio,
                 ..PairOut::default()
             }

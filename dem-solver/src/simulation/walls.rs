@@ -72,7 +72,8 @@ impl<'a, M: ContactModel> WallPass<'a, M> {
     }
 
     /// Adds the walls' forces and torques on particle `i` (at `x`) to `force` and `torque`,
-    /// updating its wall contacts `states`.
+    /// updating its wall contacts `states`. Returns how many wall contacts it evaluated the
+    /// law of (for the cost breakdown).
     #[inline(always)]
     pub fn add(
         &self,
@@ -82,7 +83,8 @@ impl<'a, M: ContactModel> WallPass<'a, M> {
         states: &mut Vec<(u16, ContactState)>,
         force: &mut Vector3<f64>,
         torque: &mut Vector3<f64>,
-    ) {
+    ) -> u64 {
+        let mut evaluated = 0;
         let (r, material) = (p.radius[i], p.material[i] as usize);
         let all = 0..self.walls.len() as u16;
         let near = self
@@ -119,6 +121,7 @@ impl<'a, M: ContactModel> WallPass<'a, M> {
                 states.push((w as u16, ContactState::default()));
                 states.len() - 1
             });
+            evaluated += 1;
             match model.force(&geometry, &mut states[s].1, self.dt) {
                 Some(ContactForce { force_n: f, .. }) => {
                     *force += f;
@@ -129,21 +132,23 @@ impl<'a, M: ContactModel> WallPass<'a, M> {
                 }
             }
         }
+        evaluated
     }
 }
 
 /// Wall contacts, particle by particle (each particle's walls in wall order, so the sums do
 /// not depend on the thread count), in parallel unless the pool has one thread. (With one
 /// thread and particle contacts, the pair pass does this particle by particle instead.)
+/// Returns the wall contacts evaluated.
 pub(super) fn wall_contacts<W: WallModel>(
     model: &LawTable<W>,
     world: &World,
     params: &DemParameters,
     state: &mut DemState,
     scratch: &Scratch,
-) {
+) -> u64 {
     if !W::PRESENT {
-        return;
+        return 0;
     }
     let p = &state.particles;
     let pass = WallPass::new(model, world, params, scratch, p.len());
@@ -155,7 +160,7 @@ pub(super) fn wall_contacts<W: WallModel>(
         ),
     );
     let particle = |(i, ((states, force), torque)): Slot| {
-        pass.add(p, i, &p.position[i], states, force, torque);
+        pass.add(p, i, &p.position[i], states, force, torque)
     };
     if rayon::current_num_threads() == 1 {
         // No hand-off to the pool's one worker and back, once per step.
@@ -165,7 +170,8 @@ pub(super) fn wall_contacts<W: WallModel>(
             .zip(state.force.iter_mut())
             .zip(state.torque.iter_mut())
             .enumerate()
-            .for_each(particle);
+            .map(particle)
+            .sum()
     } else {
         state
             .wall_states
@@ -174,7 +180,8 @@ pub(super) fn wall_contacts<W: WallModel>(
             .zip(state.torque.par_iter_mut())
             .enumerate()
             .with_min_len(256)
-            .for_each(particle);
+            .map(particle)
+            .sum()
     }
 }
 
@@ -213,16 +220,16 @@ pub(super) fn find_near_walls<W: WallModel>(
 
 /// The wall contacts of the particles in slots `first..` at the current state, for the forces
 /// of new particles: every wall, each particle on a fresh history that is dropped, dt = 0 (the
-/// tangential spring at its zero displacement).
+/// tangential spring at its zero displacement). Returns the wall contacts evaluated.
 pub(super) fn add_new_wall_contacts<W: WallModel>(
     model: &LawTable<W>,
     world: &World,
     params: &DemParameters,
     state: &mut DemState,
     first: usize,
-) {
+) -> u64 {
     if !W::PRESENT {
-        return;
+        return 0;
     }
     let pass = WallPass {
         model,
@@ -234,9 +241,10 @@ pub(super) fn add_new_wall_contacts<W: WallModel>(
     };
     let p = &state.particles;
     let mut fresh = Vec::new();
+    let mut evaluated = 0;
     for i in first..p.len() {
         fresh.clear();
-        pass.add(
+        evaluated += pass.add(
             p,
             i,
             &p.position[i],
@@ -245,4 +253,5 @@ pub(super) fn add_new_wall_contacts<W: WallModel>(
             &mut state.torque[i],
         );
     }
+    evaluated
 }

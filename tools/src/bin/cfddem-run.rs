@@ -753,43 +753,109 @@ fn remove_dead_runs() {
     }
 }
 
-/// Both engines' step-loop timing of this segment (`OUT/timing-*.json`) and the coupling
-/// overhead, for `run.json`; printed as one line. Null when an engine wrote none. A dry run's
-/// is the DEM's alone, with no coupling overhead.
+/// Both engines' step-loop timing of this segment (`OUT/timing-*.json`), the coupling
+/// overhead and each engine's cost breakdown (`phases`, `counters`), for `run.json`; the loop
+/// split printed as one line and the breakdown as one table. An engine that wrote no timing
+/// (the Python engine) is `null`, with no overhead; one that reports no phases (the LIGGGHTS
+/// engine) has `null` phases, and the table says so. A dry run's is the DEM's alone, with no
+/// coupling overhead. Null when neither engine wrote any.
 fn loop_timing(scene: &Scene, out: &Path, display: &Display) -> serde_json::Value {
-    if scene.is_dry() {
-        let Some(dem) = LoopTiming::read(out, coupling_protocol::Role::Dem) else {
-            return serde_json::Value::Null;
-        };
-        display.log(&format!(
+    let dem = LoopTiming::read(out, coupling_protocol::Role::Dem);
+    let fluid = match scene.is_dry() {
+        true => None,
+        false => LoopTiming::read(out, coupling_protocol::Role::Fluid),
+    };
+    if dem.is_none() && fluid.is_none() {
+        return serde_json::Value::Null;
+    }
+    let mut record = serde_json::json!({});
+    match (&fluid, &dem) {
+        (_, Some(dem)) if scene.is_dry() => display.log(&format!(
             "run-case: step loop {:.1} s: the DEM alone (no fluid)",
             dem.loop_s
-        ));
-        return serde_json::json!({ "fluid": null, "dem": dem });
+        )),
+        (Some(fluid), Some(dem)) => {
+            let parallel = scene.coupling.scheme == cfddem_scene::CouplingScheme::Parallel;
+            let overhead_s = coupling_overhead_s(fluid, dem, parallel);
+            let loop_s = 0.5 * (fluid.loop_s + dem.loop_s);
+            let percent = |s: f64| 100.0 * s / loop_s.max(f64::MIN_POSITIVE);
+            display.log(&format!(
+                "run-case: step loop {loop_s:.1} s: fluid busy {:.0} %, DEM busy {:.0} %, coupling overhead {:.1} % ({} scheme)",
+                percent(fluid.busy_s),
+                percent(dem.busy_s),
+                percent(overhead_s),
+                if parallel { "parallel" } else { "sequential" },
+            ));
+            record["coupling_overhead_s"] = overhead_s.into();
+            record["coupling_overhead_fraction"] =
+                (overhead_s / loop_s.max(f64::MIN_POSITIVE)).into();
+        }
+        (fluid, _) => display.log(&format!(
+            "run-case: step loop: the {} engine wrote no timing, so there is no coupling overhead",
+            if fluid.is_none() { "fluid" } else { "DEM" }
+        )),
     }
-    let (Some(fluid), Some(dem)) = (
-        LoopTiming::read(out, coupling_protocol::Role::Fluid),
-        LoopTiming::read(out, coupling_protocol::Role::Dem),
-    ) else {
-        return serde_json::Value::Null;
-    };
-    let parallel = scene.coupling.scheme == cfddem_scene::CouplingScheme::Parallel;
-    let overhead_s = coupling_overhead_s(&fluid, &dem, parallel);
-    let loop_s = 0.5 * (fluid.loop_s + dem.loop_s);
-    let percent = |s: f64| 100.0 * s / loop_s.max(f64::MIN_POSITIVE);
-    display.log(&format!(
-        "run-case: step loop {loop_s:.1} s: fluid busy {:.0} %, DEM busy {:.0} %, coupling overhead {:.1} % ({} scheme)",
-        percent(fluid.busy_s),
-        percent(dem.busy_s),
-        percent(overhead_s),
-        if parallel { "parallel" } else { "sequential" },
-    ));
-    serde_json::json!({
-        "fluid": fluid,
-        "dem": dem,
-        "coupling_overhead_s": overhead_s,
-        "coupling_overhead_fraction": overhead_s / loop_s.max(f64::MIN_POSITIVE),
-    })
+    let sides = [("fluid", fluid), ("dem", dem)];
+    let mut table = Vec::new();
+    for (name, timing) in sides {
+        let Some(t) = timing else {
+            record[name] = serde_json::Value::Null;
+            record["phases"][name] = serde_json::Value::Null;
+            record["counters"][name] = serde_json::Value::Null;
+            if !(scene.is_dry() && name == "fluid") {
+                table.push(format!(
+                    "  {name:<6} no phases: the engine writes no timing"
+                ));
+            }
+            continue;
+        };
+        let loop_s = t.loop_s.max(f64::MIN_POSITIVE);
+        match &t.phases {
+            Some(phases) => {
+                let listed: Vec<serde_json::Value> = phases
+                    .iter()
+                    .map(|p| {
+                        let mut v = serde_json::to_value(p).expect("plain JSON");
+                        v["fraction"] = (p.seconds / loop_s).into();
+                        v
+                    })
+                    .collect();
+                record["phases"][name] = listed.into();
+                for p in phases {
+                    let count = match (p.count, &p.counts) {
+                        (Some(n), Some(what)) => format!("  {n} {what}"),
+                        _ => String::new(),
+                    };
+                    table.push(format!(
+                        "  {name:<6} {:<22} {:>5.1} % {:>9.3} s{count}",
+                        p.name,
+                        100.0 * p.seconds / loop_s,
+                        p.seconds
+                    ));
+                }
+            }
+            None => {
+                record["phases"][name] = serde_json::Value::Null;
+                table.push(format!(
+                    "  {name:<6} no phases: the engine reports none ({:.1} s of loop, {:.0} % waiting)",
+                    t.loop_s,
+                    100.0 * t.waiting_s / loop_s
+                ));
+            }
+        }
+        record["counters"][name] = serde_json::to_value(&t.counters).expect("plain JSON");
+        let plain = LoopTiming {
+            phases: None,
+            counters: None,
+            ..t
+        };
+        record[name] = serde_json::to_value(plain).expect("plain JSON");
+    }
+    display.log("run-case: cost breakdown (share of each engine's step loop, wall time):");
+    for line in table {
+        display.log(&format!("run-case: {line}"));
+    }
+    record
 }
 
 /// CPU time, user and system, of the engines this runner started and has waited for (every
