@@ -14,8 +14,15 @@ fn json(path: &Path) -> serde_json::Value {
 
 /// Runs `scene` through the runner into `dir/name` and returns its `run.json` and log.
 fn run(scene: &Path, dir: &Path, name: &str) -> (serde_json::Value, String) {
+    run_with(scene, dir, name, &[])
+}
+
+/// [`run`] with more arguments for the runner.
+fn run_with(scene: &Path, dir: &Path, name: &str, args: &[&str]) -> (serde_json::Value, String) {
     let out = dir.join(name);
-    let o = run_case(&[scene.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let mut all = vec![scene.to_str().unwrap(), "--out", out.to_str().unwrap()];
+    all.extend_from_slice(args);
+    let o = run_case(&all);
     let err = stderr(&o);
     assert!(o.status.success(), "{name}: {err}");
     (json(&out.join("run.json")), err)
@@ -99,17 +106,15 @@ fn check_phases(run: &serde_json::Value, side: &str) {
 fn cohesion_is_evaluated_only_in_a_scene_with_cohesion() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let (hertz, log) = run(&dry_scene(d, "hertz", "", ""), d, "hertz");
-    let (jkr, _) = run(
-        &dry_scene(d, "jkr", "surface_energy_j_m2 = 0.1", ""),
-        d,
-        "jkr",
-    );
-    let (wall, _) = run(
-        &dry_scene(d, "wall", "wall_cohesion_j_m3 = 1e4", ""),
-        d,
-        "wall",
-    );
+    // Two force-pass threads, whatever the machine's cores: the walls are a pass of their own.
+    let threads = |n: u32| format!("{} --threads {n}", bin("dem-solver").display());
+    let two = threads(2);
+    let two = ["--dem", two.as_str()];
+    let (hertz, log) = run_with(&dry_scene(d, "hertz", "", ""), d, "hertz", &two);
+    let jkr_scene = dry_scene(d, "jkr", "surface_energy_j_m2 = 0.1", "");
+    let (jkr, _) = run_with(&jkr_scene, d, "jkr", &two);
+    let wall_scene = dry_scene(d, "wall", "wall_cohesion_j_m3 = 1e4", "");
+    let (wall, _) = run_with(&wall_scene, d, "wall", &two);
     for r in [&hertz, &jkr, &wall] {
         check_phases(r, "dem");
         assert!(r["timing"]["phases"]["fluid"].is_null(), "{}", r["timing"]);
@@ -131,8 +136,23 @@ fn cohesion_is_evaluated_only_in_a_scene_with_cohesion() {
     assert!(counter(&hertz, "dem", "pair_contact_evaluations") < 500);
     // The log's table, and a dry run has no fluid row.
     assert!(log.contains("cost breakdown"), "{log}");
-    assert!(log.contains("run-case:   dem    contacts"), "{log}");
+    assert!(log.contains("run-case:   dem    contacts "), "{log}");
+    assert!(log.contains("run-case:   dem    walls "), "{log}");
     assert!(!log.contains("run-case:   fluid "), "{log}");
+    // On one thread the walls go with the pairs in one pass, one phase; the run is the same
+    // (bitwise, docs/DEM.md), so it evaluates the same contacts.
+    let one = threads(1);
+    let (one, log) = run_with(&jkr_scene, d, "one", &["--dem", one.as_str()]);
+    check_phases(&one, "dem");
+    assert_eq!(
+        one["timing"]["counters"]["dem"],
+        jkr["timing"]["counters"]["dem"]
+    );
+    assert!(
+        log.contains("run-case:   dem    contacts and walls "),
+        "{log}"
+    );
+    assert!(!log.contains("run-case:   dem    walls "), "{log}");
 }
 
 /// Without charge (no `[dem.coulomb]`, or a charge of 0) no Coulomb pair is evaluated and no

@@ -1,9 +1,10 @@
 //! What a DEM run spends its time on, phase by phase, and how often it evaluates each model:
 //! the DEM's part of every run's cost breakdown (docs/RELIABILITY.md, "What run.json holds").
 //!
-//! One clock read closes a phase and opens the next ([`DemCost::split`]), a few per DEM step,
-//! never one per pair or particle; the counters are sums the passes already branch on. None of
-//! it feeds back into the physics.
+//! One clock read closes a phase and opens the next ([`DemCost::split`]), four per DEM step
+//! with contacts, walls and Coulomb, never one per pair or particle (what they cost:
+//! docs/RELIABILITY.md, "What run.json holds"); the counters are sums the passes already branch
+//! on. None of it feeds back into the physics.
 
 use engine_kit::timing::{EngineCost, Phase};
 use std::collections::BTreeMap;
