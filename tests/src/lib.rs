@@ -381,3 +381,29 @@ pub fn png_size(path: &Path) -> Result<(u32, u32), String> {
     let be = |i: usize| u32::from_be_bytes(bytes[i..i + 4].try_into().unwrap());
     Ok((be(16), be(20)))
 }
+
+/// The settling run in `out` (1 ms, 100 coupling steps, recorded) holds the whole exchange,
+/// and fluid-solver replaying it answers every message bit for bit as the `who` engine did.
+pub fn assert_fluid_solver_replays(scene: &Path, out: &Path, replay_out: &Path, who: &str) {
+    let recording = out.join("exchange.rec");
+    let rec = coupling_protocol::record::Recording::read(&recording).unwrap();
+    assert_eq!(
+        rec.frames.len(),
+        2 + 101 + 100 + 1,
+        "2 handshakes, Particles(0..=100), Fluid(1..=100), Stop"
+    );
+    let replay = Command::new(bin("fluid-solver"))
+        .arg("--case")
+        .arg(scene)
+        .arg("--replay")
+        .arg(&recording)
+        .arg("--out")
+        .arg(replay_out)
+        .output()
+        .unwrap();
+    assert!(
+        replay.status.success(),
+        "fluid-solver's replay of the {who} engine's recording: {}",
+        stderr(&replay)
+    );
+}

@@ -7,7 +7,6 @@
 //! `FluidSample::for_particle`).
 
 use cfddem_tests::*;
-use coupling_protocol::record::Recording;
 use std::path::PathBuf;
 use std::process::Command;
 
@@ -55,29 +54,7 @@ fn the_c_fluid_engine_and_dem_solver_reach_the_stokes_terminal_velocity() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert_settled_at_stokes_velocity(&out);
-    let recording = out.join("exchange.rec");
-    let rec = Recording::read(&recording).unwrap();
-    assert_eq!(
-        rec.frames.len(),
-        2 + 101 + 100 + 1,
-        "2 handshakes, Particles(0..=100), Fluid(1..=100), Stop"
-    );
-    let replay = Command::new(bin("fluid-solver"))
-        .args([
-            "--case",
-            scene.to_str().unwrap(),
-            "--replay",
-            recording.to_str().unwrap(),
-            "--out",
-            dir.path().join("replay").to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
-    assert!(
-        replay.status.success(),
-        "fluid-solver's replay of the C engine's recording: {}",
-        stderr(&replay)
-    );
+    assert_fluid_solver_replays(&scene, &out, &dir.path().join("replay"), "C");
     // One row per received Particles message, t = 0 .. 1 ms.
     let (_, rows) = read_csv(&out.join("fluid_timeseries.csv"));
     assert_eq!(rows.len(), 101);

@@ -3,8 +3,6 @@
 //! engine written in Python from PROTOCOL.md alone, coupled to dem-solver.
 
 use cfddem_tests::*;
-use coupling_protocol::record::Recording;
-use std::process::Command;
 
 #[test]
 fn fluid_solver_passes_the_conformance_kit() {
@@ -75,28 +73,6 @@ fn python_fluid_engine_and_dem_solver_reach_the_stokes_terminal_velocity() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert_settled_at_stokes_velocity(&out);
-    let recording = out.join("exchange.rec");
-    let rec = Recording::read(&recording).unwrap();
-    assert_eq!(
-        rec.frames.len(),
-        2 + 101 + 100 + 1,
-        "2 handshakes, Particles(0..=100), Fluid(1..=100), Stop"
-    );
-    let replay = Command::new(bin("fluid-solver"))
-        .args([
-            "--case",
-            scene.to_str().unwrap(),
-            "--replay",
-            recording.to_str().unwrap(),
-            "--out",
-            dir.path().join("replay").to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
-    assert!(
-        replay.status.success(),
-        "fluid-solver's replay of the Python engine's recording: {}",
-        stderr(&replay)
-    );
+    assert_fluid_solver_replays(&scene, &out, &dir.path().join("replay"), "Python");
     assert!(shm_leftovers("settle-python").is_empty());
 }
