@@ -18,11 +18,8 @@ pub fn root() -> PathBuf {
 pub fn bin(name: &str) -> PathBuf {
     static BUILT: OnceLock<()> = OnceLock::new();
     BUILT.get_or_init(|| {
-        let status = Command::new(env!("CARGO"))
-            .args([
-                "build",
-                "--release",
-                "--quiet",
+        cargo_build(
+            &[
                 "-p",
                 "cfddem-tools",
                 "-p",
@@ -30,13 +27,22 @@ pub fn bin(name: &str) -> PathBuf {
                 "-p",
                 "dem-solver",
                 "--bins",
-            ])
-            .current_dir(root())
-            .status()
-            .expect("cargo runs");
-        assert!(status.success(), "building the release binaries failed");
+            ],
+            "the release binaries",
+        )
     });
     target_dir().join("release").join(name)
+}
+
+/// `cargo build --release --quiet ARGS` in the workspace; panics naming `what` if it fails.
+fn cargo_build(args: &[&str], what: &str) {
+    let status = Command::new(env!("CARGO"))
+        .args(["build", "--release", "--quiet"])
+        .args(args)
+        .current_dir(root())
+        .status()
+        .expect("cargo runs");
+    assert!(status.success(), "building {what} failed");
 }
 
 /// Where cargo builds: `CARGO_TARGET_DIR` (relative to the workspace root) or `target/`.
@@ -188,21 +194,7 @@ pub fn python_engine_unavailable() -> Option<String> {
 /// test process (as [`bin`] builds the binaries), so that a C engine links the current library.
 pub fn capi_library_dir() -> PathBuf {
     static BUILT: OnceLock<()> = OnceLock::new();
-    BUILT.get_or_init(|| {
-        let status = Command::new(env!("CARGO"))
-            .args([
-                "build",
-                "--release",
-                "--quiet",
-                "-p",
-                "coupling-capi",
-                "--lib",
-            ])
-            .current_dir(root())
-            .status()
-            .expect("cargo runs");
-        assert!(status.success(), "building libcfddem_coupling failed");
-    });
+    BUILT.get_or_init(|| cargo_build(&["-p", "coupling-capi", "--lib"], "libcfddem_coupling"));
     target_dir().join("release")
 }
 
