@@ -224,6 +224,39 @@ pub fn write_mass_figure(
         path: path.display().to_string(),
         message: e.to_string(),
     };
+    let root = BitMapBackend::new(path, (900, 560)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| fail(&e))?;
+    draw_mass_chart(&root, title, 22, series).map_err(|e| fail(&e))?;
+    root.present().map_err(|e| fail(&e))
+}
+
+/// Mass-in-model charts side by side, two columns: one panel (title, lines) per entry of
+/// `panels`, the lines of each panel in the same colours (`paper-compare`'s figure).
+pub fn write_mass_panels(
+    path: &Path,
+    panels: &[(String, Vec<MassSeries>)],
+) -> Result<(), FigureError> {
+    register_font()?;
+    let fail = |e: &dyn std::fmt::Display| FigureError::Draw {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    };
+    let rows = panels.len().div_ceil(2).max(1);
+    let root = BitMapBackend::new(path, (1200, 330 * rows as u32)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| fail(&e))?;
+    for (area, (title, series)) in root.split_evenly((rows, 2)).iter().zip(panels) {
+        draw_mass_chart(area, title, 18, series).map_err(|e| fail(&e))?;
+    }
+    root.present().map_err(|e| fail(&e))
+}
+
+/// One mass-in-model chart (ug against s) with its legend, on `area`.
+fn draw_mass_chart<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    title: &str,
+    title_size: u32,
+    series: &[MassSeries],
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     let t_end = series
         .iter()
         .flat_map(|s| s.points.iter().map(|p| p.0))
@@ -233,29 +266,24 @@ pub fn write_mass_figure(
         .flat_map(|s| s.points.iter().map(|p| p.1 * 1e9))
         .fold(0.0f64, f64::max)
         * 1.1;
-    let root = BitMapBackend::new(path, (900, 560)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| fail(&e))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 22))
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, ("sans-serif", title_size))
         .margin(14)
         .x_label_area_size(45)
         .y_label_area_size(75)
-        .build_cartesian_2d(0.0..t_end.max(1e-12), 0.0..top_ug.max(1e-6))
-        .map_err(|e| fail(&e))?;
+        .build_cartesian_2d(0.0..t_end.max(1e-12), 0.0..top_ug.max(1e-6))?;
     chart
         .configure_mesh()
         .x_desc("time (s)")
         .y_desc("mass in model (ug)")
-        .draw()
-        .map_err(|e| fail(&e))?;
+        .draw()?;
     for (k, s) in series.iter().enumerate() {
         let colour = PALETTE[k % PALETTE.len()];
         chart
             .draw_series(LineSeries::new(
                 s.points.iter().map(|&(t, m)| (t, m * 1e9)),
                 colour.stroke_width(2),
-            ))
-            .map_err(|e| fail(&e))?
+            ))?
             .label(&s.label)
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], colour.stroke_width(2)));
     }
@@ -265,8 +293,6 @@ pub fn write_mass_figure(
         .border_style(BLACK)
         .position(SeriesLabelPosition::UpperLeft)
         .draw()
-        .map_err(|e| fail(&e))?;
-    root.present().map_err(|e| fail(&e))
 }
 
 /// The breakthrough curve of a run: outlet C/C0 against time, one point per output row

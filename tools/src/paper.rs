@@ -701,16 +701,18 @@ pub enum Quantity {
     Agglomerates,
     LargestAgglomerate,
     UniformityCv,
+    Deposited,
 }
 
 impl Quantity {
-    pub const ALL: [Quantity; 6] = [
+    pub const ALL: [Quantity; 7] = [
         Quantity::FinalMass,
         Quantity::EquilibriumMass,
         Quantity::EquilibriumTime,
         Quantity::Agglomerates,
         Quantity::LargestAgglomerate,
         Quantity::UniformityCv,
+        Quantity::Deposited,
     ];
 
     pub fn name(self) -> &'static str {
@@ -721,6 +723,7 @@ impl Quantity {
             Quantity::Agglomerates => "agglomerates",
             Quantity::LargestAgglomerate => "largest agglomerate",
             Quantity::UniformityCv => "uniformity CV",
+            Quantity::Deposited => "deposited on the grains",
         }
     }
 
@@ -733,6 +736,7 @@ impl Quantity {
             Quantity::Agglomerates => Some(s.agglomerates as f64),
             Quantity::LargestAgglomerate => Some(s.largest_agglomerate as f64),
             Quantity::UniformityCv => s.uniformity_cv,
+            Quantity::Deposited => Some(s.deposited_on_cylinders as f64),
         }
     }
 }
@@ -827,7 +831,7 @@ pub fn replicate_spread(
     out.ok_or_else(|| "no case to compare".to_owned())
 }
 
-fn percent(relative: f64) -> String {
+pub(crate) fn percent(relative: f64) -> String {
     if relative.is_finite() {
         format!("{:.1} %", 100.0 * relative)
     } else {
@@ -1385,7 +1389,7 @@ pub fn report_markdown(summaries: &[CaseSummary], mass_figures: &[(&str, &str)])
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     fn samples(f: impl Fn(f64) -> f64, end: f64, dt: f64) -> (Vec<f64>, Vec<f64>) {
@@ -1648,7 +1652,7 @@ mod tests {
         assert!(Table::parse("a,b\n1\n").unwrap_err().contains("row 2"));
     }
 
-    fn summary(case: u32) -> CaseSummary {
+    pub(crate) fn summary(case: u32) -> CaseSummary {
         CaseSummary {
             case,
             scene: String::new(),
@@ -1695,14 +1699,14 @@ mod tests {
         }
     }
 
-    fn set_mass(s: &mut CaseSummary, m: f64) {
+    pub(crate) fn set_mass(s: &mut CaseSummary, m: f64) {
         s.final_mass_in_model_kg = m;
         s.equilibrium_mass_in_model_kg = Some(m);
     }
 
     /// Summaries as the paper describes the cases, with replicates (4 of 3, 7 of 6) that
     /// differ by 1-5 %, well inside every difference the findings compare.
-    fn paper_like() -> Vec<CaseSummary> {
+    pub(crate) fn paper_like() -> Vec<CaseSummary> {
         let mut s: Vec<CaseSummary> = (1..=8).map(summary).collect();
         s[0].clogged = true;
         set_mass(&mut s[0], 5e-9);

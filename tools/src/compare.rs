@@ -1,0 +1,695 @@
+//! Two reproductions of the paper's cases side by side (`paper-compare`): a speed-for-accuracy
+//! profile (docs/TRADEOFFS.md, "Profiles") against the paper's own settings, each a folder as
+//! `scripts/reproduce-paper` writes it (`caseN/summary.json`, `caseN/run.json`,
+//! `caseN/dem_timeseries.csv`), or the small copy [`keep`] makes of one.
+//!
+//! What must hold for the candidate to stand in for the reference:
+//! - every finding of the report ([`paper::findings`]) gets the same verdict from both;
+//! - each case's headline numbers, the mass in model at the end, the particles deposited on the
+//!   grains and the agglomerates, differ by no more than the run-to-run spread of the
+//!   reference's own replicate pairs ([`paper::replicate_spread`]: cases 3/4 and 6/7 differ only
+//!   in their insertion seed). A profile whose error hides in the scatter a new seed causes
+//!   changes nothing a user could read from a run. A count is allowed at least one particle
+//!   (or agglomerate), its resolution: with no spread at all, one more or one fewer is the
+//!   smallest difference two runs can show.
+//!
+//! The mass-in-model series are compared too (largest difference over the run, as a fraction
+//! of the reference's largest mass), for the reader; they decide nothing.
+
+use crate::figures::{self, MassSeries};
+use crate::paper::{
+    self, percent, relative_difference, replicate_spread, CaseSummary, PaperError, Quantity, Table,
+    Verdict,
+};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// The headline numbers of each case the comparison holds to the replicate spread.
+pub const HEADLINE: [Quantity; 3] = [
+    Quantity::FinalMass,
+    Quantity::Deposited,
+    Quantity::Agglomerates,
+];
+
+/// The columns of `dem_timeseries.csv` a kept copy holds.
+pub const KEPT_COLUMNS: [&str; 8] = [
+    "time_s",
+    "particles_in_domain",
+    "mass_in_model_kg",
+    "inserted",
+    "exited",
+    "deposited",
+    "agglomerates",
+    "largest_agglomerate",
+];
+
+/// The fields of `run.json` a kept copy holds.
+const KEPT_RUN_FIELDS: [&str; 5] = [
+    "wall_time_s",
+    "engine_cpu_s",
+    "exit_status",
+    "duration_s",
+    "profile",
+];
+
+/// The paper's cases.
+const CASES: std::ops::RangeInclusive<u32> = 1..=8;
+
+/// One case of a reproduction.
+#[derive(Debug, Clone)]
+pub struct CaseRun {
+    pub summary: CaseSummary,
+    /// CPU seconds of both engines (run.json `engine_cpu_s`), when recorded.
+    pub engine_cpu_s: Option<f64>,
+    /// Mass in model against time, (s, kg).
+    pub mass_series: Vec<(f64, f64)>,
+}
+
+/// The cases of one reproduction folder.
+#[derive(Debug, Clone)]
+pub struct CaseSet {
+    pub dir: PathBuf,
+    pub cases: Vec<CaseRun>,
+}
+
+fn read_error(path: &Path, message: impl std::fmt::Display) -> PaperError {
+    PaperError::Read {
+        path: path.display().to_string(),
+        message: message.to_string(),
+    }
+}
+
+fn write_error(path: &Path, source: std::io::Error) -> PaperError {
+    PaperError::Write {
+        path: path.display().to_string(),
+        source,
+    }
+}
+
+fn need<'a>(t: &'a Table, name: &str, path: &Path) -> Result<&'a [f64], PaperError> {
+    t.column(name)
+        .ok_or_else(|| read_error(path, format!("no column '{name}'")))
+}
+
+fn read_run_json(case_dir: &Path) -> Option<serde_json::Value> {
+    let text = std::fs::read_to_string(case_dir.join("run.json")).ok()?;
+    serde_json::from_str(&text).ok()
+}
+
+impl CaseSet {
+    /// Reads every `dir/caseN/` that has a `summary.json` (scripts/reproduce-paper writes it
+    /// once the case is over). An error when there is none.
+    pub fn read(dir: &Path) -> Result<CaseSet, PaperError> {
+        let mut cases = Vec::new();
+        for n in CASES {
+            let case_dir = dir.join(format!("case{n}"));
+            let summary_path = case_dir.join("summary.json");
+            let Ok(text) = std::fs::read_to_string(&summary_path) else {
+                continue;
+            };
+            let summary: CaseSummary =
+                serde_json::from_str(&text).map_err(|e| read_error(&summary_path, e))?;
+            let engine_cpu_s =
+                read_run_json(&case_dir).and_then(|v| v.get("engine_cpu_s")?.as_f64());
+            let ts_path = case_dir.join("dem_timeseries.csv");
+            let ts = Table::read(&ts_path)?;
+            let time = need(&ts, "time_s", &ts_path)?;
+            let mass = need(&ts, "mass_in_model_kg", &ts_path)?;
+            cases.push(CaseRun {
+                summary,
+                engine_cpu_s,
+                mass_series: time.iter().copied().zip(mass.iter().copied()).collect(),
+            });
+        }
+        if cases.is_empty() {
+            return Err(read_error(
+                dir,
+                "no caseN/summary.json (run scripts/reproduce-paper, or paper-report on it, first)",
+            ));
+        }
+        Ok(CaseSet {
+            dir: dir.to_owned(),
+            cases,
+        })
+    }
+
+    pub fn summaries(&self) -> Vec<CaseSummary> {
+        self.cases.iter().map(|c| c.summary.clone()).collect()
+    }
+
+    pub fn case(&self, n: u32) -> Option<&CaseRun> {
+        self.cases.iter().find(|c| c.summary.case == n)
+    }
+
+    /// The folder's last component ("paper", "fast"), its name in the tables.
+    pub fn name(&self) -> String {
+        self.dir.file_name().map_or_else(
+            || self.dir.display().to_string(),
+            |n| n.to_string_lossy().into_owned(),
+        )
+    }
+}
+
+/// Writes the small copy of a reproduction that the comparison can be redone from:
+/// `out/caseN/summary.json` as it is, `out/caseN/run.json` with the run's times, status and
+/// profile only, and `out/caseN/dem_timeseries.csv` with [`KEPT_COLUMNS`], one row per
+/// `every_s` of simulated time (the first row at or after each multiple) and the last row.
+pub fn keep(set: &CaseSet, out: &Path, every_s: f64) -> Result<(), PaperError> {
+    let write =
+        |path: &Path, text: &str| std::fs::write(path, text).map_err(|e| write_error(path, e));
+    for case in &set.cases {
+        let n = case.summary.case;
+        let from = set.dir.join(format!("case{n}"));
+        let to = out.join(format!("case{n}"));
+        std::fs::create_dir_all(&to).map_err(|e| write_error(&to, e))?;
+        let summary_path = from.join("summary.json");
+        let summary =
+            std::fs::read_to_string(&summary_path).map_err(|e| read_error(&summary_path, e))?;
+        write(&to.join("summary.json"), &summary)?;
+        let run = read_run_json(&from).unwrap_or_default();
+        let kept: serde_json::Map<String, serde_json::Value> = KEPT_RUN_FIELDS
+            .iter()
+            .filter_map(|k| Some((k.to_string(), run.get(*k)?.clone())))
+            .collect();
+        let json = serde_json::to_string_pretty(&kept).expect("plain JSON") + "\n";
+        write(&to.join("run.json"), &json)?;
+        let ts_path = from.join("dem_timeseries.csv");
+        let ts = Table::read(&ts_path)?;
+        let columns = KEPT_COLUMNS
+            .iter()
+            .map(|c| need(&ts, c, &ts_path))
+            .collect::<Result<Vec<_>, _>>()?;
+        let mut csv = KEPT_COLUMNS.join(",") + "\n";
+        for i in downsample(columns[0], every_s) {
+            let row: Vec<String> = columns.iter().map(|c| c[i].to_string()).collect();
+            csv += &(row.join(",") + "\n");
+        }
+        write(&to.join("dem_timeseries.csv"), &csv)?;
+    }
+    Ok(())
+}
+
+/// Indices of the first row at or after each multiple of `every_s`, and of the last row.
+pub fn downsample(time_s: &[f64], every_s: f64) -> Vec<usize> {
+    // A sample a rounding error short of its multiple counts as on it.
+    let slack = 1e-9;
+    let mut rows = Vec::new();
+    let mut next = 0.0;
+    for (i, &t) in time_s.iter().enumerate() {
+        if t >= next - slack * every_s {
+            rows.push(i);
+            next = ((t / every_s + slack).floor() + 1.0) * every_s;
+        }
+    }
+    if let Some(last) = time_s.len().checked_sub(1) {
+        if rows.last() != Some(&last) {
+            rows.push(last);
+        }
+    }
+    rows
+}
+
+/// How one headline number of one case compares.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Check {
+    pub case: u32,
+    pub quantity: Quantity,
+    pub reference: f64,
+    pub candidate: f64,
+    /// The largest difference allowed, in the quantity's unit, and where it comes from; an
+    /// error says why there is none (no replicate pair in the reference).
+    pub allowed: Result<(f64, String), String>,
+}
+
+impl Check {
+    /// Within the tolerance, outside it, or unknown with the reason.
+    pub fn within(&self) -> Result<bool, String> {
+        let (allowed, _) = self.allowed.clone()?;
+        Ok((self.candidate - self.reference).abs() <= allowed)
+    }
+}
+
+/// Whether two verdicts are the same verdict (a "cannot tell" for whatever reason).
+pub fn same_verdict(a: &Verdict, b: &Verdict) -> bool {
+    std::mem::discriminant(a) == std::mem::discriminant(b)
+}
+
+/// One finding's verdict from either reproduction.
+#[derive(Debug, Clone)]
+pub struct VerdictPair {
+    pub title: &'static str,
+    pub reference: Verdict,
+    pub candidate: Verdict,
+}
+
+/// Cost and series of one case both ran: [reference, candidate].
+#[derive(Debug, Clone, PartialEq)]
+pub struct CaseCost {
+    pub case: u32,
+    pub wall_s: [Option<f64>; 2],
+    pub cpu_s: [Option<f64>; 2],
+    /// Largest |difference| of the mass-in-model series over the reference's largest mass.
+    pub series_deviation: Option<f64>,
+}
+
+/// The whole comparison.
+#[derive(Debug, Clone)]
+pub struct Comparison {
+    pub names: [String; 2],
+    pub verdicts: Vec<VerdictPair>,
+    pub checks: Vec<Check>,
+    pub costs: Vec<CaseCost>,
+    /// Cases only one of the two has.
+    pub unpaired: Vec<u32>,
+}
+
+impl Comparison {
+    pub fn verdicts_unchanged(&self) -> bool {
+        self.verdicts
+            .iter()
+            .all(|v| same_verdict(&v.reference, &v.candidate))
+    }
+
+    /// Every check within its tolerance (an unknown tolerance is not within).
+    pub fn all_within(&self) -> bool {
+        self.checks.iter().all(|c| c.within() == Ok(true))
+    }
+
+    /// Reference over candidate, summed over the cases both ran: how many times cheaper the
+    /// candidate is in wall time and in engine CPU time (`None` when a case lacks the time).
+    pub fn speedups(&self) -> [Option<f64>; 2] {
+        let ratio = |pick: fn(&CaseCost) -> [Option<f64>; 2]| {
+            let [r, k] = self.costs.iter().try_fold([0.0, 0.0], |acc, c| {
+                let [r, k] = pick(c);
+                Some([acc[0] + r?, acc[1] + k?])
+            })?;
+            Some(r / k)
+        };
+        [ratio(|c| c.wall_s), ratio(|c| c.cpu_s)]
+    }
+}
+
+/// The largest difference of `candidate`'s series from `reference`'s (linear in time between
+/// its samples), at the reference's samples within the candidate's time span, over the
+/// reference's largest value.
+pub fn series_deviation(reference: &[(f64, f64)], candidate: &[(f64, f64)]) -> Option<f64> {
+    let scale = reference.iter().map(|p| p.1.abs()).fold(0.0, f64::max);
+    let end = candidate.last()?.0;
+    if scale <= 0.0 {
+        return None;
+    }
+    let at = |t: f64| -> f64 {
+        let k = candidate.partition_point(|p| p.0 < t);
+        match (k.checked_sub(1).map(|j| candidate[j]), candidate.get(k)) {
+            (Some(a), Some(b)) if b.0 > a.0 => a.1 + (b.1 - a.1) * (t - a.0) / (b.0 - a.0),
+            (_, Some(b)) => b.1,
+            (Some(a), None) => a.1,
+            (None, None) => unreachable!("the candidate series is not empty"),
+        }
+    };
+    reference
+        .iter()
+        .filter(|p| p.0 <= end)
+        .map(|&(t, m)| (at(t) - m).abs() / scale)
+        .reduce(f64::max)
+}
+
+/// The allowed difference of `q` between two values `x` and `y` of one case: the replicate
+/// spread of the reference `summaries`, at least one for a count (module doc).
+fn allowed(
+    summaries: &[CaseSummary],
+    q: Quantity,
+    case: &CaseSummary,
+    x: f64,
+    y: f64,
+) -> Result<(f64, String), String> {
+    let spread = replicate_spread(summaries, q, &[case])?;
+    let from = format!("{} spread of {}", percent(spread.relative), spread.from);
+    let absolute = spread.relative * 0.5 * (x.abs() + y.abs());
+    let counted = !matches!(q, Quantity::FinalMass | Quantity::EquilibriumMass);
+    Ok(if counted && absolute < 1.0 {
+        (1.0, format!("resolution; {from}"))
+    } else {
+        (absolute, from)
+    })
+}
+
+/// Compares `candidate` with `reference` (module doc).
+pub fn compare(reference: &CaseSet, candidate: &CaseSet) -> Comparison {
+    let ref_summaries = reference.summaries();
+    let verdicts = paper::findings(&ref_summaries)
+        .into_iter()
+        .zip(paper::findings(&candidate.summaries()))
+        .map(|(r, c)| VerdictPair {
+            title: r.title,
+            reference: r.verdict,
+            candidate: c.verdict,
+        })
+        .collect();
+    let mut checks = Vec::new();
+    let mut costs = Vec::new();
+    let mut unpaired = Vec::new();
+    for n in CASES {
+        let (r, c) = match (reference.case(n), candidate.case(n)) {
+            (Some(r), Some(c)) => (r, c),
+            (None, None) => continue,
+            _ => {
+                unpaired.push(n);
+                continue;
+            }
+        };
+        for q in HEADLINE {
+            let value = |s: &CaseSummary| q.of(s).expect("a headline quantity always has a value");
+            let (x, y) = (value(&r.summary), value(&c.summary));
+            checks.push(Check {
+                case: n,
+                quantity: q,
+                reference: x,
+                candidate: y,
+                allowed: allowed(&ref_summaries, q, &r.summary, x, y),
+            });
+        }
+        costs.push(CaseCost {
+            case: n,
+            wall_s: [r.summary.wall_time_s, c.summary.wall_time_s],
+            cpu_s: [r.engine_cpu_s, c.engine_cpu_s],
+            series_deviation: series_deviation(&r.mass_series, &c.mass_series),
+        });
+    }
+    Comparison {
+        names: [reference.name(), candidate.name()],
+        verdicts,
+        checks,
+        costs,
+        unpaired,
+    }
+}
+
+fn verdict_text(v: &Verdict) -> String {
+    match v {
+        Verdict::Reproduced => "reproduced".to_owned(),
+        Verdict::NotReproduced => "not reproduced".to_owned(),
+        Verdict::CannotTell(why) => format!("cannot tell ({why})"),
+    }
+}
+
+fn value_text(q: Quantity, v: f64) -> String {
+    match q {
+        Quantity::FinalMass | Quantity::EquilibriumMass => format!("{:.4} ug", v * 1e9),
+        _ => format!("{v}"),
+    }
+}
+
+fn seconds(s: Option<f64>) -> String {
+    s.map_or("-".to_owned(), |s| format!("{s:.0}"))
+}
+
+fn yes_no(b: bool) -> &'static str {
+    if b {
+        "yes"
+    } else {
+        "**no**"
+    }
+}
+
+/// The comparison as markdown: the verdicts, the headline checks, the cost.
+pub fn markdown(c: &Comparison) -> String {
+    let [rn, cn] = &c.names;
+    let mut r = String::new();
+    let _ = writeln!(
+        r,
+        "# `{cn}` against `{rn}`: the paper's cases side by side\n"
+    );
+    let _ = writeln!(
+        r,
+        "Written by `paper-compare` (the rule: tools/src/compare.rs, module doc). Verdicts \
+         unchanged: **{}**. Headline numbers within tolerance: **{}**.\n",
+        yes_no(c.verdicts_unchanged()).trim_matches('*'),
+        yes_no(c.all_within()).trim_matches('*')
+    );
+    if !c.unpaired.is_empty() {
+        let list: Vec<String> = c.unpaired.iter().map(u32::to_string).collect();
+        let _ = writeln!(
+            r,
+            "Run by only one of the two (left out): case {}.\n",
+            list.join(", ")
+        );
+    }
+    let _ = writeln!(r, "## The findings\n");
+    let _ = writeln!(r, "| finding | `{rn}` | `{cn}` | same |");
+    let _ = writeln!(r, "|---|---|---|---|");
+    for v in &c.verdicts {
+        let _ = writeln!(
+            r,
+            "| {} | {} | {} | {} |",
+            v.title,
+            verdict_text(&v.reference),
+            verdict_text(&v.candidate),
+            yes_no(same_verdict(&v.reference, &v.candidate))
+        );
+    }
+    let _ = writeln!(r, "\n## Headline numbers at the end\n");
+    let _ = writeln!(
+        r,
+        "Allowed: `{rn}`'s replicate spread of the quantity (relative, times the mean of the two \
+         values); for a count at least 1.\n"
+    );
+    let _ = writeln!(
+        r,
+        "| case | quantity | `{rn}` | `{cn}` | difference | allowed | within |"
+    );
+    let _ = writeln!(r, "|---|---|---|---|---|---|---|");
+    for k in &c.checks {
+        let (allowed, within) = match &k.allowed {
+            Ok((a, from)) => (
+                format!("{} ({from})", value_text(k.quantity, *a)),
+                yes_no(k.within() == Ok(true)).to_owned(),
+            ),
+            Err(why) => (format!("- ({why})"), "cannot tell".to_owned()),
+        };
+        let _ = writeln!(
+            r,
+            "| {} | {} | {} | {} | {} ({}) | {allowed} | {within} |",
+            k.case,
+            k.quantity.name(),
+            value_text(k.quantity, k.reference),
+            value_text(k.quantity, k.candidate),
+            value_text(k.quantity, (k.candidate - k.reference).abs()),
+            percent(relative_difference(k.reference, k.candidate)),
+        );
+    }
+    let _ = writeln!(r, "\n## Cost, and the mass-in-model series\n");
+    let _ = writeln!(
+        r,
+        "Wall and engine CPU time from each case's run.json. Series: the largest difference of \
+         the mass in model over the run, over `{rn}`'s largest mass.\n"
+    );
+    let _ = writeln!(
+        r,
+        "| case | wall `{rn}` (s) | wall `{cn}` (s) | CPU `{rn}` (s) | CPU `{cn}` (s) | CPU ratio | series |"
+    );
+    let _ = writeln!(r, "|---|---|---|---|---|---|---|");
+    for k in &c.costs {
+        let ratio = match k.cpu_s {
+            [Some(a), Some(b)] => format!("{:.2}x", a / b),
+            _ => "-".to_owned(),
+        };
+        let _ = writeln!(
+            r,
+            "| {} | {} | {} | {} | {} | {ratio} | {} |",
+            k.case,
+            seconds(k.wall_s[0]),
+            seconds(k.wall_s[1]),
+            seconds(k.cpu_s[0]),
+            seconds(k.cpu_s[1]),
+            k.series_deviation.map_or("-".to_owned(), percent)
+        );
+    }
+    let [wall, cpu] = c.speedups();
+    let ratio = |x: Option<f64>| x.map_or("-".to_owned(), |x| format!("{x:.2}x"));
+    let _ = writeln!(
+        r,
+        "\nAll these cases together: `{cn}` is {} cheaper than `{rn}` in wall time and {} in \
+         engine CPU time.",
+        ratio(wall),
+        ratio(cpu)
+    );
+    r
+}
+
+/// One panel per case both ran: the two reproductions' mass in model against time.
+pub fn write_figure(
+    path: &Path,
+    reference: &CaseSet,
+    candidate: &CaseSet,
+) -> Result<(), PaperError> {
+    let panels: Vec<(String, Vec<MassSeries>)> = CASES
+        .filter_map(|n| {
+            let (r, c) = (reference.case(n)?, candidate.case(n)?);
+            let line = |set: &CaseSet, run: &CaseRun| MassSeries {
+                label: set.name(),
+                points: run.mass_series.clone(),
+            };
+            Some((
+                format!("case {n}"),
+                vec![line(reference, r), line(candidate, c)],
+            ))
+        })
+        .collect();
+    figures::write_mass_panels(path, &panels)?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn downsample_keeps_one_row_per_interval_and_the_last() {
+        let t: Vec<f64> = (0..=25).map(|k| k as f64 * 1e-3).collect();
+        assert_eq!(downsample(&t, 1e-2), vec![0, 10, 20, 25]);
+        // 0.1 written as 0.09999999999999999 still counts as the 0.1 sample.
+        let t = [0.0, 0.049, 0.09999999999999999, 0.15, 0.2];
+        assert_eq!(downsample(&t, 0.1), vec![0, 2, 4]);
+        assert!(downsample(&[], 0.1).is_empty());
+    }
+
+    #[test]
+    fn series_deviation_interpolates_the_candidate() {
+        let reference = [(0.0, 0.0), (1.0, 2.0), (2.0, 4.0)];
+        // The same line sampled elsewhere: no deviation.
+        let same = [(0.0, 0.0), (0.5, 1.0), (2.0, 4.0)];
+        assert!(series_deviation(&reference, &same).unwrap() < 1e-15);
+        // Offset by 0.4 everywhere: 0.4 / 4 = 10 %.
+        let off = [(0.0, 0.4), (2.0, 4.4)];
+        assert!((series_deviation(&reference, &off).unwrap() - 0.1).abs() < 1e-12);
+        // A candidate that stops at 1 s is compared up to 1 s only: |3 - 2| / 4.
+        let short = [(0.0, 0.0), (1.0, 3.0)];
+        assert!((series_deviation(&reference, &short).unwrap() - 0.25).abs() < 1e-12);
+    }
+
+    #[test]
+    fn verdicts_compare_by_kind() {
+        assert!(same_verdict(
+            &Verdict::CannotTell("a".into()),
+            &Verdict::CannotTell("b".into())
+        ));
+        assert!(!same_verdict(&Verdict::Reproduced, &Verdict::NotReproduced));
+    }
+
+    fn set(name: &str, summaries: Vec<CaseSummary>) -> CaseSet {
+        CaseSet {
+            dir: PathBuf::from("results").join(name),
+            cases: summaries
+                .into_iter()
+                .map(|s| CaseRun {
+                    engine_cpu_s: s.wall_time_s,
+                    mass_series: vec![(0.0, 0.0), (1.0, s.final_mass_in_model_kg)],
+                    summary: s,
+                })
+                .collect(),
+        }
+    }
+
+    /// The paper-like summaries (cases 3/4 differ by 1 % in mass, 6/7 by 2 %, their counts
+    /// not at all): a candidate half a percent off in mass and one agglomerate off stands in; a
+    /// candidate that loses case 8's mass, or has two more deposits, does not.
+    #[test]
+    fn a_candidate_inside_the_replicate_spread_stands_in_and_one_outside_does_not() {
+        let reference = set("paper", paper::tests::paper_like());
+        let mut close = paper::tests::paper_like();
+        paper::tests::set_mass(&mut close[0], 5e-9 * 1.005);
+        close[1].agglomerates += 1;
+        for s in &mut close {
+            s.wall_time_s = Some(30.0);
+        }
+        let c = compare(&reference, &set("fast", close.clone()));
+        assert!(c.verdicts_unchanged());
+        assert!(c.all_within(), "{}", markdown(&c));
+        assert_eq!(c.checks.len(), 8 * HEADLINE.len());
+        // 60 s each against 30 s each.
+        assert_eq!(c.speedups(), [Some(2.0), Some(2.0)]);
+        let text = markdown(&c);
+        assert!(text.contains("Verdicts unchanged: **yes**"), "{text}");
+        assert!(text.contains("2.00x cheaper"), "{text}");
+
+        // Case 1 at 0.002 m/s: the spread is cases 3/4's, 1 %; 3 % is outside it.
+        let mut off = close.clone();
+        paper::tests::set_mass(&mut off[0], 5e-9 * 1.03);
+        let c = compare(&reference, &set("fast", off));
+        assert!(c.verdicts_unchanged());
+        let bad: Vec<&Check> = c.checks.iter().filter(|k| k.within() != Ok(true)).collect();
+        assert_eq!(bad.len(), 1, "{bad:?}");
+        assert_eq!((bad[0].case, bad[0].quantity), (1, Quantity::FinalMass));
+
+        // Two more deposits where the replicates agree exactly: outside the 1-count resolution.
+        let mut deposits = close.clone();
+        deposits[4].deposited_on_cylinders += 2;
+        assert!(!compare(&reference, &set("fast", deposits)).all_within());
+
+        // Case 8 with clearly less mass than case 7: a verdict changes.
+        let mut flipped = close;
+        paper::tests::set_mass(&mut flipped[7], 0.1e-9);
+        let c = compare(&reference, &set("fast", flipped));
+        assert!(!c.verdicts_unchanged());
+        assert!(markdown(&c).contains("| **no** |"));
+    }
+
+    /// Without both replicates of a pair there is no spread: the check cannot tell, and does
+    /// not pass.
+    #[test]
+    fn without_replicates_nothing_is_within() {
+        let only: Vec<CaseSummary> = paper::tests::paper_like()
+            .into_iter()
+            .filter(|s| s.case <= 2)
+            .collect();
+        let c = compare(&set("paper", only.clone()), &set("fast", only));
+        assert!(c.checks.iter().all(|k| k.within().is_err()));
+        assert!(!c.all_within());
+    }
+
+    /// A kept copy reads back as the same comparison: same summaries, same cost, the series
+    /// downsampled without changing a straight line.
+    #[test]
+    fn a_kept_copy_compares_as_the_full_folder() {
+        let dir = tempfile::tempdir().unwrap();
+        let full = dir.path().join("paper");
+        for s in paper::tests::paper_like() {
+            let case = full.join(format!("case{}", s.case));
+            std::fs::create_dir_all(&case).unwrap();
+            std::fs::write(
+                case.join("summary.json"),
+                serde_json::to_string(&s).unwrap(),
+            )
+            .unwrap();
+            std::fs::write(
+                case.join("run.json"),
+                r#"{"wall_time_s": 60.0, "engine_cpu_s": 55.5, "timing": {"dem": {}}, "exit_status": "finished"}"#,
+            )
+            .unwrap();
+            let mut csv = KEPT_COLUMNS.join(",") + ",kinetic_energy_j\n";
+            for k in 0..=1000 {
+                let t = k as f64 * 1e-3;
+                csv += &format!(
+                    "{t},{k},{},{k},0,0,0,0,1e-20\n",
+                    t * s.final_mass_in_model_kg
+                );
+            }
+            std::fs::write(case.join("dem_timeseries.csv"), csv).unwrap();
+        }
+        let original = CaseSet::read(&full).unwrap();
+        let kept_dir = dir.path().join("kept").join("paper");
+        keep(&original, &kept_dir, 0.01).unwrap();
+        let kept = CaseSet::read(&kept_dir).unwrap();
+        assert_eq!(kept.summaries(), original.summaries());
+        assert_eq!(kept.cases[0].engine_cpu_s, Some(55.5));
+        assert_eq!(kept.cases[0].mass_series.len(), 101);
+        let run = std::fs::read_to_string(kept_dir.join("case1/run.json")).unwrap();
+        assert!(!run.contains("timing"), "{run}");
+        let c = compare(&original, &kept);
+        assert!(c.verdicts_unchanged() && c.all_within());
+        for cost in &c.costs {
+            assert!(cost.series_deviation.unwrap() < 1e-12, "{cost:?}");
+        }
+    }
+}
