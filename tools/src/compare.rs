@@ -9,9 +9,9 @@
 //!   grains and the agglomerates, differ by no more than the run-to-run spread of the
 //!   reference's own replicate pairs ([`paper::replicate_spread`]: cases 3/4 and 6/7 differ only
 //!   in their insertion seed). A profile whose error hides in the scatter a new seed causes
-//!   changes nothing a user could read from a run. A count is allowed at least one particle
-//!   (or agglomerate), its resolution: with no spread at all, one more or one fewer is the
-//!   smallest difference two runs can show.
+//!   changes nothing a user could read from a run. A count is allowed at least one (particle
+//!   or agglomerate), the mass at least one particle's mass (the cases are monodisperse): with
+//!   no spread at all, one more or one fewer is the smallest difference two runs can show.
 //!
 //! The mass-in-model series are compared too (largest difference over the run, as a fraction
 //! of the reference's largest mass), for the reader; they decide nothing.
@@ -326,11 +326,15 @@ fn allowed(
     let spread = replicate_spread(summaries, q, &[case])?;
     let from = format!("{} spread of {}", percent(spread.relative), spread.from);
     let absolute = spread.relative * 0.5 * (x.abs() + y.abs());
-    let counted = !matches!(q, Quantity::FinalMass | Quantity::EquilibriumMass);
-    Ok(if counted && absolute < 1.0 {
-        (1.0, format!("resolution; {from}"))
-    } else {
-        (absolute, from)
+    // One particle, or one particle's mass (the cases are monodisperse).
+    let resolution = match q {
+        Quantity::FinalMass | Quantity::EquilibriumMass => (case.final_particles_in_domain > 0)
+            .then(|| case.final_mass_in_model_kg / case.final_particles_in_domain as f64),
+        _ => Some(1.0),
+    };
+    Ok(match resolution {
+        Some(r) if absolute < r => (r, format!("resolution; {from}")),
+        _ => (absolute, from),
     })
 }
 
@@ -452,7 +456,7 @@ pub fn markdown(c: &Comparison) -> String {
     let _ = writeln!(
         r,
         "Allowed: `{rn}`'s replicate spread of the quantity (relative, times the mean of the two \
-         values); for a count at least 1.\n"
+         values), at least the resolution: 1 for a count, one particle's mass for the mass.\n"
     );
     let _ = writeln!(
         r,
@@ -633,6 +637,22 @@ mod tests {
         let c = compare(&reference, &set("fast", flipped));
         assert!(!c.verdicts_unchanged());
         assert!(markdown(&c).contains("| **no** |"));
+    }
+
+    /// Replicates that agree exactly leave the resolution: one particle's mass (case 1 has
+    /// 100 particles, 5e-9 kg in all).
+    #[test]
+    fn with_no_spread_the_mass_is_allowed_one_particle() {
+        let mut exact = paper::tests::paper_like();
+        let case3 = exact[2].final_mass_in_model_kg;
+        paper::tests::set_mass(&mut exact[3], case3);
+        let reference = set("paper", exact.clone());
+        let mut candidate = exact;
+        paper::tests::set_mass(&mut candidate[0], 5e-9 + 0.9 * 5e-11);
+        let c = compare(&reference, &set("fast", candidate.clone()));
+        assert!(c.all_within(), "{}", markdown(&c));
+        paper::tests::set_mass(&mut candidate[0], 5e-9 + 1.1 * 5e-11);
+        assert!(!compare(&reference, &set("fast", candidate)).all_within());
     }
 
     /// Without both replicates of a pair there is no spread: the check cannot tell, and does
