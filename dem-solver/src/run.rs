@@ -9,7 +9,7 @@ use cfddem_scene::SceneError;
 use coupling_protocol::{CouplingError, DemEndpoint, FluidSample, ParticleState, Role};
 use engine_kit::checkpoint::{self as ckpt, CheckpointError};
 use engine_kit::cli::EngineArgs;
-use engine_kit::drive::{drive, drive_alone, CoupledEngine, SoloEngine};
+use engine_kit::drive::{drive, drive_alone, CoupledEngine, Engine, SoloEngine};
 use engine_kit::output::{lock_folder, OutputError};
 use engine_kit::timing::EngineCost;
 use std::path::PathBuf;
@@ -120,21 +120,6 @@ struct DemEngine {
 }
 
 impl DemEngine {
-    /// The outputs of the start (not of a resumed run's: they are there).
-    fn write_start(&mut self) -> Result<(), DemError> {
-        if self.start == 0 {
-            self.output
-                .write(&self.sim, true)
-                .map_err(OutputError::at(&self.out))?;
-        }
-        Ok(())
-    }
-
-    fn state_to_checkpoint(&mut self) -> Result<DemCheckpoint, DemError> {
-        let marks = self.output.marks().map_err(OutputError::at(&self.out))?;
-        Ok(DemCheckpoint::new(self.sim.checkpoint().clone(), marks))
-    }
-
     /// The interval of step `n`, and the outputs due at its end.
     fn step(&mut self, n: u64) -> Result<(), DemError> {
         self.sim.advance_interval(n)?;
@@ -158,23 +143,45 @@ impl DemEngine {
     }
 }
 
-impl CoupledEngine for DemEngine {
-    type Tx = ParticleState;
-    type Rx = FluidSample;
+impl Engine for DemEngine {
     type Error = DemError;
     type Checkpoint = DemCheckpoint;
     const NAME: &'static str = ENGINE_NAME;
-    const VERSION: &'static str = env!("CARGO_PKG_VERSION");
     const ROLE: Role = Role::Dem;
     const CHECKPOINTS: bool = true;
 
+    /// The outputs of the start (not of a resumed run's: they are there).
     fn begin(&mut self) -> Result<(), DemError> {
-        self.write_start()
+        if self.start == 0 {
+            self.output
+                .write(&self.sim, true)
+                .map_err(OutputError::at(&self.out))?;
+        }
+        Ok(())
     }
 
     fn checkpoint(&mut self) -> Result<DemCheckpoint, DemError> {
-        self.state_to_checkpoint()
+        let marks = self.output.marks().map_err(OutputError::at(&self.out))?;
+        Ok(DemCheckpoint::new(self.sim.checkpoint().clone(), marks))
     }
+
+    fn salvage(&mut self) {
+        let _ = self.output.flush();
+    }
+
+    fn status(&self) -> (f64, u64) {
+        (self.sim.state.time_s, self.sim.state.particles.len() as u64)
+    }
+
+    fn cost(&self) -> Option<EngineCost> {
+        Some(self.sim.cost().report())
+    }
+}
+
+impl CoupledEngine for DemEngine {
+    type Tx = ParticleState;
+    type Rx = FluidSample;
+    const VERSION: &'static str = env!("CARGO_PKG_VERSION");
 
     fn exchange(&mut self, _: u64, link: &mut DemEndpoint) -> Result<(), DemError> {
         let sim = &mut self.sim;
@@ -202,36 +209,10 @@ impl CoupledEngine for DemEngine {
         send_particles(link, &mut self.sim)?;
         self.write_end()
     }
-
-    fn salvage(&mut self) {
-        let _ = self.output.flush();
-    }
-
-    fn status(&self) -> (f64, u64) {
-        (self.sim.state.time_s, self.sim.state.particles.len() as u64)
-    }
-
-    fn cost(&self) -> Option<EngineCost> {
-        Some(self.sim.cost().report())
-    }
 }
 
 /// The DEM alone (a dry scene): the same steps and outputs, no messages.
 impl SoloEngine for DemEngine {
-    type Error = DemError;
-    type Checkpoint = DemCheckpoint;
-    const NAME: &'static str = ENGINE_NAME;
-    const ROLE: Role = Role::Dem;
-    const CHECKPOINTS: bool = true;
-
-    fn begin(&mut self) -> Result<(), DemError> {
-        self.write_start()
-    }
-
-    fn checkpoint(&mut self) -> Result<DemCheckpoint, DemError> {
-        self.state_to_checkpoint()
-    }
-
     fn advance(&mut self, n: u64) -> Result<(), DemError> {
         self.step(n)?;
         // The particles that left through the outlet are kept only to be reported to a fluid.
@@ -241,18 +222,6 @@ impl SoloEngine for DemEngine {
 
     fn finish(&mut self) -> Result<(), DemError> {
         self.write_end()
-    }
-
-    fn salvage(&mut self) {
-        let _ = self.output.flush();
-    }
-
-    fn status(&self) -> (f64, u64) {
-        (self.sim.state.time_s, self.sim.state.particles.len() as u64)
-    }
-
-    fn cost(&self) -> Option<EngineCost> {
-        Some(self.sim.cost().report())
     }
 }
 

@@ -35,29 +35,47 @@ use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// One engine's side of a coupled run, as [`drive`] runs it.
-pub trait CoupledEngine {
-    /// Records this engine sends.
-    type Tx: FramedRecord;
-    /// Records this engine receives.
-    type Rx: FramedRecord;
+/// What every engine is, coupled ([`CoupledEngine`]) or alone ([`SoloEngine`]): its name, its
+/// checkpoint state, the outputs of its start, its status and cost.
+pub trait Engine {
     type Error: From<CouplingError> + From<CheckpointError> + std::fmt::Display;
     /// The state a checkpoint holds; `()` for an engine that writes none.
     type Checkpoint: Serialize;
-    /// The engine's name and version, as its handshake and its abort reason give them.
+    /// The engine's name, as its handshake, its log and its abort reason give it.
     const NAME: &'static str;
-    const VERSION: &'static str;
     const ROLE: Role;
     /// Whether the engine writes checkpoints (every `output.checkpoint_every_s`) and can resume.
     const CHECKPOINTS: bool;
 
-    /// Writes the outputs of the start step, once the peer is connected.
+    /// Writes the outputs of the start step (coupled: once the peer is connected).
     fn begin(&mut self) -> Result<(), Self::Error> {
         Ok(())
     }
 
     /// The state at the top of the current step, for a checkpoint.
     fn checkpoint(&mut self) -> Result<Self::Checkpoint, Self::Error>;
+
+    /// The run failed: keep what was written (flush the outputs) before the peer is told.
+    fn salvage(&mut self) {}
+
+    /// Simulated time, s, and particles in the domain.
+    fn status(&self) -> (f64, u64);
+
+    /// The engine's own phases and counters over the loop so far ([`crate::timing`]); `None`
+    /// for an engine that times none (its `run.json` then shows no phases).
+    fn cost(&self) -> Option<EngineCost> {
+        None
+    }
+}
+
+/// One engine's side of a coupled run, as [`drive`] runs it.
+pub trait CoupledEngine: Engine {
+    /// Records this engine sends.
+    type Tx: FramedRecord;
+    /// Records this engine receives.
+    type Rx: FramedRecord;
+    /// The engine's version, as its handshake gives it.
+    const VERSION: &'static str;
 
     /// The messages of step `n` that come before this side's own work of the step.
     fn exchange(
@@ -78,55 +96,16 @@ pub trait CoupledEngine {
         &mut self,
         link: &mut CouplingEndpoint<Self::Tx, Self::Rx>,
     ) -> Result<(), Self::Error>;
-
-    /// The run failed: keep what was written (flush the outputs) before the peer is told.
-    fn salvage(&mut self) {}
-
-    /// Simulated time, s, and particles in the domain.
-    fn status(&self) -> (f64, u64);
-
-    /// The engine's own phases and counters over the loop so far ([`crate::timing`]); `None`
-    /// for an engine that times none (its `run.json` then shows no phases).
-    fn cost(&self) -> Option<EngineCost> {
-        None
-    }
 }
 
 /// One engine's side of a run without a peer (a dry scene), as [`drive_alone`] runs it: a
 /// [`CoupledEngine`] without the messages.
-pub trait SoloEngine {
-    type Error: From<CouplingError> + From<CheckpointError> + std::fmt::Display;
-    /// The state a checkpoint holds.
-    type Checkpoint: Serialize;
-    const NAME: &'static str;
-    const ROLE: Role;
-    /// Whether the engine writes checkpoints (every `output.checkpoint_every_s`) and can resume.
-    const CHECKPOINTS: bool;
-
-    /// Writes the outputs of the start step.
-    fn begin(&mut self) -> Result<(), Self::Error> {
-        Ok(())
-    }
-
-    /// The state at the top of the current step, for a checkpoint.
-    fn checkpoint(&mut self) -> Result<Self::Checkpoint, Self::Error>;
-
+pub trait SoloEngine: Engine {
     /// Step `n`.
     fn advance(&mut self, n: u64) -> Result<(), Self::Error>;
 
     /// After the last step: the outputs' end.
     fn finish(&mut self) -> Result<(), Self::Error>;
-
-    /// The run failed: keep what was written (flush the outputs).
-    fn salvage(&mut self) {}
-
-    /// Simulated time, s, and particles in the domain.
-    fn status(&self) -> (f64, u64);
-
-    /// As [`CoupledEngine::cost`].
-    fn cost(&self) -> Option<EngineCost> {
-        None
-    }
 }
 
 /// Runs `engine` alone from step `start` (a resumed run's, else 0) to the scene's end: the
@@ -216,24 +195,20 @@ pub fn drive_open<E: CoupledEngine>(
     }
 }
 
-/// What the step loop asks of a side: a coupled engine with its link, or an engine alone.
+/// What the step loop asks of a side: an engine, with its link or alone.
 trait StepLoop {
-    type Error: From<CheckpointError>;
-    type Checkpoint: Serialize;
-    const NAME: &'static str;
-    const ROLE: Role;
-    const CHECKPOINTS: bool;
+    type Engine: Engine;
     /// Whether the side has a peer (whose checkpoints complete a pair, whom it waits for).
     const PEER: bool;
-    fn begin(&mut self) -> Result<(), Self::Error>;
-    fn checkpoint(&mut self) -> Result<Self::Checkpoint, Self::Error>;
+    fn engine(&mut self) -> &mut Self::Engine;
     /// The messages of step `n` (none alone: there it only looks for a signal).
-    fn exchange(&mut self, n: u64) -> Result<(), Self::Error>;
-    fn advance(&mut self, n: u64) -> Result<(), Self::Error>;
-    fn finish(&mut self) -> Result<(), Self::Error>;
-    fn status(&self) -> (f64, u64);
-    fn cost(&self) -> Option<EngineCost>;
+    fn exchange(&mut self, n: u64) -> Result<(), Failure<Self>>;
+    fn advance(&mut self, n: u64) -> Result<(), Failure<Self>>;
+    fn finish(&mut self) -> Result<(), Failure<Self>>;
 }
+
+/// The error of a side's engine.
+type Failure<S> = <<S as StepLoop>::Engine as Engine>::Error;
 
 struct Coupled<'a, E: CoupledEngine> {
     engine: &'a mut E,
@@ -241,17 +216,10 @@ struct Coupled<'a, E: CoupledEngine> {
 }
 
 impl<E: CoupledEngine> StepLoop for Coupled<'_, E> {
-    type Error = E::Error;
-    type Checkpoint = E::Checkpoint;
-    const NAME: &'static str = E::NAME;
-    const ROLE: Role = E::ROLE;
-    const CHECKPOINTS: bool = E::CHECKPOINTS;
+    type Engine = E;
     const PEER: bool = true;
-    fn begin(&mut self) -> Result<(), E::Error> {
-        self.engine.begin()
-    }
-    fn checkpoint(&mut self) -> Result<E::Checkpoint, E::Error> {
-        self.engine.checkpoint()
+    fn engine(&mut self) -> &mut E {
+        self.engine
     }
     fn exchange(&mut self, n: u64) -> Result<(), E::Error> {
         self.engine.exchange(n, self.link)
@@ -264,28 +232,15 @@ impl<E: CoupledEngine> StepLoop for Coupled<'_, E> {
     fn finish(&mut self) -> Result<(), E::Error> {
         self.engine.finish(self.link)
     }
-    fn status(&self) -> (f64, u64) {
-        self.engine.status()
-    }
-    fn cost(&self) -> Option<EngineCost> {
-        self.engine.cost()
-    }
 }
 
 struct Alone<'a, E: SoloEngine>(&'a mut E);
 
 impl<E: SoloEngine> StepLoop for Alone<'_, E> {
-    type Error = E::Error;
-    type Checkpoint = E::Checkpoint;
-    const NAME: &'static str = E::NAME;
-    const ROLE: Role = E::ROLE;
-    const CHECKPOINTS: bool = E::CHECKPOINTS;
+    type Engine = E;
     const PEER: bool = false;
-    fn begin(&mut self) -> Result<(), E::Error> {
-        self.0.begin()
-    }
-    fn checkpoint(&mut self) -> Result<E::Checkpoint, E::Error> {
-        self.0.checkpoint()
+    fn engine(&mut self) -> &mut E {
+        self.0
     }
     fn exchange(&mut self, _: u64) -> Result<(), E::Error> {
         if interrupt::requested() {
@@ -299,33 +254,33 @@ impl<E: SoloEngine> StepLoop for Alone<'_, E> {
     fn finish(&mut self) -> Result<(), E::Error> {
         self.0.finish()
     }
-    fn status(&self) -> (f64, u64) {
-        self.0.status()
-    }
-    fn cost(&self) -> Option<EngineCost> {
-        self.0.cost()
-    }
 }
 
-fn steps<S: StepLoop>(side: &mut S, scene: &Scene, out: &Path, start: u64) -> Result<(), S::Error> {
+fn steps<S: StepLoop>(
+    side: &mut S,
+    scene: &Scene,
+    out: &Path,
+    start: u64,
+) -> Result<(), Failure<S>> {
+    let (name, role) = (S::Engine::NAME, S::Engine::ROLE);
     let steps = scene.coupling_steps();
-    let checkpoint_every = S::CHECKPOINTS
+    let checkpoint_every = S::Engine::CHECKPOINTS
         .then(|| scene.checkpoint_every_steps())
         .flatten();
     let checkpoint_dir = out.join(CHECKPOINT_DIR);
     if start > 0 {
         // What the stopped run wrote after this step is replaced as the run gets there again.
-        ckpt::remove_others(&checkpoint_dir, S::ROLE, start, false);
+        ckpt::remove_others(&checkpoint_dir, role, start, false);
     }
     tracing::info!(
         start,
         steps,
-        particles = side.status().1,
+        particles = side.engine().status().1,
         "{} run starts",
-        S::NAME
+        name
     );
-    let mut progress = Progress::new(out, scene.run.end_time_s, start, steps, S::ROLE);
-    side.begin()?;
+    let mut progress = Progress::new(out, scene.run.end_time_s, start, steps, role);
+    side.engine().begin()?;
     // The step whose checkpoint pair becomes complete with the next exchange: each side sends
     // its first message of step n only after its own checkpoint of step n is on disk. Alone,
     // a checkpoint is complete once written.
@@ -333,36 +288,36 @@ fn steps<S: StepLoop>(side: &mut S, scene: &Scene, out: &Path, start: u64) -> Re
     let mut clock = LoopClock::start();
     for n in start..steps {
         if n > start && checkpoint_every.is_some_and(|e| n % e == 0) {
-            clock.checkpoint(|| -> Result<(), S::Error> {
-                let state = side.checkpoint()?;
-                Ok(ckpt::save(out, scene, S::ROLE, n, &state)?)
+            clock.checkpoint(|| -> Result<(), Failure<S>> {
+                let state = side.engine().checkpoint()?;
+                Ok(ckpt::save(out, scene, role, n, &state)?)
             })?;
             completes = Some(n);
         }
         clock.waiting(|| side.exchange(n))?;
         if let Some(c) = completes.take() {
-            ckpt::remove_others(&checkpoint_dir, S::ROLE, c, true);
+            ckpt::remove_others(&checkpoint_dir, role, c, true);
         }
         side.advance(n)?;
-        progress.update(n + 1, side.status());
+        progress.update(n + 1, side.engine().status());
     }
     side.finish()?;
-    progress.write(steps, side.status());
-    let timing = clock.finish(side.cost(), S::PEER);
+    progress.write(steps, side.engine().status());
+    let timing = clock.finish(side.engine().cost(), S::PEER);
     let percent = |s: f64| 100.0 * s / timing.loop_s.max(f64::MIN_POSITIVE);
     if let Some(phases) = &timing.phases {
         let shares: Vec<String> = phases
             .iter()
             .map(|p| format!("{} {:.0} %", p.name, percent(p.seconds)))
             .collect();
-        tracing::info!("{} cost breakdown: {}", S::NAME, shares.join(", "));
+        tracing::info!("{} cost breakdown: {}", name, shares.join(", "));
     }
     if S::PEER {
         tracing::info!(
             busy_s = timing.busy_s,
             waiting_s = timing.waiting_s,
             "{} step loop: {:.1} s, {:.0} % own work, {:.0} % waiting for the peer",
-            S::NAME,
+            name,
             timing.loop_s,
             percent(timing.busy_s),
             percent(timing.waiting_s)
@@ -371,11 +326,11 @@ fn steps<S: StepLoop>(side: &mut S, scene: &Scene, out: &Path, start: u64) -> Re
         tracing::info!(
             busy_s = timing.busy_s,
             "{} step loop: {:.1} s, alone (no peer to wait for)",
-            S::NAME,
+            name,
             timing.loop_s
         );
     }
-    if let Err(e) = timing.write(out, S::ROLE) {
+    if let Err(e) = timing.write(out, role) {
         tracing::warn!("{}: cannot write the timing file: {e}", out.display());
     }
     Ok(())

@@ -13,7 +13,7 @@ use cfddem_scene::{CouplingScheme, FluidSolverKind, Scene, SceneError};
 use coupling_protocol::{CouplingError, FluidEndpoint, FluidSample, ParticleState, Role};
 use engine_kit::checkpoint::{self as ckpt, CheckpointError};
 use engine_kit::cli::EngineArgs;
-use engine_kit::drive::{drive_open, open, CoupledEngine};
+use engine_kit::drive::{drive_open, open, CoupledEngine, Engine};
 use engine_kit::output::{lock_folder, OutputError};
 use engine_kit::timing::EngineCost;
 use nalgebra::Vector3;
@@ -427,13 +427,10 @@ impl FluidEngine {
     }
 }
 
-impl CoupledEngine for FluidEngine {
-    type Tx = FluidSample;
-    type Rx = ParticleState;
+impl Engine for FluidEngine {
     type Error = FluidError;
     type Checkpoint = FluidCheckpoint;
     const NAME: &'static str = ENGINE_NAME;
-    const VERSION: &'static str = env!("CARGO_PKG_VERSION");
     const ROLE: Role = Role::Fluid;
     const CHECKPOINTS: bool = true;
 
@@ -456,6 +453,24 @@ impl CoupledEngine for FluidEngine {
             },
         })
     }
+
+    fn status(&self) -> (f64, u64) {
+        (self.time_s, self.particles.len() as u64)
+    }
+
+    fn cost(&self) -> Option<EngineCost> {
+        let flow = match &self.model {
+            FlowModel::FiniteVolume(flow) => Some(&flow.counters),
+            FlowModel::Prescribed(_) => None,
+        };
+        Some(self.cost.report(flow))
+    }
+}
+
+impl CoupledEngine for FluidEngine {
+    type Tx = FluidSample;
+    type Rx = ParticleState;
+    const VERSION: &'static str = env!("CARGO_PKG_VERSION");
 
     fn exchange(&mut self, _: u64, link: &mut FluidEndpoint) -> Result<(), FluidError> {
         self.receive(link)
@@ -495,17 +510,5 @@ impl CoupledEngine for FluidEngine {
             flux.flush().map_err(OutputError::at(&self.out))?;
         }
         Ok(self.csv.flush().map_err(OutputError::at(&self.out))?)
-    }
-
-    fn status(&self) -> (f64, u64) {
-        (self.time_s, self.particles.len() as u64)
-    }
-
-    fn cost(&self) -> Option<EngineCost> {
-        let flow = match &self.model {
-            FlowModel::FiniteVolume(flow) => Some(&flow.counters),
-            FlowModel::Prescribed(_) => None,
-        };
-        Some(self.cost.report(flow))
     }
 }

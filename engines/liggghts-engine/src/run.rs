@@ -10,7 +10,7 @@ use crate::state::ParticleArrays;
 use cfddem_scene::{DragUpdate, SceneError};
 use coupling_protocol::{CouplingError, DemEndpoint, FluidSample, ParticleState, Role};
 use engine_kit::cli::EngineArgs;
-use engine_kit::drive::{drive, CoupledEngine};
+use engine_kit::drive::{drive, CoupledEngine, Engine};
 use engine_kit::output::{lock_folder, OutputError};
 use std::path::PathBuf;
 
@@ -194,14 +194,11 @@ impl LiggghtsEngine {
     }
 }
 
-impl CoupledEngine for LiggghtsEngine {
-    type Tx = ParticleState;
-    type Rx = FluidSample;
+impl Engine for LiggghtsEngine {
     type Error = EngineError;
     /// liggghts-engine writes no checkpoints.
     type Checkpoint = ();
     const NAME: &'static str = ENGINE_NAME;
-    const VERSION: &'static str = env!("CARGO_PKG_VERSION");
     const ROLE: Role = Role::Dem;
     const CHECKPOINTS: bool = false;
 
@@ -212,6 +209,20 @@ impl CoupledEngine for LiggghtsEngine {
     fn checkpoint(&mut self) -> Result<(), EngineError> {
         Ok(())
     }
+
+    fn salvage(&mut self) {
+        let _ = self.output.flush();
+    }
+
+    fn status(&self) -> (f64, u64) {
+        (self.time_s, self.p.len() as u64)
+    }
+}
+
+impl CoupledEngine for LiggghtsEngine {
+    type Tx = ParticleState;
+    type Rx = FluidSample;
+    const VERSION: &'static str = env!("CARGO_PKG_VERSION");
 
     fn exchange(&mut self, _: u64, link: &mut DemEndpoint) -> Result<(), EngineError> {
         send_particles(link, self.time_s, &self.p)?;
@@ -260,14 +271,6 @@ impl CoupledEngine for LiggghtsEngine {
     fn finish(&mut self, link: &mut DemEndpoint) -> Result<(), EngineError> {
         send_particles(link, self.time_s, &self.p)?;
         Ok(self.output.flush().map_err(OutputError::at(&self.out))?)
-    }
-
-    fn salvage(&mut self) {
-        let _ = self.output.flush();
-    }
-
-    fn status(&self) -> (f64, u64) {
-        (self.time_s, self.p.len() as u64)
     }
 }
 
