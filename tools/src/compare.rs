@@ -21,6 +21,7 @@ use crate::paper::{
     self, percent, relative_difference, replicate_spread, CaseSummary, PaperError, Quantity, Table,
     Verdict,
 };
+use engine_kit::csv::DEM_TIMESERIES_COMMON;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -31,17 +32,9 @@ pub const HEADLINE: [Quantity; 3] = [
     Quantity::Agglomerates,
 ];
 
-/// The columns of `dem_timeseries.csv` a kept copy holds.
-pub const KEPT_COLUMNS: [&str; 8] = [
-    "time_s",
-    "particles_in_domain",
-    "mass_in_model_kg",
-    "inserted",
-    "exited",
-    "deposited",
-    "agglomerates",
-    "largest_agglomerate",
-];
+/// The columns of `dem_timeseries.csv` a kept copy holds: the first eight every DEM engine
+/// writes, time to the largest agglomerate.
+pub const KEPT_COLUMNS: &[&str] = DEM_TIMESERIES_COMMON.split_at(8).0;
 
 /// The fields of `run.json` a kept copy holds.
 const KEPT_RUN_FIELDS: [&str; 5] = [
