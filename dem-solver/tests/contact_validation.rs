@@ -905,6 +905,59 @@ fn contact_jkr_undamped_impact_loses_exactly_the_adhesion_work() {
 }
 
 #[test]
+fn contact_jkr_jump_to_contact_releases_the_adhesion_energy_of_first_touch() {
+    // A slow approach (0.01 m/s relative) of the paper's pair (gamma = 0.1 J/m^2), undamped:
+    // the contact forms at first touch (delta = 0, s^3 = 4) already in tension,
+    // F = -8/3 pi gamma R*, and pulls the pair in. At the zero-force overlap (s^3 = 6) the
+    // relative speed peaks with all the work the adhesion has done,
+    //   W = -int_0^{delta_eq} F d delta = -pi gamma a_c^2 [P(s)] from 4^{1/3} to 6^{1/3},
+    //   P(s) = 2/15 s^10 - 4/3 s^7 + 2 s^4
+    // (eqs. 3-4 in s, as in the adhesion-work test above): 1/2 m* v_peak^2 = 1/2 m* v0^2 + W.
+    // For these soft (G = 1e7 Pa), sticky particles W is 1800 times the approach energy, so a
+    // pair that touches at 5 mm/s each leaves the touch at about 0.2 m/s each, then rings down
+    // with the dashpot (e = 0.55: within a few microseconds). Peak within 0.1 %.
+    let gamma = 0.1;
+    let unit = jkr_length(gamma);
+    let r_star = 0.5 * RADIUS_M;
+    let a_c2 = unit * r_star;
+    let p = |s: f64| 2.0 / 15.0 * s.powi(10) - 4.0 / 3.0 * s.powi(7) + 2.0 * s.powi(4);
+    let w = -PI * gamma * a_c2 * (p(6f64.cbrt()) - p(4f64.cbrt()));
+    let m_star = 0.5 * particle_mass_kg();
+    let v0 = 0.01;
+    let v_peak_ref = (v0 * v0 + 2.0 * w / m_star).sqrt();
+    // Time scale of the fast part: a Hertz impact at the peak speed.
+    let (t_c, _, _) = hertz_reference(m_star, r_star, hm_pair(1.0).e_star_pa(), v_peak_ref);
+    let mut run = head_on_pair(jkr_pair(1.0, gamma), v0, t_c, 2000.0);
+    // The zero-force overlap, (s^4 - 4 s) a_c^2 / R* at s^3 = 6.
+    let d_eq = (6f64.powf(4.0 / 3.0) - 4.0 * 6f64.cbrt()) * unit;
+    let mut v_peak: f64 = 0.0;
+    let (mut touched, mut passed) = (false, false);
+    for _ in 0..2_000_000 {
+        let s = run.step();
+        touched |= s.force.is_some();
+        passed |= s.overlap > d_eq;
+        v_peak = v_peak.max((run.b[1].v[0] - run.b[0].v[0]).abs());
+        // Through the zero-force overlap and back: the peak has been seen.
+        if passed && s.overlap < d_eq {
+            break;
+        }
+    }
+    let err = rel_err(v_peak, v_peak_ref);
+    println!(
+        "JKR jump to contact: W = {w:.4e} J ({:.0} x the approach energy); peak relative speed {v_peak:.6e} vs {v_peak_ref:.6e} m/s (err {err:.2e})",
+        w / (0.5 * m_star * v0 * v0)
+    );
+    assert!(
+        touched && passed,
+        "the pair never reached the zero-force overlap"
+    );
+    assert!(
+        err < 1e-3,
+        "peak relative speed {v_peak:e} vs the energy balance {v_peak_ref:e} m/s: error {err:.3e}"
+    );
+}
+
+#[test]
 fn contact_jkr_damped_paper_impact_sticks() {
     // The paper's pair (gamma = 0.1, e = 0.55) at the largest inlet speed 0.02 m/s: far below
     // v_crit = sqrt(2 W / m*) (0.5 m/s), so particles that collide agglomerate. Checks the
