@@ -309,7 +309,7 @@ impl DemSimulation {
         };
         let coulomb = match &dem.coulomb {
             Some(c) if c.charge_c > 0.0 => {
-                let model = CoulombRepulsion::from_section(
+                let model = crate::coulomb::from_section(
                     c,
                     Periodicity::new(params.periods),
                     2.0 * r_max,

@@ -10,6 +10,8 @@ use std::process::Command;
 /// The integration-test crate may use anything and is not listed.
 const ALLOWED: &[(&str, &[&str])] = &[
     ("coupling-protocol", &[]),
+    // The force laws both DEM engines share (the Coulomb law of paper eq. 15): nothing of ours.
+    ("particle-forces", &[]),
     ("cfddem-scene", &["coupling-protocol"]),
     // The C interface: the endpoint, and the scene it loads for the C side.
     ("coupling-capi", &["coupling-protocol", "cfddem-scene"]),
@@ -20,7 +22,12 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ),
     (
         "dem-solver",
-        &["coupling-protocol", "cfddem-scene", "engine-kit"],
+        &[
+            "coupling-protocol",
+            "cfddem-scene",
+            "engine-kit",
+            "particle-forces",
+        ],
     ),
     // The paper report measures pore throats with the DEM's observables; no other engine.
     (
@@ -32,10 +39,16 @@ const ALLOWED: &[(&str, &[&str])] = &[
             "dem-solver",
         ],
     ),
-    // GPL engine, its own workspace: the wire, the scene and the kit only.
+    // GPL engine, its own workspace: the wire, the scene, the kit and the shared force laws
+    // only (never dem-solver).
     (
         "liggghts-engine",
-        &["coupling-protocol", "cfddem-scene", "engine-kit"],
+        &[
+            "coupling-protocol",
+            "cfddem-scene",
+            "engine-kit",
+            "particle-forces",
+        ],
     ),
 ];
 

@@ -61,6 +61,9 @@ pub fn build_on(scene: &Scene, path: &Path, ranks: usize) -> Result<LiggghtsInpu
         reason: reason.to_owned(),
     };
     check_supported(scene, &refuse)?;
+    // A charge is computed on rank 0 with the shared law (`crate::coulomb`), which checks its
+    // own keys.
+    crate::coulomb::CoulombOnLiggghts::from_scene(scene, path)?;
 
     let p = &scene.particles;
     let d = p.diameter_m;
@@ -483,15 +486,6 @@ fn check_supported(
             ));
         }
     }
-    if let Some(c) = &dem.coulomb {
-        if c.charge_c > 0.0 {
-            return Err(refuse(
-                "dem.coulomb.charge_c",
-                format!("{:e}", c.charge_c),
-                "Coulomb repulsion (paper eq. 15) is not in this LIGGGHTS build; remove [dem.coulomb] (or use dem-solver)",
-            ));
-        }
-    }
     if let Some(ins) = &dem.insertion {
         return Err(refuse(
             "dem.insertion.rate_per_s",
@@ -638,20 +632,17 @@ normal = [0.0, 0.0, 1.0]
 
     #[test]
     fn refuses_what_liggghts_here_lacks_naming_the_key() {
-        let cases = [
-            (
-                "[dem.coulomb]\ncharge_c = 1e-15\ncutoff_m = 1e-4\n",
-                "dem.coulomb.charge_c",
-            ),
-            (
-                "[[dem.planes]]\npoint_m = [0.0, 0.0, 0.0]\nnormal = [1.0, 1.0, 0.0]\n",
-                "dem.planes[1].normal",
-            ),
-        ];
+        let cases = [(
+            "[[dem.planes]]\npoint_m = [0.0, 0.0, 0.0]\nnormal = [1.0, 1.0, 0.0]\n",
+            "dem.planes[1].normal",
+        )];
         for (extra, key) in cases {
             let e = build(&scene(extra), Path::new("t.toml")).unwrap_err();
             assert_eq!(e.key, key, "{e}");
         }
+        // A charge is no longer refused: rank 0 computes it (crate::coulomb).
+        let charged = scene("[dem.coulomb]\ncharge_c = 1e-15\ncutoff_m = 1e-4\n");
+        assert!(build(&charged, Path::new("t.toml")).is_ok());
         // Initial spins are refused; initial velocities per particle become `set atom`.
         let positions = "positions_m = [[0.0, 0.0, 1e-5], [3e-5, 0.0, 1e-5]]";
         // Several materials or diameters: refused naming the key.

@@ -3,6 +3,7 @@
 //! the coupling protocol (`coupling-protocol/PROTOCOL.md`) like `dem-solver`.
 //!
 //! - [`input`]: the scene as LIGGGHTS commands, or a refusal naming the key LIGGGHTS lacks;
+//! - [`coulomb`]: the Coulomb force of paper eq. 15, computed on rank 0 with the shared law;
 //! - [`ffi`]: the C functions of `library.h` and a safe [`ffi::Liggghts`] instance;
 //! - [`mpi`]: the engine on N MPI ranks, rank 0 leading the others' LIGGGHTS calls;
 //! - [`run`]: the coupled step loop (on rank 0);
@@ -10,6 +11,7 @@
 //! - [`compare`]: two DEM engines' outputs of one scene, side by side.
 
 pub mod compare;
+pub mod coulomb;
 pub mod ffi;
 pub mod input;
 pub mod mpi;

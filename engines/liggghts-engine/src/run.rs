@@ -2,6 +2,7 @@
 //! LIGGGHTS advancing the particles `coupling.substeps` steps per interval under the drag
 //! received for that interval.
 
+use crate::coulomb::CoulombOnLiggghts;
 use crate::ffi::{self, Liggghts};
 use crate::input::{self, SceneRefusal, FLUID_COLUMNS, FLUID_FORCE_FIX};
 use crate::mpi::World;
@@ -66,6 +67,7 @@ pub fn run(args: &EngineArgs, world: World) -> Result<(), EngineError> {
     let _lock = lock_folder(&args.out, "dem")?;
     // Refuse what LIGGGHTS cannot do before anything starts, naming the key.
     let lig_input = input::build_on(&scene, &args.case, world.size)?;
+    let coulomb = CoulombOnLiggghts::from_scene(&scene, &args.case)?;
     let out_err = OutputError::at(&args.out);
     let output = DemOutput::create(&args.out).map_err(out_err)?;
     let log = args.out.join("log.liggghts");
@@ -103,6 +105,7 @@ pub fn run(args: &EngineArgs, world: World) -> Result<(), EngineError> {
         periods,
         cylinders: scene.dem.cylinders.clone(),
         run_interval: format!("run {} pre no post no", scene.coupling.substeps),
+        coulomb,
         drag_update: scene.coupling.drag_update,
         with_pressure: scene.coupling.pressure_gradient_force,
         stepping: Stepping {
@@ -117,6 +120,7 @@ pub fn run(args: &EngineArgs, world: World) -> Result<(), EngineError> {
         fluid: Vec::new(),
         out: args.out.clone(),
     };
+    engine.start_coulomb()?;
     drive(&mut engine, args, &scene, 0)
 }
 
@@ -132,6 +136,9 @@ struct LiggghtsEngine {
     cylinders: Vec<cfddem_scene::CylinderWall>,
     /// The LIGGGHTS command of one interval.
     run_interval: String,
+    /// The Coulomb pass of a charged scene: the interval then runs in chunks, the force
+    /// recomputed before each ([`crate::coulomb`]).
+    coulomb: Option<CoulombOnLiggghts>,
     drag_update: DragUpdate,
     with_pressure: bool,
     stepping: Stepping,
@@ -154,9 +161,11 @@ impl LiggghtsEngine {
         Ok(())
     }
 
-    /// Hands the fluid's answer to LIGGGHTS as the per-atom fluid force of the interval (row
-    /// `id` of the table is protocol id `id`, atom `id + 1`; every rank takes its own atoms').
-    fn set_fluid_force(&mut self) -> Result<(), EngineError> {
+    /// The fluid's answer as the per-atom table of the interval (row `id` of the table is
+    /// protocol id `id`, atom `id + 1`), and the columns the Coulomb force is added to (the
+    /// held force of "interval", the pressure-gradient force of "substep": both applied as
+    /// they are at every step). Also sets the momentum from the fluid of "interval".
+    fn fluid_table(&mut self) -> (Vec<f64>, usize) {
         let fluid = &self.fluid;
         let mut table = vec![0.0; fluid.len() * FLUID_COLUMNS];
         let rows = table.chunks_exact_mut(FLUID_COLUMNS).zip(fluid);
@@ -188,9 +197,64 @@ impl LiggghtsEngine {
             }
             DragUpdate::Exponential => unreachable!("refused by input::check_supported"),
         }
+        (table, held_columns(self.drag_update))
+    }
+
+    /// With a charge: the Coulomb force at the starting positions written into the fluid
+    /// slot and the forces set up again (`run 0`), so that the first step's first half kick
+    /// has it, as `dem-solver`'s first force pass does (`crate::coulomb`, module docs).
+    fn start_coulomb(&mut self) -> Result<(), EngineError> {
+        let Some(coulomb) = self.coulomb.as_mut() else {
+            return Ok(());
+        };
+        let mut table = vec![0.0; self.p.len() * FLUID_COLUMNS];
+        add_coulomb(
+            &mut table,
+            held_columns(self.drag_update),
+            coulomb.forces(&self.p.position),
+        );
         self.lmp
             .set_fix_per_atom(FLUID_FORCE_FIX, FLUID_COLUMNS, &table)
-            .map_err(EngineError::Liggghts)
+            .map_err(EngineError::Liggghts)?;
+        self.lmp.command("run 0 post no");
+        Ok(())
+    }
+
+    /// Runs one interval: in one `run` without charge, else in chunks with the Coulomb force
+    /// recomputed from the gathered positions before each (`crate::coulomb`, module docs).
+    fn run_interval(&mut self) -> Result<(), EngineError> {
+        let (table, held) = self.fluid_table();
+        let Some(coulomb) = self.coulomb.as_mut() else {
+            self.lmp
+                .set_fix_per_atom(FLUID_FORCE_FIX, FLUID_COLUMNS, &table)
+                .map_err(EngineError::Liggghts)?;
+            self.lmp.command(&self.run_interval);
+            return Ok(());
+        };
+        let chunk = coulomb.chunk_steps();
+        let run_chunk = format!("run {chunk} pre no post no");
+        for k in 0..self.stepping.steps / chunk {
+            let gathered;
+            let positions = if k == 0 {
+                &self.p.position
+            } else {
+                let t = self.time_s + (k * chunk) as f64 * self.stepping.dt_s;
+                check_all_present(&self.lmp, self.n_particles, t)?;
+                let x = self.lmp.gather("x", 3);
+                gathered = x
+                    .chunks_exact(3)
+                    .map(|c| [c[0], c[1], c[2]])
+                    .collect::<Vec<_>>();
+                &gathered
+            };
+            let mut with_coulomb = table.clone();
+            add_coulomb(&mut with_coulomb, held, coulomb.forces(positions));
+            self.lmp
+                .set_fix_per_atom(FLUID_FORCE_FIX, FLUID_COLUMNS, &with_coulomb)
+                .map_err(EngineError::Liggghts)?;
+            self.lmp.command(&run_chunk);
+        }
+        Ok(())
     }
 }
 
@@ -234,9 +298,8 @@ impl CoupledEngine for LiggghtsEngine {
     }
 
     fn advance(&mut self, n: u64, _: &mut DemEndpoint) -> Result<(), EngineError> {
-        self.set_fluid_force()?;
         let start = (self.p.position.clone(), self.p.velocity.clone());
-        self.lmp.command(&self.run_interval);
+        self.run_interval()?;
         self.time_s = (n + 1) as f64 * self.dt_fluid;
         check_all_present(&self.lmp, self.n_particles, self.time_s)?;
         self.p.read(&self.lmp);
@@ -268,6 +331,25 @@ impl CoupledEngine for LiggghtsEngine {
 
     fn status(&self) -> (f64, u64) {
         (self.time_s, self.p.len() as u64)
+    }
+}
+
+/// The first of the three columns of the fluid slot (`input::FLUID_COLUMNS`) that the variables
+/// apply as they are, as a force, at every step: the held force of "interval", the
+/// pressure-gradient force of "substep". The Coulomb force is added there.
+fn held_columns(drag_update: DragUpdate) -> usize {
+    match drag_update {
+        DragUpdate::Substep => 4,
+        _ => 0,
+    }
+}
+
+/// Adds the Coulomb force of each particle (protocol-id order) to its row of the fluid slot.
+fn add_coulomb(table: &mut [f64], held: usize, force: &[[f64; 3]]) {
+    for (row, f) in table.chunks_exact_mut(FLUID_COLUMNS).zip(force) {
+        for k in 0..3 {
+            row[held + k] += f[k];
+        }
     }
 }
 
