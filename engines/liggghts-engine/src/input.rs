@@ -5,6 +5,7 @@
 //! scene asks for is never dropped silently. The commands follow
 //! `scripts/liggghts/dense-bed.in` (the side-by-side benchmark with `dem-solver`).
 
+use crate::insertion::{self, GONE_GROUP, OPEN_SIDE_MARGIN_DIAMETERS};
 use cfddem_scene::{DragUpdate, MaterialSection, PlaneWall, Scene};
 use std::path::{Path, PathBuf};
 
@@ -106,6 +107,19 @@ pub fn build_on(scene: &Scene, path: &Path, ranks: usize) -> Result<LiggghtsInpu
             )
         }
     };
+    // An open x side (outlet, inlet): the box reaches beyond it, so that a particle crossing
+    // it during an interval is still an atom when the engine removes it (`crate::insertion`).
+    let (mut lo, mut hi) = (lo, hi);
+    let periodic_x = scene.domain.as_ref().is_some_and(|dom| dom.periodic[0]);
+    if !periodic_x {
+        let margin = OPEN_SIDE_MARGIN_DIAMETERS * d;
+        if let Some(x) = dem.outlet_x_m {
+            hi[0] = hi[0].max(x) + margin;
+        }
+        if let Some(x) = dem.inlet_x_m {
+            lo[0] = lo[0].min(x) - margin;
+        }
+    }
     push(format!("boundary {boundary}"));
     push("newton off".into());
     push("communicate single vel yes".into());
@@ -247,6 +261,13 @@ pub fn build_on(scene: &Scene, path: &Path, ranks: usize) -> Result<LiggghtsInpu
         push(format!("variable fluid_f{axis} atom {expr}"));
     }
     push("fix fluid_drag all addforce v_fluid_fx v_fluid_fy v_fluid_fz".into());
+    if has_open_side(scene) {
+        // Atoms removed through an open side are parked here (`crate::insertion`): no pair
+        // with them, no force on them (this fix comes after every force fix), no motion.
+        push(format!("group {GONE_GROUP} id 0"));
+        push(format!("neigh_modify exclude group {GONE_GROUP} all"));
+        push(format!("fix park {GONE_GROUP} freeze"));
+    }
     push("fix integrate all nve/sphere".into());
     // Lost atoms are reported by the engine (naming the particle), not by LIGGGHTS' abort.
     push("thermo 1000000000".into());
@@ -256,6 +277,12 @@ pub fn build_on(scene: &Scene, path: &Path, ranks: usize) -> Result<LiggghtsInpu
         commands: c,
         reduced_gravity_m_s2: g,
     })
+}
+
+/// Whether the scene removes particles through an open side (`dem.outlet_x_m`,
+/// `dem.inlet_x_m`).
+pub fn has_open_side(scene: &Scene) -> bool {
+    scene.dem.outlet_x_m.is_some() || scene.dem.inlet_x_m.is_some()
 }
 
 /// The grid of `ranks` sub-domains (`processors px py pz`): LIGGGHTS' rule, the grid whose
@@ -409,13 +436,15 @@ fn check_supported(
         ));
     }
     if let Some(m) = &dem.material {
-        if scene.particles.positions_m.is_empty() {
+        if scene.particles.positions_m.is_empty()
+            && insertion::Insertion::from_scene(scene).is_none()
+        {
             // LIGGGHTS' granular models read their material per atom type at set-up and stop
             // ("Atom types must start from 1") when there is no atom.
             return Err(refuse(
                 "particles.positions_m",
                 "[]".into(),
-                "LIGGGHTS cannot set up granular contacts without particles, and liggghts-engine inserts none; give the starting particles",
+                "LIGGGHTS cannot set up granular contacts without particles, and this scene inserts none; give the starting particles",
             ));
         }
         if m.surface_energy_j_m2 > 0.0 {
@@ -486,25 +515,13 @@ fn check_supported(
             ));
         }
     }
-    if let Some(ins) = &dem.insertion {
-        return Err(refuse(
-            "dem.insertion.rate_per_s",
-            format!("{:e}", ins.rate_per_s),
-            "insertion is not mapped onto LIGGGHTS' fix insert; remove [dem.insertion] (or use dem-solver)",
-        ));
-    }
-    if let Some(x) = dem.outlet_x_m {
+    if has_open_side(scene) && scene.domain.as_ref().is_some_and(|dom| dom.periodic[0]) {
+        // dem-solver removes at an open side of a periodic x too; the widened box and the
+        // parking are only mapped for a non-periodic x.
         return Err(refuse(
             "dem.outlet_x_m",
-            format!("{x:e}"),
-            "the outlet (removing particles) is not mapped onto LIGGGHTS; remove it (or use dem-solver)",
-        ));
-    }
-    if let Some(x) = dem.inlet_x_m {
-        return Err(refuse(
-            "dem.inlet_x_m",
-            format!("{x:e}"),
-            "the open inlet (removing particles) is not mapped onto LIGGGHTS; remove it (or use dem-solver)",
+            format!("{:?}", dem.outlet_x_m.or(dem.inlet_x_m)),
+            "an open side along a periodic x is not mapped onto LIGGGHTS; make x non-periodic (or use dem-solver)",
         ));
     }
     Ok(())

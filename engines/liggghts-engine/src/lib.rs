@@ -4,6 +4,7 @@
 //!
 //! - [`input`]: the scene as LIGGGHTS commands, or a refusal naming the key LIGGGHTS lacks;
 //! - [`coulomb`]: the Coulomb force of paper eq. 15, computed on rank 0 with the shared law;
+//! - [`insertion`]: `dem.insertion` at `dem-solver`'s places, removal through the open sides;
 //! - [`ffi`]: the C functions of `library.h` and a safe [`ffi::Liggghts`] instance;
 //! - [`mpi`]: the engine on N MPI ranks, rank 0 leading the others' LIGGGHTS calls;
 //! - [`run`]: the coupled step loop (on rank 0);
@@ -14,6 +15,7 @@ pub mod compare;
 pub mod coulomb;
 pub mod ffi;
 pub mod input;
+pub mod insertion;
 pub mod mpi;
 pub mod output;
 pub mod run;

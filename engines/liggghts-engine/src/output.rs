@@ -32,7 +32,8 @@ impl DemOutput {
         &mut self,
         time_s: f64,
         p: &ParticleArrays,
-        inserted: u64,
+        (inserted, exited): (u64, u64),
+        departed_momentum: &[[f64; 3]],
         periods: &[Option<f64>; 3],
         cylinders: &[CylinderWall],
     ) -> std::io::Result<()> {
@@ -40,7 +41,9 @@ impl DemOutput {
         let (agglomerates, largest) = agglomerates(p.len(), &contacts);
         let m = p.momentum();
         let mut from_fluid = [0.0; 3];
-        for j in &p.momentum_from_fluid {
+        // With the particles removed at the end of the interval, as dem-solver: the fluid gave
+        // them momentum too.
+        for j in p.momentum_from_fluid.iter().chain(departed_momentum) {
             for k in 0..3 {
                 from_fluid[k] += j[k];
             }
@@ -50,7 +53,7 @@ impl DemOutput {
             p.len() as f64,
             p.mass.iter().sum(),
             inserted as f64,
-            (inserted as usize - p.len()) as f64,
+            exited as f64,
             p.deposited(cylinders, periods) as f64,
             agglomerates as f64,
             largest as f64,

@@ -5,6 +5,7 @@
 use crate::coulomb::CoulombOnLiggghts;
 use crate::ffi::{self, Liggghts};
 use crate::input::{self, SceneRefusal, FLUID_COLUMNS, FLUID_FORCE_FIX};
+use crate::insertion::{leaves, Insertion, GONE_GROUP};
 use crate::mpi::World;
 use crate::output::DemOutput;
 use crate::state::ParticleArrays;
@@ -77,9 +78,15 @@ pub fn run(args: &EngineArgs, world: World) -> Result<(), EngineError> {
         lmp.command(c);
     }
     // Full set-up once (neighbour lists, forces at t = 0), before the handshake, so that a
-    // LIGGGHTS failure comes before the peer waits; every interval then runs `pre no`.
-    lmp.command("run 0 post no");
+    // LIGGGHTS failure comes before the peer waits; every interval then runs `pre no`. A
+    // scene that starts empty and inserts is set up by the first run after the first
+    // insertion (LIGGGHTS' granular models need an atom to set up).
     let n_particles = scene.particles.positions_m.len();
+    let insertion = Insertion::from_scene(&scene);
+    let deferred = n_particles == 0 && insertion.is_some();
+    if !deferred {
+        lmp.command("run 0 post no");
+    }
     if let Err(EngineError::LeftDomain { first, .. }) = check_all_present(&lmp, n_particles, 0.0) {
         return Err(EngineError::OutsideBox {
             id: first,
@@ -87,7 +94,7 @@ pub fn run(args: &EngineArgs, world: World) -> Result<(), EngineError> {
         });
     }
     let mut p = ParticleArrays::default();
-    p.read(&lmp);
+    p.read(&lmp, &[]);
     tracing::info!(
         particles = p.len(),
         ranks = world.size,
@@ -102,9 +109,17 @@ pub fn run(args: &EngineArgs, world: World) -> Result<(), EngineError> {
         p,
         output,
         n_particles,
+        gone: Vec::new(),
+        departed: Vec::new(),
+        exited: 0,
+        insertion,
+        outlet_x_m: scene.dem.outlet_x_m,
+        inlet_x_m: scene.dem.inlet_x_m,
+        diameter_m: scene.particles.diameter_m,
+        density_kg_m3: scene.particles.density_kg_m3,
+        needs_setup: deferred,
         periods,
         cylinders: scene.dem.cylinders.clone(),
-        run_interval: format!("run {} pre no post no", scene.coupling.substeps),
         coulomb,
         drag_update: scene.coupling.drag_update,
         with_pressure: scene.coupling.pressure_gradient_force,
@@ -130,12 +145,26 @@ struct LiggghtsEngine {
     /// The particles as last read from LIGGGHTS.
     p: ParticleArrays,
     output: DemOutput,
-    /// Particles of the scene, all of which must stay in the domain.
+    /// Atoms created (the scene's particles and the inserted ones), all of which must stay in
+    /// the LIGGGHTS box: those removed through an open side are parked, not deleted.
     n_particles: usize,
+    /// Per protocol id: removed through an open side (its atom parked in group `gone`).
+    gone: Vec<bool>,
+    /// Departure records of the particles removed at the end of the last interval, sent once
+    /// after the live ones (PROTOCOL.md 3.2).
+    departed: Vec<ParticleState>,
+    /// Particles removed through the outlet so far (`exited` of dem_timeseries.csv).
+    exited: u64,
+    insertion: Option<Insertion>,
+    outlet_x_m: Option<f64>,
+    inlet_x_m: Option<f64>,
+    diameter_m: f64,
+    density_kg_m3: f64,
+    /// Atoms were created or parked (or LIGGGHTS never set up): the next `run` sets up again
+    /// (`pre yes`: neighbour lists with the new atoms and the exclusions, forces).
+    needs_setup: bool,
     periods: [Option<f64>; 3],
     cylinders: Vec<cfddem_scene::CylinderWall>,
-    /// The LIGGGHTS command of one interval.
-    run_interval: String,
     /// The Coulomb pass of a charged scene: the interval then runs in chunks, the force
     /// recomputed before each ([`crate::coulomb`]).
     coulomb: Option<CoulombOnLiggghts>,
@@ -155,10 +184,96 @@ struct LiggghtsEngine {
 impl LiggghtsEngine {
     fn write_output(&mut self) -> Result<(), EngineError> {
         let n = self.n_particles as u64;
+        let departed: Vec<[f64; 3]> = self
+            .departed
+            .iter()
+            .map(|d| d.momentum_from_fluid_n_s)
+            .collect();
         self.output
-            .write(self.time_s, &self.p, n, &self.periods, &self.cylinders)
+            .write(
+                self.time_s,
+                &self.p,
+                (n, self.exited),
+                &departed,
+                &self.periods,
+                &self.cylinders,
+            )
             .map_err(OutputError::at(&self.out))?;
         Ok(())
+    }
+
+    /// Removes the particles past the outlet or back upstream of the open inlet, as
+    /// `dem-solver` at the end of an interval: a departure record each, and the atom parked
+    /// (`crate::insertion`).
+    fn remove_leaving(&mut self) {
+        if self.outlet_x_m.is_none() && self.inlet_x_m.is_none() {
+            return;
+        }
+        let mut parked = Vec::new();
+        let mut i = 0;
+        while i < self.p.len() {
+            let Some(outlet) = leaves(&self.p.position[i], self.outlet_x_m, self.inlet_x_m) else {
+                i += 1;
+                continue;
+            };
+            self.departed.push(ParticleState {
+                id: self.p.id[i],
+                position_m: self.p.position[i],
+                velocity_m_s: self.p.velocity[i],
+                radius_m: 0.0,
+                momentum_from_fluid_n_s: self.p.momentum_from_fluid[i],
+            });
+            let id = self.p.remove(i);
+            self.gone.resize(self.n_particles, false);
+            self.gone[id as usize] = true;
+            parked.push((id + 1).to_string());
+            if outlet {
+                self.exited += 1;
+            }
+        }
+        if !parked.is_empty() {
+            self.lmp
+                .command(&format!("group {GONE_GROUP} id {}", parked.join(" ")));
+            self.lmp
+                .command(&format!("velocity {GONE_GROUP} set 0 0 0 units box"));
+            self.needs_setup = true;
+        }
+    }
+
+    /// Creates the particles due at the places `dem-solver` draws (`crate::insertion`), atom id
+    /// = protocol id + 1, and reads the particles again.
+    fn insert(&mut self) -> Result<(), EngineError> {
+        let Some(ins) = self.insertion.as_mut() else {
+            return Ok(());
+        };
+        let places = ins.places(self.dt_fluid, &self.p.position);
+        if places.is_empty() {
+            return Ok(());
+        }
+        let v = ins.velocity_m_s;
+        for x in places {
+            self.n_particles += 1;
+            let atom = self.n_particles;
+            self.lmp.command(&format!(
+                "create_atoms 1 single {:e} {:e} {:e} units box",
+                x[0], x[1], x[2]
+            ));
+            self.lmp.command(&format!(
+                "set atom {atom} diameter {:e} density {:e} vx {:e} vy {:e} vz {:e}",
+                self.diameter_m, self.density_kg_m3, v[0], v[1], v[2]
+            ));
+        }
+        self.needs_setup = true;
+        check_all_present(&self.lmp, self.n_particles, self.time_s)?;
+        self.p.read(&self.lmp, &self.gone);
+        Ok(())
+    }
+
+    /// `run` of `steps`, setting LIGGGHTS up again first when atoms changed.
+    fn run_steps(&mut self, steps: u64) {
+        let pre = if self.needs_setup { "yes" } else { "no" };
+        self.needs_setup = false;
+        self.lmp.command(&format!("run {steps} pre {pre} post no"));
     }
 
     /// The fluid's answer as the per-atom table of the interval (row `id` of the table is
@@ -167,8 +282,15 @@ impl LiggghtsEngine {
     /// they are at every step). Also sets the momentum from the fluid of "interval".
     fn fluid_table(&mut self) -> (Vec<f64>, usize) {
         let fluid = &self.fluid;
-        let mut table = vec![0.0; fluid.len() * FLUID_COLUMNS];
-        let rows = table.chunks_exact_mut(FLUID_COLUMNS).zip(fluid);
+        let mut table = vec![0.0; self.n_particles * FLUID_COLUMNS];
+        let mut rows: Vec<&mut [f64]> = table.chunks_exact_mut(FLUID_COLUMNS).collect();
+        let rows: Vec<(&mut [f64], &FluidPart)> = self
+            .p
+            .id
+            .iter()
+            .map(|&id| core::mem::take(&mut rows[id as usize]))
+            .zip(fluid)
+            .collect();
         match self.drag_update {
             DragUpdate::Interval => {
                 // Held for the interval: the momentum received is exactly F dt_fluid.
@@ -207,10 +329,11 @@ impl LiggghtsEngine {
         let Some(coulomb) = self.coulomb.as_mut() else {
             return Ok(());
         };
-        let mut table = vec![0.0; self.p.len() * FLUID_COLUMNS];
+        let mut table = vec![0.0; self.n_particles * FLUID_COLUMNS];
         add_coulomb(
             &mut table,
             held_columns(self.drag_update),
+            &self.p.id,
             coulomb.forces(&self.p.position),
         );
         self.lmp
@@ -224,15 +347,14 @@ impl LiggghtsEngine {
     /// recomputed from the gathered positions before each (`crate::coulomb`, module docs).
     fn run_interval(&mut self) -> Result<(), EngineError> {
         let (table, held) = self.fluid_table();
-        let Some(coulomb) = self.coulomb.as_mut() else {
+        if self.coulomb.is_none() {
             self.lmp
                 .set_fix_per_atom(FLUID_FORCE_FIX, FLUID_COLUMNS, &table)
                 .map_err(EngineError::Liggghts)?;
-            self.lmp.command(&self.run_interval);
+            self.run_steps(self.stepping.steps);
             return Ok(());
-        };
-        let chunk = coulomb.chunk_steps();
-        let run_chunk = format!("run {chunk} pre no post no");
+        }
+        let chunk = self.coulomb.as_ref().map_or(1, |c| c.chunk_steps());
         for k in 0..self.stepping.steps / chunk {
             let gathered;
             let positions = if k == 0 {
@@ -241,18 +363,29 @@ impl LiggghtsEngine {
                 let t = self.time_s + (k * chunk) as f64 * self.stepping.dt_s;
                 check_all_present(&self.lmp, self.n_particles, t)?;
                 let x = self.lmp.gather("x", 3);
-                gathered = x
-                    .chunks_exact(3)
-                    .map(|c| [c[0], c[1], c[2]])
+                gathered = self
+                    .p
+                    .id
+                    .iter()
+                    .map(|&id| {
+                        let i = 3 * id as usize;
+                        [x[i], x[i + 1], x[i + 2]]
+                    })
                     .collect::<Vec<_>>();
                 &gathered
             };
+            let coulomb = self.coulomb.as_mut().expect("checked above");
             let mut with_coulomb = table.clone();
-            add_coulomb(&mut with_coulomb, held, coulomb.forces(positions));
+            add_coulomb(
+                &mut with_coulomb,
+                held,
+                &self.p.id,
+                coulomb.forces(positions),
+            );
             self.lmp
                 .set_fix_per_atom(FLUID_FORCE_FIX, FLUID_COLUMNS, &with_coulomb)
                 .map_err(EngineError::Liggghts)?;
-            self.lmp.command(&run_chunk);
+            self.run_steps(chunk);
         }
         Ok(())
     }
@@ -278,13 +411,20 @@ impl CoupledEngine for LiggghtsEngine {
     }
 
     fn exchange(&mut self, _: u64, link: &mut DemEndpoint) -> Result<(), EngineError> {
-        send_particles(link, self.time_s, &self.p)?;
+        send_particles(link, self.time_s, &self.p, &self.departed)?;
         let (p, with_pressure) = (&self.p, self.with_pressure);
+        let sent: Vec<u64> =
+            p.id.iter()
+                .copied()
+                .chain(self.departed.iter().map(|d| d.id))
+                .collect();
+        // The departed particles' answers are dropped: they are no longer in the model.
+        self.departed.clear();
         self.fluid = link.receive(|header, samples| {
-            if samples.len() != p.len() || samples.iter().zip(&p.id).any(|(s, id)| s.id != *id) {
+            if samples.len() != sent.len() || samples.iter().zip(&sent).any(|(s, id)| s.id != *id) {
                 return Err(EngineError::FluidMismatch {
                     step: header.step,
-                    expected: p.len(),
+                    expected: sent.len(),
                     found: samples.len(),
                 });
             }
@@ -298,22 +438,39 @@ impl CoupledEngine for LiggghtsEngine {
     }
 
     fn advance(&mut self, n: u64, _: &mut DemEndpoint) -> Result<(), EngineError> {
+        // Nothing to step while no particle is live (before the first insertion, or after
+        // the last one left): parked atoms do not move.
+        let stepping = !self.p.is_empty();
         let start = (self.p.position.clone(), self.p.velocity.clone());
-        self.run_interval()?;
+        if stepping {
+            self.run_interval()?;
+        }
         self.time_s = (n + 1) as f64 * self.dt_fluid;
-        check_all_present(&self.lmp, self.n_particles, self.time_s)?;
-        self.p.read(&self.lmp);
-        if let Some((id, what)) = self.p.first_non_finite() {
-            return Err(EngineError::NonFinite {
-                id,
-                what,
-                time_s: self.time_s,
-            });
+        if stepping {
+            check_all_present(&self.lmp, self.n_particles, self.time_s)?;
+            self.p.read(&self.lmp, &self.gone);
+            if let Some((id, what)) = self.p.first_non_finite() {
+                return Err(EngineError::NonFinite {
+                    id,
+                    what,
+                    time_s: self.time_s,
+                });
+            }
+            if self.drag_update == DragUpdate::Substep {
+                let all = self.lmp.gather("f", 3);
+                let force: Vec<f64> = self
+                    .p
+                    .id
+                    .iter()
+                    .flat_map(|&id| all[3 * id as usize..][..3].to_vec())
+                    .collect();
+                substep_momentum(&mut self.p, &self.fluid, &start, &force, &self.stepping);
+            }
         }
-        if self.drag_update == DragUpdate::Substep {
-            let force = self.lmp.gather("f", 3);
-            substep_momentum(&mut self.p, &self.fluid, &start, &force, &self.stepping);
-        }
+        // As dem-solver at the end of an interval: removal through the open sides, then
+        // insertion.
+        self.remove_leaving();
+        self.insert()?;
         if (n + 1).is_multiple_of(self.output_every) || n + 1 == self.steps {
             self.write_output()?;
         }
@@ -321,7 +478,8 @@ impl CoupledEngine for LiggghtsEngine {
     }
 
     fn finish(&mut self, link: &mut DemEndpoint) -> Result<(), EngineError> {
-        send_particles(link, self.time_s, &self.p)?;
+        send_particles(link, self.time_s, &self.p, &self.departed)?;
+        self.departed.clear();
         Ok(self.output.flush().map_err(OutputError::at(&self.out))?)
     }
 
@@ -344,9 +502,11 @@ fn held_columns(drag_update: DragUpdate) -> usize {
     }
 }
 
-/// Adds the Coulomb force of each particle (protocol-id order) to its row of the fluid slot.
-fn add_coulomb(table: &mut [f64], held: usize, force: &[[f64; 3]]) {
-    for (row, f) in table.chunks_exact_mut(FLUID_COLUMNS).zip(force) {
+/// Adds the Coulomb force of each live particle (of protocol id `ids[i]`) to its row of the
+/// fluid slot (row = protocol id).
+fn add_coulomb(table: &mut [f64], held: usize, ids: &[u64], force: &[[f64; 3]]) {
+    for (&id, f) in ids.iter().zip(force) {
+        let row = &mut table[id as usize * FLUID_COLUMNS..][..FLUID_COLUMNS];
         for k in 0..3 {
             row[held + k] += f[k];
         }
@@ -439,16 +599,25 @@ fn check_all_present(lmp: &Liggghts, expected: usize, time_s: f64) -> Result<(),
     })
 }
 
+/// The live particles, then the departure records of those removed at the end of the last
+/// interval (radius 0, PROTOCOL.md 3.2).
 fn send_particles(
     endpoint: &mut DemEndpoint,
     time_s: f64,
     p: &ParticleArrays,
+    departed: &[ParticleState],
 ) -> Result<(), CouplingError> {
-    endpoint.send(time_s, p.len(), |i| ParticleState {
-        id: p.id[i],
-        position_m: p.position[i],
-        velocity_m_s: p.velocity[i],
-        radius_m: p.radius[i],
-        momentum_from_fluid_n_s: p.momentum_from_fluid[i],
+    let live = p.len();
+    endpoint.send(time_s, live + departed.len(), |i| {
+        if i >= live {
+            return departed[i - live];
+        }
+        ParticleState {
+            id: p.id[i],
+            position_m: p.position[i],
+            velocity_m_s: p.velocity[i],
+            radius_m: p.radius[i],
+            momentum_from_fluid_n_s: p.momentum_from_fluid[i],
+        }
     })
 }

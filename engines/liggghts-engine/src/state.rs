@@ -3,7 +3,9 @@
 use crate::ffi::Liggghts;
 use cfddem_scene::CylinderWall;
 
-/// All particles, slot `i` = protocol id `i` = LIGGGHTS atom id `i + 1`.
+/// The live particles in atom-id order; particle `i` has protocol id `id[i]` = LIGGGHTS atom
+/// id `id[i] + 1` (atoms removed through an open side are parked, never deleted, so ids stay
+/// 1..N: `crate::insertion`).
 #[derive(Debug, Clone, Default)]
 pub struct ParticleArrays {
     pub id: Vec<u64>,
@@ -22,19 +24,48 @@ pub struct ParticleArrays {
 }
 
 impl ParticleArrays {
-    /// Reads every atom from LIGGGHTS (ordered by atom id), keeping `momentum_from_fluid`.
-    pub fn read(&mut self, lmp: &Liggghts) {
+    /// Reads every atom from LIGGGHTS (ordered by atom id) but those that `gone` marks
+    /// (indexed by protocol id; shorter than the atom count: the rest are live), keeping
+    /// `momentum_from_fluid` of the particles read before and zero for new ones.
+    pub fn read(&mut self, lmp: &Liggghts, gone: &[bool]) {
         let n = lmp.natoms();
         let x = lmp.gather("x", 3);
         let v = lmp.gather("v", 3);
         let w = lmp.gather("omega", 3);
-        self.radius = lmp.gather("radius", 1);
-        self.mass = lmp.gather("rmass", 1);
-        self.id = (0..n as u64).collect();
-        self.position = x.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
-        self.velocity = v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
-        self.omega = w.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
-        self.momentum_from_fluid.resize(n, [0.0; 3]);
+        let radius = lmp.gather("radius", 1);
+        let mass = lmp.gather("rmass", 1);
+        let live: Vec<usize> = (0..n)
+            .filter(|&i| !gone.get(i).copied().unwrap_or(false))
+            .collect();
+        let row = |a: &[f64], i: usize| [a[3 * i], a[3 * i + 1], a[3 * i + 2]];
+        let before: std::collections::HashMap<u64, [f64; 3]> = self
+            .id
+            .iter()
+            .copied()
+            .zip(self.momentum_from_fluid.iter().copied())
+            .collect();
+        self.id = live.iter().map(|&i| i as u64).collect();
+        self.position = live.iter().map(|&i| row(&x, i)).collect();
+        self.velocity = live.iter().map(|&i| row(&v, i)).collect();
+        self.omega = live.iter().map(|&i| row(&w, i)).collect();
+        self.radius = live.iter().map(|&i| radius[i]).collect();
+        self.mass = live.iter().map(|&i| mass[i]).collect();
+        self.momentum_from_fluid = self
+            .id
+            .iter()
+            .map(|id| before.get(id).copied().unwrap_or([0.0; 3]))
+            .collect();
+    }
+
+    /// Removes particle `i` (not its atom), returning its protocol id.
+    pub fn remove(&mut self, i: usize) -> u64 {
+        self.position.remove(i);
+        self.velocity.remove(i);
+        self.omega.remove(i);
+        self.radius.remove(i);
+        self.mass.remove(i);
+        self.momentum_from_fluid.remove(i);
+        self.id.remove(i)
     }
 
     pub fn len(&self) -> usize {

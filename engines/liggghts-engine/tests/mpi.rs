@@ -7,7 +7,7 @@
 
 mod common;
 
-use common::{engine, main_binaries, root, scratch, skip};
+use common::{engine, main_binaries, mpirun, root, scratch, skip};
 use liggghts_engine::compare::compare;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -37,20 +37,6 @@ const VELOCITY_TOLERANCE: f64 = 1e-6;
 const BULK_TOLERANCE: f64 = 1e-6;
 /// A killed rank, a killed fluid or a Ctrl-C ends the run within this time.
 const STOP_LIMIT: Duration = Duration::from_secs(10);
-
-/// `mpirun` with the flags `scripts/run-case --dem-ranks N` gives it, then this build's engine.
-fn mpirun(ranks: usize) -> String {
-    let mut words = vec!["mpirun", "--bind-to", "none"];
-    // SAFETY: geteuid has no preconditions.
-    if unsafe { libc::geteuid() } == 0 {
-        words.push("--allow-run-as-root");
-    }
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    if ranks > cores {
-        words.push("--oversubscribe");
-    }
-    format!("{} -np {ranks} {}", words.join(" "), engine().display())
-}
 
 /// Runs the settling bed with the DEM command `dem` to `AGREE_DURATION_S`; returns the wall
 /// time, s.

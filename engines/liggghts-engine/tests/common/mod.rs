@@ -69,3 +69,18 @@ pub fn scratch(name: &str) -> PathBuf {
     std::fs::create_dir_all(&dir).unwrap();
     dir
 }
+
+/// `mpirun` with the flags `scripts/run-case --dem-ranks N` gives it, then this build's engine.
+#[allow(dead_code)] // not every test file runs on several ranks
+pub fn mpirun(ranks: usize) -> String {
+    let mut words = vec!["mpirun", "--bind-to", "none"];
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } == 0 {
+        words.push("--allow-run-as-root");
+    }
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    if ranks > cores {
+        words.push("--oversubscribe");
+    }
+    format!("{} -np {ranks} {}", words.join(" "), engine().display())
+}
