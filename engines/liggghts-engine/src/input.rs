@@ -5,8 +5,9 @@
 //! scene asks for is never dropped silently. The commands follow
 //! `scripts/liggghts/dense-bed.in` (the side-by-side benchmark with `dem-solver`).
 
+use crate::cohesion;
 use crate::insertion::{self, GONE_GROUP, OPEN_SIDE_MARGIN_DIAMETERS};
-use cfddem_scene::{DragUpdate, MaterialSection, PlaneWall, Scene};
+use cfddem_scene::{DragUpdate, MaterialSection, NormalModel, PlaneWall, Scene, WallCohesionModel};
 use std::path::{Path, PathBuf};
 
 /// Id of the `fix property/atom` holding the fluid's part of each particle (see
@@ -154,7 +155,18 @@ pub fn build_on(scene: &Scene, path: &Path, ranks: usize) -> Result<LiggghtsInpu
             push(format!(
                 "fix m4 all property/global coefficientFriction peratomtypepair 2 {f:e} {f:e} {f:e} {f:e}"
             ));
-            push("pair_style gran model hertz tangential history".into());
+            // The paper's cohesion on LIGGGHTS' `cohesion sjkr`, of the same pull-off force
+            // (`crate::cohesion`); type pair (1, 2) is the walls'.
+            let (k_pair, k_wall) = cohesion_energy_densities(m, d);
+            if k_pair > 0.0 || k_wall > 0.0 {
+                push(format!(
+                    "fix m5 all property/global cohesionEnergyDensity peratomtypepair 2 {k_pair:e} {k_wall:e} {k_wall:e} 0"
+                ));
+            }
+            let cohesion = if k_pair > 0.0 { " cohesion sjkr" } else { "" };
+            push(format!(
+                "pair_style gran model hertz tangential history{cohesion}"
+            ));
             push("pair_coeff * *".into());
         }
         None => push("pair_style none".into()),
@@ -213,11 +225,16 @@ pub fn build_on(scene: &Scene, path: &Path, ranks: usize) -> Result<LiggghtsInpu
             g[2] / g_norm
         ));
     }
-    if dem.material.is_some() {
+    if let Some(m) = &dem.material {
+        let wall_model = if cohesion_energy_densities(m, d).1 > 0.0 {
+            "model hertz tangential history cohesion sjkr"
+        } else {
+            "model hertz tangential history"
+        };
         for (i, w) in dem.planes.iter().enumerate() {
             let (axis, at) = axis_plane(w).expect("checked in check_supported");
             push(format!(
-                "fix wall{i} all wall/gran model hertz tangential history primitive type 2 {axis}plane {at:e}"
+                "fix wall{i} all wall/gran {wall_model} primitive type 2 {axis}plane {at:e}"
             ));
         }
         // Solid cylinders along z (the soil grains): LIGGGHTS' primitive cylinder, plus its
@@ -229,7 +246,7 @@ pub fn build_on(scene: &Scene, path: &Path, ranks: usize) -> Result<LiggghtsInpu
                 .enumerate()
             {
                 push(format!(
-                    "fix cylinder{i}_{j} all wall/gran model hertz tangential history primitive type 2 zcylinder {:e} {cx:e} {cy:e}",
+                    "fix cylinder{i}_{j} all wall/gran {wall_model} primitive type 2 zcylinder {:e} {cx:e} {cy:e}",
                     c.radius_m
                 ));
             }
@@ -373,6 +390,23 @@ pub fn cylinder_images(
     out
 }
 
+/// The SJKR cohesion energy densities (particles, walls), J/m^3, of the scene's material for
+/// particles of diameter `diameter_m` (`crate::cohesion`): 0 where the scene has none.
+pub fn cohesion_energy_densities(m: &MaterialSection, diameter_m: f64) -> (f64, f64) {
+    let pair = if m.normal_model() == NormalModel::Jkr {
+        let e_star = cohesion::effective_modulus_pa(youngs_modulus_pa(m), m.poisson_ratio);
+        cohesion::sjkr_energy_density(m.surface_energy_j_m2, e_star, 0.25 * diameter_m)
+    } else {
+        0.0
+    };
+    let wall = if m.wall_cohesion_model() == WallCohesionModel::Linear {
+        cohesion::sjkr_wall_energy_density(m.wall_cohesion_j_m3)
+    } else {
+        0.0
+    };
+    (pair, wall)
+}
+
 /// Young's modulus E = 2 G (1 + nu) of the particles, Pa (the scene gives G, LIGGGHTS takes E).
 pub fn youngs_modulus_pa(m: &MaterialSection) -> f64 {
     2.0 * m.shear_modulus_pa * (1.0 + m.poisson_ratio)
@@ -445,20 +479,6 @@ fn check_supported(
                 "particles.positions_m",
                 "[]".into(),
                 "LIGGGHTS cannot set up granular contacts without particles, and this scene inserts none; give the starting particles",
-            ));
-        }
-        if m.surface_energy_j_m2 > 0.0 {
-            return Err(refuse(
-                "dem.material.surface_energy_j_m2",
-                format!("{:e}", m.surface_energy_j_m2),
-                "JKR cohesion is not in this LIGGGHTS build's hertz model; set 0 for plain Hertz-Mindlin (or use dem-solver)",
-            ));
-        }
-        if m.wall_cohesion_j_m3 > 0.0 {
-            return Err(refuse(
-                "dem.material.wall_cohesion_j_m3",
-                format!("{:e}", m.wall_cohesion_j_m3),
-                "the linear wall cohesion of paper eq. 14 is not mapped onto LIGGGHTS; set 0 (or use dem-solver)",
             ));
         }
         let checks = [
@@ -707,12 +727,19 @@ normal = [0.0, 0.0, 1.0]
             "friction = 0.8",
             "friction = 0.8\nsurface_energy_j_m2 = 0.01",
         );
-        let e = build(
+        let all = build(
             &Scene::parse(&jkr, Path::new("t.toml")).unwrap(),
             Path::new("t.toml"),
         )
-        .unwrap_err();
-        assert_eq!(e.key, "dem.material.surface_energy_j_m2");
+        .unwrap()
+        .commands
+        .join("\n");
+        assert!(
+            all.contains("cohesionEnergyDensity peratomtypepair 2 ")
+                && all.contains("pair_style gran model hertz tangential history cohesion sjkr")
+                && !all.contains("wall/gran model hertz tangential history cohesion"),
+            "{all}"
+        );
         let exponential = BED.replace("substeps = ", "drag_update = \"exponential\"\nsubsteps = ");
         let e = build(
             &Scene::parse(&exponential, Path::new("t.toml")).unwrap(),

@@ -3,6 +3,7 @@
 //! the coupling protocol (`coupling-protocol/PROTOCOL.md`) like `dem-solver`.
 //!
 //! - [`input`]: the scene as LIGGGHTS commands, or a refusal naming the key LIGGGHTS lacks;
+//! - [`cohesion`]: the paper's JKR and wall cohesion on LIGGGHTS' `cohesion sjkr`;
 //! - [`coulomb`]: the Coulomb force of paper eq. 15, computed on rank 0 with the shared law;
 //! - [`insertion`]: `dem.insertion` at `dem-solver`'s places, removal through the open sides;
 //! - [`ffi`]: the C functions of `library.h` and a safe [`ffi::Liggghts`] instance;
@@ -11,6 +12,7 @@
 //! - [`state`], [`output`]: the particles read back, and `dem-solver`'s CSV columns.
 //! - [`compare`]: two DEM engines' outputs of one scene, side by side.
 
+pub mod cohesion;
 pub mod compare;
 pub mod coulomb;
 pub mod ffi;

@@ -6,11 +6,13 @@ use std::process::ExitCode;
 /// DEM engine of the nZVI CFD-DEM co-simulation, backed by LIGGGHTS 3.8.
 ///
 /// Builds the scene's particles, Hertz-Mindlin material (pair_style gran model hertz
-/// tangential history), axis-aligned planes and z cylinders (fix wall/gran) and gravity less
+/// tangential history, with cohesion sjkr for the paper's JKR and wall cohesion, mapped to the
+/// same pull-off force), axis-aligned planes and z cylinders (fix wall/gran) and gravity less
 /// buoyancy in LIGGGHTS, then runs coupling.substeps LIGGGHTS steps per coupling step under the drag
 /// received from the fluid engine (held for the interval, or K_D (u - v) every step with
-/// coupling.drag_update = "substep"). Refuses, naming the key, what LIGGGHTS cannot do here
-/// (JKR, wall cohesion, Coulomb, insertion, outlet).
+/// coupling.drag_update = "substep") and the Coulomb force computed on rank 0; inserts and
+/// removes particles at the scene's insertion plane, outlet and inlet. Refuses, naming the
+/// key, what it cannot map (see engines/liggghts-engine/README.md).
 /// Writes dem_timeseries.csv, particles.csv and log.liggghts to --out. Logs go to stderr.
 ///
 /// Runs on N MPI ranks under `mpirun -np N liggghts-engine ...` (docs/SCALING.md): rank 0

@@ -215,18 +215,18 @@ fn substep_drag_matches_dem_solver_on_the_settling_particles() {
 }
 
 #[test]
-fn refuses_jkr_naming_the_key() {
+fn refuses_exponential_drag_naming_the_key() {
     if skip() {
         return;
     }
     let dir = scratch("refusal");
     let bed = std::fs::read_to_string(root().join("cases/engines/settling-bed.toml")).unwrap();
-    let case = dir.join("jkr.toml");
+    let case = dir.join("exponential.toml");
     std::fs::write(
         &case,
         bed.replace(
-            "friction = 0.8 ",
-            "friction = 0.8\nsurface_energy_j_m2 = 0.01 ",
+            "drag_update = \"interval\"",
+            "drag_update = \"exponential\"",
         ),
     )
     .unwrap();
@@ -243,7 +243,7 @@ fn refuses_jkr_naming_the_key() {
     let line = err.lines().last().unwrap_or_default();
     assert!(
         line.starts_with("liggghts-engine: error: ")
-            && line.contains("`dem.material.surface_energy_j_m2` = 1e-2: JKR"),
+            && line.contains("`coupling.drag_update` = \"exponential\": "),
         "{err}"
     );
     // Through the runner: the refusal is the run's (exit 2, as for any bad scene), and the
@@ -260,7 +260,7 @@ fn refuses_jkr_naming_the_key() {
         .unwrap();
     let err = String::from_utf8_lossy(&output.stderr);
     assert_eq!(output.status.code(), Some(2), "{err}");
-    assert!(err.contains("surface_energy_j_m2"), "{err}");
+    assert!(err.contains("coupling.drag_update"), "{err}");
     assert!(
         started.elapsed() < Duration::from_secs(30),
         "{:?}: the runner waited out the grace period",
