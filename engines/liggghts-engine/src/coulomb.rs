@@ -25,7 +25,9 @@
 //! Coulomb force over one refresh. (The fluid force of each interval enters LIGGGHTS the same
 //! way.) At the start the Coulomb force of the starting positions is set before a second
 //! `run 0` (`run.rs`, `start_coulomb`), so the first step has it in both half kicks, as
-//! `dem-solver`'s first force pass has: tests/coulomb.rs checks the speed of a charged pair
+//! `dem-solver`'s first force pass has (a scene that starts empty gets the same from the
+//! `pre yes` run after its first insertion; every `pre yes` run, after an interval that
+//! created or parked atoms, applies the new value from its first half kick): tests/coulomb.rs checks the speed of a charged pair
 //! after one interval against F t / m to 1e-4, which the missing half kick (dt / 2 of 1e-5 s,
 //! 0.5 %) would fail.
 

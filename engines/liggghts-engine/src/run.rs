@@ -329,6 +329,12 @@ impl LiggghtsEngine {
         let Some(coulomb) = self.coulomb.as_mut() else {
             return Ok(());
         };
+        if self.p.is_empty() {
+            // Not set up yet (the scene starts empty): the first run after the first
+            // insertion is `pre yes`, whose set-up computes the forces with the Coulomb
+            // force already in the slot.
+            return Ok(());
+        }
         let mut table = vec![0.0; self.n_particles * FLUID_COLUMNS];
         add_coulomb(
             &mut table,

@@ -29,6 +29,11 @@ impl ParticleArrays {
     /// `momentum_from_fluid` of the particles read before and zero for new ones.
     pub fn read(&mut self, lmp: &Liggghts, gone: &[bool]) {
         let n = lmp.natoms();
+        if n == 0 {
+            // Nothing to gather (LIGGGHTS refuses a gather of no atoms).
+            *self = Self::default();
+            return;
+        }
         let x = lmp.gather("x", 3);
         let v = lmp.gather("v", 3);
         let w = lmp.gather("omega", 3);

@@ -19,8 +19,8 @@ const PLANE_X_M: f64 = 0.1e-3;
 const OUTLET_X_M: f64 = 0.5e-3;
 const END_TIME_S: f64 = 4e-3;
 
-/// The scene: starts empty (LIGGGHTS set up at the first insertion), contacts on, the slab's
-/// periodic y and z, open at x.
+/// The scene: starts empty (LIGGGHTS set up at the first insertion), contacts and charge on,
+/// the slab's periodic y and z, open at x.
 fn scene() -> String {
     format!(
         r#"[run]
@@ -60,6 +60,13 @@ shear_modulus_pa = 1e7
 poisson_ratio = 0.25
 restitution = 0.55
 friction = 0.8
+
+# The paper's smallest charge, refreshed as the cases do: the Coulomb force of a scene that
+# starts empty (set up by the first run after the first insertion).
+[dem.coulomb]
+charge_c = 1e-15
+cutoff_m = 2e-4
+refresh_every_steps = 20
 
 [dem.insertion]
 plane_x_m = {PLANE_X_M:e}
@@ -120,7 +127,8 @@ fn particles_enter_at_the_rate_and_leave_at_the_outlet() {
     let exited = column(&dir, "liggghts", "exited");
     let live = column(&dir, "liggghts", "particles_in_domain");
     // A particle inserted at t0 reaches the outlet at t0 + (outlet - plane) / flow (it starts
-    // at the flow's velocity and no force changes it: no contact, no gravity).
+    // at the flow's velocity, and nothing but a weak Coulomb force acts: no contact, no
+    // gravity).
     let travel_s = (OUTLET_X_M - PLANE_X_M) / FLOW_M_S;
     for i in 0..time.len() {
         let t = time[i];
@@ -149,7 +157,7 @@ fn particles_enter_at_the_rate_and_leave_at_the_outlet() {
     );
 
     // dem-solver on the same scene and seed: the same particles at the same places (the
-    // same stream of places, nothing else acting on them), the same counts.
+    // same stream of places, the same Coulomb law), the same counts.
     // And on 2 MPI ranks (the atoms created, parked and read back through rank 0).
     run(&dir, "dem-solver", None);
     run(&dir, "liggghts-2", Some(&mpirun(2)));
