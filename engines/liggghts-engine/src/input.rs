@@ -5,7 +5,9 @@
 //! scene asks for is never dropped silently. The commands follow
 //! `scripts/liggghts/dense-bed.in` (the side-by-side benchmark with `dem-solver`).
 
-use cfddem_scene::{DragUpdate, MaterialSection, PlaneWall, Scene};
+use crate::cohesion;
+use crate::insertion::{self, GONE_GROUP, OPEN_SIDE_MARGIN_DIAMETERS};
+use cfddem_scene::{DragUpdate, MaterialSection, NormalModel, PlaneWall, Scene, WallCohesionModel};
 use std::path::{Path, PathBuf};
 
 /// Id of the `fix property/atom` holding the fluid's part of each particle (see
@@ -61,6 +63,9 @@ pub fn build_on(scene: &Scene, path: &Path, ranks: usize) -> Result<LiggghtsInpu
         reason: reason.to_owned(),
     };
     check_supported(scene, &refuse)?;
+    // A charge is computed on rank 0 with the shared law (`crate::coulomb`), which checks its
+    // own keys.
+    crate::coulomb::CoulombOnLiggghts::from_scene(scene, path)?;
 
     let p = &scene.particles;
     let d = p.diameter_m;
@@ -103,6 +108,19 @@ pub fn build_on(scene: &Scene, path: &Path, ranks: usize) -> Result<LiggghtsInpu
             )
         }
     };
+    // An open x side (outlet, inlet): the box reaches beyond it, so that a particle crossing
+    // it during an interval is still an atom when the engine removes it (`crate::insertion`).
+    let (mut lo, mut hi) = (lo, hi);
+    let periodic_x = scene.domain.as_ref().is_some_and(|dom| dom.periodic[0]);
+    if !periodic_x {
+        let margin = OPEN_SIDE_MARGIN_DIAMETERS * d;
+        if let Some(x) = dem.outlet_x_m {
+            hi[0] = hi[0].max(x) + margin;
+        }
+        if let Some(x) = dem.inlet_x_m {
+            lo[0] = lo[0].min(x) - margin;
+        }
+    }
     push(format!("boundary {boundary}"));
     push("newton off".into());
     push("communicate single vel yes".into());
@@ -137,7 +155,18 @@ pub fn build_on(scene: &Scene, path: &Path, ranks: usize) -> Result<LiggghtsInpu
             push(format!(
                 "fix m4 all property/global coefficientFriction peratomtypepair 2 {f:e} {f:e} {f:e} {f:e}"
             ));
-            push("pair_style gran model hertz tangential history".into());
+            // The paper's cohesion on LIGGGHTS' `cohesion sjkr`, of the same pull-off force
+            // (`crate::cohesion`); type pair (1, 2) is the walls'.
+            let (k_pair, k_wall) = cohesion_energy_densities(m, d);
+            if k_pair > 0.0 || k_wall > 0.0 {
+                push(format!(
+                    "fix m5 all property/global cohesionEnergyDensity peratomtypepair 2 {k_pair:e} {k_wall:e} {k_wall:e} 0"
+                ));
+            }
+            let cohesion = if k_pair > 0.0 { " cohesion sjkr" } else { "" };
+            push(format!(
+                "pair_style gran model hertz tangential history{cohesion}"
+            ));
             push("pair_coeff * *".into());
         }
         None => push("pair_style none".into()),
@@ -196,11 +225,16 @@ pub fn build_on(scene: &Scene, path: &Path, ranks: usize) -> Result<LiggghtsInpu
             g[2] / g_norm
         ));
     }
-    if dem.material.is_some() {
+    if let Some(m) = &dem.material {
+        let wall_model = if cohesion_energy_densities(m, d).1 > 0.0 {
+            "model hertz tangential history cohesion sjkr"
+        } else {
+            "model hertz tangential history"
+        };
         for (i, w) in dem.planes.iter().enumerate() {
             let (axis, at) = axis_plane(w).expect("checked in check_supported");
             push(format!(
-                "fix wall{i} all wall/gran model hertz tangential history primitive type 2 {axis}plane {at:e}"
+                "fix wall{i} all wall/gran {wall_model} primitive type 2 {axis}plane {at:e}"
             ));
         }
         // Solid cylinders along z (the soil grains): LIGGGHTS' primitive cylinder, plus its
@@ -212,7 +246,7 @@ pub fn build_on(scene: &Scene, path: &Path, ranks: usize) -> Result<LiggghtsInpu
                 .enumerate()
             {
                 push(format!(
-                    "fix cylinder{i}_{j} all wall/gran model hertz tangential history primitive type 2 zcylinder {:e} {cx:e} {cy:e}",
+                    "fix cylinder{i}_{j} all wall/gran {wall_model} primitive type 2 zcylinder {:e} {cx:e} {cy:e}",
                     c.radius_m
                 ));
             }
@@ -244,6 +278,13 @@ pub fn build_on(scene: &Scene, path: &Path, ranks: usize) -> Result<LiggghtsInpu
         push(format!("variable fluid_f{axis} atom {expr}"));
     }
     push("fix fluid_drag all addforce v_fluid_fx v_fluid_fy v_fluid_fz".into());
+    if has_open_side(scene) {
+        // Atoms removed through an open side are parked here (`crate::insertion`): no pair
+        // with them, no force on them (this fix comes after every force fix), no motion.
+        push(format!("group {GONE_GROUP} id 0"));
+        push(format!("neigh_modify exclude group {GONE_GROUP} all"));
+        push(format!("fix park {GONE_GROUP} freeze"));
+    }
     push("fix integrate all nve/sphere".into());
     // Lost atoms are reported by the engine (naming the particle), not by LIGGGHTS' abort.
     push("thermo 1000000000".into());
@@ -253,6 +294,12 @@ pub fn build_on(scene: &Scene, path: &Path, ranks: usize) -> Result<LiggghtsInpu
         commands: c,
         reduced_gravity_m_s2: g,
     })
+}
+
+/// Whether the scene removes particles through an open side (`dem.outlet_x_m`,
+/// `dem.inlet_x_m`).
+pub fn has_open_side(scene: &Scene) -> bool {
+    scene.dem.outlet_x_m.is_some() || scene.dem.inlet_x_m.is_some()
 }
 
 /// The grid of `ranks` sub-domains (`processors px py pz`): LIGGGHTS' rule, the grid whose
@@ -343,6 +390,23 @@ pub fn cylinder_images(
     out
 }
 
+/// The SJKR cohesion energy densities (particles, walls), J/m^3, of the scene's material for
+/// particles of diameter `diameter_m` (`crate::cohesion`): 0 where the scene has none.
+pub fn cohesion_energy_densities(m: &MaterialSection, diameter_m: f64) -> (f64, f64) {
+    let pair = if m.normal_model() == NormalModel::Jkr {
+        let e_star = cohesion::effective_modulus_pa(youngs_modulus_pa(m), m.poisson_ratio);
+        cohesion::sjkr_energy_density(m.surface_energy_j_m2, e_star, 0.25 * diameter_m)
+    } else {
+        0.0
+    };
+    let wall = if m.wall_cohesion_model() == WallCohesionModel::Linear {
+        cohesion::sjkr_wall_energy_density(m.wall_cohesion_j_m3)
+    } else {
+        0.0
+    };
+    (pair, wall)
+}
+
 /// Young's modulus E = 2 G (1 + nu) of the particles, Pa (the scene gives G, LIGGGHTS takes E).
 pub fn youngs_modulus_pa(m: &MaterialSection) -> f64 {
     2.0 * m.shear_modulus_pa * (1.0 + m.poisson_ratio)
@@ -406,27 +470,15 @@ fn check_supported(
         ));
     }
     if let Some(m) = &dem.material {
-        if scene.particles.positions_m.is_empty() {
+        if scene.particles.positions_m.is_empty()
+            && insertion::Insertion::from_scene(scene).is_none()
+        {
             // LIGGGHTS' granular models read their material per atom type at set-up and stop
             // ("Atom types must start from 1") when there is no atom.
             return Err(refuse(
                 "particles.positions_m",
                 "[]".into(),
-                "LIGGGHTS cannot set up granular contacts without particles, and liggghts-engine inserts none; give the starting particles",
-            ));
-        }
-        if m.surface_energy_j_m2 > 0.0 {
-            return Err(refuse(
-                "dem.material.surface_energy_j_m2",
-                format!("{:e}", m.surface_energy_j_m2),
-                "JKR cohesion is not in this LIGGGHTS build's hertz model; set 0 for plain Hertz-Mindlin (or use dem-solver)",
-            ));
-        }
-        if m.wall_cohesion_j_m3 > 0.0 {
-            return Err(refuse(
-                "dem.material.wall_cohesion_j_m3",
-                format!("{:e}", m.wall_cohesion_j_m3),
-                "the linear wall cohesion of paper eq. 14 is not mapped onto LIGGGHTS; set 0 (or use dem-solver)",
+                "LIGGGHTS cannot set up granular contacts without particles, and this scene inserts none; give the starting particles",
             ));
         }
         let checks = [
@@ -483,34 +535,13 @@ fn check_supported(
             ));
         }
     }
-    if let Some(c) = &dem.coulomb {
-        if c.charge_c > 0.0 {
-            return Err(refuse(
-                "dem.coulomb.charge_c",
-                format!("{:e}", c.charge_c),
-                "Coulomb repulsion (paper eq. 15) is not in this LIGGGHTS build; remove [dem.coulomb] (or use dem-solver)",
-            ));
-        }
-    }
-    if let Some(ins) = &dem.insertion {
-        return Err(refuse(
-            "dem.insertion.rate_per_s",
-            format!("{:e}", ins.rate_per_s),
-            "insertion is not mapped onto LIGGGHTS' fix insert; remove [dem.insertion] (or use dem-solver)",
-        ));
-    }
-    if let Some(x) = dem.outlet_x_m {
+    if has_open_side(scene) && scene.domain.as_ref().is_some_and(|dom| dom.periodic[0]) {
+        // dem-solver removes at an open side of a periodic x too; the widened box and the
+        // parking are only mapped for a non-periodic x.
         return Err(refuse(
             "dem.outlet_x_m",
-            format!("{x:e}"),
-            "the outlet (removing particles) is not mapped onto LIGGGHTS; remove it (or use dem-solver)",
-        ));
-    }
-    if let Some(x) = dem.inlet_x_m {
-        return Err(refuse(
-            "dem.inlet_x_m",
-            format!("{x:e}"),
-            "the open inlet (removing particles) is not mapped onto LIGGGHTS; remove it (or use dem-solver)",
+            format!("{:?}", dem.outlet_x_m.or(dem.inlet_x_m)),
+            "an open side along a periodic x is not mapped onto LIGGGHTS; make x non-periodic (or use dem-solver)",
         ));
     }
     Ok(())
@@ -638,20 +669,17 @@ normal = [0.0, 0.0, 1.0]
 
     #[test]
     fn refuses_what_liggghts_here_lacks_naming_the_key() {
-        let cases = [
-            (
-                "[dem.coulomb]\ncharge_c = 1e-15\ncutoff_m = 1e-4\n",
-                "dem.coulomb.charge_c",
-            ),
-            (
-                "[[dem.planes]]\npoint_m = [0.0, 0.0, 0.0]\nnormal = [1.0, 1.0, 0.0]\n",
-                "dem.planes[1].normal",
-            ),
-        ];
+        let cases = [(
+            "[[dem.planes]]\npoint_m = [0.0, 0.0, 0.0]\nnormal = [1.0, 1.0, 0.0]\n",
+            "dem.planes[1].normal",
+        )];
         for (extra, key) in cases {
             let e = build(&scene(extra), Path::new("t.toml")).unwrap_err();
             assert_eq!(e.key, key, "{e}");
         }
+        // A charge is no longer refused: rank 0 computes it (crate::coulomb).
+        let charged = scene("[dem.coulomb]\ncharge_c = 1e-15\ncutoff_m = 1e-4\n");
+        assert!(build(&charged, Path::new("t.toml")).is_ok());
         // Initial spins are refused; initial velocities per particle become `set atom`.
         let positions = "positions_m = [[0.0, 0.0, 1e-5], [3e-5, 0.0, 1e-5]]";
         // Several materials or diameters: refused naming the key.
@@ -699,12 +727,19 @@ normal = [0.0, 0.0, 1.0]
             "friction = 0.8",
             "friction = 0.8\nsurface_energy_j_m2 = 0.01",
         );
-        let e = build(
+        let all = build(
             &Scene::parse(&jkr, Path::new("t.toml")).unwrap(),
             Path::new("t.toml"),
         )
-        .unwrap_err();
-        assert_eq!(e.key, "dem.material.surface_energy_j_m2");
+        .unwrap()
+        .commands
+        .join("\n");
+        assert!(
+            all.contains("cohesionEnergyDensity peratomtypepair 2 ")
+                && all.contains("pair_style gran model hertz tangential history cohesion sjkr")
+                && !all.contains("wall/gran model hertz tangential history cohesion"),
+            "{all}"
+        );
         let exponential = BED.replace("substeps = ", "drag_update = \"exponential\"\nsubsteps = ");
         let e = build(
             &Scene::parse(&exponential, Path::new("t.toml")).unwrap(),
