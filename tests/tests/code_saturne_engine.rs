@@ -1,0 +1,131 @@
+//! The Code_Saturne fluid engine (`engines/code-saturne-engine`, GPL, outside the cargo build:
+//! a launcher script and the C user sources of a Code_Saturne 6.0 case, linked against
+//! `libcfddem_coupling`). It must pass the conformance kit and, on the paper's settling
+//! validation with dem-solver through the runner, bring every particle to the Stokes terminal
+//! velocity. Without Code_Saturne (`scripts/install-code-saturne`) the tests skip, saying why,
+//! or fail under `CFDDEM_REQUIRE_ENGINES` (which `.ci/run` sets).
+
+use cfddem_tests::*;
+use std::path::PathBuf;
+use std::process::Command;
+
+/// The engine's launcher, with `libcfddem_coupling` built into the target folder where the
+/// launcher looks for it (`CARGO_TARGET_DIR`, as `target_dir` reads it); `None` after a skip.
+fn code_saturne_engine(test: &str) -> Option<PathBuf> {
+    if Command::new("code_saturne").arg("--help").output().is_err() {
+        print_skip(
+            test,
+            "Code_Saturne is not installed (code_saturne is not on PATH): run scripts/install-code-saturne",
+        );
+        return None;
+    }
+    capi_library_dir();
+    Some(root().join("engines/code-saturne-engine/code-saturne-engine"))
+}
+
+#[test]
+fn the_code_saturne_engine_passes_the_conformance_kit() {
+    let Some(engine) = code_saturne_engine("the_code_saturne_engine_passes_the_conformance_kit")
+    else {
+        return;
+    };
+    let passed = assert_passes_the_kit("--fluid", engine.to_str().unwrap());
+    assert_eq!(passed, cfddem_tools::conformance::CHECKS.len());
+}
+
+/// The paper's settling validation with Code_Saturne carrying the (still) water and
+/// dem-solver: every particle at the Stokes terminal velocity within 0.5 % (the tolerance of
+/// the C and Python engines' tests), one time-series row per Particles message, and
+/// fluid-solver's replay of the recording finding no divergence (the flow at rest is answered
+/// bit for bit: zero velocity and pressure gradient, free fluid).
+#[test]
+fn the_code_saturne_engine_and_dem_solver_reach_the_stokes_terminal_velocity() {
+    let Some(engine) = code_saturne_engine(
+        "the_code_saturne_engine_and_dem_solver_reach_the_stokes_terminal_velocity",
+    ) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let scene = case("validation/settling-particles.toml");
+    let o = run_case(&[
+        scene.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--run-id",
+        "settle-cs",
+        "--fluid",
+        engine.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_settled_at_stokes_velocity(&out);
+    assert_fluid_solver_replays(&scene, &out, &dir.path().join("replay"), "Code_Saturne");
+    let (_, rows) = read_csv(&out.join("fluid_timeseries.csv"));
+    assert_eq!(rows.len(), 101);
+    assert!(shm_leftovers("settle-cs").is_empty());
+}
+
+/// What the engine refuses with exit status 2 and one line naming it: an unknown flag, a
+/// scene that is not valid (the library's scene error, naming the key), and scene keys
+/// Code_Saturne cannot honour here (a shear prescribed flow, a steady finite-volume start).
+#[test]
+fn the_code_saturne_engine_refuses_what_it_cannot_run() {
+    let Some(engine) = code_saturne_engine("the_code_saturne_engine_refuses_what_it_cannot_run")
+    else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let run = |args: &[&str]| {
+        let o = Command::new(&engine).args(args).output().unwrap();
+        (o.status.code(), stderr(&o))
+    };
+    let (code, err) = run(&["--case", "x.toml", "--run-id", "r", "--colour", "red"]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("error: unknown flag '--colour'"), "{err}");
+
+    let text = std::fs::read_to_string(case("validation/settling-particles.toml")).unwrap();
+    let scene = |name: &str, from: &str, to: &str| {
+        assert!(text.contains(from), "{from}");
+        let path = dir.path().join(name);
+        std::fs::write(&path, text.replace(from, to)).unwrap();
+        path
+    };
+    let bad = scene("bad.toml", "viscosity_pa_s = 0.001", "viscosity_pa_s = -1");
+    let out = dir.path().join("out-bad");
+    let (code, err) = run(&[
+        "--case",
+        bad.to_str().unwrap(),
+        "--run-id",
+        "cs-bad",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("error: ") && err.contains("`fluid.viscosity_pa_s` = -1"),
+        "{err}"
+    );
+
+    let shear = scene(
+        "shear.toml",
+        "flow = { kind = \"uniform\", velocity_m_s = [0.0, 0.0, 0.0] }",
+        "flow = { kind = \"shear\", rate_1_s = 10.0, z0_m = 0.0 }",
+    );
+    let (code, err) = run(&["--case", shear.to_str().unwrap(), "--run-id", "cs-shear"]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("error: ") && err.contains("`fluid.flow.kind` = \"shear\""),
+        "{err}"
+    );
+
+    let pack = case("paper/fluid-pack.toml");
+    let (code, err) = run(&["--case", pack.to_str().unwrap(), "--run-id", "cs-pack"]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("error: ") && err.contains("`fluid.finite_volume.initial` = \"steady\""),
+        "{err}"
+    );
+    for id in ["cs-bad", "cs-shear", "cs-pack"] {
+        assert!(shm_leftovers(id).is_empty(), "{id}");
+    }
+}
