@@ -65,6 +65,46 @@ fn the_code_saturne_engine_and_dem_solver_reach_the_stokes_terminal_velocity() {
     assert!(shm_leftovers("settle-cs").is_empty());
 }
 
+/// A finite-volume flow computed by Code_Saturne: plane Poiseuille flow between the walls of
+/// `cases/engines/poiseuille-channel.toml` (periodic along x and z, driven by the uniform
+/// gradient `driving_pressure_gradient_pa_m`), which exercises the mesh, the face joining,
+/// the walls, the driving source and the sampling. The neutrally buoyant particle on the
+/// centre line must move at the analytic centre-line velocity u_max = -G H^2 / (8 mu) within
+/// 1 % (10 cells across the channel; measured 0.07 %, as fluid-solver's on the same grid).
+#[test]
+fn the_code_saturne_engine_carries_a_particle_at_the_poiseuille_centre_line_velocity() {
+    let Some(engine) = code_saturne_engine(
+        "the_code_saturne_engine_carries_a_particle_at_the_poiseuille_centre_line_velocity",
+    ) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let scene = case("engines/poiseuille-channel.toml");
+    let o = run_case(&[
+        scene.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--run-id",
+        "poiseuille-cs",
+        "--fluid",
+        engine.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (g, h, mu) = (1000.0, 0.2e-3, 1e-3);
+    let u_max = g * h * h / (8.0 * mu);
+    let last = last_rows(&read_particles(&out.join("particles.csv")));
+    assert_eq!(last.len(), 1);
+    let rel = (last[0].velocity[0] - u_max).abs() / u_max;
+    assert!(
+        rel < 0.01,
+        "v_x = {} vs Poiseuille {u_max} ({:.3} %)",
+        last[0].velocity[0],
+        rel * 100.0
+    );
+    assert!(shm_leftovers("poiseuille-cs").is_empty());
+}
+
 /// What the engine refuses with exit status 2 and one line naming it: an unknown flag, a
 /// scene that is not valid (the library's scene error, naming the key), and scene keys
 /// Code_Saturne cannot honour here (a shear prescribed flow, a steady finite-volume start).

@@ -354,7 +354,7 @@ cs_user_porosity(void)
  * the name gfortran gives it, with its Fortran arguments: icodcl(nfabor, nvar),
  * itypfb(nfabor), rcodcl(nfabor, nvar, 3), column-major (the f90 template's declarations). */
 void
-cs_f_user_boundary_conditions_(const int *nvar, const int *nscal, int *icodcl, int *itrifb,
+cs_f_user_boundary_conditions_(const int *nvar, const int *nscal, const int *icodcl, int *itrifb,
                                int *itypfb, int *izfppp, double *dt, double *rcodcl)
 {
   CS_UNUSED(nvar);
@@ -365,7 +365,6 @@ cs_f_user_boundary_conditions_(const int *nvar, const int *nscal, int *icodcl, i
   const cs_lnum_t n_b_faces = cs_glob_mesh->n_b_faces;
   const int keyvar = cs_field_key_id("variable_id");
   const int ivar_u = cs_field_get_key_int(CS_F_(vel), keyvar) - 1;
-  const int ivar_p = cs_field_get_key_int(CS_F_(p), keyvar) - 1;
   cs_lnum_t n_faces = 0;
   cs_lnum_t *faces = NULL;
   BFT_MALLOC(faces, n_b_faces, cs_lnum_t);
@@ -381,9 +380,9 @@ cs_f_user_boundary_conditions_(const int *nvar, const int *nscal, int *icodcl, i
         for (int c = 0; c < 3; c++)
           rcodcl[(ivar_u + c) * n_b_faces + f] = side->u[c];
       } else if (strcmp(side->kind, "outlet") == 0) {
+        /* Code_Saturne's outlet: pressure at the reference, velocity zero-gradient. The level
+         * `pressure_pa` does not enter the samples (they carry the gradient only). */
         itypfb[f] = CS_OUTLET;
-        icodcl[ivar_p * n_b_faces + f] = 1;
-        rcodcl[ivar_p * n_b_faces + f] = side->p;
       } else {
         itypfb[f] = CS_SMOOTHWALL;
       }
@@ -421,22 +420,24 @@ map_particles(void)
           continue;
         int a = (k + 1) % 3, b = (k + 2) % 3;
         int whole = strcmp(S.periodic_weight, "mean-pressure-gradient") == 0;
-        int n_cols = whole ? 1 : S.n[a] * S.n[b];
-        for (int col = 0; col < n_cols; col++) {
-          double total = 0.0, vol = 0.0;
-          for (int pass = 0; pass < 2; pass++)
-            for (cs_lnum_t c = 0; c < n; c++) {
-              int idx[3] = {(int)(c % S.n[0]), (int)((c / S.n[0]) % S.n[1]),
-                            (int)(c / ((cs_lnum_t)S.n[0] * S.n[1]))};
-              if (!whole && idx[a] + S.n[a] * idx[b] != col)
-                continue;
-              if (pass == 0) {
-                total += S.source[3 * c + k];
-                vol += S.porosity[c];
-              } else if (vol > 0.0)
-                S.source[3 * c + k] -= total * S.porosity[c] / vol;
-            }
-        }
+        cs_lnum_t n_cols = whole ? 1 : (cs_lnum_t)S.n[a] * S.n[b];
+        double *total = calloc((size_t)n_cols, sizeof(double));
+        double *open = calloc((size_t)n_cols, sizeof(double));
+        if (total == NULL || open == NULL)
+          fail("out of memory for the periodic weight balance");
+        for (int pass = 0; pass < 2; pass++)
+          for (cs_lnum_t c = 0; c < n; c++) {
+            int idx[3] = {(int)(c % S.n[0]), (int)((c / S.n[0]) % S.n[1]),
+                          (int)(c / ((cs_lnum_t)S.n[0] * S.n[1]))};
+            cs_lnum_t col = whole ? 0 : idx[a] + (cs_lnum_t)S.n[a] * idx[b];
+            if (pass == 0) {
+              total[col] += S.source[3 * c + k];
+              open[col] += S.porosity[c];
+            } else if (open[col] > 0.0)
+              S.source[3 * c + k] -= total[col] * S.porosity[c] / open[col];
+          }
+        free(total);
+        free(open);
       }
     }
   }
