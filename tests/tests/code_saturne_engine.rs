@@ -105,6 +105,55 @@ fn the_code_saturne_engine_carries_a_particle_at_the_poiseuille_centre_line_velo
     assert!(shm_leftovers("poiseuille-cs").is_empty());
 }
 
+/// The engine on 2 MPI ranks (`CFDDEM_CS_RANKS=2`: Code_Saturne partitions the mesh, rank 0
+/// alone speaks the protocol) agrees with 1 rank on the Poiseuille channel's first 1 ms: the
+/// particle's velocity within 1e-6 relative (the linear solvers stop at 1e-8 of the residual
+/// and the partitioned sums round differently; measured 2e-8 at 3 ms).
+#[test]
+fn the_code_saturne_engine_on_2_ranks_agrees_with_1_rank() {
+    let Some(engine) = code_saturne_engine("the_code_saturne_engine_on_2_ranks_agrees_with_1_rank")
+    else {
+        return;
+    };
+    if Command::new("mpiexec").arg("--version").output().is_err() {
+        print_skip(
+            "the_code_saturne_engine_on_2_ranks_agrees_with_1_rank",
+            "mpiexec is not installed (OpenMPI's openmpi-bin comes with code-saturne)",
+        );
+        return;
+    }
+    bin("cfddem-run");
+    let dir = tempfile::tempdir().unwrap();
+    let scene = case("engines/poiseuille-channel.toml");
+    let run = |ranks: &str| {
+        let out = dir.path().join(format!("ranks-{ranks}"));
+        let run_id = format!("poiseuille-cs-{ranks}");
+        let o = Command::new(root().join("scripts/run-case"))
+            .args([scene.to_str().unwrap(), "--duration", "1e-3", "--out"])
+            .arg(&out)
+            .args(["--run-id", &run_id, "--fluid", engine.to_str().unwrap()])
+            .env("CFDDEM_CS_RANKS", ranks)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{ranks} rank(s): {}", stderr(&o));
+        assert!(shm_leftovers(&run_id).is_empty());
+        let last = last_rows(&read_particles(&out.join("particles.csv")));
+        (last[0], out)
+    };
+    let (one, _) = run("1");
+    let (two, out) = run("2");
+    // The second rank wrote its own log: the mesh was partitioned.
+    assert!(out.join("code-saturne/run_solver_r1.log").exists());
+    assert!(one.velocity[0] > 1e-4, "{one:?}");
+    let rel = (two.velocity[0] - one.velocity[0]).abs() / one.velocity[0];
+    assert!(
+        rel < 1e-6,
+        "v_x on 2 ranks {} vs 1 rank {} ({rel:e})",
+        two.velocity[0],
+        one.velocity[0]
+    );
+}
+
 /// What the engine refuses with exit status 2 and one line naming it: an unknown flag, a
 /// scene that is not valid (the library's scene error, naming the key), and scene keys
 /// Code_Saturne cannot honour here (a shear prescribed flow, a steady finite-volume start).

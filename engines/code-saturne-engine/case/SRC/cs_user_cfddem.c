@@ -23,6 +23,9 @@
  * their cells into them (a sum over the ranks) and read the sources back (a broadcast).
  */
 
+/* nanosleep (bcast_from_rank0). */
+#define _POSIX_C_SOURCE 200809L
+
 #include "cs_defs.h"
 
 #include <math.h>
@@ -30,6 +33,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "cs_headers.h"
 
@@ -355,9 +359,14 @@ cs_user_porosity(void)
  * itypfb(nfabor), rcodcl(nfabor, nvar, 3), column-major (the f90 template's declarations). */
 void
 cs_f_user_boundary_conditions_(const int *nvar, const int *nscal, const int *icodcl, int *itrifb,
+                               int *itypfb, int *izfppp, double *dt, double *rcodcl);
+
+void
+cs_f_user_boundary_conditions_(const int *nvar, const int *nscal, const int *icodcl, int *itrifb,
                                int *itypfb, int *izfppp, double *dt, double *rcodcl)
 {
   CS_UNUSED(nvar);
+  CS_UNUSED(icodcl);
   CS_UNUSED(nscal);
   CS_UNUSED(itrifb);
   CS_UNUSED(izfppp);
@@ -389,6 +398,32 @@ cs_f_user_boundary_conditions_(const int *nvar, const int *nscal, const int *ico
     }
   }
   BFT_FREE(faces);
+}
+
+/* Broadcasts `count` doubles from rank 0, the other ranks waiting for them without spinning.
+ * NOTE: rank 0 reaches this after waiting for the DEM (a whole DEM interval); in a blocking
+ * collective OpenMPI's other ranks would busy-poll a core meanwhile, taking it from the DEM
+ * engine on a machine with few cores. They poll a non-blocking broadcast every 0.2 ms. */
+static void
+bcast_from_rank0(double *buf, int count)
+{
+#if defined(HAVE_MPI)
+  if (cs_glob_n_ranks > 1) {
+    MPI_Request request;
+    int done = 0;
+    MPI_Ibcast(buf, count, MPI_DOUBLE, 0, cs_glob_mpi_comm, &request);
+    for (;;) {
+      MPI_Test(&request, &done, MPI_STATUS_IGNORE);
+      if (done)
+        break;
+      struct timespec pause = {0, 200000};
+      nanosleep(&pause, NULL);
+    }
+  }
+#else
+  CS_UNUSED(buf);
+  CS_UNUSED(count);
+#endif
 }
 
 /* Maps the particles just received onto the cells (rank 0), then hands the sources to every
@@ -441,8 +476,7 @@ map_particles(void)
       }
     }
   }
-  if (S.two_way)
-    cs_parall_bcast(0, (int)(3 * n), CS_DOUBLE, S.source);
+  bcast_from_rank0(S.source, (int)(3 * n));
 }
 
 /* Waits for Particles(n) and maps it. */
