@@ -156,7 +156,8 @@ fn the_code_saturne_engine_on_2_ranks_agrees_with_1_rank() {
 
 /// What the engine refuses with exit status 2 and one line naming it: an unknown flag, a
 /// scene that is not valid (the library's scene error, naming the key), and scene keys
-/// Code_Saturne cannot honour here (a shear prescribed flow, a steady finite-volume start).
+/// Code_Saturne cannot honour here (a shear prescribed flow, a steady finite-volume start,
+/// cut-cell walls of the grains).
 #[test]
 fn the_code_saturne_engine_refuses_what_it_cannot_run() {
     let Some(engine) = code_saturne_engine("the_code_saturne_engine_refuses_what_it_cannot_run")
@@ -214,7 +215,22 @@ fn the_code_saturne_engine_refuses_what_it_cannot_run() {
         err.contains("error: ") && err.contains("`fluid.finite_volume.initial` = \"steady\""),
         "{err}"
     );
-    for id in ["cs-bad", "cs-shear", "cs-pack"] {
+    let rest = dir.path().join("pack-rest.toml");
+    let text = std::fs::read_to_string(&pack).unwrap();
+    assert!(text.contains("initial = \"steady\""));
+    std::fs::write(
+        &rest,
+        text.replace("initial = \"steady\"", "initial = \"rest\""),
+    )
+    .unwrap();
+    let (code, err) = run(&["--case", rest.to_str().unwrap(), "--run-id", "cs-cut"]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("error: ")
+            && err.contains("`fluid.finite_volume.wall_treatment` = \"cut-cell\""),
+        "{err}"
+    );
+    for id in ["cs-bad", "cs-shear", "cs-pack", "cs-cut"] {
         assert!(shm_leftovers(id).is_empty(), "{id}");
     }
 }

@@ -6,15 +6,14 @@
  * interface libcfddem_coupling (coupling-capi/include/cfddem_coupling.h; PROTOCOL.md, "The C
  * interface"), on rank 0 only:
  *
- *   cs_user_model           reads cfddem-case.txt (written by the launcher), laminar flow,
- *                           the porosity model when the scene has solids
+ *   cs_user_model           reads cfddem-case.txt (written by the launcher), laminar flow
  *   cs_user_parameters      opens the fluid endpoint (rank 0), takes the time step, the number
  *                           of steps, density and viscosity from the scene (broadcast)
  *   cs_user_periodicity     periodic axes as translations by face joining
- *   cs_user_porosity        the solids' open fraction of each cell (porosity.txt)
  *   cs_f_user_boundary_conditions_  velocity inlet, pressure outlet, wall
  *   cs_user_initialization  the initial flow; the handshake; Particles(0)
- *   cs_user_source_terms    the particles' momentum (two-way) and the driving gradient
+ *   cs_user_source_terms    the particles' momentum (two-way), the driving gradient, the
+ *                           solid cells held at rest
  *   cs_user_extra_operations  end of step n: samples the flow at each particle, answers
  *                           Fluid(n), receives Particles(n), maps it onto the cells
  *
@@ -74,6 +73,7 @@ static struct {
   CfddemFluidSample *samples;
   size_t count;
   FILE *csv;
+  FILE *dp_csv; /* fluid_pressure_drop.csv, when x is not periodic */
 
   /* Every rank: the global cell index of each local cell. */
   cs_lnum_t *global_of_local;
@@ -240,17 +240,6 @@ cs_user_model(void)
   read_parameters();
   cs_turb_model_t *turb = cs_get_glob_turb_model();
   turb->iturb = CS_TURB_NONE;
-  /* The porosity model carries the solids' open fraction (cs_user_porosity). */
-  FILE *f = fopen(S.porosity_file, "r");
-  double v;
-  int porous = 0;
-  while (f != NULL && fscanf(f, "%lf", &v) == 1)
-    if (v < 1.0)
-      porous = 1;
-  if (f != NULL)
-    fclose(f);
-  if (porous)
-    cs_glob_porous_model = 1;
 }
 
 void
@@ -337,19 +326,6 @@ ensure_mesh_maps(void)
     if (fscanf(f, "%lf", &S.porosity[g]) != 1)
       fail("%s: %ld values, the grid has %ld cells", S.porosity_file, (long)g, (long)S.n_global);
   fclose(f);
-}
-
-void
-cs_user_porosity(void)
-{
-  const cs_mesh_t *m = cs_glob_mesh;
-  cs_field_t *poro = cs_field_by_name_try("porosity");
-  ensure_mesh_maps();
-  if (poro == NULL)
-    return;
-  for (cs_lnum_t c = 0; c < m->n_cells; c++)
-    poro->val[c] = S.porosity[S.global_of_local[c]];
-  cs_field_synchronize(poro, CS_HALO_STANDARD);
 }
 
 /* NOTE: Code_Saturne 6.0 calls the Fortran user routine cs_f_user_boundary_conditions
@@ -530,6 +506,13 @@ cs_user_initialization(cs_domain_t *domain)
     fputs("time_s,particles,momentum_to_particles_x_n_s,momentum_to_particles_y_n_s,"
           "momentum_to_particles_z_n_s\n",
           S.csv);
+    if (!S.periodic[0]) {
+      snprintf(path, sizeof path, "%s/fluid_pressure_drop.csv", S.out);
+      S.dp_csv = fopen(path, "w");
+      if (S.dp_csv == NULL)
+        fail("%s: cannot write output", path);
+      fputs("time_s,inlet_pressure_pa,outlet_pressure_pa,pressure_drop_pa\n", S.dp_csv);
+    }
     if (cfddem_connect(S.ep) != CFDDEM_OK) {
       /* A refused handshake has told the peer already. */
       fprintf(stderr, ENGINE_NAME ": error: %s\n", cfddem_last_error_message());
@@ -555,11 +538,20 @@ cs_user_source_terms(cs_domain_t *domain, int f_id, cs_real_t *st_exp, cs_real_t
     return;
   const cs_mesh_t *m = cs_glob_mesh;
   const cs_real_t *vol = cs_glob_mesh_quantities->cell_vol;
-  const cs_field_t *poro = cs_field_by_name_try("porosity");
+  const double rho = cs_glob_fluid_properties->ro0;
   cs_real_3_t *st = (cs_real_3_t *)st_exp;
+  cs_real_33_t *imp = (cs_real_33_t *)st_imp;
   for (cs_lnum_t c = 0; c < m->n_cells; c++) {
     cs_lnum_t g = S.global_of_local[c];
-    double fluid_vol = vol[c] * (poro != NULL ? poro->val[c] : 1.0);
+    double fluid_vol = vol[c] * S.porosity[g];
+    /* NOTE: a solid cell (its centre inside a solid: README.md of this engine) is held at
+     * rest by an implicit penalty 1e4 times the fluid's inertia over a step, so that its
+     * faces are no-slip walls for its fluid neighbours (Brinkman penalization). Code_Saturne's
+     * porosity model was tried first: it leaves the solids' walls free of friction (the
+     * paper's pack gave 1.3 Pa where fluid-solver's walls give 19 Pa). */
+    if (!(S.porosity[g] > 0.0))
+      for (int k = 0; k < 3; k++)
+        imp[c][k][k] -= 1e4 * rho * vol[c] / S.dt;
     for (int k = 0; k < 3; k++) {
       /* p = p_periodic + G . x: the uniform part of the gradient drives the fluid volume. */
       st[c][k] -= S.driving_gradient[k] * fluid_vol;
@@ -633,11 +625,45 @@ interpolate(const double x[3], double out[7])
 #undef CELL
 }
 
+/* The fluid-volume mean pressure of the first and the last layer of cells along x (the
+ * inlet and outlet sides of a channel), and their difference, one row per step into
+ * fluid_pressure_drop.csv (rank 0). The layers' centres lie h/2 inside the sides. */
+static void
+write_pressure_drop(int n)
+{
+  if (S.periodic[0])
+    return;
+  const cs_mesh_t *m = cs_glob_mesh;
+  const cs_real_t *vol = cs_glob_mesh_quantities->cell_vol;
+  const cs_real_t *p = CS_F_(p)->val;
+  double sums[4] = {0.0, 0.0, 0.0, 0.0};
+  for (cs_lnum_t c = 0; c < m->n_cells; c++) {
+    cs_lnum_t g = S.global_of_local[c];
+    int i = (int)(g % S.n[0]);
+    double w = vol[c] * S.porosity[g];
+    if (i == 0) {
+      sums[0] += w * p[c];
+      sums[1] += w;
+    }
+    if (i == S.n[0] - 1) {
+      sums[2] += w * p[c];
+      sums[3] += w;
+    }
+  }
+  cs_parall_sum(4, CS_DOUBLE, sums);
+  if (cs_glob_rank_id <= 0 && S.dp_csv != NULL && sums[1] > 0.0 && sums[3] > 0.0) {
+    double in = sums[0] / sums[1], out = sums[2] / sums[3];
+    fprintf(S.dp_csv, "%.17g,%.17g,%.17g,%.17g\n", n * S.dt, in, out, in - out);
+    fflush(S.dp_csv);
+  }
+}
+
 void
 cs_user_extra_operations(cs_domain_t *domain)
 {
   const int n = domain->time_step->nt_cur;
   gather_fields();
+  write_pressure_drop(n);
   if (cs_glob_rank_id <= 0) {
     /* Fluid(n) answers Particles(n - 1), in its order. */
     for (size_t p = 0; p < S.count; p++) {
@@ -659,6 +685,9 @@ cs_user_extra_operations(cs_domain_t *domain)
       if (fclose(S.csv) != 0)
         fail("%s/fluid_timeseries.csv: cannot write output", S.out);
       S.csv = NULL;
+      if (S.dp_csv != NULL && fclose(S.dp_csv) != 0)
+        fail("%s/fluid_pressure_drop.csv: cannot write output", S.out);
+      S.dp_csv = NULL;
       if (cfddem_finalize(S.ep) != CFDDEM_OK) {
         fprintf(stderr, ENGINE_NAME ": error: %s\n", cfddem_last_error_message());
         cfddem_close(S.ep);
