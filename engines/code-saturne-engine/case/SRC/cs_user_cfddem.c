@@ -83,6 +83,8 @@ static struct {
   double *source;        /* 3 per cell: momentum source on the fluid, N */
   double *particle_vol;  /* particle volume mapped into the cell, m^3 (rank 0) */
   double *fields;        /* 7 per cell: u, grad p, fluid volume fraction (rank 0) */
+  double *ghost;         /* 3 per cell: the velocity a solid cell is held at */
+  int has_solids;
   int steps;
   double dt;
 } S;
@@ -319,12 +321,17 @@ ensure_mesh_maps(void)
   BFT_MALLOC(S.porosity, S.n_global, double);
   BFT_MALLOC(S.source, 3 * S.n_global, double);
   memset(S.source, 0, 3 * S.n_global * sizeof(double));
+  BFT_MALLOC(S.ghost, 3 * S.n_global, double);
+  memset(S.ghost, 0, 3 * S.n_global * sizeof(double));
   FILE *f = fopen(S.porosity_file, "r");
   if (f == NULL)
     fail("%s: cannot read the porosity", S.porosity_file);
-  for (cs_lnum_t g = 0; g < S.n_global; g++)
+  for (cs_lnum_t g = 0; g < S.n_global; g++) {
     if (fscanf(f, "%lf", &S.porosity[g]) != 1)
       fail("%s: %ld values, the grid has %ld cells", S.porosity_file, (long)g, (long)S.n_global);
+    if (!(S.porosity[g] > 0.0))
+      S.has_solids = 1;
+  }
   fclose(f);
 }
 
@@ -544,14 +551,16 @@ cs_user_source_terms(cs_domain_t *domain, int f_id, cs_real_t *st_exp, cs_real_t
   for (cs_lnum_t c = 0; c < m->n_cells; c++) {
     cs_lnum_t g = S.global_of_local[c];
     double fluid_vol = vol[c] * S.porosity[g];
-    /* NOTE: a solid cell (its centre inside a solid: README.md of this engine) is held at
-     * rest by an implicit penalty 1e4 times the fluid's inertia over a step, so that its
-     * faces are no-slip walls for its fluid neighbours (Brinkman penalization). Code_Saturne's
-     * porosity model was tried first: it leaves the solids' walls free of friction (the
-     * paper's pack gave 1.3 Pa where fluid-solver's walls give 19 Pa). */
+    /* NOTE: a solid cell (its centre inside a solid: README.md of this engine) is held at its
+     * ghost velocity (update_ghosts) by an implicit penalty 1e4 times the fluid's inertia
+     * over a step, so that its faces are no-slip walls for its fluid neighbours.
+     * Code_Saturne's porosity model was tried first: it leaves the solids' walls free of
+     * friction (the paper's pack gave 1.3 Pa where fluid-solver's walls give 19 Pa). */
     if (!(S.porosity[g] > 0.0))
-      for (int k = 0; k < 3; k++)
+      for (int k = 0; k < 3; k++) {
         imp[c][k][k] -= 1e4 * rho * vol[c] / S.dt;
+        st[c][k] += 1e4 * rho * vol[c] / S.dt * S.ghost[3 * g + k];
+      }
     for (int k = 0; k < 3; k++) {
       /* p = p_periodic + G . x: the uniform part of the gradient drives the fluid volume. */
       st[c][k] -= S.driving_gradient[k] * fluid_vol;
@@ -592,6 +601,45 @@ gather_fields(void)
     memcpy(S.fields, f, 7 * S.n_global * sizeof(double));
   }
   BFT_FREE(f);
+}
+
+/* The velocity each solid cell is held at over the next step: minus the mean of its fluid
+ * face neighbours' (from the step that ended), so that the velocity midway, on the face
+ * between them, is zero: the no-slip wall on the faces of the solid cells, as fluid-solver's
+ * staircase has it, rather than at their centres (a ghost cell, lagged by one step). Computed
+ * on rank 0 from the gathered fields, then broadcast. */
+static void
+update_ghosts(void)
+{
+  if (!S.has_solids)
+    return;
+  if (cs_glob_rank_id <= 0) {
+    for (cs_lnum_t g = 0; g < S.n_global; g++) {
+      double sum[3] = {0.0, 0.0, 0.0};
+      int n_fluid = 0;
+      if (S.porosity[g] > 0.0)
+        continue;
+      int idx[3] = {(int)(g % S.n[0]), (int)((g / S.n[0]) % S.n[1]),
+                    (int)(g / ((cs_lnum_t)S.n[0] * S.n[1]))};
+      for (int k = 0; k < 3; k++)
+        for (int side = -1; side <= 1; side += 2) {
+          int j[3] = {idx[0], idx[1], idx[2]};
+          j[k] += side;
+          if (!S.periodic[k] && (j[k] < 0 || j[k] >= S.n[k]))
+            continue;
+          j[k] = axis_index(k, j[k]);
+          cs_lnum_t h = j[0] + (cs_lnum_t)S.n[0] * (j[1] + (cs_lnum_t)S.n[1] * j[2]);
+          if (!(S.porosity[h] > 0.0))
+            continue;
+          for (int q = 0; q < 3; q++)
+            sum[q] += S.fields[7 * h + q];
+          n_fluid++;
+        }
+      for (int q = 0; q < 3; q++)
+        S.ghost[3 * g + q] = n_fluid > 0 ? -sum[q] / n_fluid : 0.0;
+    }
+  }
+  bcast_from_rank0(S.ghost, (int)(3 * S.n_global));
 }
 
 /* Trilinear interpolation of the cell-centred fields at x (rank 0): out[0..7), as nested
@@ -663,6 +711,7 @@ cs_user_extra_operations(cs_domain_t *domain)
 {
   const int n = domain->time_step->nt_cur;
   gather_fields();
+  update_ghosts();
   write_pressure_drop(n);
   if (cs_glob_rank_id <= 0) {
     /* Fluid(n) answers Particles(n - 1), in its order. */
