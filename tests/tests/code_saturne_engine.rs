@@ -54,9 +54,11 @@ fn the_code_saturne_engine_and_dem_solver_reach_the_stokes_terminal_velocity() {
         out.to_str().unwrap(),
         "--run-id",
         "settle-cs",
+        // The runner's name for the engine (scripts/run-case), which is `engine`.
         "--fluid",
-        engine.to_str().unwrap(),
+        "code-saturne-engine",
     ]);
+    assert!(engine.exists());
     assert!(o.status.success(), "{}", stderr(&o));
     assert_settled_at_stokes_velocity(&out);
     assert_fluid_solver_replays(&scene, &out, &dir.path().join("replay"), "Code_Saturne");
