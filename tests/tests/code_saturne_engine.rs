@@ -1,0 +1,238 @@
+//! The Code_Saturne fluid engine (`engines/code-saturne-engine`, GPL, outside the cargo build:
+//! a launcher script and the C user sources of a Code_Saturne 6.0 case, linked against
+//! `libcfddem_coupling`). It must pass the conformance kit and, on the paper's settling
+//! validation with dem-solver through the runner, bring every particle to the Stokes terminal
+//! velocity. Without Code_Saturne (`scripts/install-code-saturne`) the tests skip, saying why,
+//! or fail under `CFDDEM_REQUIRE_ENGINES` (which `.ci/run` sets).
+
+use cfddem_tests::*;
+use std::path::PathBuf;
+use std::process::Command;
+
+/// The engine's launcher, with `libcfddem_coupling` built into the target folder where the
+/// launcher looks for it (`CARGO_TARGET_DIR`, as `target_dir` reads it); `None` after a skip.
+fn code_saturne_engine(test: &str) -> Option<PathBuf> {
+    if Command::new("code_saturne").arg("--help").output().is_err() {
+        print_skip(
+            test,
+            "Code_Saturne is not installed (code_saturne is not on PATH): run scripts/install-code-saturne",
+        );
+        return None;
+    }
+    capi_library_dir();
+    Some(root().join("engines/code-saturne-engine/code-saturne-engine"))
+}
+
+#[test]
+fn the_code_saturne_engine_passes_the_conformance_kit() {
+    let Some(engine) = code_saturne_engine("the_code_saturne_engine_passes_the_conformance_kit")
+    else {
+        return;
+    };
+    let passed = assert_passes_the_kit("--fluid", engine.to_str().unwrap());
+    assert_eq!(passed, cfddem_tools::conformance::CHECKS.len());
+}
+
+/// The paper's settling validation with Code_Saturne carrying the (still) water and
+/// dem-solver: every particle at the Stokes terminal velocity within 0.5 % (the tolerance of
+/// the C and Python engines' tests), one time-series row per Particles message, and
+/// fluid-solver's replay of the recording finding no divergence (the flow at rest is answered
+/// bit for bit: zero velocity and pressure gradient, free fluid).
+#[test]
+fn the_code_saturne_engine_and_dem_solver_reach_the_stokes_terminal_velocity() {
+    let Some(engine) = code_saturne_engine(
+        "the_code_saturne_engine_and_dem_solver_reach_the_stokes_terminal_velocity",
+    ) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let scene = case("validation/settling-particles.toml");
+    let o = run_case(&[
+        scene.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--run-id",
+        "settle-cs",
+        // The runner's name for the engine (scripts/run-case), which is `engine`.
+        "--fluid",
+        "code-saturne-engine",
+    ]);
+    assert!(engine.exists());
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_settled_at_stokes_velocity(&out);
+    assert_fluid_solver_replays(&scene, &out, &dir.path().join("replay"), "Code_Saturne");
+    let (_, rows) = read_csv(&out.join("fluid_timeseries.csv"));
+    assert_eq!(rows.len(), 101);
+    assert!(shm_leftovers("settle-cs").is_empty());
+}
+
+/// A finite-volume flow computed by Code_Saturne: plane Poiseuille flow between the walls of
+/// `cases/engines/poiseuille-channel.toml` (periodic along x and z, driven by the uniform
+/// gradient `driving_pressure_gradient_pa_m`), which exercises the mesh, the face joining,
+/// the walls, the driving source and the sampling. The neutrally buoyant particle on the
+/// centre line must move at the analytic centre-line velocity u_max = -G H^2 / (8 mu) within
+/// 1 % (10 cells across the channel; measured 0.07 %, as fluid-solver's on the same grid).
+#[test]
+fn the_code_saturne_engine_carries_a_particle_at_the_poiseuille_centre_line_velocity() {
+    let Some(engine) = code_saturne_engine(
+        "the_code_saturne_engine_carries_a_particle_at_the_poiseuille_centre_line_velocity",
+    ) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let scene = case("engines/poiseuille-channel.toml");
+    let o = run_case(&[
+        scene.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--run-id",
+        "poiseuille-cs",
+        "--fluid",
+        engine.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (g, h, mu) = (1000.0, 0.2e-3, 1e-3);
+    let u_max = g * h * h / (8.0 * mu);
+    let last = last_rows(&read_particles(&out.join("particles.csv")));
+    assert_eq!(last.len(), 1);
+    let rel = (last[0].velocity[0] - u_max).abs() / u_max;
+    assert!(
+        rel < 0.01,
+        "v_x = {} vs Poiseuille {u_max} ({:.3} %)",
+        last[0].velocity[0],
+        rel * 100.0
+    );
+    assert!(shm_leftovers("poiseuille-cs").is_empty());
+}
+
+/// The engine on 2 MPI ranks (`CFDDEM_CS_RANKS=2`: Code_Saturne partitions the mesh, rank 0
+/// alone speaks the protocol) agrees with 1 rank on the Poiseuille channel's first 1 ms: the
+/// particle's velocity within 1e-6 relative (the linear solvers stop at 1e-8 of the residual
+/// and the partitioned sums round differently; measured 2e-8 at 3 ms).
+#[test]
+fn the_code_saturne_engine_on_2_ranks_agrees_with_1_rank() {
+    let Some(engine) = code_saturne_engine("the_code_saturne_engine_on_2_ranks_agrees_with_1_rank")
+    else {
+        return;
+    };
+    if Command::new("mpiexec").arg("--version").output().is_err() {
+        print_skip(
+            "the_code_saturne_engine_on_2_ranks_agrees_with_1_rank",
+            "mpiexec is not installed (OpenMPI's openmpi-bin comes with code-saturne)",
+        );
+        return;
+    }
+    bin("cfddem-run");
+    let dir = tempfile::tempdir().unwrap();
+    let scene = case("engines/poiseuille-channel.toml");
+    let run = |ranks: &str| {
+        let out = dir.path().join(format!("ranks-{ranks}"));
+        let run_id = format!("poiseuille-cs-{ranks}");
+        let o = Command::new(root().join("scripts/run-case"))
+            .args([scene.to_str().unwrap(), "--duration", "1e-3", "--out"])
+            .arg(&out)
+            .args(["--run-id", &run_id, "--fluid", engine.to_str().unwrap()])
+            .env("CFDDEM_CS_RANKS", ranks)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{ranks} rank(s): {}", stderr(&o));
+        assert!(shm_leftovers(&run_id).is_empty());
+        let last = last_rows(&read_particles(&out.join("particles.csv")));
+        (last[0], out)
+    };
+    let (one, _) = run("1");
+    let (two, out) = run("2");
+    // The second rank wrote its own log: the mesh was partitioned.
+    assert!(out.join("code-saturne/run_solver_r1.log").exists());
+    assert!(one.velocity[0] > 1e-4, "{one:?}");
+    let rel = (two.velocity[0] - one.velocity[0]).abs() / one.velocity[0];
+    assert!(
+        rel < 1e-6,
+        "v_x on 2 ranks {} vs 1 rank {} ({rel:e})",
+        two.velocity[0],
+        one.velocity[0]
+    );
+}
+
+/// What the engine refuses with exit status 2 and one line naming it: an unknown flag, a
+/// scene that is not valid (the library's scene error, naming the key), and scene keys
+/// Code_Saturne cannot honour here (a shear prescribed flow, a steady finite-volume start,
+/// cut-cell walls of the grains).
+#[test]
+fn the_code_saturne_engine_refuses_what_it_cannot_run() {
+    let Some(engine) = code_saturne_engine("the_code_saturne_engine_refuses_what_it_cannot_run")
+    else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let run = |args: &[&str]| {
+        let o = Command::new(&engine).args(args).output().unwrap();
+        (o.status.code(), stderr(&o))
+    };
+    let (code, err) = run(&["--case", "x.toml", "--run-id", "r", "--colour", "red"]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("error: unknown flag '--colour'"), "{err}");
+
+    let text = std::fs::read_to_string(case("validation/settling-particles.toml")).unwrap();
+    let scene = |name: &str, from: &str, to: &str| {
+        assert!(text.contains(from), "{from}");
+        let path = dir.path().join(name);
+        std::fs::write(&path, text.replace(from, to)).unwrap();
+        path
+    };
+    let bad = scene("bad.toml", "viscosity_pa_s = 0.001", "viscosity_pa_s = -1");
+    let out = dir.path().join("out-bad");
+    let (code, err) = run(&[
+        "--case",
+        bad.to_str().unwrap(),
+        "--run-id",
+        "cs-bad",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("error: ") && err.contains("`fluid.viscosity_pa_s` = -1"),
+        "{err}"
+    );
+
+    let shear = scene(
+        "shear.toml",
+        "flow = { kind = \"uniform\", velocity_m_s = [0.0, 0.0, 0.0] }",
+        "flow = { kind = \"shear\", rate_1_s = 10.0, z0_m = 0.0 }",
+    );
+    let (code, err) = run(&["--case", shear.to_str().unwrap(), "--run-id", "cs-shear"]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("error: ") && err.contains("`fluid.flow.kind` = \"shear\""),
+        "{err}"
+    );
+
+    let pack = case("paper/fluid-pack.toml");
+    let (code, err) = run(&["--case", pack.to_str().unwrap(), "--run-id", "cs-pack"]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("error: ") && err.contains("`fluid.finite_volume.initial` = \"steady\""),
+        "{err}"
+    );
+    let rest = dir.path().join("pack-rest.toml");
+    let text = std::fs::read_to_string(&pack).unwrap();
+    assert!(text.contains("initial = \"steady\""));
+    std::fs::write(
+        &rest,
+        text.replace("initial = \"steady\"", "initial = \"rest\""),
+    )
+    .unwrap();
+    let (code, err) = run(&["--case", rest.to_str().unwrap(), "--run-id", "cs-cut"]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("error: ")
+            && err.contains("`fluid.finite_volume.wall_treatment` = \"cut-cell\""),
+        "{err}"
+    );
+    for id in ["cs-bad", "cs-shear", "cs-pack", "cs-cut"] {
+        assert!(shm_leftovers(id).is_empty(), "{id}");
+    }
+}
