@@ -37,6 +37,9 @@ const VELOCITY_TOLERANCE: f64 = 1e-6;
 const BULK_TOLERANCE: f64 = 1e-6;
 /// A killed rank, a killed fluid or a Ctrl-C ends the run within this time.
 const STOP_LIMIT: Duration = Duration::from_secs(10);
+/// How long a run may take to write its first output rows: generous, because on a loaded
+/// machine LIGGGHTS' set-up on several ranks can take minutes.
+const START_LIMIT: Duration = Duration::from_secs(300);
 
 /// Runs the settling bed with the DEM command `dem` to `AGREE_DURATION_S`; returns the wall
 /// time, s.
@@ -192,7 +195,7 @@ impl LiveRun {
         let out = dir.join("out");
         let run_id = format!("mpi-{name_}-{}", std::process::id());
         let log = std::fs::File::create(dir.join("runner.log")).unwrap();
-        let runner = Command::new(bin.join("cfddem-run"))
+        let mut runner = Command::new(bin.join("cfddem-run"))
             .arg(root().join("cases/engines/settling-bed.toml"))
             .arg("--out")
             .arg(&out)
@@ -211,24 +214,39 @@ impl LiveRun {
         let rows = || {
             std::fs::read_to_string(out.join("dem_timeseries.csv")).map_or(0, |t| t.lines().count())
         };
-        while rows() < 4 {
-            assert!(
-                started.elapsed() < Duration::from_secs(120),
-                "the run did not start: {}",
+        // The runner log, read after stopping the run, for a failed start.
+        let failed = |runner: &mut Child, why: &str| -> ! {
+            stop(runner);
+            panic!(
+                "{why}:\n{}",
                 std::fs::read_to_string(dir.join("runner.log")).unwrap_or_default()
-            );
+            )
+        };
+        while rows() < 4 {
+            if started.elapsed() > START_LIMIT {
+                failed(
+                    &mut runner,
+                    &format!("the run did not start within {START_LIMIT:?}"),
+                );
+            }
             std::thread::sleep(Duration::from_millis(50));
         }
         let kids = children(runner.id());
         let find = |n: &str| kids.iter().copied().find(|&p| name(p) == n);
-        let fluid = find("fluid-solver").expect("the fluid engine runs");
-        let mpirun = find("mpirun").expect("mpirun runs");
+        let (Some(fluid), Some(mpirun)) = (find("fluid-solver"), find("mpirun")) else {
+            failed(
+                &mut runner,
+                &format!("no fluid engine or mpirun among {kids:?}"),
+            );
+        };
         let mut ranks_: Vec<(usize, u32)> = children(mpirun)
             .into_iter()
             .filter_map(|p| Some((mpi_rank(p)?, p)))
             .collect();
         ranks_.sort();
-        assert_eq!(ranks_.len(), ranks, "mpirun's ranks: {ranks_:?}");
+        if ranks_.len() != ranks {
+            failed(&mut runner, &format!("mpirun's ranks: {ranks_:?}"));
+        }
         Self {
             runner,
             run_id,
@@ -282,6 +300,39 @@ impl LiveRun {
         );
         eprintln!("{}: the runner ended after {took:?}", self.run_id);
         status.code()
+    }
+}
+
+/// Stops a runner that still runs: SIGTERM (it stops its engines and mpirun, which ends the
+/// ranks), then SIGKILL after STOP_LIMIT. So a failed test leaves no run behind.
+fn stop(runner: &mut Child) {
+    if runner.try_wait().ok().flatten().is_some() {
+        return;
+    }
+    // SAFETY: kill(2) on the runner this test started.
+    unsafe { libc::kill(runner.id() as libc::pid_t, libc::SIGTERM) };
+    let sent = Instant::now();
+    while sent.elapsed() < STOP_LIMIT {
+        if runner.try_wait().ok().flatten().is_some() {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let _ = runner.kill();
+    let _ = runner.wait();
+}
+
+impl Drop for LiveRun {
+    /// A test that failed half-way leaves nothing running: the runner stopped, and the ranks,
+    /// mpirun and the fluid killed if they outlived it.
+    fn drop(&mut self) {
+        stop(&mut self.runner);
+        let mut pids = vec![self.fluid, self.mpirun];
+        pids.extend(self.ranks.iter().map(|&(_, p)| p));
+        for p in pids.into_iter().filter(|&p| running(p)) {
+            // SAFETY: kill(2) on a process of this test's run.
+            unsafe { libc::kill(p as libc::pid_t, libc::SIGKILL) };
+        }
     }
 }
 
