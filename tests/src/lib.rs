@@ -325,6 +325,32 @@ pub fn assert_settled_at_stokes_velocity(out: &Path) {
     }
 }
 
+/// The settling-particles validation through the runner with `fluid` as the fluid engine (a
+/// path, or the runner's name for one), run id `run_id`: the particles settle at the Stokes
+/// terminal velocity, fluid-solver replays the recorded exchange bit for bit as the `who`
+/// engine answered it, the fluid wrote one row per Particles message (t = 0 .. 1 ms), and
+/// nothing is left in shared memory.
+pub fn assert_settling_through(fluid: &str, run_id: &str, who: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let scene = case("validation/settling-particles.toml");
+    let o = run_case(&[
+        scene.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--run-id",
+        run_id,
+        "--fluid",
+        fluid,
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_settled_at_stokes_velocity(&out);
+    assert_fluid_solver_replays(&scene, &out, &dir.path().join("replay"), who);
+    let (_, rows) = read_csv(&out.join("fluid_timeseries.csv"));
+    assert_eq!(rows.len(), 101);
+    assert!(shm_leftovers(run_id).is_empty());
+}
+
 /// A CSV file of numbers with a header row: (column names, rows).
 pub fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));

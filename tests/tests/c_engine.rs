@@ -40,25 +40,7 @@ fn the_c_fluid_engine_and_dem_solver_reach_the_stokes_terminal_velocity() {
     else {
         return;
     };
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("run");
-    let scene = case("validation/settling-particles.toml");
-    let o = run_case(&[
-        scene.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--run-id",
-        "settle-c",
-        "--fluid",
-        engine.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    assert_settled_at_stokes_velocity(&out);
-    assert_fluid_solver_replays(&scene, &out, &dir.path().join("replay"), "C");
-    // One row per received Particles message, t = 0 .. 1 ms.
-    let (_, rows) = read_csv(&out.join("fluid_timeseries.csv"));
-    assert_eq!(rows.len(), 101);
-    assert!(shm_leftovers("settle-c").is_empty());
+    assert_settling_through(engine.to_str().unwrap(), "settle-c", "C");
 }
 
 /// What every engine refuses (PROTOCOL.md section 1.3): an unknown flag, a scene that is not

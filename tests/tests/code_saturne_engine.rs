@@ -45,26 +45,9 @@ fn the_code_saturne_engine_and_dem_solver_reach_the_stokes_terminal_velocity() {
     ) else {
         return;
     };
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("run");
-    let scene = case("validation/settling-particles.toml");
-    let o = run_case(&[
-        scene.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--run-id",
-        "settle-cs",
-        // The runner's name for the engine (scripts/run-case), which is `engine`.
-        "--fluid",
-        "code-saturne-engine",
-    ]);
+    // The runner's name for the engine (scripts/run-case), which is `engine`.
+    assert_settling_through("code-saturne-engine", "settle-cs", "Code_Saturne");
     assert!(engine.exists());
-    assert!(o.status.success(), "{}", stderr(&o));
-    assert_settled_at_stokes_velocity(&out);
-    assert_fluid_solver_replays(&scene, &out, &dir.path().join("replay"), "Code_Saturne");
-    let (_, rows) = read_csv(&out.join("fluid_timeseries.csv"));
-    assert_eq!(rows.len(), 101);
-    assert!(shm_leftovers("settle-cs").is_empty());
 }
 
 /// A finite-volume flow computed by Code_Saturne: plane Poiseuille flow between the walls of
