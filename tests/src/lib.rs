@@ -328,9 +328,9 @@ pub fn assert_settled_at_stokes_velocity(out: &Path) {
 /// The settling-particles validation through the runner with `fluid` as the fluid engine (a
 /// path, or the runner's name for one), run id `run_id`: the particles settle at the Stokes
 /// terminal velocity, fluid-solver replays the recorded exchange bit for bit as the `who`
-/// engine answered it, the fluid wrote one row per Particles message (t = 0 .. 1 ms), and
-/// nothing is left in shared memory.
-pub fn assert_settling_through(fluid: &str, run_id: &str, who: &str) {
+/// engine answered it, and nothing is left in shared memory. Returns the scratch folder; the
+/// run's outputs are in its `run/`.
+pub fn assert_settling_through(fluid: &str, run_id: &str, who: &str) -> tempfile::TempDir {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
     let scene = case("validation/settling-particles.toml");
@@ -346,9 +346,32 @@ pub fn assert_settling_through(fluid: &str, run_id: &str, who: &str) {
     assert!(o.status.success(), "{}", stderr(&o));
     assert_settled_at_stokes_velocity(&out);
     assert_fluid_solver_replays(&scene, &out, &dir.path().join("replay"), who);
-    let (_, rows) = read_csv(&out.join("fluid_timeseries.csv"));
-    assert_eq!(rows.len(), 101);
     assert!(shm_leftovers(run_id).is_empty());
+    dir
+}
+
+/// The fluid's `fluid_timeseries.csv` of a settling run of [`assert_settling_through`] has one
+/// row per received Particles message, t = 0 .. 1 ms.
+pub fn assert_one_fluid_row_per_message(dir: &Path) {
+    let (_, rows) = read_csv(&dir.join("run").join("fluid_timeseries.csv"));
+    assert_eq!(rows.len(), 101);
+}
+
+/// Runs an engine binary with `args`: its exit code and stderr.
+pub fn run_engine(engine: &Path, args: &[&str]) -> (Option<i32>, String) {
+    let o = Command::new(engine).args(args).output().unwrap();
+    (o.status.code(), stderr(&o))
+}
+
+/// What every engine refuses first (PROTOCOL.md section 1.3): an unknown flag, exit status 2
+/// and one `error` line naming it.
+pub fn assert_refuses_unknown_flag(engine: &Path) {
+    let (code, err) = run_engine(
+        engine,
+        &["--case", "x.toml", "--run-id", "r", "--colour", "red"],
+    );
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("error: unknown flag '--colour'"), "{err}");
 }
 
 /// A CSV file of numbers with a header row: (column names, rows).

@@ -8,7 +8,6 @@
 
 use cfddem_tests::*;
 use std::path::PathBuf;
-use std::process::Command;
 
 /// The compiled C engine, or `None` after a skip (no `cc`; a failure under
 /// `CFDDEM_REQUIRE_ENGINES`, which CI sets).
@@ -40,7 +39,8 @@ fn the_c_fluid_engine_and_dem_solver_reach_the_stokes_terminal_velocity() {
     else {
         return;
     };
-    assert_settling_through(engine.to_str().unwrap(), "settle-c", "C");
+    let dir = assert_settling_through(engine.to_str().unwrap(), "settle-c", "C");
+    assert_one_fluid_row_per_message(dir.path());
 }
 
 /// What every engine refuses (PROTOCOL.md section 1.3): an unknown flag, a scene that is not
@@ -52,13 +52,8 @@ fn the_c_fluid_engine_refuses_what_it_cannot_run() {
         return;
     };
     let dir = tempfile::tempdir().unwrap();
-    let run = |args: &[&str]| {
-        let o = Command::new(&engine).args(args).output().unwrap();
-        (o.status.code(), stderr(&o))
-    };
-    let (code, err) = run(&["--case", "x.toml", "--run-id", "r", "--colour", "red"]);
-    assert_eq!(code, Some(2), "{err}");
-    assert!(err.contains("error: unknown flag '--colour'"), "{err}");
+    let run = |args: &[&str]| run_engine(&engine, args);
+    assert_refuses_unknown_flag(&engine);
 
     let bad = dir.path().join("bad.toml");
     let text = std::fs::read_to_string(case("validation/settling-particles.toml")).unwrap();

@@ -46,7 +46,8 @@ fn the_code_saturne_engine_and_dem_solver_reach_the_stokes_terminal_velocity() {
         return;
     };
     // The runner's name for the engine (scripts/run-case), which is `engine`.
-    assert_settling_through("code-saturne-engine", "settle-cs", "Code_Saturne");
+    let dir = assert_settling_through("code-saturne-engine", "settle-cs", "Code_Saturne");
+    assert_one_fluid_row_per_message(dir.path());
     assert!(engine.exists());
 }
 
@@ -150,13 +151,8 @@ fn the_code_saturne_engine_refuses_what_it_cannot_run() {
         return;
     };
     let dir = tempfile::tempdir().unwrap();
-    let run = |args: &[&str]| {
-        let o = Command::new(&engine).args(args).output().unwrap();
-        (o.status.code(), stderr(&o))
-    };
-    let (code, err) = run(&["--case", "x.toml", "--run-id", "r", "--colour", "red"]);
-    assert_eq!(code, Some(2), "{err}");
-    assert!(err.contains("error: unknown flag '--colour'"), "{err}");
+    let run = |args: &[&str]| run_engine(&engine, args);
+    assert_refuses_unknown_flag(&engine);
 
     let text = std::fs::read_to_string(case("validation/settling-particles.toml")).unwrap();
     let scene = |name: &str, from: &str, to: &str| {

@@ -59,20 +59,5 @@ fn python_fluid_engine_and_dem_solver_reach_the_stokes_terminal_velocity() {
             &reason,
         );
     }
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("run");
-    let scene = case("validation/settling-particles.toml");
-    let o = run_case(&[
-        scene.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--run-id",
-        "settle-python",
-        "--fluid",
-        python_engine().to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    assert_settled_at_stokes_velocity(&out);
-    assert_fluid_solver_replays(&scene, &out, &dir.path().join("replay"), "Python");
-    assert!(shm_leftovers("settle-python").is_empty());
+    assert_settling_through(python_engine().to_str().unwrap(), "settle-python", "Python");
 }
