@@ -11,9 +11,10 @@ mod domain; // [domain]
 mod dry; // a scene without [fluid]: what its [coupling] may hold, and its loop step
 mod expect; // [expect]: read by the extremes suite only
 mod fluid; // [fluid], [fluid.flow], [fluid.finite_volume]
+pub mod insertion_draw;
 mod output; // [output]
 mod particles; // [particles]
-mod run; // [run]
+mod run; // [run] // the random places of [dem.insertion], shared by the DEM engines
 
 // SceneError, and loading: reading a file, the `base` merge, TOML errors with line and column.
 mod error;

@@ -29,33 +29,14 @@ impl InsertionState {
     }
 }
 
-/// SplitMix64 (Steele, Lea & Flood 2014): a tiny, well-studied generator; reproducible runs
-/// need nothing more.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct SplitMix64(pub u64);
-
-/// SplitMix64's increment (the golden ratio's fraction, 2^64 / phi).
-const GAMMA: u64 = 0x9e37_79b9_7f4a_7c15;
+pub use cfddem_scene::insertion_draw::SplitMix64;
+use cfddem_scene::insertion_draw::{
+    insertion_candidate, INSERTION_TRIES, SPLITMIX64_GAMMA as GAMMA,
+};
 
 /// Where the stream of the drawn diameters starts, from the seed: a stream apart from the
 /// placement's (which starts at the seed itself), so that sizes and places are independent.
 const SIZE_STREAM: u64 = 0xd1b5_4a32_d192_ed03;
-
-impl SplitMix64 {
-    /// The next 64 random bits.
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(GAMMA);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-
-    /// The next number, uniform in [0, 1).
-    pub fn unit(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
 
 /// The diameter of the particle of id `id` under `dem.insertion.size_distribution`, m: the
 /// distribution's quantile of the id-th number of a SplitMix64 stream that the seed starts. A
@@ -94,10 +75,8 @@ pub(super) fn insert(params: &DemParameters, world: &World, state: &mut DemState
             None => params.radius_m,
         };
         let mut placed = None;
-        for _ in 0..100 {
-            let y = lo[1] + r + (hi[1] - lo[1] - 2.0 * r) * ins.rng.unit();
-            let z = lo[2] + r + (hi[2] - lo[2] - 2.0 * r) * ins.rng.unit();
-            let x = Vector3::new(plane_x_m, y, z);
+        for _ in 0..INSERTION_TRIES {
+            let x = Vector3::from(insertion_candidate(&mut ins.rng, plane_x_m, lo, hi, r));
             let p = &state.particles;
             let free = p.position.iter().zip(&p.radius).all(|(q, rq)| {
                 let mut d2 = 0.0;

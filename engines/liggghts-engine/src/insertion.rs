@@ -3,7 +3,8 @@
 //! # Insertion: the places `dem-solver` draws
 //!
 //! The particles are created from Rust (`create_atoms 1 single`) at the places `dem-solver`'s
-//! insertion draws (dem-solver/src/simulation/insertion.rs): at the end of each interval
+//! insertion draws (dem-solver/src/simulation/insertion.rs; the generator and the draw are
+//! both engines' `cfddem_scene::insertion_draw`): at the end of each interval
 //! `rate_per_s * dt_fluid_s` more particles fall due, and each due particle takes the first of
 //! up to 100 random places on the plane x = `plane_x_m` (y and z uniform over the domain, a
 //! radius from its sides, from a SplitMix64 stream started at `dem.insertion.seed`) that
@@ -27,6 +28,7 @@
 //! along x beyond the domain (`OPEN_SIDE_MARGIN_DIAMETERS`), so that a particle crossing the
 //! outlet plane during an interval is still an atom at its end.
 
+use cfddem_scene::insertion_draw::{insertion_candidate, SplitMix64, INSERTION_TRIES};
 use cfddem_scene::{CylinderWall, PlaneWall, Scene};
 
 /// Group of the parked atoms (removed from the model).
@@ -35,30 +37,6 @@ pub const GONE_GROUP: &str = "gone";
 /// diameters: a particle moves far less than this in one interval (0.02 m/s for 1e-5 s is
 /// 1e-2 of a 20 um diameter).
 pub const OPEN_SIDE_MARGIN_DIAMETERS: f64 = 10.0;
-/// Tries for a free place per particle, as `dem-solver`'s insertion.
-const TRIES: usize = 100;
-
-/// SplitMix64 (Steele, Lea & Flood 2014), the generator of `dem-solver`'s insertion: the same
-/// seed gives the same places.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct SplitMix64(pub u64);
-
-impl SplitMix64 {
-    /// The next 64 random bits.
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-
-    /// The next number, uniform in [0, 1) (53 bits).
-    pub fn unit(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
-
 /// The insertion of a scene with `[dem.insertion]` and a `[domain]`.
 #[derive(Debug, Clone)]
 pub struct Insertion {
@@ -108,10 +86,8 @@ impl Insertion {
         let mut placed: Vec<[f64; 3]> = Vec::new();
         while self.due >= 1.0 {
             let mut found = None;
-            for _ in 0..TRIES {
-                let y = lo[1] + r + (hi[1] - lo[1] - 2.0 * r) * self.rng.unit();
-                let z = lo[2] + r + (hi[2] - lo[2] - 2.0 * r) * self.rng.unit();
-                let x = [self.plane_x_m, y, z];
+            for _ in 0..INSERTION_TRIES {
+                let x = insertion_candidate(&mut self.rng, self.plane_x_m, lo, hi, r);
                 let free = positions
                     .iter()
                     .chain(&placed)
@@ -181,16 +157,6 @@ pub fn leaves(x: &[f64; 3], outlet_x_m: Option<f64>, inlet_x_m: Option<f64>) -> 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// SplitMix64 of state 0: its published first outputs (the reference implementation by
-    /// Vigna, splitmix64.c), so the stream is the algorithm's and not ours.
-    #[test]
-    fn splitmix64_gives_the_published_stream() {
-        let mut g = SplitMix64(0);
-        assert_eq!(g.next_u64(), 0xe220_a839_7b1d_cdaf);
-        assert_eq!(g.next_u64(), 0x6e78_9e6a_a1b9_65f4);
-        assert_eq!(g.next_u64(), 0x06c4_5d18_8009_454f);
-    }
 
     #[test]
     fn the_open_sides_take_what_crossed_them() {
