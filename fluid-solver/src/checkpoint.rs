@@ -82,17 +82,21 @@ mod tests {
         for n in 0..5 {
             step(&mut flow, n);
         }
+        // Saved in the middle of a CG (the matrix newer than its factor).
+        assert!(flow.transient.pressure.last_cg_iterations() > 0);
         let saved = bytes(&flow.checkpoint());
         let (c, _): (FvCheckpoint, _) =
             bincode::serde::decode_from_slice(&saved, bincode::config::standard()).unwrap();
         let mut restored = FiniteVolumeFlow::from_scene(&scene).unwrap();
         restored.restore(c).unwrap();
         assert_eq!(bytes(&restored.checkpoint()), saved);
+        let mut cg_steps = 0;
         for n in 5..10 {
             step(&mut flow, n);
             step(&mut restored, n);
+            cg_steps += u32::from(flow.transient.pressure.last_cg_iterations() > 0);
         }
-        assert!(flow.transient.pressure.last_cg_iterations() > 0);
+        assert!(cg_steps > 0, "the continuation ran CG");
         assert_eq!(bytes(&restored.checkpoint()), bytes(&flow.checkpoint()));
         let probe = &particles(3)[2];
         assert_eq!(

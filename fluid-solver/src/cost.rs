@@ -24,6 +24,12 @@ pub struct FlowCounters {
     pub substeps: u64,
     /// Refactorisations of the pressure matrix in the coupling updates.
     pub refactorisations: u64,
+    /// Solves with the pressure factor (`cholesky`): one per direct solve, one per
+    /// preconditioning in CG. With the factorisations, what the pressure solve cost in units
+    /// that do not depend on the machine's load.
+    pub factor_solves: u64,
+    /// CG iterations of the pressure solves (0 for direct solves).
+    pub cg_iterations: u64,
 }
 
 /// The fluid engine's phase times and counters.
@@ -115,6 +121,8 @@ impl FluidCost {
                 ("transient_steps", c.transient_steps),
                 ("fluid_substeps", c.substeps),
                 ("pressure_refactorisations", c.refactorisations),
+                ("pressure_factor_solves", c.factor_solves),
+                ("pressure_cg_iterations", c.cg_iterations),
                 ("samples", self.samples),
             ]
             .map(|(k, v)| (k.to_owned(), v)),

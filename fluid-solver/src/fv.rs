@@ -369,6 +369,7 @@ impl FiniteVolumeFlow {
                 ..Default::default()
             });
         }
+        let factor_solves = self.transient.pressure.factor_solves();
         // Two-way coupling hook: a changed fluid fraction refactorises the pressure matrix.
         let refactorized = self
             .transient
@@ -378,6 +379,8 @@ impl FiniteVolumeFlow {
         self.counters.transient_steps += 1;
         self.counters.substeps += u64::from(report.substeps);
         self.counters.refactorisations += u64::from(refactorized);
+        self.counters.cg_iterations += u64::from(report.pressure_iterations);
+        self.counters.factor_solves += self.transient.pressure.factor_solves() - factor_solves;
         if report.substeps > 1 {
             tracing::debug!(
                 substeps = report.substeps,

@@ -10,7 +10,11 @@
 //! preconditioned with it, to [`CG_TOLERANCE`]. The factor is renewed when the coefficients
 //! moved by more than [`REFACTOR_CHANGE`] relative, or once the solves CG needed beyond a
 //! direct one cost more than a factorisation ([`REFACTOR_SOLVES`]): never much worse than
-//! refactorising every time, much cheaper when changes are rare or small. The choice depends on
+//! refactorising every time, much cheaper when changes are rare or small. A change is also
+//! factorised at once when the matrix it replaces served long enough that CG on the old factor
+//! would, at the same pace, cost a factorisation before the next change: in a paper case the
+//! fluid fraction is replaced every ten steps or so late in the run, and renting CG until the
+//! rule above buys paid about 16 extra solves per change for nothing. The choice depends on
 //! solve counts only, so runs stay bitwise reproducible.
 //!
 //! `fluid.finite_volume.pressure_solver = "multigrid-cg"` solves instead by CG preconditioned
@@ -112,6 +116,10 @@ pub const REFACTOR_CHANGE: f64 = 0.2;
 /// --bench fluid`). Paying for CG until it has cost one factorisation, then refactorising, is
 /// never more than twice the cost of the best choice made in hindsight (the rent-or-buy rule).
 pub const REFACTOR_SOLVES: u32 = 16;
+/// Solves with the factor beyond one per solve that CG is assumed to need before any CG ran:
+/// its start (x0 = P^-1 b) and first preconditioned residual, plus one iteration, is the least
+/// it takes to [`CG_TOLERANCE`] after a change of one step.
+const FIRST_CG_EXTRA: u32 = 2;
 /// CG stops at |r| <= CG_TOLERANCE |b| (round-off of the direct solve is ~1e-15).
 pub const CG_TOLERANCE: f64 = 1e-13;
 const CG_MAX_ITERATIONS: u32 = 500;
@@ -121,6 +129,8 @@ const CG_MAX_ITERATIONS: u32 = 500;
 /// factorisation are deterministic, so the rebuilt factor has the same bits.
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub enum PressureCheckpoint {
+    /// As written before [`CholeskyPressure`] kept its change history: still read (the history
+    /// starts empty), no longer written.
     Cholesky(CholeskyCheckpoint),
     /// The matrix and its hierarchy are rebuilt from the weights on restore (deterministic).
     MultigridCg {
@@ -128,6 +138,19 @@ pub enum PressureCheckpoint {
         last_cg_iterations: u32,
         rebuilds: u64,
     },
+    /// A variant of its own, after the others, so that checkpoints written before it still
+    /// decode as [`PressureCheckpoint::Cholesky`].
+    CholeskyWithHistory(CholeskyCheckpoint, ChangeHistory),
+}
+
+/// How the last matrices of a [`CholeskyPressure`] were used: what its choice between CG and a
+/// factorisation at the next change reads.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct ChangeHistory {
+    /// Solves since the current matrix last changed.
+    solves_since_change: u32,
+    /// Solves with the factor beyond one of the last CG solve (0: none ran yet).
+    last_cg_extra: u32,
 }
 
 /// The state of a [`CholeskyPressure`] (see [`PressureCheckpoint`]).
@@ -208,7 +231,9 @@ impl PressureSolver {
 
     pub fn checkpoint(&self) -> PressureCheckpoint {
         match self {
-            PressureSolver::Cholesky(s) => PressureCheckpoint::Cholesky(s.checkpoint()),
+            PressureSolver::Cholesky(s) => {
+                PressureCheckpoint::CholeskyWithHistory(s.checkpoint(), s.history)
+            }
             PressureSolver::MultigridCg(s) => PressureCheckpoint::MultigridCg {
                 weights: s.weights.clone(),
                 last_cg_iterations: s.last_cg_iterations,
@@ -224,7 +249,16 @@ impl PressureSolver {
         c: PressureCheckpoint,
     ) -> Result<(), PressureError> {
         match (self, c) {
-            (PressureSolver::Cholesky(s), PressureCheckpoint::Cholesky(c)) => s.restore(grid, c),
+            (PressureSolver::Cholesky(s), PressureCheckpoint::Cholesky(c)) => {
+                s.restore(grid, c)?;
+                s.history = ChangeHistory::default();
+                Ok(())
+            }
+            (PressureSolver::Cholesky(s), PressureCheckpoint::CholeskyWithHistory(c, h)) => {
+                s.restore(grid, c)?;
+                s.history = h;
+                Ok(())
+            }
             (
                 PressureSolver::MultigridCg(s),
                 PressureCheckpoint::MultigridCg {
@@ -250,6 +284,14 @@ impl PressureSolver {
         match self {
             PressureSolver::Cholesky(s) => s.last_cg_iterations,
             PressureSolver::MultigridCg(s) => s.last_cg_iterations,
+        }
+    }
+
+    /// Solves with the factor since the solver was built (multigrid: 0).
+    pub fn factor_solves(&self) -> u64 {
+        match self {
+            PressureSolver::Cholesky(s) => s.factor_solves,
+            PressureSolver::MultigridCg(_) => 0,
         }
     }
 
@@ -393,6 +435,7 @@ pub struct CholeskyPressure {
     pub last_cg_iterations: u32,
     /// Solves with the factor beyond one per solve, since the last factorisation.
     extra_solves_since_factor: u32,
+    history: ChangeHistory,
     cg: [Vec<f64>; 5],
     symbolic: SymbolicCholesky<u32>,
     factor: Vec<f64>,
@@ -407,6 +450,10 @@ pub struct CholeskyPressure {
     pub pinned: Option<usize>,
     /// How often the numeric factorisation has run.
     pub factorizations: u64,
+    /// Solves with the factor (pairs of triangular solves) since this solver was built: a
+    /// direct solve is one, a CG solve one per preconditioning. Not checkpointed (a count of
+    /// this process's work, for the cost breakdown).
+    pub factor_solves: u64,
 }
 
 impl CholeskyPressure {
@@ -451,11 +498,13 @@ impl CholeskyPressure {
             mem,
             last_cg_iterations: 0,
             extra_solves_since_factor: 0,
+            history: ChangeHistory::default(),
             cg: core::array::from_fn(|_| vec![0.0; n]),
             current_weights: flat.clone(),
             weights: flat,
             pinned,
             factorizations: 0,
+            factor_solves: 0,
         };
         s.factorize()?;
         Ok(s)
@@ -487,8 +536,9 @@ impl CholeskyPressure {
     }
 
     /// Updates the coefficients. A small change keeps the factorisation, which then
-    /// preconditions CG on the new matrix; a large one (or a slow last CG) refactorises
-    /// (numeric only). Returns whether a factorisation ran.
+    /// preconditions CG on the new matrix; a large one, a slow last CG, or a change after a
+    /// matrix that served long (see the module's notes) refactorises (numeric only). Returns
+    /// whether a factorisation ran.
     pub fn update(
         &mut self,
         _grid: &FluidGrid,
@@ -509,7 +559,17 @@ impl CholeskyPressure {
             };
             change = change.max(c);
         }
-        if change <= REFACTOR_CHANGE && self.extra_solves_since_factor <= REFACTOR_SOLVES {
+        // The matrix replaced served `served` solves; expect the new one to serve as many, each
+        // costing CG's extra solves of the last time it ran.
+        let served = std::mem::take(&mut self.history.solves_since_change);
+        let per_solve = match self.history.last_cg_extra {
+            0 => FIRST_CG_EXTRA,
+            n => n,
+        };
+        let expected = self
+            .extra_solves_since_factor
+            .saturating_add(served.saturating_mul(per_solve));
+        if change == 0.0 || (change <= REFACTOR_CHANGE && expected <= REFACTOR_SOLVES) {
             self.has_current = change > 0.0;
             return Ok(false);
         }
@@ -582,6 +642,7 @@ impl CholeskyPressure {
 
     /// Solves with the factor: `rhs` holds b in, x = L^-T L^-1 b out.
     fn factor_solve(&mut self, rhs: &mut [f64]) {
+        self.factor_solves += 1;
         let n = rhs.len();
         LltRef::new(&self.symbolic, &self.factor).solve_in_place_with_conj(
             faer::Conj::No,
@@ -603,6 +664,7 @@ impl CholeskyPressure {
     /// factor, or by CG preconditioned with it when M moved since the factorisation.
     pub fn solve(&mut self, rhs: &mut [f64]) {
         assert_eq!(rhs.len(), self.n);
+        self.history.solves_since_change = self.history.solves_since_change.saturating_add(1);
         if !self.has_current {
             self.factor_solve(rhs);
             self.last_cg_iterations = 0;
@@ -656,6 +718,7 @@ impl CholeskyPressure {
         rhs.copy_from_slice(&x);
         self.last_cg_iterations = iterations;
         self.extra_solves_since_factor += solves - 1;
+        self.history.last_cg_extra = solves - 1;
         self.cg = [x, r, z, q, d];
     }
 }
@@ -971,5 +1034,63 @@ mod tests {
             flat[k] = 0.0;
             assert!(scatter.fill(&flat, &mut val).is_err());
         }
+    }
+
+    #[test]
+    fn a_change_after_a_long_served_matrix_is_factorised_at_once_and_frequent_ones_use_cg() {
+        // Rent-or-buy alone would solve a change by CG on the old factor until CG had cost
+        // REFACTOR_SOLVES extra solves, whatever came next. A matrix that served 20 solves
+        // predicts that its successor serves about as many: CG at two extra solves each would
+        // cost 40 > REFACTOR_SOLVES, so the change is factorised at once and its solves are
+        // direct. Changes one solve apart rent CG, as before.
+        let g = grid([Side::Inlet([1e-3, 0.0, 0.0]), Side::Outlet(0.0)]);
+        let fractions = |scale: f64| -> [Vec<f64>; 3] {
+            core::array::from_fn(|c| {
+                (0..g.faces[c].layout.len)
+                    .map(|k| 1.0 - scale * ((k % 7) as f64) / 7.0)
+                    .collect()
+            })
+        };
+        let mut s = CholeskyPressure::new(&g, &face_weights(&g, &fractions(0.0))).unwrap();
+        let rhs: Vec<f64> = (0..s.unknowns()).map(|k| ((k % 5) as f64) - 2.0).collect();
+        let solve = |s: &mut CholeskyPressure| {
+            let mut x = rhs.clone();
+            s.solve(&mut x);
+            x
+        };
+        for _ in 0..20 {
+            solve(&mut s);
+        }
+        assert_eq!(s.factorizations, 1);
+        // 5 % at most: well inside REFACTOR_CHANGE, which alone would keep the factor.
+        assert!(s.update(&g, &face_weights(&g, &fractions(0.05))).unwrap());
+        assert_eq!(s.factorizations, 2);
+        solve(&mut s);
+        assert_eq!(s.last_cg_iterations, 0, "the new matrix is solved directly");
+        // Now a change after every solve: CG on the factor, no factorisation...
+        let mut renting = 0;
+        for k in 1..=3 {
+            let factorised = s
+                .update(&g, &face_weights(&g, &fractions(0.05 + 0.01 * k as f64)))
+                .unwrap();
+            let x = solve(&mut s);
+            if !factorised {
+                renting += 1;
+                assert!(s.last_cg_iterations > 0);
+            }
+            // ...with the solution of the current matrix either way (against a fresh factor).
+            let mut fresh =
+                CholeskyPressure::new(&g, &face_weights(&g, &fractions(0.05 + 0.01 * k as f64)))
+                    .unwrap();
+            let exact = solve(&mut fresh);
+            let err = x
+                .iter()
+                .zip(&exact)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            let size = exact.iter().map(|v| v.abs()).fold(0.0, f64::max);
+            assert!(err <= 1e-10 * size, "change {k}: {err:e} of {size:e}");
+        }
+        assert!(renting >= 2, "frequent changes rent CG ({renting} of 3)");
     }
 }
