@@ -124,9 +124,11 @@ fn main() {
         });
         let refactor = time(reps, || chol.refactorize().unwrap());
         // CG on B with the factor of A: refactorise A, then take B (a change below
-        // REFACTOR_CHANGE keeps the factor).
+        // REFACTOR_CHANGE right after another one keeps the factor: the matrix it replaces
+        // served no solve). The first change only ends the direct solves' long-served matrix.
         let mut cg_times = Vec::new();
         let mut cg_it = 0;
+        chol.update(&grid, &wb).unwrap();
         for _ in 0..reps {
             chol.update(&grid, &wa).unwrap();
             chol.refactorize().unwrap();
