@@ -2,7 +2,9 @@
 //! the MAC grid weighted by open face areas (and by the face fluid fraction, for two-way
 //! coupling). Solved by faer's sparse Cholesky with the symbolic/numeric split: the symbolic
 //! analysis (AMD ordering, elimination tree, supernodes) is done once per grid; the numeric
-//! factorisation is redone only when the coefficients change; solves reuse it.
+//! factorisation is redone only when the coefficients change; solves reuse it. From
+//! [`SUPERNODAL_FROM`] unknowns the numeric factorisation runs in faer's supernodal layout and
+//! is copied into the simplicial one, whose solves are faster on these grids.
 //!
 //! In two-way coupling the coefficients change whenever the fluid fraction in use is replaced.
 //! A numeric factorisation costs about 17 solves with the factor on the paper's grid, so a
@@ -28,7 +30,7 @@ use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::llt::factor::LltRegularization;
 use faer::sparse::linalg::cholesky::{
     factorize_symbolic_cholesky, CholeskySymbolicParams, LltRef, SymbolicCholesky,
-    SymmetricOrdering,
+    SymbolicCholeskyRaw, SymmetricOrdering,
 };
 use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::{SparseColMat, Triplet};
@@ -439,6 +441,9 @@ pub struct CholeskyPressure {
     cg: [Vec<f64>; 5],
     symbolic: SymbolicCholesky<u32>,
     factor: Vec<f64>,
+    /// The supernodal factorisation whose values are copied into `factor` (None: `factor`
+    /// is factorised in place, simplicial).
+    supernodal: Option<SupernodalFactor>,
     mem: MemBuffer,
     /// The weights of the current factorisation, to detect changes.
     weights: Vec<f64>,
@@ -483,13 +488,26 @@ impl CholeskyPressure {
         )
         .map_err(|e| PressureError::Build(format!("{e:?}")))?;
         let n = matrix.nrows();
-        let mem = MemBuffer::new(StackReq::any_of(&[
+        let supernodal = (threshold == SupernodalThreshold::FORCE_SIMPLICIAL
+            && matrix.nrows() >= SUPERNODAL_FROM)
+            .then(|| SupernodalFactor::new(&matrix, &symbolic))
+            .transpose()?
+            .flatten();
+        let mut scratch = vec![
             symbolic.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),
             symbolic.solve_in_place_scratch::<f64>(1, Par::Seq),
-        ]));
+        ];
+        if let Some(f) = &supernodal {
+            scratch.push(
+                f.symbolic
+                    .factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),
+            );
+        }
+        let mem = MemBuffer::new(StackReq::any_of(&scratch));
         let mut s = CholeskyPressure {
             n,
             factor: vec![0.0; symbolic.len_val()],
+            supernodal,
             current: matrix.clone(),
             pattern: matrix,
             has_current: false,
@@ -511,6 +529,11 @@ impl CholeskyPressure {
     }
 
     fn factorize(&mut self) -> Result<(), PressureError> {
+        if let Some(f) = &mut self.supernodal {
+            f.factorize(&self.pattern, &mut self.mem, &mut self.factor)?;
+            self.factorizations += 1;
+            return Ok(());
+        }
         self.symbolic
             .factorize_numeric_llt(
                 &mut self.factor,
@@ -720,6 +743,118 @@ impl CholeskyPressure {
         self.extra_solves_since_factor += solves - 1;
         self.history.last_cg_extra = solves - 1;
         self.cg = [x, r, z, q, d];
+    }
+}
+
+/// Unknowns from which the simplicial factor is computed supernodally ([`SupernodalFactor`]):
+/// on the paper's pack it halves the factorisation at 20 um (20 052 unknowns) and makes it 2.6
+/// times slower at 40 um (1 740), where the supernodes are too small to pay for their dense
+/// blocks (docs/BENCHMARKS.md, "The supernodal factorisation read simplicially").
+const SUPERNODAL_FROM: usize = 10_000;
+
+/// The factor computed supernodally and read simplicially. On the paper's 20 um grid faer's
+/// supernodal numeric factorisation is about twice as fast as the simplicial one, but its
+/// solves are several times slower (its supernodes are small): so the factor is computed in
+/// the supernodal layout and its entries copied into the simplicial one (the same ordering,
+/// the same entries), which the solves read (docs/BENCHMARKS.md, "The supernodal factorisation
+/// read simplicially").
+struct SupernodalFactor {
+    symbolic: SymbolicCholesky<u32>,
+    values: Vec<f64>,
+    /// For each entry of the simplicial factor, its place in `values`.
+    gather: Vec<u32>,
+}
+
+impl SupernodalFactor {
+    /// The supernodal analysis of `matrix` and the map from `simplicial`'s entries into it;
+    /// `None` when the two do not share the ordering and every entry (then the simplicial
+    /// factorisation is used, as before).
+    fn new(
+        matrix: &SparseColMat<u32, f64>,
+        simplicial: &SymbolicCholesky<u32>,
+    ) -> Result<Option<Self>, PressureError> {
+        let params = CholeskySymbolicParams {
+            supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SUPERNODAL,
+            ..Default::default()
+        };
+        let symbolic = factorize_symbolic_cholesky(
+            matrix.symbolic(),
+            Side::Lower,
+            SymmetricOrdering::<u32>::Amd,
+            params,
+        )
+        .map_err(|e| PressureError::Build(format!("{e:?}")))?;
+        let same_order = match (symbolic.perm(), simplicial.perm()) {
+            (Some(a), Some(b)) => a.arrays().0 == b.arrays().0,
+            (None, None) => true,
+            _ => false,
+        };
+        let (SymbolicCholeskyRaw::Supernodal(sup), SymbolicCholeskyRaw::Simplicial(simp)) =
+            (symbolic.raw(), simplicial.raw())
+        else {
+            return Ok(None);
+        };
+        if !same_order {
+            return Ok(None);
+        }
+        let n = simp.nrows();
+        let (begin, end) = (sup.supernode_begin(), sup.supernode_end());
+        let mut supernode_of = vec![0usize; n];
+        for s in 0..sup.n_supernodes() {
+            supernode_of[begin[s] as usize..end[s] as usize].fill(s);
+        }
+        let (col_ptr, row_idx) = (simp.col_ptr(), simp.row_idx());
+        let mut gather = Vec::with_capacity(simp.len_val());
+        for j in 0..n {
+            let s = supernode_of[j];
+            let (start, stop) = (begin[s] as usize, end[s] as usize);
+            let pattern = sup.supernode(s).pattern();
+            let rows = stop - start + pattern.len();
+            let column = sup.col_ptr_for_val()[s] as usize + (j - start) * rows;
+            for &i in &row_idx[col_ptr[j] as usize..col_ptr[j + 1] as usize] {
+                let i = i as usize;
+                let r = if (start..stop).contains(&i) {
+                    i - start
+                } else {
+                    match pattern.binary_search(&(i as u32)) {
+                        Ok(k) => stop - start + k,
+                        Err(_) => return Ok(None),
+                    }
+                };
+                gather.push((column + r) as u32);
+            }
+        }
+        let values = vec![0.0; symbolic.len_val()];
+        Ok(Some(Self {
+            symbolic,
+            values,
+            gather,
+        }))
+    }
+
+    /// Factorises `matrix` (lower triangle) supernodally and writes the simplicial factor's
+    /// values into `factor`.
+    fn factorize(
+        &mut self,
+        matrix: &SparseColMat<u32, f64>,
+        mem: &mut MemBuffer,
+        factor: &mut [f64],
+    ) -> Result<(), PressureError> {
+        self.symbolic
+            .factorize_numeric_llt(
+                &mut self.values,
+                matrix.as_ref(),
+                Side::Lower,
+                LltRegularization::default(),
+                Par::Seq,
+                MemStack::new(mem),
+                Default::default(),
+            )
+            .map_err(|e| PressureError::NotPositiveDefinite(format!("{e:?}")))?;
+        for (l, &at) in factor.iter_mut().zip(&self.gather) {
+            *l = self.values[at as usize];
+        }
+        Ok(())
     }
 }
 
@@ -1092,5 +1227,51 @@ mod tests {
             assert!(err <= 1e-10 * size, "change {k}: {err:e} of {size:e}");
         }
         assert!(renting >= 2, "frequent changes rent CG ({renting} of 3)");
+    }
+
+    #[test]
+    fn the_supernodal_factor_read_simplicially_is_the_simplicial_factor() {
+        // Both layouts hold the same L (same ordering, same entries) up to the round-off of
+        // their different orders of operations; and every entry is mapped (no fallback).
+        let g = grid([Side::Inlet([1e-3, 0.0, 0.0]), Side::Outlet(0.0)]);
+        let fractions: [Vec<f64>; 3] = core::array::from_fn(|c| {
+            (0..g.faces[c].layout.len)
+                .map(|k| 0.5 + 0.5 * ((k * 7 % 11) as f64) / 11.0)
+                .collect()
+        });
+        let s = CholeskyPressure::new(&g, &face_weights(&g, &fractions)).unwrap();
+        assert!(
+            s.supernodal.is_none(),
+            "a grid this small factorises simplicially"
+        );
+        let mut f = SupernodalFactor::new(&s.pattern, &s.symbolic)
+            .unwrap()
+            .expect("the supernodal layout maps every entry");
+        let mut gathered = vec![f64::NAN; s.symbolic.len_val()];
+        let mut mem = MemBuffer::new(
+            f.symbolic
+                .factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),
+        );
+        f.factorize(&s.pattern, &mut mem, &mut gathered).unwrap();
+        let mut simplicial = vec![0.0; s.symbolic.len_val()];
+        s.symbolic
+            .factorize_numeric_llt(
+                &mut simplicial,
+                s.pattern.as_ref(),
+                faer::Side::Lower,
+                LltRegularization::default(),
+                Par::Seq,
+                MemStack::new(&mut MemBuffer::new(
+                    s.symbolic
+                        .factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),
+                )),
+                Default::default(),
+            )
+            .unwrap();
+        let size = simplicial.iter().map(|v| v.abs()).fold(0.0, f64::max);
+        assert!(s.factor.iter().zip(&simplicial).all(|(a, b)| a == b));
+        for (k, (a, b)) in gathered.iter().zip(&simplicial).enumerate() {
+            assert!((a - b).abs() <= 1e-12 * size, "entry {k}: {a:e} vs {b:e}");
+        }
     }
 }
