@@ -153,7 +153,7 @@ pub struct ParticleMapper {
     faces: [Lattice; 3],
     /// Per balanced axis, the groups over which the balancing gradient is uniform (a column
     /// along the axis, or the whole domain).
-    balance_groups: [Vec<BalanceGroup>; 3],
+    balance_groups: [BalanceGroups; 3],
     /// Solid volume per padded cell, m^3, as mapped this step.
     solid: Vec<f64>,
     /// The cells holding solid volume this step (each once).
@@ -165,16 +165,29 @@ pub struct ParticleMapper {
     scratch: KernelScratch,
 }
 
-/// Faces of one velocity component that share one balancing pressure gradient, each with its
-/// share of it (open-area fraction over the group's sum: the shares add up to one).
-struct BalanceGroup {
+/// Groups of faces of one velocity component that each share one balancing pressure gradient,
+/// each face with its share of it (open-area fraction over the group's sum: the shares add up
+/// to one). The groups' faces are stored one group after the other in one vector.
+#[derive(Default)]
+struct BalanceGroups {
     faces: Vec<(usize, f64)>,
+    /// Where each group starts in `faces`, and the end of the last.
+    starts: Vec<usize>,
 }
 
-impl BalanceGroup {
+impl BalanceGroups {
+    fn is_empty(&self) -> bool {
+        self.faces.is_empty()
+    }
+
+    /// The groups in order, each its faces with their shares.
+    fn iter(&self) -> impl Iterator<Item = &[(usize, f64)]> {
+        self.starts.windows(2).map(|w| &self.faces[w[0]..w[1]])
+    }
+
     /// The groups of component `c`: one per column along axis c (the faces with the same
     /// transverse indices), or one for the whole lattice.
-    fn of(lattice: &Lattice, c: usize, weight: PeriodicWeight) -> Vec<BalanceGroup> {
+    fn of(lattice: &Lattice, c: usize, weight: PeriodicWeight) -> BalanceGroups {
         let mut groups: std::collections::BTreeMap<[isize; 2], Vec<(usize, f64)>> =
             Default::default();
         let (a, b) = ((c + 1) % 3, (c + 2) % 3);
@@ -191,14 +204,50 @@ impl BalanceGroup {
                     .push((p, lattice.capacity[p]));
             }
         });
-        groups
-            .into_values()
-            .map(|mut faces| {
-                let total: f64 = faces.iter().map(|f| f.1).sum();
-                faces.iter_mut().for_each(|f| f.1 /= total);
-                BalanceGroup { faces }
-            })
-            .collect()
+        let mut out = BalanceGroups {
+            faces: Vec::new(),
+            starts: vec![0],
+        };
+        for mut faces in groups.into_values() {
+            let total: f64 = faces.iter().map(|f| f.1).sum();
+            faces.iter_mut().for_each(|f| f.1 /= total);
+            out.faces.extend(faces);
+            out.starts.push(out.faces.len());
+        }
+        out
+    }
+}
+
+/// `values.iter().sum()`, with the same bits, faster for a mostly zero field: exact zeros are
+/// skipped, which changes nothing (a zero added to a nonzero sum leaves it as it is, and a
+/// nonzero term added to a zero of either sign gives the term), except the sign of an
+/// all-zero result, summed in full then.
+fn sum_in_order(values: &[f64]) -> f64 {
+    let mut s = std::iter::empty::<f64>().sum::<f64>();
+    for &v in values {
+        if v != 0.0 {
+            s += v;
+        }
+    }
+    if s == 0.0 {
+        values.iter().sum()
+    } else {
+        s
+    }
+}
+
+/// `values.iter().map(|v| v.abs()).sum()` with the same bits, as [`sum_in_order`].
+fn abs_sum_in_order(values: &[f64]) -> f64 {
+    let mut s = std::iter::empty::<f64>().sum::<f64>();
+    for &v in values {
+        if v != 0.0 {
+            s += v.abs();
+        }
+    }
+    if s == 0.0 {
+        values.iter().map(|v| v.abs()).sum()
+    } else {
+        s
     }
 }
 
@@ -262,9 +311,9 @@ impl ParticleMapper {
         });
         let balance_groups = core::array::from_fn(|c| {
             if params.periodic_weight_axes[c] {
-                BalanceGroup::of(&faces[c], c, params.periodic_weight)
+                BalanceGroups::of(&faces[c], c, params.periodic_weight)
             } else {
-                Vec::new()
+                BalanceGroups::default()
             }
         });
         ParticleMapper {
@@ -360,7 +409,7 @@ impl ParticleMapper {
         }
         // The totals, from the fields.
         for c in 0..3 {
-            let taken: f64 = state.source[c].iter().sum::<f64>() * cell_volume * dt_s;
+            let taken: f64 = sum_in_order(&state.source[c]) * cell_volume * dt_s;
             from_fluid[c] -= taken;
             // NOTE: along a balanced axis a pressure gradient, uniform over each group (a
             // column along the axis, or the whole domain) and shared by open area, gives the
@@ -369,22 +418,21 @@ impl ParticleMapper {
             // carry it (docs/COUPLING.md, "Gravity along a periodic axis").
             if !self.balance_groups[c].is_empty() && taken != 0.0 {
                 let source = &mut state.source[c];
-                report.periodic_scale_n_s[c] =
-                    source.iter().map(|s| s.abs()).sum::<f64>() * cell_volume * dt_s;
+                report.periodic_scale_n_s[c] = abs_sum_in_order(source) * cell_volume * dt_s;
                 let mut added = 0.0;
-                for group in &self.balance_groups[c] {
-                    let in_group: f64 = group.faces.iter().map(|&(node, _)| source[node]).sum();
+                for group in self.balance_groups[c].iter() {
+                    let in_group: f64 = group.iter().map(|&(node, _)| source[node]).sum();
                     if in_group == 0.0 {
                         continue;
                     }
-                    for &(node, share) in &group.faces {
+                    for &(node, share) in group {
                         let b = -in_group * share;
                         source[node] += b;
                         added += b;
                     }
                 }
                 report.periodic_balance_n_s[c] = added * cell_volume * dt_s;
-                report.periodic_net_n_s[c] = source.iter().sum::<f64>() * cell_volume * dt_s;
+                report.periodic_net_n_s[c] = sum_in_order(source) * cell_volume * dt_s;
             }
             grid.faces[c].ghosts.apply_copy(&mut state.source[c]);
         }
@@ -850,5 +898,46 @@ mod tests {
             )
             .unwrap_err();
         assert!(e.to_string().contains("particle 7"), "{e}");
+    }
+
+    #[test]
+    fn the_sums_that_skip_zeros_have_the_bits_of_the_full_sums() {
+        // Fields mostly zero (both signs of zero), some all zero, terms of mixed sign and size,
+        // and terms that cancel exactly: every bit equal, the sign of a zero result included.
+        let mut s = 0x2545_f491_4f6c_dd1du64;
+        let mut next = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            s
+        };
+        for case in 0..2000 {
+            let n = (next() % 64) as usize;
+            let values: Vec<f64> = (0..n)
+                .map(|_| match next() % 8 {
+                    0 => 0.0,
+                    1 => -0.0,
+                    2 => 1.5,
+                    3 => -1.5,
+                    4 | 5 if case % 3 == 0 => 0.0,
+                    _ => {
+                        (next() as f64 / u64::MAX as f64 - 0.5)
+                            * 10f64.powi((next() % 20) as i32 - 10)
+                    }
+                })
+                .collect();
+            let full: f64 = values.iter().sum();
+            let abs_full: f64 = values.iter().map(|v| v.abs()).sum();
+            assert_eq!(
+                sum_in_order(&values).to_bits(),
+                full.to_bits(),
+                "{values:?}"
+            );
+            assert_eq!(
+                abs_sum_in_order(&values).to_bits(),
+                abs_full.to_bits(),
+                "{values:?}"
+            );
+        }
     }
 }
