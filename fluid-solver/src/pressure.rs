@@ -476,17 +476,7 @@ impl CholeskyPressure {
         } else {
             SupernodalThreshold::AUTO
         };
-        let params = CholeskySymbolicParams {
-            supernodal_flop_ratio_threshold: threshold,
-            ..Default::default()
-        };
-        let symbolic = factorize_symbolic_cholesky(
-            matrix.symbolic(),
-            Side::Lower,
-            SymmetricOrdering::<u32>::Amd,
-            params,
-        )
-        .map_err(|e| PressureError::Build(format!("{e:?}")))?;
+        let symbolic = analyse(&matrix, threshold)?;
         let n = matrix.nrows();
         let supernodal = (threshold == SupernodalThreshold::FORCE_SIMPLICIAL
             && matrix.nrows() >= SUPERNODAL_FROM)
@@ -746,6 +736,25 @@ impl CholeskyPressure {
     }
 }
 
+/// The symbolic Cholesky analysis of `matrix` (lower triangle) in AMD order, simplicial or
+/// supernodal as `threshold` decides.
+fn analyse(
+    matrix: &SparseColMat<u32, f64>,
+    threshold: SupernodalThreshold,
+) -> Result<SymbolicCholesky<u32>, PressureError> {
+    let params = CholeskySymbolicParams {
+        supernodal_flop_ratio_threshold: threshold,
+        ..Default::default()
+    };
+    factorize_symbolic_cholesky(
+        matrix.symbolic(),
+        Side::Lower,
+        SymmetricOrdering::<u32>::Amd,
+        params,
+    )
+    .map_err(|e| PressureError::Build(format!("{e:?}")))
+}
+
 /// Unknowns from which the simplicial factor is computed supernodally ([`SupernodalFactor`]):
 /// on the paper's pack it halves the factorisation at 20 um (20 052 unknowns) and makes it 2.6
 /// times slower at 40 um (1 740), where the supernodes are too small to pay for their dense
@@ -773,17 +782,7 @@ impl SupernodalFactor {
         matrix: &SparseColMat<u32, f64>,
         simplicial: &SymbolicCholesky<u32>,
     ) -> Result<Option<Self>, PressureError> {
-        let params = CholeskySymbolicParams {
-            supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SUPERNODAL,
-            ..Default::default()
-        };
-        let symbolic = factorize_symbolic_cholesky(
-            matrix.symbolic(),
-            Side::Lower,
-            SymmetricOrdering::<u32>::Amd,
-            params,
-        )
-        .map_err(|e| PressureError::Build(format!("{e:?}")))?;
+        let symbolic = analyse(matrix, SupernodalThreshold::FORCE_SUPERNODAL)?;
         let same_order = match (symbolic.perm(), simplicial.perm()) {
             (Some(a), Some(b)) => a.arrays().0 == b.arrays().0,
             (None, None) => true,
