@@ -221,34 +221,40 @@ impl BalanceGroups {
 /// `values.iter().sum()`, with the same bits, faster for a mostly zero field: exact zeros are
 /// skipped, which changes nothing (a zero added to a nonzero sum leaves it as it is, and a
 /// nonzero term added to a zero of either sign gives the term), except the sign of an
-/// all-zero result, summed in full then.
+/// all-zero result, summed in full then. Runs of zeros are skipped a block at a time (a test
+/// of the block's bits that the compiler vectorises).
 fn sum_in_order(values: &[f64]) -> f64 {
-    let mut s = std::iter::empty::<f64>().sum::<f64>();
-    for &v in values {
-        if v != 0.0 {
-            s += v;
-        }
-    }
-    if s == 0.0 {
-        values.iter().sum()
-    } else {
-        s
-    }
+    nonzero_sum_in_order(values, |v| v).unwrap_or_else(|| values.iter().sum())
 }
 
 /// `values.iter().map(|v| v.abs()).sum()` with the same bits, as [`sum_in_order`].
 fn abs_sum_in_order(values: &[f64]) -> f64 {
+    nonzero_sum_in_order(values, f64::abs).unwrap_or_else(|| values.iter().map(|v| v.abs()).sum())
+}
+
+/// The in-order sum of `term(v)` over the nonzero `values`, or `None` when it is zero (whose
+/// sign the skipped zeros decide).
+#[inline(always)]
+fn nonzero_sum_in_order(values: &[f64], term: impl Fn(f64) -> f64) -> Option<f64> {
+    const BLOCK: usize = 16;
     let mut s = std::iter::empty::<f64>().sum::<f64>();
-    for &v in values {
-        if v != 0.0 {
-            s += v.abs();
+    let mut add = |block: &[f64]| {
+        for &v in block {
+            if v != 0.0 {
+                s += term(v);
+            }
+        }
+    };
+    let blocks = values.chunks_exact(BLOCK);
+    let rest = blocks.remainder();
+    for block in blocks {
+        // Any bit but the sign's set: some v != 0.0 (or a NaN).
+        if block.iter().fold(0u64, |a, v| a | (v.to_bits() << 1)) != 0 {
+            add(block);
         }
     }
-    if s == 0.0 {
-        values.iter().map(|v| v.abs()).sum()
-    } else {
-        s
-    }
+    add(rest);
+    (s != 0.0).then_some(s)
 }
 
 /// Kernel nodes of the current particle: per axis, and their products (padded index, weight).
@@ -912,14 +918,18 @@ mod tests {
             s
         };
         for case in 0..2000 {
-            let n = (next() % 64) as usize;
+            // Half the fields long and sparse (runs of zeros longer than a block), half short
+            // and dense.
+            let sparse = case % 2 == 1;
+            let n = (next() % if sparse { 400 } else { 64 }) as usize;
             let values: Vec<f64> = (0..n)
-                .map(|_| match next() % 8 {
+                .map(|_| match next() % if sparse { 64 } else { 8 } {
                     0 => 0.0,
                     1 => -0.0,
                     2 => 1.5,
                     3 => -1.5,
                     4 | 5 if case % 3 == 0 => 0.0,
+                    9.. => [0.0, -0.0][(next() % 2) as usize],
                     _ => {
                         (next() as f64 / u64::MAX as f64 - 0.5)
                             * 10f64.powi((next() % 20) as i32 - 10)
