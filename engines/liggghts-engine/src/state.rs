@@ -101,28 +101,101 @@ impl ParticleArrays {
         p
     }
 
-    /// Overlapping pairs (nearest periodic image), for the outputs only: all pairs are
-    /// visited, which is instant for the few thousand particles this engine is used with.
-    #[allow(clippy::needless_range_loop)] // k indexes three arrays at once
+    /// Overlapping pairs `(i, j)`, `i < j`, in order (nearest periodic image), for the outputs
+    /// only. The particles are sorted into cells of the largest diameter, so that only pairs
+    /// in neighbouring cells are measured (1e5 particles of the grain box, cases/scale/, in
+    /// some tens of ms: all pairs would be 5e9).
     pub fn contacts(&self, periods: &[Option<f64>; 3]) -> Vec<(usize, usize)> {
-        let mut out = Vec::new();
-        for i in 0..self.len() {
-            for j in i + 1..self.len() {
-                let mut d2 = 0.0;
-                for k in 0..3 {
-                    let mut dk = self.position[i][k] - self.position[j][k];
-                    if let Some(per) = periods[k] {
-                        dk -= per * (dk / per).round();
-                    }
-                    d2 += dk * dk;
+        let n = self.len();
+        let largest = self.radius.iter().copied().fold(0.0, f64::max);
+        if n < 2 || largest <= 0.0 || !largest.is_finite() {
+            return Vec::new();
+        }
+        let cell = 2.0 * largest;
+        let mut lo = [f64::INFINITY; 3];
+        let mut hi = [f64::NEG_INFINITY; 3];
+        for x in &self.position {
+            for k in 0..3 {
+                lo[k] = lo[k].min(x[k]);
+                hi[k] = hi[k].max(x[k]);
+            }
+        }
+        // Cells per axis, and their width: a whole number of cells per period along a
+        // periodic axis (none narrower than the largest diameter), so that the cells wrap.
+        let mut count = [1i64; 3];
+        let mut width = [cell; 3];
+        for k in 0..3 {
+            match periods[k] {
+                Some(per) if per > 0.0 => {
+                    count[k] = ((per / cell).floor() as i64).max(1);
+                    width[k] = per / count[k] as f64;
                 }
-                let reach = self.radius[i] + self.radius[j];
-                if d2 < reach * reach {
-                    out.push((i, j));
+                _ => count[k] = ((hi[k] - lo[k]) / cell).floor() as i64 + 1,
+            }
+        }
+        let index = |x: &[f64; 3]| -> [i64; 3] {
+            core::array::from_fn(|k| {
+                let i = ((x[k] - lo[k]) / width[k]).floor() as i64;
+                if periods[k].is_some() {
+                    i.rem_euclid(count[k])
+                } else {
+                    i.clamp(0, count[k] - 1)
+                }
+            })
+        };
+        let mut cells: std::collections::HashMap<[i64; 3], Vec<usize>> =
+            std::collections::HashMap::new();
+        for (i, x) in self.position.iter().enumerate() {
+            cells.entry(index(x)).or_default().push(i);
+        }
+        // The neighbouring cells' index along axis k of cell c: each once (fewer than three
+        // cells along a periodic axis are all neighbours).
+        let around = |k: usize, c: i64| -> Vec<i64> {
+            let mut v: Vec<i64> = (-1..=1)
+                .map(|d| c + d)
+                .filter_map(|j| {
+                    if periods[k].is_some() {
+                        Some(j.rem_euclid(count[k]))
+                    } else {
+                        (0..count[k]).contains(&j).then_some(j)
+                    }
+                })
+                .collect();
+            v.sort_unstable();
+            v.dedup();
+            v
+        };
+        let mut out = Vec::new();
+        for i in 0..n {
+            let c = index(&self.position[i]);
+            for a in around(0, c[0]) {
+                for b in around(1, c[1]) {
+                    for z in around(2, c[2]) {
+                        for &j in cells.get(&[a, b, z]).into_iter().flatten() {
+                            if j > i && self.touching(i, j, periods) {
+                                out.push((i, j));
+                            }
+                        }
+                    }
                 }
             }
         }
+        out.sort_unstable();
         out
+    }
+
+    /// Whether particles `i` and `j` overlap (nearest periodic image).
+    fn touching(&self, i: usize, j: usize, periods: &[Option<f64>; 3]) -> bool {
+        let mut d2 = 0.0;
+        for k in 0..3 {
+            let mut dk = self.position[i][k] - self.position[j][k];
+            if let Some(per) = periods[k] {
+                dk -= per * (dk / per).round();
+            }
+            d2 += dk * dk;
+        }
+        let reach = self.radius[i] + self.radius[j];
+        d2 < reach * reach
     }
 
     /// Particles touching a soil-grain cylinder (nearest image of its axis), as dem-solver's
@@ -176,5 +249,55 @@ mod tests {
         };
         assert_eq!(p.contacts(&[Some(1.0), None, None]), vec![(0, 1)]);
         assert!(p.contacts(&[None; 3]).is_empty());
+    }
+
+    /// The cells find every pair that measuring all pairs finds, and no other: dense random
+    /// particles of two sizes, periodic along some axes (one of them narrower than three
+    /// cells), free along the others.
+    #[test]
+    fn the_cells_find_the_pairs_all_pairs_find() {
+        // A fixed-seed SplitMix64 stream, in [0, 1).
+        let mut state = 0x5eed_u64;
+        let mut uniform = move || {
+            state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+            let mut z = state;
+            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            (z ^ (z >> 31)) as f64 / u64::MAX as f64
+        };
+        let box_m = [1.0, 0.25, 0.6];
+        let n = 800;
+        let position: Vec<[f64; 3]> = (0..n)
+            .map(|_| core::array::from_fn(|k| box_m[k] * uniform()))
+            .collect();
+        let radius: Vec<f64> = (0..n)
+            .map(|i| if i % 3 == 0 { 0.05 } else { 0.03 })
+            .collect();
+        let p = ParticleArrays {
+            id: (0..n as u64).collect(),
+            position,
+            velocity: vec![[0.0; 3]; n],
+            omega: vec![[0.0; 3]; n],
+            radius,
+            mass: vec![1.0; n],
+            momentum_from_fluid: vec![[0.0; 3]; n],
+        };
+        for periods in [
+            [Some(1.0), Some(0.25), None],
+            [None, None, Some(0.6)],
+            [None; 3],
+            [Some(1.0), Some(0.25), Some(0.6)],
+        ] {
+            let mut all = Vec::new();
+            for i in 0..n {
+                for j in i + 1..n {
+                    if p.touching(i, j, &periods) {
+                        all.push((i, j));
+                    }
+                }
+            }
+            assert!(all.len() > 200, "{periods:?}: too few pairs to test");
+            assert_eq!(p.contacts(&periods), all, "{periods:?}");
+        }
     }
 }
