@@ -12,10 +12,12 @@
 //! performing it on rank 0, and [`Liggghts::perform`] performs it on a follower. Only the
 //! reads of this rank's own numbers ([`Liggghts::natoms`], [`Liggghts::nlocal`]) are not led.
 
+use std::cell::Cell;
 use std::ffi::{c_char, c_int, c_void, CString};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::OnceLock;
+use std::time::{Duration, Instant};
 
 use crate::mpi::{self, cfddem_lammps_open_world, Op, World};
 
@@ -105,6 +107,28 @@ const FIX_ARRAY: c_int = 2;
 pub struct Liggghts {
     handle: *mut c_void,
     world: World,
+    /// What the transfers between rank 0 and the ranks' atoms cost so far ([`Transfers`]).
+    transfers: Cell<Transfers>,
+}
+
+/// The wall time rank 0 spent in the transfers between its own arrays and the atoms of all
+/// ranks, and how many values they moved (docs/SCALING.md, "What limits scaling"): each
+/// includes the broadcast that leads the operation to the followers and any wait for them to
+/// reach it. Read with [`Liggghts::transfers`].
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Transfers {
+    /// `lammps_gather_atoms` calls: one per-atom quantity of every atom to every rank (an
+    /// `MPI_Allreduce` of the whole array), rank 0 keeping it.
+    pub gathers: u64,
+    pub gather: Duration,
+    /// Doubles gathered (atoms times values per atom, summed over the calls).
+    pub gathered_values: u64,
+    /// Per-atom tables written (the fluid force, with the Coulomb force): the whole table
+    /// broadcast to the followers, then each rank's own rows written.
+    pub scatters: u64,
+    pub scatter: Duration,
+    /// Doubles of the tables written (summed over the calls).
+    pub scattered_values: u64,
 }
 
 impl Liggghts {
@@ -150,7 +174,38 @@ impl Liggghts {
         if handle.is_null() {
             return Err("lammps_open returned no instance".into());
         }
-        Ok(Self { handle, world })
+        Ok(Self {
+            handle,
+            world,
+            transfers: Cell::new(Transfers::default()),
+        })
+    }
+
+    /// What the gathers and the per-atom writes cost since the start or the last
+    /// [`Liggghts::reset_transfers`] (on rank 0: a follower's own share is not measured).
+    pub fn transfers(&self) -> Transfers {
+        self.transfers.get()
+    }
+
+    /// Starts the count of [`Liggghts::transfers`] again (at the start of the step loop).
+    pub fn reset_transfers(&self) {
+        self.transfers.set(Transfers::default());
+    }
+
+    /// Adds the time since `t0` and `values` moved to the gathers (`gather`) or the writes.
+    fn count_transfer(&self, gather: bool, t0: Instant, values: usize) {
+        let mut t = self.transfers.get();
+        let took = t0.elapsed();
+        if gather {
+            t.gathers += 1;
+            t.gather += took;
+            t.gathered_values += values as u64;
+        } else {
+            t.scatters += 1;
+            t.scatter += took;
+            t.scattered_values += values as u64;
+        }
+        self.transfers.set(t);
     }
 
     fn lead(&self, op: impl FnOnce() -> Op) {
@@ -215,11 +270,14 @@ impl Liggghts {
     /// returns without the collective on rank 0 alone otherwise, so this is called only once
     /// every atom is known to be there ([`Liggghts::present`]).
     pub fn gather(&self, name: &str, count: usize) -> Vec<f64> {
+        let t0 = Instant::now();
         self.lead(|| Op::Gather {
             name: name.to_owned(),
             count,
         });
-        self.gather_here(name, count)
+        let data = self.gather_here(name, count);
+        self.count_transfer(true, t0, data.len());
+        data
     }
 
     fn gather_here(&self, name: &str, count: usize) -> Vec<f64> {
@@ -276,12 +334,15 @@ impl Liggghts {
         cols: usize,
         table: &[f64],
     ) -> Result<(), String> {
+        let t0 = Instant::now();
         self.lead(|| Op::SetFix {
             fix: fix.to_owned(),
             cols,
             table: table.to_vec(),
         });
-        self.set_fix_here(fix, cols, table)
+        let done = self.set_fix_here(fix, cols, table);
+        self.count_transfer(false, t0, table.len());
+        done
     }
 
     fn set_fix_here(&mut self, fix: &str, cols: usize, table: &[f64]) -> Result<(), String> {

@@ -14,7 +14,10 @@ use coupling_protocol::{CouplingError, DemEndpoint, FluidSample, ParticleState, 
 use engine_kit::cli::EngineArgs;
 use engine_kit::drive::{drive, CoupledEngine, Engine};
 use engine_kit::output::{lock_folder, OutputError};
+use engine_kit::timing::{EngineCost, Phase};
+use std::collections::BTreeMap;
 use std::path::PathBuf;
+use std::time::{Duration, Instant};
 
 pub const ENGINE_NAME: &str = "liggghts-engine";
 
@@ -134,6 +137,7 @@ pub fn run(args: &EngineArgs, world: World) -> Result<(), EngineError> {
         time_s: 0.0,
         fluid: Vec::new(),
         out: args.out.clone(),
+        cost: Cost::default(),
     };
     engine.start_coulomb()?;
     drive(&mut engine, args, &scene, 0)
@@ -179,10 +183,29 @@ struct LiggghtsEngine {
     fluid: Vec<FluidPart>,
     /// The output folder, for error messages.
     out: PathBuf,
+    /// The step loop's own phases so far (the transfers are the instance's,
+    /// [`Liggghts::transfers`]).
+    cost: Cost,
+}
+
+/// Wall time of the engine's phases over the step loop, on rank 0 ([`Engine::cost`]).
+#[derive(Debug, Clone, Default)]
+struct Cost {
+    /// The `run` commands: LIGGGHTS' own loop on every rank.
+    run: Duration,
+    /// DEM steps those commands ran.
+    steps: u64,
+    /// The Coulomb force from the gathered positions (`crate::coulomb`).
+    coulomb: Duration,
+    /// Removal through the open sides and insertion, less their gathers.
+    boundaries: Duration,
+    /// dem_timeseries.csv and particles.csv.
+    output: Duration,
 }
 
 impl LiggghtsEngine {
     fn write_output(&mut self) -> Result<(), EngineError> {
+        let t0 = Instant::now();
         let n = self.n_particles as u64;
         let departed: Vec<[f64; 3]> = self
             .departed
@@ -199,7 +222,13 @@ impl LiggghtsEngine {
                 &self.cylinders,
             )
             .map_err(OutputError::at(&self.out))?;
+        self.cost.output += t0.elapsed();
         Ok(())
+    }
+
+    /// Whether the scene inserts or removes particles (else that phase is not reported).
+    fn has_boundaries(&self) -> bool {
+        self.insertion.is_some() || self.outlet_x_m.is_some() || self.inlet_x_m.is_some()
     }
 
     /// Removes the particles past the outlet or back upstream of the open inlet, as
@@ -273,7 +302,10 @@ impl LiggghtsEngine {
     fn run_steps(&mut self, steps: u64) {
         let pre = if self.needs_setup { "yes" } else { "no" };
         self.needs_setup = false;
+        let t0 = Instant::now();
         self.lmp.command(&format!("run {steps} pre {pre} post no"));
+        self.cost.run += t0.elapsed();
+        self.cost.steps += steps;
     }
 
     /// The fluid's answer as the per-atom table of the interval (row `id` of the table is
@@ -382,12 +414,14 @@ impl LiggghtsEngine {
             };
             let coulomb = self.coulomb.as_mut().expect("checked above");
             let mut with_coulomb = table.clone();
+            let t0 = Instant::now();
             add_coulomb(
                 &mut with_coulomb,
                 held,
                 &self.p.id,
                 coulomb.forces(positions),
             );
+            self.cost.coulomb += t0.elapsed();
             self.lmp
                 .set_fix_per_atom(FLUID_FORCE_FIX, FLUID_COLUMNS, &with_coulomb)
                 .map_err(EngineError::Liggghts)?;
@@ -406,7 +440,11 @@ impl Engine for LiggghtsEngine {
     const CHECKPOINTS: bool = false;
 
     fn begin(&mut self) -> Result<(), EngineError> {
-        self.write_output()
+        self.write_output()?;
+        // The step loop's cost starts here: the set-up's gathers and outputs are not its.
+        self.cost = Cost::default();
+        self.lmp.reset_transfers();
+        Ok(())
     }
 
     fn checkpoint(&mut self) -> Result<(), EngineError> {
@@ -419,6 +457,49 @@ impl Engine for LiggghtsEngine {
 
     fn status(&self) -> (f64, u64) {
         (self.time_s, self.p.len() as u64)
+    }
+
+    /// The phases of rank 0's loop (docs/RELIABILITY.md, "What run.json holds"): LIGGGHTS'
+    /// `run` commands, the gathers of per-atom quantities to rank 0 and the per-atom writes of
+    /// the fluid force (with the broadcast to the followers: docs/SCALING.md, "What limits
+    /// scaling"), the Coulomb force, insertion and removal, the outputs. A phase the run never
+    /// entered is left out.
+    fn cost(&self) -> Option<EngineCost> {
+        let t = self.lmp.transfers();
+        let c = &self.cost;
+        let phases = [
+            Phase::counted("liggghts run", c.run.as_secs_f64(), c.steps, "DEM steps"),
+            Phase::counted(
+                "gather to rank 0",
+                t.gather.as_secs_f64(),
+                t.gathers,
+                "per-atom quantities gathered",
+            ),
+            Phase::counted(
+                "fluid force to the ranks",
+                t.scatter.as_secs_f64(),
+                t.scatters,
+                "per-atom tables written",
+            ),
+            Phase::timed("coulomb", c.coulomb.as_secs_f64()),
+            Phase::timed("insertion and removal", c.boundaries.as_secs_f64()),
+            Phase::timed("output", c.output.as_secs_f64()),
+        ]
+        .into_iter()
+        .filter(|p| p.seconds > 0.0)
+        .filter(|p| p.name != "insertion and removal" || self.has_boundaries())
+        .collect();
+        let counters = BTreeMap::from(
+            [
+                ("dem_steps", c.steps),
+                ("gathers", t.gathers),
+                ("gathered_values", t.gathered_values),
+                ("scatters", t.scatters),
+                ("scattered_values", t.scattered_values),
+            ]
+            .map(|(k, v)| (k.to_owned(), v)),
+        );
+        Some(EngineCost { phases, counters })
     }
 }
 
@@ -485,9 +566,13 @@ impl CoupledEngine for LiggghtsEngine {
             }
         }
         // As dem-solver at the end of an interval: removal through the open sides, then
-        // insertion.
+        // insertion (their gathers are the gathers' phase).
+        let (t0, moved) = (Instant::now(), self.lmp.transfers());
         self.remove_leaving();
         self.insert()?;
+        let after = self.lmp.transfers();
+        let transfers = (after.gather + after.scatter).saturating_sub(moved.gather + moved.scatter);
+        self.cost.boundaries += t0.elapsed().saturating_sub(transfers);
         if (n + 1).is_multiple_of(self.output_every) || n + 1 == self.steps {
             self.write_output()?;
         }
@@ -497,6 +582,20 @@ impl CoupledEngine for LiggghtsEngine {
     fn finish(&mut self, link: &mut DemEndpoint) -> Result<(), EngineError> {
         send_particles(link, self.time_s, &self.p, &self.departed)?;
         self.departed.clear();
+        let t = self.lmp.transfers();
+        let moved = (t.gather + t.scatter).as_secs_f64();
+        let per_particle_interval = self.p.len() as f64 * self.steps as f64;
+        tracing::info!(
+            gathers = t.gathers,
+            gather_s = t.gather.as_secs_f64(),
+            scatters = t.scatters,
+            scatter_s = t.scatter.as_secs_f64(),
+            liggghts_run_s = self.cost.run.as_secs_f64(),
+            "transfers between rank 0 and the ranks' atoms: {:.0} ns per particle per interval, \
+             {:.1} % of LIGGGHTS' own run time",
+            1e9 * moved / per_particle_interval.max(1.0),
+            100.0 * moved / self.cost.run.as_secs_f64().max(f64::MIN_POSITIVE)
+        );
         Ok(self.output.flush().map_err(OutputError::at(&self.out))?)
     }
 }
