@@ -87,7 +87,7 @@ pub struct LoopTiming {
     pub busy_s: f64,
     /// The loop phase by phase: the engine's own phases, then [`CHECKPOINTS`] (if it wrote
     /// any), [`COUPLING_WAIT`] (`waiting_s`; not alone) and [`OTHER`], which add up to `loop_s`.
-    /// Absent: the engine reports no phases (the LIGGGHTS engine).
+    /// Absent: the engine reports no phases.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub phases: Option<Vec<Phase>>,
     /// The engine's counters ([`EngineCost::counters`]); absent with `phases`.

@@ -833,8 +833,8 @@ fn remove_dead_runs() {
 /// Both engines' step-loop timing of this segment (`OUT/timing-*.json`), the coupling
 /// overhead and each engine's cost breakdown (`phases`, `counters`), for `run.json`; the loop
 /// split printed as one line and the breakdown as one table. An engine that wrote no timing
-/// (the Python engine) is `null`, with no overhead; one that reports no phases (the LIGGGHTS
-/// engine) has `null` phases, and the table says so. A dry run's is the DEM's alone, with no
+/// (the Python engine) is `null`, with no overhead; one that reports no phases has `null`
+/// phases, and the table says so. A dry run's is the DEM's alone, with no
 /// coupling overhead. Null when neither engine wrote any.
 fn loop_timing(scene: &Scene, out: &Path, display: &Display) -> serde_json::Value {
     let dem = LoopTiming::read(out, coupling_protocol::Role::Dem);
