@@ -22,8 +22,8 @@ const PARTICLES_1E3: usize = 1000;
 /// diameter, as for the settling bed (tests/mpi.rs, docs/SCALING.md "Results across rank
 /// counts"): the ranks compute the same forces, but a particle's pair forces may be summed in
 /// another order near a sub-domain boundary, and contacts amplify that round-off. Measured on
-/// this scene (docs/SCALING.md): bitwise equal at 1e3 particles, where no pair contact lies
-/// across a sub-domain boundary.
+/// this scene (docs/SCALING.md): bitwise equal on 1, 2 and 4 ranks, at 1e3 particles and at
+/// 1e5 (118 particle contacts at 5e-4 s).
 const POSITION_TOLERANCE_DIAMETERS: f64 = 1e-6;
 /// Largest velocity difference allowed, as a fraction of the fastest particle's speed.
 const VELOCITY_TOLERANCE: f64 = 1e-6;
