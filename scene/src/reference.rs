@@ -514,7 +514,7 @@ mod tests {
         }
         let rows = rows(&scene_md());
         let mut files = vec![root().join("tests/golden/two-way-short.toml")];
-        for dir in ["paper", "validation", "engines", "extremes"] {
+        for dir in ["paper", "validation", "engines", "extremes", "scale"] {
             for entry in std::fs::read_dir(root().join("cases").join(dir)).unwrap() {
                 let path = entry.unwrap().path();
                 if path.extension().is_some_and(|e| e == "toml") {
