@@ -132,19 +132,23 @@ impl NeighborList {
         self.dirty || self.reference.len() != n || moved_too_far
     }
 
-    /// The positions at the last build, and the square of half the skin, m^2: a particle
-    /// farther than that from its reference may have a neighbour the list misses. For a caller
-    /// that checks each particle as it moves it, in the same pass.
-    pub fn displacement_check(&self) -> (&[Vector3<f64>], f64) {
-        (&self.reference, 0.25 * self.skin_m * self.skin_m)
+    /// The positions at the last build and half the skin: a particle farther than that from
+    /// its reference may have a neighbour the list misses. For a caller that checks each
+    /// particle as it moves it, in the same pass.
+    pub fn displacement_check(&self) -> DisplacementCheck<'_> {
+        DisplacementCheck {
+            reference: &self.reference,
+            limit2: 0.25 * self.skin_m * self.skin_m,
+            periods: self.periods,
+        }
     }
 
     fn moved_too_far(&self, positions: &[Vector3<f64>]) -> bool {
-        let (_, limit2) = self.displacement_check();
+        let check = self.displacement_check();
         positions
             .iter()
-            .zip(&self.reference)
-            .any(|(x, r)| (x - r).norm_squared() > limit2)
+            .enumerate()
+            .any(|(i, x)| check.moved_too_far(i, x))
     }
 
     /// Minimum-image shift to add to x_j so that it is the image nearest to x_i.
@@ -414,6 +418,39 @@ impl LevelGrid {
     }
 }
 
+/// What a drift checks each particle against ([`NeighborList::displacement_check`]).
+pub struct DisplacementCheck<'a> {
+    reference: &'a [Vector3<f64>],
+    /// The square of half the skin, m^2.
+    limit2: f64,
+    periods: [Option<f64>; 3],
+}
+
+impl DisplacementCheck<'_> {
+    /// Whether particle `i`, now at `x` (wrapped into the box), is farther than half the skin
+    /// from where it was at the build. The distance is to the nearest image of that place: a
+    /// particle that crossed a periodic side has not moved a box length (counting it so
+    /// rebuilt the list at every crossing). A slot beyond the build's particles is not checked
+    /// (the count of particles decides those rebuilds).
+    #[inline(always)]
+    pub fn moved_too_far(&self, i: usize, x: &Vector3<f64>) -> bool {
+        let Some(r) = self.reference.get(i) else {
+            return false;
+        };
+        let mut d = x - r;
+        for k in 0..3 {
+            if let Some(p) = self.periods[k] {
+                if d[k] > 0.5 * p {
+                    d[k] -= p;
+                } else if d[k] < -0.5 * p {
+                    d[k] += p;
+                }
+            }
+        }
+        d.norm_squared() > self.limit2
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -502,6 +539,33 @@ mod tests {
         assert_eq!(listed, expected, "the same pairs in the same order");
         let big = (0..n).filter(|&i| radii[i] > 6e-6).count();
         assert!(big > 20 && expected.len() > 200, "{big} {}", expected.len());
+    }
+
+    #[test]
+    fn crossing_a_periodic_side_is_a_small_move_not_a_box_length() {
+        // Two particles, one just below the top of the periodic z (0.05 mm), that moves 0.5 um
+        // up and is wrapped to just above the bottom: a quarter of the 2 um skin, no rebuild.
+        // A move of 1.5 um (beyond half the skin) across the side still rebuilds.
+        let (p, skin) = (0.05e-3, 2e-6);
+        let periods = [None, None, Some(p)];
+        let mut nl = NeighborList::new(10e-6, 21e-6, skin, periods, [0.0; 3]).unwrap();
+        let top = p - 0.2e-6;
+        let at = |z: f64| vec![Vector3::new(0.0, 0.0, z), Vector3::new(100e-6, 0.0, 20e-6)];
+        let r = [10e-6; 2];
+        nl.update(&at(top), &r, &[1, 2]);
+        assert!(!nl.needs_rebuild(&at(top)));
+        let wrapped = |dz: f64| (top + dz).rem_euclid(p);
+        assert!(wrapped(0.5e-6) < 1e-6, "the move crosses the side");
+        assert!(!nl.needs_rebuild(&at(wrapped(0.5e-6))));
+        assert!(nl
+            .displacement_check()
+            .moved_too_far(0, &Vector3::new(0.0, 0.0, wrapped(1.5e-6))));
+        // Downwards too: from just above the bottom to just below the top.
+        let bottom = 0.2e-6;
+        nl.invalidate();
+        nl.update(&at(bottom), &r, &[1, 2]);
+        assert!(!nl.needs_rebuild(&at((bottom - 0.5e-6).rem_euclid(p))));
+        assert!(nl.needs_rebuild(&at((bottom - 1.5e-6).rem_euclid(p))));
     }
 
     #[test]

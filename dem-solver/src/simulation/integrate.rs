@@ -36,10 +36,7 @@ fn kick_with<const KICKS: usize, const DRIFT: bool, S: Sizes, const EXPONENTIAL:
     let half = 0.5 * dt;
     let g = params.reduced_gravity_m_s2;
     let lo = params.domain_m.map(|(lo, _)| lo);
-    let (reference, limit2) = state
-        .neighbors
-        .as_ref()
-        .map_or((&[][..], 0.0), |nl| nl.displacement_check());
+    let check = state.neighbors.as_ref().map(|nl| nl.displacement_check());
     let mut moved_too_far = false;
     let p = &mut state.particles;
     let (force, torque, drag) = (&state.force, &state.torque, &state.drag);
@@ -69,8 +66,8 @@ fn kick_with<const KICKS: usize, const DRIFT: bool, S: Sizes, const EXPONENTIAL:
             if let Some(lo) = lo {
                 wrap_periodic(x, &lo, &periods);
             }
-            if let Some(r) = reference.get(i) {
-                moved_too_far |= (*x - r).norm_squared() > limit2;
+            if let Some(check) = &check {
+                moved_too_far |= check.moved_too_far(i, x);
             }
         }
     }
