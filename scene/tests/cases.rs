@@ -50,6 +50,51 @@ fn paper_table_inlet_velocities() -> Vec<(u32, f64)> {
     rows
 }
 
+/// A scene whose particles file is written by a generator (too large to keep: the grain
+/// boxes of cases/scale/) names the command in its comments,
+/// `#   python3 cases/scale/GENERATOR N --out cases/scale/FILE.csv`. Runs each such command into
+/// a temporary copy of the scene's folder and returns (the folder, the copied scene); `None`
+/// for a scene without one. So the scene loads as a user who ran the documented command would
+/// load it.
+fn with_generated_particles(scene: &Path) -> Option<(tempfile::TempDir, PathBuf)> {
+    let text = std::fs::read_to_string(scene).unwrap();
+    let commands: Vec<Vec<&str>> = text
+        .lines()
+        .filter_map(|l| l.trim_start_matches('#').trim().strip_prefix("python3 "))
+        .map(|c| c.split_whitespace().collect::<Vec<_>>())
+        .filter(|w| w.len() == 4 && w[2] == "--out")
+        .collect();
+    if commands.is_empty() {
+        return None;
+    }
+    let folder = scene.parent().unwrap();
+    let copy = tempfile::tempdir().unwrap();
+    for entry in std::fs::read_dir(folder).unwrap() {
+        let from = entry.unwrap().path();
+        if from.extension().is_some_and(|e| e == "toml" || e == "py") {
+            std::fs::copy(&from, copy.path().join(from.file_name().unwrap())).unwrap();
+        }
+    }
+    for w in commands {
+        let out = copy.path().join(Path::new(w[3]).file_name().unwrap());
+        let status = std::process::Command::new("python3")
+            .arg(root().join(w[0]))
+            .arg(w[1])
+            .arg("--out")
+            .arg(&out)
+            .status()
+            .expect("python3 runs");
+        assert!(
+            status.success(),
+            "{}: python3 {}",
+            scene.display(),
+            w.join(" ")
+        );
+    }
+    let copied = copy.path().join(scene.file_name().unwrap());
+    Some((copy, copied))
+}
+
 #[test]
 fn every_scene_under_cases_loads() {
     let mut all = Vec::new();
@@ -66,6 +111,10 @@ fn every_scene_under_cases_loads() {
             assert!(Scene::load(path).is_err(), "{} loads", path.display());
             continue;
         }
+        let generated = with_generated_particles(path);
+        let path = generated
+            .as_ref()
+            .map_or(path.as_path(), |(_, p)| p.as_path());
         let scene = Scene::load(path).unwrap_or_else(|e| panic!("{e}"));
         if let Some(v) = scene.insertion_velocity_m_s() {
             assert!(v.iter().all(|x| x.is_finite()), "{}", path.display());

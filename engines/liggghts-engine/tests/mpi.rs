@@ -7,7 +7,7 @@
 
 mod common;
 
-use common::{engine, main_binaries, mpirun, root, scratch, skip};
+use common::{engine, main_binaries, mpirun, root, run_with_dem, scratch, skip};
 use liggghts_engine::compare::compare;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -45,20 +45,13 @@ const START_LIMIT: Duration = Duration::from_secs(300);
 /// time, s.
 fn run_bed(bin: &Path, out: &Path, dem: &str) -> f64 {
     let started = Instant::now();
-    let output = Command::new(bin.join("cfddem-run"))
-        .arg(root().join("cases/engines/settling-bed.toml"))
-        .arg("--out")
-        .arg(out)
-        .arg("--duration")
-        .arg(AGREE_DURATION_S.to_string())
-        .arg("--dem")
-        .arg(dem)
-        .output()
-        .expect("the runner starts");
-    assert!(
-        output.status.success(),
-        "run with --dem {dem:?} failed:\n{}",
-        String::from_utf8_lossy(&output.stderr)
+    let duration = AGREE_DURATION_S.to_string();
+    run_with_dem(
+        bin,
+        &root().join("cases/engines/settling-bed.toml"),
+        out,
+        &["--duration", &duration],
+        dem,
     );
     started.elapsed().as_secs_f64()
 }

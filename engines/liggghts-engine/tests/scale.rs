@@ -7,7 +7,7 @@
 
 mod common;
 
-use common::{engine, main_binaries, mpirun, root, scratch, skip};
+use common::{engine, main_binaries, mpirun, root, run_with_dem, scratch, skip};
 use liggghts_engine::compare::{compare, Table};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -127,19 +127,7 @@ fn the_scene_reads_the_generators_particles() {
 
 /// Runs the small grain box with the DEM command `dem` into `out`.
 fn run(bin: &Path, scene: &Path, out: &Path, dem: &str) {
-    let output = Command::new(bin.join("cfddem-run"))
-        .arg(scene)
-        .arg("--out")
-        .arg(out)
-        .arg("--dem")
-        .arg(dem)
-        .output()
-        .expect("the runner starts");
-    assert!(
-        output.status.success(),
-        "run with --dem {dem:?} failed:\n{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
+    run_with_dem(bin, scene, out, &[], dem);
 }
 
 /// Every particle whose path keeps 3 diameters from every grain's axis beyond the grain's

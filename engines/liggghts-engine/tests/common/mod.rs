@@ -84,3 +84,23 @@ pub fn mpirun(ranks: usize) -> String {
     }
     format!("{} -np {ranks} {}", words.join(" "), engine().display())
 }
+
+/// Runs `scene` through the main workspace's runner (`bin`) into `out` with the DEM command
+/// `dem` and the runner's `extra` arguments; panics with the runner's log if the run fails.
+#[allow(dead_code)] // not every test file runs the runner
+pub fn run_with_dem(bin: &Path, scene: &Path, out: &Path, extra: &[&str], dem: &str) {
+    let output = std::process::Command::new(bin.join("cfddem-run"))
+        .arg(scene)
+        .arg("--out")
+        .arg(out)
+        .args(extra)
+        .arg("--dem")
+        .arg(dem)
+        .output()
+        .expect("the runner starts");
+    assert!(
+        output.status.success(),
+        "run with --dem {dem:?} failed:\n{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+}
