@@ -81,7 +81,10 @@
 //! nothing is allocated once it has grown). Each unordered pair of particles in the same or
 //! neighbouring cells is visited once, in a fixed order, with all its images summed; the force
 //! goes to i as +f and to j as -f, so Newton's third law holds exactly pair by pair and the
-//! result is bit-for-bit reproducible. There is no parallel reduction.
+//! result is bit-for-bit reproducible. There is no parallel reduction:
+//! `CoulombRepulsion::add_forces_parallel` (feature `parallel`) computes the pair forces of a
+//! window of cell pairs on rayon's pool into a buffer, in pass order, and sums them onto the
+//! particles on the calling thread in that order, so its bits are those of `add_forces`.
 
 use core::ops::{Index, IndexMut};
 
@@ -631,6 +634,123 @@ impl CoulombRepulsion {
         CoulombPassStats { candidate_pairs }
     }
 
+    /// [`Self::add_forces`] with the pair forces computed on rayon's current pool, bit for
+    /// bit the same result. The cell pairs are taken in windows of about [`PAIR_WINDOW`] particle
+    /// pairs: each window's pair forces go to a buffer in parallel, in pass order, then are
+    /// summed onto the particles in that order on the calling thread (so at most a window's
+    /// buffer is held). With one thread, or fewer than [`PARALLEL_FROM_PAIRS`] pairs, it is
+    /// `add_forces`.
+    #[cfg(feature = "parallel")]
+    pub fn add_forces_parallel<X: Point, F: IndexMut<usize, Output = f64>>(
+        &self,
+        positions: &[X],
+        charges: &[f64],
+        forces: &mut [F],
+        cells: &mut CoulombCells,
+    ) -> CoulombPassStats {
+        assert_eq!(positions.len(), charges.len(), "one charge per particle");
+        assert_eq!(positions.len(), forces.len(), "one force per particle");
+        cells.build(self, positions, charges);
+        let total = cells.grid.blocks(&mut cells.blocks);
+        let candidate_pairs = if rayon::current_num_threads() > 1 && total >= PARALLEL_FROM_PAIRS {
+            with_kernel!(self, |law, images| self
+                .accumulate_forces_parallel(law, images, cells));
+            total
+        } else {
+            with_kernel!(self, |law, images| self
+                .accumulate_forces(law, images, cells))
+        };
+        for (s, &i) in cells.order.iter().enumerate() {
+            let f = cells.force[s];
+            let out = &mut forces[i];
+            out[0] += f[0];
+            out[1] += f[1];
+            out[2] += f[2];
+        }
+        CoulombPassStats { candidate_pairs }
+    }
+
+    /// The force of one pair of sorted positions, N, on `a` (`b` receives its negative): what
+    /// both the serial and the parallel pass add.
+    #[inline(always)]
+    fn sorted_pair_force<L: RadialLaw, I: ImageRule>(
+        &self,
+        law: L,
+        images: I,
+        pos: &[[f64; 3]],
+        charge: &[f64],
+        a: usize,
+        b: usize,
+    ) -> Option<[f64; 3]> {
+        let qq = charge[a] * charge[b];
+        if qq == 0.0 {
+            return None;
+        }
+        let (pa, pb) = (pos[a], pos[b]);
+        let (f, _) = images.pair(self, law, [pa[0] - pb[0], pa[1] - pb[1], pa[2] - pb[2]]);
+        let s = self.coulomb_constant * qq;
+        Some([s * f[0], s * f[1], s * f[2]])
+    }
+
+    /// The parallel pass over `cells.blocks` (built by the caller).
+    #[cfg(feature = "parallel")]
+    fn accumulate_forces_parallel<L: RadialLaw + Sync, I: ImageRule + Sync>(
+        &self,
+        law: L,
+        images: I,
+        cells: &mut CoulombCells,
+    ) {
+        let CoulombCells {
+            pos,
+            charge,
+            force,
+            blocks,
+            pair_force,
+            ..
+        } = cells;
+        force.clear();
+        force.resize(pos.len(), [0.0; 3]);
+        let (pos, charge) = (&pos[..], &charge[..]);
+        let pair = |a: usize, b: usize| {
+            // A pair without charge adds nothing in the serial pass; +0 here adds nothing
+            // either (the sums start at +0 and so are never -0).
+            self.sorted_pair_force(law, images, pos, charge, a, b)
+                .unwrap_or([0.0; 3])
+        };
+        let mut first = 0;
+        while first < blocks.len() {
+            // The window: whole blocks, at least one, up to PAIR_WINDOW pairs.
+            let start = blocks[first].first;
+            let mut end = first + 1;
+            while end < blocks.len()
+                && blocks[end].first + blocks[end].pairs() - start <= PAIR_WINDOW
+            {
+                end += 1;
+            }
+            let window = &blocks[first..end];
+            let last = window[window.len() - 1];
+            pair_force.clear();
+            pair_force.resize((last.first + last.pairs() - start) as usize, [0.0; 3]);
+            compute_window(window, pair_force, &pair);
+            let mut k = 0;
+            for block in window {
+                block.for_each_pair(|a, b| {
+                    let f = pair_force[k];
+                    k += 1;
+                    let fa = &mut force[a];
+                    fa[0] += f[0];
+                    fa[1] += f[1];
+                    fa[2] += f[2];
+                    let fb = &mut force[b];
+                    fb[0] -= f[0];
+                    fb[1] -= f[1];
+                    fb[2] -= f[2];
+                });
+            }
+            first = end;
+        }
+    }
+
     fn accumulate_forces<L: RadialLaw, I: ImageRule>(
         &self,
         law: L,
@@ -647,15 +767,9 @@ impl CoulombRepulsion {
         force.clear();
         force.resize(pos.len(), [0.0; 3]);
         grid.for_each_pair(|a, b| {
-            let qq = charge[a] * charge[b];
-            if qq == 0.0 {
+            let Some(f) = self.sorted_pair_force(law, images, pos, charge, a, b) else {
                 return;
-            }
-            let pa = pos[a];
-            let pb = pos[b];
-            let (f, _) = images.pair(self, law, [pa[0] - pb[0], pa[1] - pb[1], pa[2] - pb[2]]);
-            let s = self.coulomb_constant * qq;
-            let f = [s * f[0], s * f[1], s * f[2]];
+            };
             let fa = &mut force[a];
             fa[0] += f[0];
             fa[1] += f[1];
@@ -796,6 +910,96 @@ pub struct CoulombCells {
     pos: Vec<[f64; 3]>,
     charge: Vec<f64>,
     force: Vec<[f64; 3]>,
+    /// The parallel pass: the cell pairs in pass order, and one window's pair forces, N.
+    #[cfg(feature = "parallel")]
+    blocks: Vec<CellBlock>,
+    #[cfg(feature = "parallel")]
+    pair_force: Vec<[f64; 3]>,
+}
+
+/// Particle pairs from which `CoulombRepulsion::add_forces_parallel` hands the pass to the
+/// pool: below it a hand-off costs more than a second thread saves (docs/BENCHMARKS.md,
+/// "The Coulomb pass on two threads").
+pub const PARALLEL_FROM_PAIRS: u64 = 4096;
+
+/// Particle pairs per window of the parallel pass: 1.5 MB of pair forces, about a core's L2.
+pub const PAIR_WINDOW: u64 = 1 << 16;
+
+/// One pair of cells the pass visits: sorted positions `a0..a1` against `b0..b1`, or the pairs
+/// within one cell when `b0 == a0`; `first` is the index of its first particle pair in the
+/// pass order.
+#[cfg(feature = "parallel")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct CellBlock {
+    a0: usize,
+    a1: usize,
+    b0: usize,
+    b1: usize,
+    first: u64,
+}
+
+#[cfg(feature = "parallel")]
+impl CellBlock {
+    fn within_one_cell(&self) -> bool {
+        self.b0 == self.a0
+    }
+
+    fn pairs(&self) -> u64 {
+        let n = (self.a1 - self.a0) as u64;
+        match self.within_one_cell() {
+            true => n * n.saturating_sub(1) / 2,
+            false => n * (self.b1 - self.b0) as u64,
+        }
+    }
+
+    /// The block's particle pairs in pass order (that of [`CellGrid::for_each_pair`]).
+    #[inline(always)]
+    fn for_each_pair(&self, mut visit: impl FnMut(usize, usize)) {
+        if self.within_one_cell() {
+            for i in self.a0..self.a1 {
+                for j in i + 1..self.a1 {
+                    visit(i, j);
+                }
+            }
+        } else {
+            for i in self.a0..self.a1 {
+                for j in self.b0..self.b1 {
+                    visit(i, j);
+                }
+            }
+        }
+    }
+}
+
+/// The pair forces of `blocks` into `out` (one entry per particle pair, in pass order), split
+/// in halves by pair count onto rayon's pool down to blocks of a few thousand pairs.
+#[cfg(feature = "parallel")]
+fn compute_window(
+    blocks: &[CellBlock],
+    out: &mut [[f64; 3]],
+    pair: &(impl Fn(usize, usize) -> [f64; 3] + Sync),
+) {
+    const LEAF_PAIRS: usize = 2048;
+    if blocks.len() > 1 && out.len() > LEAF_PAIRS {
+        let start = blocks[0].first;
+        let half = start + out.len() as u64 / 2;
+        let mid = blocks
+            .partition_point(|b| b.first < half)
+            .clamp(1, blocks.len() - 1);
+        let (lo, hi) = out.split_at_mut((blocks[mid].first - start) as usize);
+        rayon::join(
+            || compute_window(&blocks[..mid], lo, pair),
+            || compute_window(&blocks[mid..], hi, pair),
+        );
+        return;
+    }
+    let mut k = 0;
+    for block in blocks {
+        block.for_each_pair(|a, b| {
+            out[k] = pair(a, b);
+            k += 1;
+        });
+    }
 }
 
 #[derive(Debug, Clone, Default)]
@@ -958,6 +1162,56 @@ impl CellGrid {
             }
         }
         count
+    }
+}
+
+#[cfg(feature = "parallel")]
+impl CellGrid {
+    /// The cell pairs of [`Self::for_each_pair`], in its order, into `out` (cleared first),
+    /// each with the index of its first particle pair; returns the particle pairs in all.
+    fn blocks(&self, out: &mut Vec<CellBlock>) -> u64 {
+        out.clear();
+        let [nx, ny, nz] = self.dims;
+        let start = &self.cell_start;
+        let mut first = 0u64;
+        for cx in 0..nx {
+            let (bxs, kx) = neighbour_cells(cx, nx, self.periodic[0]);
+            for cy in 0..ny {
+                let (bys, ky) = neighbour_cells(cy, ny, self.periodic[1]);
+                for cz in 0..nz {
+                    let a = (cx * ny + cy) * nz + cz;
+                    let (a0, a1) = (start[a], start[a + 1]);
+                    if a0 == a1 {
+                        continue;
+                    }
+                    let (bzs, kz) = neighbour_cells(cz, nz, self.periodic[2]);
+                    for &bx in &bxs[..kx] {
+                        for &by in &bys[..ky] {
+                            for &bz in &bzs[..kz] {
+                                let b = (bx * ny + by) * nz + bz;
+                                if b < a {
+                                    continue;
+                                }
+                                let (b0, b1) = (start[b], start[b + 1]);
+                                let block = CellBlock {
+                                    a0,
+                                    a1,
+                                    b0,
+                                    b1,
+                                    first,
+                                };
+                                let pairs = block.pairs();
+                                if pairs > 0 {
+                                    out.push(block);
+                                    first += pairs;
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        first
     }
 }
 
@@ -1417,6 +1671,48 @@ mod tests {
             let mut f2 = vec![[0.0; 3]; pos.len()];
             assert_eq!(c.add_forces(&pos, &q, &mut f2, &mut cells), stats);
             assert_eq!(f, f2);
+        }
+    }
+
+    /// The parallel pass is the serial pass bit for bit, on two threads, over several windows
+    /// (about 2e6 pairs), for every image rule, bare and screened, with an uncharged particle
+    /// among them; and a set below the hand-off threshold as well.
+    #[cfg(feature = "parallel")]
+    #[test]
+    fn the_parallel_pass_is_the_serial_pass_bit_for_bit() {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        for (n, seed) in [(3000, 7), (40, 8)] {
+            let (pos, mut q) = random_set(n, [0.6e-3, 1.2e-3, 0.05e-3], seed);
+            q[n / 2] = 0.0;
+            for images in [
+                CoulombImages::Sum,
+                CoulombImages::Nearest,
+                CoulombImages::FreeSpace,
+            ] {
+                for debye in [None, Some(50e-6)] {
+                    let c = rep_with(0.2e-3, debye, SLAB, images, 1.0);
+                    let mut serial = vec![[0.0; 3]; n];
+                    let s = c.add_forces(&pos, &q, &mut serial, &mut CoulombCells::new());
+                    let mut cells = CoulombCells::new();
+                    let mut parallel = vec![[0.0; 3]; n];
+                    let p =
+                        pool.install(|| c.add_forces_parallel(&pos, &q, &mut parallel, &mut cells));
+                    assert_eq!(s, p, "{n} {images:?} {debye:?}");
+                    if n > 1000 {
+                        assert!(s.candidate_pairs > 4 * PAIR_WINDOW, "{s:?}");
+                    } else {
+                        assert!(s.candidate_pairs < PARALLEL_FROM_PAIRS, "{s:?}");
+                    }
+                    let bits = |f: &[[f64; 3]]| {
+                        f.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>()
+                    };
+                    assert!(bits(&serial) == bits(&parallel), "{n} {images:?} {debye:?}");
+                    assert!(serial.iter().filter(|f| f[0] != 0.0).count() > n / 2);
+                }
+            }
         }
     }
 

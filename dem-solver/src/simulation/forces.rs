@@ -142,7 +142,7 @@ where
         if first == 0 {
             // Every pair: the cell-list pass, into a buffer of its own.
             let mut f = vec![Vector3::zeros(); x.len()];
-            let stats = model.add_forces(x, q, &mut f, &mut scratch.coulomb_cells);
+            let stats = model.add_forces_parallel(x, q, &mut f, &mut scratch.coulomb_cells);
             counters.coulomb_list_builds += 1;
             counters.coulomb_pair_evaluations += stats.candidate_pairs;
             for (total, c) in state.force.iter_mut().zip(&f) {
@@ -275,7 +275,8 @@ fn coulomb_forces(
     if state.coulomb_age >= params.coulomb_every_steps - 1 || state.coulomb_force.len() != n {
         state.coulomb_force.clear();
         state.coulomb_force.resize(n, Vector3::zeros());
-        let stats = model.add_forces(
+        // On the pool when it has threads to spare; the same bits either way.
+        let stats = model.add_forces_parallel(
             &state.particles.position,
             &state.charges,
             &mut state.coulomb_force,
