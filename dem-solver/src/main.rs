@@ -25,18 +25,21 @@ struct Args {
 fn main() -> ExitCode {
     init_logging();
     let args = Args::parse();
-    if let Some(n) = args.threads {
-        if let Err(e) = rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build_global()
-        {
-            eprintln!("dem-solver: error: --threads {n}: {e}");
+    // The whole run on the pool: a parallel pass then starts on a worker, which takes its
+    // share at once, instead of waking the pool from outside and sleeping until it is done.
+    let pool = match rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads.unwrap_or(0))
+        .build()
+    {
+        Ok(pool) => pool,
+        Err(e) => {
+            eprintln!("dem-solver: error: --threads: {e}");
             return ExitCode::FAILURE;
         }
-    }
+    };
     exit_code(
         dem_solver::run::ENGINE_NAME,
-        dem_solver::run(&args.engine),
+        pool.install(|| dem_solver::run(&args.engine)),
         |e| {
             matches!(
                 e,

@@ -90,6 +90,8 @@ fn run(
         .unwrap();
     pool.install(|| {
         let mut sim = DemSimulation::from_scene(&scene).unwrap();
+        // The parallel contact pass, not only the fused one a list this short gets by default.
+        sim.params.parallel_from_pairs = 0;
         let mut contacts = 0;
         for n in 0..150 {
             sim.advance_interval(n).unwrap();

@@ -194,9 +194,11 @@ pub(super) fn contact_pass<N: ContactModel + Sync, W: WallModel, S: Sizes>(
         count_walls::<W>(scratch, walls);
         return Ok(());
     };
-    // One thread, and a list of every particle (always so after the refresh): the walls in the
-    // same loop, so each particle's position, force and torque are read once.
-    let one_thread = rayon::current_num_threads() == 1;
+    // One thread (or a list too short to share), and a list of every particle (always so after
+    // the refresh): the walls in the same loop, so each particle's position, force and torque
+    // are read once.
+    let one_thread =
+        rayon::current_num_threads() == 1 || nl.pairs.len() < params.parallel_from_pairs;
     let p = &state.particles;
     let fused = one_thread && nl.start.len() == p.len() + 1;
     let (image, dt) = (MinimumImage::new(&params.periods), params.dt_s);

@@ -8,6 +8,13 @@ use nalgebra::Vector3;
 /// and boundaries"; LIGGGHTS' usual 0.1 d).
 pub const SKIN_FRACTION: f64 = 0.1;
 
+/// Listed pairs from which a pool of more than one thread computes the contact pass in
+/// parallel (pairs into a buffer, then summed in pair order, with the walls in a pass of their
+/// own); a shorter list is passed fused on the calling thread, where the two-pass version with
+/// its two hand-offs per step costs more than the second thread saves. Both give the same bits.
+/// Measured in docs/BENCHMARKS.md, "Two threads for the DEM of one case".
+pub const PARALLEL_CONTACTS_FROM_PAIRS: usize = 100_000;
+
 /// Where and how fast particles are inserted (`[dem.insertion]`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct InsertionParams {
@@ -71,6 +78,9 @@ pub struct DemParameters {
     pub density_kg_m3: f64,
     /// Particle insertion, if the scene has it.
     pub insertion: Option<InsertionParams>,
+    /// Listed pairs from which the contact pass runs on the pool
+    /// ([`PARALLEL_CONTACTS_FROM_PAIRS`]; tests lower it to cover the parallel version).
+    pub parallel_from_pairs: usize,
 }
 
 impl DemParameters {
@@ -115,6 +125,7 @@ impl DemParameters {
                     .into(),
                 seed: i.seed,
             }),
+            parallel_from_pairs: PARALLEL_CONTACTS_FROM_PAIRS,
         }
     }
 }
