@@ -159,6 +159,9 @@ pub(crate) struct World {
 pub(crate) struct Scratch {
     /// Per-pair results of the parallel contact pass.
     pub pair_out: Vec<PairOut>,
+    /// Each particle's wall contacts of the parallel contact pass: (force, torque) in wall
+    /// order, added after its pair forces.
+    pub wall_out: Vec<Vec<(Vector3<f64>, Vector3<f64>)>>,
     /// The Coulomb pass's cell list.
     pub coulomb_cells: CoulombCells,
     /// The walls each particle can touch before the neighbour list is rebuilt (those within

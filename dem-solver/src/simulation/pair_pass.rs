@@ -242,20 +242,45 @@ pub(super) fn contact_pass<N: ContactModel + Sync, W: WallModel, S: Sizes>(
             torque[i] = ti;
         }
     } else {
-        // Each pair into `pair_out` in parallel, then summed in pair order on one thread.
+        // Each pair into `pair_out` and each particle's walls into `wall_out` in parallel (one
+        // hand-off to the pool a step), then summed on one thread: the pairs in pair order, then
+        // each particle's walls in wall order, as the fused loop and the wall pass add them.
         let pair_out = &mut scratch.pair_out;
         pair_out.resize(nl.pairs.len(), PairOut::default());
-        nl.pairs
-            .par_iter()
-            .zip(nl.states.par_iter_mut())
-            .zip(pair_out.par_iter_mut())
-            .with_min_len(512)
-            .for_each(|((pair, state), out)| {
-                let (i, j) = (pair.i as usize, pair.j as usize);
-                let s = sizes.pair(p, i, j);
-                let law = model.get(sizes.material(p, i), sizes.material(p, j));
-                *out = pair_contact(law, &Body::of(p, i), p, j, &s, &image, dt, state);
-            });
+        let wall_out = &mut scratch.wall_out;
+        wall_out.resize_with(p.len(), Vec::new);
+        let near = (&scratch.wall_near_start[..], &scratch.wall_near[..]);
+        let wall_pass = WallPass::with_near(wall_model, world, params, near, p.len());
+        let wall_states = &mut state.wall_states;
+        let pairs = || {
+            nl.pairs
+                .par_iter()
+                .zip(nl.states.par_iter_mut())
+                .zip(pair_out.par_iter_mut())
+                .with_min_len(512)
+                .for_each(|((pair, state), out)| {
+                    let (i, j) = (pair.i as usize, pair.j as usize);
+                    let s = sizes.pair(p, i, j);
+                    let law = model.get(sizes.material(p, i), sizes.material(p, j));
+                    *out = pair_contact(law, &Body::of(p, i), p, j, &s, &image, dt, state);
+                })
+        };
+        let walls = || -> u64 {
+            if !W::PRESENT {
+                return 0;
+            }
+            wall_states
+                .par_iter_mut()
+                .zip(wall_out.par_iter_mut())
+                .enumerate()
+                .with_min_len(256)
+                .map(|(i, (states, out))| {
+                    out.clear();
+                    wall_pass.each(p, i, &p.position[i], states, |f, t| out.push((f, t)))
+                })
+                .sum()
+        };
+        walls_evaluated = rayon::join(pairs, walls).1;
         for (k, (pair, out)) in nl.pairs.iter().zip(pair_out.iter()).enumerate() {
             note_overlap(&mut worst, out.overlap_ratio, k, limit);
             pairs_evaluated += u64::from(out.evaluated);
@@ -268,6 +293,14 @@ pub(super) fn contact_pass<N: ContactModel + Sync, W: WallModel, S: Sizes>(
             force[j] -= out.force;
             torque[i] -= out.n_cross_f * s.r_i;
             torque[j] -= out.n_cross_f * s.r_j;
+        }
+        if W::PRESENT {
+            for (i, out) in scratch.wall_out.iter().enumerate() {
+                for (f, t) in out {
+                    force[i] += f;
+                    torque[i] += t;
+                }
+            }
         }
     }
     let overlap = worst.map(|(ratio, k)| {
@@ -285,22 +318,16 @@ pub(super) fn contact_pass<N: ContactModel + Sync, W: WallModel, S: Sizes>(
     if N::COHESIVE {
         counters.cohesion_evaluations += pairs_evaluated;
     }
-    if fused {
-        if W::PRESENT {
-            counters.wall_contact_evaluations += walls_evaluated;
-            if W::COHESIVE {
-                counters.cohesion_evaluations += walls_evaluated;
-            }
+    if W::PRESENT {
+        counters.wall_contact_evaluations += walls_evaluated;
+        if W::COHESIVE {
+            counters.cohesion_evaluations += walls_evaluated;
         }
-        scratch.cost.split(match W::PRESENT {
-            true => DemPhase::ContactsAndWalls,
-            false => DemPhase::Contacts,
-        });
-    } else {
-        scratch.cost.split(DemPhase::Contacts);
-        let walls = wall_contacts(wall_model, world, params, state, scratch);
-        count_walls::<W>(scratch, walls);
     }
+    scratch.cost.split(match W::PRESENT {
+        true => DemPhase::ContactsAndWalls,
+        false => DemPhase::Contacts,
+    });
     overlap.map_or(Ok(()), Err)
 }
 

@@ -9,11 +9,13 @@ use nalgebra::Vector3;
 pub const SKIN_FRACTION: f64 = 0.1;
 
 /// Listed pairs from which a pool of more than one thread computes the contact pass in
-/// parallel (pairs into a buffer, then summed in pair order, with the walls in a pass of their
-/// own); a shorter list is passed fused on the calling thread, where the two-pass version with
-/// its two hand-offs per step costs more than the second thread saves. Both give the same bits.
-/// Measured in docs/BENCHMARKS.md, "Two threads for the DEM of one case".
-pub const PARALLEL_CONTACTS_FROM_PAIRS: usize = 100_000;
+/// parallel (pairs into a buffer and each particle's walls into its own, in one hand-off to
+/// the pool a step, then summed in pair order and wall order); a shorter list is passed fused
+/// on the calling thread, where a hand-off would cost more than the second thread saves. Both
+/// give the same bits. On two idle cores the parallel pass is the faster one from case 1's 806
+/// particles up (docs/BENCHMARKS.md, "Two threads for the DEM of one case"); below that it is
+/// not measured, and a few particles early in a case stay on one thread.
+pub const PARALLEL_CONTACTS_FROM_PAIRS: usize = 1024;
 
 /// Where and how fast particles are inserted (`[dem.insertion]`).
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -59,8 +59,24 @@ impl<'a, M: ContactModel> WallPass<'a, M> {
         scratch: &'a Scratch,
         n: usize,
     ) -> Self {
-        let near = (scratch.wall_near_start.len() == n + 1)
-            .then_some((&scratch.wall_near_start[..], &scratch.wall_near[..]));
+        Self::with_near(
+            model,
+            world,
+            params,
+            (&scratch.wall_near_start, &scratch.wall_near),
+            n,
+        )
+    }
+
+    /// [`Self::new`] from the scratch's `wall_near_start` and `wall_near` alone.
+    pub fn with_near(
+        model: &'a LawTable<M>,
+        world: &'a World,
+        params: &DemParameters,
+        (start, near): (&'a [u32], &'a [u16]),
+        n: usize,
+    ) -> Self {
+        let near = (start.len() == n + 1).then_some((start, near));
         Self {
             model,
             walls: &world.walls,
@@ -83,6 +99,23 @@ impl<'a, M: ContactModel> WallPass<'a, M> {
         states: &mut Vec<(u16, ContactState)>,
         force: &mut Vector3<f64>,
         torque: &mut Vector3<f64>,
+    ) -> u64 {
+        self.each(p, i, x, states, |f, t| {
+            *force += f;
+            *torque += t;
+        })
+    }
+
+    /// [`Self::add`], handing each wall contact's force and torque on `i` to `apply` in wall
+    /// order instead.
+    #[inline(always)]
+    pub fn each(
+        &self,
+        p: &ParticleSet,
+        i: usize,
+        x: &Vector3<f64>,
+        states: &mut Vec<(u16, ContactState)>,
+        mut apply: impl FnMut(Vector3<f64>, Vector3<f64>),
     ) -> u64 {
         let mut evaluated = 0;
         let (r, material) = (p.radius[i], p.material[i] as usize);
@@ -123,10 +156,7 @@ impl<'a, M: ContactModel> WallPass<'a, M> {
             });
             evaluated += 1;
             match model.force(&geometry, &mut states[s].1, self.dt) {
-                Some(ContactForce { force_n: f, .. }) => {
-                    *force += f;
-                    *torque += (nrm * -r).cross(&f);
-                }
+                Some(ContactForce { force_n: f, .. }) => apply(f, (nrm * -r).cross(&f)),
                 None => {
                     states.swap_remove(s);
                 }
