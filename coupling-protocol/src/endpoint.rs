@@ -133,6 +133,8 @@ pub struct CouplingEndpoint<Tx: FramedRecord, Rx: FramedRecord> {
     link: Link<Tx, Rx>,
     recorder: Option<ExchangeRecorder>,
     scratch: Vec<Tx>,
+    /// Time spent waking the peer after each send ([`Self::notify_time`]).
+    notifying: Duration,
 }
 
 enum Link<Tx: FramedRecord, Rx: FramedRecord> {
@@ -234,6 +236,7 @@ impl<Tx: FramedRecord, Rx: FramedRecord> OpenEndpoint<Tx, Rx> {
             link,
             recorder,
             scratch: Vec::new(),
+            notifying: Duration::ZERO,
         })
     }
 
@@ -253,6 +256,13 @@ impl<Tx: FramedRecord, Rx: FramedRecord> CouplingEndpoint<Tx, Rx> {
     /// The current coupling step n.
     pub fn step(&self) -> u64 {
         self.step
+    }
+
+    /// Wall time spent so far in waking the peer after each send. The peer's wake-up can take
+    /// this engine's core until the scheduler moves one of the two (docs/BENCHMARKS.md, "The
+    /// fluid's send"), so this is time the sender waited for its peer, not its own work.
+    pub fn notify_time(&self) -> Duration {
+        self.notifying
     }
 
     /// Sends this role's message of the current step: `len` records, the i-th written in place
@@ -276,7 +286,8 @@ impl<Tx: FramedRecord, Rx: FramedRecord> CouplingEndpoint<Tx, Rx> {
         let keep = self.recorder.is_some() || matches!(self.link, Link::Replay(_));
         match &mut self.link {
             Link::Live(live) => {
-                live.send_data(header, len, fill, keep.then_some(&mut self.scratch))?
+                self.notifying +=
+                    live.send_data(header, len, fill, keep.then_some(&mut self.scratch))?
             }
             Link::Replay(_) => {
                 self.scratch.clear();
@@ -510,7 +521,7 @@ impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
         len: usize,
         fill: impl FnMut(usize) -> Tx,
         keep: Option<&mut Vec<Tx>>,
-    ) -> Result<(), CouplingError> {
+    ) -> Result<Duration, CouplingError> {
         let mut sample = self
             .ports
             .data_pub
@@ -523,11 +534,12 @@ impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
             keep.extend_from_slice(sample.payload());
         }
         sample.send().map_err(transport("send"))?;
+        let t0 = Instant::now();
         self.ports
             .notifier
             .notify()
             .map_err(transport("notify the peer"))?;
-        Ok(())
+        Ok(t0.elapsed())
     }
 
     fn send_control(&self, kind: ControlKind, step: u64, reason: &str) {

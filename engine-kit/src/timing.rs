@@ -72,6 +72,10 @@ impl Phase {
 pub struct EngineCost {
     pub phases: Vec<Phase>,
     pub counters: BTreeMap<String, u64>,
+    /// Wall time the engine spent outside `exchange` in waking its peer after a send, s (the
+    /// endpoint's `notify_time`, for an engine that sends within `advance`): counted with the
+    /// exchanges as waiting, since the peer's wake-up can hold this engine's core meanwhile.
+    pub sending_s: f64,
 }
 
 /// One engine's step loop, in seconds of wall time.
@@ -181,11 +185,13 @@ impl LoopClock {
     /// [`OTHER`]'s).
     pub(crate) fn finish(&self, cost: Option<EngineCost>, peer: bool) -> LoopTiming {
         let loop_s = self.started.elapsed().as_secs_f64();
-        let waiting_s = self.waiting.as_secs_f64();
+        let sending_s = cost.as_ref().map_or(0.0, |c| c.sending_s);
+        let waiting_s = self.waiting.as_secs_f64() + sending_s;
         let (phases, counters) = match cost {
             Some(EngineCost {
                 mut phases,
                 counters,
+                ..
             }) => {
                 if self.checkpoints_written > 0 {
                     phases.push(Phase::counted(
@@ -269,6 +275,28 @@ mod tests {
         assert_eq!(t.phases, None);
     }
 
+    /// The time an engine reports of waking its peer outside the exchanges is waiting, in the
+    /// coupling-wait phase, and not busy.
+    #[test]
+    fn the_engines_sending_is_waiting() {
+        let mut clock = LoopClock::start();
+        clock.waiting(|| std::thread::sleep(Duration::from_millis(10)));
+        std::thread::sleep(Duration::from_millis(40));
+        let cost = EngineCost {
+            sending_s: 0.030,
+            ..EngineCost::default()
+        };
+        let t = clock.finish(Some(cost), true);
+        assert!(t.waiting_s >= 0.040, "{t:?}");
+        assert!(
+            t.busy_s >= 0.010 && t.busy_s < t.loop_s - 0.040 + 1e-9,
+            "{t:?}"
+        );
+        let phases = t.phases.unwrap();
+        let wait = phases.iter().find(|p| p.name == COUPLING_WAIT).unwrap();
+        assert_eq!(wait.seconds, t.waiting_s);
+    }
+
     /// The engine's phases (two sleeps it timed), the checkpoint, the wait and the rest add up
     /// to the loop time, and the rest is what nobody timed (a third sleep).
     #[test]
@@ -290,6 +318,7 @@ mod tests {
                 Phase::timed("b", b.as_secs_f64()),
             ],
             counters: BTreeMap::from([("model_evaluations".to_owned(), 0)]),
+            sending_s: 0.0,
         };
         let t = clock.finish(Some(cost), true);
         let phases = t.phases.clone().unwrap();

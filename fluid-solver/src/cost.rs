@@ -44,9 +44,11 @@ pub struct FluidCost {
     pub correction_s: f64,
     /// The rest of a fluid step: the stable step (CFL), the sampler's pressure gradients.
     pub step_rest_s: f64,
-    /// Sampling the flow at the particles and sending the samples (the notification of the
-    /// peer included).
+    /// Sampling the flow at the particles and writing the samples into the shared memory.
     pub sampling: Duration,
+    /// Waking the DEM after the samples are sent: waiting, not the fluid's work
+    /// (`EngineCost::sending_s`).
+    pub sending: Duration,
     /// The fluid's CSV and VTK outputs, with the per-step balance checks and diagnostics.
     pub output: Duration,
     /// Particles sampled.
@@ -106,7 +108,7 @@ impl FluidCost {
             ]);
         }
         phases.push(Phase::counted(
-            "sampling and send",
+            "sampling",
             self.sampling.as_secs_f64(),
             self.samples,
             "particles sampled",
@@ -127,6 +129,10 @@ impl FluidCost {
             ]
             .map(|(k, v)| (k.to_owned(), v)),
         );
-        EngineCost { phases, counters }
+        EngineCost {
+            phases,
+            counters,
+            sending_s: self.sending.as_secs_f64(),
+        }
     }
 }

@@ -358,9 +358,11 @@ impl FluidEngine {
     }
 
     fn answer(&mut self, n: u64, link: &mut FluidEndpoint) -> Result<(), FluidError> {
-        let t0 = Instant::now();
+        let (t0, woken) = (Instant::now(), link.notify_time());
         send_samples(link, &mut self.model, &self.particles, n + 1, self.dt)?;
-        self.cost.sampling += t0.elapsed();
+        let waking = link.notify_time() - woken;
+        self.cost.sampling += t0.elapsed() - waking;
+        self.cost.sending += waking;
         self.cost.samples += self.particles.len() as u64;
         Ok(())
     }

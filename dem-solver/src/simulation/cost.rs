@@ -170,7 +170,12 @@ impl DemCost {
             ]
             .map(|(k, v)| (k.to_owned(), v)),
         );
-        EngineCost { phases, counters }
+        // The particles go out within the exchange, whose time the loop counts as waiting.
+        EngineCost {
+            phases,
+            counters,
+            sending_s: 0.0,
+        }
     }
 }
 

@@ -499,7 +499,11 @@ impl Engine for LiggghtsEngine {
             ]
             .map(|(k, v)| (k.to_owned(), v)),
         );
-        Some(EngineCost { phases, counters })
+        Some(EngineCost {
+            phases,
+            counters,
+            sending_s: 0.0,
+        })
     }
 }
 
