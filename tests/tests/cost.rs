@@ -106,7 +106,8 @@ fn check_phases(run: &serde_json::Value, side: &str) {
 fn cohesion_is_evaluated_only_in_a_scene_with_cohesion() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    // Two force-pass threads, whatever the machine's cores: the walls are a pass of their own.
+    // Two force-pass threads, whatever the machine's cores, and one below: the counts must not
+    // depend on the thread count.
     let threads = |n: u32| format!("{} --threads {n}", bin("dem-solver").display());
     let two = threads(2);
     let two = ["--dem", two.as_str()];
@@ -136,10 +137,13 @@ fn cohesion_is_evaluated_only_in_a_scene_with_cohesion() {
     assert!(counter(&hertz, "dem", "pair_contact_evaluations") < 500);
     // The log's table, and a dry run has no fluid row.
     assert!(log.contains("cost breakdown"), "{log}");
-    assert!(log.contains("run-case:   dem    contacts "), "{log}");
-    assert!(log.contains("run-case:   dem    walls "), "{log}");
+    assert!(
+        log.contains("run-case:   dem    contacts and walls "),
+        "{log}"
+    );
+    assert!(!log.contains("run-case:   dem    walls "), "{log}");
     assert!(!log.contains("run-case:   fluid "), "{log}");
-    // On one thread the walls go with the pairs in one pass, one phase; the run is the same
+    // On one thread as on two the walls go with the pairs, in one phase; the run is the same
     // (bitwise, docs/DEM.md), so it evaluates the same contacts.
     let one = threads(1);
     let (one, log) = run_with(&jkr_scene, d, "one", &["--dem", one.as_str()]);
