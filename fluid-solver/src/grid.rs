@@ -681,7 +681,13 @@ impl FluidGrid {
                 for (s, step) in [-1isize, 1].into_iter().enumerate() {
                     let mut q = r;
                     q[d] += step;
-                    if !layout.is_real(q) || !in_solid[layout.index(q)] {
+                    // Across a periodic side the neighbour is its image (a grain cut by the
+                    // side is solid on both); `q` itself stays unwrapped for the geometry.
+                    let mut image = q;
+                    if self.periodic[d] {
+                        image[d] = image[d].rem_euclid(layout.dims[d] as isize);
+                    }
+                    if !layout.is_real(image) || !in_solid[layout.index(image)] {
                         continue;
                     }
                     let theta = match self.treatment {

@@ -110,6 +110,57 @@ fn periodic_poiseuille_is_second_order_with_grid_walls_and_cut_cell_walls() {
     }
 }
 
+/// The same flow between walls at y = 0 and y = H on a box periodic along y too, ly = H + 2 h:
+/// the solid is one box, H < y < ly, so the wall at y = 0 is the periodic image of its far
+/// face: the fluid nodes next to it find their solid neighbour across the periodic side.
+fn poiseuille_across_a_periodic_side(n: usize, treatment: WallTreatment) -> f64 {
+    let h = H / n as f64;
+    let spec = GridSpec {
+        origin_m: Point3::origin(),
+        length_m: [4.0 * h, H + 2.0 * h, h],
+        cells: [4, n + 2, 1],
+        sides: [
+            [Side::Periodic; 2],
+            [Side::Periodic; 2],
+            [Side::Periodic; 2],
+        ],
+        solids: vec![Solid::Box {
+            min_m: Point3::new(-1.0, H, -1.0),
+            max_m: Point3::new(1.0, H + 2.0 * h, 1.0),
+        }],
+        treatment,
+    };
+    let (grid, st) = steady(&spec, &params(-G));
+    let umax = G * H * H / (8.0 * MU);
+    let exact = |y: f64| {
+        if y > 0.0 && y < H {
+            G / (2.0 * MU) * y * (H - y)
+        } else {
+            0.0
+        }
+    };
+    profile_error(&grid, &st, 0, exact, umax)
+}
+
+/// A wall whose solid lies across a periodic side (a grain cut by the side, or a channel
+/// wall on it) holds the flow as a wall inside the box does: on walls at grid faces the error
+/// against the parabola is that of walls on the domain sides (the same discretisation),
+/// whichever treatment. Without the solid's image the nodes next to y = 0 saw a free node
+/// there and the channel carried 9 % more (docs/FLUID.md).
+#[test]
+fn a_wall_across_a_periodic_side_holds_the_flow_like_a_wall_inside() {
+    for treatment in [WallTreatment::Staircase, WallTreatment::CutCell] {
+        let n = 20;
+        let (_, sides) = poiseuille(n, WallTreatment::CutCell, None);
+        let across = poiseuille_across_a_periodic_side(n, treatment);
+        println!("Poiseuille with a wall across the periodic side, {treatment:?}: error {across:.3e} (walls on the sides: {sides:.3e})");
+        assert!(
+            across < 2.0 * sides + 1e-9,
+            "{treatment:?}: error {across:e} against {sides:e} with walls on the sides"
+        );
+    }
+}
+
 #[test]
 fn staircase_walls_are_first_order_on_the_same_poiseuille_flow() {
     let (hs, es): (Vec<f64>, Vec<f64>) = [10, 20, 40]
