@@ -54,9 +54,12 @@ fn the_code_saturne_engine_and_dem_solver_reach_the_stokes_terminal_velocity() {
 /// A finite-volume flow computed by Code_Saturne: plane Poiseuille flow between the walls of
 /// `cases/engines/poiseuille-channel.toml` (periodic along x and z, driven by the uniform
 /// gradient `driving_pressure_gradient_pa_m`), which exercises the mesh, the face joining,
-/// the walls, the driving source and the sampling. The neutrally buoyant particle on the
-/// centre line must move at the analytic centre-line velocity u_max = -G H^2 / (8 mu) within
-/// 1 % (10 cells across the channel; measured 0.07 %, as fluid-solver's on the same grid).
+/// the walls, the driving source and the sampling; and the same channel walled by solid cells
+/// (`poiseuille-obstacle.toml`: a box obstacle, one wall on its cells' faces and one on the
+/// periodic side whose image cells are solid), which exercises the staircase mesh of the
+/// solids. The neutrally buoyant particle on the centre line must move at the analytic
+/// centre-line velocity u_max = -G H^2 / (8 mu) within 1 % (10 cells across the channel;
+/// measured -0.07 % both ways, as fluid-solver's on the same grids).
 #[test]
 fn the_code_saturne_engine_carries_a_particle_at_the_poiseuille_centre_line_velocity() {
     let Some(engine) = code_saturne_engine(
@@ -65,30 +68,33 @@ fn the_code_saturne_engine_carries_a_particle_at_the_poiseuille_centre_line_velo
         return;
     };
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("run");
-    let scene = case("engines/poiseuille-channel.toml");
-    let o = run_case(&[
-        scene.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--run-id",
-        "poiseuille-cs",
-        "--fluid",
-        engine.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let (g, h, mu) = (1000.0, 0.2e-3, 1e-3);
-    let u_max = g * h * h / (8.0 * mu);
-    let last = last_rows(&read_particles(&out.join("particles.csv")));
-    assert_eq!(last.len(), 1);
-    let rel = (last[0].velocity[0] - u_max).abs() / u_max;
-    assert!(
-        rel < 0.01,
-        "v_x = {} vs Poiseuille {u_max} ({:.3} %)",
-        last[0].velocity[0],
-        rel * 100.0
-    );
-    assert!(shm_leftovers("poiseuille-cs").is_empty());
+    for walls in ["channel", "obstacle"] {
+        let out = dir.path().join(walls);
+        let scene = case(&format!("engines/poiseuille-{walls}.toml"));
+        let run_id = format!("poiseuille-cs-{walls}");
+        let o = run_case(&[
+            scene.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--run-id",
+            &run_id,
+            "--fluid",
+            engine.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{walls}: {}", stderr(&o));
+        let (g, h, mu) = (1000.0, 0.2e-3, 1e-3);
+        let u_max = g * h * h / (8.0 * mu);
+        let last = last_rows(&read_particles(&out.join("particles.csv")));
+        assert_eq!(last.len(), 1);
+        let rel = (last[0].velocity[0] - u_max).abs() / u_max;
+        assert!(
+            rel < 0.01,
+            "{walls}: v_x = {} vs Poiseuille {u_max} ({:.3} %)",
+            last[0].velocity[0],
+            rel * 100.0
+        );
+        assert!(shm_leftovers(&run_id).is_empty());
+    }
 }
 
 /// The engine on 2 MPI ranks (`CFDDEM_CS_RANKS=2`: Code_Saturne partitions the mesh, rank 0
@@ -213,5 +219,166 @@ fn the_code_saturne_engine_refuses_what_it_cannot_run() {
     );
     for id in ["cs-bad", "cs-shear", "cs-pack", "cs-cut"] {
         assert!(shm_leftovers(id).is_empty(), "{id}");
+    }
+}
+
+/// The processes whose parent is `pid`, with their command names (`/proc/PID/stat`).
+fn children(pid: u32) -> Vec<(u32, String)> {
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(child) = entry.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(stat) = std::fs::read_to_string(format!("/proc/{child}/stat")) else {
+            continue;
+        };
+        // pid (comm) state ppid ...: comm may hold spaces, so split after the last ')'.
+        let (Some(open), Some(close)) = (stat.find('('), stat.rfind(')')) else {
+            continue;
+        };
+        let ppid = stat[close + 1..].split_whitespace().nth(1);
+        if ppid.and_then(|p| p.parse::<u32>().ok()) == Some(pid) {
+            out.push((child, stat[open + 1..close].to_owned()));
+        }
+    }
+    out
+}
+
+/// The processes below `pid` (children, grandchildren, ...), with their command names.
+fn descendants(pid: u32) -> Vec<(u32, String)> {
+    let mut all = children(pid);
+    let mut k = 0;
+    while k < all.len() {
+        let below = children(all[k].0);
+        all.extend(below);
+        k += 1;
+    }
+    all
+}
+
+/// The MPI rank of process `pid` (OpenMPI's OMPI_COMM_WORLD_RANK), if it has one.
+fn mpi_rank(pid: u32) -> Option<u32> {
+    let env = std::fs::read(format!("/proc/{pid}/environ")).ok()?;
+    env.split(|&b| b == 0).find_map(|v| {
+        std::str::from_utf8(v)
+            .ok()?
+            .strip_prefix("OMPI_COMM_WORLD_RANK=")?
+            .parse()
+            .ok()
+    })
+}
+
+/// A runner a test started, stopped with SIGTERM (it stops its engines) if the test fails
+/// before the runner ends, so that a failed test leaves no run behind.
+struct Runner(std::process::Child);
+
+impl Drop for Runner {
+    fn drop(&mut self) {
+        if let Ok(None) = self.0.try_wait() {
+            // SAFETY: a signal to the runner this test started, which has not been reaped.
+            unsafe { libc::kill(self.0.id() as libc::pid_t, libc::SIGTERM) };
+            let _ = self.0.wait();
+        }
+    }
+}
+
+/// A Code_Saturne solver killed mid-run (SIGKILL) stops the run as a killed fluid-solver does
+/// (tests/tests/foundation.rs): the runner exits non-zero within 10 s, naming the fluid side,
+/// the DEM says its peer died, nothing of the run outlives it, and it leaves no shared-memory
+/// file. The same for the second of two MPI ranks, which does not speak the protocol (MPI ends
+/// the job). The other way round, a killed DEM ends the Code_Saturne solver: the coupling
+/// library reports the dead peer to the user sources, which stop the solver with that error.
+#[test]
+fn a_killed_code_saturne_solver_or_dem_stops_the_run_within_seconds() {
+    let Some(engine) =
+        code_saturne_engine("a_killed_code_saturne_solver_or_dem_stops_the_run_within_seconds")
+    else {
+        return;
+    };
+    bin("cfddem-run");
+    let dir = tempfile::tempdir().unwrap();
+    let scene = case("engines/poiseuille-channel.toml");
+    for (victim, ranks) in [("fluid", "1"), ("dem", "1"), ("fluid", "2")] {
+        let out = dir.path().join(format!("{victim}-{ranks}"));
+        let run_id = format!("kill-cs-{victim}-{ranks}");
+        let mut runner = Runner(
+            Command::new(root().join("scripts/run-case"))
+                .args([scene.to_str().unwrap(), "--duration", "100", "--out"])
+                .arg(&out)
+                .args(["--run-id", &run_id, "--fluid", engine.to_str().unwrap()])
+                .env("CFDDEM_CS_RANKS", ranks)
+                // A file, not a pipe: nobody reads the log before the runner ends.
+                .stderr(std::fs::File::create(dir.path().join(format!("{run_id}.log"))).unwrap())
+                .spawn()
+                .unwrap(),
+        );
+        let log = || std::fs::read_to_string(dir.path().join(format!("{run_id}.log"))).unwrap();
+        // Mid-run: the runner's progress file (rewritten as the DEM steps; the DEM's own CSV is
+        // buffered) is past step 10, or on two ranks, whose steps are slow on a shared 2-core
+        // machine, past step 1: both ranks are in the time loop.
+        let progress = out.join("progress");
+        let past = if ranks == "1" { 10 } else { 1 };
+        let start = std::time::Instant::now();
+        while std::fs::read_to_string(&progress)
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+            .and_then(|v| v["step"].as_u64())
+            .is_none_or(|step| step <= past)
+        {
+            if let Some(status) = runner.0.try_wait().unwrap() {
+                panic!("the run ended ({status}) before it was killed: {}", log());
+            }
+            assert!(
+                start.elapsed() < std::time::Duration::from_secs(300),
+                "the run did not start: {}",
+                log()
+            );
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        }
+        let engines = descendants(runner.0.id());
+        let name = if victim == "fluid" {
+            "cs_solver"
+        } else {
+            "dem-solver"
+        };
+        // On two ranks the second one, which does not speak the protocol.
+        let rank = (ranks == "2").then_some(1);
+        let Some(&(pid, _)) = engines
+            .iter()
+            .find(|(pid, comm)| comm.starts_with(name) && mpi_rank(*pid) == rank)
+        else {
+            panic!("no {name} (rank {rank:?}) below the runner: {engines:?}");
+        };
+        // SAFETY: SIGKILL to a child of the runner this test started.
+        unsafe { libc::kill(pid as libc::pid_t, libc::SIGKILL) };
+        let t = std::time::Instant::now();
+        let status = runner.0.wait().unwrap();
+        let waited = t.elapsed();
+        let err = log();
+        assert!(!status.success(), "the run survived its {victim}: {err}");
+        assert!(
+            waited < std::time::Duration::from_secs(10),
+            "the runner took {waited:?} after the {victim} was killed: {err}"
+        );
+        assert!(err.contains(&format!("the {victim} side")), "{err}");
+        let peer = if victim == "fluid" {
+            "peer code-saturne-engine"
+        } else {
+            "peer dem-solver"
+        };
+        if ranks == "1" {
+            assert!(err.contains(peer) && err.contains("died"), "{err}");
+        }
+        for (pid, comm) in engines {
+            assert!(
+                !std::path::Path::new(&format!("/proc/{pid}")).exists()
+                    || std::fs::read_to_string(format!("/proc/{pid}/stat"))
+                        .is_ok_and(|s| s.contains(") Z ")),
+                "{comm} ({pid}) outlived the run"
+            );
+        }
+        let left = shm_leftovers(&run_id);
+        assert!(left.is_empty(), "after killing the {victim}: {left:?}");
+        println!("{victim} on {ranks} rank(s) killed: the runner stopped {waited:?} later; {err}");
     }
 }

@@ -64,6 +64,10 @@ static struct {
   double driving_gradient[3];
   int two_way;
   double min_fluid_fraction;
+  /* The mapping kernel's half-width (fluid-solver's, docs/COUPLING.md): map_half_width_m for
+   * every particle, or, when map_per_diameter > 0, that many diameters of each particle. */
+  double map_half_width_m;
+  double map_per_diameter;
   side_t sides[6];
 
   /* Rank 0 only. */
@@ -83,8 +87,6 @@ static struct {
   double *source;        /* 3 per cell: momentum source on the fluid, N */
   double *particle_vol;  /* particle volume mapped into the cell, m^3 (rank 0) */
   double *fields;        /* 7 per cell: u, grad p, fluid volume fraction (rank 0) */
-  double *ghost;         /* 3 per cell: the velocity a solid cell is held at */
-  int has_solids;
   int steps;
   double dt;
 } S;
@@ -93,6 +95,8 @@ static const char *SIDE_NAMES[6] = {"x_min", "x_max", "y_min", "y_max", "z_min",
 /* The face groups of the sides: the preprocessor names them by the gmsh physical numbers the
  * launcher gives them (write_mesh: x_min = 1 .. z_max = 6). */
 static const char *SIDE_GROUPS[6] = {"1", "2", "3", "4", "5", "6"};
+/* The faces between fluid cells and the solids' (removed) cells: the grains' walls. */
+static const char *SOLID_WALL_GROUP = "8";
 
 /* Ends the run after an error on rank 0: tells the peer why (Abort), prints the one line the
  * runner shows, and stops every rank. */
@@ -183,6 +187,8 @@ read_parameters(void)
       S.two_way = atoi(rest);
     else if (strcmp(key, "min_fluid_fraction") == 0)
       S.min_fluid_fraction = strtod(rest, NULL);
+    else if (strcmp(key, "mapping") == 0)
+      sscanf(rest, "%lf %lf", &S.map_half_width_m, &S.map_per_diameter);
     else if (strcmp(key, "boundary") == 0) {
       char side[16], kind[16];
       double u[3], p;
@@ -321,16 +327,12 @@ ensure_mesh_maps(void)
   BFT_MALLOC(S.porosity, S.n_global, double);
   BFT_MALLOC(S.source, 3 * S.n_global, double);
   memset(S.source, 0, 3 * S.n_global * sizeof(double));
-  BFT_MALLOC(S.ghost, 3 * S.n_global, double);
-  memset(S.ghost, 0, 3 * S.n_global * sizeof(double));
   FILE *f = fopen(S.porosity_file, "r");
   if (f == NULL)
     fail("%s: cannot read the porosity", S.porosity_file);
   for (cs_lnum_t g = 0; g < S.n_global; g++) {
     if (fscanf(f, "%lf", &S.porosity[g]) != 1)
       fail("%s: %ld values, the grid has %ld cells", S.porosity_file, (long)g, (long)S.n_global);
-    if (!(S.porosity[g] > 0.0))
-      S.has_solids = 1;
   }
   fclose(f);
 }
@@ -380,6 +382,10 @@ cs_f_user_boundary_conditions_(const int *nvar, const int *nscal, const int *ico
       }
     }
   }
+  /* The solids' walls: no-slip, on the faces of the staircase, as fluid-solver's. */
+  cs_selector_get_b_face_list(SOLID_WALL_GROUP, &n_faces, faces);
+  for (cs_lnum_t i = 0; i < n_faces; i++)
+    itypfb[faces[i]] = CS_SMOOTHWALL;
   BFT_FREE(faces);
 }
 
@@ -409,9 +415,71 @@ bcast_from_rank0(double *buf, int count)
 #endif
 }
 
+/* The kernel of a particle at x with half-width L on the cell centres: per axis the cells
+ * within L, weight 1 - |x - x_cell| / L, their products times what each cell can hold (1 for
+ * a fluid cell, 0 for a solid one), renormalised to one, into `nodes` / `weights`; widened to
+ * 2 L, then 4 L when no fluid cell is in reach. Returns the count, 0 when none is. The same
+ * kernel as fluid-solver's (fluid-solver/src/coupling.rs, `kernel`; docs/COUPLING.md,
+ * "Particle-to-grid mapping"), on Code_Saturne's collocated cells. */
+static size_t
+kernel(const double x[3], double half_width, cs_lnum_t **nodes, double **weights, size_t *cap)
+{
+  for (double widen = 1.0; widen <= 4.0; widen *= 2.0) {
+    int lo[3], hi[3];
+    double sx[3], w[3];
+    for (int a = 0; a < 3; a++) {
+      sx[a] = (x[a] - S.origin[a]) / S.h[a] - 0.5;
+      w[a] = widen * half_width / S.h[a];
+      lo[a] = (int)ceil(sx[a] - w[a]);
+      hi[a] = (int)floor(sx[a] + w[a]);
+    }
+    size_t need = (size_t)(hi[0] - lo[0] + 1) * (hi[1] - lo[1] + 1) * (hi[2] - lo[2] + 1);
+    if (need > *cap) {
+      *cap = need;
+      *nodes = realloc(*nodes, need * sizeof **nodes);
+      *weights = realloc(*weights, need * sizeof **weights);
+      if (*nodes == NULL || *weights == NULL)
+        fail("out of memory for the mapping kernel (%lu cells)", (unsigned long)need);
+    }
+    size_t n = 0;
+    double total = 0.0;
+    for (int k = lo[2]; k <= hi[2]; k++)
+      for (int j = lo[1]; j <= hi[1]; j++)
+        for (int i = lo[0]; i <= hi[0]; i++) {
+          int idx[3] = {i, j, k};
+          double weight = 1.0;
+          for (int a = 0; a < 3; a++) {
+            weight *= 1.0 - fabs(sx[a] - idx[a]) / w[a];
+            if (S.periodic[a])
+              idx[a] = ((idx[a] % S.n[a]) + S.n[a]) % S.n[a];
+            else if (idx[a] < 0 || idx[a] >= S.n[a])
+              weight = 0.0;
+          }
+          if (!(weight > 0.0))
+            continue;
+          cs_lnum_t g = idx[0] + (cs_lnum_t)S.n[0] * (idx[1] + (cs_lnum_t)S.n[1] * idx[2]);
+          weight *= S.porosity[g];
+          if (!(weight > 0.0))
+            continue;
+          (*nodes)[n] = g;
+          (*weights)[n] = weight;
+          total += weight;
+          n++;
+        }
+    if (total > 0.0) {
+      for (size_t q = 0; q < n; q++)
+        (*weights)[q] /= total;
+      return n;
+    }
+  }
+  return 0;
+}
+
 /* Maps the particles just received onto the cells (rank 0), then hands the sources to every
- * rank. Nearest cell: the cell holding a particle's centre takes all of its volume and the
- * opposite of the momentum it took from the fluid, so both are conserved exactly. */
+ * rank. Each particle's volume (the fluid fraction the DEM sees) and the opposite of the
+ * momentum it took from the fluid over the interval, over dt, go to the fluid cells around it
+ * with the tent kernel of fluid-solver (`kernel`), so both are conserved exactly and a
+ * particle next to a grain or a side puts all of both into the fluid. */
 static void
 map_particles(void)
 {
@@ -419,15 +487,57 @@ map_particles(void)
   if (cs_glob_rank_id <= 0) {
     memset(S.source, 0, 3 * n * sizeof(double));
     memset(S.particle_vol, 0, n * sizeof(double));
+    static cs_lnum_t *nodes = NULL;
+    static double *weights = NULL;
+    static size_t cap = 0;
+    double floor_m = fmin(S.map_half_width_m, fmax(S.h[0], fmax(S.h[1], S.h[2])));
+    /* What the particles hand over, against what the cells took (checked below). */
+    double given[4] = {0.0, 0.0, 0.0, 0.0}, scale[4] = {0.0, 0.0, 0.0, 0.0};
     for (size_t p = 0; p < S.count; p++) {
       const CfddemParticleState *q = &S.particles[p];
-      cs_lnum_t c = cell_of(q->position_m, 1);
       double r = q->radius_m;
-      S.particle_vol[c] += 4.0 / 3.0 * cs_math_pi * r * r * r;
+      /* Its own size, unless the scene fixes one kernel for all; never narrower than a cell
+       * or the fixed kernel, whichever is less (fluid-solver's rule). */
+      double half_width = S.map_per_diameter > 0.0 && r > 0.0
+                            ? fmax(S.map_per_diameter * 2.0 * r, floor_m)
+                            : S.map_half_width_m;
+      size_t n_nodes = kernel(q->position_m, half_width, &nodes, &weights, &cap);
+      if (n_nodes == 0)
+        fail("particle %lu at (%g, %g, %g) m has no fluid cell within four times the mapping "
+             "kernel (coupling.mapping_half_width_m = %g m): is it inside a solid? Widen the "
+             "kernel or check the DEM walls",
+             (unsigned long)q->id, q->position_m[0], q->position_m[1], q->position_m[2],
+             half_width);
+      double volume = 4.0 / 3.0 * cs_math_pi * r * r * r;
+      given[3] += volume;
+      scale[3] += volume;
+      for (int k = 0; k < 3; k++) {
+        given[k] -= q->momentum_from_fluid_n_s[k] / S.dt;
+        scale[k] += fabs(q->momentum_from_fluid_n_s[k] / S.dt);
+      }
+      for (size_t i = 0; i < n_nodes; i++) {
+        cs_lnum_t c = nodes[i];
+        S.particle_vol[c] += volume * weights[i];
+        if (S.two_way)
+          for (int k = 0; k < 3; k++)
+            S.source[3 * c + k] -= q->momentum_from_fluid_n_s[k] / S.dt * weights[i];
+      }
+    }
+    /* The mapping conserves volume and momentum to round-off (fluid-solver's momentum balance
+     * stops its run above 1e-10, docs/COUPLING.md): a kernel that lost a share into a cell
+     * Code_Saturne does not have would show here. */
+    double taken[4] = {0.0, 0.0, 0.0, 0.0};
+    for (cs_lnum_t c = 0; c < n; c++) {
+      taken[3] += S.particle_vol[c];
       if (S.two_way)
         for (int k = 0; k < 3; k++)
-          S.source[3 * c + k] -= q->momentum_from_fluid_n_s[k] / S.dt;
+          taken[k] += S.source[3 * c + k];
     }
+    for (int k = S.two_way ? 0 : 3; k < 4; k++)
+      if (fabs(taken[k] - given[k]) > 1e-10 * scale[k])
+        fail("the mapping lost %s: the cells took %.17g of %.17g (relative %.3g)",
+             k == 3 ? "particle volume" : "momentum", taken[k], given[k],
+             fabs(taken[k] - given[k]) / scale[k]);
     /* coupling.periodic_weight (docs/COUPLING.md, "Gravity along a periodic axis"): along a
      * periodic axis gravity acts on, the fluid gets back what the particles took along it,
      * per column of cells (`column`) or over the whole box (`mean-pressure-gradient`),
@@ -545,22 +655,10 @@ cs_user_source_terms(cs_domain_t *domain, int f_id, cs_real_t *st_exp, cs_real_t
     return;
   const cs_mesh_t *m = cs_glob_mesh;
   const cs_real_t *vol = cs_glob_mesh_quantities->cell_vol;
-  const double rho = cs_glob_fluid_properties->ro0;
   cs_real_3_t *st = (cs_real_3_t *)st_exp;
-  cs_real_33_t *imp = (cs_real_33_t *)st_imp;
   for (cs_lnum_t c = 0; c < m->n_cells; c++) {
     cs_lnum_t g = S.global_of_local[c];
     double fluid_vol = vol[c] * S.porosity[g];
-    /* NOTE: a solid cell (its centre inside a solid: README.md of this engine) is held at its
-     * ghost velocity (update_ghosts) by an implicit penalty 1e4 times the fluid's inertia
-     * over a step, so that its faces are no-slip walls for its fluid neighbours.
-     * Code_Saturne's porosity model was tried first: it leaves the solids' walls free of
-     * friction (the paper's pack gave 1.3 Pa where fluid-solver's walls give 19 Pa). */
-    if (!(S.porosity[g] > 0.0))
-      for (int k = 0; k < 3; k++) {
-        imp[c][k][k] -= 1e4 * rho * vol[c] / S.dt;
-        st[c][k] += 1e4 * rho * vol[c] / S.dt * S.ghost[3 * g + k];
-      }
     for (int k = 0; k < 3; k++) {
       /* p = p_periodic + G . x: the uniform part of the gradient drives the fluid volume. */
       st[c][k] -= S.driving_gradient[k] * fluid_vol;
@@ -601,45 +699,6 @@ gather_fields(void)
     memcpy(S.fields, f, 7 * S.n_global * sizeof(double));
   }
   BFT_FREE(f);
-}
-
-/* The velocity each solid cell is held at over the next step: minus the mean of its fluid
- * face neighbours' (from the step that ended), so that the velocity midway, on the face
- * between them, is zero: the no-slip wall on the faces of the solid cells, as fluid-solver's
- * staircase has it, rather than at their centres (a ghost cell, lagged by one step). Computed
- * on rank 0 from the gathered fields, then broadcast. */
-static void
-update_ghosts(void)
-{
-  if (!S.has_solids)
-    return;
-  if (cs_glob_rank_id <= 0) {
-    for (cs_lnum_t g = 0; g < S.n_global; g++) {
-      double sum[3] = {0.0, 0.0, 0.0};
-      int n_fluid = 0;
-      if (S.porosity[g] > 0.0)
-        continue;
-      int idx[3] = {(int)(g % S.n[0]), (int)((g / S.n[0]) % S.n[1]),
-                    (int)(g / ((cs_lnum_t)S.n[0] * S.n[1]))};
-      for (int k = 0; k < 3; k++)
-        for (int side = -1; side <= 1; side += 2) {
-          int j[3] = {idx[0], idx[1], idx[2]};
-          j[k] += side;
-          if (!S.periodic[k] && (j[k] < 0 || j[k] >= S.n[k]))
-            continue;
-          j[k] = axis_index(k, j[k]);
-          cs_lnum_t h = j[0] + (cs_lnum_t)S.n[0] * (j[1] + (cs_lnum_t)S.n[1] * j[2]);
-          if (!(S.porosity[h] > 0.0))
-            continue;
-          for (int q = 0; q < 3; q++)
-            sum[q] += S.fields[7 * h + q];
-          n_fluid++;
-        }
-      for (int q = 0; q < 3; q++)
-        S.ghost[3 * g + q] = n_fluid > 0 ? -sum[q] / n_fluid : 0.0;
-    }
-  }
-  bcast_from_rank0(S.ghost, (int)(3 * S.n_global));
 }
 
 /* Trilinear interpolation of the cell-centred fields at x (rank 0): out[0..7), as nested
@@ -711,7 +770,6 @@ cs_user_extra_operations(cs_domain_t *domain)
 {
   const int n = domain->time_step->nt_cur;
   gather_fields();
-  update_ghosts();
   write_pressure_drop(n);
   if (cs_glob_rank_id <= 0) {
     /* Fluid(n) answers Particles(n - 1), in its order. */
