@@ -1112,14 +1112,13 @@ impl CoulombCells {
 }
 
 impl CellGrid {
-    /// Calls `visit(a, b)` (sorted positions, a before b within a cell) once for every
-    /// unordered pair of particles in the same or neighbouring cells, in a fixed order, and
-    /// returns the number of pairs visited.
+    /// Calls `visit(a0..a1, b0..b1)` with the sorted-position ranges of every unordered pair of
+    /// the same or neighbouring cells, the first cell not empty, each once (from its
+    /// lower-numbered cell; a cell with itself gives `b0 == a0`), in a fixed order.
     #[inline]
-    fn for_each_pair(&self, mut visit: impl FnMut(usize, usize)) -> u64 {
+    fn for_each_cell_pair(&self, mut visit: impl FnMut(usize, usize, usize, usize)) {
         let [nx, ny, nz] = self.dims;
         let start = &self.cell_start;
-        let mut count = 0u64;
         for cx in 0..nx {
             let (bxs, kx) = neighbour_cells(cx, nx, self.periodic[0]);
             for cy in 0..ny {
@@ -1135,25 +1134,8 @@ impl CellGrid {
                         for &by in &bys[..ky] {
                             for &bz in &bzs[..kz] {
                                 let b = (bx * ny + by) * nz + bz;
-                                // Each unordered cell pair once: from its lower-numbered cell.
-                                if b < a {
-                                    continue;
-                                }
-                                if b == a {
-                                    for i in a0..a1 {
-                                        for j in i + 1..a1 {
-                                            visit(i, j);
-                                        }
-                                    }
-                                    count += ((a1 - a0) * (a1 - a0 - 1) / 2) as u64;
-                                } else {
-                                    let (b0, b1) = (start[b], start[b + 1]);
-                                    for i in a0..a1 {
-                                        for j in b0..b1 {
-                                            visit(i, j);
-                                        }
-                                    }
-                                    count += ((a1 - a0) * (b1 - b0)) as u64;
+                                if b >= a {
+                                    visit(a0, a1, start[b], start[b + 1]);
                                 }
                             }
                         }
@@ -1161,6 +1143,31 @@ impl CellGrid {
                 }
             }
         }
+    }
+
+    /// Calls `visit(a, b)` (sorted positions, a before b within a cell) once for every
+    /// unordered pair of particles in the same or neighbouring cells, in a fixed order, and
+    /// returns the number of pairs visited.
+    #[inline]
+    fn for_each_pair(&self, mut visit: impl FnMut(usize, usize)) -> u64 {
+        let mut count = 0u64;
+        self.for_each_cell_pair(|a0, a1, b0, b1| {
+            if b0 == a0 {
+                for i in a0..a1 {
+                    for j in i + 1..a1 {
+                        visit(i, j);
+                    }
+                }
+                count += ((a1 - a0) * (a1 - a0 - 1) / 2) as u64;
+            } else {
+                for i in a0..a1 {
+                    for j in b0..b1 {
+                        visit(i, j);
+                    }
+                }
+                count += ((a1 - a0) * (b1 - b0)) as u64;
+            }
+        });
         count
     }
 }
@@ -1171,46 +1178,21 @@ impl CellGrid {
     /// each with the index of its first particle pair; returns the particle pairs in all.
     fn blocks(&self, out: &mut Vec<CellBlock>) -> u64 {
         out.clear();
-        let [nx, ny, nz] = self.dims;
-        let start = &self.cell_start;
         let mut first = 0u64;
-        for cx in 0..nx {
-            let (bxs, kx) = neighbour_cells(cx, nx, self.periodic[0]);
-            for cy in 0..ny {
-                let (bys, ky) = neighbour_cells(cy, ny, self.periodic[1]);
-                for cz in 0..nz {
-                    let a = (cx * ny + cy) * nz + cz;
-                    let (a0, a1) = (start[a], start[a + 1]);
-                    if a0 == a1 {
-                        continue;
-                    }
-                    let (bzs, kz) = neighbour_cells(cz, nz, self.periodic[2]);
-                    for &bx in &bxs[..kx] {
-                        for &by in &bys[..ky] {
-                            for &bz in &bzs[..kz] {
-                                let b = (bx * ny + by) * nz + bz;
-                                if b < a {
-                                    continue;
-                                }
-                                let (b0, b1) = (start[b], start[b + 1]);
-                                let block = CellBlock {
-                                    a0,
-                                    a1,
-                                    b0,
-                                    b1,
-                                    first,
-                                };
-                                let pairs = block.pairs();
-                                if pairs > 0 {
-                                    out.push(block);
-                                    first += pairs;
-                                }
-                            }
-                        }
-                    }
-                }
+        self.for_each_cell_pair(|a0, a1, b0, b1| {
+            let block = CellBlock {
+                a0,
+                a1,
+                b0,
+                b1,
+                first,
+            };
+            let pairs = block.pairs();
+            if pairs > 0 {
+                out.push(block);
+                first += pairs;
             }
-        }
+        });
         first
     }
 }
