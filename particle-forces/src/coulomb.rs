@@ -619,18 +619,11 @@ impl CoulombRepulsion {
         forces: &mut [F],
         cells: &mut CoulombCells,
     ) -> CoulombPassStats {
-        assert_eq!(positions.len(), charges.len(), "one charge per particle");
         assert_eq!(positions.len(), forces.len(), "one force per particle");
         cells.build(self, positions, charges);
         let candidate_pairs = with_kernel!(self, |law, images| self
             .accumulate_forces(law, images, cells));
-        for (s, &i) in cells.order.iter().enumerate() {
-            let f = cells.force[s];
-            let out = &mut forces[i];
-            out[0] += f[0];
-            out[1] += f[1];
-            out[2] += f[2];
-        }
+        cells.add_to(forces);
         CoulombPassStats { candidate_pairs }
     }
 
@@ -648,7 +641,6 @@ impl CoulombRepulsion {
         forces: &mut [F],
         cells: &mut CoulombCells,
     ) -> CoulombPassStats {
-        assert_eq!(positions.len(), charges.len(), "one charge per particle");
         assert_eq!(positions.len(), forces.len(), "one force per particle");
         cells.build(self, positions, charges);
         let total = cells.grid.blocks(&mut cells.blocks);
@@ -660,13 +652,7 @@ impl CoulombRepulsion {
             with_kernel!(self, |law, images| self
                 .accumulate_forces(law, images, cells))
         };
-        for (s, &i) in cells.order.iter().enumerate() {
-            let f = cells.force[s];
-            let out = &mut forces[i];
-            out[0] += f[0];
-            out[1] += f[1];
-            out[2] += f[2];
-        }
+        cells.add_to(forces);
         CoulombPassStats { candidate_pairs }
     }
 
@@ -1012,6 +998,17 @@ struct CellGrid {
 }
 
 impl CoulombCells {
+    /// Adds the pass's force of each sorted position to its particle in `forces`.
+    fn add_to<F: IndexMut<usize, Output = f64>>(&self, forces: &mut [F]) {
+        for (s, &i) in self.order.iter().enumerate() {
+            let f = self.force[s];
+            let out = &mut forces[i];
+            out[0] += f[0];
+            out[1] += f[1];
+            out[2] += f[2];
+        }
+    }
+
     pub fn new() -> Self {
         Self::default()
     }
@@ -1026,6 +1023,7 @@ impl CoulombCells {
     /// narrower than r_c. The total is capped near 2 N cells so a sparse set costs no more than
     /// a dense one.
     fn build<X: Point>(&mut self, rep: &CoulombRepulsion, positions: &[X], charges: &[f64]) {
+        assert_eq!(positions.len(), charges.len(), "one charge per particle");
         let n = positions.len();
         let rc = rep.cutoff_m;
         let max_cells = 2 * n + 27;

@@ -205,21 +205,18 @@ read_parameters(void)
   S.n_global = (cs_lnum_t)S.n[0] * S.n[1] * S.n[2];
 }
 
-/* Global index of the cell holding x, or -1 outside a non-periodic side (clamped when
- * `clamp`). Periodic axes wrap. */
+/* Global index of the cell holding x, or -1 outside a non-periodic side. Periodic axes
+ * wrap. */
 static cs_lnum_t
-cell_of(const double x[3], int clamp)
+cell_of(const double x[3])
 {
   int c[3];
   for (int k = 0; k < 3; k++) {
     int i = (int)floor((x[k] - S.origin[k]) / S.h[k]);
     if (S.periodic[k])
       i = ((i % S.n[k]) + S.n[k]) % S.n[k];
-    else if (i < 0 || i >= S.n[k]) {
-      if (!clamp)
-        return -1;
-      i = i < 0 ? 0 : S.n[k] - 1;
-    }
+    else if (i < 0 || i >= S.n[k])
+      return -1;
     c[k] = i;
   }
   return c[0] + (cs_lnum_t)S.n[0] * (c[1] + (cs_lnum_t)S.n[1] * c[2]);
@@ -318,7 +315,7 @@ ensure_mesh_maps(void)
   const cs_real_3_t *cen = (const cs_real_3_t *)cs_glob_mesh_quantities->cell_cen;
   BFT_MALLOC(S.global_of_local, m->n_cells_with_ghosts, cs_lnum_t);
   for (cs_lnum_t c = 0; c < m->n_cells; c++) {
-    cs_lnum_t g = cell_of(cen[c], 0);
+    cs_lnum_t g = cell_of(cen[c]);
     if (g < 0)
       fail("cell %ld at (%g, %g, %g) m lies outside the scene's box", (long)c, cen[c][0],
            cen[c][1], cen[c][2]);
@@ -451,7 +448,7 @@ kernel(const double x[3], double half_width, cs_lnum_t **nodes, double **weights
           for (int a = 0; a < 3; a++) {
             weight *= 1.0 - fabs(sx[a] - idx[a]) / w[a];
             if (S.periodic[a])
-              idx[a] = ((idx[a] % S.n[a]) + S.n[a]) % S.n[a];
+              idx[a] = axis_index(a, idx[a]);
             else if (idx[a] < 0 || idx[a] >= S.n[a])
               weight = 0.0;
           }
