@@ -94,3 +94,43 @@ fn an_unknown_profile_or_a_physics_key_stops_the_run_before_it_starts() {
     );
     assert!(!out.exists(), "nothing is written for a refused run");
 }
+
+#[test]
+fn the_paper_parallel_profile_leaves_the_fluid_a_core_of_its_own() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("parallel");
+    let scene = case("paper/case6.toml");
+    let o = std::process::Command::new(cfddem_tests::root().join("scripts/run-case"))
+        .args([
+            scene.to_str().unwrap(),
+            "--profile",
+            "paper-parallel",
+            "--duration",
+            "0.0002",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .env_remove("RAYON_NUM_THREADS")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let profiled = Scene::load(&out.join("scene-profiled.toml")).unwrap();
+    assert_eq!(
+        profiled.coupling.scheme,
+        cfddem_scene::CouplingScheme::Parallel
+    );
+    assert_eq!(profiled.coupling.dt_fluid_s, 1e-5);
+    // Every core but the fluid's, and at least one; the DEM says what it got.
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let threads = cores.saturating_sub(1).max(1);
+    let log = stderr(&o);
+    assert!(
+        log.contains(&format!("the DEM gets {threads} force-pass thread(s)")),
+        "{log}"
+    );
+    assert!(
+        log.lines()
+            .any(|l| l.contains("[dem]") && l.contains(&format!("threads={threads}"))),
+        "{log}"
+    );
+}

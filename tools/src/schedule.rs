@@ -170,10 +170,12 @@ pub fn sibling(name: &str) -> Result<String, String> {
 
 /// The environment that gives each of `jobs` runs side by side cores / jobs DEM force-pass
 /// threads (`RAYON_NUM_THREADS`), unless the caller's environment sets it: with two runs on
-/// two cores a second DEM thread only takes the core from the other run's fluid. The results
-/// are bitwise the same for any thread count (dem-solver/tests/determinism.rs).
+/// two cores a second DEM thread only takes the core from the other run's fluid. One job at a
+/// time is left to the runner, which gives the DEM every core, or one fewer in the parallel
+/// scheme (the fluid steps beside it). The results are bitwise the same for any thread count
+/// (dem-solver/tests/determinism.rs).
 pub fn thread_env(jobs: NonZeroUsize) -> Vec<(String, String)> {
-    if std::env::var_os("RAYON_NUM_THREADS").is_some() {
+    if std::env::var_os("RAYON_NUM_THREADS").is_some() || jobs.get() == 1 {
         return Vec::new();
     }
     let cores = std::thread::available_parallelism().map_or(1, NonZeroUsize::get);

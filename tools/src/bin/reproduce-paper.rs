@@ -30,8 +30,10 @@ use std::time::Duration;
 ///
 /// Each DEM engine then gets cores / jobs force-pass threads (RAYON_NUM_THREADS, unless set):
 /// with two runs on two cores a second DEM thread only takes the core from the other run's
-/// fluid (rayon's workers wake and spin every DEM step). The results are bitwise the same for
-/// any thread count (dem-solver/tests/determinism.rs).
+/// fluid (rayon's workers wake and spin every DEM step). With --jobs 1 the runner chooses: every
+/// core, or one fewer in the parallel scheme (the `paper-parallel` profile), where the fluid
+/// steps beside the DEM. The results are bitwise the same for any thread count
+/// (dem-solver/tests/determinism.rs).
 ///
 /// Progress: one line redrawn every second on a terminal (cases done, share of the work done,
 /// time left, and each running case's share, simulated time and particles in the domain), a
