@@ -37,7 +37,10 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
-    tracing::info!(threads = pool.current_num_threads(), "force passes on the pool");
+    tracing::info!(
+        threads = pool.current_num_threads(),
+        "force passes on the pool"
+    );
     exit_code(
         dem_solver::run::ENGINE_NAME,
         pool.install(|| dem_solver::run(&args.engine)),

@@ -61,9 +61,9 @@ pub struct Profile {
 }
 
 impl Profile {
-    /// A profile by name (`paper`, `fast`, `accurate`: `profiles/NAME.toml` in the scene's
-    /// folder or one above it, then `cases/profiles/` of the working folder) or by path (an
-    /// argument with a `/` or ending in `.toml`).
+    /// A profile by name (`paper`, `paper-parallel`, `fast`, `accurate`: `profiles/NAME.toml`
+    /// in the scene's folder or one above it, then `cases/profiles/` of the working folder) or
+    /// by path (an argument with a `/` or ending in `.toml`).
     pub fn find(name_or_path: &str, scene: &Path) -> Result<Profile, ProfileError> {
         let path = if name_or_path.contains('/') || name_or_path.ends_with(".toml") {
             PathBuf::from(name_or_path)

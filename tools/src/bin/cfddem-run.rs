@@ -93,10 +93,10 @@ struct Args {
     #[arg(long, value_name = "DIR", conflicts_with_all = ["record", "out"])]
     resume: Option<PathBuf>,
     /// Lay a speed-for-accuracy profile over the scene: `paper` (the study's own settings),
-    /// `fast` or `accurate` (cases/profiles/, docs/TRADEOFFS.md "Profiles"), or a profile
-    /// file. The engines read the profiled scene, written to DIR/scene-profiled.toml; the
-    /// default output folder becomes results/<run.name>-<profile>. --resume takes the same
-    /// profile.
+    /// `paper-parallel` (the same with both engines stepping at once), `fast` or `accurate`
+    /// (cases/profiles/, docs/TRADEOFFS.md "Profiles"), or a profile file. The engines read
+    /// the profiled scene, written to DIR/scene-profiled.toml; the default output folder
+    /// becomes results/<run.name>-<profile>. --resume takes the same profile.
     #[arg(long, value_name = "NAME|FILE")]
     profile: Option<String>,
 }

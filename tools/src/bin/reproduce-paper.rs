@@ -75,9 +75,9 @@ struct Args {
     /// Folder holding case1.toml ... case8.toml.
     #[arg(long, value_name = "DIR", default_value = "cases/paper")]
     scenes: PathBuf,
-    /// Run every case with a speed-for-accuracy profile laid over it: `paper`, `fast`,
-    /// `accurate` (cases/profiles/) or a profile file (the runner's --profile; docs/TRADEOFFS.md
-    /// "Profiles"). Give it its own --out.
+    /// Run every case with a speed-for-accuracy profile laid over it: `paper`,
+    /// `paper-parallel`, `fast`, `accurate` (cases/profiles/) or a profile file (the runner's
+    /// --profile; docs/TRADEOFFS.md "Profiles"). Give it its own --out.
     #[arg(long, value_name = "NAME|FILE")]
     profile: Option<String>,
     /// The runner command (program and arguments). Default: this build's cfddem-run.
