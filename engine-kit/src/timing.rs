@@ -97,6 +97,11 @@ pub struct LoopTiming {
     /// The engine's counters ([`EngineCost::counters`]); absent with `phases`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub counters: Option<BTreeMap<String, u64>>,
+    /// The engine's own work between one exchange and the next, s, step by step: what the
+    /// parallel scheme's overhead needs ([`coupling_overhead_s`]). Written beside the timing
+    /// file ([`steps_file`], 4 bytes a step); empty when that file is missing.
+    #[serde(skip)]
+    pub step_busy_s: Vec<f32>,
 }
 
 /// The file a role's [`LoopTiming`] goes to, inside the run's output folder.
@@ -108,36 +113,67 @@ pub fn timing_file(dir: &Path, role: Role) -> PathBuf {
     dir.join(format!("timing-{side}.json"))
 }
 
+/// The file a role's [`LoopTiming::step_busy_s`] goes to: little-endian `f32`s, one a step.
+pub fn steps_file(dir: &Path, role: Role) -> PathBuf {
+    timing_file(dir, role).with_extension("steps")
+}
+
 impl LoopTiming {
-    /// Replaces the role's timing file (temp file, then rename).
+    /// Replaces the role's timing file and its steps file (each a temp file, then renamed;
+    /// the steps first, so that a timing file is never newer than its steps).
     pub fn write(&self, dir: &Path, role: Role) -> std::io::Result<()> {
-        let path = timing_file(dir, role);
-        let tmp = path.with_extension("tmp");
+        let replace = |path: PathBuf, bytes: &[u8]| -> std::io::Result<()> {
+            let tmp = path.with_extension("tmp");
+            std::fs::write(&tmp, bytes)?;
+            std::fs::rename(tmp, path)
+        };
+        let steps: Vec<u8> = self
+            .step_busy_s
+            .iter()
+            .flat_map(|s| s.to_le_bytes())
+            .collect();
+        replace(steps_file(dir, role), &steps)?;
         let text = serde_json::to_string(self).map_err(std::io::Error::other)?;
-        std::fs::write(&tmp, text + "\n")?;
-        std::fs::rename(tmp, path)
+        replace(timing_file(dir, role), (text + "\n").as_bytes())
     }
 
-    /// Reads the role's timing file; `None` if there is none (an engine that writes none).
+    /// Reads the role's timing file (`None` if there is none: an engine that writes none) and
+    /// its steps file (none: no steps).
     pub fn read(dir: &Path, role: Role) -> Option<LoopTiming> {
         let text = std::fs::read_to_string(timing_file(dir, role)).ok()?;
-        serde_json::from_str(&text).ok()
+        let mut timing: LoopTiming = serde_json::from_str(&text).ok()?;
+        if let Ok(bytes) = std::fs::read(steps_file(dir, role)) {
+            timing.step_busy_s = bytes
+                .chunks_exact(4)
+                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                .collect();
+        }
+        Some(timing)
     }
 }
 
 /// Wall time of a coupled loop beyond the work on its critical path, s: what the transfer
 /// and the hand-over between the two engines cost.
 ///
-/// Sequential scheme: the two engines work in turn, so the critical path is both sides' work
-/// and the overhead is the loop time left over (the mean of the two loops, which start and end
-/// within one message of each other). Parallel scheme: both work at once and the slower side
-/// waits only for the transfer (and for the faster side on the steps where that one was
-/// slower), so the overhead is the smaller of the two waits.
+/// The loop time is the mean of the two loops, which start and end within one message of
+/// each other. Sequential scheme: the two engines work in turn, so the critical path is both
+/// sides' work and the overhead is the loop time left over. Parallel scheme: both work at once,
+/// so a step's critical path is the slower side's work in that step, and which side is slower
+/// changes during a run (the fluid early in a paper case, the DEM once the particles are in):
+/// the overhead is the loop time beyond the sum over the steps of the larger of the two sides'
+/// work ([`LoopTiming::step_busy_s`]). Without both sides' steps it falls back to the smaller
+/// of the two waits, which counts as overhead the steps on which the usually faster side was
+/// the slower.
 pub fn coupling_overhead_s(fluid: &LoopTiming, dem: &LoopTiming, parallel: bool) -> f64 {
-    let overhead = if parallel {
-        fluid.waiting_s.min(dem.waiting_s)
+    let loop_s = 0.5 * (fluid.loop_s + dem.loop_s);
+    let (f, d) = (&fluid.step_busy_s, &dem.step_busy_s);
+    let overhead = if !parallel {
+        loop_s - fluid.busy_s - dem.busy_s
+    } else if !f.is_empty() && f.len() == d.len() {
+        let critical: f64 = f.iter().zip(d).map(|(&a, &b)| f64::from(a.max(b))).sum();
+        loop_s - critical
     } else {
-        0.5 * (fluid.loop_s + dem.loop_s) - fluid.busy_s - dem.busy_s
+        fluid.waiting_s.min(dem.waiting_s)
     };
     overhead.max(0.0)
 }
@@ -149,6 +185,10 @@ pub(crate) struct LoopClock {
     checkpoints: Duration,
     checkpoints_written: u64,
     steps: u64,
+    /// When the last exchange ended.
+    exchanged: Option<Instant>,
+    /// The work between each exchange and the next ([`LoopTiming::step_busy_s`]).
+    step_busy_s: Vec<f32>,
 }
 
 impl LoopClock {
@@ -159,6 +199,8 @@ impl LoopClock {
             checkpoints: Duration::ZERO,
             checkpoints_written: 0,
             steps: 0,
+            exchanged: None,
+            step_busy_s: Vec::new(),
         }
     }
 
@@ -171,11 +213,17 @@ impl LoopClock {
         out
     }
 
-    /// Runs `f` (an exchange), counting its time as waiting.
+    /// Runs `f` (an exchange), counting its time as waiting and the time since the last
+    /// exchange as that step's work.
     pub(crate) fn waiting<T>(&mut self, f: impl FnOnce() -> T) -> T {
         let t0 = Instant::now();
+        if let Some(e) = self.exchanged {
+            self.step_busy_s.push((t0 - e).as_secs_f32());
+        }
         let out = f();
-        self.waiting += t0.elapsed();
+        let t1 = Instant::now();
+        self.waiting += t1 - t0;
+        self.exchanged = Some(t1);
         self.steps += 1;
         out
     }
@@ -184,7 +232,12 @@ impl LoopClock {
     /// own phases; `peer`: whether the exchanges waited for a peer (alone their time is
     /// [`OTHER`]'s).
     pub(crate) fn finish(&self, cost: Option<EngineCost>, peer: bool) -> LoopTiming {
-        let loop_s = self.started.elapsed().as_secs_f64();
+        let finished = Instant::now();
+        let loop_s = (finished - self.started).as_secs_f64();
+        let mut step_busy_s = self.step_busy_s.clone();
+        if let Some(e) = self.exchanged {
+            step_busy_s.push((finished - e).as_secs_f32());
+        }
         let sending_s = cost.as_ref().map_or(0.0, |c| c.sending_s);
         let waiting_s = self.waiting.as_secs_f64() + sending_s;
         let (phases, counters) = match cost {
@@ -224,6 +277,7 @@ impl LoopClock {
             busy_s: (loop_s - waiting_s).max(0.0),
             phases,
             counters,
+            step_busy_s,
         }
     }
 }
@@ -240,6 +294,7 @@ mod tests {
             busy_s: loop_s - waiting_s,
             phases: None,
             counters: None,
+            step_busy_s: Vec::new(),
         }
     }
 
@@ -251,12 +306,22 @@ mod tests {
         // Parallel: the fluid (slower) waited 0.2 s, the DEM 3.2 s.
         let (fluid, dem) = (timing(6.2, 0.2), timing(6.2, 3.2));
         assert!((coupling_overhead_s(&fluid, &dem, true) - 0.2).abs() < 1e-12);
+        // Parallel, the slower side changing: the fluid works 3 + 1 s, the DEM 1 + 3 s, the
+        // steps' critical path is 3 + 3 s and the loop 6.2 s, though each side waited 2.2 s.
+        let (mut fluid, mut dem) = (timing(6.2, 2.2), timing(6.2, 2.2));
+        fluid.step_busy_s = vec![3.0, 1.0];
+        dem.step_busy_s = vec![1.0, 3.0];
+        assert!((coupling_overhead_s(&fluid, &dem, true) - 0.2).abs() < 1e-6);
+        // Steps of one side only: the smaller wait.
+        dem.step_busy_s.clear();
+        assert!((coupling_overhead_s(&fluid, &dem, true) - 2.2).abs() < 1e-12);
     }
 
     #[test]
     fn timing_round_trips_through_its_file_per_role() {
         let dir = tempfile::tempdir().unwrap();
-        let t = timing(2.5, 1.0);
+        let mut t = timing(2.5, 1.0);
+        t.step_busy_s = vec![0.25, 1.0e-7, 1.25];
         t.write(dir.path(), Role::Fluid).unwrap();
         assert_eq!(LoopTiming::read(dir.path(), Role::Fluid), Some(t));
         assert_eq!(LoopTiming::read(dir.path(), Role::Dem), None);
@@ -267,10 +332,17 @@ mod tests {
         let mut clock = LoopClock::start();
         clock.waiting(|| std::thread::sleep(Duration::from_millis(30)));
         std::thread::sleep(Duration::from_millis(20));
+        clock.waiting(|| std::thread::sleep(Duration::from_millis(5)));
         let t = clock.finish(None, true);
-        assert_eq!(t.steps, 1);
-        assert!(t.waiting_s >= 0.030, "{t:?}");
+        assert_eq!(t.steps, 2);
+        assert!(t.waiting_s >= 0.035, "{t:?}");
         assert!(t.busy_s >= 0.020, "{t:?}");
+        // The work between the two exchanges, and after the last one.
+        assert_eq!(t.step_busy_s.len(), 2, "{t:?}");
+        assert!(
+            t.step_busy_s[0] >= 0.020 && t.step_busy_s[1] < 0.010,
+            "{t:?}"
+        );
         assert!((t.busy_s + t.waiting_s - t.loop_s).abs() < 1e-9, "{t:?}");
         assert_eq!(t.phases, None);
     }

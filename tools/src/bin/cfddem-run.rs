@@ -401,6 +401,7 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     // What an earlier segment left must not pass for this one's (an engine that writes none).
     for role in [coupling_protocol::Role::Fluid, coupling_protocol::Role::Dem] {
         let _ = std::fs::remove_file(engine_kit::timing::timing_file(&out, role));
+        let _ = std::fs::remove_file(engine_kit::timing::steps_file(&out, role));
     }
     // The engines read the profiled scene from the run folder (the same text on --resume, so
     // the case hash matches the checkpoints).
