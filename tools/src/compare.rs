@@ -705,4 +705,32 @@ mod tests {
             assert!(cost.series_deviation.unwrap() < 1e-12, "{cost:?}");
         }
     }
+
+    /// The measured reproductions kept in docs/data/profiles (docs/TRADEOFFS.md, "The eight
+    /// paper cases with the fast profile beside the paper profile"): the paper settings stand
+    /// in for themselves; the fast profile moves the verdicts on cases 3 and 5 and the parallel
+    /// scheme the one on case 6, and both move headline numbers beyond the tolerance.
+    #[test]
+    fn the_kept_reproductions_compare_as_the_tradeoffs_page_says() {
+        let kept = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/data/profiles");
+        let read = |name: &str| CaseSet::read(&kept.join(name)).unwrap();
+        let paper = read("paper");
+        let itself = compare(&paper, &paper);
+        assert!(itself.verdicts_unchanged() && itself.all_within());
+        let moved = |c: &Comparison| -> Vec<&str> {
+            c.verdicts
+                .iter()
+                .filter(|v| !same_verdict(&v.reference, &v.candidate))
+                .map(|v| &v.title[..6])
+                .collect()
+        };
+        let outside = |c: &Comparison| c.checks.iter().filter(|k| k.within() != Ok(true)).count();
+        let fast = compare(&paper, &read("fast"));
+        assert_eq!(moved(&fast), ["Case 3", "Case 5"]);
+        assert_eq!(outside(&fast), 11);
+        let parallel = compare(&paper, &read("paper-parallel"));
+        assert_eq!(moved(&parallel), ["Case 6"]);
+        assert_eq!(outside(&parallel), 5);
+        assert_eq!(fast.checks.len(), 24);
+    }
 }
