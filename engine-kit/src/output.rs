@@ -21,6 +21,15 @@ impl OutputError {
     }
 }
 
+/// Replaces `path` with `bytes` whole: written to `path.tmp` beside it, then renamed, so that a
+/// reader sees the old file or the new one, never a part.
+pub fn replace_file(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    std::fs::write(&tmp, bytes)?;
+    std::fs::rename(tmp, path)
+}
+
 /// An output folder held by one writer: the lock is released when this is dropped (or the
 /// process ends, however it ends).
 #[derive(Debug)]

@@ -36,10 +36,8 @@ pub struct RunProgress {
 impl RunProgress {
     /// Replaces `dir/progress` atomically (temp file, then rename).
     pub fn write(&self, dir: &Path) -> std::io::Result<()> {
-        let tmp = dir.join("progress.tmp");
         let text = serde_json::to_string(self).map_err(std::io::Error::other)?;
-        std::fs::write(&tmp, text + "\n")?;
-        std::fs::rename(tmp, dir.join(PROGRESS_FILE))
+        crate::output::replace_file(&dir.join(PROGRESS_FILE), (text + "\n").as_bytes())
     }
 
     /// Reads `dir/progress`; `None` while there is none (or it cannot be parsed).

@@ -119,22 +119,18 @@ pub fn steps_file(dir: &Path, role: Role) -> PathBuf {
 }
 
 impl LoopTiming {
-    /// Replaces the role's timing file and its steps file (each a temp file, then renamed;
-    /// the steps first, so that a timing file is never newer than its steps).
+    /// Replaces the role's timing file and its steps file, each whole
+    /// ([`crate::output::replace_file`]); the steps first, so that a timing file is never newer
+    /// than its steps.
     pub fn write(&self, dir: &Path, role: Role) -> std::io::Result<()> {
-        let replace = |path: PathBuf, bytes: &[u8]| -> std::io::Result<()> {
-            let tmp = path.with_extension("tmp");
-            std::fs::write(&tmp, bytes)?;
-            std::fs::rename(tmp, path)
-        };
         let steps: Vec<u8> = self
             .step_busy_s
             .iter()
             .flat_map(|s| s.to_le_bytes())
             .collect();
-        replace(steps_file(dir, role), &steps)?;
+        crate::output::replace_file(&steps_file(dir, role), &steps)?;
         let text = serde_json::to_string(self).map_err(std::io::Error::other)?;
-        replace(timing_file(dir, role), (text + "\n").as_bytes())
+        crate::output::replace_file(&timing_file(dir, role), (text + "\n").as_bytes())
     }
 
     /// Reads the role's timing file (`None` if there is none: an engine that writes none) and

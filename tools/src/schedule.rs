@@ -175,12 +175,30 @@ pub fn sibling(name: &str) -> Result<String, String> {
 /// scheme (the fluid steps beside it). The results are bitwise the same for any thread count
 /// (dem-solver/tests/determinism.rs).
 pub fn thread_env(jobs: NonZeroUsize) -> Vec<(String, String)> {
-    if std::env::var_os("RAYON_NUM_THREADS").is_some() || jobs.get() == 1 {
+    if jobs.get() == 1 {
+        return Vec::new();
+    }
+    dem_threads(|cores| cores / jobs.get())
+}
+
+/// The environment of one run's DEM engine in the parallel scheme: the fluid engine steps
+/// while the DEM does, so it keeps a core to itself and the DEM gets the others (at least
+/// one), unless the caller's environment sets `RAYON_NUM_THREADS`. docs/BENCHMARKS.md, "Both
+/// cores for one case", measures the choice.
+pub fn parallel_scheme_thread_env() -> Vec<(String, String)> {
+    dem_threads(|cores| cores.saturating_sub(1))
+}
+
+/// `RAYON_NUM_THREADS` = `threads(cores)` (at least 1), unless the caller's environment sets it.
+fn dem_threads(threads: impl FnOnce(usize) -> usize) -> Vec<(String, String)> {
+    if std::env::var_os("RAYON_NUM_THREADS").is_some() {
         return Vec::new();
     }
     let cores = std::thread::available_parallelism().map_or(1, NonZeroUsize::get);
-    let threads = (cores / jobs.get()).max(1);
-    vec![("RAYON_NUM_THREADS".to_owned(), threads.to_string())]
+    vec![(
+        "RAYON_NUM_THREADS".to_owned(),
+        threads(cores).max(1).to_string(),
+    )]
 }
 
 /// A job whose runner is running.

@@ -483,7 +483,12 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     if let Some(fluid) = &fluid {
         engines.push(Engine::start("fluid", fluid, &fluid_extra, &[], &display)?);
     }
-    let dem_env = dem_thread_env(&scene, dry);
+    // Otherwise the DEM takes every core while the fluid waits, as dem-solver does by default.
+    let parallel = scene.coupling.scheme == cfddem_scene::CouplingScheme::Parallel;
+    let dem_env = match !dry && parallel {
+        true => cfddem_tools::schedule::parallel_scheme_thread_env(),
+        false => Vec::new(),
+    };
     if let Some((_, threads)) = dem_env.first() {
         eprintln!(
             "run-case: the parallel scheme keeps the fluid engine on a core of its own: the DEM gets {threads} force-pass thread(s) (set RAYON_NUM_THREADS to choose)"
@@ -749,23 +754,6 @@ fn engine_command(side: &str, given: Option<&str>, default: &str) -> Result<Vec<
 }
 
 /// Whether an engine command starts with an MPI launcher (`mpirun -np 2 liggghts-engine`).
-/// The DEM's force-pass threads (`RAYON_NUM_THREADS`) when the caller leaves them unset. In the
-/// parallel scheme the fluid engine steps while the DEM does, so it keeps a core to itself and
-/// the DEM gets the others (at least one); otherwise the DEM takes every core while the fluid
-/// waits, as dem-solver does by default. docs/BENCHMARKS.md, "Both cores for one case",
-/// measures the choice. The results are bitwise the same for any thread count.
-fn dem_thread_env(scene: &Scene, dry: bool) -> Vec<(String, String)> {
-    let parallel = scene.coupling.scheme == cfddem_scene::CouplingScheme::Parallel;
-    if dry || !parallel || std::env::var_os("RAYON_NUM_THREADS").is_some() {
-        return Vec::new();
-    }
-    let cores = std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get);
-    vec![(
-        "RAYON_NUM_THREADS".to_owned(),
-        cores.saturating_sub(1).max(1).to_string(),
-    )]
-}
-
 fn is_mpi_launcher(program: &str) -> bool {
     let name = Path::new(program)
         .file_name()
