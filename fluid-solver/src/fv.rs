@@ -341,11 +341,15 @@ impl FiniteVolumeFlow {
         particles: &[ParticleState],
         dt_s: f64,
     ) -> Result<Option<MappingReport>, FvError> {
-        let Some(mapper) = self.mapper.as_mut() else {
-            return Ok(None);
-        };
+        self.take_reaction(particles);
+        self.map_taken(particles, dt_s)
+    }
+
+    /// The first half of [`Self::map_particles`]: takes, in the order of `particles`, the
+    /// pressure impulses of the samples last sent, before the next samples replace them.
+    pub fn take_reaction(&mut self, particles: &[ParticleState]) {
         self.reaction.clear();
-        if self.pressure_gradient_force {
+        if self.pressure_gradient_force && self.mapper.is_some() {
             self.reaction.extend(particles.iter().map(|p| {
                 self.pressure_impulse
                     .get(&p.id)
@@ -353,6 +357,18 @@ impl FiniteVolumeFlow {
                     .unwrap_or_else(Vector3::zeros)
             }));
         }
+    }
+
+    /// The second half of [`Self::map_particles`]: maps `particles` with the impulses
+    /// [`Self::take_reaction`] took from them.
+    pub fn map_taken(
+        &mut self,
+        particles: &[ParticleState],
+        dt_s: f64,
+    ) -> Result<Option<MappingReport>, FvError> {
+        let Some(mapper) = self.mapper.as_mut() else {
+            return Ok(None);
+        };
         let report = mapper.map(&self.grid, particles, &self.reaction, dt_s, &mut self.state)?;
         self.counters.mapping_calls += 1;
         self.counters.fluid_fraction_updates += u64::from(report.fluid_fraction_updated);

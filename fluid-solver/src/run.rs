@@ -357,6 +357,21 @@ impl FluidEngine {
         Ok(())
     }
 
+    /// Maps the particles (a finite-volume flow only) with the impulses taken from them, and
+    /// writes and checks the step's momentum balance.
+    fn map_and_balance(&mut self, n: u64) -> Result<(), FluidError> {
+        let t0 = Instant::now();
+        let mapping = match &mut self.model {
+            FlowModel::FiniteVolume(flow) => flow.map_taken(&self.particles, self.dt)?,
+            FlowModel::Prescribed(_) => None,
+        };
+        let t1 = Instant::now();
+        self.cost.mapping += t1 - t0;
+        self.check_balance(n, mapping.as_ref())?;
+        self.cost.output += t1.elapsed();
+        Ok(())
+    }
+
     fn answer(&mut self, n: u64, link: &mut FluidEndpoint) -> Result<(), FluidError> {
         let (t0, woken) = (Instant::now(), link.notify_time());
         send_samples(link, &mut self.model, &self.particles, n + 1, self.dt)?;
@@ -481,22 +496,23 @@ impl CoupledEngine for FluidEngine {
     fn advance(&mut self, n: u64, link: &mut FluidEndpoint) -> Result<(), FluidError> {
         // Two-way coupling: the particles' volume, and the momentum they took from the
         // fluid during the interval that just ended, go onto the grid for the next step.
-        let t0 = Instant::now();
-        let mapping = match &mut self.model {
-            FlowModel::FiniteVolume(flow) => flow.map_particles(&self.particles, self.dt)?,
-            FlowModel::Prescribed(_) => None,
-        };
-        let t1 = Instant::now();
-        self.cost.mapping += t1 - t0;
-        self.check_balance(n, mapping.as_ref())?;
-        self.cost.output += t1.elapsed();
-        // Parallel (Jacobi) scheme: answer from the current flow at once, so that the DEM
-        // runs its interval while the fluid steps.
-        if self.parallel {
-            self.answer(n, link)?;
+        // The impulses of the samples last sent are taken first: an answer replaces them.
+        if let FlowModel::FiniteVolume(flow) = &mut self.model {
+            let t0 = Instant::now();
+            flow.take_reaction(&self.particles);
+            self.cost.mapping += t0.elapsed();
         }
-        self.step_flow(n)?;
-        if !self.parallel {
+        if self.parallel {
+            // Parallel (Jacobi) scheme: answer at once, from the current flow and the fluid
+            // fraction of the last mapping, so that the DEM runs its interval while the fluid
+            // maps the particles and steps. The mapping is then off the DEM's critical path
+            // (docs/BENCHMARKS.md, "Both cores for one case").
+            self.answer(n, link)?;
+            self.map_and_balance(n)?;
+            self.step_flow(n)?;
+        } else {
+            self.map_and_balance(n)?;
+            self.step_flow(n)?;
             self.answer(n, link)?;
         }
         self.time_s = (n + 1) as f64 * self.dt;

@@ -105,8 +105,8 @@ pub enum CouplingScheme {
     #[default]
     Sequential,
     /// Jacobi: the fluid samples its current flow for Particles(n) and answers at once, then
-    /// both advance at the same time from the same exchanged state (the DEM sees the flow
-    /// one fluid step older).
+    /// both advance at the same time from the same exchanged state (the DEM sees the flow,
+    /// and the fluid fraction, one fluid step older).
     Parallel,
 }
 
