@@ -8,7 +8,9 @@
 //! - each case's headline numbers, the mass in model at the end, the particles deposited on the
 //!   grains and the agglomerates, differ by no more than the run-to-run spread of the
 //!   reference's own replicate pairs ([`paper::replicate_spread`]: cases 3/4 and 6/7 differ only
-//!   in their insertion seed). A profile whose error hides in the scatter a new seed causes
+//!   in their insertion seed, and cases 1, 2, 5 and 8 each have a seed replicate, `caseN-seed4/`,
+//!   where the reference ran them; a case is held to its own pair's spread where there is one,
+//!   else to the pairs' at its inlet velocity). A profile whose error hides in the scatter a new seed causes
 //!   changes nothing a user could read from a run. A count is allowed at least one (particle
 //!   or agglomerate), the mass at least one particle's mass (the cases are monodisperse): with
 //!   no spread at all, one more or one fewer is the smallest difference two runs can show.
@@ -47,6 +49,11 @@ const KEPT_RUN_FIELDS: [&str; 5] = [
 
 /// The paper's cases.
 const CASES: std::ops::RangeInclusive<u32> = 1..=8;
+
+/// The paper's cases, then their seed replicates ([`paper::seed_replicate`]).
+fn cases_and_replicates() -> impl Iterator<Item = u32> {
+    CASES.chain(CASES.filter_map(paper::seed_replicate))
+}
 
 /// One case of a reproduction.
 #[derive(Debug, Clone)]
@@ -90,12 +97,13 @@ fn read_run_json(case_dir: &Path) -> Option<serde_json::Value> {
 }
 
 impl CaseSet {
-    /// Reads every `dir/caseN/` that has a `summary.json` (scripts/reproduce-paper writes it
-    /// once the case is over). An error when there is none.
+    /// Reads every `dir/caseN/` (and seed replicate `dir/caseN-seed4/`) that has a
+    /// `summary.json` (scripts/reproduce-paper writes it once the case is over). An error when
+    /// there is no case.
     pub fn read(dir: &Path) -> Result<CaseSet, PaperError> {
         let mut cases = Vec::new();
-        for n in CASES {
-            let case_dir = dir.join(format!("case{n}"));
+        for n in cases_and_replicates() {
+            let case_dir = dir.join(paper::case_folder(n));
             let summary_path = case_dir.join("summary.json");
             let Ok(text) = std::fs::read_to_string(&summary_path) else {
                 continue;
@@ -152,8 +160,8 @@ pub fn keep(set: &CaseSet, out: &Path, every_s: f64) -> Result<(), PaperError> {
         |path: &Path, text: &str| std::fs::write(path, text).map_err(|e| write_error(path, e));
     for case in &set.cases {
         let n = case.summary.case;
-        let from = set.dir.join(format!("case{n}"));
-        let to = out.join(format!("case{n}"));
+        let from = set.dir.join(paper::case_folder(n));
+        let to = out.join(paper::case_folder(n));
         std::fs::create_dir_all(&to).map_err(|e| write_error(&to, e))?;
         let summary_path = from.join("summary.json");
         let summary =
@@ -668,7 +676,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let full = dir.path().join("paper");
         for s in paper::tests::paper_like() {
-            let case = full.join(format!("case{}", s.case));
+            let case = full.join(paper::case_folder(s.case));
             std::fs::create_dir_all(&case).unwrap();
             std::fs::write(
                 case.join("summary.json"),

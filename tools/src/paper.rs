@@ -27,10 +27,13 @@
 //! - uniformity ([`uniformity_cv`]): coefficient of variation of the particle count over
 //!   0.1 mm x 0.1 mm bins of the pore space between the insertion plane and the outlet;
 //! - run-to-run spread ([`replicate_spread`]): cases 4 and 7 are cases 3 and 6 with other
-//!   insertion seeds ([`REPLICATE_PAIRS`]). A comparison of two cases' numbers says "cannot
-//!   tell" unless their relative difference exceeds the relative difference of the replicate
-//!   pair at the same inlet velocity (of the larger of the two pairs when the cases are at
-//!   different velocities, or at one without a pair).
+//!   insertion seeds, and cases 1, 2, 5 and 8 have seed replicates of their own
+//!   (`cases/paper/replicates/caseN-seed4.toml`, run by `reproduce-paper --replicates` into
+//!   `caseN-seed4/`; [`REPLICATE_PAIRS`]). A case's numbers are held to its own pair's
+//!   relative difference where that pair was run, else to the pair at the same inlet velocity
+//!   (the largest of them, or of all pairs at a velocity without one). A comparison of two
+//!   cases says "cannot tell" unless their relative difference exceeds the larger of the two
+//!   cases' spreads.
 //!
 //! [`write_report`] then draws the figures and writes `REPORT.md`, one verdict per finding.
 
@@ -60,14 +63,77 @@ pub const UNIFORMITY_BIN_M: f64 = 1e-4;
 /// The paper's simulated duration of every case, s.
 pub const PAPER_DURATION_S: f64 = 1.0;
 /// Cases with the same scene and other insertion seeds: their differences are the run-to-run
-/// spread.
-pub const REPLICATE_PAIRS: [(u32, u32); 2] = [(3, 4), (6, 7)];
+/// spread. Numbers above [`SEED_REPLICATE_OFFSET`] are the seed replicates ([`seed_replicate`]).
+pub const REPLICATE_PAIRS: [(u32, u32); 6] = [
+    (3, 4),
+    (6, 7),
+    (1, SEED_REPLICATE_OFFSET + 1),
+    (2, SEED_REPLICATE_OFFSET + 2),
+    (5, SEED_REPLICATE_OFFSET + 5),
+    (8, SEED_REPLICATE_OFFSET + 8),
+];
+/// The paper cases with a seed replicate of their own (cases 3/4 and 6/7 are pairs already).
+pub const SEED_REPLICATED: [u32; 4] = [1, 2, 5, 8];
+/// The insertion seed of the seed replicates (nzvi-base.toml has seed 1).
+pub const REPLICATE_SEED: u32 = 4;
+/// Case `SEED_REPLICATE_OFFSET + n` is case n with seed [`REPLICATE_SEED`].
+pub const SEED_REPLICATE_OFFSET: u32 = 100;
+
+/// The number of case `n`'s seed replicate, when it has one.
+pub fn seed_replicate(n: u32) -> Option<u32> {
+    SEED_REPLICATED
+        .contains(&n)
+        .then_some(SEED_REPLICATE_OFFSET + n)
+}
+
+/// The paper case a number stands for, and the seed replicate's seed if it is one.
+fn case_of(n: u32) -> (u32, Option<u32>) {
+    match n.checked_sub(SEED_REPLICATE_OFFSET) {
+        Some(case) if case > 0 => (case, Some(REPLICATE_SEED)),
+        _ => (n, None),
+    }
+}
+
+/// The folder of case (or seed replicate) `n` in a reproduction: `case1`, `case1-seed4`.
+pub fn case_folder(n: u32) -> String {
+    match case_of(n) {
+        (case, Some(seed)) => format!("case{case}-seed{seed}"),
+        (case, None) => format!("case{case}"),
+    }
+}
+
+/// The scene of case (or seed replicate) `n` in the folder of the paper's scenes:
+/// `caseN.toml`, `replicates/caseN-seed4.toml`.
+pub fn case_scene(scenes: &Path, n: u32) -> PathBuf {
+    match case_of(n) {
+        (_, Some(_)) => scenes
+            .join("replicates")
+            .join(format!("{}.toml", case_folder(n))),
+        (_, None) => scenes.join(format!("{}.toml", case_folder(n))),
+    }
+}
+
+/// How a report names case (or seed replicate) `n`: `1`, `1 (seed 4)`.
+pub fn case_label(n: u32) -> String {
+    match case_of(n) {
+        (case, Some(seed)) => format!("{case} (seed {seed})"),
+        (case, None) => case.to_string(),
+    }
+}
+
+/// How a report names a replicate pair: `cases 3/4`, `case 1, seeds 1/4`.
+fn pair_label(a: u32, b: u32) -> String {
+    match case_of(b) {
+        (_, Some(seed)) => format!("case {a}, seeds 1/{seed}"),
+        (_, None) => format!("cases {a}/{b}"),
+    }
+}
 
 const EQUILIBRIUM_CRITERION: &str = "from the first time t after which the least-squares slope of the mass in model over every 0.1 s window starting at t or later stays below 5 % of the injection mass rate (rate_per_s x particle mass) in magnitude; equilibrium mass: the mean from t to the end";
 const CLOGGING_CRITERION: &str = "at least one pore throat blocked at the end: particle volume (particles counted by their centre) in the throat's region above 0.3 of its open volume, the region being the gap segment between two neighbouring grains (centre distance below 1.5 x the smallest, periodic images counted) widened to one particle diameter, over the slab's thickness. The earlier rule, particles upstream of the first cylinder column at the end > 2 x the free-stream hold-up or pressure drop (fluid_flux.csv) risen by > 20 %, is reported beside it and does not decide";
 const UNIFORMITY_CRITERION: &str = "coefficient of variation of particle counts over 0.1 x 0.1 mm bins (x-y) between the insertion plane and the outlet whose centre lies in the pore space; lower = more uniform";
 const IMMOBILE_CRITERION: &str = "particles in contact (with another particle, a wall or a cylinder) and slower than 1 % of the fluid speed sampled at the particle, at the end of every coupling step for more than 10 ms in a row";
-const SPREAD_CRITERION: &str = "cases 4 and 7 are cases 3 and 6 with other insertion seeds; a comparison of two cases says 'cannot tell' unless their relative difference |a - b| / mean(|a|, |b|) exceeds the replicate pair's at the same inlet velocity (cases 3/4 at 0.002 m/s, 6/7 at 0.02 m/s), or the larger of the two pairs' for cases at different velocities or at one without a pair. Equal numbers are always inside the spread; a pair of which only one case has the number (an equilibrium reached in one replicate only) has an unbounded spread";
+const SPREAD_CRITERION: &str = "cases 4 and 7 are cases 3 and 6 with other insertion seeds, and cases 1, 2, 5 and 8 have seed replicates of their own (seed 4; reproduce-paper --replicates); a case's spread is the relative difference |a - b| / mean(|a|, |b|) of its own pair where that was run, else of the pair at its inlet velocity (the largest of them), else the largest of all pairs; a comparison of two cases says 'cannot tell' unless their relative difference exceeds the larger of their two spreads. Equal numbers are always inside the spread; a pair of which only one case has the number (an equilibrium reached in one replicate only) has an unbounded spread";
 
 #[derive(Debug, thiserror::Error)]
 pub enum PaperError {
@@ -770,22 +836,33 @@ pub struct Spread {
     pub from: String,
 }
 
-/// The spread of `q` for a comparison among `cases`: for each case, the spread of the
-/// replicate pair at its inlet velocity, or the largest of the pairs' where it has none; the
-/// largest of those. An error names why there is none (no pair run, or no pair with the
-/// value).
+/// The spread of `q` for a comparison among `cases`: for each case, the spread of its own
+/// replicate pair where that pair was run and has the value, else of the pairs at its inlet
+/// velocity (the largest), else the largest of all pairs; the largest of those over `cases`.
+/// An error names why there is none (no pair run, or no pair with the value).
 pub fn replicate_spread(
     summaries: &[CaseSummary],
     q: Quantity,
     cases: &[&CaseSummary],
 ) -> Result<Spread, String> {
+    struct Pair {
+        members: (u32, u32),
+        velocity: f64,
+        spread: Spread,
+    }
     let get = |n: u32| summaries.iter().find(|s| s.case == n);
-    let pairs: Vec<(f64, f64, String)> = REPLICATE_PAIRS
+    let pairs: Vec<Pair> = REPLICATE_PAIRS
         .iter()
         .filter_map(|&(a, b)| {
             let (sa, sb) = (get(a)?, get(b)?);
-            let spread = pair_spread(q, sa, sb)?;
-            Some((sa.inlet_velocity_m_s, spread, format!("cases {a}/{b}")))
+            Some(Pair {
+                members: (a, b),
+                velocity: sa.inlet_velocity_m_s,
+                spread: Spread {
+                    relative: pair_spread(q, sa, sb)?,
+                    from: pair_label(a, b),
+                },
+            })
         })
         .collect();
     if pairs.is_empty() {
@@ -793,37 +870,36 @@ pub fn replicate_spread(
             .iter()
             .any(|&(a, b)| get(a).is_some() && get(b).is_some());
         return Err(if run {
-            format!(
-                "no replicate spread: neither replicate pair has a {}",
-                q.name()
-            )
+            format!("no replicate spread: no replicate pair has a {}", q.name())
         } else {
-            "no replicate spread: neither replicate pair (cases 3/4, 6/7) was run".to_owned()
+            "no replicate spread: no replicate pair (cases 3/4, 6/7, or a case and its seed \
+             replicate) was run"
+                .to_owned()
         });
     }
-    let largest = |ps: &[&(f64, f64, String)]| -> Spread {
-        let (_, relative, from) = ps
-            .iter()
-            .copied()
-            .fold(None::<&(f64, f64, String)>, |m, p| match m {
-                Some(m) if m.1 >= p.1 => Some(m),
-                _ => Some(p),
-            })
-            .expect("not empty");
-        Spread {
-            relative: *relative,
-            from: from.clone(),
-        }
+    let largest = |ps: &mut dyn Iterator<Item = &Pair>| -> Option<Spread> {
+        ps.fold(None::<&Pair>, |m, p| match m {
+            Some(m) if m.spread.relative >= p.spread.relative => Some(m),
+            _ => Some(p),
+        })
+        .map(|p| p.spread.clone())
     };
-    let all: Vec<&(f64, f64, String)> = pairs.iter().collect();
     let mut out: Option<Spread> = None;
     for c in cases {
         let v = c.inlet_velocity_m_s;
-        let at: Vec<&(f64, f64, String)> = pairs
+        let own = pairs
             .iter()
-            .filter(|p| (p.0 - v).abs() <= 1e-9 * v.abs().max(p.0.abs()))
-            .collect();
-        let s = largest(if at.is_empty() { &all } else { &at });
+            .find(|p| p.members.0 == c.case || p.members.1 == c.case);
+        let s = match own {
+            Some(p) => p.spread.clone(),
+            None => largest(
+                &mut pairs
+                    .iter()
+                    .filter(|p| (p.velocity - v).abs() <= 1e-9 * v.abs().max(p.velocity.abs())),
+            )
+            .or_else(|| largest(&mut pairs.iter()))
+            .expect("pairs is not empty"),
+        };
         if out.as_ref().is_none_or(|o| s.relative > o.relative) {
             out = Some(s);
         }
@@ -1147,22 +1223,34 @@ fn write_text(path: &Path, text: &str) -> Result<(), PaperError> {
     })
 }
 
-/// Reads every `dir/caseN/` of `cases`, writes its `summary.json` and `distribution.png`, the
-/// mass figures and `dir/REPORT.md`. `scenes` is where `caseN.toml` is when a folder has no
-/// `run.json` naming its scene. Returns the summaries.
+/// Reads every `dir/caseN/` of `cases`, and `dir/caseN-seed4/` of those with a seed replicate
+/// where it ran as long as its case, writes its `summary.json` and `distribution.png`, the
+/// mass figures and `dir/REPORT.md`. `scenes` is where `caseN.toml` (and
+/// `replicates/caseN-seed4.toml`) is when a folder has no `run.json` naming its scene. Returns
+/// the summaries, the seed replicates' last.
 pub fn write_report(
     dir: &Path,
     cases: &[u32],
     scenes: &Path,
 ) -> Result<Vec<CaseSummary>, PaperError> {
-    let mut summaries = Vec::new();
+    let mut summaries: Vec<CaseSummary> = Vec::new();
     let mut series: BTreeMap<u32, Vec<(f64, f64)>> = BTreeMap::new();
-    for &n in cases {
-        let case_dir = dir.join(format!("case{n}"));
+    let replicates = cases.iter().filter_map(|&n| seed_replicate(n));
+    for n in cases.iter().copied().chain(replicates) {
+        let case_dir = dir.join(case_folder(n));
         if !case_dir.join("dem_timeseries.csv").exists() {
             continue;
         }
-        let s = summarize_case(&case_dir, n, &scenes.join(format!("case{n}.toml")))?;
+        let s = summarize_case(&case_dir, n, &case_scene(scenes, n))?;
+        // A replicate that ran shorter than its case (stopped, or another --duration) would
+        // make a spread of the time between them.
+        if let (case, Some(_)) = case_of(n) {
+            let ran = |d: f64| (d - s.simulated_duration_s).abs() <= 1e-6 * d.abs();
+            match summaries.iter().find(|c| c.case == case) {
+                Some(c) if ran(c.simulated_duration_s) => {}
+                _ => continue,
+            }
+        }
         let json = serde_json::to_string_pretty(&s).expect("plain JSON") + "\n";
         write_text(&case_dir.join("summary.json"), &json)?;
         let ts_path = case_dir.join("dem_timeseries.csv");
@@ -1176,7 +1264,8 @@ pub fn write_report(
         let particles =
             read_final_particles(&case_dir.join(dem_solver::output::FINAL_PARTICLES_FILE))?;
         let title = format!(
-            "Case {n}: charge {:.0e} C, inlet {} m/s, SED {} J/m2; t = {:.4} s, {} particles, {} agglomerates",
+            "Case {}: charge {:.0e} C, inlet {} m/s, SED {} J/m2; t = {:.4} s, {} particles, {} agglomerates",
+            case_label(n),
             s.charge_c, s.inlet_velocity_m_s, s.surface_energy_j_m2, s.simulated_duration_s,
             s.final_particles_in_domain, s.agglomerates
         );
@@ -1286,7 +1375,7 @@ pub fn report_markdown(summaries: &[CaseSummary], mass_figures: &[(&str, &str)])
         let _ = writeln!(
             r,
             "| {} | {:.0e} | {} | {} | {} | {} | {} | {} | {} | {} ({}) | {}: {} of {} ({:.3}) | {} | {} | {}, {} | {} | {} |",
-            s.case,
+            case_label(s.case),
             s.charge_c,
             s.inlet_velocity_m_s,
             s.surface_energy_j_m2,
@@ -1313,7 +1402,7 @@ pub fn report_markdown(summaries: &[CaseSummary], mass_figures: &[(&str, &str)])
         let m = 2600.0 * std::f64::consts::PI * (20e-6f64).powi(3) / 6.0;
         format!("{:.4e}", m * 1e9)
     });
-    let _ = writeln!(r, "Cases 4 and 7 are the scenes of cases 3 and 6 (the paper's series bases) with other insertion seeds: replicates, whose differences are the run-to-run spread below.\n");
+    let _ = writeln!(r, "Cases 4 and 7 are the scenes of cases 3 and 6 (the paper's series bases) with other insertion seeds, and \"N (seed 4)\" is case N with insertion seed 4 (cases/paper/replicates/, `reproduce-paper --replicates`): replicates, whose differences are the run-to-run spread below.\n");
     let _ = writeln!(r, "## Gravity along the periodic axis\n");
     let _ = writeln!(r, "The fluid's velocity along gravity (positive downwards) over the run: the largest mean over the entry zone, and the largest magnitude anywhere; the particles' mean v_z at the end. With the weight carried per column (coupling.periodic_weight) the fluid moves only in each particle's wake and the particles settle at the Stokes velocity; without it the entry zone is driven along gravity (docs/COUPLING.md).\n");
     let _ = writeln!(r, "| case | fluid along g, entry-zone mean (mm/s) | fluid along g, largest (mm/s) | particles' mean v_z (mm/s) |");
@@ -1323,7 +1412,7 @@ pub fn report_markdown(summaries: &[CaseSummary], mass_figures: &[(&str, &str)])
         let _ = writeln!(
             r,
             "| {} | {} | {} | {} |",
-            s.case,
+            case_label(s.case),
             opt(s.fluid_along_g_entry_mean_m_s, mm),
             opt(s.fluid_along_g_largest_m_s, mm),
             opt(s.particles_mean_vz_final_m_s, mm),
@@ -1334,7 +1423,7 @@ pub fn report_markdown(summaries: &[CaseSummary], mass_figures: &[(&str, &str)])
     let _ = writeln!(r, "Relative difference |a - b| / mean(|a|, |b|) of each replicate pair; a comparison in the findings that does not exceed it says \"cannot tell\".\n");
     let pair_heads: Vec<String> = REPLICATE_PAIRS
         .iter()
-        .map(|(a, b)| format!("cases {a}/{b}"))
+        .map(|&(a, b)| pair_label(a, b))
         .collect();
     let _ = writeln!(r, "| quantity | {} |", pair_heads.join(" | "));
     let _ = writeln!(r, "|---|{}", "---|".repeat(REPLICATE_PAIRS.len()));
@@ -1370,8 +1459,9 @@ pub fn report_markdown(summaries: &[CaseSummary], mass_figures: &[(&str, &str)])
     for s in summaries {
         let _ = writeln!(
             r,
-            "![Case {n}: particles in the pores at t = {t} s](case{n}/distribution.png)\n",
-            n = s.case,
+            "![Case {n}: particles in the pores at t = {t} s]({folder}/distribution.png)\n",
+            n = case_label(s.case),
+            folder = case_folder(s.case),
             t = s.simulated_duration_s
         );
     }
@@ -1851,12 +1941,36 @@ pub(crate) mod tests {
         assert!(earlier(&s, &s[5], &s[4]).is_err());
     }
 
-    /// Cases 4 and 7 are cases 3 and 6 with another insertion seed, and nothing else.
+    /// A case with a seed replicate is held to its own pair's spread instead of the pair's at
+    /// its inlet velocity; a comparison takes the larger of its cases' spreads; a case without
+    /// a pair of its own takes the largest pair at its velocity, the seed replicate's included.
+    #[test]
+    fn a_seed_replicate_gives_its_case_its_own_spread() {
+        let q = Quantity::FinalMass;
+        let mut s = paper_like();
+        let before = replicate_spread(&s, q, &[&s[0]]).unwrap();
+        assert_eq!(before.from, "cases 3/4");
+        let mut r = s[0].clone();
+        r.case = seed_replicate(1).unwrap();
+        set_mass(&mut r, 5.5e-9);
+        s.push(r);
+        let own = replicate_spread(&s, q, &[&s[0]]).unwrap();
+        assert_eq!(own.from, "case 1, seeds 1/4");
+        assert!((own.relative - 0.5 / 5.25).abs() < 1e-12, "{own:?}");
+        assert_eq!(replicate_spread(&s, q, &[&s[2]]).unwrap().from, "cases 3/4");
+        assert_eq!(replicate_spread(&s, q, &[&s[0], &s[2]]).unwrap(), own);
+        assert_eq!(replicate_spread(&s, q, &[&s[1]]).unwrap(), own);
+        // Case 6 at 0.02 m/s keeps its pair.
+        assert_eq!(replicate_spread(&s, q, &[&s[5]]).unwrap().from, "cases 6/7");
+    }
+
+    /// Cases 4 and 7 are cases 3 and 6 with another insertion seed, and the seed replicates
+    /// their cases with seed 4, and nothing else.
     #[test]
     fn the_replicate_cases_differ_from_their_bases_only_by_the_seed() {
         let dir = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../cases/paper"));
         for (a, b) in REPLICATE_PAIRS {
-            let load = |n: u32| Scene::load(&dir.join(format!("case{n}.toml"))).unwrap();
+            let load = |n: u32| Scene::load(&case_scene(dir, n)).unwrap();
             let (sa, mut sb) = (load(a), load(b));
             let seed = |s: &Scene| s.dem.insertion.as_ref().unwrap().seed;
             assert_ne!(seed(&sa), seed(&sb), "cases {a}/{b}");
@@ -1870,5 +1984,17 @@ pub(crate) mod tests {
             assert_eq!(sa.domain, sb.domain);
             assert_eq!(sa.dem, sb.dem);
         }
+        for n in SEED_REPLICATED {
+            let r = seed_replicate(n).unwrap();
+            assert_eq!(case_folder(r), format!("case{n}-seed4"));
+            assert_eq!(case_label(r), format!("{n} (seed 4)"));
+            let scene = Scene::load(&case_scene(dir, r)).unwrap();
+            assert_eq!(scene.dem.insertion.unwrap().seed, u64::from(REPLICATE_SEED));
+            assert_eq!(scene.run.name, case_folder(r));
+        }
+        assert_eq!(
+            (seed_replicate(3), case_folder(3)),
+            (None, "case3".to_owned())
+        );
     }
 }

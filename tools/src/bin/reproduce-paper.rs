@@ -4,11 +4,12 @@
 
 use cfddem_tools::display::Display;
 use cfddem_tools::interrupt;
+use cfddem_tools::paper;
 use cfddem_tools::schedule::{sibling, thread_env, Job, Scheduler};
 use clap::Parser;
 use std::io::IsTerminal;
 use std::num::NonZeroUsize;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
@@ -72,7 +73,14 @@ struct Args {
     /// finished cases; the others start afresh.
     #[arg(long)]
     resume: bool,
-    /// Folder holding case1.toml ... case8.toml.
+    /// Also run the seed replicates of the cases that have one (cases 1, 2, 5 and 8 with
+    /// insertion seed 4, cases/paper/replicates/, into OUT/caseN-seed4/): the report and
+    /// paper-compare then hold each of those cases to its own run-to-run spread instead of
+    /// that of cases 3/4 or 6/7, which form no agglomerates (docs/TRADEOFFS.md). Four more
+    /// runs, about half the time again.
+    #[arg(long)]
+    replicates: bool,
+    /// Folder holding case1.toml ... case8.toml (and replicates/caseN-seed4.toml).
     #[arg(long, value_name = "DIR", default_value = "cases/paper")]
     scenes: PathBuf,
     /// Run every case with a speed-for-accuracy profile laid over it: `paper`,
@@ -108,11 +116,17 @@ fn main() -> ExitCode {
 }
 
 fn run(args: &Args) -> Result<ExitCode, String> {
-    for &n in &args.cases {
-        let scene = scene_of(&args.scenes, n);
+    // The cases, then their seed replicates: each a number of cfddem_tools::paper.
+    let mut numbers = args.cases.clone();
+    if args.replicates {
+        numbers.extend(args.cases.iter().filter_map(|&n| paper::seed_replicate(n)));
+    }
+    for &n in &numbers {
+        let scene = paper::case_scene(&args.scenes, n);
         if !scene.is_file() {
             return Err(format!(
-                "--cases: no case '{n}' ({}; the paper has 1-8)",
+                "--cases: no case '{}' ({}; the paper has 1-8)",
+                paper::case_label(n),
                 scene.display()
             ));
         }
@@ -120,11 +134,11 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     // A bad profile is refused here, before any case starts.
     let mut runner_args = Vec::new();
     if let Some(p) = &args.profile {
-        for &n in &args.cases {
-            let scene = scene_of(&args.scenes, n);
+        for &n in &numbers {
+            let scene = paper::case_scene(&args.scenes, n);
             cfddem_tools::profile::Profile::find(p, &scene)
                 .and_then(|profile| profile.apply(&scene))
-                .map_err(|e| format!("case {n}: {e}"))?;
+                .map_err(|e| format!("case {}: {e}", paper::case_label(n)))?;
         }
         runner_args = vec!["--profile".to_owned(), p.clone()];
     }
@@ -150,19 +164,18 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         log_every: LOG_PROGRESS_EVERY,
         label: "reproduce-paper".to_owned(),
     };
-    let jobs: Vec<Job> = args
-        .cases
+    let jobs: Vec<Job> = numbers
         .iter()
         .map(|&n| Job {
-            name: format!("case{n}"),
-            scene: scene_of(&args.scenes, n),
+            name: paper::case_folder(n),
+            scene: paper::case_scene(&args.scenes, n),
             duration_s: Some(args.duration),
             runner_args: runner_args.clone(),
-            out: args.out.join(format!("case{n}")),
+            out: args.out.join(paper::case_folder(n)),
         })
         .collect();
 
-    let list: Vec<String> = args.cases.iter().map(u32::to_string).collect();
+    let list: Vec<String> = numbers.iter().map(|&n| paper::case_label(n)).collect();
     eprintln!(
         "reproduce-paper: cases {}, {} s each, {} at a time, into {}",
         list.join(" "),
@@ -183,7 +196,7 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     }
 
     let cases_where = |done: bool| -> Vec<u32> {
-        args.cases
+        numbers
             .iter()
             .zip(&report.outcomes)
             .filter(|(_, o)| o.is_done() == done)
@@ -195,8 +208,14 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         "reproduce-paper: all cases ended in {:.0} s; writing the report",
         report.wall.as_secs_f64()
     );
-    if !done.is_empty() {
-        match cfddem_tools::paper::write_report(&args.out, &done, &args.scenes) {
+    // The report reads a case's seed replicate by itself, where it finished.
+    let done_cases: Vec<u32> = done
+        .iter()
+        .copied()
+        .filter(|n| args.cases.contains(n))
+        .collect();
+    if !done_cases.is_empty() {
+        match paper::write_report(&args.out, &done_cases, &args.scenes) {
             Ok(summaries) if summaries.is_empty() => {
                 eprintln!(
                     "reproduce-paper: error: no case output (caseN/dem_timeseries.csv) in {}",
@@ -212,7 +231,7 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         }
     }
     if !failed.is_empty() {
-        let names: Vec<String> = failed.iter().map(u32::to_string).collect();
+        let names: Vec<String> = failed.iter().map(|&n| paper::case_label(n)).collect();
         eprintln!(
             "reproduce-paper: error: case {} failed (see {}/caseN/run.log)",
             names.join(" "),
@@ -225,8 +244,4 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         args.out.join("REPORT.md").display()
     );
     Ok(ExitCode::SUCCESS)
-}
-
-fn scene_of(scenes: &Path, case: u32) -> PathBuf {
-    scenes.join(format!("case{case}.toml"))
 }
