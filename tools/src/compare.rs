@@ -4,7 +4,9 @@
 //! `caseN/dem_timeseries.csv`), or the small copy [`keep`] makes of one.
 //!
 //! What must hold for the candidate to stand in for the reference:
-//! - every finding of the report ([`paper::findings`]) gets the same verdict from both;
+//! - every finding of the report ([`paper::findings`]) gets the same verdict from both, both
+//!   judged against the reference's run-to-run spread ([`paper::findings_with_spread`]: the
+//!   scatter is the physics', measured once, and a candidate need not run replicates);
 //! - each case's headline numbers, the mass in model at the end, the particles deposited on the
 //!   grains and the agglomerates, differ by no more than the run-to-run spread of the
 //!   reference's own replicate pairs ([`paper::replicate_spread`]: cases 3/4 and 6/7 differ only
@@ -344,7 +346,10 @@ pub fn compare(reference: &CaseSet, candidate: &CaseSet) -> Comparison {
     let ref_summaries = reference.summaries();
     let verdicts = paper::findings(&ref_summaries)
         .into_iter()
-        .zip(paper::findings(&candidate.summaries()))
+        .zip(paper::findings_with_spread(
+            &candidate.summaries(),
+            &ref_summaries,
+        ))
         .map(|(r, c)| VerdictPair {
             title: r.title,
             reference: r.verdict,
@@ -640,6 +645,35 @@ mod tests {
         assert!(markdown(&c).contains("| **no** |"));
     }
 
+    /// The candidate's findings are judged against the reference's spread, its seed replicates
+    /// included: a candidate that ran no replicates is held to the same scatter.
+    #[test]
+    fn the_candidates_findings_take_the_references_spread() {
+        let mut with_replicate = paper::tests::paper_like();
+        let mut r = with_replicate[0].clone();
+        r.case = paper::seed_replicate(1).unwrap();
+        paper::tests::set_mass(&mut r, 5.5e-9);
+        with_replicate.push(r);
+        let reference = set("paper", with_replicate);
+        let mut candidate = paper::tests::paper_like();
+        paper::tests::set_mass(&mut candidate[0], 2.1e-9);
+        // By its own spread (cases 3/4, 1 %) case 3's 2e-9 is the least mass of cases 1-3...
+        let title = "Case 3: fewer, smaller agglomerates than case 2; least mass of cases 1-3";
+        let own = paper::findings(&candidate);
+        assert_eq!(
+            (own[2].title, &own[2].verdict),
+            (title, &Verdict::Reproduced)
+        );
+        // ...by the reference's (case 1 with its seed replicate, 9.5 %) 4.9 % cannot tell.
+        let c = compare(&reference, &set("fast", candidate));
+        assert_eq!(c.verdicts[2].reference, Verdict::Reproduced);
+        assert!(
+            matches!(&c.verdicts[2].candidate, Verdict::CannotTell(why) if why.contains("case 1, seeds 1/4")),
+            "{}",
+            markdown(&c)
+        );
+    }
+
     /// Replicates that agree exactly leave the resolution: one particle's mass (case 1 has
     /// 100 particles, 5e-9 kg in all).
     #[test]
@@ -716,8 +750,9 @@ mod tests {
 
     /// The measured reproductions kept in docs/data/profiles (docs/TRADEOFFS.md, "The eight
     /// paper cases with the fast profile beside the paper profile"): the paper settings stand
-    /// in for themselves; the fast profile moves the verdicts on cases 3 and 5 and the parallel
-    /// scheme the one on case 6, and both move headline numbers beyond the tolerance.
+    /// in for themselves; held to the paper's spread with its seed replicates, neither the fast
+    /// profile nor the parallel scheme moves a verdict, and both move headline numbers beyond
+    /// the tolerance (the fast profile case 2's agglomerates, 17 against 32).
     #[test]
     fn the_kept_reproductions_compare_as_the_tradeoffs_page_says() {
         let kept = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/data/profiles");
@@ -734,11 +769,21 @@ mod tests {
         };
         let outside = |c: &Comparison| c.checks.iter().filter(|k| k.within() != Ok(true)).count();
         let fast = compare(&paper, &read("fast"));
-        assert_eq!(moved(&fast), ["Case 3", "Case 5"]);
-        assert_eq!(outside(&fast), 11);
+        assert!(moved(&fast).is_empty(), "{:?}", moved(&fast));
+        assert_eq!(outside(&fast), 7);
+        let case2 = |c: &Comparison| {
+            let k = c
+                .checks
+                .iter()
+                .find(|k| k.case == 2 && k.quantity == Quantity::Agglomerates);
+            k.map(|k| ([k.reference, k.candidate], k.within() == Ok(true)))
+                .unwrap()
+        };
+        assert_eq!(case2(&fast), ([32.0, 17.0], false));
         let parallel = compare(&paper, &read("paper-parallel"));
-        assert_eq!(moved(&parallel), ["Case 6"]);
-        assert_eq!(outside(&parallel), 5);
+        assert!(moved(&parallel).is_empty(), "{:?}", moved(&parallel));
+        assert_eq!(outside(&parallel), 3);
+        assert_eq!(case2(&parallel), ([32.0, 25.0], false));
         assert_eq!(fast.checks.len(), 24);
     }
 }

@@ -837,9 +837,10 @@ pub struct Spread {
 }
 
 /// The spread of `q` for a comparison among `cases`: for each case, the spread of its own
-/// replicate pair where that pair was run and has the value, else of the pairs at its inlet
-/// velocity (the largest), else the largest of all pairs; the largest of those over `cases`.
-/// An error names why there is none (no pair run, or no pair with the value).
+/// replicate pair where that pair was run (0 when neither replicate has the value: they agree
+/// that it is absent, e.g. no equilibrium in either), else of the pairs with the value at its
+/// inlet velocity (the largest), else the largest of all pairs with it; the largest of those
+/// over `cases`. An error names why there is none (no pair run, or no pair with the value).
 pub fn replicate_spread(
     summaries: &[CaseSummary],
     q: Quantity,
@@ -848,7 +849,9 @@ pub fn replicate_spread(
     struct Pair {
         members: (u32, u32),
         velocity: f64,
-        spread: Spread,
+        /// None: neither replicate has the value.
+        relative: Option<f64>,
+        from: String,
     }
     let get = |n: u32| summaries.iter().find(|s| s.case == n);
     let pairs: Vec<Pair> = REPLICATE_PAIRS
@@ -858,31 +861,30 @@ pub fn replicate_spread(
             Some(Pair {
                 members: (a, b),
                 velocity: sa.inlet_velocity_m_s,
-                spread: Spread {
-                    relative: pair_spread(q, sa, sb)?,
-                    from: pair_label(a, b),
-                },
+                relative: pair_spread(q, sa, sb),
+                from: pair_label(a, b),
             })
         })
         .collect();
     if pairs.is_empty() {
-        let run = REPLICATE_PAIRS
-            .iter()
-            .any(|&(a, b)| get(a).is_some() && get(b).is_some());
-        return Err(if run {
-            format!("no replicate spread: no replicate pair has a {}", q.name())
-        } else {
+        return Err(
             "no replicate spread: no replicate pair (cases 3/4, 6/7, or a case and its seed \
              replicate) was run"
-                .to_owned()
-        });
+                .to_owned(),
+        );
     }
+    let spread = |p: &Pair, relative: f64| Spread {
+        relative,
+        from: p.from.clone(),
+    };
+    // The largest spread of the pairs that have the value among `ps`.
     let largest = |ps: &mut dyn Iterator<Item = &Pair>| -> Option<Spread> {
-        ps.fold(None::<&Pair>, |m, p| match m {
-            Some(m) if m.spread.relative >= p.spread.relative => Some(m),
-            _ => Some(p),
-        })
-        .map(|p| p.spread.clone())
+        ps.filter_map(|p| Some((p, p.relative?)))
+            .fold(None::<(&Pair, f64)>, |m, (p, r)| match m {
+                Some(m) if m.1 >= r => Some(m),
+                _ => Some((p, r)),
+            })
+            .map(|(p, r)| spread(p, r))
     };
     let mut out: Option<Spread> = None;
     for c in cases {
@@ -891,14 +893,14 @@ pub fn replicate_spread(
             .iter()
             .find(|p| p.members.0 == c.case || p.members.1 == c.case);
         let s = match own {
-            Some(p) => p.spread.clone(),
+            Some(p) => spread(p, p.relative.unwrap_or(0.0)),
             None => largest(
                 &mut pairs
                     .iter()
                     .filter(|p| (p.velocity - v).abs() <= 1e-9 * v.abs().max(p.velocity.abs())),
             )
             .or_else(|| largest(&mut pairs.iter()))
-            .expect("pairs is not empty"),
+            .ok_or_else(|| format!("no replicate spread: no replicate pair has a {}", q.name()))?,
         };
         if out.as_ref().is_none_or(|o| s.relative > o.relative) {
             out = Some(s);
@@ -1019,8 +1021,15 @@ fn earlier(summaries: &[CaseSummary], a: &CaseSummary, b: &CaseSummary) -> Claim
     }
 }
 
-/// Checks every finding on the summaries at hand.
+/// Checks every finding on the summaries at hand, against their own run-to-run spread.
 pub fn findings(summaries: &[CaseSummary]) -> Vec<Finding> {
+    findings_with_spread(summaries, summaries)
+}
+
+/// Checks every finding on `summaries`, against the run-to-run spread of the replicate pairs
+/// in `spread` (another reproduction's, e.g. the reference of a profile comparison, so that
+/// both are judged against the same scatter).
+pub fn findings_with_spread(summaries: &[CaseSummary], spread: &[CaseSummary]) -> Vec<Finding> {
     let get = |n: u32| summaries.iter().find(|s| s.case == n);
     let missing = |ns: &[u32]| -> Option<String> {
         let m: Vec<String> = ns
@@ -1074,7 +1083,7 @@ pub fn findings(summaries: &[CaseSummary]) -> Vec<Finding> {
                 .map_or("n/a".to_owned(), |r| format!("{:+.1} %", 100.0 * r))
         )
     };
-    let less = |q: Quantity, a: &CaseSummary, b: &CaseSummary| less_than(summaries, q, a, b);
+    let less = |q: Quantity, a: &CaseSummary, b: &CaseSummary| less_than(spread, q, a, b);
     push(FINDING_TITLES[0], &[1, 2, 3], &|| {
         let (c1, c2, c3) = (get(1).unwrap(), get(2).unwrap(), get(3).unwrap());
         vec![
@@ -1082,7 +1091,7 @@ pub fn findings(summaries: &[CaseSummary]) -> Vec<Finding> {
                 format!("case 1 clogged ({})", clog_text(c1)),
                 Ok(c1.clogged),
             ),
-            mass_order(summaries, &[c1, c2, c3], &[(2, 1), (3, 1)]),
+            mass_order(spread, &[c1, c2, c3], &[(2, 1), (3, 1)]),
         ]
     });
     push(FINDING_TITLES[1], &[2], &|| {
@@ -1130,7 +1139,7 @@ pub fn findings(summaries: &[CaseSummary]) -> Vec<Finding> {
                 ),
                 less(Quantity::LargestAgglomerate, c3, c2),
             ),
-            mass_order(summaries, &[c1, c2, c3], &[(3, 1), (3, 2)]),
+            mass_order(spread, &[c1, c2, c3], &[(3, 1), (3, 2)]),
         ]
     });
     push(FINDING_TITLES[3], &[4, 5], &|| {
@@ -1138,9 +1147,9 @@ pub fn findings(summaries: &[CaseSummary]) -> Vec<Finding> {
         vec![
             (
                 format!("earlier equilibrium ({}; {})", eq_text(c5), eq_text(c4)),
-                earlier(summaries, c5, c4),
+                earlier(spread, c5, c4),
             ),
-            mass_order(summaries, &[c4, c5], &[(5, 4)]),
+            mass_order(spread, &[c4, c5], &[(5, 4)]),
         ]
     });
     push(FINDING_TITLES[4], &[4, 5, 6], &|| {
@@ -1158,9 +1167,9 @@ pub fn findings(summaries: &[CaseSummary]) -> Vec<Finding> {
                     eq_text(c5),
                     eq_text(c4)
                 ),
-                all_of(vec![earlier(summaries, c6, c5), earlier(summaries, c6, c4)]),
+                all_of(vec![earlier(spread, c6, c5), earlier(spread, c6, c4)]),
             ),
-            mass_order(summaries, &[c4, c5, c6], &[(6, 4), (6, 5)]),
+            mass_order(spread, &[c4, c5, c6], &[(6, 4), (6, 5)]),
             (
                 format!(
                     "a few agglomerates in case 6 (at least one, fewer than case 4: {} vs {})",
@@ -1177,7 +1186,7 @@ pub fn findings(summaries: &[CaseSummary]) -> Vec<Finding> {
                 .map_or("n/a".to_owned(), |v| format!("{v:.3}"))
         };
         vec![
-            mass_order(summaries, &[c7, c8], &[(7, 8)]),
+            mass_order(spread, &[c7, c8], &[(7, 8)]),
             (
                 format!("more uniform (bin-count CV {} vs {})", cv(c8), cv(c7)),
                 match (c8.uniformity_cv, c7.uniformity_cv) {
