@@ -52,11 +52,6 @@ const KEPT_RUN_FIELDS: [&str; 5] = [
 /// The paper's cases.
 const CASES: std::ops::RangeInclusive<u32> = 1..=8;
 
-/// The paper's cases, then their seed replicates ([`paper::seed_replicate`]).
-fn cases_and_replicates() -> impl Iterator<Item = u32> {
-    CASES.chain(CASES.filter_map(paper::seed_replicate))
-}
-
 /// One case of a reproduction.
 #[derive(Debug, Clone)]
 pub struct CaseRun {
@@ -104,7 +99,7 @@ impl CaseSet {
     /// there is no case.
     pub fn read(dir: &Path) -> Result<CaseSet, PaperError> {
         let mut cases = Vec::new();
-        for n in cases_and_replicates() {
+        for n in paper::with_seed_replicates(&CASES.collect::<Vec<_>>()) {
             let case_dir = dir.join(paper::case_folder(n));
             let summary_path = case_dir.join("summary.json");
             let Ok(text) = std::fs::read_to_string(&summary_path) else {

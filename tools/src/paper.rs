@@ -29,7 +29,7 @@
 //! - run-to-run spread ([`replicate_spread`]): cases 4 and 7 are cases 3 and 6 with other
 //!   insertion seeds, and cases 1, 2, 5 and 8 have seed replicates of their own
 //!   (`cases/paper/replicates/caseN-seed4.toml`, run by `reproduce-paper --replicates` into
-//!   `caseN-seed4/`; [`REPLICATE_PAIRS`]). A case's numbers are held to its own pair's
+//!   `caseN-seed4/`; [`replicate_pairs`]). A case's numbers are held to its own pair's
 //!   relative difference where that pair was run, else to the pair at the same inlet velocity
 //!   (the largest of them, or of all pairs at a velocity without one). A comparison of two
 //!   cases says "cannot tell" unless their relative difference exceeds the larger of the two
@@ -62,16 +62,16 @@ pub const CLOG_PRESSURE_RISE: f64 = 0.2;
 pub const UNIFORMITY_BIN_M: f64 = 1e-4;
 /// The paper's simulated duration of every case, s.
 pub const PAPER_DURATION_S: f64 = 1.0;
-/// Cases with the same scene and other insertion seeds: their differences are the run-to-run
-/// spread. Numbers above [`SEED_REPLICATE_OFFSET`] are the seed replicates ([`seed_replicate`]).
-pub const REPLICATE_PAIRS: [(u32, u32); 6] = [
-    (3, 4),
-    (6, 7),
-    (1, SEED_REPLICATE_OFFSET + 1),
-    (2, SEED_REPLICATE_OFFSET + 2),
-    (5, SEED_REPLICATE_OFFSET + 5),
-    (8, SEED_REPLICATE_OFFSET + 8),
-];
+/// Cases 4 and 7: the scenes of cases 3 and 6 with other insertion seeds.
+const REPLICATE_CASES: [(u32, u32); 2] = [(3, 4), (6, 7)];
+
+/// Cases with the same scene and other insertion seeds, whose differences are the run-to-run
+/// spread: cases 3/4 and 6/7, then each case of [`SEED_REPLICATED`] with its seed replicate
+/// ([`seed_replicate`]).
+pub fn replicate_pairs() -> Vec<(u32, u32)> {
+    let seeded = SEED_REPLICATED.map(|n| (n, SEED_REPLICATE_OFFSET + n));
+    REPLICATE_CASES.into_iter().chain(seeded).collect()
+}
 /// The paper cases with a seed replicate of their own (cases 3/4 and 6/7 are pairs already).
 pub const SEED_REPLICATED: [u32; 4] = [1, 2, 5, 8];
 /// The insertion seed of the seed replicates (nzvi-base.toml has seed 1).
@@ -84,6 +84,12 @@ pub fn seed_replicate(n: u32) -> Option<u32> {
     SEED_REPLICATED
         .contains(&n)
         .then_some(SEED_REPLICATE_OFFSET + n)
+}
+
+/// `cases`, then the seed replicates of those that have one.
+pub fn with_seed_replicates(cases: &[u32]) -> Vec<u32> {
+    let replicates = cases.iter().filter_map(|&n| seed_replicate(n));
+    cases.iter().copied().chain(replicates).collect()
 }
 
 /// The paper case a number stands for, and the seed replicate's seed if it is one.
@@ -105,11 +111,10 @@ pub fn case_folder(n: u32) -> String {
 /// The scene of case (or seed replicate) `n` in the folder of the paper's scenes:
 /// `caseN.toml`, `replicates/caseN-seed4.toml`.
 pub fn case_scene(scenes: &Path, n: u32) -> PathBuf {
+    let file = format!("{}.toml", case_folder(n));
     match case_of(n) {
-        (_, Some(_)) => scenes
-            .join("replicates")
-            .join(format!("{}.toml", case_folder(n))),
-        (_, None) => scenes.join(format!("{}.toml", case_folder(n))),
+        (_, Some(_)) => scenes.join("replicates").join(file),
+        (_, None) => scenes.join(file),
     }
 }
 
@@ -854,9 +859,9 @@ pub fn replicate_spread(
         from: String,
     }
     let get = |n: u32| summaries.iter().find(|s| s.case == n);
-    let pairs: Vec<Pair> = REPLICATE_PAIRS
-        .iter()
-        .filter_map(|&(a, b)| {
+    let pairs: Vec<Pair> = replicate_pairs()
+        .into_iter()
+        .filter_map(|(a, b)| {
             let (sa, sb) = (get(a)?, get(b)?);
             Some(Pair {
                 members: (a, b),
@@ -1244,8 +1249,7 @@ pub fn write_report(
 ) -> Result<Vec<CaseSummary>, PaperError> {
     let mut summaries: Vec<CaseSummary> = Vec::new();
     let mut series: BTreeMap<u32, Vec<(f64, f64)>> = BTreeMap::new();
-    let replicates = cases.iter().filter_map(|&n| seed_replicate(n));
-    for n in cases.iter().copied().chain(replicates) {
+    for n in with_seed_replicates(cases) {
         let case_dir = dir.join(case_folder(n));
         if !case_dir.join("dem_timeseries.csv").exists() {
             continue;
@@ -1430,15 +1434,13 @@ pub fn report_markdown(summaries: &[CaseSummary], mass_figures: &[(&str, &str)])
     let _ = writeln!(r);
     let _ = writeln!(r, "## Run-to-run spread\n");
     let _ = writeln!(r, "Relative difference |a - b| / mean(|a|, |b|) of each replicate pair; a comparison in the findings that does not exceed it says \"cannot tell\".\n");
-    let pair_heads: Vec<String> = REPLICATE_PAIRS
-        .iter()
-        .map(|&(a, b)| pair_label(a, b))
-        .collect();
+    let pairs = replicate_pairs();
+    let pair_heads: Vec<String> = pairs.iter().map(|&(a, b)| pair_label(a, b)).collect();
     let _ = writeln!(r, "| quantity | {} |", pair_heads.join(" | "));
-    let _ = writeln!(r, "|---|{}", "---|".repeat(REPLICATE_PAIRS.len()));
+    let _ = writeln!(r, "|---|{}", "---|".repeat(pairs.len()));
     let get = |n: u32| summaries.iter().find(|s| s.case == n);
     for q in Quantity::ALL {
-        let cells: Vec<String> = REPLICATE_PAIRS
+        let cells: Vec<String> = pairs
             .iter()
             .map(|&(a, b)| match (get(a), get(b)) {
                 (Some(sa), Some(sb)) => pair_spread(q, sa, sb).map_or("-".to_owned(), percent),
@@ -1978,7 +1980,7 @@ pub(crate) mod tests {
     #[test]
     fn the_replicate_cases_differ_from_their_bases_only_by_the_seed() {
         let dir = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../cases/paper"));
-        for (a, b) in REPLICATE_PAIRS {
+        for (a, b) in replicate_pairs() {
             let load = |n: u32| Scene::load(&case_scene(dir, n)).unwrap();
             let (sa, mut sb) = (load(a), load(b));
             let seed = |s: &Scene| s.dem.insertion.as_ref().unwrap().seed;

@@ -117,10 +117,10 @@ fn main() -> ExitCode {
 
 fn run(args: &Args) -> Result<ExitCode, String> {
     // The cases, then their seed replicates: each a number of cfddem_tools::paper.
-    let mut numbers = args.cases.clone();
-    if args.replicates {
-        numbers.extend(args.cases.iter().filter_map(|&n| paper::seed_replicate(n)));
-    }
+    let numbers = match args.replicates {
+        true => paper::with_seed_replicates(&args.cases),
+        false => args.cases.clone(),
+    };
     for &n in &numbers {
         let scene = paper::case_scene(&args.scenes, n);
         if !scene.is_file() {
