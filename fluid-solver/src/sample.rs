@@ -53,18 +53,43 @@ fn locate(
     (base, frac)
 }
 
-fn trilinear(layout: &Layout, field: &[f64], base: [isize; 3], frac: [f64; 3]) -> f64 {
-    let p0 = layout.index(base);
-    let s = layout.stride;
-    let mut v = 0.0;
-    for (dk, wk) in [(0, 1.0 - frac[2]), (1, frac[2])] {
-        for (dj, wj) in [(0, 1.0 - frac[1]), (1, frac[1])] {
-            for (di, wi) in [(0, 1.0 - frac[0]), (1, frac[0])] {
-                v += wi * wj * wk * field[p0 + di * s[0] + dj * s[1] + dk * s[2]];
+/// The eight lattice nodes around a point and their trilinear weights: one location serves
+/// every field stored on the same lattice (a face's velocity, pressure gradient and whether it
+/// carries one).
+struct Stencil {
+    node: [usize; 8],
+    weight: [f64; 8],
+}
+
+impl Stencil {
+    fn new(layout: &Layout, base: [isize; 3], frac: [f64; 3]) -> Stencil {
+        let p0 = layout.index(base);
+        let s = layout.stride;
+        let mut st = Stencil {
+            node: [0; 8],
+            weight: [0.0; 8],
+        };
+        let mut n = 0;
+        for (dk, wk) in [(0, 1.0 - frac[2]), (1, frac[2])] {
+            for (dj, wj) in [(0, 1.0 - frac[1]), (1, frac[1])] {
+                for (di, wi) in [(0, 1.0 - frac[0]), (1, frac[0])] {
+                    st.node[n] = p0 + di * s[0] + dj * s[1] + dk * s[2];
+                    st.weight[n] = wi * wj * wk;
+                    n += 1;
+                }
             }
         }
+        st
     }
-    v
+
+    /// The interpolated value of `field`, summed in the nodes' order (k, then j, then i).
+    fn of(&self, field: &[f64]) -> f64 {
+        let mut v = 0.0;
+        for (&p, &w) in self.node.iter().zip(&self.weight) {
+            v += w * field[p];
+        }
+        v
+    }
 }
 
 impl Sampler {
@@ -121,17 +146,18 @@ impl Sampler {
         for c in 0..3 {
             let l = &grid.faces[c].layout;
             let (base, frac) = locate(grid, l, Some(c), x);
-            velocity[c] = trilinear(l, &state.u[c], base, frac);
-            let w = trilinear(l, &self.valid[c], base, frac);
+            let at = Stencil::new(l, base, frac);
+            velocity[c] = at.of(&state.u[c]);
+            let w = at.of(&self.valid[c]);
             pressure_gradient[c] = if w > 1e-12 {
-                trilinear(l, &self.grad[c], base, frac) / w
+                at.of(&self.grad[c]) / w
             } else {
                 params.driving_gradient[c]
             };
         }
         let cl = &grid.cells.layout;
         let (base, frac) = locate(grid, cl, None, x);
-        let fluid_fraction = trilinear(cl, &state.eps, base, frac);
+        let fluid_fraction = Stencil::new(cl, base, frac).of(&state.eps);
         PointSample {
             velocity,
             pressure_gradient,
