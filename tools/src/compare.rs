@@ -314,7 +314,7 @@ pub fn series_deviation(reference: &[(f64, f64)], candidate: &[(f64, f64)]) -> O
 
 /// The allowed difference of `q` between two values `x` and `y` of one case: the replicate
 /// spread of the reference `summaries`, at least one for a count (module doc).
-fn allowed(
+pub fn allowed(
     summaries: &[CaseSummary],
     q: Quantity,
     case: &CaseSummary,

@@ -733,6 +733,9 @@ pub const FINDING_TITLES: [&str; 6] = [
     "Case 8: more mass in the model than case 7, more uniform, fewer agglomerates",
 ];
 
+/// The cases each finding of [`FINDING_TITLES`] compares (it cannot tell without all of them).
+pub const FINDING_CASES: [&[u32]; 6] = [&[1, 2, 3], &[2], &[1, 2, 3], &[4, 5], &[4, 5, 6], &[7, 8]];
+
 /// A sub-claim: true, false, or unknown with the reason.
 type Claim = Result<bool, String>;
 
@@ -1089,7 +1092,7 @@ pub fn findings_with_spread(summaries: &[CaseSummary], spread: &[CaseSummary]) -
         )
     };
     let less = |q: Quantity, a: &CaseSummary, b: &CaseSummary| less_than(spread, q, a, b);
-    push(FINDING_TITLES[0], &[1, 2, 3], &|| {
+    push(FINDING_TITLES[0], FINDING_CASES[0], &|| {
         let (c1, c2, c3) = (get(1).unwrap(), get(2).unwrap(), get(3).unwrap());
         vec![
             (
@@ -1099,7 +1102,7 @@ pub fn findings_with_spread(summaries: &[CaseSummary], spread: &[CaseSummary]) -
             mass_order(spread, &[c1, c2, c3], &[(2, 1), (3, 1)]),
         ]
     });
-    push(FINDING_TITLES[1], &[2], &|| {
+    push(FINDING_TITLES[1], FINDING_CASES[1], &|| {
         let c2 = get(2).unwrap();
         let eq: Claim = match c2.time_to_equilibrium_s {
             Some(t) => Ok((0.4..=0.8).contains(&t)),
@@ -1127,7 +1130,7 @@ pub fn findings_with_spread(summaries: &[CaseSummary], spread: &[CaseSummary]) -
             ),
         ]
     });
-    push(FINDING_TITLES[2], &[1, 2, 3], &|| {
+    push(FINDING_TITLES[2], FINDING_CASES[2], &|| {
         let (c1, c2, c3) = (get(1).unwrap(), get(2).unwrap(), get(3).unwrap());
         vec![
             (
@@ -1147,7 +1150,7 @@ pub fn findings_with_spread(summaries: &[CaseSummary], spread: &[CaseSummary]) -
             mass_order(spread, &[c1, c2, c3], &[(3, 1), (3, 2)]),
         ]
     });
-    push(FINDING_TITLES[3], &[4, 5], &|| {
+    push(FINDING_TITLES[3], FINDING_CASES[3], &|| {
         let (c4, c5) = (get(4).unwrap(), get(5).unwrap());
         vec![
             (
@@ -1157,7 +1160,7 @@ pub fn findings_with_spread(summaries: &[CaseSummary], spread: &[CaseSummary]) -
             mass_order(spread, &[c4, c5], &[(5, 4)]),
         ]
     });
-    push(FINDING_TITLES[4], &[4, 5, 6], &|| {
+    push(FINDING_TITLES[4], FINDING_CASES[4], &|| {
         let (c4, c5, c6) = (get(4).unwrap(), get(5).unwrap(), get(6).unwrap());
         let few: Claim = if c6.agglomerates == 0 {
             Ok(false)
@@ -1184,7 +1187,7 @@ pub fn findings_with_spread(summaries: &[CaseSummary], spread: &[CaseSummary]) -
             ),
         ]
     });
-    push(FINDING_TITLES[5], &[7, 8], &|| {
+    push(FINDING_TITLES[5], FINDING_CASES[5], &|| {
         let (c7, c8) = (get(7).unwrap(), get(8).unwrap());
         let cv = |s: &CaseSummary| {
             s.uniformity_cv

@@ -1,0 +1,588 @@
+//! The screening of the paper's unknowns (docs/PAPER.md, "The paper's unknowns, screened"):
+//! which reading of what the study leaves open (Coulomb's range, the permittivity, the
+//! particle-wall cohesion, the injection rate) decides each of its findings.
+//!
+//! A screen file names variants: scene keys laid over some of the paper's cases
+//! (`set = { "dem.coulomb.images" = "nearest" }`, physics keys as well as numerical ones, unlike
+//! a profile). Every case of every variant is written as a scene of its own into
+//! `OUT/VARIANT/scenes/` (the case with its `base` laid in and the keys over it, checked by
+//! loading it) and runs through the runner into `OUT/VARIANT/caseN/` for the screen's window,
+//! two at a time and resumable (`crate::schedule`). Each variant's folder gets the paper
+//! report (`paper::write_report`), and `OUT/SCREEN.md` and `OUT/screen.csv` one table of all:
+//! the report's headline numbers per variant and case, which of them moved from the
+//! reference variant (the first, the cases as they are) by more than that case's own
+//! seed-to-seed spread in the same window (the reference runs its seed replicates for it), and
+//! each finding's verdict with its claims, judged against the same spread.
+
+use crate::paper::{
+    self, case_folder, case_label, case_scene, findings_with_spread, relative_difference,
+    replicate_spread, with_seed_replicates, CaseSummary, PaperError, Quantity, Verdict,
+    FINDING_CASES, FINDING_TITLES,
+};
+use crate::schedule::Job;
+use crate::trade::set_dotted;
+use cfddem_scene::{Scene, SceneError};
+use serde::Deserialize;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// The headline numbers a variant is compared on, as in the profile comparison.
+pub const HEADLINE: [Quantity; 3] = [
+    Quantity::FinalMass,
+    Quantity::Deposited,
+    Quantity::Agglomerates,
+];
+
+/// Mass of one micrograms, kg.
+const UG: f64 = 1e-9;
+
+#[derive(Debug, thiserror::Error)]
+pub enum ScreenError {
+    #[error("{path}: {message}")]
+    Screen { path: String, message: String },
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Paper(#[from] PaperError),
+}
+
+fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> ScreenError + '_ {
+    move |source| ScreenError::Io {
+        path: path.display().to_string(),
+        source,
+    }
+}
+
+/// A screen file (TOML).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Screen {
+    /// Simulated window of every run, s.
+    pub duration_s: f64,
+    /// The variants; the first is the reference the others are measured against.
+    pub variant: Vec<Variant>,
+}
+
+/// One reading of the unknowns, laid over some of the paper's cases.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Variant {
+    /// Its folder and its name in the tables: letters, digits, `-` and `_`.
+    pub name: String,
+    /// One line on what it reads differently, shown in SCREEN.md.
+    #[serde(default)]
+    pub about: String,
+    /// The paper's cases it runs (1-8).
+    pub cases: Vec<u32>,
+    /// Also run the seed replicates of its cases that have one (cases/paper/replicates/):
+    /// the reference needs them for the spread.
+    #[serde(default)]
+    pub replicates: bool,
+    /// Dotted scene keys and their values, laid over every case.
+    #[serde(default)]
+    pub set: toml::Table,
+}
+
+impl Variant {
+    /// The case numbers it runs (`crate::paper` numbers: seed replicates included).
+    pub fn numbers(&self) -> Vec<u32> {
+        match self.replicates {
+            true => with_seed_replicates(&self.cases),
+            false => self.cases.clone(),
+        }
+    }
+}
+
+impl Screen {
+    /// Reads and checks a screen file: a positive window, at least one variant, names that
+    /// can be folders and are not repeated, cases 1-8.
+    pub fn read(path: &Path) -> Result<Screen, ScreenError> {
+        let text = std::fs::read_to_string(path).map_err(io_error(path))?;
+        let invalid = |message: String| ScreenError::Screen {
+            path: path.display().to_string(),
+            message,
+        };
+        let screen: Screen = toml::from_str(&text).map_err(|e| invalid(e.to_string()))?;
+        if !(screen.duration_s.is_finite() && screen.duration_s > 0.0) {
+            return Err(invalid(format!(
+                "duration_s = {}: want a positive number of seconds",
+                screen.duration_s
+            )));
+        }
+        if screen.variant.is_empty() {
+            return Err(invalid("no [[variant]]".to_owned()));
+        }
+        for (k, v) in screen.variant.iter().enumerate() {
+            let name_ok = !v.name.is_empty()
+                && v.name
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+            if !name_ok {
+                return Err(invalid(format!(
+                    "variant name '{}': use letters, digits, '-' and '_' (it names a folder)",
+                    v.name
+                )));
+            }
+            if screen.variant[..k].iter().any(|w| w.name == v.name) {
+                return Err(invalid(format!("variant '{}' is named twice", v.name)));
+            }
+            if v.cases.is_empty() {
+                return Err(invalid(format!("variant '{}': no case", v.name)));
+            }
+            if let Some(n) = v.cases.iter().find(|n| !(1..=8).contains(*n)) {
+                return Err(invalid(format!(
+                    "variant '{}': no case {n} (the paper has 1-8)",
+                    v.name
+                )));
+            }
+        }
+        Ok(screen)
+    }
+
+    /// The variant's folder in `out`.
+    pub fn dir(out: &Path, v: &Variant) -> PathBuf {
+        out.join(&v.name)
+    }
+
+    /// The folder of the variant's scenes, laid out as `scenes` (so that
+    /// [`paper::case_scene`] and [`paper::write_report`] find them).
+    pub fn scenes_dir(out: &Path, v: &Variant) -> PathBuf {
+        Self::dir(out, v).join("scenes")
+    }
+
+    /// Writes every case of every variant as a scene of its own (the case of `scenes` with
+    /// its base laid in and the variant's keys over it) and loads it, so that a key the scene
+    /// does not know is refused before anything runs.
+    pub fn write_scenes(&self, scenes: &Path, out: &Path) -> Result<(), ScreenError> {
+        for v in &self.variant {
+            for n in v.numbers() {
+                let source = case_scene(scenes, n);
+                let mut table = Scene::merged_table(&source)?;
+                for (key, value) in &v.set {
+                    set_dotted(&mut table, key, value.clone()).map_err(|message| {
+                        ScreenError::Screen {
+                            path: source.display().to_string(),
+                            message: format!("variant '{}': {message}", v.name),
+                        }
+                    })?;
+                }
+                let file = case_scene(&Self::scenes_dir(out, v), n);
+                if let Some(dir) = file.parent() {
+                    std::fs::create_dir_all(dir).map_err(io_error(dir))?;
+                }
+                let text =
+                    format!(
+                    "# Case {} read as variant '{}' of a screening (tools/src/screen.rs): {}\n{}",
+                    case_label(n),
+                    v.name,
+                    if v.about.is_empty() { "the case as it is" } else { &v.about },
+                    toml::to_string(&table).expect("a TOML table serialises")
+                );
+                std::fs::write(&file, text).map_err(io_error(&file))?;
+                Scene::load(&file)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// One runner job per case of every variant, in the file's order.
+    pub fn jobs(&self, out: &Path) -> Vec<Job> {
+        self.variant
+            .iter()
+            .flat_map(|v| {
+                v.numbers().into_iter().map(move |n| Job {
+                    name: format!("{}/{}", v.name, case_folder(n)),
+                    scene: case_scene(&Self::scenes_dir(out, v), n),
+                    duration_s: Some(self.duration_s),
+                    runner_args: Vec::new(),
+                    out: Self::dir(out, v).join(case_folder(n)),
+                })
+            })
+            .collect()
+    }
+
+    /// Writes each variant's paper report from its finished cases and returns their
+    /// summaries, variant by variant (empty for a variant none of whose cases finished).
+    pub fn reports(&self, out: &Path) -> Result<Vec<Vec<CaseSummary>>, ScreenError> {
+        let mut all = Vec::new();
+        for v in &self.variant {
+            let dir = Self::dir(out, v);
+            let finished: Vec<u32> = v
+                .cases
+                .iter()
+                .copied()
+                .filter(|&n| {
+                    dir.join(case_folder(n))
+                        .join("dem_timeseries.csv")
+                        .is_file()
+                })
+                .collect();
+            all.push(match finished.is_empty() {
+                true => Vec::new(),
+                false => paper::write_report(&dir, &finished, &Self::scenes_dir(out, v))?,
+            });
+        }
+        Ok(all)
+    }
+}
+
+/// How far a variant's case moved from the reference's in `q`: the relative difference, and
+/// whether the difference is beyond what the reference case's own seed-to-seed spread allows
+/// (at least one count, or one particle's mass: `compare::allowed`, as the profile comparison
+/// judges). `None` when either has no value or the reference has no spread for it.
+pub fn moved(q: Quantity, case: &CaseSummary, reference: &[CaseSummary]) -> Option<(f64, bool)> {
+    let r = reference.iter().find(|s| s.case == case.case)?;
+    let (a, b) = (q.of(case)?, q.of(r)?);
+    let (allowed, _) = crate::compare::allowed(reference, q, r, b, a).ok()?;
+    Some((relative_difference(a, b), (a - b).abs() > allowed))
+}
+
+/// The reference case's own spread in `q` (its seed pair, or the pair the spread rule picks),
+/// for the table's header rows.
+fn spread_text(q: Quantity, case: &CaseSummary, reference: &[CaseSummary]) -> String {
+    match replicate_spread(reference, q, &[case]) {
+        Ok(s) => format!("{} ({})", paper::percent(s.relative), s.from),
+        Err(_) => "-".to_owned(),
+    }
+}
+
+/// A finding's verdict in a word, and its claims counted.
+fn verdict_text(v: &Verdict, evidence: &[String]) -> String {
+    let count = |p: &str| evidence.iter().filter(|e| e.starts_with(p)).count();
+    let word = match v {
+        Verdict::Reproduced => "reproduced",
+        Verdict::NotReproduced => "not reproduced",
+        Verdict::CannotTell(_) => "cannot tell",
+    };
+    format!(
+        "{word} ({} yes, {} no, {} open)",
+        count("yes:"),
+        count("no:"),
+        count("cannot tell:")
+    )
+}
+
+fn headline_value(q: Quantity, s: &CaseSummary) -> String {
+    match q {
+        Quantity::FinalMass => format!("{:.4}", s.final_mass_in_model_kg / UG),
+        Quantity::Agglomerates => format!("{} ({})", s.agglomerates, s.largest_agglomerate),
+        _ => q.of(s).map_or("-".to_owned(), |x| format!("{x}")),
+    }
+}
+
+/// SCREEN.md: the variants, the headline numbers with their moves, and the findings.
+pub fn markdown(screen: &Screen, summaries: &[Vec<CaseSummary>]) -> String {
+    let reference = &summaries[0];
+    let ref_name = &screen.variant[0].name;
+    let mut md = String::new();
+    let _ = writeln!(
+        md,
+        "# Screening of the paper's unknowns, {} s windows\n\n\
+         Each variant lays its keys over the paper's cases (its scenes in VARIANT/scenes/, its \
+         report in VARIANT/REPORT.md). A number marked * moved from the reference variant \
+         '{ref_name}' by more than that case's seed-to-seed spread in the same window (the \
+         reference's seed replicates; the spread rule of docs/PAPER.md, \"Criteria\").\n",
+        screen.duration_s
+    );
+    let _ = writeln!(
+        md,
+        "| variant | cases | what it reads differently |\n|---|---|---|"
+    );
+    for v in &screen.variant {
+        let cases: Vec<String> = v.cases.iter().map(u32::to_string).collect();
+        let about = if v.about.is_empty() { "-" } else { &v.about };
+        let _ = writeln!(md, "| {} | {} | {about} |", v.name, cases.join(", "));
+    }
+    let _ = writeln!(
+        md,
+        "\n## Headline numbers at {} s\n\n\
+         Mass in model in ug; agglomerates with the largest in brackets; the change against \
+         '{ref_name}' in brackets after each number.\n",
+        screen.duration_s
+    );
+    let _ = writeln!(
+        md,
+        "| variant | case | mass in model | deposited | agglomerates | exited: outlet, inlet |\n|---|---|---:|---:|---:|---|"
+    );
+    for (v, ss) in screen.variant.iter().zip(summaries) {
+        for s in ss.iter().filter(|s| v.cases.contains(&s.case)) {
+            let cells: Vec<String> = HEADLINE
+                .iter()
+                .map(|&q| {
+                    let value = headline_value(q, s);
+                    if std::ptr::eq(v, &screen.variant[0]) {
+                        return value;
+                    }
+                    match moved(q, s, reference) {
+                        Some((d, beyond)) => {
+                            format!(
+                                "{value} ({}{})",
+                                paper::percent(d),
+                                if beyond { " *" } else { "" }
+                            )
+                        }
+                        None => value,
+                    }
+                })
+                .collect();
+            let _ = writeln!(
+                md,
+                "| {} | {} | {} | {}, {} |",
+                v.name,
+                s.case,
+                cells.join(" | "),
+                s.exited,
+                s.exited_inlet
+            );
+        }
+    }
+    let _ = writeln!(
+        md,
+        "\nThe reference's own spread in the window, case by case:\n\n\
+         | case | mass in model | deposited | agglomerates |\n|---|---|---|---|"
+    );
+    for s in reference
+        .iter()
+        .filter(|s| screen.variant[0].cases.contains(&s.case))
+    {
+        let cells: Vec<String> = HEADLINE
+            .iter()
+            .map(|&q| spread_text(q, s, reference))
+            .collect();
+        let _ = writeln!(md, "| {} | {} |", s.case, cells.join(" | "));
+    }
+    let _ = writeln!(
+        md,
+        "\n## The findings, variant by variant\n\n\
+         Each finding where the variant ran all of its cases, judged against the reference's \
+         spread; a window shorter than the paper's 1 s turns a 'no' into 'cannot tell' (not \
+         yet), so the claims are counted beside the verdict (VARIANT/REPORT.md has them).\n"
+    );
+    let mut header = "| variant |".to_owned();
+    let mut rule = "|---|".to_owned();
+    for title in FINDING_TITLES {
+        let _ = write!(header, " {} |", finding_short(title));
+        rule.push_str("---|");
+    }
+    let _ = writeln!(md, "{header}\n{rule}");
+    for (v, ss) in screen.variant.iter().zip(summaries) {
+        let found = findings_with_spread(ss, reference);
+        let cells: Vec<String> = found
+            .iter()
+            .zip(FINDING_CASES)
+            .map(
+                |(f, needs)| match needs.iter().all(|n| v.cases.contains(n)) {
+                    true => verdict_text(&f.verdict, &f.evidence),
+                    false => "-".to_owned(),
+                },
+            )
+            .collect();
+        let _ = writeln!(md, "| {} | {} |", v.name, cells.join(" | "));
+    }
+    md
+}
+
+/// The short header of a finding: the case it is about ("finding of case 1").
+fn finding_short(title: &str) -> String {
+    let case = title.split(':').next().unwrap_or(title);
+    format!("finding of {}", case.to_lowercase())
+}
+
+/// screen.csv: one row per variant and case, every headline number, its change against the
+/// reference and whether that is beyond the spread.
+pub fn csv(screen: &Screen, summaries: &[Vec<CaseSummary>]) -> String {
+    let reference = &summaries[0];
+    let mut out = "variant,case,simulated_s,mass_in_model_kg,deposited,agglomerates,largest_agglomerate,exited,exited_inlet".to_owned();
+    for q in HEADLINE {
+        let key = q.name().replace(' ', "_");
+        let _ = write!(out, ",{key}_change,{key}_beyond_spread");
+    }
+    out.push('\n');
+    for (v, ss) in screen.variant.iter().zip(summaries) {
+        for s in ss.iter().filter(|s| v.cases.contains(&s.case)) {
+            let _ = write!(
+                out,
+                "{},{},{},{:e},{},{},{},{},{}",
+                v.name,
+                s.case,
+                s.simulated_duration_s,
+                s.final_mass_in_model_kg,
+                s.deposited_on_cylinders,
+                s.agglomerates,
+                s.largest_agglomerate,
+                s.exited,
+                s.exited_inlet
+            );
+            for q in HEADLINE {
+                match moved(q, s, reference) {
+                    Some((d, beyond)) => {
+                        let _ = write!(out, ",{d:e},{}", u8::from(beyond));
+                    }
+                    None => out.push_str(",,"),
+                }
+            }
+            out.push('\n');
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::paper::tests::paper_like;
+
+    fn screen(text: &str) -> Result<Screen, ScreenError> {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("screen.toml");
+        std::fs::write(&path, text).unwrap();
+        Screen::read(&path)
+    }
+
+    fn refused(text: &str, fragment: &str) {
+        let e = screen(text).unwrap_err().to_string();
+        assert!(e.contains(fragment), "{e}");
+    }
+
+    #[test]
+    fn a_screen_file_is_checked_before_anything_runs() {
+        let ok = "duration_s = 0.3\n[[variant]]\nname = \"as-is\"\ncases = [1, 2]\n";
+        assert_eq!(screen(ok).unwrap().variant[0].numbers(), vec![1, 2]);
+        refused(
+            "duration_s = 0\n[[variant]]\nname = \"a\"\ncases = [1]\n",
+            "positive",
+        );
+        refused("duration_s = 0.3\n", "variant");
+        refused(
+            "duration_s = 0.3\n[[variant]]\nname = \"a b\"\ncases = [1]\n",
+            "names a folder",
+        );
+        refused(
+            "duration_s = 0.3\n[[variant]]\nname = \"a\"\ncases = [1]\n[[variant]]\nname = \"a\"\ncases = [2]\n",
+            "named twice",
+        );
+        refused(
+            "duration_s = 0.3\n[[variant]]\nname = \"a\"\ncases = [9]\n",
+            "no case 9",
+        );
+        refused(
+            "duration_s = 0.3\n[[variant]]\nname = \"a\"\ncases = []\n",
+            "no case",
+        );
+        refused(
+            "duration_s = 0.3\n[[variant]]\nname = \"a\"\ncases = [1]\nsett = {}\n",
+            "sett",
+        );
+    }
+
+    #[test]
+    fn every_case_of_a_variant_becomes_a_scene_of_its_own() {
+        let scenes = Path::new(env!("CARGO_MANIFEST_DIR")).join("../cases/paper");
+        let s = screen(
+            "duration_s = 0.3\n\
+             [[variant]]\nname = \"as-is\"\ncases = [1, 3]\nreplicates = true\n\
+             [[variant]]\nname = \"near\"\ncases = [3]\nset = { \"dem.coulomb.images\" = \"nearest\", \"dem.coulomb.cutoff_m\" = 24e-6 }\n",
+        )
+        .unwrap();
+        let out = tempfile::tempdir().unwrap();
+        s.write_scenes(&scenes, out.path()).unwrap();
+        let jobs = s.jobs(out.path());
+        let names: Vec<&str> = jobs.iter().map(|j| j.name.as_str()).collect();
+        // Case 1 has a seed replicate, case 3 has none of its own (case 4 is its other seed).
+        assert_eq!(
+            names,
+            [
+                "as-is/case1",
+                "as-is/case3",
+                "as-is/case1-seed4",
+                "near/case3"
+            ]
+        );
+        assert!(jobs.iter().all(|j| j.duration_s == Some(0.3)));
+        assert_eq!(jobs[3].out, out.path().join("near/case3"));
+        let near = Scene::load(&jobs[3].scene).unwrap();
+        let asis = Scene::load(&jobs[1].scene).unwrap();
+        let (cn, ca) = (
+            near.dem.coulomb.as_ref().unwrap(),
+            asis.dem.coulomb.as_ref().unwrap(),
+        );
+        assert_eq!(
+            (cn.images, cn.cutoff_m),
+            (cfddem_scene::CoulombImages::Nearest, 24e-6)
+        );
+        assert_eq!(
+            (ca.images, ca.cutoff_m),
+            (cfddem_scene::CoulombImages::Sum, 2e-4)
+        );
+        // Only the keys set differ: the written case is the case.
+        let original = Scene::load(&scenes.join("case3.toml")).unwrap();
+        assert_eq!(
+            serde_json::to_string(&asis).unwrap(),
+            serde_json::to_string(&original).unwrap()
+        );
+        // A key the scene does not know is refused, naming the variant's scene.
+        let bad = screen(
+            "duration_s = 0.3\n[[variant]]\nname = \"bad\"\ncases = [2]\nset = { \"dem.coulomb.image\" = \"none\" }\n",
+        )
+        .unwrap();
+        let e = bad
+            .write_scenes(&scenes, out.path())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("image") && e.contains("bad"), "{e}");
+    }
+
+    #[test]
+    fn a_number_beyond_the_references_spread_is_marked() {
+        let s = screen(
+            "duration_s = 1.0\n\
+             [[variant]]\nname = \"as-is\"\ncases = [1, 2, 3, 4, 5, 6, 7, 8]\n\
+             [[variant]]\nname = \"other\"\ncases = [3]\n",
+        )
+        .unwrap();
+        // Cases 3 and 4 differ by 1 % in mass: the spread of case 3.
+        let reference = paper_like();
+        let mut within = reference[2].clone();
+        paper::tests::set_mass(&mut within, 2.01e-9);
+        let mut beyond = within.clone();
+        paper::tests::set_mass(&mut beyond, 2.2e-9);
+        let md = |v: &CaseSummary| markdown(&s, &[reference.clone(), vec![v.clone()]]);
+        // The headline row (the first "| other | 3 |" is the variant's line in the list).
+        let row = |m: &str| {
+            m.lines()
+                .filter(|l| l.starts_with("| other | 3 |"))
+                .nth(1)
+                .unwrap()
+                .to_owned()
+        };
+        assert!(!row(&md(&within)).contains('*'), "{}", md(&within));
+        assert!(row(&md(&beyond)).contains("(9.5 % *)"), "{}", md(&beyond));
+        assert_eq!(
+            moved(Quantity::FinalMass, &beyond, &reference).map(|m| m.1),
+            Some(true)
+        );
+        // The variant ran only case 3: the findings it cannot judge alone are left out.
+        let findings = md(&beyond);
+        let line = findings.lines().last().unwrap();
+        let cells: Vec<&str> = line.split('|').map(str::trim).collect();
+        assert_eq!(
+            cells[1..8],
+            ["other", "-", "-", "-", "-", "-", "-"],
+            "{line}"
+        );
+        // The reference's own row judges every finding.
+        let own = findings
+            .lines()
+            .rfind(|l| l.starts_with("| as-is |"))
+            .unwrap();
+        assert_eq!(own.matches("reproduced (").count(), 6, "{own}");
+        let csv = csv(&s, &[reference.clone(), vec![beyond]]);
+        let row = csv.lines().find(|l| l.starts_with("other,3,")).unwrap();
+        assert!(row.ends_with(",1,0e0,0,0e0,0"), "{row}");
+    }
+}
