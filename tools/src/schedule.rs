@@ -25,7 +25,7 @@ use engine_kit::progress::RunProgress;
 use serde::Deserialize;
 use std::collections::VecDeque;
 use std::fs::{File, OpenOptions};
-use std::io::{BufRead, BufReader};
+use std::io::{BufRead, BufReader, IsTerminal};
 use std::num::NonZeroUsize;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -213,7 +213,49 @@ enum Start {
     Running(Child),
 }
 
+/// Off a terminal: wall time between two progress log lines of a tool's runs.
+pub const TOOL_LOG_EVERY: Duration = Duration::from_secs(30);
+
 impl Scheduler {
+    /// The scheduler of a tool that runs many cases (`reproduce-paper`, `trade-study`,
+    /// `screen-paper`), named `label` in its lines: the runner command given on its command
+    /// line (program and arguments, split at whitespace), else this build's cfddem-run;
+    /// `concurrency` jobs at a time, each DEM engine with its share of the cores
+    /// ([`thread_env`]); a progress log line every [`TOOL_LOG_EVERY`] off a terminal.
+    pub fn for_tool(
+        label: &str,
+        runner: Option<&str>,
+        concurrency: NonZeroUsize,
+        resume: bool,
+    ) -> Result<Scheduler, String> {
+        let runner: Vec<String> = match runner {
+            Some(cmd) => cmd.split_whitespace().map(str::to_owned).collect(),
+            None => vec![sibling("cfddem-run")?],
+        };
+        if runner.is_empty() {
+            return Err("--runner is empty".to_owned());
+        }
+        Ok(Scheduler {
+            runner,
+            concurrency,
+            resume,
+            env: thread_env(concurrency),
+            log_every: TOOL_LOG_EVERY,
+            label: label.to_owned(),
+        })
+    }
+
+    /// [`Self::run`] as a tool runs it: the progress on stderr (one line redrawn on a
+    /// terminal), and Ctrl-C stopping every running job (`crate::interrupt`) for as long as
+    /// the jobs run.
+    pub fn run_interruptible(&self, jobs: &[Job]) -> ScheduleReport {
+        crate::interrupt::install();
+        let display = Display::new(std::io::stderr().is_terminal());
+        let report = self.run(jobs, &display, crate::interrupt::flag());
+        crate::interrupt::restore_default();
+        report
+    }
+
     /// Runs `jobs` until each has ended (or a stop request), showing progress on `display`.
     pub fn run(&self, jobs: &[Job], display: &Display, stop: &AtomicBool) -> ScheduleReport {
         let started = Instant::now();

@@ -2,16 +2,12 @@
 //! runner, a few at a time (`cfddem_tools::schedule`), then writes the report
 //! (`cfddem_tools::paper::write_report`).
 
-use cfddem_tools::display::Display;
-use cfddem_tools::interrupt;
 use cfddem_tools::paper;
-use cfddem_tools::schedule::{sibling, thread_env, Job, Scheduler};
+use cfddem_tools::schedule::{Job, Scheduler};
 use clap::Parser;
-use std::io::IsTerminal;
 use std::num::NonZeroUsize;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::Duration;
 
 /// Reproduce the paper's eight cases end to end, then write the report.
 ///
@@ -100,9 +96,6 @@ fn positive_seconds(text: &str) -> Result<f64, String> {
     }
 }
 
-/// Off a terminal: wall time between two progress log lines.
-const LOG_PROGRESS_EVERY: Duration = Duration::from_secs(30);
-
 fn main() -> ExitCode {
     engine_kit::cli::init_logging();
     let args = Args::parse();
@@ -142,13 +135,12 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         }
         runner_args = vec!["--profile".to_owned(), p.clone()];
     }
-    let runner = match &args.runner {
-        Some(cmd) => cmd.split_whitespace().map(str::to_owned).collect(),
-        None => vec![sibling("cfddem-run")?],
-    };
-    if runner.is_empty() {
-        return Err("--runner is empty".to_owned());
-    }
+    let scheduler = Scheduler::for_tool(
+        "reproduce-paper",
+        args.runner.as_deref(),
+        args.jobs,
+        args.resume,
+    )?;
     std::fs::create_dir_all(&args.out).map_err(|e| {
         format!(
             "{}: cannot create the output folder: {e}",
@@ -156,14 +148,6 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         )
     })?;
 
-    let scheduler = Scheduler {
-        runner,
-        concurrency: args.jobs,
-        resume: args.resume,
-        env: thread_env(args.jobs),
-        log_every: LOG_PROGRESS_EVERY,
-        label: "reproduce-paper".to_owned(),
-    };
     let jobs: Vec<Job> = numbers
         .iter()
         .map(|&n| Job {
@@ -183,10 +167,7 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         args.jobs,
         args.out.display()
     );
-    interrupt::install();
-    let display = Display::new(std::io::stderr().is_terminal());
-    let report = scheduler.run(&jobs, &display, interrupt::flag());
-    interrupt::restore_default();
+    let report = scheduler.run_interruptible(&jobs);
     if report.stopped {
         eprintln!(
             "reproduce-paper: interrupted; partial output in {}",

@@ -1,16 +1,12 @@
 //! `screen-paper` (called by `scripts/screen-paper`): the screening of the paper's unknowns
 //! (`cfddem_tools::screen`, docs/PAPER.md).
 
-use cfddem_tools::display::Display;
-use cfddem_tools::interrupt;
-use cfddem_tools::schedule::{sibling, thread_env, Scheduler};
+use cfddem_tools::schedule::Scheduler;
 use cfddem_tools::screen::{self, Screen};
 use clap::Parser;
-use std::io::IsTerminal;
 use std::num::NonZeroUsize;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::Duration;
 
 /// Screen the paper's unknowns: which reading of what the study leaves open decides each of
 /// its findings.
@@ -54,9 +50,6 @@ struct Args {
     runner: Option<String>,
 }
 
-/// Off a terminal: wall time between two progress log lines.
-const LOG_PROGRESS_EVERY: Duration = Duration::from_secs(30);
-
 fn main() -> ExitCode {
     engine_kit::cli::init_logging();
     let args = Args::parse();
@@ -82,21 +75,12 @@ fn run(args: &Args) -> Result<ExitCode, String> {
 
     let mut failed = false;
     if !args.report_only {
-        let runner = match &args.runner {
-            Some(cmd) => cmd.split_whitespace().map(str::to_owned).collect(),
-            None => vec![sibling("cfddem-run")?],
-        };
-        if runner.is_empty() {
-            return Err("--runner is empty".to_owned());
-        }
-        let scheduler = Scheduler {
-            runner,
-            concurrency: args.jobs,
-            resume: args.resume,
-            env: thread_env(args.jobs),
-            log_every: LOG_PROGRESS_EVERY,
-            label: "screen-paper".to_owned(),
-        };
+        let scheduler = Scheduler::for_tool(
+            "screen-paper",
+            args.runner.as_deref(),
+            args.jobs,
+            args.resume,
+        )?;
         eprintln!(
             "screen-paper: {} variants, {} runs of {} s, {} at a time, into {}",
             screen.variant.len(),
@@ -105,10 +89,7 @@ fn run(args: &Args) -> Result<ExitCode, String> {
             args.jobs,
             out.display()
         );
-        interrupt::install();
-        let display = Display::new(std::io::stderr().is_terminal());
-        let report = scheduler.run(&jobs, &display, interrupt::flag());
-        interrupt::restore_default();
+        let report = scheduler.run_interruptible(&jobs);
         if report.stopped {
             eprintln!(
                 "screen-paper: interrupted; --resume continues in {}",

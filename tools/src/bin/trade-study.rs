@@ -1,16 +1,12 @@
 //! `trade-study` (called by `scripts/trade-study`): what each speed knob costs in accuracy on
 //! a scene, measured (`cfddem_tools::trade`, docs/TRADEOFFS.md).
 
-use cfddem_tools::display::Display;
-use cfddem_tools::interrupt;
-use cfddem_tools::schedule::{sibling, thread_env, Job, Scheduler};
+use cfddem_tools::schedule::{Job, Scheduler};
 use cfddem_tools::trade::{self, Sweep};
 use clap::Parser;
-use std::io::IsTerminal;
 use std::num::NonZeroUsize;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::Duration;
 
 /// Measure what each knob that buys speed costs in accuracy, on a scene of your own.
 ///
@@ -54,9 +50,6 @@ struct Args {
     runner: Option<String>,
 }
 
-/// Off a terminal: wall time between two progress log lines.
-const LOG_PROGRESS_EVERY: Duration = Duration::from_secs(30);
-
 fn main() -> ExitCode {
     engine_kit::cli::init_logging();
     let args = Args::parse();
@@ -81,18 +74,12 @@ fn run(args: &Args) -> Result<ExitCode, String> {
 
     let mut failed = false;
     if !args.report_only {
-        let runner = match &args.runner {
-            Some(cmd) => cmd.split_whitespace().map(str::to_owned).collect(),
-            None => vec![sibling("cfddem-run")?],
-        };
-        let scheduler = Scheduler {
-            runner,
-            concurrency: args.jobs,
-            resume: args.resume,
-            env: thread_env(args.jobs),
-            log_every: LOG_PROGRESS_EVERY,
-            label: "trade-study".to_owned(),
-        };
+        let scheduler = Scheduler::for_tool(
+            "trade-study",
+            args.runner.as_deref(),
+            args.jobs,
+            args.resume,
+        )?;
         // One job per distinct scene, in the order the points first name it.
         let mut jobs: Vec<Job> = Vec::new();
         for p in &points {
@@ -116,10 +103,7 @@ fn run(args: &Args) -> Result<ExitCode, String> {
             args.jobs,
             out.display()
         );
-        interrupt::install();
-        let display = Display::new(std::io::stderr().is_terminal());
-        let report = scheduler.run(&jobs, &display, interrupt::flag());
-        interrupt::restore_default();
+        let report = scheduler.run_interruptible(&jobs);
         if report.stopped {
             eprintln!(
                 "trade-study: interrupted; --resume continues in {}",
