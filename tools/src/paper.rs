@@ -1250,9 +1250,19 @@ pub fn write_report(
     cases: &[u32],
     scenes: &Path,
 ) -> Result<Vec<CaseSummary>, PaperError> {
+    write_report_of(dir, &with_seed_replicates(cases), scenes)
+}
+
+/// [`write_report`] of the cases and seed replicates `numbers` exactly (each replicate after
+/// its case), for a caller that knows which of them finished.
+pub fn write_report_of(
+    dir: &Path,
+    numbers: &[u32],
+    scenes: &Path,
+) -> Result<Vec<CaseSummary>, PaperError> {
     let mut summaries: Vec<CaseSummary> = Vec::new();
     let mut series: BTreeMap<u32, Vec<(f64, f64)>> = BTreeMap::new();
-    for n in with_seed_replicates(cases) {
+    for &n in numbers {
         let case_dir = dir.join(case_folder(n));
         if !case_dir.join("dem_timeseries.csv").exists() {
             continue;

@@ -154,6 +154,14 @@ impl RunRecord {
     }
 }
 
+/// Whether the run whose output folder is `dir` finished, by its `run.json`, with the
+/// simulated duration `duration_s` (any when `None`): what [`Scheduler::resume`] keeps.
+pub fn finished(dir: &Path, duration_s: Option<f64>) -> bool {
+    RunRecord::read(dir).is_some_and(|r| {
+        r.exit_status == "finished" && duration_s.is_none_or(|d| d == r.duration_s)
+    })
+}
+
 /// A binary of this build, next to the running one (the runner beside `reproduce-paper`).
 pub fn sibling(name: &str) -> Result<String, String> {
     let exe = std::env::current_exe()
@@ -365,17 +373,14 @@ impl Scheduler {
             source,
         })?;
         let checkpoint = if self.resume {
-            if let Some(record) = RunRecord::read(&job.out) {
-                let same_duration = job.duration_s.is_none_or(|d| d == record.duration_s);
-                if record.exit_status == "finished" && same_duration {
-                    display.log(&format!(
-                        "{}: {} already finished in {}; kept",
-                        self.label,
-                        job.name,
-                        job.out.display()
-                    ));
-                    return Ok(Start::Kept);
-                }
+            if finished(&job.out, job.duration_s) {
+                display.log(&format!(
+                    "{}: {} already finished in {}; kept",
+                    self.label,
+                    job.name,
+                    job.out.display()
+                ));
+                return Ok(Start::Kept);
             }
             let dir = job.out.join(CHECKPOINT_DIR);
             // A dry scene's run has the DEM alone, whose checkpoint is a pair by itself; a

@@ -19,7 +19,7 @@ use crate::paper::{
     replicate_spread, with_seed_replicates, CaseSummary, PaperError, Quantity, Verdict,
     FINDING_CASES, FINDING_TITLES,
 };
-use crate::schedule::Job;
+use crate::schedule::{self, Job};
 use crate::trade::set_dotted;
 use cfddem_scene::{Scene, SceneError};
 use serde::Deserialize;
@@ -206,25 +206,21 @@ impl Screen {
             .collect()
     }
 
-    /// Writes each variant's paper report from its finished cases and returns their
+    /// Writes each variant's paper report from its cases that finished the screen's window
+    /// (by their `run.json`: a stopped or failed run is left out) and returns their
     /// summaries, variant by variant (empty for a variant none of whose cases finished).
     pub fn reports(&self, out: &Path) -> Result<Vec<Vec<CaseSummary>>, ScreenError> {
         let mut all = Vec::new();
         for v in &self.variant {
             let dir = Self::dir(out, v);
             let finished: Vec<u32> = v
-                .cases
-                .iter()
-                .copied()
-                .filter(|&n| {
-                    dir.join(case_folder(n))
-                        .join("dem_timeseries.csv")
-                        .is_file()
-                })
+                .numbers()
+                .into_iter()
+                .filter(|&n| schedule::finished(&dir.join(case_folder(n)), Some(self.duration_s)))
                 .collect();
             all.push(match finished.is_empty() {
                 true => Vec::new(),
-                false => paper::write_report(&dir, &finished, &Self::scenes_dir(out, v))?,
+                false => paper::write_report_of(&dir, &finished, &Self::scenes_dir(out, v))?,
             });
         }
         Ok(all)
@@ -359,7 +355,8 @@ pub fn markdown(screen: &Screen, summaries: &[Vec<CaseSummary>]) -> String {
     let _ = writeln!(
         md,
         "\n## The findings, variant by variant\n\n\
-         Each finding where the variant ran all of its cases, judged against the reference's \
+         Each finding where the variant ran all of its cases to the end of the window (- where \
+         not), judged against the reference's \
          spread; a window shorter than the paper's 1 s turns a 'no' into 'cannot tell' (not \
          yet), so the claims are counted beside the verdict (VARIANT/REPORT.md has them).\n"
     );
@@ -375,12 +372,14 @@ pub fn markdown(screen: &Screen, summaries: &[Vec<CaseSummary>]) -> String {
         let cells: Vec<String> = found
             .iter()
             .zip(FINDING_CASES)
-            .map(
-                |(f, needs)| match needs.iter().all(|n| v.cases.contains(n)) {
+            .map(|(f, needs)| {
+                // Judged where the variant ran every case of the finding to its end.
+                let ran = |n: &u32| v.cases.contains(n) && ss.iter().any(|s| s.case == *n);
+                match needs.iter().all(ran) {
                     true => verdict_text(&f.verdict, &f.evidence),
                     false => "-".to_owned(),
-                },
-            )
+                }
+            })
             .collect();
         let _ = writeln!(md, "| {} | {} |", v.name, cells.join(" | "));
     }
