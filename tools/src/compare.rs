@@ -763,9 +763,6 @@ mod tests {
                 .collect()
         };
         let outside = |c: &Comparison| c.checks.iter().filter(|k| k.within() != Ok(true)).count();
-        let fast = compare(&paper, &read("fast"));
-        assert!(moved(&fast).is_empty(), "{:?}", moved(&fast));
-        assert_eq!(outside(&fast), 7);
         let case2 = |c: &Comparison| {
             let k = c
                 .checks
@@ -774,7 +771,30 @@ mod tests {
             k.map(|k| ([k.reference, k.candidate], k.within() == Ok(true)))
                 .unwrap()
         };
-        assert_eq!(case2(&fast), ([32.0, 17.0], false));
+        // The fast profile (sequential): case 2's agglomerates kept; three small deposit
+        // counts outside (cases 1, 6 and 7).
+        let fast = compare(&paper, &read("fast"));
+        assert!(moved(&fast).is_empty(), "{:?}", moved(&fast));
+        let outside_cases: Vec<(u32, Quantity)> = fast
+            .checks
+            .iter()
+            .filter(|k| k.within() != Ok(true))
+            .map(|k| (k.case, k.quantity))
+            .collect();
+        assert_eq!(
+            outside_cases,
+            [
+                (1, Quantity::Deposited),
+                (6, Quantity::Deposited),
+                (7, Quantity::Deposited)
+            ]
+        );
+        assert_eq!(case2(&fast), ([32.0, 31.0], true));
+        // Its first form, with the parallel scheme: case 2's agglomerates halved.
+        let first = compare(&paper, &read("fast-parallel"));
+        assert!(moved(&first).is_empty(), "{:?}", moved(&first));
+        assert_eq!(outside(&first), 7);
+        assert_eq!(case2(&first), ([32.0, 17.0], false));
         let parallel = compare(&paper, &read("paper-parallel"));
         assert!(moved(&parallel).is_empty(), "{:?}", moved(&parallel));
         assert_eq!(outside(&parallel), 3);

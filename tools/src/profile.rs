@@ -254,6 +254,12 @@ mod tests {
                 fast.coupling.drag_update,
                 cfddem_scene::DragUpdate::Exponential
             );
+            // Not the parallel scheme: it alone moves case 2's agglomerates beyond the seed
+            // spread (docs/TRADEOFFS.md, "Which knob moves case 2's agglomerates").
+            assert_eq!(
+                fast.coupling.scheme,
+                cfddem_scene::CouplingScheme::Sequential
+            );
             let accurate = profiled("accurate", &scene);
             assert_eq!(accurate.coupling.fluid_fraction_tolerance, 1e-3);
             let fast_fv = serde_json::to_value(&fast.fluid).unwrap();
