@@ -44,7 +44,10 @@ fn a_screen_runs_every_variant_and_tabulates_them_against_the_reference() {
     }
     assert!(out.join("free-space/REPORT.md").is_file());
     let md = std::fs::read_to_string(out.join("SCREEN.md")).unwrap();
-    assert!(md.contains("| free-space | 6 | no periodic images |"), "{md}");
+    assert!(
+        md.contains("| free-space | 6 | no periodic images |"),
+        "{md}"
+    );
     let rows: Vec<&str> = md
         .lines()
         .filter(|l| l.starts_with("| free-space | 6 |"))

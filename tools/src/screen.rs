@@ -228,13 +228,16 @@ impl Screen {
 }
 
 /// How far a variant's case moved from the reference's in `q`: the relative difference, and
-/// whether the difference is beyond what the reference case's own seed-to-seed spread allows
-/// (at least one count, or one particle's mass: `compare::allowed`, as the profile comparison
-/// judges). `None` when either has no value or the reference has no spread for it.
+/// whether the difference is beyond what the reference case's own seed-to-seed spread allows.
+/// The spread is taken at the reference's value (its relative spread times that value, at
+/// least one count or one particle's mass: `compare::allowed`), not at the mean of the two
+/// compared as in the profile comparison: a variant may move a number far, and a pair that
+/// differs by one agglomerate where the reference has none (a relative spread of 200 %) must
+/// not allow a variant's 22. `None` when either has no value or the reference no spread.
 pub fn moved(q: Quantity, case: &CaseSummary, reference: &[CaseSummary]) -> Option<(f64, bool)> {
     let r = reference.iter().find(|s| s.case == case.case)?;
     let (a, b) = (q.of(case)?, q.of(r)?);
-    let (allowed, _) = crate::compare::allowed(reference, q, r, b, a).ok()?;
+    let (allowed, _) = crate::compare::allowed(reference, q, r, b, b).ok()?;
     Some((relative_difference(a, b), (a - b).abs() > allowed))
 }
 
@@ -564,6 +567,22 @@ mod tests {
         assert_eq!(
             moved(Quantity::FinalMass, &beyond, &reference).map(|m| m.1),
             Some(true)
+        );
+        // A pair one agglomerate apart where the reference has none allows one, not a variant's
+        // 22 (the mean of 0 and 22 times the pair's 200 % would allow 22).
+        let mut sparse = reference.clone();
+        sparse[2].agglomerates = 0;
+        sparse[3].agglomerates = 1;
+        let mut many = sparse[2].clone();
+        many.agglomerates = 22;
+        assert_eq!(
+            moved(Quantity::Agglomerates, &many, &sparse).map(|m| m.1),
+            Some(true)
+        );
+        many.agglomerates = 1;
+        assert_eq!(
+            moved(Quantity::Agglomerates, &many, &sparse).map(|m| m.1),
+            Some(false)
         );
         // The variant ran only case 3: the findings it cannot judge alone are left out.
         let findings = md(&beyond);
