@@ -12,12 +12,14 @@ fn scenes(dir: &Path, out: &mut Vec<PathBuf>) {
     for entry in std::fs::read_dir(dir).unwrap() {
         let path = entry.unwrap().path();
         if path.is_dir() {
-            // cases/trade/ holds the trade study's sweep files and cases/profiles/ the named
-            // profiles, not scenes: tests/tests/trade.rs loads them and every scene they name,
-            // and lays every profile over every paper case.
+            // cases/trade/ holds the trade study's sweep files, cases/profiles/ the named
+            // profiles and cases/screening/ the screen files, not scenes: tests/tests/trade.rs
+            // loads the sweeps and every scene they name, tools/src/profile.rs lays every
+            // profile over every paper case, and tools/src/screen.rs writes and loads every
+            // scene of every screen.
             if path
                 .file_name()
-                .is_some_and(|n| n == "trade" || n == "profiles")
+                .is_some_and(|n| n == "trade" || n == "profiles" || n == "screening")
             {
                 continue;
             }

@@ -539,6 +539,26 @@ mod tests {
         assert!(e.contains("image") && e.contains("bad"), "{e}");
     }
 
+    /// Every screen file under cases/screening/ reads, and every scene of every variant
+    /// loads (a key a scene does not know, or a value out of its range, is refused).
+    #[test]
+    fn every_screen_under_cases_screening_writes_scenes_that_load() {
+        let cases = Path::new(env!("CARGO_MANIFEST_DIR")).join("../cases");
+        let mut checked = 0;
+        for entry in std::fs::read_dir(cases.join("screening")).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_none_or(|e| e != "toml") {
+                continue;
+            }
+            let s = Screen::read(&path).unwrap_or_else(|e| panic!("{e}"));
+            let out = tempfile::tempdir().unwrap();
+            s.write_scenes(&cases.join("paper"), out.path())
+                .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            checked += s.jobs(out.path()).len();
+        }
+        assert!(checked >= 30, "{checked} runs");
+    }
+
     #[test]
     fn a_number_beyond_the_references_spread_is_marked() {
         let s = screen(

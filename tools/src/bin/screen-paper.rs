@@ -11,7 +11,7 @@ use std::process::ExitCode;
 /// Screen the paper's unknowns: which reading of what the study leaves open decides each of
 /// its findings.
 ///
-/// SCREEN is a TOML file (cases/paper/screening.toml is the study's) with a window
+/// SCREEN is a TOML file (cases/screening/unknowns.toml is the study's) with a window
 /// (`duration_s`) and variants: each names some of the paper's cases and the scene keys it
 /// lays over them, physics keys included (`set = { "dem.coulomb.images" = "nearest" }`). The
 /// first variant is the reference, the cases as they are, with their seed replicates. Every
@@ -28,7 +28,7 @@ use std::process::ExitCode;
 #[derive(Parser, Debug)]
 #[command(version, about, long_about, bin_name = "scripts/screen-paper")]
 struct Args {
-    /// The screen file (TOML), e.g. cases/paper/screening.toml.
+    /// The screen file (TOML), e.g. cases/screening/unknowns.toml.
     screen: PathBuf,
     /// Output folder. Default: results/screening/<the screen file's name>.
     #[arg(long, value_name = "DIR")]
