@@ -81,8 +81,10 @@ fn a_dry_run_starts_no_fluid_process_and_no_shared_memory() {
     let start = Instant::now();
     let mut looked = 0;
     while runner.try_wait().unwrap().is_none() {
+        // A child still named like the runner is one forked but not yet turned into its
+        // engine (between fork and exec): not yet a process to judge.
         let names = children_names(runner.id());
-        if !names.is_empty() {
+        if !names.is_empty() && !names.iter().any(|n| n == "cfddem-run") {
             assert_eq!(names, ["dem-solver"], "the runner's children");
             looked += 1;
         }
