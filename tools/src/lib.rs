@@ -12,6 +12,7 @@ pub mod display;
 pub mod figures;
 pub mod interrupt;
 pub mod paper;
+pub mod path_io;
 pub mod profile;
 pub mod run_folder;
 pub mod run_summary;

@@ -19,6 +19,7 @@ use crate::paper::{
     replicate_spread, with_seed_replicates, CaseSummary, PaperError, Quantity, Verdict,
     FINDING_CASES, FINDING_TITLES,
 };
+use crate::path_io::{self, PathIoError};
 use crate::schedule::{self, Job};
 use crate::trade::set_dotted;
 use cfddem_scene::{Scene, SceneError};
@@ -42,20 +43,10 @@ pub enum ScreenError {
     Screen { path: String, message: String },
     #[error(transparent)]
     Scene(#[from] SceneError),
-    #[error("{path}: {source}")]
-    Io {
-        path: String,
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Io(#[from] PathIoError),
     #[error(transparent)]
     Paper(#[from] PaperError),
-}
-
-fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> ScreenError + '_ {
-    move |source| ScreenError::Io {
-        path: path.display().to_string(),
-        source,
-    }
 }
 
 /// A screen file (TOML).
@@ -102,7 +93,7 @@ impl Screen {
     /// Reads and checks a screen file: a positive window, at least one variant, names that
     /// can be folders and are not repeated, cases 1-8.
     pub fn read(path: &Path) -> Result<Screen, ScreenError> {
-        let text = std::fs::read_to_string(path).map_err(io_error(path))?;
+        let text = std::fs::read_to_string(path).map_err(path_io::at(path))?;
         let invalid = |message: String| ScreenError::Screen {
             path: path.display().to_string(),
             message,
@@ -173,7 +164,7 @@ impl Screen {
                 }
                 let file = case_scene(&Self::scenes_dir(out, v), n);
                 if let Some(dir) = file.parent() {
-                    std::fs::create_dir_all(dir).map_err(io_error(dir))?;
+                    std::fs::create_dir_all(dir).map_err(path_io::at(dir))?;
                 }
                 let text =
                     format!(
@@ -183,7 +174,7 @@ impl Screen {
                     if v.about.is_empty() { "the case as it is" } else { &v.about },
                     toml::to_string(&table).expect("a TOML table serialises")
                 );
-                std::fs::write(&file, text).map_err(io_error(&file))?;
+                std::fs::write(&file, text).map_err(path_io::at(&file))?;
                 Scene::load(&file)?;
             }
         }

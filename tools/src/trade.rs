@@ -18,6 +18,7 @@
 
 use crate::figures::{self, FigureError};
 use crate::paper::{PaperError, Table};
+use crate::path_io::{self, PathIoError};
 use cfddem_scene::{Scene, SceneError};
 use serde::Deserialize;
 use std::collections::{BTreeMap, HashMap};
@@ -33,22 +34,12 @@ pub enum TradeError {
     Sweep { path: String, message: String },
     #[error(transparent)]
     Scene(#[from] SceneError),
-    #[error("{path}: {source}")]
-    Io {
-        path: String,
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Io(#[from] PathIoError),
     #[error(transparent)]
     Read(#[from] PaperError),
     #[error(transparent)]
     Figure(#[from] FigureError),
-}
-
-fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> TradeError + '_ {
-    move |source| TradeError::Io {
-        path: path.display().to_string(),
-        source,
-    }
 }
 
 /// A sweep file (TOML).
@@ -170,7 +161,7 @@ impl Observable {
 impl Sweep {
     /// Reads a sweep file; the scene path becomes relative to the working folder.
     pub fn load(path: &Path) -> Result<Sweep, TradeError> {
-        let text = std::fs::read_to_string(path).map_err(io_error(path))?;
+        let text = std::fs::read_to_string(path).map_err(path_io::at(path))?;
         let fail = |message: String| TradeError::Sweep {
             path: path.display().to_string(),
             message,
@@ -294,7 +285,7 @@ pub struct Point {
 pub fn write_points(sweep: &Sweep, out: &Path) -> Result<Vec<Point>, TradeError> {
     let base = Scene::merged_table(&sweep.scene)?;
     let points_dir = out.join(POINTS_DIR);
-    std::fs::create_dir_all(&points_dir).map_err(io_error(&points_dir))?;
+    std::fs::create_dir_all(&points_dir).map_err(path_io::at(&points_dir))?;
     let mut points = Vec::new();
     // (the loaded scene as JSON, its point's name) of every distinct scene so far.
     let mut seen: Vec<(String, String)> = Vec::new();
@@ -326,7 +317,7 @@ pub fn write_points(sweep: &Sweep, out: &Path) -> Result<Vec<Point>, TradeError>
             let body = toml::to_string(&table).expect("a TOML table serialises");
             let name = format!("{:016x}", xxhash_rust::xxh3::xxh3_64(body.as_bytes()));
             let scene = points_dir.join(format!("{name}.toml"));
-            std::fs::write(&scene, text).map_err(io_error(&scene))?;
+            std::fs::write(&scene, text).map_err(path_io::at(&scene))?;
             let loaded = serde_json::to_string(&Scene::load(&scene)?).expect("a scene serialises");
             let (scene, name) = match seen.iter().find(|(l, _)| *l == loaded) {
                 Some((_, first)) => (points_dir.join(format!("{first}.toml")), first.clone()),
