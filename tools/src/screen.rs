@@ -546,8 +546,53 @@ mod tests {
             s.write_scenes(&cases.join("paper"), out.path())
                 .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
             checked += s.jobs(out.path()).len();
+            if path.ends_with("grain-lattice.toml") {
+                // The paper: "0.6 mm between centres, a porosity of 0.366". The hexagonal
+                // reading (cases/paper) keeps 0.5 mm grains and gives 0.370 with 100 um
+                // throats; the staggered one gives 0.366 with 0.539 mm grains and 61 um.
+                let (p, gap) = lattice(&out.path().join("as-is/scenes/case1.toml"));
+                assert!(
+                    (p - 0.370).abs() < 5e-4 && (gap - 100e-6).abs() < 0.5e-6,
+                    "{p} {gap}"
+                );
+                let (p, gap) = lattice(&out.path().join("grains-staggered/scenes/case1.toml"));
+                assert!(
+                    (p - 0.366).abs() < 5e-4 && (gap - 61e-6).abs() < 0.5e-6,
+                    "{p} {gap}"
+                );
+            }
         }
         assert!(checked >= 30, "{checked} runs");
+    }
+
+    /// The grains of a scene: (porosity of the pack, narrowest gap between grains, m). The
+    /// pack's area per grain is the column spacing times the spacing along a column (two
+    /// grains per column over the 1.2 mm period), as in both readings of the paper's "0.6 mm
+    /// between centres".
+    fn lattice(scene: &Path) -> (f64, f64) {
+        let grains = Scene::load(scene).unwrap().dem.cylinders;
+        assert_eq!(
+            grains.len(),
+            10,
+            "eight whole and four half grains: {scene:?}"
+        );
+        let mut xs: Vec<f64> = grains.iter().map(|g| g.center_m[0]).collect();
+        xs.sort_by(f64::total_cmp);
+        xs.dedup_by(|a, b| (*a - *b).abs() < 1e-9);
+        let column = (xs[xs.len() - 1] - xs[0]) / (xs.len() - 1) as f64;
+        let r = grains[0].radius_m;
+        let porosity = 1.0 - std::f64::consts::PI * r * r / (column * 0.6e-3);
+        let mut gap = f64::INFINITY;
+        for (i, a) in grains.iter().enumerate() {
+            for b in &grains[i + 1..] {
+                for dy in [-1.2e-3, 0.0, 1.2e-3] {
+                    let d =
+                        (a.center_m[0] - b.center_m[0]).hypot(a.center_m[1] - b.center_m[1] - dy);
+                    gap = gap.min(d - a.radius_m - b.radius_m);
+                }
+            }
+        }
+        (porosity, gap)
     }
 
     #[test]
