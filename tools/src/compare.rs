@@ -9,10 +9,10 @@
 //!   scatter is the physics', measured once, and a candidate need not run replicates);
 //! - each case's headline numbers, the mass in model at the end, the particles deposited on the
 //!   grains and the agglomerates, differ by no more than the run-to-run spread of the
-//!   reference's own replicate pairs ([`paper::replicate_spread`]: cases 3/4 and 6/7 differ only
-//!   in their insertion seed, and cases 1, 2, 5 and 8 each have a seed replicate, `caseN-seed4/`,
-//!   where the reference ran them; a case is held to its own pair's spread where there is one,
-//!   else to the pairs' at its inlet velocity). A profile whose error hides in the scatter a new seed causes
+//!   reference's own replicates ([`paper::replicate_spread`]: cases 3/4 and 6/7 differ only
+//!   in their insertion seed, and cases 1, 2, 5, 6 and 8 have seed replicates, `caseN-seedS/`,
+//!   where the reference ran them; a case is held to the largest difference of two runs of its
+//!   own group where there are two, else to the pairs' at its inlet velocity). A profile whose error hides in the scatter a new seed causes
 //!   changes nothing a user could read from a run. A count is allowed at least one (particle
 //!   or agglomerate), the mass at least one particle's mass (the cases are monodisperse): with
 //!   no spread at all, one more or one fewer is the smallest difference two runs can show.
@@ -94,7 +94,7 @@ fn read_run_json(case_dir: &Path) -> Option<serde_json::Value> {
 }
 
 impl CaseSet {
-    /// Reads every `dir/caseN/` (and seed replicate `dir/caseN-seed4/`) that has a
+    /// Reads every `dir/caseN/` (and seed replicate `dir/caseN-seedS/`) that has a
     /// `summary.json` (scripts/reproduce-paper writes it once the case is over). An error when
     /// there is no case.
     pub fn read(dir: &Path) -> Result<CaseSet, PaperError> {
@@ -105,8 +105,11 @@ impl CaseSet {
             let Ok(text) = std::fs::read_to_string(&summary_path) else {
                 continue;
             };
-            let summary: CaseSummary =
+            let mut summary: CaseSummary =
                 serde_json::from_str(&text).map_err(|e| read_error(&summary_path, e))?;
+            // The folder names the case: summaries written before seeds 2 and 3 joined seed 4
+            // numbered `caseN-seed4` 100 + N, not 400 + N.
+            summary.case = n;
             let engine_cpu_s =
                 read_run_json(&case_dir).and_then(|v| v.get("engine_cpu_s")?.as_f64());
             let ts_path = case_dir.join("dem_timeseries.csv");
@@ -646,7 +649,7 @@ mod tests {
     fn the_candidates_findings_take_the_references_spread() {
         let mut with_replicate = paper::tests::paper_like();
         let mut r = with_replicate[0].clone();
-        r.case = paper::seed_replicate(1).unwrap();
+        r.case = paper::seed_replicate_number(1, 4);
         paper::tests::set_mass(&mut r, 5.5e-9);
         with_replicate.push(r);
         let reference = set("paper", with_replicate);

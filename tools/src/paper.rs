@@ -27,13 +27,13 @@
 //! - uniformity ([`uniformity_cv`]): coefficient of variation of the particle count over
 //!   0.1 mm x 0.1 mm bins of the pore space between the insertion plane and the outlet;
 //! - run-to-run spread ([`replicate_spread`]): cases 4 and 7 are cases 3 and 6 with other
-//!   insertion seeds, and cases 1, 2, 5 and 8 have seed replicates of their own
-//!   (`cases/paper/replicates/caseN-seed4.toml`, run by `reproduce-paper --replicates` into
-//!   `caseN-seed4/`; [`replicate_pairs`]). A case's numbers are held to its own pair's
-//!   relative difference where that pair was run, else to the pair at the same inlet velocity
-//!   (the largest of them, or of all pairs at a velocity without one). A comparison of two
-//!   cases says "cannot tell" unless their relative difference exceeds the larger of the two
-//!   cases' spreads.
+//!   insertion seeds, and cases 1, 2, 5, 6 and 8 have seed replicates
+//!   (`cases/paper/replicates/caseN-seedS.toml`, [`SEED_REPLICATES`], run by
+//!   `reproduce-paper --replicates` into `caseN-seedS/`; [`replicate_groups`]). A case's numbers
+//!   are held to the largest relative difference of two runs of its own group where two of it
+//!   were run, else to the pairs at the same inlet velocity (the largest of them, or of all
+//!   pairs at a velocity without one). A comparison of two cases says "cannot tell" unless
+//!   their relative difference exceeds the larger of the two cases' spreads.
 //!
 //! [`write_report`] then draws the figures and writes `REPORT.md`, one verdict per finding.
 
@@ -65,42 +65,89 @@ pub const PAPER_DURATION_S: f64 = 1.0;
 /// Cases 4 and 7: the scenes of cases 3 and 6 with other insertion seeds.
 const REPLICATE_CASES: [(u32, u32); 2] = [(3, 4), (6, 7)];
 
-/// Cases with the same scene and other insertion seeds, whose differences are the run-to-run
-/// spread: cases 3/4 and 6/7, then each case of [`SEED_REPLICATED`] with its seed replicate
-/// ([`seed_replicate`]).
-pub fn replicate_pairs() -> Vec<(u32, u32)> {
-    let seeded = SEED_REPLICATED.map(|n| (n, SEED_REPLICATE_OFFSET + n));
-    REPLICATE_CASES.into_iter().chain(seeded).collect()
-}
-/// The paper cases with a seed replicate of their own (cases 3/4 and 6/7 are pairs already).
-pub const SEED_REPLICATED: [u32; 4] = [1, 2, 5, 8];
-/// The insertion seed of the seed replicates (nzvi-base.toml has seed 1).
-pub const REPLICATE_SEED: u32 = 4;
-/// Case `SEED_REPLICATE_OFFSET + n` is case n with seed [`REPLICATE_SEED`].
+/// The seed replicates, (case, insertion seed): `cases/paper/replicates/caseN-seedS.toml`, the
+/// scene of case N with seed S (nzvi-base.toml has seed 1, case 4 seed 4 and case 7 seed 7).
+/// Seed 4 gives the cases without a pair their own one; seeds 2 and 3 add a third and fourth
+/// seed where two seeds agreed on a count of a handful (the deposits of cases 6-8) or where a
+/// count scatters most (case 1's agglomerates): docs/TRADEOFFS.md, "The seed replicates".
+pub const SEED_REPLICATES: [(u32, u32); 9] = [
+    (1, 4),
+    (2, 4),
+    (5, 4),
+    (8, 4),
+    (1, 2),
+    (2, 2),
+    (6, 2),
+    (6, 3),
+    (8, 2),
+];
+/// Case `SEED_REPLICATE_OFFSET * S + n` is case n with insertion seed S.
 pub const SEED_REPLICATE_OFFSET: u32 = 100;
 
-/// The number of case `n`'s seed replicate, when it has one.
-pub fn seed_replicate(n: u32) -> Option<u32> {
-    SEED_REPLICATED
-        .contains(&n)
-        .then_some(SEED_REPLICATE_OFFSET + n)
+/// The number of case `n` with insertion seed `seed`, a seed replicate.
+pub fn seed_replicate_number(n: u32, seed: u32) -> u32 {
+    SEED_REPLICATE_OFFSET * seed + n
 }
 
-/// `cases`, then the seed replicates of those that have one.
+/// The numbers of case `n`'s seed replicates, in the order of [`SEED_REPLICATES`].
+pub fn seed_replicates(n: u32) -> impl Iterator<Item = u32> {
+    SEED_REPLICATES
+        .into_iter()
+        .filter(move |&(case, _)| case == n)
+        .map(|(case, seed)| seed_replicate_number(case, seed))
+}
+
+/// `cases`, then the seed replicates of each.
 pub fn with_seed_replicates(cases: &[u32]) -> Vec<u32> {
-    let replicates = cases.iter().filter_map(|&n| seed_replicate(n));
+    let replicates = cases.iter().flat_map(|&n| seed_replicates(n));
     cases.iter().copied().chain(replicates).collect()
+}
+
+/// The replicate groups: cases with the same scene and other insertion seeds, whose
+/// differences are the run-to-run spread. Cases 3/4 and 6/7 with the seed replicates of their
+/// first case, then each other case with seed replicates and those.
+pub fn replicate_groups() -> Vec<Vec<u32>> {
+    let paired = REPLICATE_CASES.map(|(a, b)| {
+        let mut g = vec![a, b];
+        g.extend(seed_replicates(a));
+        g
+    });
+    let mut seeded: Vec<u32> = SEED_REPLICATES
+        .into_iter()
+        .map(|(case, _)| case)
+        .filter(|&c| !paired.iter().any(|g| g.contains(&c)))
+        .collect();
+    seeded.sort_unstable();
+    seeded.dedup();
+    let own = seeded.into_iter().map(|n| {
+        let mut g = vec![n];
+        g.extend(seed_replicates(n));
+        g
+    });
+    paired.into_iter().chain(own).collect()
+}
+
+/// Every pair within a replicate group.
+pub fn replicate_pairs() -> Vec<(u32, u32)> {
+    let mut pairs = Vec::new();
+    for g in replicate_groups() {
+        for (i, &a) in g.iter().enumerate() {
+            pairs.extend(g[i + 1..].iter().map(|&b| (a, b)));
+        }
+    }
+    pairs
 }
 
 /// The paper case a number stands for, and the seed replicate's seed if it is one.
 fn case_of(n: u32) -> (u32, Option<u32>) {
-    match n.checked_sub(SEED_REPLICATE_OFFSET) {
-        Some(case) if case > 0 => (case, Some(REPLICATE_SEED)),
-        _ => (n, None),
+    match n / SEED_REPLICATE_OFFSET {
+        0 => (n, None),
+        seed => (n % SEED_REPLICATE_OFFSET, Some(seed)),
     }
 }
 
-/// The folder of case (or seed replicate) `n` in a reproduction: `case1`, `case1-seed4`.
+/// The folder of case (or seed replicate) `n` in a reproduction: `case1`, `case1-seed4`,
+/// `case6-seed2`.
 pub fn case_folder(n: u32) -> String {
     match case_of(n) {
         (case, Some(seed)) => format!("case{case}-seed{seed}"),
@@ -109,7 +156,7 @@ pub fn case_folder(n: u32) -> String {
 }
 
 /// The scene of case (or seed replicate) `n` in the folder of the paper's scenes:
-/// `caseN.toml`, `replicates/caseN-seed4.toml`.
+/// `caseN.toml`, `replicates/caseN-seedS.toml`.
 pub fn case_scene(scenes: &Path, n: u32) -> PathBuf {
     let file = format!("{}.toml", case_folder(n));
     match case_of(n) {
@@ -126,11 +173,39 @@ pub fn case_label(n: u32) -> String {
     }
 }
 
-/// How a report names a replicate pair: `cases 3/4`, `case 1, seeds 1/4`.
+/// How a report names a replicate pair: `cases 3/4`, `case 1, seeds 1/4`, `case 6, seeds 2/3`,
+/// `cases 7 and 6 (seed 2)`.
 fn pair_label(a: u32, b: u32) -> String {
-    match case_of(b) {
-        (_, Some(seed)) => format!("case {a}, seeds 1/{seed}"),
-        (_, None) => format!("cases {a}/{b}"),
+    match (case_of(a), case_of(b)) {
+        ((_, None), (_, None)) => format!("cases {a}/{b}"),
+        ((ca, None), (cb, Some(sb))) if ca == cb => format!("case {ca}, seeds 1/{sb}"),
+        ((ca, Some(sa)), (cb, Some(sb))) if ca == cb => format!("case {ca}, seeds {sa}/{sb}"),
+        _ => format!("cases {} and {}", case_label(a), case_label(b)),
+    }
+}
+
+/// How a report names a replicate group: `cases 3/4`, `case 1, seeds 1/4/2`, `cases 6/7, case
+/// 6 with seeds 2/3`.
+fn group_label(g: &[u32]) -> String {
+    let plain: Vec<String> = g
+        .iter()
+        .filter(|&&n| case_of(n).1.is_none())
+        .map(u32::to_string)
+        .collect();
+    let seeds: Vec<String> = g
+        .iter()
+        .filter_map(|&n| case_of(n).1)
+        .map(|s| s.to_string())
+        .collect();
+    match (plain.as_slice(), seeds.is_empty()) {
+        ([one], false) => format!("case {one}, seeds 1/{}", seeds.join("/")),
+        (_, true) => format!("cases {}", plain.join("/")),
+        ([first, ..], false) => format!(
+            "cases {}, case {first} with seeds {}",
+            plain.join("/"),
+            seeds.join("/")
+        ),
+        ([], false) => format!("seeds {}", seeds.join("/")),
     }
 }
 
@@ -138,7 +213,7 @@ const EQUILIBRIUM_CRITERION: &str = "from the first time t after which the least
 const CLOGGING_CRITERION: &str = "at least one pore throat blocked at the end: particle volume (particles counted by their centre) in the throat's region above 0.3 of its open volume, the region being the gap segment between two neighbouring grains (centre distance below 1.5 x the smallest, periodic images counted) widened to one particle diameter, over the slab's thickness. The earlier rule, particles upstream of the first cylinder column at the end > 2 x the free-stream hold-up or pressure drop (fluid_flux.csv) risen by > 20 %, is reported beside it and does not decide";
 const UNIFORMITY_CRITERION: &str = "coefficient of variation of particle counts over 0.1 x 0.1 mm bins (x-y) between the insertion plane and the outlet whose centre lies in the pore space; lower = more uniform";
 const IMMOBILE_CRITERION: &str = "particles in contact (with another particle, a wall or a cylinder) and slower than 1 % of the fluid speed sampled at the particle, at the end of every coupling step for more than 10 ms in a row";
-const SPREAD_CRITERION: &str = "cases 4 and 7 are cases 3 and 6 with other insertion seeds, and cases 1, 2, 5 and 8 have seed replicates of their own (seed 4; reproduce-paper --replicates); a case's spread is the relative difference |a - b| / mean(|a|, |b|) of its own pair where that was run, else of the pair at its inlet velocity (the largest of them), else the largest of all pairs; a comparison of two cases says 'cannot tell' unless their relative difference exceeds the larger of their two spreads. Equal numbers are always inside the spread; a pair of which only one case has the number (an equilibrium reached in one replicate only) has an unbounded spread";
+const SPREAD_CRITERION: &str = "cases 4 and 7 are cases 3 and 6 with other insertion seeds, and cases 1, 2, 5, 6 and 8 have seed replicates (seeds 4, 2 and 3: cases/paper/replicates/, reproduce-paper --replicates); a case's spread is the largest relative difference |a - b| / mean(|a|, |b|) of two runs of its own group (the case, its pair and its seed replicates) where two of them were run, else of the pairs at its inlet velocity (the largest of them), else the largest of all pairs; a comparison of two cases says 'cannot tell' unless their relative difference exceeds the larger of their two spreads. Equal numbers are always inside the spread; a pair of which only one case has the number (an equilibrium reached in one replicate only) has an unbounded spread";
 
 #[derive(Debug, thiserror::Error)]
 pub enum PaperError {
@@ -845,29 +920,37 @@ pub struct Spread {
 }
 
 /// The spread of `q` for a comparison among `cases`: for each case, the spread of its own
-/// replicate pair where that pair was run (0 when neither replicate has the value: they agree
-/// that it is absent, e.g. no equilibrium in either), else of the pairs with the value at its
-/// inlet velocity (the largest), else the largest of all pairs with it; the largest of those
-/// over `cases`. An error names why there is none (no pair run, or no pair with the value).
+/// replicate group where two of it were run (the largest of its pairs; 0 when no replicate has
+/// the value: they agree that it is absent, e.g. no equilibrium in any), else of the pairs with
+/// the value at its inlet velocity (the largest), else the largest of all pairs with it; the
+/// largest of those over `cases`. An error names why there is none (no pair run, or no pair
+/// with the value).
 pub fn replicate_spread(
     summaries: &[CaseSummary],
     q: Quantity,
     cases: &[&CaseSummary],
 ) -> Result<Spread, String> {
     struct Pair {
-        members: (u32, u32),
+        group: usize,
         velocity: f64,
         /// None: neither replicate has the value.
         relative: Option<f64>,
         from: String,
     }
     let get = |n: u32| summaries.iter().find(|s| s.case == n);
-    let pairs: Vec<Pair> = replicate_pairs()
-        .into_iter()
-        .filter_map(|(a, b)| {
+    let groups = replicate_groups();
+    let pairs: Vec<Pair> = groups
+        .iter()
+        .enumerate()
+        .flat_map(|(group, g)| {
+            g.iter()
+                .enumerate()
+                .flat_map(move |(i, &a)| g[i + 1..].iter().map(move |&b| (group, a, b)))
+        })
+        .filter_map(|(group, a, b)| {
             let (sa, sb) = (get(a)?, get(b)?);
             Some(Pair {
-                members: (a, b),
+                group,
                 velocity: sa.inlet_velocity_m_s,
                 relative: pair_spread(q, sa, sb),
                 from: pair_label(a, b),
@@ -897,11 +980,13 @@ pub fn replicate_spread(
     let mut out: Option<Spread> = None;
     for c in cases {
         let v = c.inlet_velocity_m_s;
-        let own = pairs
-            .iter()
-            .find(|p| p.members.0 == c.case || p.members.1 == c.case);
-        let s = match own {
-            Some(p) => spread(p, p.relative.unwrap_or(0.0)),
+        let group = groups.iter().position(|g| g.contains(&c.case));
+        let mut own = pairs.iter().filter(|p| Some(p.group) == group).peekable();
+        let s = match own.peek() {
+            Some(&first) => {
+                let first = spread(first, 0.0);
+                largest(&mut own).unwrap_or(first)
+            }
             None => largest(
                 &mut pairs
                     .iter()
@@ -1240,10 +1325,10 @@ fn write_text(path: &Path, text: &str) -> Result<(), PaperError> {
     })
 }
 
-/// Reads every `dir/caseN/` of `cases`, and `dir/caseN-seed4/` of those with a seed replicate
-/// where it ran as long as its case, writes its `summary.json` and `distribution.png`, the
+/// Reads every `dir/caseN/` of `cases`, and `dir/caseN-seedS/` of their seed replicates
+/// where they ran as long as their case, writes its `summary.json` and `distribution.png`, the
 /// mass figures and `dir/REPORT.md`. `scenes` is where `caseN.toml` (and
-/// `replicates/caseN-seed4.toml`) is when a folder has no `run.json` naming its scene. Returns
+/// `replicates/caseN-seedS.toml`) is when a folder has no `run.json` naming its scene. Returns
 /// the summaries, the seed replicates' last.
 pub fn write_report(
     dir: &Path,
@@ -1428,7 +1513,7 @@ pub fn report_markdown(summaries: &[CaseSummary], mass_figures: &[(&str, &str)])
         let m = 2600.0 * std::f64::consts::PI * (20e-6f64).powi(3) / 6.0;
         format!("{:.4e}", m * 1e9)
     });
-    let _ = writeln!(r, "Cases 4 and 7 are the scenes of cases 3 and 6 (the paper's series bases) with other insertion seeds, and \"N (seed 4)\" is case N with insertion seed 4 (cases/paper/replicates/, `reproduce-paper --replicates`): replicates, whose differences are the run-to-run spread below.\n");
+    let _ = writeln!(r, "Cases 4 and 7 are the scenes of cases 3 and 6 (the paper's series bases) with other insertion seeds, and \"N (seed S)\" is case N with insertion seed S (cases/paper/replicates/, `reproduce-paper --replicates`): replicates, whose differences are the run-to-run spread below.\n");
     let _ = writeln!(r, "## Gravity along the periodic axis\n");
     let _ = writeln!(r, "The fluid's velocity along gravity (positive downwards) over the run: the largest mean over the entry zone, and the largest magnitude anywhere; the particles' mean v_z at the end. With the weight carried per column (coupling.periodic_weight) the fluid moves only in each particle's wake and the particles settle at the Stokes velocity; without it the entry zone is driven along gravity (docs/COUPLING.md).\n");
     let _ = writeln!(r, "| case | fluid along g, entry-zone mean (mm/s) | fluid along g, largest (mm/s) | particles' mean v_z (mm/s) |");
@@ -1446,18 +1531,30 @@ pub fn report_markdown(summaries: &[CaseSummary], mass_figures: &[(&str, &str)])
     }
     let _ = writeln!(r);
     let _ = writeln!(r, "## Run-to-run spread\n");
-    let _ = writeln!(r, "Relative difference |a - b| / mean(|a|, |b|) of each replicate pair; a comparison in the findings that does not exceed it says \"cannot tell\".\n");
-    let pairs = replicate_pairs();
-    let pair_heads: Vec<String> = pairs.iter().map(|&(a, b)| pair_label(a, b)).collect();
-    let _ = writeln!(r, "| quantity | {} |", pair_heads.join(" | "));
-    let _ = writeln!(r, "|---|{}", "---|".repeat(pairs.len()));
+    let _ = writeln!(r, "Relative difference |a - b| / mean(|a|, |b|) of each replicate group, the largest over its pairs that ran (the number of runs in brackets where more than two); a comparison in the findings that does not exceed it says \"cannot tell\".\n");
+    let groups = replicate_groups();
+    let heads: Vec<String> = groups.iter().map(|g| group_label(g)).collect();
+    let _ = writeln!(r, "| quantity | {} |", heads.join(" | "));
+    let _ = writeln!(r, "|---|{}", "---|".repeat(groups.len()));
     let get = |n: u32| summaries.iter().find(|s| s.case == n);
     for q in Quantity::ALL {
-        let cells: Vec<String> = pairs
+        let cells: Vec<String> = groups
             .iter()
-            .map(|&(a, b)| match (get(a), get(b)) {
-                (Some(sa), Some(sb)) => pair_spread(q, sa, sb).map_or("-".to_owned(), percent),
-                _ => "not run".to_owned(),
+            .map(|g| {
+                let ran: Vec<&CaseSummary> = g.iter().filter_map(|&n| get(n)).collect();
+                if ran.len() < 2 {
+                    return "not run".to_owned();
+                }
+                let spreads = ran.iter().enumerate().flat_map(|(i, a)| {
+                    ran[i + 1..]
+                        .iter()
+                        .filter_map(move |b| pair_spread(q, a, b))
+                });
+                let cell = spreads.reduce(f64::max).map_or("-".to_owned(), percent);
+                match ran.len() {
+                    2 => cell,
+                    n => format!("{cell} ({n})"),
+                }
             })
             .collect();
         let _ = writeln!(r, "| {} | {} |", q.name(), cells.join(" | "));
@@ -1975,7 +2072,7 @@ pub(crate) mod tests {
         let before = replicate_spread(&s, q, &[&s[0]]).unwrap();
         assert_eq!(before.from, "cases 3/4");
         let mut r = s[0].clone();
-        r.case = seed_replicate(1).unwrap();
+        r.case = seed_replicate_number(1, 4);
         set_mass(&mut r, 5.5e-9);
         s.push(r);
         let own = replicate_spread(&s, q, &[&s[0]]).unwrap();
@@ -1988,8 +2085,41 @@ pub(crate) mod tests {
         assert_eq!(replicate_spread(&s, q, &[&s[5]]).unwrap().from, "cases 6/7");
     }
 
+    /// With a third seed a case's spread is the largest difference of any two of its runs,
+    /// the two replicates' own included.
+    #[test]
+    fn a_third_seed_widens_the_spread_to_the_largest_pair() {
+        let q = Quantity::FinalMass;
+        let mut s = paper_like();
+        let replicate = |s: &[CaseSummary], seed: u32, mass: f64| {
+            let mut r = s[0].clone();
+            r.case = seed_replicate_number(1, seed);
+            set_mass(&mut r, mass);
+            r
+        };
+        s.push(replicate(&s, 4, 5.5e-9));
+        s.push(replicate(&s, 2, 4.6e-9));
+        let spread = replicate_spread(&s, q, &[&s[0]]).unwrap();
+        assert_eq!(spread.from, "case 1, seeds 4/2");
+        assert!((spread.relative - 0.9 / 5.05).abs() < 1e-12, "{spread:?}");
+        // The same with seed 2 run and seed 4 not.
+        s.retain(|c| c.case != seed_replicate_number(1, 4));
+        let spread = replicate_spread(&s, q, &[&s[0]]).unwrap();
+        assert_eq!(spread.from, "case 1, seeds 1/2");
+        assert!((spread.relative - 0.4 / 4.8).abs() < 1e-12, "{spread:?}");
+        // Case 6's group holds case 7 and case 6's seed replicates.
+        let groups = replicate_groups();
+        assert!(groups.contains(&vec![6, 7, 206, 306]), "{groups:?}");
+        assert_eq!(
+            group_label(&[6, 7, 206, 306]),
+            "cases 6/7, case 6 with seeds 2/3"
+        );
+        assert_eq!(group_label(&[1, 401, 201]), "case 1, seeds 1/4/2");
+        assert_eq!(pair_label(7, 206), "cases 7 and 6 (seed 2)");
+    }
+
     /// Cases 4 and 7 are cases 3 and 6 with another insertion seed, and the seed replicates
-    /// their cases with seed 4, and nothing else.
+    /// their cases with the seed their name says, and nothing else.
     #[test]
     fn the_replicate_cases_differ_from_their_bases_only_by_the_seed() {
         let dir = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../cases/paper"));
@@ -2008,16 +2138,17 @@ pub(crate) mod tests {
             assert_eq!(sa.domain, sb.domain);
             assert_eq!(sa.dem, sb.dem);
         }
-        for n in SEED_REPLICATED {
-            let r = seed_replicate(n).unwrap();
-            assert_eq!(case_folder(r), format!("case{n}-seed4"));
-            assert_eq!(case_label(r), format!("{n} (seed 4)"));
+        for (n, seed) in SEED_REPLICATES {
+            let r = seed_replicate_number(n, seed);
+            assert_eq!(case_of(r), (n, Some(seed)));
+            assert_eq!(case_folder(r), format!("case{n}-seed{seed}"));
+            assert_eq!(case_label(r), format!("{n} (seed {seed})"));
             let scene = Scene::load(&case_scene(dir, r)).unwrap();
-            assert_eq!(scene.dem.insertion.unwrap().seed, u64::from(REPLICATE_SEED));
+            assert_eq!(scene.dem.insertion.unwrap().seed, u64::from(seed));
             assert_eq!(scene.run.name, case_folder(r));
         }
         assert_eq!(
-            (seed_replicate(3), case_folder(3)),
+            (seed_replicates(3).next(), case_folder(3)),
             (None, "case3".to_owned())
         );
     }

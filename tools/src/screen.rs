@@ -486,19 +486,20 @@ mod tests {
         s.write_scenes(&scenes, out.path()).unwrap();
         let jobs = s.jobs(out.path());
         let names: Vec<&str> = jobs.iter().map(|j| j.name.as_str()).collect();
-        // Case 1 has a seed replicate, case 3 has none of its own (case 4 is its other seed).
+        // Case 1 has seed replicates, case 3 has none of its own (case 4 is its other seed).
         assert_eq!(
             names,
             [
                 "as-is/case1",
                 "as-is/case3",
                 "as-is/case1-seed4",
+                "as-is/case1-seed2",
                 "near/case3"
             ]
         );
         assert!(jobs.iter().all(|j| j.duration_s == Some(0.3)));
-        assert_eq!(jobs[3].out, out.path().join("near/case3"));
-        let near = Scene::load(&jobs[3].scene).unwrap();
+        assert_eq!(jobs[4].out, out.path().join("near/case3"));
+        let near = Scene::load(&jobs[4].scene).unwrap();
         let asis = Scene::load(&jobs[1].scene).unwrap();
         let (cn, ca) = (
             near.dem.coulomb.as_ref().unwrap(),

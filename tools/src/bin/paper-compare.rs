@@ -9,8 +9,8 @@ use std::process::ExitCode;
 /// Compare a reproduction of the paper's cases (CANDIDATE, e.g. one run with `--profile fast`)
 /// with another (REFERENCE, the paper's settings): every finding's verdict, and each case's mass
 /// in model, particles deposited and agglomerates at the end against the reference's
-/// run-to-run spread (its replicate pairs: cases 3/4 and 6/7, and each case with its seed
-/// replicate, caseN-seed4/, where the reference ran them), plus the cost of both.
+/// run-to-run spread (its replicates: cases 3/4 and 6/7, and each case with its seed
+/// replicates, caseN-seedS/, where the reference ran them), plus the cost of both.
 ///
 /// Each folder is what scripts/reproduce-paper writes (caseN/summary.json, run.json,
 /// dem_timeseries.csv), or a copy made with --keep. Writes the markdown comparison (--out, or

@@ -13,7 +13,7 @@ use std::process::ExitCode;
 #[derive(Parser, Debug)]
 #[command(version, about, long_about)]
 struct Args {
-    /// Folder holding case1/ ... case8/ and any seed replicates caseN-seed4/ (as written by
+    /// Folder holding case1/ ... case8/ and any seed replicates caseN-seedS/ (as written by
     /// scripts/reproduce-paper).
     #[arg(long, value_name = "DIR", default_value = "results/paper")]
     dir: PathBuf,

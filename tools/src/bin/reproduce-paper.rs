@@ -69,14 +69,15 @@ struct Args {
     /// finished cases; the others start afresh.
     #[arg(long)]
     resume: bool,
-    /// Also run the seed replicates of the cases that have one (cases 1, 2, 5 and 8 with
-    /// insertion seed 4, cases/paper/replicates/, into OUT/caseN-seed4/): the report and
-    /// paper-compare then hold each of those cases to its own run-to-run spread instead of
-    /// that of cases 3/4 or 6/7, which form no agglomerates (docs/TRADEOFFS.md). Four more
-    /// runs, about half the time again.
+    /// Also run the seed replicates of the cases that have them (cases 1, 2, 5 and 8 with
+    /// insertion seed 4, cases 1, 2, 6 and 8 with seed 2, case 6 with seed 3;
+    /// cases/paper/replicates/, into OUT/caseN-seedS/): the report and paper-compare then hold
+    /// each of those cases to its own run-to-run spread instead of that of cases 3/4 or 6/7,
+    /// which form no agglomerates (docs/TRADEOFFS.md). Nine more runs, about as long again as
+    /// the eight cases.
     #[arg(long)]
     replicates: bool,
-    /// Folder holding case1.toml ... case8.toml (and replicates/caseN-seed4.toml).
+    /// Folder holding case1.toml ... case8.toml (and replicates/caseN-seedS.toml).
     #[arg(long, value_name = "DIR", default_value = "cases/paper")]
     scenes: PathBuf,
     /// Run every case with a speed-for-accuracy profile laid over it: `paper`,
