@@ -13,11 +13,17 @@
 //!   (rate_per_s x particle mass) in magnitude; the equilibrium mass is the mean from t to the
 //!   end. A 90-particle count fluctuates by a few particles from sample to sample: a slope over
 //!   0.1 s averages that out, where a band around a mean is crossed by single samples;
-//! - clogging ([`clogging`]): at least one pore throat blocked at the end, a throat being
-//!   blocked when the particle volume in it exceeds [`THROAT_BLOCKED_OCCUPANCY`] (0.3) of its
-//!   open volume. The throats are the gaps between neighbouring grains, centre distance below
-//!   [`THROAT_NEIGHBOUR_FACTOR`] (1.5) x the smallest, periodic images counted; the region of
-//!   a throat is its gap segment widened to one particle diameter (crate::observables). The
+//! - clogging ([`clogging`]): at least one pore throat blocked at the end, or the pack's
+//!   permeability fallen below [`CLOG_PERMEABILITY_FRACTION`] (half) of the clean pack's. A
+//!   throat is blocked when the particle volume in it exceeds [`THROAT_BLOCKED_OCCUPANCY`]
+//!   (0.3) of its open volume. The throats are the gaps between neighbouring grains, centre
+//!   distance below [`THROAT_NEIGHBOUR_FACTOR`] (1.5) x the smallest, periodic images counted;
+//!   the region of a throat is its gap segment widened to one particle diameter
+//!   (crate::observables). A jam of agglomerates in front of a throat leaves the gap itself
+//!   nearly empty and stops the flow all the same; at the fixed inlet flow rate Darcy's law
+//!   makes the permeability inversely proportional to the pressure drop across the model, so
+//!   the second test is the pressure drop at the end at least twice that of the first row of
+//!   fluid_flux.csv (docs/PAPER.md, "The clogging criterion"). The
 //!   earlier rule (hold-up upstream of the first column above [`CLOG_HOLDUP_FACTOR`] (2) x the
 //!   free stream's, or the pressure drop risen by more than [`CLOG_PRESSURE_RISE`] (20 %)) is
 //!   still computed and reported beside it, but does not decide;
@@ -58,6 +64,11 @@ pub const CLOG_HOLDUP_FACTOR: f64 = 2.0;
 /// Clogging, the earlier rule (reported, not deciding): the pressure drop across the model
 /// rose by more than this fraction.
 pub const CLOG_PRESSURE_RISE: f64 = 0.2;
+/// Clogging: the pack's permeability at the end below this fraction of the clean pack's, that
+/// is the pressure drop at the fixed inlet flow rate risen to more than its inverse (twice).
+/// Every run of the hexagonal lattice rises by at most 40 %, the staggered lattice's case 1,
+/// jammed in front of its throats, by 240-320 % (docs/PAPER.md, "The clogging criterion").
+pub const CLOG_PERMEABILITY_FRACTION: f64 = 0.5;
 /// Bin size of the uniformity measure, m.
 pub const UNIFORMITY_BIN_M: f64 = 1e-4;
 /// The paper's simulated duration of every case, s.
@@ -210,7 +221,7 @@ fn group_label(g: &[u32]) -> String {
 }
 
 const EQUILIBRIUM_CRITERION: &str = "from the first time t after which the least-squares slope of the mass in model over every 0.1 s window starting at t or later stays below 5 % of the injection mass rate (rate_per_s x particle mass) in magnitude; equilibrium mass: the mean from t to the end";
-const CLOGGING_CRITERION: &str = "at least one pore throat blocked at the end: particle volume (particles counted by their centre) in the throat's region above 0.3 of its open volume, the region being the gap segment between two neighbouring grains (centre distance below 1.5 x the smallest, periodic images counted) widened to one particle diameter, over the slab's thickness. The earlier rule, particles upstream of the first cylinder column at the end > 2 x the free-stream hold-up or pressure drop (fluid_flux.csv) risen by > 20 %, is reported beside it and does not decide";
+const CLOGGING_CRITERION: &str = "at least one pore throat blocked at the end, or the permeability halved. A throat is blocked when the particle volume (particles counted by their centre) in its region exceeds 0.3 of its open volume, the region being the gap segment between two neighbouring grains (centre distance below 1.5 x the smallest, periodic images counted) widened to one particle diameter, over the slab's thickness. The permeability is halved when the pressure drop across the model (fluid_flux.csv) at the end is more than twice that of its first row: at the fixed inlet flow rate Darcy's law makes the permeability inversely proportional to it, and a jam in front of a throat, which leaves the gap nearly empty, shows there. The earlier rule, particles upstream of the first cylinder column at the end > 2 x the free-stream hold-up or pressure drop risen by > 20 %, is reported beside it and does not decide";
 const UNIFORMITY_CRITERION: &str = "coefficient of variation of particle counts over 0.1 x 0.1 mm bins (x-y) between the insertion plane and the outlet whose centre lies in the pore space; lower = more uniform";
 const IMMOBILE_CRITERION: &str = "particles in contact (with another particle, a wall or a cylinder) and slower than 1 % of the fluid speed sampled at the particle, at the end of every coupling step for more than 10 ms in a row";
 const SPREAD_CRITERION: &str = "cases 4 and 7 are cases 3 and 6 with other insertion seeds, and cases 1, 2, 5, 6 and 8 have seed replicates (seeds 4, 2 and 3: cases/paper/replicates/, reproduce-paper --replicates); a case's spread is the largest relative difference |a - b| / mean(|a|, |b|) of two runs of its own group (the case, its pair and its seed replicates) where two of them were run, else of the pairs at its inlet velocity (the largest of them), else the largest of all pairs; a comparison of two cases says 'cannot tell' unless their relative difference exceeds the larger of their two spreads. Equal numbers are always inside the spread; a pair of which only one case has the number (an equilibrium reached in one replicate only) has an unbounded spread";
@@ -377,8 +388,12 @@ pub fn equilibrium(time_s: &[f64], mass_kg: &[f64], injection_mass_rate_kg_s: f6
 /// The clogging criterion's numbers (see the module doc).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Clogging {
-    /// The verdict: at least one throat blocked at the end.
+    /// The verdict: at least one throat blocked at the end, or the permeability halved.
     pub clogged: bool,
+    /// The pack's permeability at the end below [`CLOG_PERMEABILITY_FRACTION`] of the clean
+    /// pack's (the pressure drop doubled); false in summaries written before the rule.
+    #[serde(default)]
+    pub permeability_fallen: bool,
     /// The throat measure at the end (particles_final.csv).
     pub throats: ThroatMeasure,
     /// The earlier rule, hold-up or pressure-drop rise: reported, not deciding.
@@ -429,8 +444,11 @@ pub fn clogging(
         _ => None,
     };
     let held_up = upstream as f64 > CLOG_HOLDUP_FACTOR * free && upstream > 0;
+    // Permeability ratio k / k0 = dp0 / dp at a fixed flow rate (Darcy).
+    let permeability_fallen = rise.is_some_and(|r| 1.0 / (1.0 + r) < CLOG_PERMEABILITY_FRACTION);
     Clogging {
-        clogged: throats.blocked > 0,
+        clogged: throats.blocked > 0 || permeability_fallen,
+        permeability_fallen,
         throats,
         holdup_or_pressure_rule: held_up || rise.is_some_and(|r| r > CLOG_PRESSURE_RISE),
         upstream_particles: upstream,
@@ -1165,15 +1183,16 @@ pub fn findings_with_spread(summaries: &[CaseSummary], spread: &[CaseSummary]) -
     let clog_text = |s: &CaseSummary| {
         let c = &s.clogging;
         format!(
-            "case {}: {} of {} throats blocked, largest occupancy {:.3}; beside it, {} particles upstream of the first column vs {:.1} free-stream, pressure drop rise {}",
+            "case {}: {} of {} throats blocked, largest occupancy {:.3}; pressure drop rise {}{}; beside it, {} particles upstream of the first column vs {:.1} free-stream",
             s.case,
             c.throats.blocked,
             c.throats.throats,
             c.throats.largest_occupancy,
+            c.pressure_drop_rise
+                .map_or("n/a".to_owned(), |r| format!("{:+.1} %", 100.0 * r)),
+            if c.permeability_fallen { " (permeability below half the clean pack's)" } else { "" },
             c.upstream_particles,
             c.free_stream_upstream_particles,
-            c.pressure_drop_rise
-                .map_or("n/a".to_owned(), |r| format!("{:+.1} %", 100.0 * r))
         )
     };
     let less = |q: Quantity, a: &CaseSummary, b: &CaseSummary| less_than(spread, q, a, b);
@@ -1825,6 +1844,20 @@ pub(crate) mod tests {
         assert!(!c.holdup_or_pressure_rule);
         assert!((c.pressure_drop_rise.unwrap() - 0.19).abs() < 1e-12);
         assert!(clogging(&ENTRANCE, &[], 0, Some(&[100.0, 125.0]), OPEN).holdup_or_pressure_rule);
+    }
+
+    /// A pressure drop more than doubled at the fixed flow rate is a permeability below half
+    /// the clean pack's: clogged with every throat open. Doubled exactly is not.
+    #[test]
+    fn a_halved_permeability_is_clogging_with_every_throat_open() {
+        let c = clogging(&ENTRANCE, &[], 0, Some(&[53.6, 225.2]), OPEN);
+        assert!(c.permeability_fallen && c.clogged, "{c:?}");
+        let c = clogging(&ENTRANCE, &[], 0, Some(&[50.0, 100.0]), OPEN);
+        assert!(!c.permeability_fallen && !c.clogged, "{c:?}");
+        // The hexagonal pack's largest rise, case 1 with seed 4: +40 %.
+        let c = clogging(&ENTRANCE, &[], 0, Some(&[19.27, 26.99]), OPEN);
+        assert!(!c.clogged && c.holdup_or_pressure_rule, "{c:?}");
+        assert!(!clogging(&ENTRANCE, &[], 0, None, OPEN).clogged);
     }
 
     #[test]
