@@ -70,21 +70,47 @@ pub struct Variant {
     pub about: String,
     /// The paper's cases it runs (1-8).
     pub cases: Vec<u32>,
-    /// Also run the seed replicates of its cases that have one (cases/paper/replicates/):
-    /// the reference needs them for the spread.
+    /// Also run the seed replicates of its cases (cases/paper/replicates/): `true` all of
+    /// them, a list of seeds only those (`[4]`: the seed-4 runs). The reference needs them for
+    /// the spread.
     #[serde(default)]
-    pub replicates: bool,
+    pub replicates: Replicates,
     /// Dotted scene keys and their values, laid over every case.
     #[serde(default)]
     pub set: toml::Table,
 }
 
+/// Which seed replicates a variant runs.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(untagged)]
+pub enum Replicates {
+    /// All (`true`) or none (`false`).
+    All(bool),
+    /// Those with these seeds.
+    Seeds(Vec<u32>),
+}
+
+impl Default for Replicates {
+    fn default() -> Self {
+        Replicates::All(false)
+    }
+}
+
 impl Variant {
     /// The case numbers it runs (`crate::paper` numbers: seed replicates included).
     pub fn numbers(&self) -> Vec<u32> {
-        match self.replicates {
-            true => with_seed_replicates(&self.cases),
-            false => self.cases.clone(),
+        match &self.replicates {
+            Replicates::All(false) => self.cases.clone(),
+            Replicates::All(true) => with_seed_replicates(&self.cases),
+            Replicates::Seeds(seeds) => {
+                let replicates = self.cases.iter().flat_map(|&n| {
+                    paper::SEED_REPLICATES
+                        .into_iter()
+                        .filter(move |&(case, seed)| case == n && seeds.contains(&seed))
+                        .map(|(case, seed)| paper::seed_replicate_number(case, seed))
+                });
+                self.cases.iter().copied().chain(replicates).collect()
+            }
         }
     }
 }
@@ -130,6 +156,15 @@ impl Screen {
                     "variant '{}': no case {n} (the paper has 1-8)",
                     v.name
                 )));
+            }
+            if let Replicates::Seeds(seeds) = &v.replicates {
+                let known = |seed: &u32| paper::SEED_REPLICATES.iter().any(|r| r.1 == *seed);
+                if let Some(seed) = seeds.iter().find(|s| !known(s)) {
+                    return Err(invalid(format!(
+                        "variant '{}': replicates: no seed replicate has seed {seed} (cases/paper/replicates/ has seeds 2, 3 and 4)",
+                        v.name
+                    )));
+                }
             }
         }
         Ok(screen)
@@ -464,6 +499,10 @@ mod tests {
             "no case 9",
         );
         refused(
+            "duration_s = 0.3\n[[variant]]\nname = \"a\"\ncases = [1]\nreplicates = [5]\n",
+            "no seed replicate has seed 5",
+        );
+        refused(
             "duration_s = 0.3\n[[variant]]\nname = \"a\"\ncases = []\n",
             "no case",
         );
@@ -499,6 +538,21 @@ mod tests {
         );
         assert!(jobs.iter().all(|j| j.duration_s == Some(0.3)));
         assert_eq!(jobs[4].out, out.path().join("near/case3"));
+        // A list of seeds runs only those replicates, after the cases.
+        let v = |replicates: &str| -> Variant {
+            toml::from_str(&format!(
+                "name = \"v\"\ncases = [1, 8, 3]\nreplicates = {replicates}\n"
+            ))
+            .unwrap()
+        };
+        let folders =
+            |v: Variant| -> Vec<String> { v.numbers().into_iter().map(case_folder).collect() };
+        assert_eq!(
+            folders(v("[4]")),
+            ["case1", "case8", "case3", "case1-seed4", "case8-seed4"]
+        );
+        assert_eq!(folders(v("false")), ["case1", "case8", "case3"]);
+        assert_eq!(folders(v("true")).len(), 3 + 4);
         let near = Scene::load(&jobs[4].scene).unwrap();
         let asis = Scene::load(&jobs[1].scene).unwrap();
         let (cn, ca) = (
