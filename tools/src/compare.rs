@@ -29,10 +29,13 @@ use engine_kit::csv::DEM_TIMESERIES_COMMON;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-/// The headline numbers of each case the comparison holds to the replicate spread.
+/// The headline numbers of each case the comparison holds to the replicate spread. The
+/// deposits are the mean of the last 0.1 s: at one instant they are one sample of a count
+/// that passing particles change every output step (cases 6-8: 1-13 over 0.9-1 s, a standard
+/// deviation of 1.5-2 around 6), so the final sample of one run says little of another's.
 pub const HEADLINE: [Quantity; 3] = [
     Quantity::FinalMass,
-    Quantity::Deposited,
+    Quantity::DepositedMean,
     Quantity::Agglomerates,
 ];
 
@@ -367,14 +370,21 @@ pub fn compare(reference: &CaseSet, candidate: &CaseSet) -> Comparison {
             }
         };
         for q in HEADLINE {
-            let value = |s: &CaseSummary| q.of(s).expect("a headline quantity always has a value");
-            let (x, y) = (value(&r.summary), value(&c.summary));
+            // A summary written before the deposits' window mean has none: not judged.
+            let (x, y) = (q.of(&r.summary), q.of(&c.summary));
+            let allowed = match (x, y) {
+                (Some(x), Some(y)) => allowed(&ref_summaries, q, &r.summary, x, y),
+                _ => Err(format!(
+                    "no {} in a summary.json: rerun paper-report on both folders",
+                    q.name()
+                )),
+            };
             checks.push(Check {
                 case: n,
                 quantity: q,
-                reference: x,
-                candidate: y,
-                allowed: allowed(&ref_summaries, q, &r.summary, x, y),
+                reference: x.unwrap_or(f64::NAN),
+                candidate: y.unwrap_or(f64::NAN),
+                allowed,
             });
         }
         costs.push(CaseCost {
@@ -402,8 +412,12 @@ fn verdict_text(v: &Verdict) -> String {
 }
 
 fn value_text(q: Quantity, v: f64) -> String {
+    if v.is_nan() {
+        return "-".to_owned();
+    }
     match q {
         Quantity::FinalMass | Quantity::EquilibriumMass => format!("{:.4} ug", v * 1e9),
+        Quantity::DepositedMean => format!("{v:.2}"),
         _ => format!("{v}"),
     }
 }
@@ -632,7 +646,8 @@ mod tests {
 
         // Two more deposits where the replicates agree exactly: outside the 1-count resolution.
         let mut deposits = close.clone();
-        deposits[4].deposited_on_cylinders += 2;
+        deposits[4].deposited_mean_last_window =
+            deposits[4].deposited_mean_last_window.map(|d| d + 2.0);
         assert!(!compare(&reference, &set("fast", deposits)).all_within());
 
         // Case 8 with clearly less mass than case 7: a verdict changes.
@@ -748,9 +763,11 @@ mod tests {
 
     /// The measured reproductions kept in docs/data/profiles (docs/TRADEOFFS.md, "The eight
     /// paper cases with the fast profile beside the paper profile"): the paper settings stand
-    /// in for themselves; held to the paper's spread with its seed replicates, neither the fast
-    /// profile nor the parallel scheme moves a verdict, and both move headline numbers beyond
-    /// the tolerance (the fast profile case 2's agglomerates, 17 against 32).
+    /// in for themselves; held to the paper's spread with its seed replicates (seeds 4, 2 and
+    /// 3), the fast profile keeps every verdict and case 2's agglomerates, and puts fewer
+    /// particles on the grains at 0.02 m/s than any seed of the paper settings; its first
+    /// form halved case 2's agglomerates; the parallel scheme moves finding 6 to 'cannot
+    /// tell'.
     #[test]
     fn the_kept_reproductions_compare_as_the_tradeoffs_page_says() {
         let kept = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/data/profiles");
@@ -774,8 +791,8 @@ mod tests {
             k.map(|k| ([k.reference, k.candidate], k.within() == Ok(true)))
                 .unwrap()
         };
-        // The fast profile (sequential): case 2's agglomerates kept; three small deposit
-        // counts outside (cases 1, 6 and 7).
+        // The fast profile (sequential): case 2's agglomerates kept; three deposit means
+        // outside (case 4 by 2.5 of 435 where cases 3/4 differ by 1; cases 6 and 8).
         let fast = compare(&paper, &read("fast"));
         assert!(moved(&fast).is_empty(), "{:?}", moved(&fast));
         let outside_cases: Vec<(u32, Quantity)> = fast
@@ -787,20 +804,20 @@ mod tests {
         assert_eq!(
             outside_cases,
             [
-                (1, Quantity::Deposited),
-                (6, Quantity::Deposited),
-                (7, Quantity::Deposited)
+                (4, Quantity::DepositedMean),
+                (6, Quantity::DepositedMean),
+                (8, Quantity::DepositedMean)
             ]
         );
         assert_eq!(case2(&fast), ([32.0, 31.0], true));
         // Its first form, with the parallel scheme: case 2's agglomerates halved.
         let first = compare(&paper, &read("fast-parallel"));
         assert!(moved(&first).is_empty(), "{:?}", moved(&first));
-        assert_eq!(outside(&first), 7);
+        assert_eq!(outside(&first), 6);
         assert_eq!(case2(&first), ([32.0, 17.0], false));
         let parallel = compare(&paper, &read("paper-parallel"));
-        assert!(moved(&parallel).is_empty(), "{:?}", moved(&parallel));
-        assert_eq!(outside(&parallel), 3);
+        assert_eq!(moved(&parallel), ["Case 6"]);
+        assert_eq!(outside(&parallel), 4);
         assert_eq!(case2(&parallel), ([32.0, 25.0], false));
         assert_eq!(fast.checks.len(), 24);
     }

@@ -552,6 +552,12 @@ pub struct CaseSummary {
     pub clogging: Clogging,
     /// Particles touching a cylinder at the end, and their fraction of those in the domain.
     pub deposited_on_cylinders: u64,
+    /// Particles touching a cylinder, mean over the last [`EQUILIBRIUM_WINDOW_S`] (0.1 s) of
+    /// the run: the count at one instant is one sample of a count that passing particles
+    /// change from one output step to the next (cases 6-8: 1-13 around 6 over 0.9-1 s).
+    /// `None` in summaries written before it.
+    #[serde(default)]
+    pub deposited_mean_last_window: Option<f64>,
     pub deposited_fraction: Option<f64>,
     pub immobile_criterion: String,
     /// Immobile (attached) particles at the end (column immobile; absent from older outputs).
@@ -752,6 +758,7 @@ pub fn summarize_case(
         .map(|pz| pz / final_mass);
     let in_domain = last("particles_in_domain")? as u64;
     let deposited = last("deposited")? as u64;
+    let deposited_mean = window_mean(time, ts.need("deposited", &ts_path)?, EQUILIBRIUM_WINDOW_S);
     Ok(CaseSummary {
         case,
         scene: scene_path.display().to_string(),
@@ -786,6 +793,7 @@ pub fn summarize_case(
         clogged: clog.clogged,
         clogging: clog,
         deposited_on_cylinders: deposited,
+        deposited_mean_last_window: deposited_mean,
         deposited_fraction: (in_domain > 0).then(|| deposited as f64 / in_domain as f64),
         immobile_criterion: IMMOBILE_CRITERION.to_owned(),
         immobile: last_if("immobile").map(|v| v as u64),
@@ -869,10 +877,11 @@ pub enum Quantity {
     LargestAgglomerate,
     UniformityCv,
     Deposited,
+    DepositedMean,
 }
 
 impl Quantity {
-    pub const ALL: [Quantity; 7] = [
+    pub const ALL: [Quantity; 8] = [
         Quantity::FinalMass,
         Quantity::EquilibriumMass,
         Quantity::EquilibriumTime,
@@ -880,6 +889,7 @@ impl Quantity {
         Quantity::LargestAgglomerate,
         Quantity::UniformityCv,
         Quantity::Deposited,
+        Quantity::DepositedMean,
     ];
 
     pub fn name(self) -> &'static str {
@@ -891,6 +901,7 @@ impl Quantity {
             Quantity::LargestAgglomerate => "largest agglomerate",
             Quantity::UniformityCv => "uniformity CV",
             Quantity::Deposited => "deposited on the grains",
+            Quantity::DepositedMean => "deposited on the grains, mean of the last 0.1 s",
         }
     }
 
@@ -904,8 +915,18 @@ impl Quantity {
             Quantity::LargestAgglomerate => Some(s.largest_agglomerate as f64),
             Quantity::UniformityCv => s.uniformity_cv,
             Quantity::Deposited => Some(s.deposited_on_cylinders as f64),
+            Quantity::DepositedMean => s.deposited_mean_last_window,
         }
     }
+}
+
+/// Mean of `values` over the samples after `time_s`'s last value less `window_s` (the whole
+/// series when it is shorter); `None` for an empty series.
+pub fn window_mean(time_s: &[f64], values: &[f64], window_s: f64) -> Option<f64> {
+    let end = *time_s.last()?;
+    let from = time_s.partition_point(|&t| t <= end - window_s);
+    let w = &values[from.min(values.len())..];
+    (!w.is_empty()).then(|| w.iter().sum::<f64>() / w.len() as f64)
 }
 
 /// |a - b| / mean(|a|, |b|); 0 when both are 0.
@@ -1846,6 +1867,17 @@ pub(crate) mod tests {
         assert!(clogging(&ENTRANCE, &[], 0, Some(&[100.0, 125.0]), OPEN).holdup_or_pressure_rule);
     }
 
+    /// The window mean takes the samples of the last window only, all of a shorter run.
+    #[test]
+    fn the_window_mean_averages_the_last_window() {
+        let t: Vec<f64> = (0..=10).map(|i| 0.02 * i as f64).collect();
+        let v: Vec<f64> = (0..=10).map(|i| i as f64).collect();
+        // t > 0.2 - 0.1: samples 6..=10.
+        assert_eq!(window_mean(&t, &v, 0.1), Some(8.0));
+        assert_eq!(window_mean(&t, &v, 1.0), Some(5.0));
+        assert_eq!(window_mean(&[], &[], 0.1), None);
+    }
+
     /// A pressure drop more than doubled at the fixed flow rate is a permeability below half
     /// the clean pack's: clogged with every throat open. Doubled exactly is not.
     #[test]
@@ -1930,6 +1962,7 @@ pub(crate) mod tests {
             clogged: false,
             clogging: clogging(&ENTRANCE, &[], 0, None, OPEN),
             deposited_on_cylinders: 0,
+            deposited_mean_last_window: Some(0.0),
             deposited_fraction: Some(0.0),
             immobile_criterion: String::new(),
             immobile: Some(0),
