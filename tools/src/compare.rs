@@ -8,7 +8,7 @@
 //!   judged against the reference's run-to-run spread ([`paper::findings_with_spread`]: the
 //!   scatter is the physics', measured once, and a candidate need not run replicates);
 //! - each case's headline numbers, the mass in model at the end, the particles deposited on the
-//!   grains and the agglomerates, differ by no more than the run-to-run spread of the
+//!   grains (the mean of the last 0.1 s, [`HEADLINE`]) and the agglomerates, differ by no more than the run-to-run spread of the
 //!   reference's own replicates ([`paper::replicate_spread`]: cases 3/4 and 6/7 differ only
 //!   in their insertion seed, and cases 1, 2, 5, 6 and 8 have seed replicates, `caseN-seedS/`,
 //!   where the reference ran them; a case is held to the largest difference of two runs of its

@@ -22,8 +22,8 @@
 //!   (crate::observables). A jam of agglomerates in front of a throat leaves the gap itself
 //!   nearly empty and stops the flow all the same; at the fixed inlet flow rate Darcy's law
 //!   makes the permeability inversely proportional to the pressure drop across the model, so
-//!   the second test is the pressure drop at the end at least twice that of the first row of
-//!   fluid_flux.csv (docs/PAPER.md, "The clogging criterion"). The
+//!   the second test is the pressure drop at the end more than twice that of the first row of
+//!   fluid_flux.csv (docs/PAPER.md, Criteria, "Clogging (permeability)"). The
 //!   earlier rule (hold-up upstream of the first column above [`CLOG_HOLDUP_FACTOR`] (2) x the
 //!   free stream's, or the pressure drop risen by more than [`CLOG_PRESSURE_RISE`] (20 %)) is
 //!   still computed and reported beside it, but does not decide;
@@ -67,7 +67,8 @@ pub const CLOG_PRESSURE_RISE: f64 = 0.2;
 /// Clogging: the pack's permeability at the end below this fraction of the clean pack's, that
 /// is the pressure drop at the fixed inlet flow rate risen to more than its inverse (twice).
 /// Every run of the hexagonal lattice rises by at most 40 %, the staggered lattice's case 1,
-/// jammed in front of its throats, by 240-320 % (docs/PAPER.md, "The clogging criterion").
+/// jammed in front of its throats, by 240-320 % (docs/PAPER.md, Criteria, "Clogging
+/// (permeability)").
 pub const CLOG_PERMEABILITY_FRACTION: f64 = 0.5;
 /// Bin size of the uniformity measure, m.
 pub const UNIFORMITY_BIN_M: f64 = 1e-4;
