@@ -111,7 +111,15 @@ pub fn seed_replicates(n: u32) -> impl Iterator<Item = u32> {
 
 /// `cases`, then the seed replicates of each.
 pub fn with_seed_replicates(cases: &[u32]) -> Vec<u32> {
-    let replicates = cases.iter().flat_map(|&n| seed_replicates(n));
+    with_seed_replicates_of(cases, |_| true)
+}
+
+/// `cases`, then the seed replicates of each whose seed `keep` accepts.
+pub fn with_seed_replicates_of(cases: &[u32], keep: impl Fn(u32) -> bool) -> Vec<u32> {
+    let replicates = cases
+        .iter()
+        .flat_map(|&n| seed_replicates(n))
+        .filter(|&r| case_of(r).1.is_some_and(&keep));
     cases.iter().copied().chain(replicates).collect()
 }
 
@@ -141,13 +149,18 @@ pub fn replicate_groups() -> Vec<Vec<u32>> {
 
 /// Every pair within a replicate group.
 pub fn replicate_pairs() -> Vec<(u32, u32)> {
-    let mut pairs = Vec::new();
-    for g in replicate_groups() {
-        for (i, &a) in g.iter().enumerate() {
-            pairs.extend(g[i + 1..].iter().map(|&b| (a, b)));
-        }
-    }
-    pairs
+    replicate_groups()
+        .iter()
+        .flat_map(|g| pairs_of(g).map(|(&a, &b)| (a, b)).collect::<Vec<_>>())
+        .collect()
+}
+
+/// Every unordered pair of `items`, each once, in order.
+fn pairs_of<T>(items: &[T]) -> impl Iterator<Item = (&T, &T)> {
+    items
+        .iter()
+        .enumerate()
+        .flat_map(move |(i, a)| items[i + 1..].iter().map(move |b| (a, b)))
 }
 
 /// The paper case a number stands for, and the seed replicate's seed if it is one.
@@ -982,11 +995,7 @@ pub fn replicate_spread(
     let pairs: Vec<Pair> = groups
         .iter()
         .enumerate()
-        .flat_map(|(group, g)| {
-            g.iter()
-                .enumerate()
-                .flat_map(move |(i, &a)| g[i + 1..].iter().map(move |&b| (group, a, b)))
-        })
+        .flat_map(|(group, g)| pairs_of(g).map(move |(&a, &b)| (group, a, b)))
         .filter_map(|(group, a, b)| {
             let (sa, sb) = (get(a)?, get(b)?);
             Some(Pair {
@@ -1586,11 +1595,7 @@ pub fn report_markdown(summaries: &[CaseSummary], mass_figures: &[(&str, &str)])
                 if ran.len() < 2 {
                     return "not run".to_owned();
                 }
-                let spreads = ran.iter().enumerate().flat_map(|(i, a)| {
-                    ran[i + 1..]
-                        .iter()
-                        .filter_map(move |b| pair_spread(q, a, b))
-                });
+                let spreads = pairs_of(&ran).filter_map(|(a, b)| pair_spread(q, a, b));
                 let cell = spreads.reduce(f64::max).map_or("-".to_owned(), percent);
                 match ran.len() {
                     2 => cell,

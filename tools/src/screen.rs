@@ -103,13 +103,7 @@ impl Variant {
             Replicates::All(false) => self.cases.clone(),
             Replicates::All(true) => with_seed_replicates(&self.cases),
             Replicates::Seeds(seeds) => {
-                let replicates = self.cases.iter().flat_map(|&n| {
-                    paper::SEED_REPLICATES
-                        .into_iter()
-                        .filter(move |&(case, seed)| case == n && seeds.contains(&seed))
-                        .map(|(case, seed)| paper::seed_replicate_number(case, seed))
-                });
-                self.cases.iter().copied().chain(replicates).collect()
+                paper::with_seed_replicates_of(&self.cases, |seed| seeds.contains(&seed))
             }
         }
     }
