@@ -8,14 +8,16 @@
 //!   judged against the reference's run-to-run spread ([`paper::findings_with_spread`]: the
 //!   scatter is the physics', measured once, and a candidate need not run replicates);
 //! - each case's headline numbers, the mass in model at the end, the particles deposited on the
-//!   grains (the mean of the last 0.1 s, [`HEADLINE`]) and the agglomerates, differ by no more than the run-to-run spread of the
-//!   reference's own replicates ([`paper::replicate_spread`]: cases 3/4 and 6/7 differ only
-//!   in their insertion seed, and cases 1, 2, 5, 6 and 8 have seed replicates, `caseN-seedS/`,
-//!   where the reference ran them; a case is held to the largest difference of two runs of its
-//!   own group where there are two, else to the pairs' at its inlet velocity). A profile whose error hides in the scatter a new seed causes
-//!   changes nothing a user could read from a run. A count is allowed at least one (particle
-//!   or agglomerate), the mass at least one particle's mass (the cases are monodisperse): with
-//!   no spread at all, one more or one fewer is the smallest difference two runs can show.
+//!   grains and the agglomerates (both the mean of the last 0.1 s, [`HEADLINE`]), differ by no
+//!   more than the run-to-run spread of the reference's own replicates
+//!   ([`paper::replicate_spread`]: cases 3/4 and 6/7 differ only in their insertion seed, and
+//!   cases 1, 2, 3, 5, 6 and 8 have seed replicates, `caseN-seedS/`, where the reference ran
+//!   them; a case is held to the largest difference of two runs of its own group where there
+//!   are two, else to the pairs' at its inlet velocity). A profile whose error hides in the
+//!   scatter a new seed causes changes nothing a user could read from a run. A count is
+//!   allowed at least one (particle or agglomerate), the mass at least one particle's mass
+//!   (the cases are monodisperse): with no spread at all, one more or one fewer is the
+//!   smallest difference two runs can show.
 //!
 //! The mass-in-model series are compared too (largest difference over the run, as a fraction
 //! of the reference's largest mass), for the reader; they decide nothing.
@@ -30,14 +32,19 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 /// The headline numbers of each case the comparison holds to the replicate spread. The
-/// deposits are the mean of the last 0.1 s: at one instant they are one sample of a count
-/// that passing particles change every output step (cases 6-8: 1-13 over 0.9-1 s, a standard
-/// deviation of 1.5-2 around 6), so the final sample of one run says little of another's.
+/// deposits and the agglomerates are the means of the last 0.1 s: at one instant each is one
+/// sample of a count that changes every output step (the deposits of cases 6-8: 1-13 over
+/// 0.9-1 s, a standard deviation of 1.5-2 around 6, as passing particles touch and leave the
+/// grains; case 2's agglomerates: 20-32, 1.8-2.8, as pairs form and part), so the final
+/// sample of one run says little of another's.
 pub const HEADLINE: [Quantity; 3] = [
     Quantity::FinalMass,
     Quantity::DepositedMean,
-    Quantity::Agglomerates,
+    Quantity::AgglomeratesMean,
 ];
+
+/// Relative rounding a difference may carry and still equal its allowance ([`Check::within`]).
+const ROUNDING: f64 = 1e-9;
 
 /// The columns of `dem_timeseries.csv` a kept copy holds: the first eight every DEM engine
 /// writes, time to the largest agglomerate.
@@ -223,13 +230,21 @@ pub struct Check {
     /// The largest difference allowed, in the quantity's unit, and where it comes from; an
     /// error says why there is none (no replicate pair in the reference).
     pub allowed: Result<(f64, String), String>,
+    /// The difference over the spread of two seeds, sqrt(2) times the standard deviation of
+    /// the quantity over the reference's runs of the case's replicate group, and their number
+    /// ([`paper::group_sd`]); for the reader, it decides nothing. `None` with fewer than two
+    /// runs, or when they all agree.
+    pub seeds_z: Option<(f64, usize)>,
 }
 
 impl Check {
-    /// Within the tolerance, outside it, or unknown with the reason.
+    /// Within the tolerance, outside it, or unknown with the reason. A difference of exactly
+    /// the allowed amount is within it, to the rounding of the numbers it is made from: one
+    /// particle fewer is the difference of two masses in model (sums of hundreds of particles'
+    /// masses), the resolution the mass over the particles.
     pub fn within(&self) -> Result<bool, String> {
         let (allowed, _) = self.allowed.clone()?;
-        Ok((self.candidate - self.reference).abs() <= allowed)
+        Ok((self.candidate - self.reference).abs() <= allowed * (1.0 + ROUNDING))
     }
 }
 
@@ -265,6 +280,8 @@ pub struct Comparison {
     pub costs: Vec<CaseCost>,
     /// Cases only one of the two has.
     pub unpaired: Vec<u32>,
+    /// The same rule on the reference's own seeds.
+    pub calibration: SeedCalibration,
 }
 
 impl Comparison {
@@ -379,12 +396,17 @@ pub fn compare(reference: &CaseSet, candidate: &CaseSet) -> Comparison {
                     q.name()
                 )),
             };
+            let (x, y) = (x.unwrap_or(f64::NAN), y.unwrap_or(f64::NAN));
+            let seeds_z = paper::group_sd(&ref_summaries, q, n)
+                .filter(|&(sd, _)| sd > 0.0)
+                .map(|(sd, runs)| ((y - x).abs() / (std::f64::consts::SQRT_2 * sd), runs));
             checks.push(Check {
                 case: n,
                 quantity: q,
-                reference: x.unwrap_or(f64::NAN),
-                candidate: y.unwrap_or(f64::NAN),
+                reference: x,
+                candidate: y,
                 allowed,
+                seeds_z,
             });
         }
         costs.push(CaseCost {
@@ -400,7 +422,66 @@ pub fn compare(reference: &CaseSet, candidate: &CaseSet) -> Comparison {
         checks,
         costs,
         unpaired,
+        calibration: seed_calibration(reference),
     }
+}
+
+/// The rule on the reference's own seeds: how often the paper settings with another insertion
+/// seed would fail it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SeedCalibration {
+    /// Headline checks made: every ordered pair (candidate, reference) of two runs of a
+    /// replicate group of three or more, each headline quantity both have.
+    pub checks: usize,
+    /// Of those, outside the tolerance.
+    pub outside: usize,
+}
+
+/// Each run of a replicate group of three or more runs taken in turn as the candidate against
+/// each other run of its group, held to the tolerance [`compare`] sets (the spread of the
+/// group without the candidate, at least the resolution): what the rule does with a candidate
+/// that differs from the reference only by chance.
+pub fn seed_calibration(reference: &CaseSet) -> SeedCalibration {
+    let summaries = reference.summaries();
+    let get = |n: u32| summaries.iter().find(|s| s.case == n);
+    let mut out = SeedCalibration {
+        checks: 0,
+        outside: 0,
+    };
+    for group in paper::replicate_groups() {
+        let runs: Vec<&CaseSummary> = group.iter().filter_map(|&n| get(n)).collect();
+        if runs.len() < 3 {
+            continue;
+        }
+        for candidate in &runs {
+            let others: Vec<CaseSummary> = summaries
+                .iter()
+                .filter(|s| s.case != candidate.case)
+                .cloned()
+                .collect();
+            for r in runs.iter().filter(|r| r.case != candidate.case) {
+                for q in HEADLINE {
+                    let (Some(x), Some(y)) = (q.of(r), q.of(candidate)) else {
+                        continue;
+                    };
+                    let Ok(tolerance) = allowed(&others, q, r, x, y) else {
+                        continue;
+                    };
+                    let check = Check {
+                        case: r.case,
+                        quantity: q,
+                        reference: x,
+                        candidate: y,
+                        allowed: Ok(tolerance),
+                        seeds_z: None,
+                    };
+                    out.checks += 1;
+                    out.outside += usize::from(check.within() != Ok(true));
+                }
+            }
+        }
+    }
+    out
 }
 
 fn verdict_text(v: &Verdict) -> String {
@@ -417,7 +498,7 @@ fn value_text(q: Quantity, v: f64) -> String {
     }
     match q {
         Quantity::FinalMass | Quantity::EquilibriumMass => format!("{:.4} ug", v * 1e9),
-        Quantity::DepositedMean => format!("{v:.2}"),
+        Quantity::DepositedMean | Quantity::AgglomeratesMean => format!("{v:.2}"),
         _ => format!("{v}"),
     }
 }
@@ -474,13 +555,18 @@ pub fn markdown(c: &Comparison) -> String {
     let _ = writeln!(
         r,
         "Allowed: `{rn}`'s replicate spread of the quantity (relative, times the mean of the two \
-         values), at least the resolution: 1 for a count, one particle's mass for the mass.\n"
+         values), at least the resolution: 1 for a count, one particle's mass for the mass. \
+         z, for reading (it decides nothing): the difference over sqrt(2) times the standard \
+         deviation of the quantity over `{rn}`'s runs of the case's replicate group (their \
+         number in brackets), the typical difference of two seeds; a z of 2 or less is what \
+         another seed would often give, and two to four seeds make the allowed spread a rough \
+         bound (docs/TRADEOFFS.md, \"How often another seed is outside\").\n"
     );
     let _ = writeln!(
         r,
-        "| case | quantity | `{rn}` | `{cn}` | difference | allowed | within |"
+        "| case | quantity | `{rn}` | `{cn}` | difference | allowed | within | z |"
     );
-    let _ = writeln!(r, "|---|---|---|---|---|---|---|");
+    let _ = writeln!(r, "|---|---|---|---|---|---|---|---|");
     for k in &c.checks {
         let (allowed, within) = match &k.allowed {
             Ok((a, from)) => (
@@ -489,9 +575,13 @@ pub fn markdown(c: &Comparison) -> String {
             ),
             Err(why) => (format!("- ({why})"), "cannot tell".to_owned()),
         };
+        let z = match k.seeds_z {
+            Some((z, runs)) => format!("{z:.1} ({runs})"),
+            None => "-".to_owned(),
+        };
         let _ = writeln!(
             r,
-            "| {} | {} | {} | {} | {} ({}) | {allowed} | {within} |",
+            "| {} | {} | {} | {} | {} ({}) | {allowed} | {within} | {z} |",
             k.case,
             k.quantity.name(),
             value_text(k.quantity, k.reference),
@@ -500,6 +590,16 @@ pub fn markdown(c: &Comparison) -> String {
             percent(relative_difference(k.reference, k.candidate)),
         );
     }
+    let SeedCalibration { checks, outside } = c.calibration;
+    let _ = writeln!(
+        r,
+        "\nThe same rule on `{rn}`'s own seeds: each run of a replicate group of three or more \
+         taken as the candidate against each other run of its group, held to the spread of \
+         the group without it, is outside in **{outside} of {checks}** checks ({}): a \
+         candidate that differs only by chance is outside about that often (a little less \
+         against the whole group, whose spread has one run more).",
+        percent(outside as f64 / checks.max(1) as f64)
+    );
     let _ = writeln!(r, "\n## Cost, and the mass-in-model series\n");
     let _ = writeln!(
         r,
@@ -615,13 +715,13 @@ mod tests {
 
     /// The paper-like summaries (cases 3/4 differ by 1 % in mass, 6/7 by 2 %, their counts
     /// not at all): a candidate half a percent off in mass and one agglomerate off stands in; a
-    /// candidate that loses case 8's mass, or has two more deposits, does not.
+    /// candidate that loses case 8's mass, or has two more deposits or agglomerates, does not.
     #[test]
     fn a_candidate_inside_the_replicate_spread_stands_in_and_one_outside_does_not() {
         let reference = set("paper", paper::tests::paper_like());
         let mut close = paper::tests::paper_like();
         paper::tests::set_mass(&mut close[0], 5e-9 * 1.005);
-        close[1].agglomerates += 1;
+        close[1].agglomerates_mean_last_window = Some(4.0);
         for s in &mut close {
             s.wall_time_s = Some(30.0);
         }
@@ -649,6 +749,16 @@ mod tests {
         deposits[4].deposited_mean_last_window =
             deposits[4].deposited_mean_last_window.map(|d| d + 2.0);
         assert!(!compare(&reference, &set("fast", deposits)).all_within());
+        // So are two more agglomerates on the window mean.
+        let mut agglomerates = close.clone();
+        agglomerates[1].agglomerates_mean_last_window = Some(5.0);
+        let c = compare(&reference, &set("fast", agglomerates));
+        let bad: Vec<&Check> = c.checks.iter().filter(|k| k.within() != Ok(true)).collect();
+        assert_eq!(bad.len(), 1, "{bad:?}");
+        assert_eq!(
+            (bad[0].case, bad[0].quantity),
+            (2, Quantity::AgglomeratesMean)
+        );
 
         // Case 8 with clearly less mass than case 7: a verdict changes.
         let mut flipped = close;
@@ -685,6 +795,50 @@ mod tests {
             "{}",
             markdown(&c)
         );
+    }
+
+    /// Three runs of case 1 that agree give no check outside; one of them with five more
+    /// deposits is outside against either of the other two (their spread is none), while
+    /// either of those against it is within (the spread then includes it). Groups of two runs
+    /// (cases 3/4 and 6/7 here) are left out.
+    #[test]
+    fn the_seed_calibration_counts_what_chance_alone_puts_outside() {
+        let mut summaries = paper::tests::paper_like();
+        for seed in [4, 2] {
+            let mut r = summaries[0].clone();
+            r.case = paper::seed_replicate_number(1, seed);
+            summaries.push(r);
+        }
+        let calibration = |s: &[CaseSummary]| seed_calibration(&set("paper", s.to_vec()));
+        assert_eq!(
+            calibration(&summaries),
+            SeedCalibration {
+                checks: 3 * 2 * HEADLINE.len(),
+                outside: 0
+            }
+        );
+        summaries[8].deposited_mean_last_window = Some(5.0);
+        assert_eq!(calibration(&summaries).outside, 2);
+    }
+
+    /// One particle fewer in the model is within the one-particle resolution, though the
+    /// difference of the two masses in model rounds a little above the mass over the
+    /// particles (case 2 at 1 s: 967 particles against 966 of the same mass).
+    #[test]
+    fn one_particle_fewer_is_within_the_resolution() {
+        let one = 1.053145633287404e-8 / 967.0;
+        let check = |candidate: f64| Check {
+            case: 2,
+            quantity: Quantity::FinalMass,
+            reference: 1.053145633287404e-8,
+            candidate,
+            allowed: Ok((one, "resolution".to_owned())),
+            seeds_z: None,
+        };
+        let fewer = check(1.0520565478341595e-8);
+        assert!(fewer.reference - fewer.candidate > one);
+        assert_eq!(fewer.within(), Ok(true));
+        assert_eq!(check(1.053145633287404e-8 - 2.0 * one).within(), Ok(false));
     }
 
     /// Replicates that agree exactly leave the resolution: one particle's mass (case 1 has
@@ -765,9 +919,10 @@ mod tests {
     /// paper cases with the fast profile beside the paper profile"): the paper settings stand
     /// in for themselves; held to the paper's spread with its seed replicates (seeds 4, 2 and
     /// 3), the fast profile keeps every verdict and case 2's agglomerates, and puts fewer
-    /// particles on the grains at 0.02 m/s than any seed of the paper settings; its first
-    /// form halved case 2's agglomerates; the parallel scheme moves finding 6 to 'cannot
-    /// tell'.
+    /// particles on the grains at 0.02 m/s than any seed of the paper settings; with the
+    /// interval at 2e-5 s it keeps every verdict and misses on other deposits; its first form
+    /// halved case 2's agglomerates; the parallel scheme moves finding 6 to 'cannot tell'. The
+    /// rule puts 31 of 108 of the paper settings' own seed-against-seed checks outside.
     #[test]
     fn the_kept_reproductions_compare_as_the_tradeoffs_page_says() {
         let kept = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/data/profiles");
@@ -775,6 +930,13 @@ mod tests {
         let paper = read("paper");
         let itself = compare(&paper, &paper);
         assert!(itself.verdicts_unchanged() && itself.all_within());
+        assert_eq!(
+            itself.calibration,
+            SeedCalibration {
+                checks: 108,
+                outside: 31
+            }
+        );
         let moved = |c: &Comparison| -> Vec<&str> {
             c.verdicts
                 .iter()
@@ -782,43 +944,59 @@ mod tests {
                 .map(|v| &v.title[..6])
                 .collect()
         };
-        let outside = |c: &Comparison| c.checks.iter().filter(|k| k.within() != Ok(true)).count();
+        let outside = |c: &Comparison| -> Vec<(u32, Quantity)> {
+            c.checks
+                .iter()
+                .filter(|k| k.within() != Ok(true))
+                .map(|k| (k.case, k.quantity))
+                .collect()
+        };
         let case2 = |c: &Comparison| {
             let k = c
                 .checks
                 .iter()
-                .find(|k| k.case == 2 && k.quantity == Quantity::Agglomerates);
+                .find(|k| k.case == 2 && k.quantity == Quantity::AgglomeratesMean);
             k.map(|k| ([k.reference, k.candidate], k.within() == Ok(true)))
                 .unwrap()
         };
-        // The fast profile (sequential): case 2's agglomerates kept; three deposit means
-        // outside (case 4 by 2.5 of 435 where cases 3/4 differ by 1; cases 6 and 8).
+        use Quantity::{AgglomeratesMean as Agglomerates, DepositedMean as Deposited, FinalMass};
+        // The fast profile (sequential, interval 5e-5 s): case 2's agglomerates kept; three
+        // deposit means outside (case 4 by 2.5 of 435 where three seeds differ by 1.4; cases 6
+        // and 8).
         let fast = compare(&paper, &read("fast"));
         assert!(moved(&fast).is_empty(), "{:?}", moved(&fast));
-        let outside_cases: Vec<(u32, Quantity)> = fast
-            .checks
-            .iter()
-            .filter(|k| k.within() != Ok(true))
-            .map(|k| (k.case, k.quantity))
-            .collect();
         assert_eq!(
-            outside_cases,
-            [
-                (4, Quantity::DepositedMean),
-                (6, Quantity::DepositedMean),
-                (8, Quantity::DepositedMean)
-            ]
+            outside(&fast),
+            [(4, Deposited), (6, Deposited), (8, Deposited)]
         );
-        assert_eq!(case2(&fast), ([32.0, 31.0], true));
+        assert_eq!(case2(&fast), ([29.41, 27.25], true));
+        // With the interval at 2e-5 s: other deposits outside, case 1's most clearly.
+        let fine = compare(&paper, &read("fast-interval-2e-5"));
+        assert!(moved(&fine).is_empty(), "{:?}", moved(&fine));
+        assert_eq!(
+            outside(&fine),
+            [(1, Deposited), (5, Deposited), (6, Deposited)]
+        );
+        assert_eq!(case2(&fine), ([29.41, 31.09], true));
         // Its first form, with the parallel scheme: case 2's agglomerates halved.
         let first = compare(&paper, &read("fast-parallel"));
         assert!(moved(&first).is_empty(), "{:?}", moved(&first));
-        assert_eq!(outside(&first), 6);
-        assert_eq!(case2(&first), ([32.0, 17.0], false));
+        assert_eq!(
+            outside(&first),
+            [
+                (1, Agglomerates),
+                (2, FinalMass),
+                (2, Agglomerates),
+                (3, FinalMass),
+                (4, Deposited),
+                (6, Deposited)
+            ]
+        );
+        assert_eq!(case2(&first), ([29.41, 14.6], false));
         let parallel = compare(&paper, &read("paper-parallel"));
         assert_eq!(moved(&parallel), ["Case 6"]);
-        assert_eq!(outside(&parallel), 4);
-        assert_eq!(case2(&parallel), ([32.0, 25.0], false));
+        assert_eq!(outside(&parallel).len(), 4);
+        assert_eq!(case2(&parallel), ([29.41, 19.98], false));
         assert_eq!(fast.checks.len(), 24);
     }
 }

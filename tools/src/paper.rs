@@ -33,7 +33,7 @@
 //! - uniformity ([`uniformity_cv`]): coefficient of variation of the particle count over
 //!   0.1 mm x 0.1 mm bins of the pore space between the insertion plane and the outlet;
 //! - run-to-run spread ([`replicate_spread`]): cases 4 and 7 are cases 3 and 6 with other
-//!   insertion seeds, and cases 1, 2, 5, 6 and 8 have seed replicates
+//!   insertion seeds, and cases 1, 2, 3, 5, 6 and 8 have seed replicates
 //!   (`cases/paper/replicates/caseN-seedS.toml`, [`SEED_REPLICATES`], run by
 //!   `reproduce-paper --replicates` into `caseN-seedS/`; [`replicate_groups`]). A case's numbers
 //!   are held to the largest relative difference of two runs of its own group where two of it
@@ -80,15 +80,17 @@ const REPLICATE_CASES: [(u32, u32); 2] = [(3, 4), (6, 7)];
 /// The seed replicates, (case, insertion seed): `cases/paper/replicates/caseN-seedS.toml`, the
 /// scene of case N with seed S (nzvi-base.toml has seed 1, case 4 seed 4 and case 7 seed 7).
 /// Seed 4 gives the cases without a pair their own one; seeds 2 and 3 add a third and fourth
-/// seed where two seeds agreed on a count of a handful (the deposits of cases 6-8) or where a
-/// count scatters most (case 1's agglomerates): docs/TRADEOFFS.md, "The seed replicates".
-pub const SEED_REPLICATES: [(u32, u32); 9] = [
+/// seed where two seeds agreed on a count of a handful (the deposits of cases 6-8), where a
+/// count scatters most (case 1's agglomerates) or where one pair's close agreement was the
+/// whole tolerance (cases 3/4's deposits): docs/TRADEOFFS.md, "The seed replicates".
+pub const SEED_REPLICATES: [(u32, u32); 10] = [
     (1, 4),
     (2, 4),
     (5, 4),
     (8, 4),
     (1, 2),
     (2, 2),
+    (3, 2),
     (6, 2),
     (6, 3),
     (8, 2),
@@ -226,8 +228,9 @@ fn group_label(g: &[u32]) -> String {
         ([one], false) => format!("case {one}, seeds 1/{}", seeds.join("/")),
         (_, true) => format!("cases {}", plain.join("/")),
         ([first, ..], false) => format!(
-            "cases {}, case {first} with seeds {}",
+            "cases {}, case {first} with seed{} {}",
             plain.join("/"),
+            if seeds.len() == 1 { "" } else { "s" },
             seeds.join("/")
         ),
         ([], false) => format!("seeds {}", seeds.join("/")),
@@ -238,7 +241,7 @@ const EQUILIBRIUM_CRITERION: &str = "from the first time t after which the least
 const CLOGGING_CRITERION: &str = "at least one pore throat blocked at the end, or the permeability halved. A throat is blocked when the particle volume (particles counted by their centre) in its region exceeds 0.3 of its open volume, the region being the gap segment between two neighbouring grains (centre distance below 1.5 x the smallest, periodic images counted) widened to one particle diameter, over the slab's thickness. The permeability is halved when the pressure drop across the model (fluid_flux.csv) at the end is more than twice that of its first row: at the fixed inlet flow rate Darcy's law makes the permeability inversely proportional to it, and a jam in front of a throat, which leaves the gap nearly empty, shows there. The earlier rule, particles upstream of the first cylinder column at the end > 2 x the free-stream hold-up or pressure drop risen by > 20 %, is reported beside it and does not decide";
 const UNIFORMITY_CRITERION: &str = "coefficient of variation of particle counts over 0.1 x 0.1 mm bins (x-y) between the insertion plane and the outlet whose centre lies in the pore space; lower = more uniform";
 const IMMOBILE_CRITERION: &str = "particles in contact (with another particle, a wall or a cylinder) and slower than 1 % of the fluid speed sampled at the particle, at the end of every coupling step for more than 10 ms in a row";
-const SPREAD_CRITERION: &str = "cases 4 and 7 are cases 3 and 6 with other insertion seeds, and cases 1, 2, 5, 6 and 8 have seed replicates (seeds 4, 2 and 3: cases/paper/replicates/, reproduce-paper --replicates); a case's spread is the largest relative difference |a - b| / mean(|a|, |b|) of two runs of its own group (the case, its pair and its seed replicates) where two of them were run, else of the pairs at its inlet velocity (the largest of them), else the largest of all pairs; a comparison of two cases says 'cannot tell' unless their relative difference exceeds the larger of their two spreads. Equal numbers are always inside the spread; a pair of which only one case has the number (an equilibrium reached in one replicate only) has an unbounded spread";
+const SPREAD_CRITERION: &str = "cases 4 and 7 are cases 3 and 6 with other insertion seeds, and cases 1, 2, 3, 5, 6 and 8 have seed replicates (seeds 4, 2 and 3: cases/paper/replicates/, reproduce-paper --replicates); a case's spread is the largest relative difference |a - b| / mean(|a|, |b|) of two runs of its own group (the case, its pair and its seed replicates) where two of them were run, else of the pairs at its inlet velocity (the largest of them), else the largest of all pairs; a comparison of two cases says 'cannot tell' unless their relative difference exceeds the larger of their two spreads. Equal numbers are always inside the spread; a pair of which only one case has the number (an equilibrium reached in one replicate only) has an unbounded spread";
 
 #[derive(Debug, thiserror::Error)]
 pub enum PaperError {
@@ -572,6 +575,11 @@ pub struct CaseSummary {
     /// `None` in summaries written before it.
     #[serde(default)]
     pub deposited_mean_last_window: Option<f64>,
+    /// Agglomerates, mean over the last [`EQUILIBRIUM_WINDOW_S`] (0.1 s): pairs form and part
+    /// between output steps (case 2: 26-32 over 0.9-1 s, a standard deviation of 1.8-2.8 in
+    /// each seed). `None` in summaries written before it.
+    #[serde(default)]
+    pub agglomerates_mean_last_window: Option<f64>,
     pub deposited_fraction: Option<f64>,
     pub immobile_criterion: String,
     /// Immobile (attached) particles at the end (column immobile; absent from older outputs).
@@ -773,6 +781,11 @@ pub fn summarize_case(
     let in_domain = last("particles_in_domain")? as u64;
     let deposited = last("deposited")? as u64;
     let deposited_mean = window_mean(time, ts.need("deposited", &ts_path)?, EQUILIBRIUM_WINDOW_S);
+    let agglomerates_mean = window_mean(
+        time,
+        ts.need("agglomerates", &ts_path)?,
+        EQUILIBRIUM_WINDOW_S,
+    );
     Ok(CaseSummary {
         case,
         scene: scene_path.display().to_string(),
@@ -808,6 +821,7 @@ pub fn summarize_case(
         clogging: clog,
         deposited_on_cylinders: deposited,
         deposited_mean_last_window: deposited_mean,
+        agglomerates_mean_last_window: agglomerates_mean,
         deposited_fraction: (in_domain > 0).then(|| deposited as f64 / in_domain as f64),
         immobile_criterion: IMMOBILE_CRITERION.to_owned(),
         immobile: last_if("immobile").map(|v| v as u64),
@@ -892,10 +906,11 @@ pub enum Quantity {
     UniformityCv,
     Deposited,
     DepositedMean,
+    AgglomeratesMean,
 }
 
 impl Quantity {
-    pub const ALL: [Quantity; 8] = [
+    pub const ALL: [Quantity; 9] = [
         Quantity::FinalMass,
         Quantity::EquilibriumMass,
         Quantity::EquilibriumTime,
@@ -904,6 +919,7 @@ impl Quantity {
         Quantity::UniformityCv,
         Quantity::Deposited,
         Quantity::DepositedMean,
+        Quantity::AgglomeratesMean,
     ];
 
     pub fn name(self) -> &'static str {
@@ -916,6 +932,7 @@ impl Quantity {
             Quantity::UniformityCv => "uniformity CV",
             Quantity::Deposited => "deposited on the grains",
             Quantity::DepositedMean => "deposited on the grains, mean of the last 0.1 s",
+            Quantity::AgglomeratesMean => "agglomerates, mean of the last 0.1 s",
         }
     }
 
@@ -930,6 +947,7 @@ impl Quantity {
             Quantity::UniformityCv => s.uniformity_cv,
             Quantity::Deposited => Some(s.deposited_on_cylinders as f64),
             Quantity::DepositedMean => s.deposited_mean_last_window,
+            Quantity::AgglomeratesMean => s.agglomerates_mean_last_window,
         }
     }
 }
@@ -970,6 +988,23 @@ pub struct Spread {
     pub relative: f64,
     /// The pair it comes from, e.g. "cases 3/4".
     pub from: String,
+}
+
+/// The sample standard deviation of `q` over the runs of case `case`'s own replicate group
+/// that have it, and their number; `None` with fewer than two or no group.
+pub fn group_sd(summaries: &[CaseSummary], q: Quantity, case: u32) -> Option<(f64, usize)> {
+    let group = replicate_groups().into_iter().find(|g| g.contains(&case))?;
+    let values: Vec<f64> = group
+        .iter()
+        .filter_map(|&n| summaries.iter().find(|s| s.case == n))
+        .filter_map(|s| q.of(s))
+        .collect();
+    let n = values.len();
+    (n >= 2).then(|| {
+        let mean = values.iter().sum::<f64>() / n as f64;
+        let square = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>();
+        ((square / (n - 1) as f64).sqrt(), n)
+    })
 }
 
 /// The spread of `q` for a comparison among `cases`: for each case, the spread of its own
@@ -1969,6 +2004,7 @@ pub(crate) mod tests {
             clogging: clogging(&ENTRANCE, &[], 0, None, OPEN),
             deposited_on_cylinders: 0,
             deposited_mean_last_window: Some(0.0),
+            agglomerates_mean_last_window: Some(3.0),
             deposited_fraction: Some(0.0),
             immobile_criterion: String::new(),
             immobile: Some(0),
@@ -2187,6 +2223,7 @@ pub(crate) mod tests {
             "cases 6/7, case 6 with seeds 2/3"
         );
         assert_eq!(group_label(&[1, 401, 201]), "case 1, seeds 1/4/2");
+        assert_eq!(group_label(&[3, 4, 203]), "cases 3/4, case 3 with seed 2");
         assert_eq!(pair_label(7, 206), "cases 7 and 6 (seed 2)");
     }
 
@@ -2220,8 +2257,8 @@ pub(crate) mod tests {
             assert_eq!(scene.run.name, case_folder(r));
         }
         assert_eq!(
-            (seed_replicates(3).next(), case_folder(3)),
-            (None, "case3".to_owned())
+            (seed_replicates(4).next(), case_folder(4)),
+            (None, "case4".to_owned())
         );
     }
 }

@@ -269,21 +269,24 @@ mod tests {
         }
     }
 
-    /// The one-knob files of docs/TRADEOFFS.md ("Which knob lowers the deposits at 0.02
-    /// m/s") apply over a paper case, validate and change it.
+    /// The one-knob files and the tried variants of docs/TRADEOFFS.md ("Which knob lowers the
+    /// deposits at 0.02 m/s", "The fast profile with the interval at 2e-5 s") apply over a
+    /// paper case, validate and change it.
     #[test]
     fn every_one_knob_profile_changes_a_paper_case() {
         let scene = cases().join("paper/case6.toml");
         let case = serde_json::to_value(Scene::load(&scene).unwrap()).unwrap();
-        let mut files: Vec<_> = std::fs::read_dir(cases().join("profiles/knobs"))
-            .unwrap()
-            .map(|e| e.unwrap().path())
-            .collect();
-        files.sort();
-        assert_eq!(files.len(), 4, "{files:?}");
-        for file in files {
-            let over = serde_json::to_value(profiled(file.to_str().unwrap(), &scene)).unwrap();
-            assert_ne!(over, case, "{}", file.display());
+        for (folder, count) in [("profiles/knobs", 4), ("profiles/variants", 1)] {
+            let mut files: Vec<_> = std::fs::read_dir(cases().join(folder))
+                .unwrap()
+                .map(|e| e.unwrap().path())
+                .collect();
+            files.sort();
+            assert_eq!(files.len(), count, "{files:?}");
+            for file in files {
+                let over = serde_json::to_value(profiled(file.to_str().unwrap(), &scene)).unwrap();
+                assert_ne!(over, case, "{}", file.display());
+            }
         }
     }
 

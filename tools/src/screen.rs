@@ -519,7 +519,7 @@ mod tests {
         s.write_scenes(&scenes, out.path()).unwrap();
         let jobs = s.jobs(out.path());
         let names: Vec<&str> = jobs.iter().map(|j| j.name.as_str()).collect();
-        // Case 1 has seed replicates, case 3 has none of its own (case 4 is its other seed).
+        // The cases, then the seed replicates of each (case 1 seeds 4 and 2, case 3 seed 2).
         assert_eq!(
             names,
             [
@@ -527,11 +527,12 @@ mod tests {
                 "as-is/case3",
                 "as-is/case1-seed4",
                 "as-is/case1-seed2",
+                "as-is/case3-seed2",
                 "near/case3"
             ]
         );
         assert!(jobs.iter().all(|j| j.duration_s == Some(0.3)));
-        assert_eq!(jobs[4].out, out.path().join("near/case3"));
+        assert_eq!(jobs[5].out, out.path().join("near/case3"));
         // A list of seeds runs only those replicates, after the cases.
         let v = |replicates: &str| -> Variant {
             toml::from_str(&format!(
@@ -546,8 +547,8 @@ mod tests {
             ["case1", "case8", "case3", "case1-seed4", "case8-seed4"]
         );
         assert_eq!(folders(v("false")), ["case1", "case8", "case3"]);
-        assert_eq!(folders(v("true")).len(), 3 + 4);
-        let near = Scene::load(&jobs[4].scene).unwrap();
+        assert_eq!(folders(v("true")).len(), 3 + 5);
+        let near = Scene::load(&jobs[5].scene).unwrap();
         let asis = Scene::load(&jobs[1].scene).unwrap();
         let (cn, ca) = (
             near.dem.coulomb.as_ref().unwrap(),
