@@ -398,7 +398,7 @@ pub fn compare(reference: &CaseSet, candidate: &CaseSet) -> Comparison {
             };
             let (x, y) = (x.unwrap_or(f64::NAN), y.unwrap_or(f64::NAN));
             let seeds_z = paper::group_sd(&ref_summaries, q, n)
-                .filter(|&(sd, _)| sd > 0.0)
+                .filter(|&(sd, _)| sd > 0.0 && (y - x).is_finite())
                 .map(|(sd, runs)| ((y - x).abs() / (std::f64::consts::SQRT_2 * sd), runs));
             checks.push(Check {
                 case: n,
@@ -819,6 +819,35 @@ mod tests {
         );
         summaries[8].deposited_mean_last_window = Some(5.0);
         assert_eq!(calibration(&summaries).outside, 2);
+    }
+
+    /// z is the difference over sqrt(2) standard deviations of the case's seeds: seeds with
+    /// 30, 32 and 34 deposits (standard deviation 2) and a candidate 4 sqrt(2) above seed 1
+    /// give z = 2 over three runs; a case whose runs all agree has none.
+    #[test]
+    fn z_counts_the_difference_in_typical_differences_of_two_seeds() {
+        let mut summaries = paper::tests::paper_like();
+        for (seed, deposits) in [(4, 32.0), (2, 34.0)] {
+            let mut r = summaries[0].clone();
+            r.case = paper::seed_replicate_number(1, seed);
+            r.deposited_mean_last_window = Some(deposits);
+            summaries.push(r);
+        }
+        summaries[0].deposited_mean_last_window = Some(30.0);
+        let mut candidate = paper::tests::paper_like();
+        candidate[0].deposited_mean_last_window = Some(30.0 + 4.0 * std::f64::consts::SQRT_2);
+        let c = compare(&set("paper", summaries), &set("fast", candidate));
+        let z = |case: u32, q: Quantity| {
+            c.checks
+                .iter()
+                .find(|k| k.case == case && k.quantity == q)
+                .unwrap()
+                .seeds_z
+        };
+        let (value, runs) = z(1, Quantity::DepositedMean).unwrap();
+        assert!((value - 2.0).abs() < 1e-12, "{value}");
+        assert_eq!(runs, 3);
+        assert_eq!(z(1, Quantity::AgglomeratesMean), None);
     }
 
     /// One particle fewer in the model is within the one-particle resolution, though the
