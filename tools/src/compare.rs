@@ -951,7 +951,7 @@ mod tests {
     /// particles on the grains at 0.02 m/s than any seed of the paper settings; with the
     /// interval at 2e-5 s it keeps every verdict and misses on other deposits; its first form
     /// halved case 2's agglomerates; the parallel scheme moves finding 6 to 'cannot tell'. The
-    /// rule puts 31 of 108 of the paper settings' own seed-against-seed checks outside.
+    /// rule puts 33 of 126 of the paper settings' own seed-against-seed checks outside.
     #[test]
     fn the_kept_reproductions_compare_as_the_tradeoffs_page_says() {
         let kept = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/data/profiles");
@@ -962,8 +962,8 @@ mod tests {
         assert_eq!(
             itself.calibration,
             SeedCalibration {
-                checks: 108,
-                outside: 31
+                checks: 126,
+                outside: 33
             }
         );
         let moved = |c: &Comparison| -> Vec<&str> {
@@ -1013,7 +1013,6 @@ mod tests {
         assert_eq!(
             outside(&first),
             [
-                (1, Agglomerates),
                 (2, FinalMass),
                 (2, Agglomerates),
                 (3, FinalMass),

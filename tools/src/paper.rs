@@ -81,9 +81,10 @@ const REPLICATE_CASES: [(u32, u32); 2] = [(3, 4), (6, 7)];
 /// scene of case N with seed S (nzvi-base.toml has seed 1, case 4 seed 4 and case 7 seed 7).
 /// Seed 4 gives the cases without a pair their own one; seeds 2 and 3 add a third and fourth
 /// seed where two seeds agreed on a count of a handful (the deposits of cases 6-8), where a
-/// count scatters most (case 1's agglomerates) or where one pair's close agreement was the
-/// whole tolerance (cases 3/4's deposits): docs/TRADEOFFS.md, "The seed replicates".
-pub const SEED_REPLICATES: [(u32, u32); 10] = [
+/// count scatters most (case 1's agglomerates and deposits: a fourth seed) or where one pair's
+/// close agreement was the whole tolerance (cases 3/4's deposits): docs/TRADEOFFS.md, "The
+/// seed replicates".
+pub const SEED_REPLICATES: [(u32, u32); 11] = [
     (1, 4),
     (2, 4),
     (5, 4),
@@ -94,6 +95,7 @@ pub const SEED_REPLICATES: [(u32, u32); 10] = [
     (6, 2),
     (6, 3),
     (8, 2),
+    (1, 3),
 ];
 /// Case `SEED_REPLICATE_OFFSET * S + n` is case n with insertion seed S.
 pub const SEED_REPLICATE_OFFSET: u32 = 100;

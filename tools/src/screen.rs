@@ -519,7 +519,7 @@ mod tests {
         s.write_scenes(&scenes, out.path()).unwrap();
         let jobs = s.jobs(out.path());
         let names: Vec<&str> = jobs.iter().map(|j| j.name.as_str()).collect();
-        // The cases, then the seed replicates of each (case 1 seeds 4 and 2, case 3 seed 2).
+        // The cases, then the seed replicates of each (case 1 seeds 4, 2 and 3, case 3 seed 2).
         assert_eq!(
             names,
             [
@@ -527,12 +527,13 @@ mod tests {
                 "as-is/case3",
                 "as-is/case1-seed4",
                 "as-is/case1-seed2",
+                "as-is/case1-seed3",
                 "as-is/case3-seed2",
                 "near/case3"
             ]
         );
         assert!(jobs.iter().all(|j| j.duration_s == Some(0.3)));
-        assert_eq!(jobs[5].out, out.path().join("near/case3"));
+        assert_eq!(jobs[6].out, out.path().join("near/case3"));
         // A list of seeds runs only those replicates, after the cases.
         let v = |replicates: &str| -> Variant {
             toml::from_str(&format!(
@@ -547,8 +548,8 @@ mod tests {
             ["case1", "case8", "case3", "case1-seed4", "case8-seed4"]
         );
         assert_eq!(folders(v("false")), ["case1", "case8", "case3"]);
-        assert_eq!(folders(v("true")).len(), 3 + 5);
-        let near = Scene::load(&jobs[5].scene).unwrap();
+        assert_eq!(folders(v("true")).len(), 3 + 6);
+        let near = Scene::load(&jobs[6].scene).unwrap();
         let asis = Scene::load(&jobs[1].scene).unwrap();
         let (cn, ca) = (
             near.dem.coulomb.as_ref().unwrap(),
