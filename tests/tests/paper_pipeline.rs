@@ -129,9 +129,9 @@ fn reproduce_paper_writes_summaries_figures_and_the_report() {
     assert!(report.contains("case 2, 3 not run"), "{report}");
 
     // --resume keeps the cases that finished with the same duration, untouched, and runs the
-    // one that is missing; --replicates adds the seed replicates of cases 1 and 6 (seeds 4
-    // and 2 of case 1; seeds 2 and 3 of case 6, whose pair is case 7), which the report names
-    // and takes their spreads from.
+    // one that is missing; --replicates adds the seed replicates of cases 1 and 6 (seeds 4,
+    // 2 and 3 of case 1; seeds 2 and 3 of case 6, whose pair is case 7), which the report
+    // names and takes their spreads from.
     let run_json = std::fs::read(out.join("case1/run.json")).unwrap();
     let o = Command::new(root().join("scripts/reproduce-paper"))
         .args([
@@ -162,7 +162,7 @@ fn reproduce_paper_writes_summaries_figures_and_the_report() {
     let replicate = out.join("case1-seed4");
     assert_eq!(json(&replicate.join("run.json"))["exit_status"], "finished");
     assert_eq!(json(&replicate.join("summary.json"))["case"], 401);
-    for other in ["case1-seed2", "case6-seed2", "case6-seed3"] {
+    for other in ["case1-seed2", "case1-seed3", "case6-seed2", "case6-seed3"] {
         assert_eq!(
             json(&out.join(other).join("run.json"))["exit_status"],
             "finished"
@@ -174,7 +174,7 @@ fn reproduce_paper_writes_summaries_figures_and_the_report() {
     assert_ne!(positions(&replicate), positions(&out.join("case1")));
     let report = std::fs::read_to_string(out.join("REPORT.md")).unwrap();
     assert!(report.contains("| 1 (seed 4) |"), "{report}");
-    assert!(report.contains("| case 1, seeds 1/4/2 |"), "{report}");
+    assert!(report.contains("| case 1, seeds 1/4/2/3 |"), "{report}");
     assert!(report.contains("| 6 (seed 3) |"), "{report}");
 }
 
