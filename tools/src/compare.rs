@@ -989,42 +989,49 @@ mod tests {
                 .unwrap()
         };
         use Quantity::{AgglomeratesMean as Agglomerates, DepositedMean as Deposited, FinalMass};
-        // The fast profile (sequential, interval 5e-5 s): case 2's agglomerates kept; three
-        // deposit means outside (case 4 by 2.5 of 435 where three seeds differ by 1.4; cases 6
-        // and 8).
-        let fast = compare(&paper, &read("fast"));
-        assert!(moved(&fast).is_empty(), "{:?}", moved(&fast));
-        assert_eq!(
-            outside(&fast),
-            [(4, Deposited), (6, Deposited), (8, Deposited)]
-        );
-        assert_eq!(case2(&fast), ([29.41, 27.25], true));
-        // With the interval at 2e-5 s: other deposits outside, case 1's most clearly.
-        let fine = compare(&paper, &read("fast-interval-2e-5"));
-        assert!(moved(&fine).is_empty(), "{:?}", moved(&fine));
-        assert_eq!(
-            outside(&fine),
-            [(1, Deposited), (5, Deposited), (6, Deposited)]
-        );
-        assert_eq!(case2(&fine), ([29.41, 31.09], true));
-        // Its first form, with the parallel scheme: case 2's agglomerates halved.
-        let first = compare(&paper, &read("fast-parallel"));
-        assert!(moved(&first).is_empty(), "{:?}", moved(&first));
-        assert_eq!(
-            outside(&first),
-            [
-                (2, FinalMass),
-                (2, Agglomerates),
-                (3, FinalMass),
-                (4, Deposited),
-                (6, Deposited)
-            ]
-        );
-        assert_eq!(case2(&first), ([29.41, 14.6], false));
+        // Every fast form keeps every verdict; what falls outside, and case 2's agglomerates:
+        // - the fast profile (sequential, interval 5e-5 s): three deposit means (case 4 by 2.5
+        //   of 435 where three seeds differ by 1.4; cases 6 and 8), the agglomerates kept;
+        // - with the interval at 2e-5 s: other deposits, case 1's most clearly;
+        // - its first form, with the parallel scheme: case 2's agglomerates halved.
+        // (kept copy, the numbers outside, case 2's agglomerates and whether they are within)
+        type Form<'a> = (&'a str, &'a [(u32, Quantity)], f64, bool);
+        let fast_forms: [Form; 3] = [
+            (
+                "fast",
+                &[(4, Deposited), (6, Deposited), (8, Deposited)],
+                27.25,
+                true,
+            ),
+            (
+                "fast-interval-2e-5",
+                &[(1, Deposited), (5, Deposited), (6, Deposited)],
+                31.09,
+                true,
+            ),
+            (
+                "fast-parallel",
+                &[
+                    (2, FinalMass),
+                    (2, Agglomerates),
+                    (3, FinalMass),
+                    (4, Deposited),
+                    (6, Deposited),
+                ],
+                14.6,
+                false,
+            ),
+        ];
+        for (name, expected, agglomerates, within) in fast_forms {
+            let c = compare(&paper, &read(name));
+            assert!(moved(&c).is_empty(), "{name}: {:?}", moved(&c));
+            assert_eq!(outside(&c), expected, "{name}");
+            assert_eq!(case2(&c), ([29.41, agglomerates], within), "{name}");
+            assert_eq!(c.checks.len(), 24, "{name}");
+        }
         let parallel = compare(&paper, &read("paper-parallel"));
         assert_eq!(moved(&parallel), ["Case 6"]);
         assert_eq!(outside(&parallel).len(), 4);
         assert_eq!(case2(&parallel), ([29.41, 19.98], false));
-        assert_eq!(fast.checks.len(), 24);
     }
 }
