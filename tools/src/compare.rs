@@ -8,30 +8,42 @@
 //!   judged against the reference's run-to-run spread ([`paper::findings_with_spread`]: the
 //!   scatter is the physics', measured once, and a candidate need not run replicates);
 //! - each case's headline numbers, the mass in model at the end, the particles deposited on the
-//!   grains and the agglomerates (both the mean of the last 0.1 s, [`HEADLINE`]), differ by no
-//!   more than the run-to-run spread of the reference's own replicates
-//!   ([`paper::replicate_spread`]: cases 3/4 and 6/7 differ only in their insertion seed, and
-//!   cases 1, 2, 3, 5, 6 and 8 have seed replicates, `caseN-seedS/`, where the reference ran
-//!   them; a case is held to the largest difference of two runs of its own group where there
-//!   are two, else to the pairs' at its inlet velocity). A profile whose error hides in the
-//!   scatter a new seed causes changes nothing a user could read from a run. A count is
-//!   allowed at least one (particle or agglomerate), the mass at least one particle's mass
-//!   (the cases are monodisperse): with no spread at all, one more or one fewer is the
-//!   smallest difference two runs can show.
+//!   grains and the agglomerates (both the mean of the last 0.1 s, [`HEADLINE`]), lie where
+//!   one more run of the reference's settings with another insertion seed would lie 95 times
+//!   in 100 ([`CONFIDENCE`]): within the prediction interval of the reference's runs of the
+//!   case's replicate group ([`paper::replicate_groups`]: cases 3/4 and 6/7 differ only in
+//!   their insertion seed, and cases 1, 2, 3, 5, 6 and 8 have seed replicates, `caseN-seedS/`,
+//!   where the reference ran them). Over n runs with mean m and standard deviation s the
+//!   interval is m +- t s sqrt(1 + 1/n), t Student's 97.5 % quantile with n - 1 degrees of
+//!   freedom ([`prediction_interval`]): the difference of a new run from the mean has the
+//!   variance s^2 (1 + 1/n). A count is allowed at least one (particle or agglomerate), the
+//!   mass at least one particle's mass (the cases are monodisperse): with no spread at all,
+//!   one more or one fewer is the smallest difference two runs can show. A profile whose error
+//!   hides in the scatter a new seed causes changes nothing a user could read from a run;
+//! - and no more checks fall outside than chance alone puts there one time in twenty or more
+//!   ([`Comparison::chance_of_as_many_outside`]): at 95 % each, a candidate that differs from
+//!   the reference only by its seed has each of the 24 checks outside with chance 5 %, and at
+//!   least one of them outside with chance 1 - 0.95^24 = 71 %, so "every check within" would
+//!   fail most such candidates. The count outside is binomial: up to 3 of 24 is as likely as
+//!   one time in nine, 4 of 24 one time in 34.
+//!
+//! The rule applied to the reference's own seeds ([`seed_calibration`], each run against the
+//! others of its group) measures what the 95 % claims: on the paper settings 1 of 51 checks is
+//! outside (docs/TRADEOFFS.md, "How often another seed is outside").
 //!
 //! The mass-in-model series are compared too (largest difference over the run, as a fraction
 //! of the reference's largest mass), for the reader; they decide nothing.
 
 use crate::figures::{self, MassSeries};
 use crate::paper::{
-    self, percent, relative_difference, replicate_spread, CaseSummary, PaperError, Quantity, Table,
-    Verdict,
+    self, percent, relative_difference, CaseSummary, PaperError, Quantity, Table, Verdict,
 };
 use engine_kit::csv::DEM_TIMESERIES_COMMON;
+use statrs::distribution::{Binomial, ContinuousCDF, DiscreteCDF, StudentsT};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-/// The headline numbers of each case the comparison holds to the replicate spread. The
+/// The headline numbers of each case the comparison holds to the seeds' prediction interval. The
 /// deposits and the agglomerates are the means of the last 0.1 s: at one instant each is one
 /// sample of a count that changes every output step (the deposits of cases 6-8: 1-13 over
 /// 0.9-1 s, a standard deviation of 1.5-2 around 6, as passing particles touch and leave the
@@ -42,6 +54,10 @@ pub const HEADLINE: [Quantity; 3] = [
     Quantity::DepositedMean,
     Quantity::AgglomeratesMean,
 ];
+
+/// How often one more run of the reference's settings with another seed lies within a check's
+/// tolerance, and the chance below which a count of checks outside is not chance's.
+pub const CONFIDENCE: f64 = 0.95;
 
 /// Relative rounding a difference may carry and still equal its allowance ([`Check::within`]).
 const ROUNDING: f64 = 1e-9;
@@ -225,16 +241,19 @@ pub fn downsample(time_s: &[f64], every_s: f64) -> Vec<usize> {
 pub struct Check {
     pub case: u32,
     pub quantity: Quantity,
+    /// The mean of the reference's runs of the case's replicate group (the case's own value
+    /// when it has no other run).
     pub reference: f64,
     pub candidate: f64,
-    /// The largest difference allowed, in the quantity's unit, and where it comes from; an
-    /// error says why there is none (no replicate pair in the reference).
+    /// The largest difference from `reference` allowed, in the quantity's unit, and where it
+    /// comes from; an error says why there is none (the case was run once).
     pub allowed: Result<(f64, String), String>,
-    /// The difference over the spread of two seeds, sqrt(2) times the standard deviation of
-    /// the quantity over the reference's runs of the case's replicate group, and their number
-    /// ([`paper::group_sd`]); for the reader, it decides nothing. `None` with fewer than two
-    /// runs, or when they all agree.
-    pub seeds_z: Option<(f64, usize)>,
+    /// The reference's runs `reference` is the mean of.
+    pub runs: usize,
+    /// The difference over s sqrt(1 + 1/n), Student's t with n - 1 degrees of freedom for a
+    /// candidate that differs only by its seed; `None` with fewer than two runs, or when they
+    /// all agree.
+    pub t: Option<f64>,
 }
 
 impl Check {
@@ -296,6 +315,28 @@ impl Comparison {
         self.checks.iter().all(|c| c.within() == Ok(true))
     }
 
+    /// The checks outside their tolerance.
+    pub fn outside(&self) -> usize {
+        self.checks
+            .iter()
+            .filter(|c| c.within() == Ok(false))
+            .count()
+    }
+
+    /// The chance that a candidate differing from the reference only by its seeds has at
+    /// least as many checks outside as this one: binomial, each check outside with chance
+    /// 1 - [`CONFIDENCE`].
+    pub fn chance_of_as_many_outside(&self) -> f64 {
+        chance_of_at_least(self.outside(), self.checks.len())
+    }
+
+    /// The headline numbers stand in (module doc): every tolerance known, and no more checks
+    /// outside than chance gives with [`CONFIDENCE`]'s complement or more.
+    pub fn headline_within_chance(&self) -> bool {
+        self.checks.iter().all(|c| c.within().is_ok())
+            && self.chance_of_as_many_outside() >= 1.0 - CONFIDENCE
+    }
+
     /// Reference over candidate, summed over the cases both ran: how many times cheaper the
     /// candidate is in wall time and in engine CPU time (`None` when a case lacks the time).
     pub fn speedups(&self) -> [Option<f64>; 2] {
@@ -335,28 +376,85 @@ pub fn series_deviation(reference: &[(f64, f64)], candidate: &[(f64, f64)]) -> O
         .reduce(f64::max)
 }
 
-/// The allowed difference of `q` between two values `x` and `y` of one case: the replicate
-/// spread of the reference `summaries`, at least one for a count (module doc).
-pub fn allowed(
-    summaries: &[CaseSummary],
-    q: Quantity,
+/// Where one more run of settings whose runs gave `values` lies with [`CONFIDENCE`]: their
+/// mean, and the half-width t s sqrt(1 + 1/n) of the prediction interval around it (module
+/// doc), with s their standard deviation and n their number; `None` with fewer than two.
+pub fn prediction_interval(values: &[f64]) -> Option<(f64, f64)> {
+    let n = values.len();
+    if n < 2 {
+        return None;
+    }
+    let mean = values.iter().sum::<f64>() / n as f64;
+    let sd = (values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt();
+    Some((mean, t_quantile(n) * sd * (1.0 + 1.0 / n as f64).sqrt()))
+}
+
+/// Student's two-sided [`CONFIDENCE`] quantile for a prediction from `n` runs (n - 1 degrees
+/// of freedom, n >= 2): 12.71 for two runs, 4.30 for three, 3.18 for four.
+fn t_quantile(n: usize) -> f64 {
+    StudentsT::new(0.0, 1.0, (n - 1) as f64)
+        .expect("one degree of freedom or more")
+        .inverse_cdf(0.5 + 0.5 * CONFIDENCE)
+}
+
+/// The chance of `outside` or more of `checks` outside when each is with 1 - [`CONFIDENCE`].
+pub fn chance_of_at_least(outside: usize, checks: usize) -> f64 {
+    match outside.checked_sub(1) {
+        None => 1.0,
+        Some(k) => Binomial::new(1.0 - CONFIDENCE, checks as u64)
+            .expect("a probability in [0, 1]")
+            .sf(k as u64),
+    }
+}
+
+/// A headline check of case `case`'s `candidate` value against `values`, the reference's runs
+/// of its replicate group (module doc), `own` the case's own reference value.
+fn check(
     case: &CaseSummary,
-    x: f64,
-    y: f64,
-) -> Result<(f64, String), String> {
-    let spread = replicate_spread(summaries, q, &[case])?;
-    let from = format!("{} spread of {}", percent(spread.relative), spread.from);
-    let absolute = spread.relative * 0.5 * (x.abs() + y.abs());
+    quantity: Quantity,
+    values: &[f64],
+    own: f64,
+    candidate: f64,
+    reference_name: &str,
+) -> Check {
     // One particle, or one particle's mass (the cases are monodisperse).
-    let resolution = match q {
+    let resolution = match quantity {
         Quantity::FinalMass | Quantity::EquilibriumMass => (case.final_particles_in_domain > 0)
             .then(|| case.final_mass_in_model_kg / case.final_particles_in_domain as f64),
         _ => Some(1.0),
     };
-    Ok(match resolution {
-        Some(r) if absolute < r => (r, format!("resolution; {from}")),
-        _ => (absolute, from),
-    })
+    let Some((mean, half)) = prediction_interval(values) else {
+        return Check {
+            case: case.case,
+            quantity,
+            reference: own,
+            candidate,
+            allowed: Err(format!(
+                "case {} has one run in `{reference_name}`: run its seed replicates \
+                 (reproduce-paper --replicates)",
+                paper::case_label(case.case)
+            )),
+            runs: values.len(),
+            t: None,
+        };
+    };
+    let n = values.len();
+    let from = format!("95 % of another seed, {n} runs");
+    let allowed = match resolution {
+        Some(r) if half < r => (r, format!("resolution; {from}")),
+        _ => (half, from),
+    };
+    let sd_new = half / t_quantile(n);
+    Check {
+        case: case.case,
+        quantity,
+        reference: mean,
+        candidate,
+        allowed: Ok(allowed),
+        runs: n,
+        t: (sd_new > 0.0 && (candidate - mean).is_finite())
+            .then(|| (candidate - mean).abs() / sd_new),
+    }
 }
 
 /// Compares `candidate` with `reference` (module doc).
@@ -386,27 +484,31 @@ pub fn compare(reference: &CaseSet, candidate: &CaseSet) -> Comparison {
                 continue;
             }
         };
+        let reference_name = reference.name();
         for q in HEADLINE {
             // A summary written before the deposits' window mean has none: not judged.
             let (x, y) = (q.of(&r.summary), q.of(&c.summary));
-            let allowed = match (x, y) {
-                (Some(x), Some(y)) => allowed(&ref_summaries, q, &r.summary, x, y),
-                _ => Err(format!(
-                    "no {} in a summary.json: rerun paper-report on both folders",
-                    q.name()
-                )),
-            };
-            let (x, y) = (x.unwrap_or(f64::NAN), y.unwrap_or(f64::NAN));
-            let seeds_z = paper::group_sd(&ref_summaries, q, n)
-                .filter(|&(sd, _)| sd > 0.0 && (y - x).is_finite())
-                .map(|(sd, runs)| ((y - x).abs() / (std::f64::consts::SQRT_2 * sd), runs));
-            checks.push(Check {
-                case: n,
-                quantity: q,
-                reference: x,
-                candidate: y,
-                allowed,
-                seeds_z,
+            checks.push(match (x, y) {
+                (Some(x), Some(y)) => check(
+                    &r.summary,
+                    q,
+                    &paper::group_values(&ref_summaries, q, n),
+                    x,
+                    y,
+                    &reference_name,
+                ),
+                _ => Check {
+                    case: n,
+                    quantity: q,
+                    reference: x.unwrap_or(f64::NAN),
+                    candidate: y.unwrap_or(f64::NAN),
+                    allowed: Err(format!(
+                        "no {} in a summary.json: rerun paper-report on both folders",
+                        q.name()
+                    )),
+                    runs: 0,
+                    t: None,
+                },
             });
         }
         costs.push(CaseCost {
@@ -430,17 +532,18 @@ pub fn compare(reference: &CaseSet, candidate: &CaseSet) -> Comparison {
 /// seed would fail it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SeedCalibration {
-    /// Headline checks made: every ordered pair (candidate, reference) of two runs of a
-    /// replicate group of three or more, each headline quantity both have.
+    /// Headline checks made: each run of a replicate group of three or more against the
+    /// others of its group, each headline quantity they all have.
     pub checks: usize,
     /// Of those, outside the tolerance.
     pub outside: usize,
 }
 
 /// Each run of a replicate group of three or more runs taken in turn as the candidate against
-/// each other run of its group, held to the tolerance [`compare`] sets (the spread of the
-/// group without the candidate, at least the resolution): what the rule does with a candidate
-/// that differs from the reference only by chance.
+/// the other runs of its group, held to the tolerance [`compare`] sets (their prediction
+/// interval, at least the resolution): what the rule does with a candidate that differs from
+/// the reference only by chance. A group of three leaves two runs, a prediction from one
+/// degree of freedom.
 pub fn seed_calibration(reference: &CaseSet) -> SeedCalibration {
     let summaries = reference.summaries();
     let get = |n: u32| summaries.iter().find(|s| s.case == n);
@@ -454,30 +557,19 @@ pub fn seed_calibration(reference: &CaseSet) -> SeedCalibration {
             continue;
         }
         for candidate in &runs {
-            let others: Vec<CaseSummary> = summaries
+            let others: Vec<&CaseSummary> = runs
                 .iter()
-                .filter(|s| s.case != candidate.case)
-                .cloned()
+                .filter(|r| r.case != candidate.case)
+                .copied()
                 .collect();
-            for r in runs.iter().filter(|r| r.case != candidate.case) {
-                for q in HEADLINE {
-                    let (Some(x), Some(y)) = (q.of(r), q.of(candidate)) else {
-                        continue;
-                    };
-                    let Ok(tolerance) = allowed(&others, q, r, x, y) else {
-                        continue;
-                    };
-                    let check = Check {
-                        case: r.case,
-                        quantity: q,
-                        reference: x,
-                        candidate: y,
-                        allowed: Ok(tolerance),
-                        seeds_z: None,
-                    };
-                    out.checks += 1;
-                    out.outside += usize::from(check.within() != Ok(true));
-                }
+            for q in HEADLINE {
+                let values: Option<Vec<f64>> = others.iter().map(|r| q.of(r)).collect();
+                let (Some(values), Some(y)) = (values, q.of(candidate)) else {
+                    continue;
+                };
+                let check = check(others[0], q, &values, values[0], y, &reference.name());
+                out.checks += 1;
+                out.outside += usize::from(check.within() != Ok(true));
             }
         }
     }
@@ -526,9 +618,13 @@ pub fn markdown(c: &Comparison) -> String {
     let _ = writeln!(
         r,
         "Written by `paper-compare` (the rule: tools/src/compare.rs, module doc). Verdicts \
-         unchanged: **{}**. Headline numbers within tolerance: **{}**.\n",
+         unchanged: **{}**. Headline numbers within what another seed gives: **{}** ({} of {} \
+         checks outside; as many or more by chance alone: {}).\n",
         yes_no(c.verdicts_unchanged()).trim_matches('*'),
-        yes_no(c.all_within()).trim_matches('*')
+        yes_no(c.headline_within_chance()).trim_matches('*'),
+        c.outside(),
+        c.checks.len(),
+        percent(c.chance_of_as_many_outside())
     );
     if !c.unpaired.is_empty() {
         let list: Vec<String> = c.unpaired.iter().map(u32::to_string).collect();
@@ -554,17 +650,18 @@ pub fn markdown(c: &Comparison) -> String {
     let _ = writeln!(r, "\n## Headline numbers at the end\n");
     let _ = writeln!(
         r,
-        "Allowed: `{rn}`'s replicate spread of the quantity (relative, times the mean of the two \
-         values), at least the resolution: 1 for a count, one particle's mass for the mass. \
-         z, for reading (it decides nothing): the difference over sqrt(2) times the standard \
-         deviation of the quantity over `{rn}`'s runs of the case's replicate group (their \
-         number in brackets), the typical difference of two seeds; a z of 2 or less is what \
-         another seed would often give, and two to four seeds make the allowed spread a rough \
-         bound (docs/TRADEOFFS.md, \"How often another seed is outside\").\n"
+        "`{rn}`: the mean of its runs of the case's replicate group (their number in \
+         brackets). Allowed: where one more run of `{rn}` with another seed lies 95 times in \
+         100, t s sqrt(1 + 1/n) from the mean (n runs, standard deviation s, t Student's \
+         97.5 % quantile with n - 1 degrees of freedom: 12.71, 4.30, 3.18 for two, three, four \
+         runs), at least the resolution: 1 for a count, one particle's mass for the mass. t: \
+         the difference over s sqrt(1 + 1/n), for reading. A check outside is what another \
+         seed gives one time in twenty; the comparison asks that no more be outside than \
+         chance gives one time in twenty or more.\n"
     );
     let _ = writeln!(
         r,
-        "| case | quantity | `{rn}` | `{cn}` | difference | allowed | within | z |"
+        "| case | quantity | `{rn}` | `{cn}` | difference | allowed | within | t |"
     );
     let _ = writeln!(r, "|---|---|---|---|---|---|---|---|");
     for k in &c.checks {
@@ -575,13 +672,14 @@ pub fn markdown(c: &Comparison) -> String {
             ),
             Err(why) => (format!("- ({why})"), "cannot tell".to_owned()),
         };
-        let z = match k.seeds_z {
-            Some((z, runs)) => format!("{z:.1} ({runs})"),
-            None => "-".to_owned(),
+        let t = k.t.map_or("-".to_owned(), |t| format!("{t:.1}"));
+        let runs = match k.runs {
+            0 | 1 => String::new(),
+            n => format!(" ({n})"),
         };
         let _ = writeln!(
             r,
-            "| {} | {} | {} | {} | {} ({}) | {allowed} | {within} | {z} |",
+            "| {} | {} | {}{runs} | {} | {} ({}) | {allowed} | {within} | {t} |",
             k.case,
             k.quantity.name(),
             value_text(k.quantity, k.reference),
@@ -594,10 +692,8 @@ pub fn markdown(c: &Comparison) -> String {
     let _ = writeln!(
         r,
         "\nThe same rule on `{rn}`'s own seeds: each run of a replicate group of three or more \
-         taken as the candidate against each other run of its group, held to the spread of \
-         the group without it, is outside in **{outside} of {checks}** checks ({}): a \
-         candidate that differs only by chance is outside about that often (a little less \
-         against the whole group, whose spread has one run more).",
+         taken as the candidate against the other runs of its group is outside in \
+         **{outside} of {checks}** checks ({}; the rule claims 5 %).",
         percent(outside as f64 / checks.max(1) as f64)
     );
     let _ = writeln!(r, "\n## Cost, and the mass-in-model series\n");
@@ -713,12 +809,61 @@ mod tests {
         }
     }
 
-    /// The paper-like summaries (cases 3/4 differ by 1 % in mass, 6/7 by 2 %, their counts
-    /// not at all): a candidate half a percent off in mass and one agglomerate off stands in; a
-    /// candidate that loses case 8's mass, or has two more deposits or agglomerates, does not.
+    /// The paper-like summaries with a seed-4 replicate of cases 1, 2, 5 and 8 equal to the
+    /// case: every case has a replicate group of two (cases 3/4 differ by 1 % in mass, 6/7 by
+    /// 2 %, the others not at all).
+    fn seeded() -> Vec<CaseSummary> {
+        let mut s = paper::tests::paper_like();
+        for n in [1, 2, 5, 8] {
+            let mut r = s[n as usize - 1].clone();
+            r.case = paper::seed_replicate_number(n, 4);
+            s.push(r);
+        }
+        s
+    }
+
+    /// Student's 97.5 % quantiles from the published table (1, 2, 3 degrees of freedom: 12.706,
+    /// 4.303, 3.182): seeds 30, 32, 34 give 32 +- 4.303 x 2 x sqrt(4/3) = 9.937; one run gives
+    /// none.
     #[test]
-    fn a_candidate_inside_the_replicate_spread_stands_in_and_one_outside_does_not() {
-        let reference = set("paper", paper::tests::paper_like());
+    fn the_prediction_interval_is_students() {
+        let (mean, half) = prediction_interval(&[30.0, 32.0, 34.0]).unwrap();
+        assert_eq!(mean, 32.0);
+        assert!(
+            (half - 4.303 * 2.0 * (4.0f64 / 3.0).sqrt()).abs() < 1e-3,
+            "{half}"
+        );
+        let (_, half) = prediction_interval(&[1.0, 3.0]).unwrap();
+        assert!(
+            (half - 12.706 * 2f64.sqrt() * 1.5f64.sqrt()).abs() < 1e-3,
+            "{half}"
+        );
+        assert!((t_quantile(4) - 3.182).abs() < 1e-3);
+        assert_eq!(prediction_interval(&[5.0]), None);
+    }
+
+    /// The binomial chance of k or more of 24 checks outside at 5 % each: 1 for none,
+    /// 1 - 0.95^24 for one, and for four 1 minus the first four terms.
+    #[test]
+    fn the_chance_of_as_many_outside_is_binomial() {
+        assert_eq!(chance_of_at_least(0, 24), 1.0);
+        assert!((chance_of_at_least(1, 24) - (1.0 - 0.95f64.powi(24))).abs() < 1e-12);
+        let term = |k: i32| {
+            let choose = (0..k).fold(1.0, |c, i| c * f64::from(24 - i) / f64::from(i + 1));
+            choose * 0.05f64.powi(k) * 0.95f64.powi(24 - k)
+        };
+        let four = 1.0 - (0..4).map(term).sum::<f64>();
+        assert!((chance_of_at_least(4, 24) - four).abs() < 1e-12);
+        assert!(chance_of_at_least(3, 24) > 0.05 && four < 0.05, "{four}");
+    }
+
+    /// Against the seeded summaries: a candidate half a percent off in mass and one
+    /// agglomerate off stands in; one that loses 3 % of case 1's mass, or has two more
+    /// deposits or agglomerates where the seeds agree, is outside that check, and within what
+    /// chance gives; four such checks are not.
+    #[test]
+    fn a_candidate_inside_the_seeds_interval_stands_in_and_one_far_outside_does_not() {
+        let reference = set("paper", seeded());
         let mut close = paper::tests::paper_like();
         paper::tests::set_mass(&mut close[0], 5e-9 * 1.005);
         close[1].agglomerates_mean_last_window = Some(4.0);
@@ -727,38 +872,56 @@ mod tests {
         }
         let c = compare(&reference, &set("fast", close.clone()));
         assert!(c.verdicts_unchanged());
-        assert!(c.all_within(), "{}", markdown(&c));
+        assert!(
+            c.all_within() && c.headline_within_chance(),
+            "{}",
+            markdown(&c)
+        );
         assert_eq!(c.checks.len(), 8 * HEADLINE.len());
         // 60 s each against 30 s each.
         assert_eq!(c.speedups(), [Some(2.0), Some(2.0)]);
         let text = markdown(&c);
         assert!(text.contains("Verdicts unchanged: **yes**"), "{text}");
+        assert!(text.contains("(0 of 24 checks outside"), "{text}");
         assert!(text.contains("2.00x cheaper"), "{text}");
 
-        // Case 1 at 0.002 m/s: the spread is cases 3/4's, 1 %; 3 % is outside it.
+        let outside = |c: &Comparison| -> Vec<(u32, Quantity)> {
+            c.checks
+                .iter()
+                .filter(|k| k.within() != Ok(true))
+                .map(|k| (k.case, k.quantity))
+                .collect()
+        };
+        // Case 1's seeds agree: 3 % of its mass is three particles, beyond the one allowed.
         let mut off = close.clone();
         paper::tests::set_mass(&mut off[0], 5e-9 * 1.03);
-        let c = compare(&reference, &set("fast", off));
+        let c = compare(&reference, &set("fast", off.clone()));
         assert!(c.verdicts_unchanged());
-        let bad: Vec<&Check> = c.checks.iter().filter(|k| k.within() != Ok(true)).collect();
-        assert_eq!(bad.len(), 1, "{bad:?}");
-        assert_eq!((bad[0].case, bad[0].quantity), (1, Quantity::FinalMass));
+        assert_eq!(outside(&c), [(1, Quantity::FinalMass)]);
+        assert!(!c.all_within() && c.headline_within_chance());
 
-        // Two more deposits where the replicates agree exactly: outside the 1-count resolution.
-        let mut deposits = close.clone();
-        deposits[4].deposited_mean_last_window =
-            deposits[4].deposited_mean_last_window.map(|d| d + 2.0);
-        assert!(!compare(&reference, &set("fast", deposits)).all_within());
-        // So are two more agglomerates on the window mean.
-        let mut agglomerates = close.clone();
-        agglomerates[1].agglomerates_mean_last_window = Some(5.0);
-        let c = compare(&reference, &set("fast", agglomerates));
-        let bad: Vec<&Check> = c.checks.iter().filter(|k| k.within() != Ok(true)).collect();
-        assert_eq!(bad.len(), 1, "{bad:?}");
+        // Two more deposits, two more agglomerates where the seeds agree exactly.
+        off[4].deposited_mean_last_window = off[4].deposited_mean_last_window.map(|d| d + 2.0);
+        off[1].agglomerates_mean_last_window = Some(5.0);
+        let c = compare(&reference, &set("fast", off.clone()));
         assert_eq!(
-            (bad[0].case, bad[0].quantity),
-            (2, Quantity::AgglomeratesMean)
+            outside(&c),
+            [
+                (1, Quantity::FinalMass),
+                (2, Quantity::AgglomeratesMean),
+                (5, Quantity::DepositedMean)
+            ]
         );
+        assert!(
+            c.headline_within_chance(),
+            "3 of 24 is chance one time in nine"
+        );
+        // A fourth is not.
+        off[7].deposited_mean_last_window = Some(3.0);
+        let c = compare(&reference, &set("fast", off));
+        assert_eq!(c.outside(), 4);
+        assert!(!c.headline_within_chance());
+        assert!(markdown(&c).contains("Headline numbers within what another seed gives: **no**"));
 
         // Case 8 with clearly less mass than case 7: a verdict changes.
         let mut flipped = close;
@@ -798,9 +961,9 @@ mod tests {
     }
 
     /// Three runs of case 1 that agree give no check outside; one of them with five more
-    /// deposits is outside against either of the other two (their spread is none), while
-    /// either of those against it is within (the spread then includes it). Groups of two runs
-    /// (cases 3/4 and 6/7 here) are left out.
+    /// deposits is outside against the other two (they agree: one count allowed), while
+    /// either of those against it and the third is within (12.7 of their standard deviations
+    /// of 3.5). Groups of two runs (cases 3/4 and 6/7 here) are left out.
     #[test]
     fn the_seed_calibration_counts_what_chance_alone_puts_outside() {
         let mut summaries = paper::tests::paper_like();
@@ -813,19 +976,20 @@ mod tests {
         assert_eq!(
             calibration(&summaries),
             SeedCalibration {
-                checks: 3 * 2 * HEADLINE.len(),
+                checks: 3 * HEADLINE.len(),
                 outside: 0
             }
         );
         summaries[8].deposited_mean_last_window = Some(5.0);
-        assert_eq!(calibration(&summaries).outside, 2);
+        assert_eq!(calibration(&summaries).outside, 1);
     }
 
-    /// z is the difference over sqrt(2) standard deviations of the case's seeds: seeds with
-    /// 30, 32 and 34 deposits (standard deviation 2) and a candidate 4 sqrt(2) above seed 1
-    /// give z = 2 over three runs; a case whose runs all agree has none.
+    /// t is the difference from the seeds' mean over s sqrt(1 + 1/n): seeds with 30, 32 and
+    /// 34 deposits (s = 2) and a candidate 2 x 2 sqrt(4/3) above their mean give t = 2 over
+    /// three runs, within 4.303; 10 above is outside (module doc). A case whose runs all agree
+    /// has no t.
     #[test]
-    fn z_counts_the_difference_in_typical_differences_of_two_seeds() {
+    fn t_counts_the_difference_in_standard_deviations_of_a_new_seed() {
         let mut summaries = paper::tests::paper_like();
         for (seed, deposits) in [(4, 32.0), (2, 34.0)] {
             let mut r = summaries[0].clone();
@@ -834,20 +998,29 @@ mod tests {
             summaries.push(r);
         }
         summaries[0].deposited_mean_last_window = Some(30.0);
-        let mut candidate = paper::tests::paper_like();
-        candidate[0].deposited_mean_last_window = Some(30.0 + 4.0 * std::f64::consts::SQRT_2);
-        let c = compare(&set("paper", summaries), &set("fast", candidate));
-        let z = |case: u32, q: Quantity| {
-            c.checks
-                .iter()
-                .find(|k| k.case == case && k.quantity == q)
-                .unwrap()
-                .seeds_z
+        let reference = set("paper", summaries);
+        let with_deposits = |d: f64| {
+            let mut candidate = paper::tests::paper_like();
+            candidate[0].deposited_mean_last_window = Some(d);
+            let c = compare(&reference, &set("fast", candidate));
+            let get = |q: Quantity| {
+                c.checks
+                    .iter()
+                    .find(|k| k.case == 1 && k.quantity == q)
+                    .unwrap()
+                    .clone()
+            };
+            (
+                get(Quantity::DepositedMean),
+                get(Quantity::AgglomeratesMean),
+            )
         };
-        let (value, runs) = z(1, Quantity::DepositedMean).unwrap();
-        assert!((value - 2.0).abs() < 1e-12, "{value}");
-        assert_eq!(runs, 3);
-        assert_eq!(z(1, Quantity::AgglomeratesMean), None);
+        let (deposits, agglomerates) = with_deposits(32.0 + 4.0 * (4.0f64 / 3.0).sqrt());
+        assert_eq!((deposits.reference, deposits.runs), (32.0, 3));
+        assert!((deposits.t.unwrap() - 2.0).abs() < 1e-12, "{deposits:?}");
+        assert_eq!(deposits.within(), Ok(true));
+        assert_eq!((agglomerates.t, agglomerates.runs), (None, 3));
+        assert_eq!(with_deposits(42.0).0.within(), Ok(false));
     }
 
     /// One particle fewer in the model is within the one-particle resolution, though the
@@ -862,7 +1035,8 @@ mod tests {
             reference: 1.053145633287404e-8,
             candidate,
             allowed: Ok((one, "resolution".to_owned())),
-            seeds_z: None,
+            runs: 3,
+            t: None,
         };
         let fewer = check(1.0520565478341595e-8);
         assert!(fewer.reference - fewer.candidate > one);
@@ -870,15 +1044,12 @@ mod tests {
         assert_eq!(check(1.053145633287404e-8 - 2.0 * one).within(), Ok(false));
     }
 
-    /// Replicates that agree exactly leave the resolution: one particle's mass (case 1 has
-    /// 100 particles, 5e-9 kg in all).
+    /// Seeds that agree exactly leave the resolution: one particle's mass (case 1 has 100
+    /// particles, 5e-9 kg in all).
     #[test]
     fn with_no_spread_the_mass_is_allowed_one_particle() {
-        let mut exact = paper::tests::paper_like();
-        let case3 = exact[2].final_mass_in_model_kg;
-        paper::tests::set_mass(&mut exact[3], case3);
-        let reference = set("paper", exact.clone());
-        let mut candidate = exact;
+        let reference = set("paper", seeded());
+        let mut candidate = paper::tests::paper_like();
         paper::tests::set_mass(&mut candidate[0], 5e-9 + 0.9 * 5e-11);
         let c = compare(&reference, &set("fast", candidate.clone()));
         assert!(c.all_within(), "{}", markdown(&c));
@@ -896,7 +1067,8 @@ mod tests {
             .collect();
         let c = compare(&set("paper", only.clone()), &set("fast", only));
         assert!(c.checks.iter().all(|k| k.within().is_err()));
-        assert!(!c.all_within());
+        assert!(!c.all_within() && !c.headline_within_chance());
+        assert!(markdown(&c).contains("case 1 has one run in `paper`"));
     }
 
     /// A kept copy reads back as the same comparison: same summaries, same cost, the series
@@ -905,7 +1077,7 @@ mod tests {
     fn a_kept_copy_compares_as_the_full_folder() {
         let dir = tempfile::tempdir().unwrap();
         let full = dir.path().join("paper");
-        for s in paper::tests::paper_like() {
+        for s in seeded() {
             let case = full.join(paper::case_folder(s.case));
             std::fs::create_dir_all(&case).unwrap();
             std::fs::write(
@@ -946,24 +1118,24 @@ mod tests {
 
     /// The measured reproductions kept in docs/data/profiles (docs/TRADEOFFS.md, "The eight
     /// paper cases with the fast profile beside the paper profile"): the paper settings stand
-    /// in for themselves; held to the paper's spread with its seed replicates (seeds 4, 2 and
-    /// 3), the fast profile keeps every verdict and case 2's agglomerates, and puts fewer
-    /// particles on the grains at 0.02 m/s than any seed of the paper settings; with the
-    /// interval at 2e-5 s it keeps every verdict and misses on other deposits; its first form
-    /// halved case 2's agglomerates; the parallel scheme moves finding 6 to 'cannot tell'. The
-    /// rule puts 33 of 126 of the paper settings' own seed-against-seed checks outside.
+    /// in for themselves; held to where one more seed of the paper settings lies, every fast
+    /// form keeps every verdict and has one check of 24 outside, what chance gives seven
+    /// times in ten: the fast profile case 6's deposits, with the interval at 2e-5 s case 1's,
+    /// its first form (the parallel scheme) case 2's agglomerates, halved. The parallel scheme
+    /// moves finding 6 to 'cannot tell'. The rule puts 1 of 51 of the paper settings' own
+    /// checks of a seed against its others outside, where it claims 5 %.
     #[test]
     fn the_kept_reproductions_compare_as_the_tradeoffs_page_says() {
         let kept = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/data/profiles");
         let read = |name: &str| CaseSet::read(&kept.join(name)).unwrap();
         let paper = read("paper");
         let itself = compare(&paper, &paper);
-        assert!(itself.verdicts_unchanged() && itself.all_within());
+        assert!(itself.verdicts_unchanged() && itself.headline_within_chance());
         assert_eq!(
             itself.calibration,
             SeedCalibration {
-                checks: 126,
-                outside: 33
+                checks: 51,
+                outside: 1
             }
         );
         let moved = |c: &Comparison| -> Vec<&str> {
@@ -980,58 +1152,28 @@ mod tests {
                 .map(|k| (k.case, k.quantity))
                 .collect()
         };
-        let case2 = |c: &Comparison| {
-            let k = c
-                .checks
-                .iter()
-                .find(|k| k.case == 2 && k.quantity == Quantity::AgglomeratesMean);
-            k.map(|k| ([k.reference, k.candidate], k.within() == Ok(true)))
-                .unwrap()
-        };
-        use Quantity::{AgglomeratesMean as Agglomerates, DepositedMean as Deposited, FinalMass};
-        // Every fast form keeps every verdict; what falls outside, and case 2's agglomerates:
-        // - the fast profile (sequential, interval 5e-5 s): three deposit means (case 4 by 2.5
-        //   of 435 where three seeds differ by 1.4; cases 6 and 8), the agglomerates kept;
-        // - with the interval at 2e-5 s: other deposits, case 1's most clearly;
-        // - its first form, with the parallel scheme: case 2's agglomerates halved.
-        // (kept copy, the numbers outside, case 2's agglomerates and whether they are within)
-        type Form<'a> = (&'a str, &'a [(u32, Quantity)], f64, bool);
-        let fast_forms: [Form; 3] = [
-            (
-                "fast",
-                &[(4, Deposited), (6, Deposited), (8, Deposited)],
-                27.25,
-                true,
-            ),
-            (
-                "fast-interval-2e-5",
-                &[(1, Deposited), (5, Deposited), (6, Deposited)],
-                31.09,
-                true,
-            ),
-            (
-                "fast-parallel",
-                &[
-                    (2, FinalMass),
-                    (2, Agglomerates),
-                    (3, FinalMass),
-                    (4, Deposited),
-                    (6, Deposited),
-                ],
-                14.6,
-                false,
-            ),
+        use Quantity::{AgglomeratesMean as Agglomerates, DepositedMean as Deposited};
+        // (kept copy, the check outside, the candidate's case 2 agglomerates)
+        let fast_forms = [
+            ("fast", (6, Deposited), 27.25),
+            ("fast-interval-2e-5", (1, Deposited), 31.09),
+            ("fast-parallel", (2, Agglomerates), 14.6),
         ];
-        for (name, expected, agglomerates, within) in fast_forms {
+        for (name, expected, agglomerates) in fast_forms {
             let c = compare(&paper, &read(name));
             assert!(moved(&c).is_empty(), "{name}: {:?}", moved(&c));
-            assert_eq!(outside(&c), expected, "{name}");
-            assert_eq!(case2(&c), ([29.41, agglomerates], within), "{name}");
+            assert_eq!(outside(&c), [expected], "{name}");
+            assert!(c.headline_within_chance(), "{name}");
+            let case2 = c
+                .checks
+                .iter()
+                .find(|k| k.case == 2 && k.quantity == Agglomerates)
+                .unwrap();
+            assert_eq!(case2.candidate, agglomerates, "{name}");
             assert_eq!(c.checks.len(), 24, "{name}");
         }
         let parallel = compare(&paper, &read("paper-parallel"));
         assert_eq!(moved(&parallel), ["Case 6"]);
-        assert_eq!(outside(&parallel).len(), 4);
-        assert_eq!(case2(&parallel), ([29.41, 19.98], false));
+        assert_eq!(parallel.outside(), 0);
     }
 }

@@ -992,21 +992,18 @@ pub struct Spread {
     pub from: String,
 }
 
-/// The sample standard deviation of `q` over the runs of case `case`'s own replicate group
-/// that have it, and their number; `None` with fewer than two or no group.
-pub fn group_sd(summaries: &[CaseSummary], q: Quantity, case: u32) -> Option<(f64, usize)> {
-    let group = replicate_groups().into_iter().find(|g| g.contains(&case))?;
-    let values: Vec<f64> = group
+/// The values of `q` over the runs of case `case`'s replicate group that have it (the case
+/// alone when it has no group), in the group's order.
+pub fn group_values(summaries: &[CaseSummary], q: Quantity, case: u32) -> Vec<f64> {
+    let group = replicate_groups()
+        .into_iter()
+        .find(|g| g.contains(&case))
+        .unwrap_or_else(|| vec![case]);
+    group
         .iter()
         .filter_map(|&n| summaries.iter().find(|s| s.case == n))
         .filter_map(|s| q.of(s))
-        .collect();
-    let n = values.len();
-    (n >= 2).then(|| {
-        let mean = values.iter().sum::<f64>() / n as f64;
-        let square = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>();
-        ((square / (n - 1) as f64).sqrt(), n)
-    })
+        .collect()
 }
 
 /// The spread of `q` for a comparison among `cases`: for each case, the spread of its own

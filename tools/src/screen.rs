@@ -250,14 +250,26 @@ impl Screen {
 /// How far a variant's case moved from the reference's in `q`: the relative difference, and
 /// whether the difference is beyond what the reference case's own seed-to-seed spread allows.
 /// The spread is taken at the reference's value (its relative spread times that value, at
-/// least one count or one particle's mass: `compare::allowed`), not at the mean of the two
-/// compared as in the profile comparison: a variant may move a number far, and a pair that
-/// differs by one agglomerate where the reference has none (a relative spread of 200 %) must
-/// not allow a variant's 22. `None` when either has no value or the reference no spread.
+/// least one count or one particle's mass), not at the mean of the two compared: a variant
+/// may move a number far, and a pair that differs by one agglomerate where the reference has
+/// none (a relative spread of 200 %) must not allow a variant's 22. A screen asks whether a
+/// reading moves a number at all, on one short window per case, so the largest pairwise
+/// difference will do; the profile comparison holds a candidate to a calibrated prediction
+/// interval instead (tools/src/compare.rs). `None` when either has no value or the reference
+/// no spread.
 pub fn moved(q: Quantity, case: &CaseSummary, reference: &[CaseSummary]) -> Option<(f64, bool)> {
     let r = reference.iter().find(|s| s.case == case.case)?;
     let (a, b) = (q.of(case)?, q.of(r)?);
-    let (allowed, _) = crate::compare::allowed(reference, q, r, b, b).ok()?;
+    let spread = replicate_spread(reference, q, &[r]).ok()?;
+    // One particle, or one particle's mass (the cases are monodisperse).
+    let resolution = match q {
+        Quantity::FinalMass | Quantity::EquilibriumMass => match r.final_particles_in_domain {
+            0 => 0.0,
+            n => r.final_mass_in_model_kg / n as f64,
+        },
+        _ => 1.0,
+    };
+    let allowed = (spread.relative * b.abs()).max(resolution);
     Some((relative_difference(a, b), (a - b).abs() > allowed))
 }
 

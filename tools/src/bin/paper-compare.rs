@@ -8,15 +8,17 @@ use std::process::ExitCode;
 
 /// Compare a reproduction of the paper's cases (CANDIDATE, e.g. one run with `--profile fast`)
 /// with another (REFERENCE, the paper's settings): every finding's verdict, and each case's mass
-/// in model, particles deposited and agglomerates at the end against the reference's
-/// run-to-run spread (its replicates: cases 3/4 and 6/7, and each case with its seed
-/// replicates, caseN-seedS/, where the reference ran them), plus the cost of both.
+/// in model, particles deposited and agglomerates at the end against where one more run of the
+/// reference with another insertion seed would lie 95 times in 100 (the prediction interval of
+/// its replicates: cases 3/4 and 6/7, and each case with its seed replicates, caseN-seedS/),
+/// plus the cost of both.
 ///
 /// Each folder is what scripts/reproduce-paper writes (caseN/summary.json, run.json,
 /// dem_timeseries.csv), or a copy made with --keep. Writes the markdown comparison (--out, or
 /// stdout) and the mass-in-model figure (--figure). Exits 0 when every verdict is unchanged
-/// and every headline number within its tolerance, 1 when not (the comparison is still
-/// written), 2 for bad arguments or unreadable folders.
+/// and no more headline numbers are outside their tolerance than chance gives one time in
+/// twenty or more (3 of 24), 1 when not (the comparison is still written), 2 for bad
+/// arguments or unreadable folders.
 #[derive(Parser, Debug)]
 #[command(version, about, long_about)]
 struct Args {
@@ -68,16 +70,18 @@ fn run(args: &Args) -> Result<bool, String> {
     }
     let [wall, cpu] = comparison.speedups();
     eprintln!(
-        "paper-compare: {} cases; verdicts unchanged: {}; headline numbers within tolerance: {}; {} / {} = {} in wall time, {} in CPU time",
+        "paper-compare: {} cases; verdicts unchanged: {}; headline numbers outside: {} of {} (within chance: {}); {} / {} = {} in wall time, {} in CPU time",
         comparison.costs.len(),
         comparison.verdicts_unchanged(),
-        comparison.all_within(),
+        comparison.outside(),
+        comparison.checks.len(),
+        comparison.headline_within_chance(),
         reference.name(),
         candidate.name(),
         wall.map_or("-".to_owned(), |x| format!("{x:.2}x")),
         cpu.map_or("-".to_owned(), |x| format!("{x:.2}x")),
     );
-    Ok(comparison.verdicts_unchanged() && comparison.all_within())
+    Ok(comparison.verdicts_unchanged() && comparison.headline_within_chance())
 }
 
 fn main() -> ExitCode {
