@@ -28,7 +28,7 @@
 //!   one time in nine, 4 of 24 one time in 34.
 //!
 //! The rule applied to the reference's own seeds ([`seed_calibration`], each run against the
-//! others of its group) measures what the 95 % claims: on the paper settings 1 of 51 checks is
+//! others of its group) measures what the 95 % claims: on the paper settings 1 of 63 checks is
 //! outside (docs/TRADEOFFS.md, "How often another seed is outside").
 //!
 //! The mass-in-model series are compared too (largest difference over the run, as a fraction
@@ -1122,7 +1122,7 @@ mod tests {
     /// form keeps every verdict and has one check of 24 outside, what chance gives seven
     /// times in ten: the fast profile case 6's deposits, with the interval at 2e-5 s case 1's,
     /// its first form (the parallel scheme) case 2's agglomerates, halved. The parallel scheme
-    /// moves finding 6 to 'cannot tell'. The rule puts 1 of 51 of the paper settings' own
+    /// moves finding 6 to 'cannot tell'. The rule puts 1 of 63 of the paper settings' own
     /// checks of a seed against its others outside, where it claims 5 %.
     #[test]
     fn the_kept_reproductions_compare_as_the_tradeoffs_page_says() {
@@ -1134,7 +1134,7 @@ mod tests {
         assert_eq!(
             itself.calibration,
             SeedCalibration {
-                checks: 51,
+                checks: 63,
                 outside: 1
             }
         );

@@ -82,9 +82,10 @@ const REPLICATE_CASES: [(u32, u32); 2] = [(3, 4), (6, 7)];
 /// Seed 4 gives the cases without a pair their own one; seeds 2 and 3 add a third and fourth
 /// seed where two seeds agreed on a count of a handful (the deposits of cases 6-8), where a
 /// count scatters most (case 1's agglomerates and deposits: a fourth seed) or where one pair's
-/// close agreement was the whole tolerance (cases 3/4's deposits): docs/TRADEOFFS.md, "The
-/// seed replicates".
-pub const SEED_REPLICATES: [(u32, u32); 11] = [
+/// close agreement was the whole tolerance (cases 3/4's deposits); a third seed of case 5 and a
+/// fourth of case 2 narrow their prediction intervals (two runs give Student's t 12.7, three
+/// 4.3, four 3.2; tools/src/compare.rs): docs/TRADEOFFS.md, "The seed replicates".
+pub const SEED_REPLICATES: [(u32, u32); 13] = [
     (1, 4),
     (2, 4),
     (5, 4),
@@ -96,6 +97,8 @@ pub const SEED_REPLICATES: [(u32, u32); 11] = [
     (6, 3),
     (8, 2),
     (1, 3),
+    (5, 2),
+    (2, 3),
 ];
 /// Case `SEED_REPLICATE_OFFSET * S + n` is case n with insertion seed S.
 pub const SEED_REPLICATE_OFFSET: u32 = 100;

@@ -70,11 +70,11 @@ struct Args {
     #[arg(long)]
     resume: bool,
     /// Also run the seed replicates of the cases that have them (cases 1, 2, 5 and 8 with
-    /// insertion seed 4, cases 1, 2, 3, 6 and 8 with seed 2, cases 1 and 6 with seed 3;
+    /// insertion seed 4, cases 1, 2, 3, 5, 6 and 8 with seed 2, cases 1, 2 and 6 with seed 3;
     /// cases/paper/replicates/, into OUT/caseN-seedS/): the report and paper-compare then hold
     /// each of those cases to its own run-to-run spread instead of that of cases 3/4 or 6/7,
-    /// which form no agglomerates (docs/TRADEOFFS.md); case 3's third seed widens the spread of
-    /// cases 3 and 4. Eleven more runs, a little longer than the eight cases.
+    /// which form no agglomerates (docs/TRADEOFFS.md); case 3's second seed joins cases 3 and
+    /// 4. Thirteen more runs, a little longer than the eight cases.
     #[arg(long)]
     replicates: bool,
     /// Folder holding case1.toml ... case8.toml (and replicates/caseN-seedS.toml).
