@@ -29,7 +29,7 @@
 //!
 //! The rule applied to the reference's own seeds ([`seed_calibration`], each run against the
 //! others of its group) measures what the 95 % claims: on the paper settings 1 of 63 checks is
-//! outside (docs/TRADEOFFS.md, "How often another seed is outside").
+//! outside (docs/TRADEOFFS.md, "The tolerance: where one more seed lies").
 //!
 //! The mass-in-model series are compared too (largest difference over the run, as a fraction
 //! of the reference's largest mass), for the reader; they decide nothing.
