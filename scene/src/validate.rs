@@ -439,8 +439,11 @@ impl Scene {
             }
         }
         // Initial particles must not overlap, also across a periodic side (sorted sweep along
-        // x with the nearest image along the periodic axes: O(N log N); along a periodic x,
-        // the particles within a diameter of the two ends are compared across the seam).
+        // the axis the particles spread furthest on, with the nearest image along the
+        // periodic axes: O(N log N) plus the pairs within a diameter along it, so the longest
+        // axis has the fewest (a 1e5 box 0.8 mm wide and 9.2 mm tall: 2500 neighbours a
+        // particle across its width, 220 along its height); along a periodic sweep axis, the
+        // particles within a diameter of the two ends are compared across the seam).
         let p = &self.particles.positions_m;
         let periods: [Option<f64>; 3] = core::array::from_fn(|k| {
             self.domain
@@ -460,8 +463,19 @@ impl Scene {
                 .sum::<f64>()
                 .sqrt()
         };
+        let extent = |k: usize| {
+            let (lo, hi) = p
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
+                    (lo.min(x[k]), hi.max(x[k]))
+                });
+            hi - lo
+        };
+        let axis = (0..3)
+            .max_by(|&a, &b| extent(a).total_cmp(&extent(b)))
+            .expect("three axes");
         let mut order: Vec<usize> = (0..p.len()).collect();
-        order.sort_by(|&a, &b| p[a][0].total_cmp(&p[b][0]));
+        order.sort_by(|&a, &b| p[a][axis].total_cmp(&p[b][axis]));
         let d = 2.0 * radius;
         let particles = &self.particles;
         let overlap = |a: usize, b: usize| -> Result<(), SceneError> {
@@ -478,19 +492,21 @@ impl Scene {
         };
         for (k, &a) in order.iter().enumerate() {
             for &b in &order[k + 1..] {
-                if p[b][0] - p[a][0] >= d {
+                if p[b][axis] - p[a][axis] >= d {
                     break;
                 }
                 overlap(a, b)?;
             }
         }
-        if let (Some(_), Some(dm)) = (periods[0], &self.domain) {
-            let low = order.iter().take_while(|&&a| p[a][0] < dm.min_m[0] + d);
+        if let (Some(_), Some(dm)) = (periods[axis], &self.domain) {
+            let low = order
+                .iter()
+                .take_while(|&&a| p[a][axis] < dm.min_m[axis] + d);
             for &a in low {
                 let high = order
                     .iter()
                     .rev()
-                    .take_while(|&&b| p[b][0] > dm.max_m[0] - d);
+                    .take_while(|&&b| p[b][axis] > dm.max_m[axis] - d);
                 for &b in high.filter(|&&b| b != a) {
                     overlap(a, b)?;
                 }
@@ -1268,6 +1284,17 @@ cylinders = [{{ center_m = [0.5e-3, 0.0], radius_m = 0.2e-3 }}]"
             "positions_m = [[0.0, 0.0, 0.0], [2e-5, 0.0, 0.0]]",
         );
         assert!(parse(&apart).is_ok(), "touching is not overlapping");
+        // Spread along z, the sweep's axis: a pair apart along x alone is still found.
+        let tall = MINIMAL.replace(
+            "positions_m = [[0.0, 0.0, 0.0]]",
+            "positions_m = [[0.0, 0.0, 0.0], [0.0, 0.0, 1e-3], [1.5e-5, 0.0, 1e-3]]",
+        );
+        let msg = parse(&tall).unwrap_err().to_string();
+        assert!(
+            msg.contains("particles.positions_m[2]")
+                && msg.contains("overlaps particles.positions_m[1]"),
+            "{msg}"
+        );
         // Across a periodic side: 1 um and 999 um in a 1 mm periodic box are 2 um apart.
         for axis in 0..3 {
             let mut a = [5e-4; 3];
