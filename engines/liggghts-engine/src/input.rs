@@ -40,22 +40,45 @@ pub struct SceneRefusal {
 /// The LIGGGHTS side of a scene.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LiggghtsInput {
-    /// Commands in order; after them the system is ready for `run`.
+    /// Commands in order; after them the system is ready for `run`. Write [`Self::atoms`]
+    /// first: the commands read it.
     pub commands: Vec<String>,
+    /// The scene's initial particles as a LIGGGHTS data file (`read_data`: the box, then each
+    /// atom's id, type, diameter, density and position, and the velocities where the scene
+    /// gives them), and where the commands read it; `None` for a scene that starts empty.
+    /// One file instead of one `create_atoms` per particle: each of those rebuilds the atom
+    /// map, so N of them cost N^2 (25-57 s for 1e5 particles, docs/SCALING.md).
+    pub atoms: Option<(PathBuf, String)>,
     /// Gravity less buoyancy, m/s^2: g (1 - rho_f / rho_p) (g with `coupling.buoyancy =
     /// false`), as `dem-solver` applies it.
     pub reduced_gravity_m_s2: [f64; 3],
 }
 
+impl LiggghtsInput {
+    /// Writes the data file of the initial particles where the commands read it (rank 0
+    /// alone: LIGGGHTS' `read_data` reads on rank 0 and sends each rank its atoms).
+    pub fn write_atoms(&self) -> std::io::Result<()> {
+        match &self.atoms {
+            Some((file, text)) => std::fs::write(file, text),
+            None => Ok(()),
+        }
+    }
+}
+
 /// Builds the LIGGGHTS input of `scene` (read from `path`) for one process, or refuses the
-/// scene.
-pub fn build(scene: &Scene, path: &Path) -> Result<LiggghtsInput, SceneRefusal> {
-    build_on(scene, path, 1)
+/// scene; the initial particles go to the data file `atoms_file` ([`LiggghtsInput::atoms`]).
+pub fn build(scene: &Scene, path: &Path, atoms_file: &Path) -> Result<LiggghtsInput, SceneRefusal> {
+    build_on(scene, path, 1, atoms_file)
 }
 
 /// [`build`] for `ranks` MPI ranks: the same commands but the processor grid
 /// ([`processor_grid`]).
-pub fn build_on(scene: &Scene, path: &Path, ranks: usize) -> Result<LiggghtsInput, SceneRefusal> {
+pub fn build_on(
+    scene: &Scene,
+    path: &Path,
+    ranks: usize,
+    atoms_file: &Path,
+) -> Result<LiggghtsInput, SceneRefusal> {
     let refuse = |key: &str, value: String, reason: &str| SceneRefusal {
         path: path.to_owned(),
         key: key.to_owned(),
@@ -126,12 +149,19 @@ pub fn build_on(scene: &Scene, path: &Path, ranks: usize) -> Result<LiggghtsInpu
     push("communicate single vel yes".into());
     let [px, py, pz] = processor_grid(ranks, &p.positions_m, d, lo, hi);
     push(format!("processors {px} {py} {pz}"));
-    push(format!(
-        "region domain block {:e} {:e} {:e} {:e} {:e} {:e} units box",
-        lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]
-    ));
-    // Type 1: the particles; type 2: the walls.
-    push("create_box 2 domain".into());
+    // Type 1: the particles; type 2: the walls. The box and the initial particles from the
+    // data file, or an empty box.
+    let atoms = initial_atoms(scene, lo, hi);
+    match &atoms {
+        Some(_) => push(format!("read_data {}", atoms_file.display())),
+        None => {
+            push(format!(
+                "region domain block {:e} {:e} {:e} {:e} {:e} {:e} units box",
+                lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]
+            ));
+            push("create_box 2 domain".into());
+        }
+    }
     push(format!("neighbor {:e} bin", SKIN_FRACTION * d));
     // A rebuild check every step, triggered by half-skin displacement, as dem-solver's.
     push("neigh_modify delay 0".into());
@@ -173,41 +203,14 @@ pub fn build_on(scene: &Scene, path: &Path, ranks: usize) -> Result<LiggghtsInpu
     }
     push(format!("timestep {:e}", scene.coupling.dt_dem_s));
 
-    // Ids 1..=N in scene order: protocol id = LIGGGHTS id - 1, as dem-solver numbers them.
-    let periods = scene.domain.as_ref().map_or([None; 3], |dom| dom.periods());
-    for x in &p.positions_m {
-        // Into the periodic box, as dem-solver's first drift puts them (LIGGGHTS creates
-        // no atom outside [lo, hi)).
-        let x: [f64; 3] = core::array::from_fn(|k| match periods[k] {
-            Some(per) if x[k] < lo[k] || x[k] >= lo[k] + per => {
-                x[k] - per * ((x[k] - lo[k]) / per).floor()
-            }
-            _ => x[k],
-        });
-        push(format!(
-            "create_atoms 1 single {:e} {:e} {:e} units box",
-            x[0], x[1], x[2]
-        ));
-    }
     if !p.positions_m.is_empty() {
         push(format!("set type 1 diameter {d:e}"));
         push(format!("set type 1 density {:e}", p.density_kg_m3));
         let v = p.initial_velocity_m_s;
-        if v != [0.0; 3] {
+        if v != [0.0; 3] && p.velocities_m_s.is_none() {
             push(format!(
                 "velocity all set {:e} {:e} {:e} units box",
                 v[0], v[1], v[2]
-            ));
-        }
-        // Per-particle initial velocities (`particles.velocities_m_s`): atom i + 1 is protocol
-        // id i. (Initial spins are refused in `check_supported`.)
-        for (i, v) in p.velocities_m_s.iter().flatten().enumerate() {
-            push(format!(
-                "set atom {} vx {:e} vy {:e} vz {:e}",
-                i + 1,
-                v[0],
-                v[1],
-                v[2]
             ));
         }
     }
@@ -292,8 +295,68 @@ pub fn build_on(scene: &Scene, path: &Path, ranks: usize) -> Result<LiggghtsInpu
 
     Ok(LiggghtsInput {
         commands: c,
+        atoms: atoms.map(|text| (atoms_file.to_owned(), text)),
         reduced_gravity_m_s2: g,
     })
+}
+
+/// The data file of the scene's initial particles in the box `lo`..`hi` (LIGGGHTS 3.8's
+/// `read_data`, atom style granular), `None` when there are none. Ids 1..=N in scene order:
+/// protocol id = LIGGGHTS id - 1, as dem-solver numbers them. Each number is written in the
+/// shortest form that reads back as the same double, as the commands write theirs.
+fn initial_atoms(scene: &Scene, lo: [f64; 3], hi: [f64; 3]) -> Option<String> {
+    use std::fmt::Write as _;
+    let p = &scene.particles;
+    if p.positions_m.is_empty() {
+        return None;
+    }
+    let periods = scene.domain.as_ref().map_or([None; 3], |dom| dom.periods());
+    // Into the periodic box, as dem-solver's first drift puts them; a particle beyond a
+    // closed side is left out, and the engine names it when it finds the atom missing
+    // (`EngineError::OutsideBox`), as LIGGGHTS creates no atom there.
+    let inside: Vec<(usize, [f64; 3])> = p
+        .positions_m
+        .iter()
+        .map(|x| {
+            core::array::from_fn(|k| match periods[k] {
+                Some(per) if x[k] < lo[k] || x[k] >= lo[k] + per => {
+                    x[k] - per * ((x[k] - lo[k]) / per).floor()
+                }
+                _ => x[k],
+            })
+        })
+        .enumerate()
+        .filter(|(_, x): &(usize, [f64; 3])| (0..3).all(|k| lo[k] <= x[k] && x[k] <= hi[k]))
+        .collect();
+    let mut t = String::with_capacity(96 * p.positions_m.len());
+    let _ = writeln!(t, "the scene's initial particles (liggghts-engine)\n");
+    let _ = writeln!(t, "{} atoms\n2 atom types\n", inside.len());
+    for (k, axis) in ["x", "y", "z"].iter().enumerate() {
+        let _ = writeln!(t, "{:e} {:e} {axis}lo {axis}hi", lo[k], hi[k]);
+    }
+    let _ = writeln!(t, "\nAtoms\n");
+    for (i, x) in &inside {
+        let _ = writeln!(
+            t,
+            "{} 1 {:e} {:e} {:e} {:e} {:e}",
+            i + 1,
+            p.diameter_m,
+            p.density_kg_m3,
+            x[0],
+            x[1],
+            x[2]
+        );
+    }
+    // Per-particle initial velocities (`particles.velocities_m_s`); initial spins are
+    // refused in `check_supported`.
+    if let Some(velocities) = &p.velocities_m_s {
+        let _ = writeln!(t, "\nVelocities\n");
+        for (i, _) in &inside {
+            let v = velocities[*i];
+            let _ = writeln!(t, "{} {:e} {:e} {:e} 0e0 0e0 0e0", i + 1, v[0], v[1], v[2]);
+        }
+    }
+    Some(t)
 }
 
 /// Whether the scene removes particles through an open side (`dem.outlet_x_m`,
@@ -615,7 +678,7 @@ normal = [0.0, 0.0, 1.0]
     /// The paper's particles: E = 2 G (1 + nu) = 2.5e7 Pa, buoyancy-reduced gravity 6.0417.
     #[test]
     fn maps_the_papers_material_and_gravity() {
-        let input = build(&scene(""), Path::new("t.toml")).unwrap();
+        let input = build(&scene(""), Path::new("t.toml"), Path::new("atoms.data")).unwrap();
         let all = input.commands.join("\n");
         assert!(
             all.contains("youngsModulus peratomtype 2.5e7 2.5e16"),
@@ -624,7 +687,50 @@ normal = [0.0, 0.0, 1.0]
         assert!(all.contains("boundary p p f"));
         assert!(all.contains("primitive type 2 zplane 0e0"), "{all}");
         assert!((input.reduced_gravity_m_s2[2] + 6.041650757692308).abs() < 1e-12);
-        assert_eq!(all.matches("create_atoms 1 single").count(), 2);
+        assert!(all.contains("read_data atoms.data"), "{all}");
+        assert!(!all.contains("create_box"), "{all}");
+    }
+
+    /// The data file holds the box and every particle as id, type, diameter, density and
+    /// position, each number as the scene has it (the shortest form that reads back as the
+    /// same double); a particle on the far side of the periodic x is wrapped into the box, as
+    /// dem-solver's first drift puts it, and one below the floor is left out, for the engine to
+    /// name; the per-particle velocities follow. (A scene that starts empty gets an empty box:
+    /// `tests/insertion.rs` runs one.)
+    #[test]
+    fn the_initial_particles_go_to_one_data_file() {
+        let s = Scene::parse(
+            &BED.replace(
+                "capacity = 2\npositions_m = [[0.0, 0.0, 1e-5], [3e-5, 0.0, 1e-5]]",
+                "capacity = 3\npositions_m = [[0.1234567890123e-5, 0.0, 1e-5], \
+                 [1.5e-4, 0.0, 1e-5], [0.0, 0.0, -1e-5]]\n\
+                 velocities_m_s = [[1e-3, 0.0, 0.0], [0.0, 2e-3, 0.0], [0.0, 0.0, 3e-3]]",
+            ),
+            Path::new("t.toml"),
+        )
+        .unwrap();
+        let input = build(&s, Path::new("t.toml"), Path::new("dir/atoms.data")).unwrap();
+        let (file, text) = input.atoms.clone().unwrap();
+        assert_eq!(file, Path::new("dir/atoms.data"));
+        let lines: Vec<&str> = text.lines().collect();
+        assert!(lines.contains(&"2 atoms"), "{text}");
+        assert!(lines.contains(&"2 atom types"), "{text}");
+        assert!(lines.contains(&"-1e-4 1e-4 xlo xhi"), "{text}");
+        assert!(lines.contains(&"0e0 1e-3 zlo zhi"), "{text}");
+        assert!(
+            lines.contains(&"1 1 2e-5 2.6e3 1.234567890123e-6 0e0 1e-5"),
+            "{text}"
+        );
+        // 1.5e-4 - 2e-4, to the rounding of the wrap (the same as before the data file).
+        let wrapped = 1.5e-4 - 2e-4 * ((1.5e-4f64 + 1e-4) / 2e-4).floor();
+        assert!(
+            lines.contains(&format!("2 1 2e-5 2.6e3 {wrapped:e} 0e0 1e-5").as_str()),
+            "{text}"
+        );
+        assert!(!lines.iter().any(|l| l.starts_with("3 ")), "{text}");
+        assert!(lines.contains(&"1 1e-3 0e0 0e0 0e0 0e0 0e0"), "{text}");
+        assert!(lines.contains(&"2 0e0 2e-3 0e0 0e0 0e0 0e0"), "{text}");
+        assert!(!input.commands.iter().any(|c| c.starts_with("velocity all")));
     }
 
     /// A cylinder on the periodic corner also acts from x = L and y = L (dem-solver's nearest
@@ -640,7 +746,10 @@ normal = [0.0, 0.0, 1.0]
             cylinder_images([0.0, 0.0], 3e-5, &s.domain),
             vec![[0.0, 0.0]]
         );
-        let all = build(&s, Path::new("t.toml")).unwrap().commands.join("\n");
+        let all = build(&s, Path::new("t.toml"), Path::new("atoms.data"))
+            .unwrap()
+            .commands
+            .join("\n");
         assert!(
             all.contains("primitive type 2 zcylinder 1e-5 -1e-4 -1e-4"),
             "{all}"
@@ -658,7 +767,9 @@ normal = [0.0, 0.0, 1.0]
                 "",
             );
         let s = Scene::parse(&dry, Path::new("t.toml")).unwrap();
-        let e = build(&s, Path::new("t.toml")).unwrap_err().to_string();
+        let e = build(&s, Path::new("t.toml"), Path::new("atoms.data"))
+            .unwrap_err()
+            .to_string();
         assert!(
             e.starts_with("t.toml: `fluid` = (absent): ")
                 && e.contains("dem-solver")
@@ -674,12 +785,12 @@ normal = [0.0, 0.0, 1.0]
             "dem.planes[1].normal",
         )];
         for (extra, key) in cases {
-            let e = build(&scene(extra), Path::new("t.toml")).unwrap_err();
+            let e = build(&scene(extra), Path::new("t.toml"), Path::new("atoms.data")).unwrap_err();
             assert_eq!(e.key, key, "{e}");
         }
         // A charge is no longer refused: rank 0 computes it (crate::coulomb).
         let charged = scene("[dem.coulomb]\ncharge_c = 1e-15\ncutoff_m = 1e-4\n");
-        assert!(build(&charged, Path::new("t.toml")).is_ok());
+        assert!(build(&charged, Path::new("t.toml"), Path::new("atoms.data")).is_ok());
         // Initial spins are refused; initial velocities per particle become `set atom`.
         let positions = "positions_m = [[0.0, 0.0, 1e-5], [3e-5, 0.0, 1e-5]]";
         // Several materials or diameters: refused naming the key.
@@ -697,6 +808,7 @@ normal = [0.0, 0.0, 1.0]
             let e = build(
                 &Scene::parse(&text, Path::new("t.toml")).unwrap(),
                 Path::new("t.toml"),
+                Path::new("atoms.data"),
             )
             .unwrap_err();
             assert_eq!(e.key, key, "{e}");
@@ -708,6 +820,7 @@ normal = [0.0, 0.0, 1.0]
         let e = build(
             &Scene::parse(&spins, Path::new("t.toml")).unwrap(),
             Path::new("t.toml"),
+            Path::new("atoms.data"),
         )
         .unwrap_err();
         assert_eq!(e.key, "particles.angular_velocities_rad_s", "{e}");
@@ -718,11 +831,14 @@ normal = [0.0, 0.0, 1.0]
         let input = build(
             &Scene::parse(&velocities, Path::new("t.toml")).unwrap(),
             Path::new("t.toml"),
+            Path::new("atoms.data"),
         )
         .unwrap();
-        assert!(input
-            .commands
-            .contains(&"set atom 2 vx 2e-1 vy 0e0 vz 0e0".to_string()));
+        let (_, atoms) = input.atoms.unwrap();
+        assert!(
+            atoms.lines().any(|l| l == "2 2e-1 0e0 0e0 0e0 0e0 0e0"),
+            "{atoms}"
+        );
         let jkr = BED.replace(
             "friction = 0.8",
             "friction = 0.8\nsurface_energy_j_m2 = 0.01",
@@ -730,6 +846,7 @@ normal = [0.0, 0.0, 1.0]
         let all = build(
             &Scene::parse(&jkr, Path::new("t.toml")).unwrap(),
             Path::new("t.toml"),
+            Path::new("atoms.data"),
         )
         .unwrap()
         .commands
@@ -744,6 +861,7 @@ normal = [0.0, 0.0, 1.0]
         let e = build(
             &Scene::parse(&exponential, Path::new("t.toml")).unwrap(),
             Path::new("t.toml"),
+            Path::new("atoms.data"),
         )
         .unwrap_err();
         assert_eq!(e.key, "coupling.drag_update", "{e}");
@@ -754,6 +872,7 @@ normal = [0.0, 0.0, 1.0]
         let e = build(
             &Scene::parse(&empty, Path::new("t.toml")).unwrap(),
             Path::new("t.toml"),
+            Path::new("atoms.data"),
         )
         .unwrap_err();
         assert_eq!(e.key, "particles.positions_m");
@@ -764,6 +883,7 @@ normal = [0.0, 0.0, 1.0]
         let input = build(
             &Scene::parse(&substep, Path::new("t.toml")).unwrap(),
             Path::new("t.toml"),
+            Path::new("atoms.data"),
         )
         .unwrap();
         assert!(input.commands.iter().any(|c| c

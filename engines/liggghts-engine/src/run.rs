@@ -20,6 +20,9 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 pub const ENGINE_NAME: &str = "liggghts-engine";
+/// The data file of the scene's initial particles, in the run's folder
+/// (`input::LiggghtsInput::atoms`).
+pub const ATOMS_FILE: &str = "liggghts-atoms.data";
 
 #[derive(Debug, thiserror::Error)]
 pub enum EngineError {
@@ -70,13 +73,14 @@ pub fn run(args: &EngineArgs, world: World) -> Result<(), EngineError> {
     // Held to the end of the run: a second DEM engine on this folder is refused.
     let _lock = lock_folder(&args.out, "dem")?;
     // Refuse what LIGGGHTS cannot do before anything starts, naming the key.
-    let lig_input = input::build_on(&scene, &args.case, world.size)?;
+    let lig_input = input::build_on(&scene, &args.case, world.size, &args.out.join(ATOMS_FILE))?;
     let coulomb = CoulombOnLiggghts::from_scene(&scene, &args.case)?;
     let out_err = OutputError::at(&args.out);
     let output = DemOutput::create(&args.out).map_err(out_err)?;
     let log = args.out.join("log.liggghts");
     ffi::install_exit_report(&log);
     let mut lmp = Liggghts::open(&log, world).map_err(EngineError::Liggghts)?;
+    lig_input.write_atoms().map_err(out_err)?;
     for c in &lig_input.commands {
         lmp.command(c);
     }

@@ -64,9 +64,10 @@ fn liggghts_cohesion_has_the_jkr_pull_off_and_eq_14s_wall_attraction() {
     }
     let dir = scratch("cohesion-sweep");
     let scene = cfddem_scene::Scene::parse(SCENE, Path::new("sweep.toml")).unwrap();
-    let built = input::build(&scene, Path::new("sweep.toml")).unwrap();
+    let built = input::build(&scene, Path::new("sweep.toml"), &dir.join("atoms.data")).unwrap();
     let world = World::init().unwrap();
     let mut lmp = Liggghts::open(&dir.join("log.liggghts"), world).unwrap();
+    built.write_atoms().unwrap();
     for c in &built.commands {
         lmp.command(c);
     }
