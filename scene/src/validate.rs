@@ -1269,32 +1269,33 @@ cylinders = [{{ center_m = [0.5e-3, 0.0], radius_m = 0.2e-3 }}]"
 
     #[test]
     fn overlapping_initial_particles_are_refused() {
-        let text = MINIMAL.replace(
-            "positions_m = [[0.0, 0.0, 0.0]]",
-            "positions_m = [[0.0, 0.0, 0.0], [5e-5, 0, 0], [1.5e-5, 0.0, 0.0]]",
-        );
-        let msg = parse(&text).unwrap_err().to_string();
-        assert!(
-            msg.contains("particles.positions_m[2]")
-                && msg.contains("overlaps particles.positions_m[0]"),
-            "{msg}"
-        );
-        let apart = MINIMAL.replace(
-            "positions_m = [[0.0, 0.0, 0.0]]",
-            "positions_m = [[0.0, 0.0, 0.0], [2e-5, 0.0, 0.0]]",
-        );
+        let with = |positions: &str| {
+            MINIMAL.replace(
+                "positions_m = [[0.0, 0.0, 0.0]]",
+                &format!("positions_m = {positions}"),
+            )
+        };
+        // The first three apart along x; then spread along z, the sweep's axis, with a pair
+        // apart along x alone: both found.
+        for (positions, pair) in [
+            (
+                "[[0.0, 0.0, 0.0], [5e-5, 0, 0], [1.5e-5, 0.0, 0.0]]",
+                (2, 0),
+            ),
+            (
+                "[[0.0, 0.0, 0.0], [0.0, 0.0, 1e-3], [1.5e-5, 0.0, 1e-3]]",
+                (2, 1),
+            ),
+        ] {
+            let msg = parse(&with(positions)).unwrap_err().to_string();
+            assert!(
+                msg.contains(&format!("particles.positions_m[{}]", pair.0))
+                    && msg.contains(&format!("overlaps particles.positions_m[{}]", pair.1)),
+                "{msg}"
+            );
+        }
+        let apart = with("[[0.0, 0.0, 0.0], [2e-5, 0.0, 0.0]]");
         assert!(parse(&apart).is_ok(), "touching is not overlapping");
-        // Spread along z, the sweep's axis: a pair apart along x alone is still found.
-        let tall = MINIMAL.replace(
-            "positions_m = [[0.0, 0.0, 0.0]]",
-            "positions_m = [[0.0, 0.0, 0.0], [0.0, 0.0, 1e-3], [1.5e-5, 0.0, 1e-3]]",
-        );
-        let msg = parse(&tall).unwrap_err().to_string();
-        assert!(
-            msg.contains("particles.positions_m[2]")
-                && msg.contains("overlaps particles.positions_m[1]"),
-            "{msg}"
-        );
         // Across a periodic side: 1 um and 999 um in a 1 mm periodic box are 2 um apart.
         for axis in 0..3 {
             let mut a = [5e-4; 3];

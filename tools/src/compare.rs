@@ -315,12 +315,18 @@ impl Comparison {
         self.checks.iter().all(|c| c.within() == Ok(true))
     }
 
-    /// The checks outside their tolerance.
-    pub fn outside(&self) -> usize {
+    /// The checks outside their tolerance, as (case, quantity).
+    pub fn outside_checks(&self) -> Vec<(u32, Quantity)> {
         self.checks
             .iter()
             .filter(|c| c.within() == Ok(false))
-            .count()
+            .map(|c| (c.case, c.quantity))
+            .collect()
+    }
+
+    /// How many checks are outside their tolerance.
+    pub fn outside(&self) -> usize {
+        self.outside_checks().len()
     }
 
     /// The chance that a candidate differing from the reference only by its seeds has at
@@ -885,19 +891,12 @@ mod tests {
         assert!(text.contains("(0 of 24 checks outside"), "{text}");
         assert!(text.contains("2.00x cheaper"), "{text}");
 
-        let outside = |c: &Comparison| -> Vec<(u32, Quantity)> {
-            c.checks
-                .iter()
-                .filter(|k| k.within() != Ok(true))
-                .map(|k| (k.case, k.quantity))
-                .collect()
-        };
         // Case 1's seeds agree: 3 % of its mass is three particles, beyond the one allowed.
         let mut off = close.clone();
         paper::tests::set_mass(&mut off[0], 5e-9 * 1.03);
         let c = compare(&reference, &set("fast", off.clone()));
         assert!(c.verdicts_unchanged());
-        assert_eq!(outside(&c), [(1, Quantity::FinalMass)]);
+        assert_eq!(c.outside_checks(), [(1, Quantity::FinalMass)]);
         assert!(!c.all_within() && c.headline_within_chance());
 
         // Two more deposits, two more agglomerates where the seeds agree exactly.
@@ -905,7 +904,7 @@ mod tests {
         off[1].agglomerates_mean_last_window = Some(5.0);
         let c = compare(&reference, &set("fast", off.clone()));
         assert_eq!(
-            outside(&c),
+            c.outside_checks(),
             [
                 (1, Quantity::FinalMass),
                 (2, Quantity::AgglomeratesMean),
@@ -1145,13 +1144,6 @@ mod tests {
                 .map(|v| &v.title[..6])
                 .collect()
         };
-        let outside = |c: &Comparison| -> Vec<(u32, Quantity)> {
-            c.checks
-                .iter()
-                .filter(|k| k.within() != Ok(true))
-                .map(|k| (k.case, k.quantity))
-                .collect()
-        };
         use Quantity::{AgglomeratesMean as Agglomerates, DepositedMean as Deposited};
         // (kept copy, the check outside, the candidate's case 2 agglomerates)
         let fast_forms = [
@@ -1162,7 +1154,7 @@ mod tests {
         for (name, expected, agglomerates) in fast_forms {
             let c = compare(&paper, &read(name));
             assert!(moved(&c).is_empty(), "{name}: {:?}", moved(&c));
-            assert_eq!(outside(&c), [expected], "{name}");
+            assert_eq!(c.outside_checks(), [expected], "{name}");
             assert!(c.headline_within_chance(), "{name}");
             let case2 = c
                 .checks
