@@ -445,7 +445,7 @@ fn check(
         };
     };
     let n = values.len();
-    let from = format!("95 % of another seed, {n} runs");
+    let from = format!("{:.0} % of another seed, {n} runs", 100.0 * CONFIDENCE);
     let allowed = match resolution {
         Some(r) if half < r => (r, format!("resolution; {from}")),
         _ => (half, from),
