@@ -625,7 +625,9 @@ cs_user_initialization(cs_domain_t *domain)
       S.dp_csv = fopen(path, "w");
       if (S.dp_csv == NULL)
         fail("%s: cannot write output", path);
-      fputs("time_s,inlet_pressure_pa,outlet_pressure_pa,pressure_drop_pa\n", S.dp_csv);
+      fputs("time_s,inlet_pressure_pa,outlet_pressure_pa,pressure_drop_pa,inlet_face_pressure_pa,"
+            "outlet_face_pressure_pa,face_pressure_drop_pa\n",
+            S.dp_csv);
     }
     if (cfddem_connect(S.ep) != CFDDEM_OK) {
       /* A refused handshake has told the peer already. */
@@ -731,7 +733,9 @@ interpolate(const double x[3], double out[7])
 
 /* The fluid-volume mean pressure of the first and the last layer of cells along x (the
  * inlet and outlet sides of a channel), and their difference, one row per step into
- * fluid_pressure_drop.csv (rank 0). The layers' centres lie h/2 inside the sides. */
+ * fluid_pressure_drop.csv (rank 0). The layers' centres lie h/2 inside the sides; the
+ * area-mean pressures of the sides' faces follow (fluid-solver's inlet and outlet pressures,
+ * its fluid_flux.csv), the face value a + b p of Code_Saturne's boundary condition. */
 static void
 write_pressure_drop(int n)
 {
@@ -739,8 +743,10 @@ write_pressure_drop(int n)
     return;
   const cs_mesh_t *m = cs_glob_mesh;
   const cs_real_t *vol = cs_glob_mesh_quantities->cell_vol;
+  const cs_real_t *surf = cs_glob_mesh_quantities->b_face_surf;
   const cs_real_t *p = CS_F_(p)->val;
-  double sums[4] = {0.0, 0.0, 0.0, 0.0};
+  const cs_real_t *a = CS_F_(p)->bc_coeffs->a, *b = CS_F_(p)->bc_coeffs->b;
+  double sums[8] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
   for (cs_lnum_t c = 0; c < m->n_cells; c++) {
     cs_lnum_t g = S.global_of_local[c];
     int i = (int)(g % S.n[0]);
@@ -754,10 +760,25 @@ write_pressure_drop(int n)
       sums[3] += w;
     }
   }
-  cs_parall_sum(4, CS_DOUBLE, sums);
+  cs_lnum_t n_faces = 0;
+  cs_lnum_t *faces = NULL;
+  BFT_MALLOC(faces, m->n_b_faces, cs_lnum_t);
+  for (int side = 0; side < 2; side++) {
+    cs_selector_get_b_face_list(SIDE_GROUPS[side], &n_faces, faces);
+    for (cs_lnum_t q = 0; q < n_faces; q++) {
+      cs_lnum_t f = faces[q];
+      sums[4 + 2 * side] += surf[f] * (a[f] + b[f] * p[m->b_face_cells[f]]);
+      sums[5 + 2 * side] += surf[f];
+    }
+  }
+  BFT_FREE(faces);
+  cs_parall_sum(8, CS_DOUBLE, sums);
   if (cs_glob_rank_id <= 0 && S.dp_csv != NULL && sums[1] > 0.0 && sums[3] > 0.0) {
     double in = sums[0] / sums[1], out = sums[2] / sums[3];
-    fprintf(S.dp_csv, "%.17g,%.17g,%.17g,%.17g\n", n * S.dt, in, out, in - out);
+    double in_face = sums[5] > 0.0 ? sums[4] / sums[5] : NAN;
+    double out_face = sums[7] > 0.0 ? sums[6] / sums[7] : NAN;
+    fprintf(S.dp_csv, "%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g\n", n * S.dt, in, out, in - out,
+            in_face, out_face, in_face - out_face);
     fflush(S.dp_csv);
   }
 }
