@@ -247,6 +247,86 @@ cs_user_model(void)
   turb->iturb = CS_TURB_NONE;
 }
 
+/* CFDDEM_CS_OPTIONS: Code_Saturne's numerical options for a study of their effect, as
+ * "NAME=VALUE" separated by spaces or commas (README.md of this folder, "The paper's pack"):
+ * the Stokes model's arak, ivisse, ipucou, iphydr, irevmc, the space discretisation's imrgra,
+ * imvisf, the velocity-pressure loop's nterup, epsup, and vel.KEY or p.KEY for a key of the
+ * velocity's or the pressure's equation (cs_var_cal_opt_t). Unset, Code_Saturne's defaults
+ * (setup.log lists them). */
+static void
+apply_study_options(void)
+{
+  const char *env = getenv("CFDDEM_CS_OPTIONS");
+  if (env == NULL || env[0] == '\0')
+    return;
+  char buf[4096];
+  snprintf(buf, sizeof buf, "%s", env);
+  cs_stokes_model_t *sm = cs_get_glob_stokes_model();
+  cs_space_disc_t *sd = cs_get_glob_space_disc();
+  cs_piso_t *piso = cs_get_glob_piso();
+  const int key = cs_field_key_id("var_cal_opt");
+  for (char *tok = strtok(buf, " ,"); tok != NULL; tok = strtok(NULL, " ,")) {
+    char name[64];
+    double v;
+    if (sscanf(tok, "%63[^=]=%lf", name, &v) != 2)
+      fail("CFDDEM_CS_OPTIONS: `%s` is not NAME=VALUE", tok);
+    char *dot = strchr(name, '.');
+    if (dot != NULL) {
+      *dot = '\0';
+      const char *opt = dot + 1;
+      if (strcmp(name, "vel") != 0 && strcmp(name, "p") != 0)
+        fail("CFDDEM_CS_OPTIONS: `%s`: the equation is vel or p", tok);
+      cs_field_t *f = strcmp(name, "vel") == 0 ? CS_F_(vel) : CS_F_(p);
+      cs_var_cal_opt_t o;
+      cs_field_get_key_struct(f, key, &o);
+#define INT_KEY(x) else if (strcmp(opt, #x) == 0) o.x = (int)v
+#define REAL_KEY(x) else if (strcmp(opt, #x) == 0) o.x = v
+      if (0) {
+      }
+      INT_KEY(iconv);
+      INT_KEY(isstpc);
+      INT_KEY(ischcv);
+      INT_KEY(nswrgr);
+      INT_KEY(nswrsm);
+      INT_KEY(imrgra);
+      INT_KEY(imligr);
+      INT_KEY(ircflu);
+      INT_KEY(iwgrec);
+      REAL_KEY(blencv);
+      REAL_KEY(epsilo);
+      REAL_KEY(epsrsm);
+      REAL_KEY(epsrgr);
+      REAL_KEY(climgr);
+      REAL_KEY(extrag);
+      else fail("CFDDEM_CS_OPTIONS: `%s`: no such key of an equation", tok);
+#undef INT_KEY
+#undef REAL_KEY
+      cs_field_set_key_struct(f, key, &o);
+    } else if (strcmp(name, "arak") == 0)
+      sm->arak = v;
+    else if (strcmp(name, "ivisse") == 0)
+      sm->ivisse = (int)v;
+    else if (strcmp(name, "ipucou") == 0)
+      sm->ipucou = (int)v;
+    else if (strcmp(name, "iphydr") == 0)
+      sm->iphydr = (int)v;
+    else if (strcmp(name, "irevmc") == 0)
+      sm->irevmc = (int)v;
+    else if (strcmp(name, "imrgra") == 0)
+      sd->imrgra = (int)v;
+    else if (strcmp(name, "imvisf") == 0)
+      sd->imvisf = (int)v;
+    else if (strcmp(name, "nterup") == 0)
+      piso->nterup = (int)v;
+    else if (strcmp(name, "epsup") == 0)
+      piso->epsup = v;
+    else
+      fail("CFDDEM_CS_OPTIONS: `%s`: no such option", tok);
+  }
+  if (cs_glob_rank_id <= 0)
+    fprintf(stderr, ENGINE_NAME ": Code_Saturne's options set from CFDDEM_CS_OPTIONS: %s\n", env);
+}
+
 void
 cs_user_parameters(cs_domain_t *domain)
 {
@@ -287,6 +367,7 @@ cs_user_parameters(cs_domain_t *domain)
    * the DEM's (PROTOCOL.md section 3.3, pressure_gradient_pa_m). */
   cs_physical_constants_t *pc = cs_get_glob_physical_constants();
   pc->gravity[0] = pc->gravity[1] = pc->gravity[2] = 0.0;
+  apply_study_options();
 }
 
 void
