@@ -153,7 +153,8 @@ pub fn build_on(
     // data file, or an empty box.
     let atoms = initial_atoms(scene, lo, hi);
     match &atoms {
-        Some(_) => push(format!("read_data {}", atoms_file.display())),
+        // Quoted: a folder name may hold spaces, which would split the argument.
+        Some(_) => push(format!("read_data \"{}\"", atoms_file.display())),
         None => {
             push(format!(
                 "region domain block {:e} {:e} {:e} {:e} {:e} {:e} units box",
@@ -687,7 +688,7 @@ normal = [0.0, 0.0, 1.0]
         assert!(all.contains("boundary p p f"));
         assert!(all.contains("primitive type 2 zplane 0e0"), "{all}");
         assert!((input.reduced_gravity_m_s2[2] + 6.041650757692308).abs() < 1e-12);
-        assert!(all.contains("read_data atoms.data"), "{all}");
+        assert!(all.contains("read_data \"atoms.data\""), "{all}");
         assert!(!all.contains("create_box"), "{all}");
     }
 

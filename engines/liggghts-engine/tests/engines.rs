@@ -55,7 +55,8 @@ fn liggghts_engine_agrees_with_dem_solver_on_the_settling_bed() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let bin = main_binaries();
     let case = root().join("cases/engines/settling-bed.toml");
-    let dir = scratch("settling-bed");
+    // A space in the folder: LIGGGHTS reads the particles from a file in it.
+    let dir = scratch("settling bed");
     let wall_dem = run_case(&bin, &case, &dir.join("dem-solver"), None);
     let wall_lig = run_case(&bin, &case, &dir.join("liggghts"), Some(&engine()));
     let scene = cfddem_scene::Scene::load(&case).unwrap();
