@@ -413,6 +413,17 @@ pub fn chance_of_at_least(outside: usize, checks: usize) -> f64 {
     }
 }
 
+/// The smallest difference two runs of `case` can show in `q`: one particle for a count, one
+/// particle's mass for the mass (the cases are monodisperse); `None` for the mass of an empty
+/// domain.
+pub fn resolution(q: Quantity, case: &CaseSummary) -> Option<f64> {
+    match q {
+        Quantity::FinalMass | Quantity::EquilibriumMass => (case.final_particles_in_domain > 0)
+            .then(|| case.final_mass_in_model_kg / case.final_particles_in_domain as f64),
+        _ => Some(1.0),
+    }
+}
+
 /// A headline check of case `case`'s `candidate` value against `values`, the reference's runs
 /// of its replicate group (module doc), `own` the case's own reference value.
 fn check(
@@ -423,12 +434,7 @@ fn check(
     candidate: f64,
     reference_name: &str,
 ) -> Check {
-    // One particle, or one particle's mass (the cases are monodisperse).
-    let resolution = match quantity {
-        Quantity::FinalMass | Quantity::EquilibriumMass => (case.final_particles_in_domain > 0)
-            .then(|| case.final_mass_in_model_kg / case.final_particles_in_domain as f64),
-        _ => Some(1.0),
-    };
+    let resolution = resolution(quantity, case);
     let Some((mean, half)) = prediction_interval(values) else {
         return Check {
             case: case.case,

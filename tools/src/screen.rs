@@ -261,14 +261,7 @@ pub fn moved(q: Quantity, case: &CaseSummary, reference: &[CaseSummary]) -> Opti
     let r = reference.iter().find(|s| s.case == case.case)?;
     let (a, b) = (q.of(case)?, q.of(r)?);
     let spread = replicate_spread(reference, q, &[r]).ok()?;
-    // One particle, or one particle's mass (the cases are monodisperse).
-    let resolution = match q {
-        Quantity::FinalMass | Quantity::EquilibriumMass => match r.final_particles_in_domain {
-            0 => 0.0,
-            n => r.final_mass_in_model_kg / n as f64,
-        },
-        _ => 1.0,
-    };
+    let resolution = crate::compare::resolution(q, r).unwrap_or(0.0);
     let allowed = (spread.relative * b.abs()).max(resolution);
     Some((relative_difference(a, b), (a - b).abs() > allowed))
 }
