@@ -1,0 +1,127 @@
+//! `contact-history`: the bonds and agglomerates of runs, read back from their particle frames
+//! under one rule for every engine (logic in `cfddem_tools::contacts`).
+
+use cfddem_scene::Scene;
+use cfddem_tools::contacts::{self, BondRule};
+use cfddem_tools::paper::{RunRecord, Table};
+use clap::Parser;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+/// Read each run folder's `particles.csv` (the frames every `output.interval_s`) and follow its
+/// particle pairs under two rules for when a bond ends: `overlap` (while the spheres overlap,
+/// LIGGGHTS' `cohesion sjkr`) and `jkr-reach` (from the first overlap until the gap exceeds the
+/// scene's JKR break-off |delta_c|, paper eqs. 3-4 as `dem-solver` keeps it). Prints, per
+/// run, the engine's own agglomerate count and both rules' counts over the last --window-s,
+/// the bonds formed and ended and how long the ended ones were seen, and writes the per-frame
+/// counts to RUN/contact_history.csv.
+///
+/// The scene is the one `run.json` names (--scene to give it). Contacts that begin and end
+/// between two frames (a bounce) are not seen. Exits 2 for unreadable folders or a scene whose
+/// particles differ in size.
+#[derive(Parser, Debug)]
+#[command(version, about, long_about)]
+struct Args {
+    /// Run folders (what scripts/run-case writes).
+    #[arg(required = true)]
+    runs: Vec<PathBuf>,
+    /// The scene of every run, instead of the one each run.json names.
+    #[arg(long, value_name = "FILE.toml")]
+    scene: Option<PathBuf>,
+    /// The closing window the agglomerates are averaged over, s of simulated time.
+    #[arg(long, value_name = "S", default_value_t = 0.1)]
+    window_s: f64,
+    /// Do not write RUN/contact_history.csv.
+    #[arg(long)]
+    no_csv: bool,
+}
+
+fn ms(v: Option<f64>) -> String {
+    v.map_or("-".into(), |s| format!("{:.0}", s * 1e3))
+}
+
+fn one(run: &Path, args: &Args) -> Result<String, String> {
+    let scene_path = match &args.scene {
+        Some(p) => p.clone(),
+        None => RunRecord::read(run)
+            .and_then(|r| r.scene)
+            .ok_or_else(|| format!("{}: run.json names no scene; give --scene", run.display()))?,
+    };
+    let scene = Scene::load(&scene_path).map_err(|e| e.to_string())?;
+    let (geometry, jkr) =
+        contacts::scene_rules(&scene).map_err(|e| format!("{}: {e}", scene_path.display()))?;
+    let frames = contacts::read_frames(&run.join("particles.csv")).map_err(|e| e.to_string())?;
+    let end = frames.last().map_or(0.0, |f| f.time_s);
+    let from = end - args.window_s;
+    let rules = [BondRule::Overlap, jkr];
+    let h = contacts::history(&frames, &geometry, &rules);
+    if !args.no_csv {
+        let path = run.join("contact_history.csv");
+        std::fs::write(&path, h.csv())
+            .map_err(|e| format!("{}: cannot write: {e}", path.display()))?;
+    }
+    let ts_path = run.join("dem_timeseries.csv");
+    let own = Table::read(&ts_path).ok().and_then(|t| {
+        let (time, a) = (t.column("time_s")?, t.column("agglomerates")?);
+        let v: Vec<f64> = time
+            .iter()
+            .zip(a)
+            .filter(|(t, _)| **t >= from - 1e-9 * end.max(1.0))
+            .map(|(_, a)| *a)
+            .collect();
+        (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+    });
+    let mut row = format!(
+        "| {} | {} | {} |",
+        run.display(),
+        frames.len(),
+        own.map_or("-".into(), |v| format!("{v:.1}"))
+    );
+    for (k, t) in h.trackers.iter().enumerate() {
+        let short = t.lifetimes_s.iter().filter(|&&l| l <= 0.0105).count();
+        let mean = |f: &dyn Fn(&contacts::FrameCounts) -> f64| h.mean_from(k, from, f);
+        let with_bonds = |c: &contacts::FrameCounts| c.bonds > 0;
+        let gaps: Vec<f64> = h
+            .rows
+            .iter()
+            .filter(|(t, _, c)| *t >= from && with_bonds(&c[k]))
+            .map(|(_, _, c)| c[k].median_gap_m)
+            .collect();
+        row += &format!(
+            " {} | {} | {} | {} ({} within 10 ms) | {} ms | {} |",
+            mean(&|c| c.agglomerates as f64).map_or("-".into(), |v| format!("{v:.1}")),
+            contacts::median(&gaps).map_or("-".into(), |g| format!("{:.3}", -g * 1e6)),
+            t.formed_total,
+            t.lifetimes_s.len(),
+            short,
+            ms(contacts::median(&t.lifetimes_s)),
+            t.open_bonds(),
+        );
+    }
+    Ok(row)
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    if !(args.window_s > 0.0) {
+        eprintln!(
+            "contact-history: --window-s {}: must be above 0",
+            args.window_s
+        );
+        return ExitCode::from(2);
+    }
+    println!(
+        "| run | frames | engine's agglomerates | overlap: agglomerates | overlap (um) | bonds formed | ended | median life | open at end | jkr-reach: agglomerates | overlap (um) | bonds formed | ended | median life | open at end |"
+    );
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    for run in &args.runs {
+        match one(run, &args) {
+            Ok(row) => println!("{row}"),
+            Err(e) => {
+                eprintln!("contact-history: {e}");
+                return ExitCode::from(2);
+            }
+        }
+    }
+    ExitCode::SUCCESS
+}
