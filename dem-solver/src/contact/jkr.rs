@@ -357,6 +357,19 @@ mod tests {
         // Pull-off 3 pi gamma R* = 4.712e-6 N for the paper's particles (docs/ARCHITECTURE.md, notes on the paper's equations: 4.7e-6 N).
         assert!((m.pull_off_force_n(R_STAR) - 4.712_389e-6).abs() < 1e-12);
         assert!((m.reach_m(R_STAR) + dc).abs() == 0.0);
+        // A bonded pair at rest sits at the zero of eq. 3: a_0^3 = 9 pi gamma R*^2 / E*, and
+        // eq. 4 gives delta_0 = a_0^2 / R* - sqrt(4 pi gamma a_0 / E*) = 0.2027 um, the overlap
+        // `contact-history` reads from case 2's frames (docs/ENGINES.md, "Case 2 to 1 s").
+        let a_0 = (9.0 * PI * gamma * R_STAR * R_STAR / e_star).cbrt();
+        let d_0 = a_0 * a_0 / R_STAR - (4.0 * PI * gamma * a_0 / e_star).sqrt();
+        assert!((d_0 - 0.2027e-6).abs() < 1e-10, "delta_0 = {d_0:e}");
+        let f = |d: f64| m.elastic_normal_force_n(d, R_STAR).unwrap();
+        assert!(
+            f(d_0).abs() < 1e-9 * m.pull_off_force_n(R_STAR),
+            "F(delta_0) = {:e}",
+            f(d_0)
+        );
+        assert!(f(0.99 * d_0) < 0.0 && f(1.01 * d_0) > 0.0);
     }
 
     #[test]

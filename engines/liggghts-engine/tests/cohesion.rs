@@ -2,8 +2,8 @@
 //! in LIGGGHTS itself: the scene's commands (`input::build`), a pair (and a particle on the
 //! floor) set at a sweep of overlaps, and the force LIGGGHTS computes at each (`run 0`, at
 //! rest: no damping). Against the analytic references: the JKR pull-off 3 pi gamma R* of paper
-//! eqs. 3-4 as printed (dem-solver/src/contact/jkr.rs), and paper eq. 14's wall attraction
-//! K pi r delta. Skips, printing why, when this build has no libliggghts.so.
+//! eqs. 3-4 as printed (dem-solver/src/contact/jkr.rs), paper eq. 14's wall attraction
+//! K pi r delta, and the overlap where a pair rests, SJKR's analytic zero of the force. Skips, printing why, when this build has no libliggghts.so.
 
 // Not every helper of the shared test module is used here.
 #[allow(dead_code)]
@@ -11,8 +11,8 @@ mod common;
 
 use common::{scratch, skip};
 use liggghts_engine::ffi::Liggghts;
-use liggghts_engine::input;
 use liggghts_engine::mpi::World;
+use liggghts_engine::{cohesion, input};
 use std::f64::consts::PI;
 use std::path::Path;
 
@@ -87,6 +87,8 @@ fn liggghts_cohesion_has_the_jkr_pull_off_and_eq_14s_wall_attraction() {
     let pull_off = 3.0 * PI * GAMMA_J_M2 * r_star;
     let steps = 2000;
     let (mut largest, mut at_overlap) = (0.0f64, 0.0);
+    // Where the pair force turns from tension to repulsion: a bonded pair's resting overlap.
+    let (mut before, mut resting) = ((0.0, f64::NAN), None);
     let mut wall_worst = 0.0f64;
     // Rigid wall, E_wall = 1e9 E: E* = 1 / ((1 - nu^2) / E (1 + 1e-9)), R* = r.
     let e_star_wall = YOUNGS_PA / ((1.0 - POISSON * POISSON) * (1.0 + 1e-9));
@@ -96,6 +98,11 @@ fn liggghts_cohesion_has_the_jkr_pull_off_and_eq_14s_wall_attraction() {
         if -f_pair > largest {
             (largest, at_overlap) = (-f_pair, delta);
         }
+        if resting.is_none() && before.1 < 0.0 && f_pair >= 0.0 {
+            let (d0, f0) = before;
+            resting = Some(d0 + (delta - d0) * -f0 / (f_pair - f0));
+        }
+        before = (delta, f_pair);
         // The wall: Hertz less eq. 14's K pi r delta; LIGGGHTS' geometric area makes it
         // K pi (r delta - delta^2 / 2) (src/cohesion.rs), a relative delta / (2 r) less.
         let hertz = 4.0 / 3.0 * e_star_wall * r.sqrt() * delta.powf(1.5);
@@ -117,6 +124,29 @@ fn liggghts_cohesion_has_the_jkr_pull_off_and_eq_14s_wall_attraction() {
     assert!(
         (largest - pull_off).abs() <= 1e-5 * pull_off,
         "largest tension {largest:e} N, JKR pull-off {pull_off:e} N"
+    );
+    // The zero of SJKR's k pi (2 R* delta - delta^2 / 4) against Hertz's (4/3) E* sqrt(R*)
+    // delta^{3/2}, with s = sqrt(delta): (k pi / 4) s^2 + (4/3) E* sqrt(R*) s - 2 k pi R* = 0.
+    // For the paper's particles 0.842 um, four times JKR's 0.203 um: where the bonded pairs of
+    // case 2 rest in LIGGGHTS (docs/ENGINES.md, "Case 2 to 1 s").
+    let e_star = cohesion::effective_modulus_pa(YOUNGS_PA, POISSON);
+    let k = cohesion::sjkr_energy_density(GAMMA_J_M2, e_star, r_star);
+    let (a, b, c) = (
+        0.25 * k * PI,
+        4.0 / 3.0 * e_star * r_star.sqrt(),
+        2.0 * k * PI * r_star,
+    );
+    let s = 2.0 * c / (b + (b * b + 4.0 * a * c).sqrt());
+    let resting = resting.expect("the pair force never turned repulsive up to 5 % overlap");
+    eprintln!(
+        "resting overlap {resting:e} m, SJKR's analytic zero {:e} m",
+        s * s
+    );
+    // The crossing is interpolated between samples 5e-10 m apart on a smooth force.
+    assert!(
+        (resting / (s * s) - 1.0).abs() <= 1e-4,
+        "resting overlap {resting:e} m, SJKR's analytic zero {:e} m",
+        s * s
     );
     drop(lmp);
     world.stop();
