@@ -17,6 +17,7 @@
 //! frames (a bounce lasts microseconds, the frames are `output.interval_s` apart) is not seen:
 //! what is counted are the pairs that stay together across frames.
 
+use crate::bench::median;
 use crate::paper::{PaperError, Table};
 use cfddem_scene::Scene;
 use dem_solver::agglomerates::Agglomerates;
@@ -353,18 +354,6 @@ impl History {
     }
 }
 
-/// The median of `v` (`None` when empty).
-pub fn median(v: &[f64]) -> Option<f64> {
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    let n = s.len();
-    match n {
-        0 => None,
-        _ if n % 2 == 1 => Some(s[n / 2]),
-        _ => Some(0.5 * (s[n / 2 - 1] + s[n / 2])),
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -522,12 +511,5 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("goes back"));
-    }
-
-    #[test]
-    fn median_of_odd_and_even() {
-        assert_eq!(median(&[3.0, 1.0, 2.0]), Some(2.0));
-        assert_eq!(median(&[4.0, 1.0, 2.0, 3.0]), Some(2.5));
-        assert_eq!(median(&[]), None);
     }
 }

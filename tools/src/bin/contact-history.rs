@@ -2,6 +2,7 @@
 //! under one rule for every engine (logic in `cfddem_tools::contacts`).
 
 use cfddem_scene::Scene;
+use cfddem_tools::bench::median;
 use cfddem_tools::contacts::{self, BondRule};
 use cfddem_tools::paper::{RunRecord, Table};
 use clap::Parser;
@@ -90,11 +91,11 @@ fn one(run: &Path, args: &Args) -> Result<String, String> {
         row += &format!(
             " {} | {} | {} | {} ({} within 10 ms) | {} ms | {} |",
             mean(&|c| c.agglomerates as f64).map_or("-".into(), |v| format!("{v:.1}")),
-            contacts::median(&gaps).map_or("-".into(), |g| format!("{:.3}", -g * 1e6)),
+            median(&gaps).map_or("-".into(), |g| format!("{:.3}", -g * 1e6)),
             t.formed_total,
             t.lifetimes_s.len(),
             short,
-            ms(contacts::median(&t.lifetimes_s)),
+            ms(median(&t.lifetimes_s)),
             t.open_bonds(),
         );
     }
