@@ -87,6 +87,13 @@ pub fn grid_spec(scene: &Scene) -> Result<GridSpec, FvError> {
     })
 }
 
+/// The scene's `[fluid.finite_volume]`.
+fn flow_section(scene: &Scene) -> Result<&FiniteVolumeSection, FvError> {
+    (scene.fluid.as_ref())
+        .and_then(|f| f.finite_volume.as_ref())
+        .ok_or(FvError::NotConfigured)
+}
+
 pub fn flow_params(scene: &Scene, fv: &FiniteVolumeSection) -> FlowParams {
     let fluid = (scene.fluid.as_ref())
         .expect("the fluid engine refuses a scene without [fluid] at start (run.rs)");
@@ -190,9 +197,18 @@ pub struct FiniteVolumeFlow {
 
 impl FiniteVolumeFlow {
     pub fn from_scene(scene: &Scene) -> Result<Self, FvError> {
-        let fv = (scene.fluid.as_ref())
-            .and_then(|f| f.finite_volume.as_ref())
-            .ok_or(FvError::NotConfigured)?;
+        let mut flow = Self::unsolved_from_scene(scene)?;
+        let fv = flow_section(scene)?;
+        if fv.mode == FluidMode::Steady || fv.initial == InitialFlow::Steady {
+            flow.solve_steady(fv.steady_tolerance, fv.steady_max_iterations as u32)?;
+        }
+        Ok(flow)
+    }
+
+    /// The flow of `scene` at rest, without the steady initial flow it may ask for: for a
+    /// run resumed from a checkpoint, whose state replaces it ([`Self::restore`]).
+    pub fn unsolved_from_scene(scene: &Scene) -> Result<Self, FvError> {
+        let fv = flow_section(scene)?;
         let grid = FluidGrid::build(&grid_spec(scene)?)?;
         let params = flow_params(scene, fv);
         let mut flow = Self::new(grid, params, fv.mode, scene.coupling.drag_law)?;
@@ -229,9 +245,6 @@ impl FiniteVolumeFlow {
                 unit: g / g_norm,
                 pack_x_m,
             });
-        }
-        if fv.mode == FluidMode::Steady || fv.initial == InitialFlow::Steady {
-            flow.solve_steady(fv.steady_tolerance, fv.steady_max_iterations as u32)?;
         }
         Ok(flow)
     }

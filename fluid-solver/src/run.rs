@@ -224,7 +224,12 @@ fn set_up(
                     grid.gib()
                 );
             }
-            FlowModel::FiniteVolume(Box::new(FiniteVolumeFlow::from_scene(scene)?))
+            // A resumed run takes its flow from the checkpoint: the steady initial flow would
+            // be solved (1.3 s on the paper's grid) only to be replaced.
+            FlowModel::FiniteVolume(Box::new(match resumed {
+                Some(_) => FiniteVolumeFlow::unsolved_from_scene(scene)?,
+                None => FiniteVolumeFlow::from_scene(scene)?,
+            }))
         }
     };
     let fv_every = scene.fluid_snapshot_every_steps();
