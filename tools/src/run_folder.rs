@@ -150,6 +150,22 @@ fn own_output_files() -> Vec<(u64, u64)> {
 mod tests {
     use super::*;
 
+    /// [`claim`], tried again while the folder's lock is still held. Other tests of this binary
+    /// spawn processes, and between its fork and its exec a child holds a copy of every open
+    /// descriptor, a lock file just dropped here included: for those microseconds the lock is
+    /// not free. Only a claim that follows a dropped lock of this process needs it.
+    fn claim_again(dir: &Path, force: bool) -> Result<Claimed, FolderError> {
+        for _ in 0..200 {
+            match claim(dir, force) {
+                Err(e) if e.to_string().contains("the folder is in use") => {
+                    std::thread::sleep(std::time::Duration::from_millis(5))
+                }
+                r => return r,
+            }
+        }
+        claim(dir, force)
+    }
+
     fn names(dir: &Path) -> Vec<String> {
         let mut n: Vec<String> = std::fs::read_dir(dir)
             .unwrap()
@@ -166,7 +182,7 @@ mod tests {
         drop(claim(&fresh, false).unwrap().lock);
         assert_eq!(names(&fresh), [RUNNER_LOCK]);
         // Only lock files: still empty.
-        drop(claim(&fresh, false).unwrap().lock);
+        drop(claim_again(&fresh, false).unwrap().lock);
 
         let other = root.path().join("notes");
         std::fs::create_dir(&other).unwrap();
@@ -190,9 +206,9 @@ mod tests {
         std::fs::create_dir_all(dir.join("particles")).unwrap();
         std::fs::write(dir.join("particles/particles_000099.vtp"), "stale").unwrap();
         std::fs::write(dir.join("run.json"), "{}").unwrap();
-        let e = claim(&dir, false).err().unwrap().to_string();
+        let e = claim_again(&dir, false).err().unwrap().to_string();
         assert!(e.contains("it holds particles and 1 more"), "{e}");
-        let claimed = claim(&dir, true).unwrap();
+        let claimed = claim_again(&dir, true).unwrap();
         assert_eq!(
             claimed.removed,
             [dir.join("particles"), dir.join("run.json")]
