@@ -36,8 +36,8 @@ pub enum FvError {
 /// The grid specification of a scene: the domain box, its sides, `dem.cylinders` (solid for
 /// both phases) plus the fluid-only obstacles.
 pub fn grid_spec(scene: &Scene) -> Result<GridSpec, FvError> {
-    let fv = scene.fluid.as_ref().and_then(|f| f.finite_volume.as_ref());
-    let (Some(fv), Some(domain)) = (fv, &scene.domain) else {
+    let fv = flow_section(scene)?;
+    let Some(domain) = &scene.domain else {
         return Err(FvError::NotConfigured);
     };
     let origin = Point3::from(domain.min_m);

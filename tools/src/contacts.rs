@@ -273,11 +273,38 @@ pub fn scene_rules(scene: &Scene) -> Result<(PairGeometry, BondRule), String> {
     Ok((geometry, BondRule::JkrReach { reach_m }))
 }
 
-/// One row per frame: the time and, for each rule, its [`FrameCounts`].
+/// One frame's time, particle count and, for each rule, its [`FrameCounts`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameRow {
+    pub time_s: f64,
+    pub particles: usize,
+    pub counts: Vec<FrameCounts>,
+}
+
+/// The rules' rows, one per frame, and their trackers after the last frame.
 pub struct History {
     pub rules: Vec<BondRule>,
-    pub rows: Vec<(f64, usize, Vec<FrameCounts>)>,
+    pub rows: Vec<FrameRow>,
     pub trackers: Vec<BondTracker>,
+}
+
+/// Whether `time_s` lies in the closing `window_s` of a run that ends at `end_s`, the sample
+/// at the window's start included (to round-off).
+pub fn in_closing_window(time_s: f64, end_s: f64, window_s: f64) -> bool {
+    time_s >= end_s - window_s - 1e-9 * end_s.max(1.0)
+}
+
+/// The mean of `values` over the closing `window_s` of `time_s` ([`in_closing_window`]);
+/// `None` without samples there.
+pub fn closing_mean(time_s: &[f64], values: &[f64], window_s: f64) -> Option<f64> {
+    let end = *time_s.last()?;
+    let v: Vec<f64> = time_s
+        .iter()
+        .zip(values)
+        .filter(|(t, _)| in_closing_window(**t, end, window_s))
+        .map(|(_, v)| *v)
+        .collect();
+    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
 }
 
 /// Runs every rule over the frames.
@@ -288,8 +315,11 @@ pub fn history(frames: &[Frame], geometry: &PairGeometry, rules: &[BondRule]) ->
         .iter()
         .map(|f| {
             let pairs = geometry.pairs_within(&f.positions_m, reach);
-            let counts = trackers.iter_mut().map(|t| t.step(f, &pairs)).collect();
-            (f.time_s, f.ids.len(), counts)
+            FrameRow {
+                time_s: f.time_s,
+                particles: f.ids.len(),
+                counts: trackers.iter_mut().map(|t| t.step(f, &pairs)).collect(),
+            }
         })
         .collect();
     History {
@@ -317,9 +347,9 @@ impl History {
             }
         }
         let mut out = header.join(",") + "\n";
-        for (t, n, counts) in &self.rows {
-            let mut line = vec![t.to_string(), n.to_string()];
-            for c in counts {
+        for row in &self.rows {
+            let mut line = vec![row.time_s.to_string(), row.particles.to_string()];
+            for c in &row.counts {
                 line.extend(
                     [
                         c.bonds,
@@ -335,22 +365,6 @@ impl History {
             out += &(line.join(",") + "\n");
         }
         out
-    }
-
-    /// Mean of `value` of rule `k` over the frames at or after `from_s`.
-    pub fn mean_from(
-        &self,
-        k: usize,
-        from_s: f64,
-        value: impl Fn(&FrameCounts) -> f64,
-    ) -> Option<f64> {
-        let v: Vec<f64> = self
-            .rows
-            .iter()
-            .filter(|(t, _, _)| *t >= from_s)
-            .map(|(_, _, c)| value(&c[k]))
-            .collect();
-        (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
     }
 }
 
@@ -433,7 +447,7 @@ mod tests {
         let bonds: Vec<[usize; 2]> = h
             .rows
             .iter()
-            .map(|r| [r.2[0].bonds, r.2[1].bonds])
+            .map(|r| [r.counts[0].bonds, r.counts[1].bonds])
             .collect();
         assert_eq!(
             bonds,
@@ -451,8 +465,8 @@ mod tests {
             overlap.lifetimes_s
         );
         assert!(close(&jkr.lifetimes_s, &[0.004]), "{:?}", jkr.lifetimes_s);
-        assert_eq!(h.rows[1].2[1].agglomerates, 1);
-        assert_eq!(h.rows[1].2[1].largest, 2);
+        assert_eq!(h.rows[1].counts[1].agglomerates, 1);
+        assert_eq!(h.rows[1].counts[1].largest, 2);
     }
 
     #[test]

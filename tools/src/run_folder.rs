@@ -153,17 +153,21 @@ mod tests {
     /// [`claim`], tried again while the folder's lock is still held. Other tests of this binary
     /// spawn processes, and between its fork and its exec a child holds a copy of every open
     /// descriptor, a lock file just dropped here included: for those microseconds the lock is
-    /// not free. Only a claim that follows a dropped lock of this process needs it.
+    /// not free. Only a claim that follows a dropped lock of this process needs it; on a
+    /// loaded machine a child may wait long for its exec, so it tries for up to 10 s.
     fn claim_again(dir: &Path, force: bool) -> Result<Claimed, FolderError> {
-        for _ in 0..200 {
+        let until = std::time::Instant::now() + std::time::Duration::from_secs(10);
+        loop {
             match claim(dir, force) {
-                Err(e) if e.to_string().contains("the folder is in use") => {
+                Err(e)
+                    if e.to_string().contains("the folder is in use")
+                        && std::time::Instant::now() < until =>
+                {
                     std::thread::sleep(std::time::Duration::from_millis(5))
                 }
                 r => return r,
             }
         }
-        claim(dir, force)
     }
 
     fn names(dir: &Path) -> Vec<String> {

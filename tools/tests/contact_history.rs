@@ -15,7 +15,7 @@ fn counts(frames_file: &str, law: impl Fn(BondRule) -> BondRule) -> Vec<FrameCou
     let frames = contacts::read_frames(&root.join("tests/data").join(frames_file)).unwrap();
     assert_eq!(frames.len(), 2);
     let h = contacts::history(&frames, &geometry, &[law(jkr)]);
-    h.rows.iter().map(|r| r.2[0]).collect()
+    h.rows.iter().map(|r| r.counts[0]).collect()
 }
 
 #[test]

@@ -3,7 +3,7 @@
 
 use cfddem_scene::Scene;
 use cfddem_tools::bench::median;
-use cfddem_tools::contacts::{self, BondRule};
+use cfddem_tools::contacts::{self, in_closing_window, BondRule};
 use cfddem_tools::paper::{RunRecord, Table};
 use clap::Parser;
 use std::path::{Path, PathBuf};
@@ -52,8 +52,6 @@ fn one(run: &Path, args: &Args) -> Result<String, String> {
     let (geometry, jkr) =
         contacts::scene_rules(&scene).map_err(|e| format!("{}: {e}", scene_path.display()))?;
     let frames = contacts::read_frames(&run.join("particles.csv")).map_err(|e| e.to_string())?;
-    let end = frames.last().map_or(0.0, |f| f.time_s);
-    let from = end - args.window_s;
     let rules = [BondRule::Overlap, jkr];
     let h = contacts::history(&frames, &geometry, &rules);
     if !args.no_csv {
@@ -61,17 +59,17 @@ fn one(run: &Path, args: &Args) -> Result<String, String> {
         std::fs::write(&path, h.csv())
             .map_err(|e| format!("{}: cannot write: {e}", path.display()))?;
     }
-    let ts_path = run.join("dem_timeseries.csv");
-    let own = Table::read(&ts_path).ok().and_then(|t| {
-        let (time, a) = (t.column("time_s")?, t.column("agglomerates")?);
-        let v: Vec<f64> = time
-            .iter()
-            .zip(a)
-            .filter(|(t, _)| **t >= from - 1e-9 * end.max(1.0))
-            .map(|(_, a)| *a)
-            .collect();
-        (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
-    });
+    let own = Table::read(&run.join("dem_timeseries.csv"))
+        .ok()
+        .and_then(|t| {
+            contacts::closing_mean(
+                t.column("time_s")?,
+                t.column("agglomerates")?,
+                args.window_s,
+            )
+        });
+    let times: Vec<f64> = h.rows.iter().map(|r| r.time_s).collect();
+    let end = times.last().copied().unwrap_or(0.0);
     let mut row = format!(
         "| {} | {} | {} |",
         run.display(),
@@ -80,17 +78,21 @@ fn one(run: &Path, args: &Args) -> Result<String, String> {
     );
     for (k, t) in h.trackers.iter().enumerate() {
         let short = t.lifetimes_s.iter().filter(|&&l| l <= 0.0105).count();
-        let mean = |f: &dyn Fn(&contacts::FrameCounts) -> f64| h.mean_from(k, from, f);
-        let with_bonds = |c: &contacts::FrameCounts| c.bonds > 0;
+        let agglomerates: Vec<f64> = h
+            .rows
+            .iter()
+            .map(|r| r.counts[k].agglomerates as f64)
+            .collect();
         let gaps: Vec<f64> = h
             .rows
             .iter()
-            .filter(|(t, _, c)| *t >= from && with_bonds(&c[k]))
-            .map(|(_, _, c)| c[k].median_gap_m)
+            .filter(|r| in_closing_window(r.time_s, end, args.window_s) && r.counts[k].bonds > 0)
+            .map(|r| r.counts[k].median_gap_m)
             .collect();
         row += &format!(
             " {} | {} | {} | {} ({} within 10 ms) | {} ms | {} |",
-            mean(&|c| c.agglomerates as f64).map_or("-".into(), |v| format!("{v:.1}")),
+            contacts::closing_mean(&times, &agglomerates, args.window_s)
+                .map_or("-".into(), |v| format!("{v:.1}")),
             median(&gaps).map_or("-".into(), |g| format!("{:.3}", -g * 1e6)),
             t.formed_total,
             t.lifetimes_s.len(),
