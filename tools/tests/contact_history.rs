@@ -50,3 +50,35 @@ fn liggghts_frames_give_its_own_counts_and_sjkr_resting_overlap() {
         assert!((-c.median_gap_m / zero - 1.0).abs() < 0.01, "{c:?}");
     }
 }
+
+#[test]
+fn a_bad_folder_is_named_with_what_to_give_and_no_table_is_printed() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |args: &[&Path]| {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_contact-history"))
+            .args(args)
+            .output()
+            .unwrap();
+        (
+            o.status.code(),
+            String::from_utf8_lossy(&o.stdout).into_owned(),
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+        )
+    };
+    let missing = dir.path().join("missing");
+    let (code, out, err) = run(&[&missing]);
+    assert_eq!(code, Some(2));
+    assert!(
+        out.is_empty() && err.contains("no such run folder"),
+        "{err}"
+    );
+    let (code, _, err) = run(&[dir.path()]);
+    assert_eq!(code, Some(2));
+    assert!(
+        err.contains("no run.json") && err.contains("--scene"),
+        "{err}"
+    );
+    std::fs::write(dir.path().join("run.json"), "{}").unwrap();
+    let (_, _, err) = run(&[dir.path()]);
+    assert!(err.contains("run.json: names no scene"), "{err}");
+}

@@ -42,11 +42,23 @@ fn ms(v: Option<f64>) -> String {
 }
 
 fn one(run: &Path, args: &Args) -> Result<String, String> {
+    if !run.is_dir() {
+        return Err(format!("{}: no such run folder", run.display()));
+    }
     let scene_path = match &args.scene {
         Some(p) => p.clone(),
-        None => RunRecord::read(run)
-            .and_then(|r| r.scene)
-            .ok_or_else(|| format!("{}: run.json names no scene; give --scene", run.display()))?,
+        None if !run.join("run.json").is_file() => {
+            return Err(format!(
+                "{}: no run.json to name the scene; give --scene FILE.toml",
+                run.display()
+            ))
+        }
+        None => RunRecord::read(run).and_then(|r| r.scene).ok_or_else(|| {
+            format!(
+                "{}: names no scene; give --scene FILE.toml",
+                run.join("run.json").display()
+            )
+        })?,
     };
     let scene = Scene::load(&scene_path).map_err(|e| e.to_string())?;
     let (geometry, jkr) =
@@ -113,18 +125,23 @@ fn main() -> ExitCode {
         );
         return ExitCode::from(2);
     }
-    println!(
-        "| run | frames | engine's agglomerates | overlap: agglomerates | overlap (um) | bonds formed | ended | median life | open at end | jkr-reach: agglomerates | overlap (um) | bonds formed | ended | median life | open at end |"
-    );
-    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    // Every run first: a bad folder prints one error and no half table.
+    let mut rows = Vec::new();
     for run in &args.runs {
         match one(run, &args) {
-            Ok(row) => println!("{row}"),
+            Ok(row) => rows.push(row),
             Err(e) => {
                 eprintln!("contact-history: {e}");
                 return ExitCode::from(2);
             }
         }
+    }
+    println!(
+        "| run | frames | engine's agglomerates | overlap: agglomerates | overlap (um) | bonds formed | ended | median life | open at end | jkr-reach: agglomerates | overlap (um) | bonds formed | ended | median life | open at end |"
+    );
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    for row in &rows {
+        println!("{row}");
     }
     ExitCode::SUCCESS
 }
