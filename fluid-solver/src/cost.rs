@@ -39,6 +39,7 @@ pub struct FluidCost {
     pub mapping: Duration,
     /// The transient solver's phases, summed over the steps.
     pub coupling_update_s: f64,
+    pub factorization_wait_s: f64,
     pub predictor_s: f64,
     pub pressure_s: f64,
     pub correction_s: f64,
@@ -59,8 +60,9 @@ impl FluidCost {
     /// Adds one fluid step that took `total` of wall time, `times` of it in the solver's phases.
     pub fn add_step(&mut self, total: Duration, times: &PhaseTimes) {
         let inner = times.coupling_update_s + times.predictor_s + times.pressure_s;
-        let inner = inner + times.correction_s;
+        let inner = inner + times.correction_s + times.factorization_wait_s;
         self.coupling_update_s += times.coupling_update_s;
+        self.factorization_wait_s += times.factorization_wait_s;
         self.predictor_s += times.predictor_s;
         self.pressure_s += times.pressure_s;
         self.correction_s += times.correction_s;
@@ -86,6 +88,8 @@ impl FluidCost {
                     c.refactorisations,
                     "pressure refactorisations",
                 ),
+                // Only with `fluid_fraction_lag_steps`: the factorisations' thread was late.
+                Phase::timed("factorisation wait", self.factorization_wait_s),
                 Phase::counted(
                     "momentum predictor",
                     self.predictor_s,

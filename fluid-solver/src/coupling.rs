@@ -130,6 +130,11 @@ pub struct MappingParams {
     pub min_fluid_fraction: f64,
     /// Replace the fluid fraction in use only when it moved by more than this.
     pub fluid_fraction_tolerance: f64,
+    /// How far ahead of the particles the fluid fraction is mapped, s: each particle's volume
+    /// goes where its velocity takes it in this time, so that a fluid fraction used this much
+    /// later (`fluid.finite_volume.fluid_fraction_lag_steps` coupling steps) is where the
+    /// particles are then. 0: where they are. The momentum is always mapped where they are.
+    pub volume_lead_s: f64,
     /// Axes along which a pressure gradient gives the fluid back, every step, what the
     /// particles took from it (`Scene::periodic_weight_axes`).
     pub periodic_weight_axes: [bool; 3],
@@ -386,8 +391,23 @@ impl ParticleMapper {
                 _ => fixed,
             };
             if volume > 0.0 {
-                let nodes = spread(grid, &self.cells, l, p, "cell", &mut self.scratch)?;
-                for &(node, w) in nodes {
+                let lead = self.params.volume_lead_s;
+                let ahead = ParticleState {
+                    position_m: core::array::from_fn(|k| {
+                        p.position_m[k] + p.velocity_m_s[k] * lead
+                    }),
+                    ..*p
+                };
+                let at = if lead > 0.0 { &ahead } else { p };
+                // A position ahead whose kernel finds no fluid (it would be inside a solid)
+                // falls back to where the particle is, which must find some.
+                if let Err(e) = spread(grid, &self.cells, l, at, "cell", &mut self.scratch) {
+                    if lead == 0.0 {
+                        return Err(e);
+                    }
+                    spread(grid, &self.cells, l, p, "cell", &mut self.scratch)?;
+                }
+                for &(node, w) in &self.scratch.nodes {
                     if self.solid[node] == 0.0 {
                         self.touched.push(node);
                     }
@@ -621,6 +641,7 @@ mod tests {
             half_width_diameters: None,
             min_fluid_fraction: 1e-6,
             fluid_fraction_tolerance: 0.0,
+            volume_lead_s: 0.0,
             periodic_weight_axes: [false; 3],
             periodic_weight: PeriodicWeight::None,
         }
@@ -865,6 +886,7 @@ mod tests {
             &g,
             MappingParams {
                 fluid_fraction_tolerance: 1e-3,
+                volume_lead_s: 0.0,
                 periodic_weight_axes: [false; 3],
                 periodic_weight: PeriodicWeight::None,
                 ..params(40e-6)

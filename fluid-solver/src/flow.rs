@@ -18,7 +18,9 @@
 //! steady problem solved by [`crate::steady`].
 
 use crate::grid::{FluidGrid, Side};
-use crate::pressure::{face_distances, face_weights_into, PressureError, PressureSolver};
+use crate::pressure::{
+    face_distances, face_weights_into, PressureCheckpoint, PressureError, PressureSolver,
+};
 use cfddem_scene::PressureSolverKind;
 use nalgebra::Vector3;
 
@@ -37,6 +39,9 @@ pub struct FlowParams {
     pub max_viscous_number: f64,
     /// Solver of the pressure equation (`fluid.finite_volume.pressure_solver`).
     pub pressure_solver: PressureSolverKind,
+    /// Coupling steps between a replacement of the fluid fraction and its use
+    /// (`fluid.finite_volume.fluid_fraction_lag_steps`; 0: at once).
+    pub fluid_fraction_lag_steps: u32,
 }
 
 impl FlowParams {
@@ -157,6 +162,9 @@ pub struct PhaseTimes {
     /// Face fractions, flux and pressure weights, the pressure matrix update (and any
     /// refactorisation) after a new fluid fraction or momentum source.
     pub coupling_update_s: f64,
+    /// Waiting for a deferred factorisation's thread (`fluid_fraction_lag_steps`; not in
+    /// `coupling_update_s`).
+    pub factorization_wait_s: f64,
     /// The momentum predictor u* (three components and the wall links).
     pub predictor_s: f64,
     /// The divergence of u* and the pressure solve.
@@ -172,7 +180,7 @@ pub struct PhaseTimes {
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct TransientCheckpoint {
     carried: Carried,
-    pressure: crate::pressure::PressureCheckpoint,
+    pressure: PressureCheckpoint,
 }
 
 /// The fields of a [`TransientSolver`] that carry over from step to step: a checkpoint is
@@ -192,11 +200,30 @@ struct Carried {
     phi: Vec<f64>,
 }
 
+/// A replaced fluid fraction on its way into use (`FlowParams::fluid_fraction_lag_steps`): its
+/// fields, built when the replacement was seen, while the pressure matrix of its weights is
+/// factorised on a thread of its own.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct Adoption {
+    /// `FlowState::coupling_revision` of the fluid fraction.
+    revision: u64,
+    face_fraction: [Vec<f64>; 3],
+    flux_weight: [Vec<f64>; 3],
+    /// Coupling updates until it is adopted.
+    steps_left: u32,
+}
+
 /// The transient solver: scratch fields and the pressure factorisation.
 pub struct TransientSolver {
     pub params: FlowParams,
     pub pressure: PressureSolver,
     carried: Carried,
+    /// A fluid fraction waiting to be adopted; and the buffers of the next (the last one's).
+    adoption: Option<Adoption>,
+    spare_adoption: Option<Adoption>,
+    /// Whether a deferred factorisation runs on a thread of its own (else at once, in this
+    /// one: the same bits, the tests compare both).
+    pub background_factorization: bool,
     rhs: Vec<f64>,
     /// The distances the pressure weights divide by, per face (fixed per grid).
     distance: [Vec<f64>; 3],
@@ -238,13 +265,23 @@ impl TransientSolver {
             distance,
             weights,
             times: PhaseTimes::default(),
+            adoption: None,
+            spare_adoption: None,
+            background_factorization: true,
         })
     }
 
     pub fn checkpoint(&self) -> TransientCheckpoint {
+        let pressure = self.pressure.checkpoint();
+        let pressure = match (&self.adoption, self.pressure.deferred_weights()) {
+            (Some(a), Some(w)) => {
+                PressureCheckpoint::Deferred(Box::new(pressure), Box::new(a.clone()), w.to_vec())
+            }
+            _ => pressure,
+        };
         TransientCheckpoint {
             carried: self.carried.clone(),
-            pressure: self.pressure.checkpoint(),
+            pressure,
         }
     }
 
@@ -254,7 +291,16 @@ impl TransientSolver {
         grid: &FluidGrid,
         c: TransientCheckpoint,
     ) -> Result<(), PressureError> {
-        self.pressure.restore(grid, c.pressure)?;
+        match c.pressure {
+            PressureCheckpoint::Deferred(pressure, adoption, weights) => {
+                self.pressure.restore(grid, *pressure)?;
+                let weights = crate::pressure::unflatten(grid, &weights)?;
+                self.pressure
+                    .begin_deferred(&weights, self.background_factorization)?;
+                self.adoption = Some(*adoption);
+            }
+            pressure => self.pressure.restore(grid, pressure)?,
+        }
         self.carried = c.carried;
         Ok(())
     }
@@ -268,8 +314,9 @@ impl TransientSolver {
         state: &FlowState,
     ) -> Result<bool, PressureError> {
         let t0 = std::time::Instant::now();
+        self.times.factorization_wait_s = 0.0;
         let r = self.update_coupling_fields_untimed(grid, state);
-        self.times.coupling_update_s = t0.elapsed().as_secs_f64();
+        self.times.coupling_update_s = t0.elapsed().as_secs_f64() - self.times.factorization_wait_s;
         r
     }
 
@@ -278,6 +325,9 @@ impl TransientSolver {
         grid: &FluidGrid,
         state: &FlowState,
     ) -> Result<bool, PressureError> {
+        if self.params.fluid_fraction_lag_steps > 0 {
+            return self.update_lagged(grid, state);
+        }
         let renewed = self.pressure.renew_if_slow()?;
         let eps_changed = state.coupling_revision != self.carried.revision;
         if !eps_changed && state.source_revision == self.carried.source_revision {
@@ -317,6 +367,70 @@ impl TransientSolver {
         } else {
             Ok(renewed)
         }
+    }
+
+    /// [`Self::update_coupling_fields`] with a lag of `fluid_fraction_lag_steps`: a replaced
+    /// fluid fraction is seen here, its fields built and the factorisation of its pressure
+    /// matrix started on a thread of its own; the current fields and factor keep serving until
+    /// the lag's last update, which waits for the factorisation if it still runs and adopts
+    /// both. A replacement that comes while one waits is taken after it. Which fluid fraction
+    /// a step uses depends on step counts only, so the results do not depend on the threads.
+    fn update_lagged(
+        &mut self,
+        grid: &FluidGrid,
+        state: &FlowState,
+    ) -> Result<bool, PressureError> {
+        let mut adopted = false;
+        if let Some(a) = &mut self.adoption {
+            a.steps_left = a.steps_left.saturating_sub(1);
+            if a.steps_left == 0 {
+                let mut a = self.adoption.take().expect("checked above");
+                let t0 = std::time::Instant::now();
+                self.pressure.finish_deferred(grid)?;
+                self.times.factorization_wait_s = t0.elapsed().as_secs_f64();
+                let c = &mut self.carried;
+                c.revision = a.revision;
+                std::mem::swap(&mut c.face_fraction, &mut a.face_fraction);
+                std::mem::swap(&mut c.flux_weight, &mut a.flux_weight);
+                self.spare_adoption = Some(a);
+                adopted = true;
+            }
+        }
+        if self.adoption.is_none() && state.coupling_revision != self.carried.revision {
+            let mut a = self.spare_adoption.take().unwrap_or_else(|| Adoption {
+                revision: 0,
+                face_fraction: Default::default(),
+                flux_weight: Default::default(),
+                steps_left: 0,
+            });
+            a.revision = state.coupling_revision;
+            a.steps_left = self.params.fluid_fraction_lag_steps;
+            state.face_fraction_into(grid, &mut a.face_fraction);
+            for ((w, f), e) in a
+                .flux_weight
+                .iter_mut()
+                .zip(&grid.faces)
+                .zip(&a.face_fraction)
+            {
+                w.clear();
+                w.extend(f.open_area.iter().zip(e).map(|(a, e)| a * e));
+            }
+            face_weights_into(grid, &self.distance, &a.face_fraction, &mut self.weights);
+            self.pressure
+                .begin_deferred(&self.weights, self.background_factorization)?;
+            self.adoption = Some(a);
+        }
+        if adopted || state.source_revision != self.carried.source_revision {
+            self.carried.source_revision = state.source_revision;
+            body_acceleration(
+                grid,
+                state,
+                &self.params,
+                &self.carried.face_fraction,
+                &mut self.carried.body,
+            );
+        }
+        Ok(adopted)
     }
 
     /// sum_k |u_k|max / h_k (1/s) and sum_k |u_k|max^2 (m^2/s^2) over the active nodes.
@@ -537,10 +651,15 @@ fn body_acceleration(
 ) {
     for (c, body) in body.iter_mut().enumerate() {
         let drive = -params.driving_gradient[c] / params.density;
+        let len = grid.faces[c].layout.len;
+        let (source, fraction) = (&state.source[c][..len], &face_fraction[c][..len]);
         body.clear();
+        // Zipped slices, no indexing: the divisions vectorise (this runs every coupling step).
         body.extend(
-            (0..grid.faces[c].layout.len)
-                .map(|p| drive + state.source[c][p] / (params.density * face_fraction[c][p])),
+            source
+                .iter()
+                .zip(fraction)
+                .map(|(s, f)| drive + s / (params.density * f)),
         );
     }
 }

@@ -104,6 +104,7 @@ pub fn flow_params(scene: &Scene, fv: &FiniteVolumeSection) -> FlowParams {
         max_cfl: fv.max_cfl,
         max_viscous_number: fv.max_viscous_number,
         pressure_solver: fv.pressure_solver,
+        fluid_fraction_lag_steps: fv.fluid_fraction_lag_steps,
     }
 }
 
@@ -220,6 +221,8 @@ impl FiniteVolumeFlow {
                     half_width_diameters: scene.mapping_half_width_diameters(),
                     min_fluid_fraction: scene.coupling.min_fluid_fraction,
                     fluid_fraction_tolerance: scene.coupling.fluid_fraction_tolerance,
+                    volume_lead_s: f64::from(fv.fluid_fraction_lag_steps)
+                        * scene.coupling.dt_fluid_s,
                     periodic_weight_axes: scene.periodic_weight_axes(),
                     periodic_weight: scene.coupling.periodic_weight,
                 },

@@ -35,6 +35,7 @@ use faer::sparse::linalg::cholesky::{
 use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::{SparseColMat, Triplet};
 use faer::{Par, Side};
+use std::sync::Arc;
 
 #[derive(Debug, thiserror::Error)]
 pub enum PressureError {
@@ -143,6 +144,15 @@ pub enum PressureCheckpoint {
     /// A variant of its own, after the others, so that checkpoints written before it still
     /// decode as [`PressureCheckpoint::Cholesky`].
     CholeskyWithHistory(CholeskyCheckpoint, ChangeHistory),
+    /// Taken while a new fluid fraction waited to be adopted
+    /// (`fluid.finite_volume.fluid_fraction_lag_steps`): the solver's own state, the fields the
+    /// transient solver adopts with it, and the weights being factorised (their factorisation
+    /// is redone on restore, with the same bits).
+    Deferred(
+        Box<PressureCheckpoint>,
+        Box<crate::flow::Adoption>,
+        Vec<f64>,
+    ),
 }
 
 /// How the last matrices of a [`CholeskyPressure`] were used: what its choice between CG and a
@@ -200,6 +210,62 @@ impl PressureSolver {
         match self {
             PressureSolver::Cholesky(s) => s.update(grid, weights),
             PressureSolver::MultigridCg(s) => s.update(grid, weights).map(|_| false),
+        }
+    }
+
+    /// Starts the change to `weights` that [`Self::finish_deferred`] completes, while the
+    /// current matrix keeps serving (`fluid.finite_volume.fluid_fraction_lag_steps`): the
+    /// Cholesky factorisation runs on a thread of its own when `background`; multigrid rebuilds
+    /// its hierarchy at the finish (a rebuild costs a fraction of a solve).
+    pub fn begin_deferred(
+        &mut self,
+        weights: &[Vec<f64>; 3],
+        background: bool,
+    ) -> Result<(), PressureError> {
+        let mut flat = Vec::new();
+        copy_flat(weights, &mut flat);
+        self.begin_deferred_flat(flat, background)
+    }
+
+    fn begin_deferred_flat(
+        &mut self,
+        flat: Vec<f64>,
+        background: bool,
+    ) -> Result<(), PressureError> {
+        match self {
+            PressureSolver::Cholesky(s) => s.begin_deferred(&flat, background),
+            PressureSolver::MultigridCg(s) => {
+                if s.deferred.is_some() {
+                    return Err(PressureError::Build(
+                        "a deferred rebuild is under way already".into(),
+                    ));
+                }
+                s.deferred = Some(flat);
+                Ok(())
+            }
+        }
+    }
+
+    /// Makes the change [`Self::begin_deferred`] started the current matrix. Returns whether
+    /// one was under way.
+    pub fn finish_deferred(&mut self, grid: &FluidGrid) -> Result<bool, PressureError> {
+        match self {
+            PressureSolver::Cholesky(s) => s.finish_deferred(),
+            PressureSolver::MultigridCg(s) => match s.deferred.take() {
+                Some(w) => {
+                    s.update(grid, &unflatten(grid, &w)?)?;
+                    Ok(true)
+                }
+                None => Ok(false),
+            },
+        }
+    }
+
+    /// The weights of the change under way (flattened), if any.
+    pub fn deferred_weights(&self) -> Option<&[f64]> {
+        match self {
+            PressureSolver::Cholesky(s) => s.deferred.as_ref().map(|(_, w)| w.as_slice()),
+            PressureSolver::MultigridCg(s) => s.deferred.as_deref(),
         }
     }
 
@@ -334,6 +400,8 @@ pub struct MultigridPressure {
     pub last_cg_iterations: u32,
     /// Hierarchy rebuilds after the first build.
     pub rebuilds: u64,
+    /// The weights of a deferred change ([`PressureSolver::begin_deferred`]).
+    deferred: Option<Vec<f64>>,
 }
 
 impl MultigridPressure {
@@ -353,6 +421,7 @@ impl MultigridPressure {
             weights: flat,
             last_cg_iterations: 0,
             rebuilds: 0,
+            deferred: None,
         })
     }
 
@@ -408,7 +477,7 @@ fn not_spd() -> PressureError {
 }
 
 /// The per-component face weights of a flattened weight vector of `grid`.
-fn unflatten(grid: &FluidGrid, flat: &[f64]) -> Result<[Vec<f64>; 3], PressureError> {
+pub(crate) fn unflatten(grid: &FluidGrid, flat: &[f64]) -> Result<[Vec<f64>; 3], PressureError> {
     let lens: [usize; 3] = core::array::from_fn(|k| grid.faces[k].layout.len);
     if flat.len() != lens.iter().sum::<usize>() {
         return Err(PressureError::Build(format!(
@@ -439,12 +508,19 @@ pub struct CholeskyPressure {
     extra_solves_since_factor: u32,
     history: ChangeHistory,
     cg: [Vec<f64>; 5],
-    symbolic: SymbolicCholesky<u32>,
+    symbolic: Arc<SymbolicCholesky<u32>>,
     factor: Vec<f64>,
     /// The supernodal factorisation whose values are copied into `factor` (None: `factor`
     /// is factorised in place, simplicial).
     supernodal: Option<SupernodalFactor>,
     mem: MemBuffer,
+    /// What the scratch of a factorisation and a solve needs (the size of `mem`).
+    scratch: StackReq,
+    /// A factorisation of new weights under way while the current factor serves
+    /// ([`CholeskyPressure::begin_deferred`]), and its weights.
+    deferred: Option<(Deferred, Vec<f64>)>,
+    /// The buffers of the next deferred factorisation (those of the last one, swapped out).
+    spare: Option<Refactor>,
     /// The weights of the current factorisation, to detect changes.
     weights: Vec<f64>,
     /// The weights of the current matrix.
@@ -493,7 +569,8 @@ impl CholeskyPressure {
                     .factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),
             );
         }
-        let mem = MemBuffer::new(StackReq::any_of(&scratch));
+        let scratch = StackReq::any_of(&scratch);
+        let mem = MemBuffer::new(scratch);
         let mut s = CholeskyPressure {
             n,
             factor: vec![0.0; symbolic.len_val()],
@@ -502,8 +579,11 @@ impl CholeskyPressure {
             pattern: matrix,
             has_current: false,
             scatter,
-            symbolic,
+            symbolic: Arc::new(symbolic),
             mem,
+            scratch,
+            deferred: None,
+            spare: None,
             last_cg_iterations: 0,
             extra_solves_since_factor: 0,
             history: ChangeHistory::default(),
@@ -519,24 +599,79 @@ impl CholeskyPressure {
     }
 
     fn factorize(&mut self) -> Result<(), PressureError> {
-        if let Some(f) = &mut self.supernodal {
-            f.factorize(&self.pattern, &mut self.mem, &mut self.factor)?;
-            self.factorizations += 1;
-            return Ok(());
-        }
-        self.symbolic
-            .factorize_numeric_llt(
-                &mut self.factor,
-                self.pattern.as_ref(),
-                Side::Lower,
-                LltRegularization::default(),
-                Par::Seq,
-                MemStack::new(&mut self.mem),
-                Default::default(),
-            )
-            .map_err(|e| PressureError::NotPositiveDefinite(format!("{e:?}")))?;
+        numeric_factorization(
+            &self.symbolic,
+            self.supernodal.as_mut(),
+            &self.pattern,
+            &mut self.mem,
+            &mut self.factor,
+        )?;
         self.factorizations += 1;
         Ok(())
+    }
+
+    /// Starts the numeric factorisation of the matrix of the flattened `weights` while the
+    /// current factor and matrix keep serving; [`Self::finish_deferred`] makes it the current
+    /// one. On a thread of its own when `background`, else at once: the factor has the same
+    /// bits either way (the same sequential arithmetic). Fails when one is under way already.
+    pub fn begin_deferred(
+        &mut self,
+        weights: &[f64],
+        background: bool,
+    ) -> Result<(), PressureError> {
+        if self.deferred.is_some() {
+            return Err(PressureError::Build(
+                "a deferred factorisation is under way already".into(),
+            ));
+        }
+        let mut job = match self.spare.take() {
+            Some(job) => job,
+            None => Refactor {
+                matrix: self.pattern.clone(),
+                factor: vec![0.0; self.factor.len()],
+                supernodal: self.supernodal.clone(),
+                mem: MemBuffer::new(self.scratch),
+                symbolic: Arc::clone(&self.symbolic),
+            },
+        };
+        self.scatter.fill(weights, job.matrix.val_mut())?;
+        let deferred = if background {
+            let thread = std::thread::Builder::new()
+                .name("pressure-factor".into())
+                .spawn(move || job.run().map(|()| job))
+                .map_err(|e| PressureError::Build(format!("cannot start a thread: {e}")))?;
+            Deferred::Running(thread)
+        } else {
+            job.run()?;
+            Deferred::Done(job)
+        };
+        self.deferred = Some((deferred, weights.to_vec()));
+        Ok(())
+    }
+
+    /// Makes the factorisation [`Self::begin_deferred`] started the current matrix and factor,
+    /// waiting for it if it still runs. Returns whether one was under way.
+    pub fn finish_deferred(&mut self) -> Result<bool, PressureError> {
+        let Some((deferred, weights)) = self.deferred.take() else {
+            return Ok(false);
+        };
+        let mut job = match deferred {
+            Deferred::Done(job) => job,
+            Deferred::Running(thread) => thread.join().map_err(|_| {
+                PressureError::Build("the pressure factorisation's thread panicked".into())
+            })??,
+        };
+        std::mem::swap(&mut self.pattern, &mut job.matrix);
+        std::mem::swap(&mut self.factor, &mut job.factor);
+        self.current.val_mut().copy_from_slice(self.pattern.val());
+        self.weights.copy_from_slice(&weights);
+        self.current_weights.copy_from_slice(&weights);
+        self.has_current = false;
+        self.extra_solves_since_factor = 0;
+        self.history = ChangeHistory::default();
+        self.factorizations += 1;
+        self.spare = Some(job);
+        Ok(true)
     }
 
     /// Makes the current matrix the factorised one and factorises it.
@@ -767,11 +902,12 @@ const SUPERNODAL_FROM: usize = 10_000;
 /// the supernodal layout and its entries copied into the simplicial one (the same ordering,
 /// the same entries), which the solves read (docs/BENCHMARKS.md, "The supernodal factorisation
 /// read simplicially").
+#[derive(Clone)]
 struct SupernodalFactor {
-    symbolic: SymbolicCholesky<u32>,
+    symbolic: Arc<SymbolicCholesky<u32>>,
     values: Vec<f64>,
     /// For each entry of the simplicial factor, its place in `values`.
-    gather: Vec<u32>,
+    gather: Arc<[u32]>,
 }
 
 impl SupernodalFactor {
@@ -825,9 +961,9 @@ impl SupernodalFactor {
         }
         let values = vec![0.0; symbolic.len_val()];
         Ok(Some(Self {
-            symbolic,
+            symbolic: Arc::new(symbolic),
             values,
-            gather,
+            gather: gather.into(),
         }))
     }
 
@@ -850,11 +986,65 @@ impl SupernodalFactor {
                 Default::default(),
             )
             .map_err(|e| PressureError::NotPositiveDefinite(format!("{e:?}")))?;
-        for (l, &at) in factor.iter_mut().zip(&self.gather) {
+        for (l, &at) in factor.iter_mut().zip(self.gather.iter()) {
             *l = self.values[at as usize];
         }
         Ok(())
     }
+}
+
+/// The numeric factorisation of `matrix` (lower triangle) into the simplicial `factor` of
+/// `symbolic`: through `supernodal` when it is set, else in place.
+fn numeric_factorization(
+    symbolic: &SymbolicCholesky<u32>,
+    supernodal: Option<&mut SupernodalFactor>,
+    matrix: &SparseColMat<u32, f64>,
+    mem: &mut MemBuffer,
+    factor: &mut [f64],
+) -> Result<(), PressureError> {
+    if let Some(f) = supernodal {
+        return f.factorize(matrix, mem, factor);
+    }
+    symbolic
+        .factorize_numeric_llt(
+            factor,
+            matrix.as_ref(),
+            Side::Lower,
+            LltRegularization::default(),
+            Par::Seq,
+            MemStack::new(mem),
+            Default::default(),
+        )
+        .map_err(|e| PressureError::NotPositiveDefinite(format!("{e:?}")))?;
+    Ok(())
+}
+
+/// What a deferred factorisation owns: the new matrix, the factor it becomes and the scratch,
+/// so that it can run on a thread of its own while the solver keeps its current factor.
+struct Refactor {
+    matrix: SparseColMat<u32, f64>,
+    factor: Vec<f64>,
+    supernodal: Option<SupernodalFactor>,
+    mem: MemBuffer,
+    symbolic: Arc<SymbolicCholesky<u32>>,
+}
+
+impl Refactor {
+    fn run(&mut self) -> Result<(), PressureError> {
+        numeric_factorization(
+            &self.symbolic,
+            self.supernodal.as_mut(),
+            &self.matrix,
+            &mut self.mem,
+            &mut self.factor,
+        )
+    }
+}
+
+/// A deferred factorisation: running on its thread, or done at once.
+enum Deferred {
+    Running(std::thread::JoinHandle<Result<Refactor, PressureError>>),
+    Done(Refactor),
 }
 
 /// y = M x for a symmetric M stored as its lower triangle (CSC).

@@ -48,6 +48,7 @@ fn periodic_box(axes: [bool; 3], weight: PeriodicWeight) -> FiniteVolumeFlow {
         max_cfl: 0.5,
         max_viscous_number: 0.4,
         pressure_solver: Default::default(),
+        fluid_fraction_lag_steps: 0,
     };
     let mut flow =
         FiniteVolumeFlow::new(grid, params, FluidMode::Transient, DragLaw::Stokes).unwrap();
@@ -58,6 +59,7 @@ fn periodic_box(axes: [bool; 3], weight: PeriodicWeight) -> FiniteVolumeFlow {
             half_width_diameters: None,
             min_fluid_fraction: 0.05,
             fluid_fraction_tolerance: 0.0,
+            volume_lead_s: 0.0,
             periodic_weight_axes: axes,
             periodic_weight: weight,
         },

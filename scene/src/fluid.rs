@@ -86,6 +86,14 @@ pub struct FiniteVolumeSection {
     /// How the transient's pressure equation is solved. Default: `cholesky`.
     #[serde(default)]
     pub pressure_solver: PressureSolverKind,
+    /// Two-way coupling: coupling steps from a replacement of the fluid fraction in use
+    /// (`coupling.fluid_fraction_tolerance`) to the first fluid step that uses it. Meanwhile
+    /// the pressure matrix of the new fraction is factorised on a thread of its own, off the
+    /// fluid step's path, and the steps keep the old fraction and factor. The fraction is
+    /// mapped from where each particle's velocity takes it in that many steps. Default 0:
+    /// used at once, factorised in the step (docs/FLUID.md, "Pressure solve").
+    #[serde(default)]
+    pub fluid_fraction_lag_steps: u32,
 }
 
 /// Solver of the pressure equation of the transient (`fluid.finite_volume.pressure_solver`;

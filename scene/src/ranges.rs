@@ -172,6 +172,14 @@ pub const VALUE_RANGES: &[(&str, Range)] = &[
         "fluid.finite_volume.steady_max_iterations",
         Range::AT_LEAST_ONE,
     ),
+    (
+        "fluid.finite_volume.fluid_fraction_lag_steps",
+        Range {
+            min: Bound::Closed(0.0),
+            max: Bound::Closed(100.0),
+            why_max: "the fluid would see the particles a millisecond late at the paper's step",
+        },
+    ),
     ("fluid.finite_volume.obstacles[].radius_m", Range::POSITIVE),
     ("particles.diameter_m", Range::POSITIVE),
     // Of each entry.

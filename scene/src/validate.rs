@@ -724,6 +724,10 @@ impl Scene {
         check.range(&key("max_viscous_number"), fv.max_viscous_number)?;
         check.range(&key("steady_tolerance"), fv.steady_tolerance)?;
         check.count(&key("steady_max_iterations"), fv.steady_max_iterations)?;
+        check.range(
+            &key("fluid_fraction_lag_steps"),
+            f64::from(fv.fluid_fraction_lag_steps),
+        )?;
         Ok(())
     }
 }

@@ -32,6 +32,10 @@ pub const KNOBS: &[(&str, &str)] = &[
     ("coupling.connect_timeout_s", "fluid"),
     ("fluid.finite_volume.cell_size_m", "fluid.finite_volume"),
     ("fluid.finite_volume.pressure_solver", "fluid.finite_volume"),
+    (
+        "fluid.finite_volume.fluid_fraction_lag_steps",
+        "fluid.finite_volume",
+    ),
     ("dem.coulomb.refresh_every_steps", "dem.coulomb"),
 ];
 

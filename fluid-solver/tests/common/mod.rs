@@ -19,6 +19,7 @@ pub fn params(drive_x: f64) -> FlowParams {
         max_cfl: 0.5,
         max_viscous_number: 0.4,
         pressure_solver: Default::default(),
+        fluid_fraction_lag_steps: 0,
     }
 }
 
