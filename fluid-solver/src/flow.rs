@@ -338,15 +338,7 @@ impl TransientSolver {
         if eps_changed {
             let c = &mut self.carried;
             state.face_fraction_into(grid, &mut c.face_fraction);
-            for ((w, a), e) in c
-                .flux_weight
-                .iter_mut()
-                .zip(&grid.faces)
-                .zip(&c.face_fraction)
-            {
-                w.clear();
-                w.extend(a.open_area.iter().zip(e).map(|(a, e)| a * e));
-            }
+            flux_weights_into(grid, &c.face_fraction, &mut c.flux_weight);
         }
         body_acceleration(
             grid,
@@ -406,15 +398,7 @@ impl TransientSolver {
             a.revision = state.coupling_revision;
             a.steps_left = self.params.fluid_fraction_lag_steps;
             state.face_fraction_into(grid, &mut a.face_fraction);
-            for ((w, f), e) in a
-                .flux_weight
-                .iter_mut()
-                .zip(&grid.faces)
-                .zip(&a.face_fraction)
-            {
-                w.clear();
-                w.extend(f.open_area.iter().zip(e).map(|(a, e)| a * e));
-            }
+            flux_weights_into(grid, &a.face_fraction, &mut a.flux_weight);
             face_weights_into(grid, &self.distance, &a.face_fraction, &mut self.weights);
             self.pressure
                 .begin_deferred(&self.weights, self.background_factorization)?;
@@ -666,14 +650,17 @@ fn body_acceleration(
 
 /// open area * face fluid fraction, m^2, per padded face.
 pub fn flux_weights(grid: &FluidGrid, face_fraction: &[Vec<f64>; 3]) -> [Vec<f64>; 3] {
-    core::array::from_fn(|c| {
-        grid.faces[c]
-            .open_area
-            .iter()
-            .zip(&face_fraction[c])
-            .map(|(a, e)| a * e)
-            .collect()
-    })
+    let mut out = Default::default();
+    flux_weights_into(grid, face_fraction, &mut out);
+    out
+}
+
+/// [`flux_weights`] into `out`, reusing its memory.
+fn flux_weights_into(grid: &FluidGrid, face_fraction: &[Vec<f64>; 3], out: &mut [Vec<f64>; 3]) {
+    for ((w, f), e) in out.iter_mut().zip(&grid.faces).zip(face_fraction) {
+        w.clear();
+        w.extend(f.open_area.iter().zip(e).map(|(a, e)| a * e));
+    }
 }
 
 /// Net outflow of every pressure cell, m^3/s: sum over its faces of weight * u (signed).

@@ -975,17 +975,7 @@ impl SupernodalFactor {
         mem: &mut MemBuffer,
         factor: &mut [f64],
     ) -> Result<(), PressureError> {
-        self.symbolic
-            .factorize_numeric_llt(
-                &mut self.values,
-                matrix.as_ref(),
-                Side::Lower,
-                LltRegularization::default(),
-                Par::Seq,
-                MemStack::new(mem),
-                Default::default(),
-            )
-            .map_err(|e| PressureError::NotPositiveDefinite(format!("{e:?}")))?;
+        numeric_llt(&self.symbolic, &mut self.values, matrix, mem)?;
         for (l, &at) in factor.iter_mut().zip(self.gather.iter()) {
             *l = self.values[at as usize];
         }
@@ -1002,12 +992,23 @@ fn numeric_factorization(
     mem: &mut MemBuffer,
     factor: &mut [f64],
 ) -> Result<(), PressureError> {
-    if let Some(f) = supernodal {
-        return f.factorize(matrix, mem, factor);
+    match supernodal {
+        Some(f) => f.factorize(matrix, mem, factor),
+        None => numeric_llt(symbolic, factor, matrix, mem),
     }
+}
+
+/// faer's sequential numeric LL^T of `matrix` (lower triangle) into `values`, laid out as
+/// `symbolic` says.
+fn numeric_llt(
+    symbolic: &SymbolicCholesky<u32>,
+    values: &mut [f64],
+    matrix: &SparseColMat<u32, f64>,
+    mem: &mut MemBuffer,
+) -> Result<(), PressureError> {
     symbolic
         .factorize_numeric_llt(
-            factor,
+            values,
             matrix.as_ref(),
             Side::Lower,
             LltRegularization::default(),
