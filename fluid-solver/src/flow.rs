@@ -294,9 +294,8 @@ impl TransientSolver {
         match c.pressure {
             PressureCheckpoint::Deferred(pressure, adoption, weights) => {
                 self.pressure.restore(grid, *pressure)?;
-                let weights = crate::pressure::unflatten(grid, &weights)?;
                 self.pressure
-                    .begin_deferred(&weights, self.background_factorization)?;
+                    .begin_deferred_flat(weights, self.background_factorization)?;
                 self.adoption = Some(*adoption);
             }
             pressure => self.pressure.restore(grid, pressure)?,

@@ -227,13 +227,14 @@ impl PressureSolver {
         self.begin_deferred_flat(flat, background)
     }
 
-    fn begin_deferred_flat(
+    /// [`Self::begin_deferred`] with the weights flattened (as checkpoints hold them).
+    pub(crate) fn begin_deferred_flat(
         &mut self,
         flat: Vec<f64>,
         background: bool,
     ) -> Result<(), PressureError> {
         match self {
-            PressureSolver::Cholesky(s) => s.begin_deferred(&flat, background),
+            PressureSolver::Cholesky(s) => s.begin_deferred(flat, background),
             PressureSolver::MultigridCg(s) => {
                 if s.deferred.is_some() {
                     return Err(PressureError::Build(
@@ -477,7 +478,7 @@ fn not_spd() -> PressureError {
 }
 
 /// The per-component face weights of a flattened weight vector of `grid`.
-pub(crate) fn unflatten(grid: &FluidGrid, flat: &[f64]) -> Result<[Vec<f64>; 3], PressureError> {
+fn unflatten(grid: &FluidGrid, flat: &[f64]) -> Result<[Vec<f64>; 3], PressureError> {
     let lens: [usize; 3] = core::array::from_fn(|k| grid.faces[k].layout.len);
     if flat.len() != lens.iter().sum::<usize>() {
         return Err(PressureError::Build(format!(
@@ -616,7 +617,7 @@ impl CholeskyPressure {
     /// bits either way (the same sequential arithmetic). Fails when one is under way already.
     pub fn begin_deferred(
         &mut self,
-        weights: &[f64],
+        weights: Vec<f64>,
         background: bool,
     ) -> Result<(), PressureError> {
         if self.deferred.is_some() {
@@ -634,7 +635,7 @@ impl CholeskyPressure {
                 symbolic: Arc::clone(&self.symbolic),
             },
         };
-        self.scatter.fill(weights, job.matrix.val_mut())?;
+        self.scatter.fill(&weights, job.matrix.val_mut())?;
         let deferred = if background {
             let thread = std::thread::Builder::new()
                 .name("pressure-factor".into())
@@ -645,7 +646,7 @@ impl CholeskyPressure {
             job.run()?;
             Deferred::Done(job)
         };
-        self.deferred = Some((deferred, weights.to_vec()));
+        self.deferred = Some((deferred, weights));
         Ok(())
     }
 
