@@ -15,16 +15,18 @@ use crate::particles::sphere_volume;
 use cfddem_scene::{CylinderWall, Scene};
 
 /// Throats: two grains are neighbours when their centre distance is below this factor times
-/// the smallest centre distance of the lattice. In the paper's triangular lattice every
-/// neighbour is at 0.6 mm and the next ones at 1.04 mm (sqrt(3) x 0.6 mm); 1.5 x 0.6 = 0.9 mm
-/// lies between.
+/// the smallest centre distance of the lattice. In the hexagonal reading of the paper's
+/// lattice every neighbour is at 0.6 mm and the next ones at 1.04 mm (sqrt(3) x 0.6 mm); in the
+/// staggered one (cases/paper) they are at 0.6 and 0.671 mm and the next at 1.2 mm; 1.5 x 0.6
+/// = 0.9 mm lies between in both.
 pub const THROAT_NEIGHBOUR_FACTOR: f64 = 1.5;
 /// A throat is blocked when the particle volume in its region exceeds this fraction of the
 /// region's open volume. The region is one particle diameter wide, so one layer of particles
 /// that covers the throat's whole cross-section (square packing of spheres in the slab of the
 /// region) fills pi/6 = 0.52 of it: 0.3 means more than half of the throat's flow area is
-/// covered by particles (0.3 / 0.52 = 57 %). In the paper's 0.1 mm throats of the 0.05 mm slab
-/// that is 8 particles of 20 um or more (7 give 0.29).
+/// covered by particles (0.3 / 0.52 = 57 %). In the 0.1 mm throats of the hexagonal lattice in
+/// the 0.05 mm slab that is 8 particles of 20 um or more (7 give 0.29), in the staggered
+/// lattice's 61 um ones 5 (4 give 0.27).
 pub const THROAT_BLOCKED_OCCUPANCY: f64 = 0.3;
 /// Immobile: slower than this fraction of the fluid speed sampled at the particle.
 pub const IMMOBILE_SPEED_FRACTION: f64 = 0.01;
@@ -267,9 +269,43 @@ mod tests {
     use super::*;
     use std::path::Path;
 
+    /// Case 3 in the hexagonal reading of the grains (cases/paper-hexagonal), whose round
+    /// numbers the tests below use.
     fn paper_scene() -> Scene {
-        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../cases/paper/case3.toml");
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../cases/paper-hexagonal/case3.toml"
+        );
         Scene::load(Path::new(path)).unwrap()
+    }
+
+    /// The staggered reading (cases/paper): columns 0.6 mm apart, grains 0.6 mm apart along each
+    /// column, alternate columns shifted by 0.3 mm, grains of 0.539 mm. The smallest centre
+    /// distance is 0.6 mm along a column, so neighbours are within 0.9 mm: the two along each
+    /// column (61 um gaps, one across the periodic boundary) and the diagonals to the next
+    /// column at sqrt(0.6^2 + 0.3^2) = 0.6708 mm (131.8 um gaps), four per pair of columns:
+    /// 5 x 2 + 4 x 4 = 26 again.
+    #[test]
+    fn the_staggered_lattice_has_10_throats_of_61_um_and_16_of_132_um() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../cases/paper/case3.toml");
+        let o = SceneObservables::from_scene(&Scene::load(Path::new(path)).unwrap());
+        assert_eq!(o.throats.len(), 26);
+        let d = 0.539e-3;
+        let diagonal = (0.6e-3f64).hypot(0.3e-3) - d;
+        let along = o.throats.iter().filter(|t| t.axis[0].abs() < 1e-12);
+        assert!(along
+            .clone()
+            .all(|t| (t.gap_m - (0.6e-3 - d)).abs() < 1e-12));
+        assert_eq!(along.count(), 10);
+        let across = o.throats.iter().filter(|t| t.axis[0].abs() >= 1e-12);
+        assert!(
+            across.clone().all(|t| (t.gap_m - diagonal).abs() < 1e-12),
+            "{diagonal}"
+        );
+        assert_eq!(across.count(), 16);
+        let (lo, hi) = o.pack_x_m.unwrap();
+        assert!((lo - (0.67e-3 - d / 2.0)).abs() < 1e-15);
+        assert!((hi - (3.07e-3 + d / 2.0)).abs() < 1e-15);
     }
 
     /// The paper's lattice (section 2.2): centre distance 0.6 mm, grains of 0.5 mm, so every

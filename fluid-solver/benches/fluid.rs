@@ -1,4 +1,4 @@
-//! Wall time of the finite-volume solver on the paper's pack (cases/paper/fluid-pack.toml):
+//! Wall time of the finite-volume solver on the paper's pack (cases/paper-hexagonal/fluid-pack.toml):
 //! one transient fluid step (dt = 1e-5 s, the coupling step, sub-cycled if stability needs it)
 //! and one steady solve from rest, at 20, 10 and 5 um cells. Medians; docs/FLUID.md has
 //! the numbers.
@@ -32,8 +32,8 @@ fn main() {
         .map(|s| s.split(',').filter_map(|x| x.trim().parse().ok()).collect())
         .unwrap_or_else(|| vec![20, 10, 5]);
     let inlet = 0.02; // the paper's fastest case: the most steady iterations
-    let path =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../cases/paper/fluid-pack.toml");
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../cases/paper-hexagonal/fluid-pack.toml");
     println!("paper pack, inlet {inlet} m/s, cut-cell walls, dt_fluid = 1e-5 s, single thread");
     let mut rows = Vec::new();
     let mut slow = false;

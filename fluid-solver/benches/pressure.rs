@@ -1,4 +1,4 @@
-//! The pressure solvers side by side on the paper's pack (cases/paper/fluid-pack.toml), 40, 20
+//! The pressure solvers side by side on the paper's pack (cases/paper-hexagonal/fluid-pack.toml), 40, 20
 //! and 10 um cells: per solve and per change of the face weights, medians of
 //! - `cholesky`: the direct solve with the factor, the numeric refactorisation, and CG on
 //!   changed weights preconditioned with the old factor (iterations and time);
@@ -42,8 +42,8 @@ fn ms(s: f64) -> String {
 }
 
 fn scene(um: u32, kind: PressureSolverKind) -> Scene {
-    let path =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../cases/paper/fluid-pack.toml");
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../cases/paper-hexagonal/fluid-pack.toml");
     let mut scene = Scene::load(&path).unwrap();
     let fv = scene
         .fluid

@@ -1,4 +1,4 @@
-//! One whole fluid step of a coupled run on paper case 1's fluid (cases/paper/case1.toml:
+//! One whole fluid step of a coupled run on paper case 1's fluid (cases/paper-hexagonal/case1.toml:
 //! 20 um cells, dt_fluid = 1e-5 s, inlet 0.002 m/s, steady start), two-way, with the fluid
 //! fraction replaced every step: a field of particles moved with the flow every step and
 //! `coupling.fluid_fraction_tolerance = 0`, so every step maps a new fluid fraction and
@@ -77,7 +77,8 @@ const PHASES: [&str; 9] = [
 ];
 
 fn main() {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../cases/paper/case1.toml");
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../cases/paper-hexagonal/case1.toml");
     let particles = env_list("STEP_BENCH_PARTICLES", &[300])[0] as usize;
     let steps = env_list("STEP_BENCH_STEPS", &[200])[0] as usize;
     let warm = 5;

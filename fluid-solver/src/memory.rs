@@ -17,7 +17,7 @@ use cfddem_scene::{FluidMode, InitialFlow, Scene};
 ///
 /// ```text
 /// sed 's/^cell_size_m = .*/cell_size_m = 10e-6/; s/^dt_fluid_s = .*/&\nconnect_timeout_s = 1/' \
-///     cases/paper/fluid-pack.toml > g.toml        # and initial = "rest" for this constant
+///     cases/paper-hexagonal/fluid-pack.toml > g.toml        # and initial = "rest" for this constant
 /// /usr/bin/time -v target/release/fluid-solver --case g.toml --run-id mem --out o
 /// ```
 ///
@@ -32,11 +32,11 @@ pub const BYTES_PER_CELL_REST: f64 = 2400.0;
 /// As [`BYTES_PER_CELL_REST`], for a scene that solves a steady flow at set-up.
 pub const BYTES_PER_CELL_STEADY: f64 = 4000.0;
 
-/// (cells, peak RSS in KiB) of `cases/paper/fluid-pack.toml` at cell sizes 10 and 5 um,
+/// (cells, peak RSS in KiB) of `cases/paper-hexagonal/fluid-pack.toml` at cell sizes 10 and 5 um,
 /// `initial = "rest"`.
 pub const MEASURED_REST: [(u64, u64); 2] = [(224_400, 265_688), (1_795_200, 3_940_440)];
 
-/// (cells, peak RSS in KiB) of `cases/paper/fluid-pack.toml` (`initial = "steady"`) at cell
+/// (cells, peak RSS in KiB) of `cases/paper-hexagonal/fluid-pack.toml` (`initial = "steady"`) at cell
 /// sizes 20, 10, 7 and 5 um.
 pub const MEASURED_STEADY: [(u64, u64); 4] = [
     (33_660, 137_516),
@@ -123,7 +123,7 @@ mod tests {
     fn scene_with_cell_size(h: &str) -> Scene {
         let path = concat!(
             env!("CARGO_MANIFEST_DIR"),
-            "/../cases/paper/fluid-pack.toml"
+            "/../cases/paper-hexagonal/fluid-pack.toml"
         );
         let text = std::fs::read_to_string(path).unwrap();
         let line = text

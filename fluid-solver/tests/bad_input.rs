@@ -95,20 +95,30 @@ fn finite_volume_without_its_section_or_domain_is_refused() {
 
 #[test]
 fn a_throat_resolved_by_fewer_than_two_cells_is_warned_about() {
-    // The throats of the pack are 0.1 mm wide: 1.7 cells of 60 um.
-    let scene = paper_scene(60e-6, 0.002, cfddem_scene::WallTreatment::CutCell);
-    let grid = fluid_solver::grid::FluidGrid::build(&fluid_solver::fv::grid_spec(&scene).unwrap())
-        .unwrap();
-    assert!(!grid.warnings.is_empty());
+    let warnings = |scene: Scene| {
+        fluid_solver::grid::FluidGrid::build(&fluid_solver::fv::grid_spec(&scene).unwrap())
+            .unwrap()
+            .warnings
+    };
+    let cut = cfddem_scene::WallTreatment::CutCell;
+    // The hexagonal pack's throats are 0.1 mm wide: 1.7 cells of 60 um, 2.5 of 40 um.
+    let coarse = warnings(hexagonal_scene(60e-6, 0.002, cut));
+    assert!(!coarse.is_empty());
     assert!(
-        grid.warnings[0].contains("fewer than 2 cells cannot resolve the flow"),
+        coarse[0].contains("fewer than 2 cells cannot resolve the flow"),
         "{}",
-        grid.warnings[0]
+        coarse[0]
     );
-    let fine = paper_scene(40e-6, 0.002, cfddem_scene::WallTreatment::CutCell);
-    let grid =
-        fluid_solver::grid::FluidGrid::build(&fluid_solver::fv::grid_spec(&fine).unwrap()).unwrap();
-    assert!(grid.warnings.is_empty(), "{:?}", grid.warnings);
+    let fine = warnings(hexagonal_scene(40e-6, 0.002, cut));
+    assert!(fine.is_empty(), "{fine:?}");
+    // The staggered pack's (cases/paper) are 61 um wide: 1.5 cells of 40 um, 3.0 of 20 um.
+    let coarse = warnings(paper_scene(40e-6, 0.002, cut));
+    assert!(
+        coarse.iter().any(|w| w.contains("fewer than 2 cells")),
+        "{coarse:?}"
+    );
+    let fine = warnings(paper_scene(20e-6, 0.002, cut));
+    assert!(fine.is_empty(), "{fine:?}");
 }
 
 #[test]

@@ -129,6 +129,14 @@ fn paper_snapshots_open_in_vtk_and_agree_with_the_csvs() {
         "fluid snapshots go with the particle snapshots"
     );
     let cells: [u64; 3] = [187, 60, 3];
+    let grains = cfddem_scene::Scene::load(&scene)
+        .unwrap()
+        .dem
+        .cylinders
+        .iter()
+        .map(|c| std::f64::consts::PI * c.radius_m * c.radius_m)
+        .sum::<f64>()
+        / (3.74e-3 * 1.2e-3);
     for s in &fluid {
         let dims: Vec<u64> = s["dimensions"]
             .as_array()
@@ -152,20 +160,20 @@ fn paper_snapshots_open_in_vtk_and_agree_with_the_csvs() {
             eps.iter().all(|&e| e > 0.5 && e <= 1.0),
             "fluid fraction out of (0.5, 1]"
         );
-        // The ten grains of radius 0.25 mm (periodic in y, so the four on y = 0 count whole)
-        // cover 10 pi r^2 / (3.74 x 1.2 mm^2) = 43.75 % of the slab; the cut cells' open
-        // volume resolves a circle's area to well under 1 %.
+        // The ten grains (periodic in y, so the four on y = 0 count whole) cover
+        // 10 pi r^2 / (3.74 x 1.2 mm^2) of the slab: 50.84 % at the staggered lattice's
+        // r = 0.2695 mm; the cut cells' open volume resolves a circle's area to well under 1 %.
         let open = values(s, "open_volume_fraction");
         let solid = 1.0 - open.iter().sum::<f64>() / open.len() as f64;
-        let grains = 10.0 * std::f64::consts::PI * 0.25e-3f64.powi(2) / (3.74e-3 * 1.2e-3);
         assert!(
             (solid - grains).abs() < 0.01 * grains,
             "solid fraction {solid} vs grains {grains}"
         );
     }
     // Continuity: every cross-section carries the inlet's 2 mm/s times the slab's section, so
-    // the mean x velocity over the open cells is 2 mm/s over the open fraction (3.56 mm/s;
-    // measured 3.54 mm/s, the cell-centred mask and velocities cost the rest).
+    // the mean x velocity over the open cells is 2 mm/s over the open fraction (4.07 mm/s in
+    // the staggered pack, 3.56 mm/s in the hexagonal one, where 3.54 mm/s was measured: the
+    // cell-centred mask and velocities cost the rest).
     let s = fluid.last().unwrap();
     let velocity = values(s, "velocity");
     let mask = values(s, "solid_mask");
@@ -174,7 +182,6 @@ fn paper_snapshots_open_in_vtk_and_agree_with_the_csvs() {
         .map(|i| velocity[3 * i])
         .collect();
     let mean = open.iter().sum::<f64>() / open.len() as f64;
-    let grains = 10.0 * std::f64::consts::PI * 0.25e-3f64.powi(2) / (3.74e-3 * 1.2e-3);
     let expected = 2e-3 / (1.0 - grains);
     assert!(
         (mean - expected).abs() < 0.02 * expected,

@@ -2229,6 +2229,52 @@ pub(crate) mod tests {
         assert_eq!(pair_label(7, 206), "cases 7 and 6 (seed 2)");
     }
 
+    /// cases/paper-hexagonal, the named variant with the hexagonal reading of the grains, is
+    /// cases/paper but for the cylinders, case by case and replicate by replicate.
+    #[test]
+    fn the_hexagonal_variant_differs_from_the_cases_only_by_the_grains() {
+        let root = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../cases"));
+        let numbers = (1..=8).chain(
+            SEED_REPLICATES
+                .iter()
+                .map(|&(n, s)| seed_replicate_number(n, s)),
+        );
+        for n in numbers {
+            let load = |dir: &str| Scene::load(&case_scene(&root.join(dir), n)).unwrap();
+            let (staggered, mut hexagonal) = (load("paper"), load("paper-hexagonal"));
+            assert!(
+                hexagonal
+                    .dem
+                    .cylinders
+                    .iter()
+                    .all(|c| c.radius_m == 0.25e-3),
+                "{n}"
+            );
+            assert!(
+                staggered
+                    .dem
+                    .cylinders
+                    .iter()
+                    .all(|c| c.radius_m == 0.2695e-3),
+                "{n}"
+            );
+            hexagonal.dem.cylinders = staggered.dem.cylinders.clone();
+            assert_same_scene(&hexagonal, &staggered, &format!("case {n}"));
+        }
+    }
+
+    /// Every section of two scenes equal (not their source files' hash).
+    fn assert_same_scene(a: &Scene, b: &Scene, what: &str) {
+        assert_eq!(a.run, b.run, "{what}");
+        assert_eq!(a.coupling, b.coupling, "{what}");
+        assert_eq!(a.fluid, b.fluid, "{what}");
+        assert_eq!(a.particles, b.particles, "{what}");
+        assert_eq!(a.output, b.output, "{what}");
+        assert_eq!(a.domain, b.domain, "{what}");
+        assert_eq!(a.dem, b.dem, "{what}");
+        assert_eq!(a.expect, b.expect, "{what}");
+    }
+
     /// Cases 4 and 7 are cases 3 and 6 with another insertion seed, and the seed replicates
     /// their cases with the seed their name says, and nothing else.
     #[test]
@@ -2241,13 +2287,7 @@ pub(crate) mod tests {
             assert_ne!(seed(&sa), seed(&sb), "cases {a}/{b}");
             sb.dem.insertion.as_mut().unwrap().seed = seed(&sa);
             sb.run.name = sa.run.name.clone();
-            assert_eq!(sa.run, sb.run);
-            assert_eq!(sa.coupling, sb.coupling);
-            assert_eq!(sa.fluid, sb.fluid);
-            assert_eq!(sa.particles, sb.particles);
-            assert_eq!(sa.output, sb.output);
-            assert_eq!(sa.domain, sb.domain);
-            assert_eq!(sa.dem, sb.dem);
+            assert_same_scene(&sa, &sb, &format!("cases {a}/{b}"));
         }
         for (n, seed) in SEED_REPLICATES {
             let r = seed_replicate_number(n, seed);

@@ -603,17 +603,17 @@ mod tests {
                 .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
             checked += s.jobs(out.path()).len();
             if path.ends_with("grain-lattice.toml") {
-                // The paper: "0.6 mm between centres, a porosity of 0.366". The hexagonal
-                // reading (cases/paper) keeps 0.5 mm grains and gives 0.370 with 100 um
-                // throats; the staggered one gives 0.366 with 0.539 mm grains and 61 um.
+                // The paper: "0.6 mm between centres, a porosity of 0.366". The staggered
+                // reading (cases/paper) gives 0.366 with 0.539 mm grains and 61 um throats;
+                // the hexagonal one keeps 0.5 mm grains and gives 0.370 with 100 um.
                 let (p, gap) = lattice(&out.path().join("as-is/scenes/case1.toml"));
                 assert!(
-                    (p - 0.370).abs() < 5e-4 && (gap - 100e-6).abs() < 0.5e-6,
+                    (p - 0.366).abs() < 5e-4 && (gap - 61e-6).abs() < 0.5e-6,
                     "{p} {gap}"
                 );
-                let (p, gap) = lattice(&out.path().join("grains-staggered/scenes/case1.toml"));
+                let (p, gap) = lattice(&out.path().join("grains-hexagonal/scenes/case1.toml"));
                 assert!(
-                    (p - 0.366).abs() < 5e-4 && (gap - 61e-6).abs() < 0.5e-6,
+                    (p - 0.370).abs() < 5e-4 && (gap - 100e-6).abs() < 0.5e-6,
                     "{p} {gap}"
                 );
             }

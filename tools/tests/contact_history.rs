@@ -10,7 +10,7 @@ use std::path::Path;
 
 fn counts(frames_file: &str, law: impl Fn(BondRule) -> BondRule) -> Vec<FrameCounts> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let scene = Scene::load(&root.join("../cases/paper/case2.toml")).unwrap();
+    let scene = Scene::load(&root.join("../cases/paper-hexagonal/case2.toml")).unwrap();
     let (geometry, jkr) = contacts::scene_rules(&scene).unwrap();
     let frames = contacts::read_frames(&root.join("tests/data").join(frames_file)).unwrap();
     assert_eq!(frames.len(), 2);

@@ -49,10 +49,25 @@ pub fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
-/// The paper's pack (cases/paper/fluid-pack.toml, the one place its geometry is written) with
-/// the grid, inlet velocity and wall treatment replaced.
+/// The paper's pack (cases/paper/fluid-pack.toml, the one place its geometry is written: the
+/// staggered lattice) with the grid, inlet velocity and wall treatment replaced.
 pub fn paper_scene(cell_m: f64, inlet_m_s: f64, treatment: WallTreatment) -> Scene {
-    let mut scene = Scene::load(&root().join("cases/paper/fluid-pack.toml")).unwrap();
+    pack_scene("cases/paper/fluid-pack.toml", cell_m, inlet_m_s, treatment)
+}
+
+/// The hexagonal reading of the pack (cases/paper-hexagonal/fluid-pack.toml), where the tables
+/// of docs/FLUID.md and docs/BENCHMARKS.md were measured, as [`paper_scene`].
+pub fn hexagonal_scene(cell_m: f64, inlet_m_s: f64, treatment: WallTreatment) -> Scene {
+    pack_scene(
+        "cases/paper-hexagonal/fluid-pack.toml",
+        cell_m,
+        inlet_m_s,
+        treatment,
+    )
+}
+
+fn pack_scene(file: &str, cell_m: f64, inlet_m_s: f64, treatment: WallTreatment) -> Scene {
+    let mut scene = Scene::load(&root().join(file)).unwrap();
     let fv = scene
         .fluid
         .as_mut()
@@ -70,8 +85,11 @@ pub fn paper_scene(cell_m: f64, inlet_m_s: f64, treatment: WallTreatment) -> Sce
     scene
 }
 
-/// Length of the pack along the flow: five lattice columns of 0.6 sqrt(3)/2 mm.
+/// Length of the hexagonal pack along the flow: five lattice columns of 0.6 sqrt(3)/2 mm.
 pub const PACK_LENGTH_M: f64 = 5.0 * 0.6e-3 * 0.866_025_403_784_438_6;
+
+/// Length of the staggered pack (cases/paper) along the flow: five columns of 0.6 mm.
+pub const STAGGERED_PACK_LENGTH_M: f64 = 5.0 * 0.6e-3;
 
 /// "1.234e-3, 5.678e-4, ..."
 pub fn sci(v: &[f64]) -> String {

@@ -78,6 +78,8 @@ struct Args {
     #[arg(long)]
     replicates: bool,
     /// Folder holding case1.toml ... case8.toml (and replicates/caseN-seedS.toml).
+    /// cases/paper has the staggered grain lattice; cases/paper-hexagonal the hexagonal one, in
+    /// which the measured tables of docs/ were taken.
     #[arg(long, value_name = "DIR", default_value = "cases/paper")]
     scenes: PathBuf,
     /// Run every case with a speed-for-accuracy profile laid over it: `paper`,

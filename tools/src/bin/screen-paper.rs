@@ -43,6 +43,8 @@ struct Args {
     #[arg(long)]
     report_only: bool,
     /// Folder holding the paper's case1.toml ... case8.toml (and replicates/).
+    /// cases/paper has the staggered grain lattice; cases/paper-hexagonal the hexagonal one, in
+    /// which the measured tables of docs/ were taken.
     #[arg(long, value_name = "DIR", default_value = "cases/paper")]
     scenes: PathBuf,
     /// The runner command (program and arguments). Default: this build's cfddem-run.
