@@ -905,7 +905,7 @@ pub struct CoulombCells {
 
 /// Particle pairs from which `CoulombRepulsion::add_forces_parallel` hands the pass to the
 /// pool: below it a hand-off costs more than a second thread saves (docs/BENCHMARKS.md,
-/// "The Coulomb pass on two threads").
+/// "Two threads for the DEM of one case").
 pub const PARALLEL_FROM_PAIRS: u64 = 4096;
 
 /// Particle pairs per window of the parallel pass: 1.5 MB of pair forces, about a core's L2.

@@ -2242,22 +2242,9 @@ pub(crate) mod tests {
         for n in numbers {
             let load = |dir: &str| Scene::load(&case_scene(&root.join(dir), n)).unwrap();
             let (staggered, mut hexagonal) = (load("paper"), load("paper-hexagonal"));
-            assert!(
-                hexagonal
-                    .dem
-                    .cylinders
-                    .iter()
-                    .all(|c| c.radius_m == 0.25e-3),
-                "{n}"
-            );
-            assert!(
-                staggered
-                    .dem
-                    .cylinders
-                    .iter()
-                    .all(|c| c.radius_m == 0.2695e-3),
-                "{n}"
-            );
+            let radii_are = |s: &Scene, r: f64| s.dem.cylinders.iter().all(|c| c.radius_m == r);
+            assert!(radii_are(&hexagonal, 0.25e-3), "{n}");
+            assert!(radii_are(&staggered, 0.2695e-3), "{n}");
             hexagonal.dem.cylinders = staggered.dem.cylinders.clone();
             assert_same_scene(&hexagonal, &staggered, &format!("case {n}"));
         }
