@@ -44,10 +44,15 @@ fn solve(scene: &cfddem_scene::Scene) -> (FiniteVolumeFlow, PackResult) {
     (flow, r)
 }
 
-/// Darcy permeability of the pack from its pressure drop: k = mu U L / dp, m^2, with U the
-/// superficial (inlet) velocity and L the pack length (five lattice columns).
+/// [`darcy_permeability`] of the hexagonal pack.
 fn permeability(inlet: f64, dp: f64) -> f64 {
-    MU * inlet * PACK_LENGTH_M / dp
+    darcy_permeability(PACK_LENGTH_M, inlet, dp)
+}
+
+/// Darcy permeability of a pack from its pressure drop: k = mu U L / dp, m^2, with U the
+/// superficial (inlet) velocity and L the pack's `length` (five lattice columns).
+fn darcy_permeability(length: f64, inlet: f64, dp: f64) -> f64 {
+    MU * inlet * length / dp
 }
 
 /// Porosity of the lattice: 1 - (10 discs, the two at y = 0 counted whole: each is two halves)
@@ -103,7 +108,7 @@ fn staggered_pack_on_the_20_um_grid() {
     let scene = paper_scene(20e-6, 0.002, WallTreatment::CutCell);
     let (_, r) = solve(&scene);
     let (_, hex) = solve_pack(20e-6, 0.002, WallTreatment::CutCell);
-    let k = MU * 0.002 * STAGGERED_PACK_LENGTH_M / r.dp;
+    let k = darcy_permeability(STAGGERED_PACK_LENGTH_M, 0.002, r.dp);
     let k_hex = permeability(0.002, hex.dp);
     println!(
         "staggered 20 um: {} fluid cells, dp {:.4} Pa, k {k:.3e} m^2 (hexagonal {} cells, dp {:.4} Pa, k {k_hex:.3e} m^2)",
