@@ -158,6 +158,7 @@ impl From<CouplingError> for Failure {
     fn from(e: CouplingError) -> Self {
         let code = match &e {
             CouplingError::BadRunId(_)
+            | CouplingError::BadWaitMode(_)
             | CouplingError::ForeignFile { .. }
             | CouplingError::CapacityExceeded { .. } => CFDDEM_ERR_BAD_ARGUMENT,
             CouplingError::Refused(_) => CFDDEM_ERR_REFUSED,

@@ -9,6 +9,7 @@
 
 use crate::handshake::{Handshake, HandshakeRefusal, Role};
 use crate::messages::{ControlKind, ControlMessage, FluidSample, ParticleState, StepHeader};
+use crate::pace::{Pace, WaitMode, CONTENDED_YIELD};
 use crate::ports::{transport, Ipc, Ports};
 use crate::record::{
     compare_records, Divergence, ExchangeRecorder, Frame, FramedRecord, Recording, RecordingError,
@@ -18,11 +19,17 @@ use iceoryx2::node::NodeView;
 use iceoryx2::port::listener::ListenerWaitError;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
+use iceoryx2_bb_posix::file_descriptor_set::{
+    FileDescriptorSet, FileDescriptorSetWaitError, FileEvent,
+};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 /// How long one blocking wait lasts before the endpoint checks peer liveness and signals.
 const LIVENESS_INTERVAL: Duration = Duration::from_millis(100);
+/// The longest stretch a wait polls before it checks for the peer's stop, a signal and the
+/// timeout again.
+const POLLING_SLICE: Duration = Duration::from_millis(1);
 /// Poll interval while waiting for the peer's handshake (before events are connected).
 const HANDSHAKE_POLL: Duration = Duration::from_millis(10);
 
@@ -55,6 +62,8 @@ pub struct EndpointConfig {
 pub enum CouplingError {
     #[error("invalid run id {0:?}: use 1-40 characters from A-Z a-z 0-9 -")]
     BadRunId(String),
+    #[error("invalid {env} value {0:?}: use paced (the default) or block", env = crate::pace::WAIT_ENV)]
+    BadWaitMode(String),
     #[error("run id {run_id}: {} belongs to another user (uid {owner}), who could stop or read this run; use another --run-id, and remove the file if it is stale", path.display())]
     ForeignFile {
         run_id: String,
@@ -448,16 +457,20 @@ struct LiveLink<Tx: FramedRecord, Rx: FramedRecord> {
     role: Role,
     timeout: Duration,
     slow_setup_advice: String,
+    /// When a wait for the peer's data polls (pace.rs).
+    pace: Pace,
 }
 
 impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
     fn open(config: &EndpointConfig, role: Role) -> Result<Self, CouplingError> {
         let capacity = config.handshake.particle_capacity as usize;
+        let mode = WaitMode::from_env().map_err(CouplingError::BadWaitMode)?;
         Ok(Self {
             ports: Ports::open(&config.run_id, role, capacity)?,
             role,
             timeout: config.timeout,
             slow_setup_advice: config.slow_setup_advice.clone(),
+            pace: Pace::new(mode),
         })
     }
 
@@ -623,8 +636,9 @@ impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
         Ok(peer_alive)
     }
 
-    /// Blocks on the wake-up event until `poll` yields a value, the peer stops or fails, or the
-    /// timeout passes. Never spins: between polls it sleeps in the event listener.
+    /// Waits until `poll` yields a value, the peer stops or fails, or the timeout passes.
+    /// Between polls it sleeps in the event listener, except in the window around the
+    /// expected message ([`Pace`]), where it polls and yields the core in between.
     fn wait_for<T>(
         &mut self,
         peer: &str,
@@ -632,8 +646,10 @@ impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
         mut poll: impl FnMut(&mut Self) -> Result<Option<T>, CouplingError>,
     ) -> Result<Waited<T>, CouplingError> {
         let start = Instant::now();
+        let mut window = self.pace.polling_window();
         loop {
             if let Some(value) = poll(self)? {
+                self.pace.record(start.elapsed());
                 return Ok(Waited::Got(value));
             }
             if self.check_control(peer)? {
@@ -651,11 +667,59 @@ impl<Tx: FramedRecord, Rx: FramedRecord> LiveLink<Tx, Rx> {
                     waiting_for: waiting_for.to_owned(),
                 });
             }
+            match window {
+                Some((from, _)) if waited < from => {
+                    self.sleep_until_woken((from - waited).min(LIVENESS_INTERVAL))?;
+                    continue;
+                }
+                Some((_, until)) if waited < until => {
+                    // Poll until the window closes (or a slice of it has passed, for the
+                    // checks above), without a sleep that would end a wake-up late.
+                    let end = start + until.min(waited + POLLING_SLICE);
+                    while Instant::now() < end {
+                        if let Some(value) = poll(self)? {
+                            self.pace.record(start.elapsed());
+                            self.pace.polled_freely();
+                            return Ok(Waited::Got(value));
+                        }
+                        let yielded = Instant::now();
+                        std::thread::yield_now();
+                        if yielded.elapsed() > CONTENDED_YIELD {
+                            // Other work wants this core: sleep from here on.
+                            self.pace.contended();
+                            window = None;
+                            break;
+                        }
+                    }
+                    continue;
+                }
+                _ => {}
+            }
             match self.ports.listener.timed_wait(|_| {}, LIVENESS_INTERVAL) {
                 // A signal cut the wait short: the next round reports the interruption.
                 Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
                 Err(e) => return Err(transport("wait for the peer")(e)),
             }
+        }
+    }
+
+    /// Sleeps until the peer's wake-up event or for `timeout`, to the timer's precision, then
+    /// takes the events. The listener's own timed wait cannot be used for this: its socket's
+    /// receive timeout counts in kernel ticks (4 ms at 250 Hz), so a wait of 0.5 ms lasts up to
+    /// a tick. `select` keeps to the microsecond.
+    fn sleep_until_woken(&self, timeout: Duration) -> Result<(), CouplingError> {
+        let set = FileDescriptorSet::new();
+        let _attached = set
+            .add(&self.ports.listener)
+            .map_err(transport("watch the wake-up event"))?;
+        match set.timed_wait(timeout, FileEvent::Read, |_| {}) {
+            // A signal cut the sleep short: the next round reports the interruption.
+            Ok(_) | Err(FileDescriptorSetWaitError::Interrupt) => {}
+            Err(e) => return Err(transport("wait for the peer")(e)),
+        }
+        match self.ports.listener.try_wait(|_| {}) {
+            Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
+            Err(e) => Err(transport("take the wake-up events")(e)),
         }
     }
 }

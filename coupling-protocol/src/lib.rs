@@ -10,6 +10,7 @@ pub mod endpoint;
 pub mod handshake;
 mod logging;
 pub mod messages;
+pub mod pace;
 pub mod ports;
 pub mod record;
 

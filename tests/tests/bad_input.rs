@@ -38,6 +38,44 @@ fn runner_options_out_of_range_are_refused_before_any_engine_starts() {
     }
 }
 
+/// An unknown wait mode in the environment (coupling-protocol/src/pace.rs): refused by the
+/// runner with the variable and its two values named, before any engine starts; and by an
+/// engine started without the runner.
+#[test]
+fn an_unknown_wait_mode_is_refused_naming_the_variable() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    bin("cfddem-run");
+    let o = Command::new(root().join("scripts/run-case"))
+        .args([case("validation/settling-particles.toml").to_str().unwrap()])
+        .args(["--out", out.to_str().unwrap()])
+        .env("CFDDEM_WAIT", "spin")
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let err = one_line_error(&o);
+    assert!(
+        err.contains("invalid CFDDEM_WAIT value \"spin\": use paced (the default) or block"),
+        "{err}"
+    );
+    assert!(!out.exists(), "the runner made its output folder");
+    let o = Command::new(bin("fluid-solver"))
+        .args([
+            "--case",
+            case("validation/settling-particles.toml").to_str().unwrap(),
+        ])
+        .args(["--run-id", "wait-mode-test", "--out", out.to_str().unwrap()])
+        .env("CFDDEM_WAIT", "spin")
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("invalid CFDDEM_WAIT value"),
+        "{}",
+        stderr(&o)
+    );
+}
+
 #[test]
 fn missing_case_file() {
     let o = run_case(&["/nonexistent/case.toml"]);

@@ -24,6 +24,8 @@ use cfddem_tools::profile::Profile;
 use cfddem_tools::run_summary;
 use cfddem_tools::time_left::{Reading, TimeLeft};
 use clap::Parser;
+use coupling_protocol::pace::WaitMode;
+use coupling_protocol::CouplingError;
 use engine_kit::cli::EXIT_BAD_INPUT;
 use engine_kit::progress::RunProgress;
 use engine_kit::timing::{coupling_overhead_s, LoopTiming};
@@ -40,6 +42,11 @@ use std::time::{Duration, Instant};
 /// Both engines get `--case CASE --run-id ID --out DIR` (and `--end-time S` with --duration,
 /// `--resume FILE` with --resume); their logs are shown with a [fluid] / [dem] prefix. Exits 0 when both engines finish, 1
 /// when either fails (naming which), 2 for bad input, 130 after Ctrl-C.
+///
+/// Environment: CFDDEM_WAIT=block makes each engine sleep until woken whenever it waits for
+/// the other; the default, paced, polls around the time the peer's message is expected, which
+/// saves a wake-up per hand-off for some polling CPU time (docs/BENCHMARKS.md, "Waiting for the
+/// peer"). RAYON_NUM_THREADS sets the DEM's force-pass threads.
 ///
 /// This is the program behind `scripts/run-case`, which builds it first; its usage names the
 /// script, the command users type.
@@ -276,6 +283,8 @@ impl Engine {
 }
 
 fn run(args: &Args) -> Result<ExitCode, String> {
+    // The engines read it too; refused here, before anything starts.
+    let wait = WaitMode::from_env().map_err(|v| CouplingError::BadWaitMode(v).to_string())?;
     let profile = match &args.profile {
         Some(name) => {
             let profile = Profile::find(name, &args.case).map_err(|e| e.to_string())?;
@@ -591,6 +600,10 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         "progress": RunProgress::read(&out),
         "resumed_from_step": resume.as_ref().map(|p| p.step),
         "timing": timing,
+        "wait": match wait {
+            WaitMode::Paced => "paced",
+            WaitMode::Block => "block",
+        },
         "summary": summary,
         "figures": figures,
     });
