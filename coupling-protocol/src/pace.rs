@@ -12,9 +12,10 @@
 //! wakes the sleeper as before. The results are the same bits either way; only the wall time
 //! and the CPU time spent polling differ.
 //!
-//! Polling pays only on a core nobody else wants. With two cases on two cores (four engines),
-//! a polling engine takes its core from another case's working one (measured in
-//! docs/BENCHMARKS.md, "Waiting for the peer"). So the poll yields between its looks at the
+//! Polling pays only on a core nobody else wants: with two cases on two cores (four engines),
+//! a polling engine can take its core from another case's working one (two at a time the
+//! measured overhead barely moved either way: docs/BENCHMARKS.md, "Waiting for the peer").
+//! So the poll yields between its looks at the
 //! subscriber and times each yield: one that returned late ran other work meanwhile, and the
 //! endpoint then sleeps through its next waits before it tries again: 32 after a first late
 //! yield (over 1 ms; alone on the machine about one in a million yields is, from the system's
