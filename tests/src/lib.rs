@@ -90,9 +90,15 @@ pub fn two_way_long_scene(dir: &Path) -> PathBuf {
 
 /// Runs `scripts/run-case` with `args`.
 pub fn run_case(args: &[&str]) -> Output {
+    run_case_with_env(args, &[])
+}
+
+/// [`run_case`] with these variables set in its environment.
+pub fn run_case_with_env(args: &[&str], env: &[(&str, &str)]) -> Output {
     bin("cfddem-run");
     Command::new(root().join("scripts/run-case"))
         .args(args)
+        .envs(env.iter().copied())
         .output()
         .expect("run-case starts")
 }

@@ -45,13 +45,11 @@ fn runner_options_out_of_range_are_refused_before_any_engine_starts() {
 fn an_unknown_wait_mode_is_refused_naming_the_variable() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
-    bin("cfddem-run");
-    let o = Command::new(root().join("scripts/run-case"))
-        .args([case("validation/settling-particles.toml").to_str().unwrap()])
-        .args(["--out", out.to_str().unwrap()])
-        .env("CFDDEM_WAIT", "spin")
-        .output()
-        .unwrap();
+    let scene = case("validation/settling-particles.toml");
+    let o = run_case_with_env(
+        &[scene.to_str().unwrap(), "--out", out.to_str().unwrap()],
+        &[("CFDDEM_WAIT", "spin")],
+    );
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     let err = one_line_error(&o);
     assert!(
